@@ -1,0 +1,169 @@
+"""Reading TOML data files with errors that name the file and the key."""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Iterable, Mapping
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from .errors import ConfigError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python 3.10 only
+    import tomli as tomllib
+
+
+def builtin_names(folder: str) -> list[str]:
+    """Names of the TOML files shipped in ``ftcarm/<folder>``."""
+    root = resources.files("ftcarm") / folder
+    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
+
+
+def resolve(name_or_path: str | Path, folder: str) -> tuple[str, str]:
+    """Return ``(source label, TOML text)`` for a built-in name or a file path."""
+    text_name = str(name_or_path)
+    if isinstance(name_or_path, str) and text_name in builtin_names(folder):
+        res = resources.files("ftcarm") / folder / f"{text_name}.toml"
+        return f"{text_name} (built-in)", res.read_text(encoding="utf-8")
+    path = Path(name_or_path)
+    if not path.is_file():
+        known = ", ".join(builtin_names(folder))
+        raise ConfigError(path, "", f"no such file, and not a built-in name ({known})")
+    try:
+        return str(path), path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(path, "", f"cannot read: {exc}") from None
+
+
+def parse(source: str, text: str) -> dict[str, Any]:
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(source, "", f"TOML syntax error: {exc}") from None
+
+
+class Reader:
+    """Typed access to one table, every error naming ``source`` and the dotted key.
+
+    Call :meth:`done` at the end: a key that nobody read is an unknown key.
+    """
+
+    def __init__(self, source: str, table: Mapping[str, Any], prefix: str = "") -> None:
+        if not isinstance(table, Mapping):
+            raise ConfigError(source, prefix or "<root>", "expected a table")
+        self.source = source
+        self.table = table
+        self.prefix = prefix
+        self._seen: set[str] = set()
+
+    def key(self, name: str) -> str:
+        return f"{self.prefix}.{name}" if self.prefix else name
+
+    def error(self, name: str, message: str) -> ConfigError:
+        return ConfigError(self.source, self.key(name), message)
+
+    def has(self, name: str) -> bool:
+        return name in self.table
+
+    def _get(self, name: str, default: Any) -> Any:
+        self._seen.add(name)
+        if name in self.table:
+            return self.table[name]
+        if default is _REQUIRED:
+            raise self.error(name, "missing required key")
+        return default
+
+    def number(
+        self,
+        name: str,
+        default: Any = None,
+        *,
+        min: float | None = None,
+        max: float | None = None,
+        positive: bool = False,
+        integer: bool = False,
+    ) -> float:
+        value = self._get(name, _REQUIRED if default is None else default)
+        return self._check_number(name, value, min, max, positive, integer)
+
+    def _check_number(self, name, value, lo, hi, positive, integer):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.error(name, f"expected a number, got {type(value).__name__} {value!r}")
+        if integer and not isinstance(value, int):
+            raise self.error(name, f"expected an integer, got {value!r}")
+        if not math.isfinite(value):
+            raise self.error(name, f"must be finite, got {value!r}")
+        if positive and not value > 0:
+            raise self.error(name, f"must be > 0, got {value!r}")
+        if lo is not None and value < lo:
+            raise self.error(name, f"must be >= {lo}, got {value!r}")
+        if hi is not None and value > hi:
+            raise self.error(name, f"must be <= {hi}, got {value!r}")
+        return int(value) if integer else float(value)
+
+    def vector(
+        self,
+        name: str,
+        length: int | None = None,
+        default: Any = None,
+        *,
+        min: float | None = None,
+        max: float | None = None,
+        positive: bool = False,
+    ) -> list[float]:
+        """A list of numbers; a scalar is broadcast when ``length`` is given."""
+        value = self._get(name, _REQUIRED if default is None else default)
+        if isinstance(value, (int, float)) and not isinstance(value, bool) and length is not None:
+            value = [value] * length
+        if not isinstance(value, list):
+            raise self.error(name, f"expected a list of numbers, got {type(value).__name__}")
+        if length is not None and len(value) != length:
+            raise self.error(name, f"expected {length} numbers, got {len(value)}")
+        return [
+            self._check_number(f"{name}[{i}]", v, min, max, positive, False)
+            for i, v in enumerate(value)
+        ]
+
+    def string(self, name: str, default: Any = None, choices: Iterable[str] | None = None) -> str:
+        value = self._get(name, _REQUIRED if default is None else default)
+        if not isinstance(value, str):
+            raise self.error(name, f"expected a string, got {type(value).__name__} {value!r}")
+        if choices is not None:
+            options = list(choices)
+            if value not in options:
+                raise self.error(name, f"must be one of {', '.join(options)}; got {value!r}")
+        return value
+
+    def boolean(self, name: str, default: Any = None) -> bool:
+        value = self._get(name, _REQUIRED if default is None else default)
+        if not isinstance(value, bool):
+            raise self.error(name, f"expected true or false, got {value!r}")
+        return value
+
+    def table_list(self, name: str, default: Any = None) -> list[Reader]:
+        value = self._get(name, _REQUIRED if default is None else default)
+        if not isinstance(value, list) or not all(isinstance(v, Mapping) for v in value):
+            raise self.error(name, "expected an array of tables ([[...]])")
+        return [Reader(self.source, v, self.key(f"{name}[{i}]")) for i, v in enumerate(value)]
+
+    def sub(self, name: str, required: bool = False) -> Reader:
+        value = self._get(name, _REQUIRED if required else {})
+        if not isinstance(value, Mapping):
+            raise self.error(name, "expected a table")
+        return Reader(self.source, value, self.key(name))
+
+    def raw(self, name: str, default: Any = None) -> Any:
+        return self._get(name, default)
+
+    def done(self) -> None:
+        unknown = [k for k in self.table if k not in self._seen]
+        if unknown:
+            known = ", ".join(sorted(self._seen))
+            raise self.error(unknown[0], f"unknown key (known here: {known})")
+
+
+_REQUIRED = object()

@@ -1,0 +1,351 @@
+"""The arm: a frozen description of a serial chain of revolute joints.
+
+``load_arm("paper" | path)`` reads a TOML file (format in
+``ftcarm/arms/paper.toml`` and ``docs/arm.md``), validates it, and returns an
+:class:`Arm`. The arm never changes; algorithms take it and a state:
+
+    M = arm.mass_matrix(q)          # (n, n) or (B, n, n)
+    C = arm.coriolis_matrix(q, dq)  # Christoffel form
+    G = arm.gravity(q)
+
+``q`` is one state, shape (n,), or a batch, shape (B, n). SI units, radians.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import _dynamics as K
+from ._toml import Reader, parse, resolve
+from .errors import ConfigError
+
+Array = NDArray[np.float64]
+
+_INERTIA_KEYS = "[ixx, iyy, izz, ixy, ixz, iyz]"
+
+
+@dataclass(frozen=True)
+class Joint:
+    """One revolute joint and the link it moves (standard DH row)."""
+
+    name: str
+    a: float
+    alpha: float
+    d: float
+    offset: float
+    armature: float
+    mass: float
+    com: tuple[float, float, float]
+    inertia: tuple[float, float, float, float, float, float]
+
+    def inertia_matrix(self) -> Array:
+        ixx, iyy, izz, ixy, ixz, iyz = self.inertia
+        return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+
+
+@dataclass(frozen=True, eq=False)
+class Arm:
+    """A validated serial arm. Build it with :func:`load_arm` or :meth:`Arm.from_joints`."""
+
+    name: str
+    description: str
+    joints: tuple[Joint, ...]
+    gravity_vector: tuple[float, float, float]
+    tool: tuple[float, float, float]
+    source: str = "<memory>"
+    # Plain arrays for the compiled kernels, derived from the fields above.
+    dh: Array = field(init=False, repr=False)
+    masses: Array = field(init=False, repr=False)
+    coms: Array = field(init=False, repr=False)
+    inertias: Array = field(init=False, repr=False)
+    armatures: Array = field(init=False, repr=False)
+    gvec: Array = field(init=False, repr=False)
+    tool_point: Array = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        js = self.joints
+        arrays = {
+            "dh": np.array([[j.a, j.alpha, j.d, j.offset] for j in js], dtype=float),
+            "masses": np.array([j.mass for j in js], dtype=float),
+            "coms": np.array([j.com for j in js], dtype=float),
+            "inertias": np.array([j.inertia_matrix() for j in js], dtype=float),
+            "armatures": np.array([j.armature for j in js], dtype=float),
+            "gvec": np.array(self.gravity_vector, dtype=float),
+            "tool_point": np.array(self.tool, dtype=float),
+        }
+        for name, value in arrays.items():
+            value.setflags(write=False)
+            object.__setattr__(self, name, value)
+
+    # ------------------------------------------------------------- facts
+    @property
+    def n(self) -> int:
+        """Number of joints (degrees of freedom)."""
+        return len(self.joints)
+
+    @property
+    def total_mass(self) -> float:
+        return float(self.masses.sum())
+
+    @property
+    def reach(self) -> float:
+        """Upper bound on the tool's distance from joint 2's axis (stretched arm)."""
+        links = sum(math.hypot(j.a, j.d) for j in self.joints[1:])
+        return float(links + np.linalg.norm(self.tool_point))
+
+    # ------------------------------------------------------------- dynamics
+    def _state(self, q: ArrayLike) -> tuple[Array, bool]:
+        q = np.ascontiguousarray(q, dtype=float)
+        if q.ndim not in (1, 2) or q.shape[-1] != self.n:
+            raise ValueError(f"expected q of shape ({self.n},) or (B, {self.n}), got {q.shape}")
+        return q, q.ndim == 2
+
+    def mass_matrix(self, q: ArrayLike) -> Array:
+        """Joint-space inertia M(q), armature included: (n, n) or (B, n, n)."""
+        q, batch = self._state(q)
+        args = (self.dh, self.masses, self.coms, self.inertias, self.armatures)
+        if batch:
+            out = np.empty((q.shape[0], self.n, self.n))
+            K.mass_matrix_batch(*args, q, out)
+        else:
+            out = np.empty((self.n, self.n))
+            K.mass_matrix(*args, q, out)
+        return out
+
+    def coriolis_matrix(self, q: ArrayLike, dq: ArrayLike) -> Array:
+        """Coriolis matrix C(q, dq) in Christoffel form: (n, n) or (B, n, n)."""
+        q, batch = self._state(q)
+        dq, _ = self._state(dq)
+        if dq.shape != q.shape:
+            raise ValueError(f"q and dq shapes differ: {q.shape} vs {dq.shape}")
+        args = (self.dh, self.masses, self.coms, self.inertias)
+        if batch:
+            out = np.empty((q.shape[0], self.n, self.n))
+            K.coriolis_matrix_batch(*args, q, dq, out)
+        else:
+            out = np.empty((self.n, self.n))
+            K.coriolis_matrix(*args, q, dq, out)
+        return out
+
+    def gravity(self, q: ArrayLike) -> Array:
+        """Gravity torques G(q): (n,) or (B, n)."""
+        q, batch = self._state(q)
+        out = np.empty(q.shape)
+        fn = K.gravity_batch if batch else K.gravity
+        fn(self.dh, self.masses, self.coms, self.gvec, q, out)
+        return out
+
+    def bias_forces(self, q: ArrayLike, dq: ArrayLike) -> Array:
+        """``C(q, dq) dq + G(q)`` by an O(n²) recursion: (n,) or (B, n)."""
+        q, batch = self._state(q)
+        dq, _ = self._state(dq)
+        out = np.empty(q.shape)
+        fn = K.bias_forces_batch if batch else K.bias_forces
+        fn(self.dh, self.masses, self.coms, self.inertias, self.gvec, q, dq, out)
+        return out
+
+    # ------------------------------------------------------------- kinematics
+    def tool_position(self, q: ArrayLike) -> Array:
+        """Tool point in the base frame: (3,) or (B, 3)."""
+        q, batch = self._state(q)
+        if batch:
+            out = np.empty((q.shape[0], 3))
+            K.tool_position_batch(self.dh, self.tool_point, q, out)
+        else:
+            out = np.empty(3)
+            K.tool_position(self.dh, self.tool_point, q, out)
+        return out
+
+    def jacobian(self, q: ArrayLike) -> Array:
+        """Linear Jacobian of the tool point, d(tool)/dq: (3, n) or (B, 3, n)."""
+        return self.jacobian_and_derivative(q, np.zeros_like(np.asarray(q, dtype=float)))[1]
+
+    def jacobian_and_derivative(self, q: ArrayLike, dq: ArrayLike) -> tuple[Array, Array, Array]:
+        """Tool position, Jacobian J and its time derivative dJ/dt along dq."""
+        q, batch = self._state(q)
+        dq, _ = self._state(dq)
+        lead = (q.shape[0],) if batch else ()
+        p = np.empty((*lead, 3))
+        J = np.empty((*lead, 3, self.n))
+        dJ = np.empty((*lead, 3, self.n))
+        fn = K.tool_jacobian_batch if batch else K.tool_jacobian
+        fn(self.dh, self.tool_point, q, dq, p, J, dJ)
+        return p, J, dJ
+
+    # ------------------------------------------------------------- inverse kinematics
+    @property
+    def pitch_row(self) -> Array:
+        """Row a with tool pitch = a·(q + offset): the planar joints 2..n (yaw-planar arms)."""
+        row = np.ones(self.n)
+        row[0] = 0.0
+        return row
+
+    def pitch(self, q: ArrayLike) -> Array:
+        """Tool pitch: the sum of the planar joint angles, offsets included."""
+        q = np.asarray(q, dtype=float)
+        return (q + self.dh[:, 3]) @ self.pitch_row
+
+    def _require_yaw_planar(self) -> None:
+        js = self.joints
+        ok = (
+            self.n == 4
+            and abs(js[0].a) < 1e-12
+            and abs(js[0].alpha - math.pi / 2) < 1e-12
+            and all(abs(j.alpha) < 1e-12 and abs(j.d) < 1e-12 for j in js[1:])
+            and abs(self.tool[1]) < 1e-12
+            and abs(self.tool[2]) < 1e-12
+        )
+        if not ok:
+            raise ConfigError(
+                self.source,
+                "joints",
+                "inverse kinematics is implemented for 4-joint yaw + planar 3R arms "
+                "(joint 1: a = 0, alpha = pi/2; joints 2-4: alpha = 0, d = 0; tool on x)",
+            )
+
+    def inverse_kinematics(self, p: ArrayLike, pitch: float = 0.0) -> Array:
+        """Joint angles that put the tool at ``p`` (3,) or (B, 3) with the given tool pitch.
+
+        Closed form for yaw + planar 3R arms, elbow-up branch (the elbow above
+        the shoulder-wrist line). Raises ``ValueError`` naming the first
+        unreachable point.
+        """
+        self._require_yaw_planar()
+        p = np.asarray(p, dtype=float)
+        single = p.ndim == 1
+        P = np.atleast_2d(p)
+        if P.shape[-1] != 3:
+            raise ValueError(f"expected points of shape (3,) or (B, 3), got {p.shape}")
+        d1 = self.joints[0].d
+        a2, a3 = self.joints[1].a, self.joints[2].a
+        a4 = self.joints[3].a + self.tool[0]
+        x, y, z = P[:, 0], P[:, 1], P[:, 2]
+        r = np.hypot(x, y)
+        th1 = np.arctan2(y, x)
+        rw = r - a4 * math.cos(pitch)
+        zw = z - d1 - a4 * math.sin(pitch)
+        cos3 = (rw**2 + zw**2 - a2**2 - a3**2) / (2.0 * a2 * a3)
+        bad = (np.abs(cos3) > 1.0) | (r < 1e-9) | ~np.isfinite(cos3)
+        if bad.any():
+            i = int(np.argmax(bad))
+            why = "on the yaw axis" if r[i] < 1e-9 else "out of reach"
+            raise ValueError(
+                f"point {P[i].tolist()} with pitch {pitch:g} rad is {why} of arm "
+                f"{self.name!r} (wrist at distance {math.hypot(rw[i], zw[i]):.4g} m from "
+                f"the shoulder; the wrist reaches [{abs(a2 - a3):.4g}, {a2 + a3:.4g}] m)"
+            )
+        th3 = -np.arccos(cos3)  # elbow up
+        th2 = np.arctan2(zw, rw) - np.arctan2(a3 * np.sin(th3), a2 + a3 * np.cos(th3))
+        th4 = pitch - th2 - th3
+        q = np.stack([th1, th2, th3, th4], axis=-1) - self.dh[:, 3]
+        return q[0] if single else q
+
+    # ------------------------------------------------------------- construction
+    @classmethod
+    def from_joints(
+        cls,
+        name: str,
+        joints: list[Joint],
+        gravity: tuple[float, float, float] = (0.0, 0.0, -9.81),
+        tool: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        description: str = "",
+        source: str = "<memory>",
+    ) -> Arm:
+        arm = cls(name, description, tuple(joints), tuple(gravity), tuple(tool), source)
+        _validate_physics(arm)
+        return arm
+
+    def to_toml(self) -> str:
+        """The arm as TOML, in the format :func:`load_arm` reads."""
+
+        def vec(v) -> str:
+            return "[" + ", ".join(repr(float(x)) for x in v) + "]"
+
+        lines = [
+            f"name = {self.name!r}".replace("'", '"'),
+            f"description = {self.description!r}".replace("'", '"'),
+            f"gravity = {vec(self.gravity_vector)}",
+            f"tool = {vec(self.tool)}",
+        ]
+        for j in self.joints:
+            lines += [
+                "",
+                "[[joints]]",
+                f'name = "{j.name}"',
+                f"a = {j.a!r}",
+                f"alpha = {j.alpha!r}",
+                f"d = {j.d!r}",
+                f"offset = {j.offset!r}",
+                f"armature = {j.armature!r}",
+                f"mass = {j.mass!r}",
+                f"com = {vec(j.com)}",
+                f"inertia = {vec(j.inertia)}",
+            ]
+        return "\n".join(lines) + "\n"
+
+
+def _validate_physics(arm: Arm) -> None:
+    """Checks that catch silently wrong dynamics: masses, inertias, armature."""
+    for i, j in enumerate(arm.joints):
+        key = f"joints[{i}]"
+        if not j.mass > 0:
+            raise ConfigError(arm.source, f"{key}.mass", f"must be > 0, got {j.mass!r}")
+        if j.armature < 0:
+            raise ConfigError(arm.source, f"{key}.armature", f"must be >= 0, got {j.armature!r}")
+        eig = np.linalg.eigvalsh(j.inertia_matrix())
+        if not eig[0] > 0:
+            raise ConfigError(
+                arm.source,
+                f"{key}.inertia",
+                f"not positive definite (principal moments {np.round(eig, 12).tolist()}); "
+                f"order is {_INERTIA_KEYS}",
+            )
+        # A rigid body's principal moments obey the triangle inequality.
+        if eig[0] + eig[1] < eig[2] * (1 - 1e-9):
+            raise ConfigError(
+                arm.source,
+                f"{key}.inertia",
+                f"principal moments {np.round(eig, 12).tolist()} break the triangle "
+                "inequality (I1 + I2 >= I3): no rigid body has them",
+            )
+    if not np.all(np.isfinite(arm.gvec)):
+        raise ConfigError(arm.source, "gravity", "must be finite")
+
+
+def load_arm(name_or_path: str | Path = "paper") -> Arm:
+    """Load an arm by built-in name (``"paper"``) or from a TOML file path."""
+    source, text = resolve(name_or_path, "arms")
+    return arm_from_dict(parse(source, text), source)
+
+
+def arm_from_dict(data: dict, source: str) -> Arm:
+    top = Reader(source, data)
+    name = top.string("name")
+    description = top.string("description", "")
+    gravity = top.vector("gravity", 3, [0.0, 0.0, -9.81])
+    tool = top.vector("tool", 3, [0.0, 0.0, 0.0])
+    joints = []
+    for jr in top.table_list("joints"):
+        joints.append(
+            Joint(
+                name=jr.string("name", f"joint{len(joints) + 1}"),
+                a=jr.number("a"),
+                alpha=jr.number("alpha"),
+                d=jr.number("d"),
+                offset=jr.number("offset", 0.0),
+                armature=jr.number("armature", 0.0, min=0.0),
+                mass=jr.number("mass", positive=True),
+                com=tuple(jr.vector("com", 3)),
+                inertia=tuple(jr.vector("inertia", 6)),
+            )
+        )
+        jr.done()
+    top.done()
+    if not joints:
+        raise ConfigError(source, "joints", "an arm needs at least one joint")
+    return Arm.from_joints(name, joints, tuple(gravity), tuple(tool), description, source)
