@@ -46,6 +46,30 @@ def parse(source: str, text: str) -> dict[str, Any]:
         raise ConfigError(source, "", f"TOML syntax error: {exc}") from None
 
 
+_TOML_ESCAPES = {
+    '"': '\\"',
+    "\\": "\\\\",
+    "\b": "\\b",
+    "\t": "\\t",
+    "\n": "\\n",
+    "\f": "\\f",
+    "\r": "\\r",
+}
+
+
+def toml_string(text: str) -> str:
+    """``text`` as a quoted, escaped TOML basic string, for writing data files."""
+    out = []
+    for ch in text:
+        if ch in _TOML_ESCAPES:
+            out.append(_TOML_ESCAPES[ch])
+        elif ord(ch) < 0x20 or ord(ch) == 0x7F:  # other control characters
+            out.append(f"\\u{ord(ch):04x}")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
+
+
 class Reader:
     """Typed access to one table, every error naming ``source`` and the dotted key.
 

@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _dynamics as K
-from ._toml import Reader, parse, resolve
+from ._toml import Reader, parse, resolve, toml_string
 from .errors import ConfigError
 
 Array = NDArray[np.float64]
@@ -105,6 +105,14 @@ class Arm:
             raise ValueError(f"expected q of shape ({self.n},) or (B, {self.n}), got {q.shape}")
         return q, q.ndim == 2
 
+    def _states(self, q: ArrayLike, dq: ArrayLike) -> tuple[Array, Array, bool]:
+        """``q`` and ``dq`` of one shape (the kernels index ``dq`` like ``q``, unchecked)."""
+        q, batch = self._state(q)
+        dq, _ = self._state(dq)
+        if dq.shape != q.shape:
+            raise ValueError(f"q and dq shapes differ: {q.shape} vs {dq.shape}")
+        return q, dq, batch
+
     def mass_matrix(self, q: ArrayLike) -> Array:
         """Joint-space inertia M(q), armature included: (n, n) or (B, n, n)."""
         q, batch = self._state(q)
@@ -119,10 +127,7 @@ class Arm:
 
     def coriolis_matrix(self, q: ArrayLike, dq: ArrayLike) -> Array:
         """Coriolis matrix C(q, dq) in Christoffel form: (n, n) or (B, n, n)."""
-        q, batch = self._state(q)
-        dq, _ = self._state(dq)
-        if dq.shape != q.shape:
-            raise ValueError(f"q and dq shapes differ: {q.shape} vs {dq.shape}")
+        q, dq, batch = self._states(q, dq)
         args = (self.dh, self.masses, self.coms, self.inertias)
         if batch:
             out = np.empty((q.shape[0], self.n, self.n))
@@ -142,8 +147,7 @@ class Arm:
 
     def bias_forces(self, q: ArrayLike, dq: ArrayLike) -> Array:
         """``C(q, dq) dq + G(q)`` by an O(n²) recursion: (n,) or (B, n)."""
-        q, batch = self._state(q)
-        dq, _ = self._state(dq)
+        q, dq, batch = self._states(q, dq)
         out = np.empty(q.shape)
         fn = K.bias_forces_batch if batch else K.bias_forces
         fn(self.dh, self.masses, self.coms, self.inertias, self.gvec, q, dq, out)
@@ -167,8 +171,7 @@ class Arm:
 
     def jacobian_and_derivative(self, q: ArrayLike, dq: ArrayLike) -> tuple[Array, Array, Array]:
         """Tool position, Jacobian J and its time derivative dJ/dt along dq."""
-        q, batch = self._state(q)
-        dq, _ = self._state(dq)
+        q, dq, batch = self._states(q, dq)
         lead = (q.shape[0],) if batch else ()
         p = np.empty((*lead, 3))
         J = np.empty((*lead, 3, self.n))
@@ -267,8 +270,8 @@ class Arm:
             return "[" + ", ".join(repr(float(x)) for x in v) + "]"
 
         lines = [
-            f"name = {self.name!r}".replace("'", '"'),
-            f"description = {self.description!r}".replace("'", '"'),
+            f"name = {toml_string(self.name)}",
+            f"description = {toml_string(self.description)}",
             f"gravity = {vec(self.gravity_vector)}",
             f"tool = {vec(self.tool)}",
         ]
@@ -276,7 +279,7 @@ class Arm:
             lines += [
                 "",
                 "[[joints]]",
-                f'name = "{j.name}"',
+                f"name = {toml_string(j.name)}",
                 f"a = {j.a!r}",
                 f"alpha = {j.alpha!r}",
                 f"d = {j.d!r}",

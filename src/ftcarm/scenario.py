@@ -1,0 +1,233 @@
+"""Scenarios as data: arm, reference, faults, controllers and gains, simulation settings, seed.
+
+``load_scenario("paper" | path)`` reads and validates a TOML file; the paper
+scenario ships built in (``ftcarm/scenarios/paper.toml``, printed by
+``ftcarm scenario show paper``). Every error names the file and the key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ._toml import Reader, builtin_names, parse, resolve
+from .arm import Arm, load_arm
+from .controllers import CENTER_LAYOUTS, LAWS, REGISTRY, RBFParams, SMCParams
+from .errors import ConfigError
+from .faults import Efficiency, Fault, Friction
+from .metrics import Phase
+from .reference import CosineLine, joint_reference
+
+
+@dataclass(frozen=True)
+class Simulation:
+    duration: float = 30.0  # s
+    sample_time: float = 0.01  # Ts, s
+    substeps: int = 10  # ROS2 plant steps per hold interval
+    max_speed: float = 100.0  # rad/s: faster is a diverged run
+    max_error: float = 2 * np.pi  # rad: a larger tracking error is a diverged run
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    arm: Arm  # the controller's nominal model
+    reference: CosineLine
+    faults: tuple[Fault, ...]
+    controllers: dict[str, SMCParams]
+    simulation: Simulation = Simulation()
+    description: str = ""
+    seed: int = 0
+    mass_scale: float = 1.0  # plant masses and inertias relative to the nominal arm
+    phase_bounds: tuple[float, ...] | None = None  # None: at the fault onsets
+    source: str = "<memory>"
+    plant_arm: Arm = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "plant_arm", _scaled_arm(self.arm, self.mass_scale))
+
+    def phases(self) -> tuple[Phase, ...]:
+        """Metric windows: ``[0, t1), [t1, t2), ..., [t_last, T]``."""
+        T = self.simulation.duration
+        if self.phase_bounds is not None:
+            inner = [b for b in self.phase_bounds if 0.0 < b < T]
+        else:
+            inner = sorted({f.onset for f in self.faults if 0.0 < f.onset < T})
+        edges = [0.0, *inner, T]
+        return tuple(
+            Phase(edges[i], edges[i + 1], closed=(i == len(edges) - 2))
+            for i in range(len(edges) - 1)
+        )
+
+    def replace(self, **changes: Any) -> Scenario:
+        return dataclasses.replace(self, **changes)
+
+
+def _scaled_arm(arm: Arm, scale: float) -> Arm:
+    if scale == 1.0:
+        return arm
+    joints = [
+        dataclasses.replace(j, mass=j.mass * scale, inertia=tuple(x * scale for x in j.inertia))
+        for j in arm.joints
+    ]
+    return Arm.from_joints(
+        arm.name + f"*{scale:g}", joints, arm.gravity_vector, arm.tool, arm.description, arm.source
+    )
+
+
+def list_scenarios() -> list[str]:
+    return builtin_names("scenarios")
+
+
+def scenario_text(name_or_path: str | Path) -> str:
+    return resolve(name_or_path, "scenarios")[1]
+
+
+def load_scenario(name_or_path: str | Path = "paper") -> Scenario:
+    """Load a scenario by built-in name or from a TOML path; validated."""
+    source, text = resolve(name_or_path, "scenarios")
+    base = Path(name_or_path).parent if not source.endswith("(built-in)") else None
+    return scenario_from_dict(parse(source, text), source, base)
+
+
+def scenario_from_dict(data: dict[str, Any], source: str, base: Path | None = None) -> Scenario:
+    top = Reader(source, data)
+    name = top.string("name")
+    description = top.string("description", "")
+    seed = top.number("seed", 0, integer=True, min=0)
+    arm_name = top.string("arm", "paper")
+    arm = _load_arm_for(arm_name, base, top)
+
+    sim = _simulation(top.sub("simulation"))
+    plant = top.sub("plant")
+    mass_scale = plant.number("mass_scale", 1.0, positive=True)
+    plant.done()
+    reference = _reference(top.sub("reference"))
+    faults = tuple(_fault(r, arm.n) for r in top.table_list("faults", []))
+    metrics = top.sub("metrics")
+    bounds = None
+    if metrics.has("phases"):
+        bounds = tuple(metrics.vector("phases", min=0.0))
+        if list(bounds) != sorted(bounds):
+            raise metrics.error("phases", "phase boundaries must increase")
+    metrics.done()
+    ctrl_table = top.sub("controllers", required=True)
+    controllers = {}
+    for cname in ctrl_table.table:
+        controllers[cname] = _controller(ctrl_table.sub(cname), cname, arm.n)
+    ctrl_table.done()
+    if not controllers:
+        raise top.error("controllers", "at least one controller is needed")
+    top.done()
+
+    sc = Scenario(
+        name=name, arm=arm, reference=reference, faults=faults, controllers=controllers,
+        simulation=sim, description=description, seed=seed, mass_scale=mass_scale,
+        phase_bounds=bounds, source=source,
+    )  # fmt: skip
+    _check_reachable(sc)
+    return sc
+
+
+def _load_arm_for(arm_name: str, base: Path | None, top: Reader) -> Arm:
+    try:
+        if base is not None and not Path(arm_name).is_absolute() and (base / arm_name).is_file():
+            return load_arm(base / arm_name)
+        return load_arm(arm_name)
+    except ConfigError as exc:
+        if exc.key:  # an error inside the arm file names that file
+            raise
+        raise top.error("arm", exc.message) from None
+
+
+def _simulation(r: Reader) -> Simulation:
+    d = Simulation()
+    duration = r.number("duration", d.duration, positive=True)
+    ts = r.number("sample_time", d.sample_time, positive=True)
+    if ts > duration:
+        raise r.error("sample_time", f"must not exceed the duration ({duration:g} s)")
+    steps = duration / ts
+    if abs(steps - round(steps)) > 1e-9 * steps:
+        raise r.error("sample_time", f"duration {duration:g} s is not a whole number of samples")
+    sim = Simulation(
+        duration=duration,
+        sample_time=ts,
+        substeps=r.number("substeps", d.substeps, integer=True, min=1),
+        max_speed=r.number("max_speed", d.max_speed, positive=True),
+        max_error=r.number("max_error", d.max_error, positive=True),
+    )
+    r.done()
+    return sim
+
+
+def _reference(r: Reader) -> CosineLine:
+    d = CosineLine()
+    r.string("kind", "cosine_line", choices=["cosine_line"])  # the one kind so far
+    ref = CosineLine(
+        center=tuple(r.vector("center", 3, list(d.center))),
+        amplitude=tuple(r.vector("amplitude", 3, list(d.amplitude))),
+        frequency=r.number("frequency", d.frequency, min=0.0),
+        phase=r.number("phase", d.phase),
+        pitch=r.number("pitch", d.pitch),
+    )
+    r.done()
+    return ref
+
+
+def _fault(r: Reader, n: int) -> Fault:
+    kind = r.string("kind", choices=["friction", "efficiency"])
+    onset = r.number("onset", 0.0, min=0.0)
+    fault: Fault
+    if kind == "friction":
+        fault = Friction(
+            viscous=tuple(r.vector("viscous", n, min=0.0)),
+            coulomb=tuple(r.vector("coulomb", n, min=0.0)),
+            psi=tuple(r.vector("psi", n, positive=True)),
+            onset=onset,
+        )
+    else:
+        fault = Efficiency(alpha=tuple(r.vector("alpha", n, min=0.0, max=1.0)), onset=onset)
+    r.done()
+    return fault
+
+
+def _controller(r: Reader, name: str, n: int) -> SMCParams:
+    kind = r.string("type", name if name in REGISTRY else None, choices=list(REGISTRY))
+    d = REGISTRY[kind]
+    lam = tuple(r.vector("lambda", n, list(d.lam), positive=True))
+    eta = tuple(r.vector("eta", n, list(d.eta), min=0.0))
+    k = tuple(r.vector("k", n, list(d.k), min=0.0))
+    rbf = d.rbf
+    if r.has("rbf"):
+        if rbf is None:
+            raise r.error("rbf", f"controller type {kind!r} has no RBF network")
+        rr = r.sub("rbf")
+        rd = RBFParams()
+        rbf = RBFParams(
+            neurons=rr.number("neurons", rd.neurons, integer=True, min=1),
+            width=rr.number("width", rd.width, positive=True),
+            gain=rr.number("gain", rd.gain, min=0.0),
+            leakage=rr.number("leakage", rd.leakage, min=0.0),
+            law=rr.string("law", rd.law, choices=list(LAWS)),
+            centers=rr.string("centers", rd.centers, choices=CENTER_LAYOUTS),
+            center_value=rr.number("center_value", rd.center_value),
+            spread=rr.number("spread", rd.spread, min=0.0),
+        )
+        rr.done()
+    r.done()
+    return SMCParams(lam=lam, eta=eta, k=k, rbf=rbf)
+
+
+def _check_reachable(sc: Scenario) -> None:
+    """The reference must be reachable and away from singularities at every sample."""
+    ts = sc.simulation.sample_time
+    t = np.arange(int(round(sc.simulation.duration / ts)) + 1) * ts
+    try:
+        joint_reference(sc.arm, sc.reference, t)
+    except (ValueError, ConfigError) as exc:
+        msg = exc.message if isinstance(exc, ConfigError) else str(exc)
+        raise ConfigError(sc.source, "reference", f"trajectory not feasible: {msg}") from None
