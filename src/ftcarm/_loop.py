@@ -179,7 +179,7 @@ def smc_rbf_step(
 @njit(cache=_CACHE)
 def plant_force(plant, q, dq, tau_eff, fb, fc, fpsi, friction_on, F, D):
     """Generalized force ``F = alpha tau - C dq - G - tau_fric`` and friction slope ``D``."""
-    dh, mass, com, inertia, armature, gvec = plant
+    dh, mass, com, inertia, _armature, gvec = plant
     bias_forces(dh, mass, com, inertia, gvec, q, dq, F)
     n = q.shape[0]
     for i in range(n):
@@ -202,7 +202,7 @@ def plant_step(plant, q, dq, tau_eff, fb, fc, fpsi, friction_on, h, q_out, dq_ou
     ``k_q = r_q + gamma h k_v``.
     """
     n = q.shape[0]
-    dh, mass, com, inertia, armature, gvec = plant
+    dh, mass, com, inertia, armature, _gvec = plant
     gh = GAMMA * h
     M0 = np.empty((n, n))
     mass_matrix(dh, mass, com, inertia, armature, q, M0)

@@ -21,6 +21,7 @@ from .errors import ConfigError
 from .faults import Efficiency, Fault, Friction
 from .metrics import Phase
 from .reference import CosineLine, joint_reference
+from .simulate import sample_count
 
 
 @dataclass(frozen=True)
@@ -225,7 +226,7 @@ def _controller(r: Reader, name: str, n: int) -> SMCParams:
 def _check_reachable(sc: Scenario) -> None:
     """The reference must be reachable and away from singularities at every sample."""
     ts = sc.simulation.sample_time
-    t = np.arange(int(round(sc.simulation.duration / ts)) + 1) * ts
+    t = np.arange(sample_count(sc.simulation.duration, ts)) * ts
     try:
         joint_reference(sc.arm, sc.reference, t)
     except (ValueError, ConfigError) as exc:

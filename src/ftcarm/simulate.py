@@ -89,7 +89,7 @@ def _reference_cached(arm: Arm, reference: Any, ts: float, n_samples: int) -> Jo
 
 def sample_count(duration: float, ts: float) -> int:
     """Number of controller samples t = 0, Ts, ..., duration."""
-    return int(round(duration / ts)) + 1
+    return round(duration / ts) + 1
 
 
 def snap_to_samples(t_on: float, ts: float) -> float:
