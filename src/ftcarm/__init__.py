@@ -2,6 +2,18 @@
 
 from .arm import Arm, Joint, load_arm
 from .errors import ConfigError, SimulationError
+from .scenario import Scenario, load_scenario
+from .simulate import SimResult, simulate
 
-__all__ = ["Arm", "ConfigError", "Joint", "SimulationError", "load_arm"]
+__all__ = [
+    "Arm",
+    "ConfigError",
+    "Joint",
+    "Scenario",
+    "SimResult",
+    "SimulationError",
+    "load_arm",
+    "load_scenario",
+    "simulate",
+]
 __version__ = "0.1.0"

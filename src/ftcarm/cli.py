@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -43,6 +43,70 @@ def _arm_list(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from . import report
+    from .scenario import load_scenario
+    from .simulate import simulate
+
+    sc = load_scenario(args.scenario)
+    names = list(sc.controllers)
+    if args.controllers:
+        names = [c.strip() for c in args.controllers.split(",") if c.strip()]
+        unknown = [c for c in names if c not in sc.controllers]
+        if unknown:
+            raise ConfigError(
+                "--controllers",
+                unknown[0],
+                f"not in scenario {sc.name!r} ({', '.join(sc.controllers)})",
+            )
+    results = {}
+    for name in names:
+        res = simulate(sc, name)
+        if not res.success:
+            raise SimulationError(f"{sc.source}: {res.message}; nothing written")
+        results[name] = res
+    out = Path(args.out) if args.out else Path("results") / sc.name
+
+    figures = None
+    if not args.no_figures:
+        from .plots import paper_figures
+
+        def figures(tmp: Path) -> list[Path]:
+            return paper_figures(results, tmp, faults=sc.faults)
+
+    report.write_results(out, sc, results, figures)
+    print(f"# scenario {sc.name!r} ({sc.source}): {sc.description}")
+    print(f"# RMSE per joint over t = 0 .. {sc.simulation.duration:g} s, eq. (31)")
+    print(report.table2(results, with_paper=sc.name == "paper"))
+    print()
+    print("# RMSE (deg) per phase")
+    print(report.phase_table(results))
+    print()
+    print(
+        f"# wrote {out}/ (summary.json, {', '.join(n + '.csv' for n in names)}"
+        f"{', fig4..fig8' if figures else ''})"
+    )
+    return 0
+
+
+def _scenario_list(args: argparse.Namespace) -> int:
+    from .scenario import list_scenarios, load_scenario
+
+    for name in list_scenarios():
+        print(f"{name:20s} {load_scenario(name).description}")
+    return 0
+
+
+def _scenario_show(args: argparse.Namespace) -> int:
+    from .scenario import load_scenario, scenario_text
+
+    load_scenario(args.name)  # validate before printing
+    print(scenario_text(args.name), end="")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ftcarm", description="Fault-tolerant control of robot manipulators."
@@ -58,13 +122,22 @@ def build_parser() -> argparse.ArgumentParser:
     p = arm.add_parser("list", help="list the built-in arms")
     p.set_defaults(func=_arm_list)
 
-    for register in _EXTENSIONS:
-        register(sub)
+    p = sub.add_parser("run", help="simulate a scenario: tables, summary.json, CSVs, figures")
+    p.add_argument("scenario", nargs="?", default="paper", help="built-in name or TOML path")
+    p.add_argument("--out", help="results folder (default results/<scenario>/)")
+    p.add_argument("--controllers", help="comma-separated subset of the scenario's controllers")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.set_defaults(func=_run)
+
+    sc = sub.add_parser("scenario", help="list or print scenarios").add_subparsers(
+        dest="scenario_command", required=True
+    )
+    p = sc.add_parser("list", help="list the built-in scenarios")
+    p.set_defaults(func=_scenario_list)
+    p = sc.add_parser("show", help="print a scenario as TOML, ready to copy and edit")
+    p.add_argument("name", help="built-in name or TOML path")
+    p.set_defaults(func=_scenario_show)
     return parser
-
-
-# Later layers (scenario runs, sweeps) add their sub-commands here.
-_EXTENSIONS: list[Callable[[argparse._SubParsersAction], None]] = []
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -24,7 +24,9 @@ class Phase:
 
     def mask(self, t: Array) -> Array:
         # A half-sample tolerance so that t = k Ts rounding never moves a sample.
-        eps = 1e-9 * max(1.0, abs(self.t1))
+        # (Scaled by the finite bounds only: t1 = inf, the open-ended window, gave eps = inf.)
+        scale = max([1.0] + [abs(b) for b in (self.t0, self.t1) if np.isfinite(b)])
+        eps = 1e-9 * scale
         upper = t <= self.t1 + eps if self.closed else t < self.t1 - eps
         return (t >= self.t0 - eps) & upper
 
@@ -44,7 +46,7 @@ def rmse(
         m = Phase(lo, t1).mask(t)
     if not m.any():
         raise ValueError(f"no samples in [{t0}, {t1})")
-    value = np.sqrt(np.mean(np.asarray(error)[m] ** 2, axis=0))
+    value = _rms(np.asarray(error)[m])
     return np.degrees(value) if degrees else value
 
 
@@ -56,9 +58,7 @@ def rmse_table(t: Array, error: Array, phases: tuple[Phase, ...]) -> dict[str, A
         "phases": [],
     }
     for ph in phases:
-        m = ph.mask(np.asarray(t))
-        e = np.asarray(error)[m]
-        val = np.sqrt(np.mean(e**2, axis=0))
+        val = _rms(np.asarray(error)[ph.mask(np.asarray(t))])
         out["phases"].append(
             {
                 "t0": ph.t0,
@@ -68,6 +68,10 @@ def rmse_table(t: Array, error: Array, phases: tuple[Phase, ...]) -> dict[str, A
             }
         )
     return out
+
+
+def _rms(e: Array) -> Array:
+    return np.sqrt(np.mean(e**2, axis=0))
 
 
 def correlation(a: Array, b: Array) -> Array:

@@ -1,0 +1,31 @@
+"""Shared fixtures: the paper scenario and its two runs, computed once per session."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from ftcarm.scenario import Scenario, load_scenario
+from ftcarm.simulate import SimResult, simulate
+
+
+@pytest.fixture(scope="session")
+def paper() -> Scenario:
+    return load_scenario("paper")
+
+
+@pytest.fixture(scope="session")
+def paper_runs(paper: Scenario) -> dict[str, SimResult]:
+    return {name: simulate(paper, name) for name in paper.controllers}
+
+
+def short_scenario(sc: Scenario, duration: float = 2.0, friction: float = 0.5, eff: float = 1.0):
+    """The paper scenario shortened, with the fault onsets moved into the window."""
+    faults = []
+    for f in sc.faults:
+        onset = friction if f.kind == "friction" else eff
+        faults.append(dataclasses.replace(f, onset=onset))
+    return sc.replace(
+        simulation=dataclasses.replace(sc.simulation, duration=duration), faults=tuple(faults)
+    )

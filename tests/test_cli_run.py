@@ -1,0 +1,95 @@
+"""`ftcarm run` end to end: outputs per the contract, and a failed run loses nothing."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ftcarm.report import csv_columns
+from ftcarm.scenario import scenario_text
+
+
+def _short(tmp_path: Path, extra: dict[str, str] | None = None) -> Path:
+    text = scenario_text("paper")
+    edits = {"duration = 30.0": "duration = 3.0", "onset = 10.0": "onset = 1.0",
+             "onset = 20.0": "onset = 2.0", 'name = "paper"': 'name = "short"'}  # fmt: skip
+    edits.update(extra or {})
+    for old, new in edits.items():
+        assert old in text
+        text = text.replace(old, new, 1)
+    path = tmp_path / "short.toml"
+    path.write_text(text)
+    return path
+
+
+def _run(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "ftcarm", "run", *args], capture_output=True, text=True
+    )
+
+
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("run")
+    out = tmp / "out"
+    proc = _run(str(_short(tmp)), "--out", str(out))
+    return proc, out
+
+
+def test_run_writes_the_contract(short_run):
+    proc, out = short_run
+    assert proc.returncode == 0, proc.stderr
+    assert "SMC-RBFNN" in proc.stdout and "[2, 3]" in proc.stdout
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["scenario"] == "short"
+    for name in ("smc", "smc_rbf"):
+        entry = summary["controllers"][name]
+        assert len(entry["rmse_deg"]) == 4 and len(entry["rmse_rad"]) == 4
+        np.testing.assert_allclose(np.degrees(entry["rmse_rad"]), entry["rmse_deg"])
+        assert [(p["t0"], p["t1"]) for p in entry["phases"]] == [(0, 1), (1, 2), (2, 3)]
+        for p in entry["phases"]:
+            assert len(p["rmse_deg"]) == 4
+        data = np.genfromtxt(out / f"{name}.csv", delimiter=",", names=True)
+        assert list(data.dtype.names) == csv_columns(4)
+        assert len(data) == 301
+        np.testing.assert_allclose(data["t"], np.arange(301) * 0.01, atol=1e-12)
+        # The CSV is the run: recompute RMSE of joint 1 from it (eq. 31).
+        e = data["q1"] - data["q_ref1"]
+        assert np.degrees(np.sqrt(np.mean(e**2))) == pytest.approx(entry["rmse_deg"][0], rel=1e-8)
+    for fig in ("fig4_tracking", "fig5_error", "fig6_estimate", "fig7_estimation_error",
+                "fig8_torque"):  # fmt: skip
+        assert (out / f"{fig}.png").stat().st_size > 10_000
+
+
+def test_failed_run_leaves_existing_results_as_they_were(tmp_path):
+    out = tmp_path / "keep"
+    out.mkdir()
+    (out / "precious.txt").write_text("keep me")
+    # A run that diverges (every joint speed limit exceeded at once) must not touch `out`.
+    bad = _short(tmp_path, {"max_speed = 100.0": "max_speed = 0.001"})
+    proc = _run(str(bad), "--out", str(out), "--no-figures")
+    assert proc.returncode == 2
+    assert "diverged at t = " in proc.stderr and "joint" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["precious.txt"]
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".keep")]  # no temp left
+
+
+def test_successful_run_replaces_old_results(tmp_path):
+    out = tmp_path / "res"
+    out.mkdir()
+    (out / "stale.txt").write_text("old")
+    proc = _run(str(_short(tmp_path)), "--out", str(out), "--no-figures", "--controllers", "smc")
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["smc.csv", "summary.json"]
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".res")]
+
+
+def test_unknown_controller_option(tmp_path):
+    proc = _run(str(_short(tmp_path)), "--controllers", "pid", "--out", str(tmp_path / "x"))
+    assert proc.returncode == 2 and "pid" in proc.stderr and "Traceback" not in proc.stderr
