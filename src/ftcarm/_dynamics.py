@@ -33,10 +33,19 @@ _CACHE = True
 
 
 @njit(cache=_CACHE)
-def _cross(a, b, out):
-    out[0] = a[1] * b[2] - a[2] * b[1]
-    out[1] = a[2] * b[0] - a[0] * b[2]
-    out[2] = a[0] * b[1] - a[1] * b[0]
+def make_workspace(n):
+    """Scratch arrays for the allocation-free kernels (``*_ws``), one set per thread."""
+    return (
+        np.empty((n + 1, 3, 3)),  # R: frame rotations
+        np.empty((n + 1, 3)),  # o: frame origins
+        np.empty((n, 3)),  # c: link COMs, base frame
+        np.empty((n, 3, 3)),  # Iw: link inertias, base axes
+        np.empty((n, 3, n)),  # Jv: COM Jacobians
+        np.empty((n, 3)),  # f: m (a_c - g) per link
+        np.empty((n, 3)),  # tw: I alpha + w x I w per link
+        np.empty((3, n)),  # dJ: one Jacobian derivative
+        np.empty((n, n, n)),  # dM: mass-matrix derivatives
+    )
 
 
 @njit(cache=_CACHE)
@@ -79,38 +88,31 @@ def _link_state(dh, com, inertia, q, R, o, c, Iw):
     frames(dh, q, R, o)
     for i in range(n):
         Ri = R[i + 1]
+        Ii = inertia[i]
         for r in range(3):
             c[i, r] = (
                 o[i + 1, r] + Ri[r, 0] * com[i, 0] + Ri[r, 1] * com[i, 1] + Ri[r, 2] * com[i, 2]
             )
-        # Iw = Ri I Ri^T
-        tmp = np.empty((3, 3))
+        # Iw = Ri I Ri^T, row by row: t = Ri[r, :] I, then Iw[r, s] = t . Ri[s, :]
         for r in range(3):
+            t0 = Ri[r, 0] * Ii[0, 0] + Ri[r, 1] * Ii[1, 0] + Ri[r, 2] * Ii[2, 0]
+            t1 = Ri[r, 0] * Ii[0, 1] + Ri[r, 1] * Ii[1, 1] + Ri[r, 2] * Ii[2, 1]
+            t2 = Ri[r, 0] * Ii[0, 2] + Ri[r, 1] * Ii[1, 2] + Ri[r, 2] * Ii[2, 2]
             for s in range(3):
-                tmp[r, s] = (
-                    Ri[r, 0] * inertia[i, 0, s]
-                    + Ri[r, 1] * inertia[i, 1, s]
-                    + Ri[r, 2] * inertia[i, 2, s]
-                )
-        for r in range(3):
-            for s in range(3):
-                Iw[i, r, s] = tmp[r, 0] * Ri[s, 0] + tmp[r, 1] * Ri[s, 1] + tmp[r, 2] * Ri[s, 2]
+                Iw[i, r, s] = t0 * Ri[s, 0] + t1 * Ri[s, 1] + t2 * Ri[s, 2]
 
 
 @njit(cache=_CACHE)
-def _point_jacobian(R, o, point, last, J):
-    """Linear Jacobian (3, n) of a point on link ``last`` (0-based)."""
+def _point_jacobian(R, o, p0, p1, p2, last, J):
+    """Linear Jacobian (3, n) of the point ``(p0, p1, p2)`` on link ``last`` (0-based)."""
     n = J.shape[1]
-    v = np.empty(3)
-    col = np.empty(3)
     for j in range(n):
         if j <= last:
-            for r in range(3):
-                v[r] = point[r] - o[j, r]
-            _cross(R[j, :, 2], v, col)
-            J[0, j] = col[0]
-            J[1, j] = col[1]
-            J[2, j] = col[2]
+            z0, z1, z2 = R[j, 0, 2], R[j, 1, 2], R[j, 2, 2]
+            v0, v1, v2 = p0 - o[j, 0], p1 - o[j, 1], p2 - o[j, 2]
+            J[0, j] = z1 * v2 - z2 * v1
+            J[1, j] = z2 * v0 - z0 * v2
+            J[2, j] = z0 * v1 - z1 * v0
         else:
             J[0, j] = 0.0
             J[1, j] = 0.0
@@ -118,37 +120,40 @@ def _point_jacobian(R, o, point, last, J):
 
 
 @njit(cache=_CACHE)
-def _point_jacobian_dq(R, o, point, last, k, dJ):
+def _point_jacobian_dq(R, o, p0, p1, p2, last, k, dJ):
     """Derivative of the point Jacobian (3, n) with respect to q_k."""
     dJ[:, :] = 0.0
     if k > last:
         return
-    zk = R[k, :, 2]
-    v = np.empty(3)
-    w = np.empty(3)
-    t1 = np.empty(3)
-    t2 = np.empty(3)
-    zkxzj = np.empty(3)
+    k0, k1, k2 = R[k, 0, 2], R[k, 1, 2], R[k, 2, 2]
     for j in range(last + 1):
-        zj = R[j, :, 2]
+        z0, z1, z2 = R[j, 0, 2], R[j, 1, 2], R[j, 2, 2]
         if k <= j:
-            # Both z_j and (point - o_j) rotate about axis k.
-            for r in range(3):
-                v[r] = point[r] - o[j, r]
-            _cross(zk, zj, zkxzj)
-            _cross(zkxzj, v, t1)
-            _cross(zk, v, w)
-            _cross(zj, w, t2)
-            for r in range(3):
-                dJ[r, j] = t1[r] + t2[r]
+            # Both z_j and (point - o_j) rotate about axis k:
+            # d/dq_k [z_j x v] = (z_k x z_j) x v + z_j x (z_k x v), v = point - o_j
+            v0, v1, v2 = p0 - o[j, 0], p1 - o[j, 1], p2 - o[j, 2]
+            a0, a1, a2 = k1 * z2 - k2 * z1, k2 * z0 - k0 * z2, k0 * z1 - k1 * z0
+            w0, w1, w2 = k1 * v2 - k2 * v1, k2 * v0 - k0 * v2, k0 * v1 - k1 * v0
+            dJ[0, j] = (a1 * v2 - a2 * v1) + (z1 * w2 - z2 * w1)
+            dJ[1, j] = (a2 * v0 - a0 * v2) + (z2 * w0 - z0 * w2)
+            dJ[2, j] = (a0 * v1 - a1 * v0) + (z0 * w1 - z1 * w0)
         else:
             # Only the point moves: d(point)/dq_k = z_k x (point - o_k).
-            for r in range(3):
-                v[r] = point[r] - o[k, r]
-            _cross(zk, v, w)
-            _cross(zj, w, t2)
-            for r in range(3):
-                dJ[r, j] = t2[r]
+            v0, v1, v2 = p0 - o[k, 0], p1 - o[k, 1], p2 - o[k, 2]
+            w0, w1, w2 = k1 * v2 - k2 * v1, k2 * v0 - k0 * v2, k0 * v1 - k1 * v0
+            dJ[0, j] = z1 * w2 - z2 * w1
+            dJ[1, j] = z2 * w0 - z0 * w2
+            dJ[2, j] = z0 * w1 - z1 * w0
+
+
+@njit(cache=_CACHE)
+def _tool_point(dh, tool, q, R, o):
+    n = dh.shape[0]
+    frames(dh, q, R, o)
+    p = np.empty(3)
+    for r in range(3):
+        p[r] = o[n, r] + R[n, r, 0] * tool[0] + R[n, r, 1] * tool[1] + R[n, r, 2] * tool[2]
+    return p
 
 
 @njit(cache=_CACHE)
@@ -156,9 +161,7 @@ def tool_position(dh, tool, q, out):
     n = dh.shape[0]
     R = np.empty((n + 1, 3, 3))
     o = np.empty((n + 1, 3))
-    frames(dh, q, R, o)
-    for r in range(3):
-        out[r] = o[n, r] + R[n, r, 0] * tool[0] + R[n, r, 1] * tool[1] + R[n, r, 2] * tool[2]
+    out[:] = _tool_point(dh, tool, q, R, o)
 
 
 @njit(cache=_CACHE)
@@ -167,15 +170,13 @@ def tool_jacobian(dh, tool, q, dq, p, J, dJ):
     n = dh.shape[0]
     R = np.empty((n + 1, 3, 3))
     o = np.empty((n + 1, 3))
-    frames(dh, q, R, o)
-    for r in range(3):
-        p[r] = o[n, r] + R[n, r, 0] * tool[0] + R[n, r, 1] * tool[1] + R[n, r, 2] * tool[2]
-    _point_jacobian(R, o, p, n - 1, J)
+    p[:] = _tool_point(dh, tool, q, R, o)
+    _point_jacobian(R, o, p[0], p[1], p[2], n - 1, J)
     dJ[:, :] = 0.0
     tmp = np.empty((3, n))
     for k in range(n):
         if dq[k] != 0.0:
-            _point_jacobian_dq(R, o, p, n - 1, k, tmp)
+            _point_jacobian_dq(R, o, p[0], p[1], p[2], n - 1, k, tmp)
             for r in range(3):
                 for j in range(n):
                     dJ[r, j] += tmp[r, j] * dq[k]
@@ -185,21 +186,7 @@ def tool_jacobian(dh, tool, q, dq, p, J, dJ):
 def _link_jacobians(R, o, c, Jv):
     n = c.shape[0]
     for i in range(n):
-        _point_jacobian(R, o, c[i], i, Jv[i])
-
-
-@njit(cache=_CACHE)
-def mass_matrix(dh, mass, com, inertia, armature, q, M):
-    """Joint-space inertia M(q) (n, n), armature on the diagonal."""
-    n = dh.shape[0]
-    R = np.empty((n + 1, 3, 3))
-    o = np.empty((n + 1, 3))
-    c = np.empty((n, 3))
-    Iw = np.empty((n, 3, 3))
-    Jv = np.empty((n, 3, n))
-    _link_state(dh, com, inertia, q, R, o, c, Iw)
-    _link_jacobians(R, o, c, Jv)
-    _assemble_mass(R, mass, Iw, armature, Jv, M)
+        _point_jacobian(R, o, c[i, 0], c[i, 1], c[i, 2], i, Jv[i])
 
 
 @njit(cache=_CACHE)
@@ -210,23 +197,108 @@ def _assemble_mass(R, mass, Iw, armature, Jv, M):
         m = mass[i]
         I = Iw[i]
         for a in range(i + 1):
-            za = R[a, :, 2]
-            Iza0 = I[0, 0] * za[0] + I[0, 1] * za[1] + I[0, 2] * za[2]
-            Iza1 = I[1, 0] * za[0] + I[1, 1] * za[1] + I[1, 2] * za[2]
-            Iza2 = I[2, 0] * za[0] + I[2, 1] * za[1] + I[2, 2] * za[2]
+            za0, za1, za2 = R[a, 0, 2], R[a, 1, 2], R[a, 2, 2]
+            Iza0 = I[0, 0] * za0 + I[0, 1] * za1 + I[0, 2] * za2
+            Iza1 = I[1, 0] * za0 + I[1, 1] * za1 + I[1, 2] * za2
+            Iza2 = I[2, 0] * za0 + I[2, 1] * za1 + I[2, 2] * za2
             for b in range(a, i + 1):
-                zb = R[b, :, 2]
                 val = m * (
                     Jv[i, 0, a] * Jv[i, 0, b]
                     + Jv[i, 1, a] * Jv[i, 1, b]
                     + Jv[i, 2, a] * Jv[i, 2, b]
                 )
-                val += zb[0] * Iza0 + zb[1] * Iza1 + zb[2] * Iza2
+                val += R[b, 0, 2] * Iza0 + R[b, 1, 2] * Iza1 + R[b, 2, 2] * Iza2
                 M[a, b] += val
     for a in range(n):
         M[a, a] += armature[a]
         for b in range(a + 1, n):
             M[b, a] = M[a, b]
+
+
+@njit(cache=_CACHE)
+def _bias_from_state(R, o, c, Iw, mass, gvec, dq, h, f, tw):
+    """``h = C(q, dq) dq + G(q)`` from the link state, in O(n^2), without allocating.
+
+    Outward recursion for each link's angular velocity w, angular acceleration
+    al and COM acceleration at zero joint acceleration, then
+    ``h_j = z_j . sum_{i >= j} [(c_i - o_j) x m_i (a_ci - g) + Iw_i al_i + w_i x Iw_i w_i]``.
+    """
+    n = mass.shape[0]
+    w0 = w1 = w2 = 0.0  # angular velocity of the current link
+    l0 = l1 = l2 = 0.0  # its angular acceleration (zero ddq)
+    a0 = a1 = a2 = 0.0  # acceleration of its joint origin o_i
+    for i in range(n):
+        z0, z1, z2 = R[i, 0, 2], R[i, 1, 2], R[i, 2, 2]
+        v = dq[i]
+        # al += w_prev x z dq_i; w += z dq_i
+        l0 += (w1 * z2 - w2 * z1) * v
+        l1 += (w2 * z0 - w0 * z2) * v
+        l2 += (w0 * z1 - w1 * z0) * v
+        w0 += z0 * v
+        w1 += z1 * v
+        w2 += z2 * v
+        # COM: a_o + al x r + w x (w x r), r = c_i - o_i (o_i lies on the joint axis)
+        r0, r1, r2 = c[i, 0] - o[i, 0], c[i, 1] - o[i, 1], c[i, 2] - o[i, 2]
+        u0, u1, u2 = w1 * r2 - w2 * r1, w2 * r0 - w0 * r2, w0 * r1 - w1 * r0
+        m = mass[i]
+        f[i, 0] = m * (a0 + (l1 * r2 - l2 * r1) + (w1 * u2 - w2 * u1) - gvec[0])
+        f[i, 1] = m * (a1 + (l2 * r0 - l0 * r2) + (w2 * u0 - w0 * u2) - gvec[1])
+        f[i, 2] = m * (a2 + (l0 * r1 - l1 * r0) + (w0 * u1 - w1 * u0) - gvec[2])
+        I = Iw[i]
+        y0 = I[0, 0] * w0 + I[0, 1] * w1 + I[0, 2] * w2
+        y1 = I[1, 0] * w0 + I[1, 1] * w1 + I[1, 2] * w2
+        y2 = I[2, 0] * w0 + I[2, 1] * w1 + I[2, 2] * w2
+        tw[i, 0] = I[0, 0] * l0 + I[0, 1] * l1 + I[0, 2] * l2 + (w1 * y2 - w2 * y1)
+        tw[i, 1] = I[1, 0] * l0 + I[1, 1] * l1 + I[1, 2] * l2 + (w2 * y0 - w0 * y2)
+        tw[i, 2] = I[2, 0] * l0 + I[2, 1] * l1 + I[2, 2] * l2 + (w0 * y1 - w1 * y0)
+        # advance the origin acceleration to o_{i+1}, a point of link i
+        r0, r1, r2 = o[i + 1, 0] - o[i, 0], o[i + 1, 1] - o[i, 1], o[i + 1, 2] - o[i, 2]
+        u0, u1, u2 = w1 * r2 - w2 * r1, w2 * r0 - w0 * r2, w0 * r1 - w1 * r0
+        a0 += (l1 * r2 - l2 * r1) + (w1 * u2 - w2 * u1)
+        a1 += (l2 * r0 - l0 * r2) + (w2 * u0 - w0 * u2)
+        a2 += (l0 * r1 - l1 * r0) + (w0 * u1 - w1 * u0)
+    for j in range(n):
+        s0 = s1 = s2 = 0.0
+        for i in range(j, n):
+            r0, r1, r2 = c[i, 0] - o[j, 0], c[i, 1] - o[j, 1], c[i, 2] - o[j, 2]
+            s0 += (r1 * f[i, 2] - r2 * f[i, 1]) + tw[i, 0]
+            s1 += (r2 * f[i, 0] - r0 * f[i, 2]) + tw[i, 1]
+            s2 += (r0 * f[i, 1] - r1 * f[i, 0]) + tw[i, 2]
+        h[j] = R[j, 0, 2] * s0 + R[j, 1, 2] * s1 + R[j, 2, 2] * s2
+
+
+@njit(cache=_CACHE)
+def mass_and_bias_ws(dh, mass, com, inertia, armature, gvec, q, dq, M, h, ws):
+    """M(q) and ``h = C(q, dq) dq + G(q)`` from one kinematics pass; no allocation."""
+    R, o, c, Iw, Jv, f, tw, _dJ, _dM = ws
+    _link_state(dh, com, inertia, q, R, o, c, Iw)
+    _link_jacobians(R, o, c, Jv)
+    _assemble_mass(R, mass, Iw, armature, Jv, M)
+    _bias_from_state(R, o, c, Iw, mass, gvec, dq, h, f, tw)
+
+
+@njit(cache=_CACHE)
+def controller_terms_ws(dh, mass, com, inertia, armature, gvec, q, dq, M, C, G, ws):
+    """M(q), the Christoffel C(q, dq) and G(q) from one kinematics pass; no allocation."""
+    R, o, c, Iw, Jv, f, tw, dJ, dM = ws
+    n = dh.shape[0]
+    _link_state(dh, com, inertia, q, R, o, c, Iw)
+    _link_jacobians(R, o, c, Jv)
+    _assemble_mass(R, mass, Iw, armature, Jv, M)
+    for i in range(n):
+        dJ[0, i] = 0.0  # reuse dJ's first row as a zero velocity
+    _bias_from_state(R, o, c, Iw, mass, gvec, dJ[0], G, f, tw)
+    _mass_matrix_derivatives(R, o, c, mass, Iw, Jv, dJ, dM)
+    _christoffel(dM, dq, C)
+
+
+@njit(cache=_CACHE)
+def mass_matrix(dh, mass, com, inertia, armature, q, M):
+    """Joint-space inertia M(q) (n, n), armature on the diagonal."""
+    R, o, c, Iw, Jv, _f, _tw, _dJ, _dM = make_workspace(dh.shape[0])
+    _link_state(dh, com, inertia, q, R, o, c, Iw)
+    _link_jacobians(R, o, c, Jv)
+    _assemble_mass(R, mass, Iw, armature, Jv, M)
 
 
 @njit(cache=_CACHE)
@@ -237,77 +309,78 @@ def gravity(dh, mass, com, gvec, q, G):
     o = np.empty((n + 1, 3))
     frames(dh, q, R, o)
     G[:] = 0.0
-    cw = np.empty(3)
-    v = np.empty(3)
-    col = np.empty(3)
     for i in range(n):
-        for r in range(3):
-            cw[r] = (
-                o[i + 1, r]
-                + R[i + 1, r, 0] * com[i, 0]
-                + R[i + 1, r, 1] * com[i, 1]
-                + R[i + 1, r, 2] * com[i, 2]
-            )
+        cw0 = (
+            o[i + 1, 0]
+            + R[i + 1, 0, 0] * com[i, 0]
+            + R[i + 1, 0, 1] * com[i, 1]
+            + R[i + 1, 0, 2] * com[i, 2]
+        )
+        cw1 = (
+            o[i + 1, 1]
+            + R[i + 1, 1, 0] * com[i, 0]
+            + R[i + 1, 1, 1] * com[i, 1]
+            + R[i + 1, 1, 2] * com[i, 2]
+        )
+        cw2 = (
+            o[i + 1, 2]
+            + R[i + 1, 2, 0] * com[i, 0]
+            + R[i + 1, 2, 1] * com[i, 1]
+            + R[i + 1, 2, 2] * com[i, 2]
+        )
+        f0, f1, f2 = mass[i] * gvec[0], mass[i] * gvec[1], mass[i] * gvec[2]
         for j in range(i + 1):
-            for r in range(3):
-                v[r] = cw[r] - o[j, r]
-            _cross(R[j, :, 2], v, col)
-            G[j] -= mass[i] * (col[0] * gvec[0] + col[1] * gvec[1] + col[2] * gvec[2])
+            # G_j -= (z_j x (c_i - o_j)) . m g  =  z_j . ((c_i - o_j) x m g)
+            r0, r1, r2 = cw0 - o[j, 0], cw1 - o[j, 1], cw2 - o[j, 2]
+            G[j] -= (
+                R[j, 0, 2] * (r1 * f2 - r2 * f1)
+                + R[j, 1, 2] * (r2 * f0 - r0 * f2)
+                + R[j, 2, 2] * (r0 * f1 - r1 * f0)
+            )
 
 
 @njit(cache=_CACHE)
-def _mass_matrix_derivatives(R, o, c, mass, Iw, Jv, dM):
+def _mass_matrix_derivatives(R, o, c, mass, Iw, Jv, dJv, dM):
     """dM[k] = dM/dq_k (n, n, n), analytically from the Jacobian derivatives."""
     n = mass.shape[0]
     dM[:, :, :] = 0.0
-    dJv = np.empty((3, n))
-    dI = np.empty((3, 3))
     for k in range(n):
+        k0, k1, k2 = R[k, 0, 2], R[k, 1, 2], R[k, 2, 2]
         for i in range(k, n):  # only links moved by joint k
-            _point_jacobian_dq(R, o, c[i], i, k, dJv)
+            _point_jacobian_dq(R, o, c[i, 0], c[i, 1], c[i, 2], i, k, dJv)
             m = mass[i]
             I = Iw[i]
-            zk = R[k, :, 2]
-            # dIw/dq_k = S(z_k) Iw - Iw S(z_k)
-            for r in range(3):
-                for s in range(3):
-                    # (S(z) I)[r, s] = (z x I[:, s])[r]
-                    r1 = (r + 1) % 3
-                    r2 = (r + 2) % 3
-                    s1 = (s + 1) % 3
-                    s2 = (s + 2) % 3
-                    SzI = zk[r1] * I[r2, s] - zk[r2] * I[r1, s]
-                    ISz = I[r, s2] * zk[s1] - I[r, s1] * zk[s2]
-                    dI[r, s] = SzI + ISz
             for a in range(i + 1):
-                za = R[a, :, 2]
+                za0, za1, za2 = R[a, 0, 2], R[a, 1, 2], R[a, 2, 2]
                 # dz_a/dq_k = z_k x z_a if k < a else 0
-                dza0 = 0.0
-                dza1 = 0.0
-                dza2 = 0.0
+                da0 = da1 = da2 = 0.0
                 if k < a:
-                    dza0 = zk[1] * za[2] - zk[2] * za[1]
-                    dza1 = zk[2] * za[0] - zk[0] * za[2]
-                    dza2 = zk[0] * za[1] - zk[1] * za[0]
+                    da0, da1, da2 = k1 * za2 - k2 * za1, k2 * za0 - k0 * za2, k0 * za1 - k1 * za0
                 for b in range(a, i + 1):
-                    zb = R[b, :, 2]
-                    dzb0 = 0.0
-                    dzb1 = 0.0
-                    dzb2 = 0.0
+                    zb0, zb1, zb2 = R[b, 0, 2], R[b, 1, 2], R[b, 2, 2]
+                    db0 = db1 = db2 = 0.0
                     if k < b:
-                        dzb0 = zk[1] * zb[2] - zk[2] * zb[1]
-                        dzb1 = zk[2] * zb[0] - zk[0] * zb[2]
-                        dzb2 = zk[0] * zb[1] - zk[1] * zb[0]
+                        db0, db1, db2 = (
+                            k1 * zb2 - k2 * zb1,
+                            k2 * zb0 - k0 * zb2,
+                            k0 * zb1 - k1 * zb0,
+                        )
                     val = 0.0
                     for r in range(3):
                         val += m * (dJv[r, a] * Jv[i, r, b] + Jv[i, r, a] * dJv[r, b])
-                    dza = (dza0, dza1, dza2)
-                    dzb = (dzb0, dzb1, dzb2)
-                    for r in range(3):
-                        for s in range(3):
-                            val += (dza[r] * zb[s] + za[r] * dzb[s]) * I[r, s] + za[r] * zb[s] * dI[
-                                r, s
-                            ]
+                    # d(z_a . Iw z_b)/dq_k with dIw = S(z_k) Iw - Iw S(z_k):
+                    # = dz_a . Iw z_b + z_a . Iw dz_b + (z_k x z_a) . Iw z_b + z_a . Iw (z_b x z_k)
+                    # where the rotation terms use the full axes (the frame of link i rotates).
+                    ya0, ya1, ya2 = k1 * za2 - k2 * za1, k2 * za0 - k0 * za2, k0 * za1 - k1 * za0
+                    yb0, yb1, yb2 = k1 * zb2 - k2 * zb1, k2 * zb0 - k0 * zb2, k0 * zb1 - k1 * zb0
+                    Izb0 = I[0, 0] * zb0 + I[0, 1] * zb1 + I[0, 2] * zb2
+                    Izb1 = I[1, 0] * zb0 + I[1, 1] * zb1 + I[1, 2] * zb2
+                    Izb2 = I[2, 0] * zb0 + I[2, 1] * zb1 + I[2, 2] * zb2
+                    Ida0 = I[0, 0] * (db0 - yb0) + I[0, 1] * (db1 - yb1) + I[0, 2] * (db2 - yb2)
+                    Ida1 = I[1, 0] * (db0 - yb0) + I[1, 1] * (db1 - yb1) + I[1, 2] * (db2 - yb2)
+                    Ida2 = I[2, 0] * (db0 - yb0) + I[2, 1] * (db1 - yb1) + I[2, 2] * (db2 - yb2)
+                    val += (da0 - ya0) * Izb0 + (da1 - ya1) * Izb1 + (da2 - ya2) * Izb2
+                    val += za0 * Ida0 + za1 * Ida1 + za2 * Ida2
                     dM[k, a, b] += val
         for a in range(n):
             for b in range(a + 1, n):
@@ -315,22 +388,8 @@ def _mass_matrix_derivatives(R, o, c, mass, Iw, Jv, dM):
 
 
 @njit(cache=_CACHE)
-def coriolis_matrix(dh, mass, com, inertia, q, dq, C):
-    """Coriolis matrix C(q, dq) (n, n) from the Christoffel symbols of the first kind.
-
-    ``C[i, j] = sum_k 1/2 (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i) dq_k``; with this
-    choice ``dM/dt - 2C`` is skew-symmetric (the paper's Property 2).
-    """
-    n = dh.shape[0]
-    R = np.empty((n + 1, 3, 3))
-    o = np.empty((n + 1, 3))
-    c = np.empty((n, 3))
-    Iw = np.empty((n, 3, 3))
-    Jv = np.empty((n, 3, n))
-    dM = np.empty((n, n, n))
-    _link_state(dh, com, inertia, q, R, o, c, Iw)
-    _link_jacobians(R, o, c, Jv)
-    _mass_matrix_derivatives(R, o, c, mass, Iw, Jv, dM)
+def _christoffel(dM, dq, C):
+    n = dq.shape[0]
     for i in range(n):
         for j in range(n):
             acc = 0.0
@@ -340,71 +399,28 @@ def coriolis_matrix(dh, mass, com, inertia, q, dq, C):
 
 
 @njit(cache=_CACHE)
+def coriolis_matrix(dh, mass, com, inertia, q, dq, C):
+    """Coriolis matrix C(q, dq) (n, n) from the Christoffel symbols of the first kind.
+
+    ``C[i, j] = sum_k 1/2 (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i) dq_k``; with this
+    choice ``dM/dt - 2C`` is skew-symmetric (the paper's Property 2).
+    """
+    R, o, c, Iw, Jv, _f, _tw, dJ, dM = make_workspace(dh.shape[0])
+    _link_state(dh, com, inertia, q, R, o, c, Iw)
+    _link_jacobians(R, o, c, Jv)
+    _mass_matrix_derivatives(R, o, c, mass, Iw, Jv, dJ, dM)
+    _christoffel(dM, dq, C)
+
+
+@njit(cache=_CACHE)
 def bias_forces(dh, mass, com, inertia, gvec, q, dq, h):
     """Velocity-product plus gravity torques, ``h = C(q, dq) dq + G(q)``, in O(n^2).
 
-    Outward recursion for each link's angular velocity, angular acceleration and
-    COM acceleration at zero joint acceleration, then ``h = sum_i Jv_i^T m_i (a_ci - g)
-    + Jw_i^T (Iw_i alpha_i + omega_i x Iw_i omega_i)``. This is what the plant needs;
-    it avoids building C.
+    This is what the plant needs; it avoids building C.
     """
-    n = dh.shape[0]
-    R = np.empty((n + 1, 3, 3))
-    o = np.empty((n + 1, 3))
-    c = np.empty((n, 3))
-    Iw = np.empty((n, 3, 3))
+    R, o, c, Iw, _Jv, f, tw, _dJ, _dM = make_workspace(dh.shape[0])
     _link_state(dh, com, inertia, q, R, o, c, Iw)
-    w = np.zeros(3)  # angular velocity of the current frame
-    al = np.zeros(3)  # its angular acceleration (zero ddq)
-    ao = np.zeros(3)  # acceleration of its origin
-    t = np.empty(3)
-    u = np.empty(3)
-    rr = np.empty(3)
-    f = np.empty((n, 3))  # m (a_c - g) per link
-    tau_w = np.empty((n, 3))  # Iw alpha + w x Iw w per link
-    for i in range(n):
-        z = R[i, :, 2]
-        # new angular acceleration uses the previous angular velocity: al += w x z dq_i
-        _cross(w, z, t)
-        for r in range(3):
-            al[r] += t[r] * dq[i]
-            w[r] += z[r] * dq[i]
-        # COM acceleration: a_o(i) + al x (c - o_i) + w x (w x (c - o_i)), o_i on the joint axis
-        for r in range(3):
-            rr[r] = c[i, r] - o[i, r]
-        _cross(al, rr, t)
-        _cross(w, rr, u)
-        _cross(w, u, rr)
-        for r in range(3):
-            f[i, r] = mass[i] * (ao[r] + t[r] + rr[r] - gvec[r])
-        I = Iw[i]
-        for r in range(3):
-            u[r] = I[r, 0] * w[0] + I[r, 1] * w[1] + I[r, 2] * w[2]
-        _cross(w, u, t)
-        for r in range(3):
-            tau_w[i, r] = I[r, 0] * al[0] + I[r, 1] * al[1] + I[r, 2] * al[2] + t[r]
-        # advance the origin acceleration to o_{i+1}
-        for r in range(3):
-            rr[r] = o[i + 1, r] - o[i, r]
-        _cross(al, rr, t)
-        _cross(w, rr, u)
-        _cross(w, u, rr)
-        for r in range(3):
-            ao[r] += t[r] + rr[r]
-    # h_j = sum_{i >= j} (z_j x (c_i - o_j)) . f_i + z_j . tau_w_i
-    #     = z_j . sum_{i >= j} [ (c_i - o_j) x f_i + tau_w_i ]
-    for j in range(n):
-        acc0 = 0.0
-        acc1 = 0.0
-        acc2 = 0.0
-        for i in range(j, n):
-            for r in range(3):
-                rr[r] = c[i, r] - o[j, r]
-            _cross(rr, f[i], t)
-            acc0 += t[0] + tau_w[i, 0]
-            acc1 += t[1] + tau_w[i, 1]
-            acc2 += t[2] + tau_w[i, 2]
-        h[j] = R[j, 0, 2] * acc0 + R[j, 1, 2] * acc1 + R[j, 2, 2] * acc2
+    _bias_from_state(R, o, c, Iw, mass, gvec, dq, h, f, tw)
 
 
 # ---------------------------------------------------------------- batch forms

@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ._dynamics import bias_forces, coriolis_matrix, mass_matrix
+from ._dynamics import controller_terms_ws, make_workspace, mass_and_bias_ws
 
 _CACHE = True
 GAMMA = 1.0 + 1.0 / np.sqrt(2.0)
@@ -38,37 +38,50 @@ NONFINITE = 2
 
 
 @njit(cache=_CACHE)
-def chol_solve(A, b, x):
-    """Solve A x = b for a small SPD matrix A by Cholesky (A is not modified).
+def cholesky(A, L):
+    """Lower Cholesky factor of a small SPD matrix into ``L``; False if not positive definite.
 
-    Hand-written because LAPACK via ``np.linalg.solve`` costs more in call
-    overhead than a 4x4 factorization, and this runs 10^5 times per run.
-    Returns False if A is not positive definite.
+    Hand-written because LAPACK via ``np.linalg`` costs more in call overhead
+    than a 4x4 factorization, and this runs 10^5 times per run.
     """
     n = A.shape[0]
-    L = np.empty((n, n))
     for i in range(n):
         for j in range(i + 1):
             acc = A[i, j]
             for k in range(j):
                 acc -= L[i, k] * L[j, k]
             if i == j:
-                if acc <= 0.0:
+                if not acc > 0.0:
                     return False
                 L[i, i] = np.sqrt(acc)
             else:
                 L[i, j] = acc / L[j, j]
-    y = np.empty(n)
+    return True
+
+
+@njit(cache=_CACHE)
+def cho_solve(L, b, x):
+    """Solve ``L L^T x = b`` in place of ``x`` (``b`` and ``x`` may be the same array)."""
+    n = L.shape[0]
     for i in range(n):
         acc = b[i]
         for k in range(i):
-            acc -= L[i, k] * y[k]
-        y[i] = acc / L[i, i]
+            acc -= L[i, k] * x[k]
+        x[i] = acc / L[i, i]
     for i in range(n - 1, -1, -1):
-        acc = y[i]
+        acc = x[i]
         for k in range(i + 1, n):
             acc -= L[k, i] * x[k]
         x[i] = acc / L[i, i]
+
+
+@njit(cache=_CACHE)
+def chol_solve(A, b, x):
+    """Solve A x = b for a small SPD matrix A (A is not modified); False if not SPD."""
+    L = np.empty_like(A)
+    if not cholesky(A, L):
+        return False
+    cho_solve(L, b, x)
     return True
 
 
@@ -91,29 +104,24 @@ def rbf_hidden(q, qd, mu1, mu2, width, H):
 
 
 @njit(cache=_CACHE)
-def smc_rbf_step(
-    nom,
-    lam,
-    kgain,
-    eta,
-    mu1,
-    mu2,
-    width,
-    gain,
-    leak,
-    law_sign,
-    ts,
-    q,
-    dq,
-    qd,
-    dqd,
-    ddqd,
-    W,
-    tau,
-    d_hat,
-    s,
-    W_next,
-):
+def make_controller_workspace(n, m):
+    """Scratch for :func:`smc_rbf_step_ws`: dynamics workspace, M, C, G, H, a, v."""
+    return (make_workspace(n), np.empty((n, n)), np.empty((n, n)), np.empty(n), np.empty(m),
+            np.empty(n), np.empty(n))  # fmt: skip
+
+
+@njit(cache=_CACHE)
+def smc_rbf_step(nom, lam, kgain, eta, mu1, mu2, width, gain, leak, law_sign, ts,
+                 q, dq, qd, dqd, ddqd, W, tau, d_hat, s, W_next):  # fmt: skip
+    """:func:`smc_rbf_step_ws` with its own scratch (for calls from Python)."""
+    cws = make_controller_workspace(q.shape[0], mu1.shape[0])
+    smc_rbf_step_ws(nom, lam, kgain, eta, mu1, mu2, width, gain, leak, law_sign, ts,
+                    q, dq, qd, dqd, ddqd, W, tau, d_hat, s, W_next, cws)  # fmt: skip
+
+
+@njit(cache=_CACHE)
+def smc_rbf_step_ws(nom, lam, kgain, eta, mu1, mu2, width, gain, leak, law_sign, ts,
+                    q, dq, qd, dqd, ddqd, W, tau, d_hat, s, W_next, cws):  # fmt: skip
     """One sample of SMC (eqs. 10, 13-15) plus the RBF estimate (eqs. 6-9, 21).
 
     ``u = M(q)(ddqd - lam de) + C(q, dq)(dqd - lam e) - k s + G(q) - eta sign(s) + W^T H``
@@ -128,26 +136,14 @@ def smc_rbf_step(
     n = q.shape[0]
     m = mu1.shape[0]
     dh, mass, com, inertia, armature, gvec = nom
-    e = np.empty(n)
-    de = np.empty(n)
+    ws, M, C, G, H, a, v = cws
+    controller_terms_ws(dh, mass, com, inertia, armature, gvec, q, dq, M, C, G, ws)
     for i in range(n):
-        e[i] = q[i] - qd[i]
-        de[i] = dq[i] - dqd[i]
-        s[i] = de[i] + lam[i] * e[i]
-    M = np.empty((n, n))
-    C = np.empty((n, n))
-    G = np.empty(n)
-    mass_matrix(dh, mass, com, inertia, armature, q, M)
-    coriolis_matrix(dh, mass, com, inertia, q, dq, C)
-    # G from the bias recursion at zero velocity.
-    zero = np.zeros(n)
-    bias_forces(dh, mass, com, inertia, gvec, q, zero, G)
-    a = np.empty(n)
-    v = np.empty(n)
-    for i in range(n):
-        a[i] = ddqd[i] - lam[i] * de[i]
-        v[i] = dqd[i] - lam[i] * e[i]
-    H = np.empty(m)
+        e = q[i] - qd[i]
+        de = dq[i] - dqd[i]
+        s[i] = de + lam[i] * e
+        a[i] = ddqd[i] - lam[i] * de
+        v[i] = dqd[i] - lam[i] * e
     rbf_hidden(q, qd, mu1, mu2, width, H)
     snorm = 0.0
     for i in range(n):
@@ -177,10 +173,17 @@ def smc_rbf_step(
 
 
 @njit(cache=_CACHE)
-def plant_force(plant, q, dq, tau_eff, fb, fc, fpsi, friction_on, F, D):
-    """Generalized force ``F = alpha tau - C dq - G - tau_fric`` and friction slope ``D``."""
-    dh, mass, com, inertia, _armature, gvec = plant
-    bias_forces(dh, mass, com, inertia, gvec, q, dq, F)
+def make_plant_workspace(n):
+    """Scratch for :func:`plant_step_ws`."""
+    return (make_workspace(n), np.empty((n, n)), np.empty((n, n)), np.empty((n, n)),
+            np.empty((7, n)))  # fmt: skip
+
+
+@njit(cache=_CACHE)
+def plant_force(plant, q, dq, tau_eff, fb, fc, fpsi, friction_on, M, F, D, ws):
+    """M(q), the force ``F = alpha tau - C dq - G - tau_fric`` and the friction slope ``D``."""
+    dh, mass, com, inertia, armature, gvec = plant
+    mass_and_bias_ws(dh, mass, com, inertia, armature, gvec, q, dq, M, F, ws)
     n = q.shape[0]
     for i in range(n):
         F[i] = tau_eff[i] - F[i]
@@ -194,57 +197,60 @@ def plant_force(plant, q, dq, tau_eff, fb, fc, fpsi, friction_on, F, D):
 
 @njit(cache=_CACHE)
 def plant_step(plant, q, dq, tau_eff, fb, fc, fpsi, friction_on, h, q_out, dq_out):
+    """:func:`plant_step_ws` with its own scratch (for calls from Python)."""
+    pws = make_plant_workspace(q.shape[0])
+    return plant_step_ws(plant, q, dq, tau_eff, fb, fc, fpsi, friction_on, h, q_out, dq_out, pws)
+
+
+@njit(cache=_CACHE)
+def plant_step_ws(plant, q, dq, tau_eff, fb, fc, fpsi, friction_on, h, q_out, dq_out, pws):
     """One ROS2 step of length ``h`` with the torque held. Returns False on failure.
 
     Stage equations, with ``W = I - gamma h J`` and ``J = [[0, I], [0, -M0^{-1} D0]]``:
     ``W k1 = f(x)``, ``W k2 = f(x + h k1) - 2 k1``, ``x' = x + h (3 k1 + k2) / 2``.
     The velocity block of ``W k = r`` is ``(M0 + gamma h D0) k_v = M0 r_v``, and
-    ``k_q = r_q + gamma h k_v``.
+    ``k_q = r_q + gamma h k_v``. With ``f_v = M^{-1} F`` stage 1 needs no solve
+    with M0: ``(M0 + gamma h D0) k1_v = F0``.
     """
     n = q.shape[0]
-    dh, mass, com, inertia, armature, _gvec = plant
+    ws, M, Wm, L, vec = pws
+    F = vec[0]
+    D = vec[1]
+    k1v = vec[2]
+    q2 = vec[3]
+    dq2 = vec[4]
+    a2 = vec[5]
+    rhs = vec[6]
     gh = GAMMA * h
-    M0 = np.empty((n, n))
-    mass_matrix(dh, mass, com, inertia, armature, q, M0)
-    F = np.empty(n)
-    D = np.empty(n)
-    plant_force(plant, q, dq, tau_eff, fb, fc, fpsi, friction_on, F, D)
-    Wm = M0.copy()
+    plant_force(plant, q, dq, tau_eff, fb, fc, fpsi, friction_on, Wm, F, D, ws)
+    # Wm holds M0; keep M0 in M for stage 2's right-hand side, factor M0 + gh D0.
     for i in range(n):
+        for j in range(n):
+            M[i, j] = Wm[i, j]
         Wm[i, i] += gh * D[i]
-    k1v = np.empty(n)
-    if not chol_solve(Wm, F, k1v):
+    if not cholesky(Wm, L):
         return False
-    k1q = np.empty(n)
+    cho_solve(L, F, k1v)
+    # Stage 2 at x + h k1, with k1_q = dq + gh k1_v.
     for i in range(n):
-        k1q[i] = dq[i] + gh * k1v[i]
-    # Stage 2 at x + h k1.
-    q2 = np.empty(n)
-    dq2 = np.empty(n)
-    for i in range(n):
-        q2[i] = q[i] + h * k1q[i]
+        q2[i] = q[i] + h * (dq[i] + gh * k1v[i])
         dq2[i] = dq[i] + h * k1v[i]
-    M2 = np.empty((n, n))
-    mass_matrix(dh, mass, com, inertia, armature, q2, M2)
-    F2 = np.empty(n)
-    D2 = np.empty(n)
-    plant_force(plant, q2, dq2, tau_eff, fb, fc, fpsi, friction_on, F2, D2)
-    a2 = np.empty(n)
-    if not chol_solve(M2, F2, a2):
+    plant_force(plant, q2, dq2, tau_eff, fb, fc, fpsi, friction_on, Wm, F, D, ws)
+    # a2 = M2^{-1} F2: Wm holds M2 now and is factored in place (lower triangle).
+    if not cholesky(Wm, Wm):
         return False
-    rhs = np.empty(n)
+    cho_solve(Wm, F, a2)
     for i in range(n):
         acc = 0.0
         for j in range(n):
-            acc += M0[i, j] * (a2[j] - 2.0 * k1v[j])
+            acc += M[i, j] * (a2[j] - 2.0 * k1v[j])
         rhs[i] = acc
-    k2v = np.empty(n)
-    if not chol_solve(Wm, rhs, k2v):
-        return False
+    cho_solve(L, rhs, rhs)  # k2_v
     for i in range(n):
-        k2q = dq2[i] - 2.0 * k1q[i] + gh * k2v[i]
-        q_out[i] = q[i] + h * (1.5 * k1q[i] + 0.5 * k2q)
-        dq_out[i] = dq[i] + h * (1.5 * k1v[i] + 0.5 * k2v[i])
+        k1q = dq[i] + gh * k1v[i]
+        k2q = dq2[i] - 2.0 * k1q + gh * rhs[i]
+        q_out[i] = q[i] + h * (1.5 * k1q + 0.5 * k2q)
+        dq_out[i] = dq[i] + h * (1.5 * k1v[i] + 0.5 * rhs[i])
     return True
 
 
@@ -305,6 +311,8 @@ def run_loop(
     status = OK
     fail_k = n_samples - 1
     fail_joint = -1
+    cws = make_controller_workspace(n, mu1.shape[0])
+    pws = make_plant_workspace(n)
     for k in range(n_samples):
         t = k * ts
         # --- check the state, then sample the controller
@@ -320,9 +328,9 @@ def run_loop(
         if status != OK:
             fail_k = k
             break
-        smc_rbf_step(
+        smc_rbf_step_ws(
             nom, lam, kgain, eta, mu1, mu2, width, gain, leak, law_sign, ts,
-            q, dq, qd[k], dqd[k], ddqd[k], W, tau, out_dhat[k], out_s[k], W_next,
+            q, dq, qd[k], dqd[k], ddqd[k], W, tau, out_dhat[k], out_s[k], W_next, cws,
         )  # fmt: skip
         W[:, :] = W_next
         fric_now = t >= fric_onset
@@ -355,7 +363,7 @@ def run_loop(
                 tau_eff[i] = alpha[i] * tau[i] if eff_on else tau[i]
             h = (seg_end - seg_start) / substeps
             for _ in range(substeps):
-                if not plant_step(plant, q, dq, tau_eff, fb, fc, fpsi, fric_on, h, qn, dqn):
+                if not plant_step_ws(plant, q, dq, tau_eff, fb, fc, fpsi, fric_on, h, qn, dqn, pws):
                     status = NONFINITE
                     break
                 q[:] = qn
