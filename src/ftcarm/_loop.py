@@ -24,7 +24,7 @@ Every array is plain; the arm is a tuple ``(dh, mass, com, inertia, armature, gv
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from ._dynamics import controller_terms_ws, make_workspace, mass_and_bias_ws
 
@@ -173,13 +173,6 @@ def smc_rbf_step_ws(nom, lam, kgain, eta, mu1, mu2, width, gain, leak, law_sign,
 
 
 @njit(cache=_CACHE)
-def make_plant_workspace(n):
-    """Scratch for :func:`plant_step_ws`."""
-    return (make_workspace(n), np.empty((n, n)), np.empty((n, n)), np.empty((n, n)),
-            np.empty((7, n)))  # fmt: skip
-
-
-@njit(cache=_CACHE)
 def plant_force(plant, q, dq, tau_eff, fb, fc, fpsi, friction_on, M, F, D, ws):
     """M(q), the force ``F = alpha tau - C dq - G - tau_fric`` and the friction slope ``D``."""
     dh, mass, com, inertia, armature, gvec = plant
@@ -195,63 +188,139 @@ def plant_force(plant, q, dq, tau_eff, fb, fc, fpsi, friction_on, M, F, D, ws):
             D[i] = 0.0
 
 
-@njit(cache=_CACHE)
-def plant_step(plant, q, dq, tau_eff, fb, fc, fpsi, friction_on, h, q_out, dq_out):
-    """:func:`plant_step_ws` with its own scratch (for calls from Python)."""
-    pws = make_plant_workspace(q.shape[0])
-    return plant_step_ws(plant, q, dq, tau_eff, fb, fc, fpsi, friction_on, h, q_out, dq_out, pws)
+# ---------------------------------------------------------------- Rosenbrock-W family
+#
+# Transformed form (Hairer & Wanner, Solving ODEs II, IV.7 (7.25)): with
+# W = I/(h gamma) - J,
+#     W u_i = f(x + sum_{j<i} a_ij u_j) + sum_{j<i} (c_ij / h) u_j,   x' = x + sum_i m_i u_i.
+# J carries only the friction slope, so the velocity block of W u = r reads
+#     (M0/(h gamma) + D0) u_v = M0 r_v,   u_q = h gamma (r_q + u_v),
+# and f_v = M(q_i)^{-1} F_i at each stage.
+
+
+def _transformed(alpha, Gamma, b):
+    """(a, c, m, gamma) of the transformed form from a method's (alpha, Gamma, b)."""
+    alpha, Gamma, b = (np.asarray(x, dtype=float) for x in (alpha, Gamma, b))
+    Gi = np.linalg.inv(Gamma)
+    a = np.tril(alpha @ Gi, -1)
+    c = np.tril(np.diag(1.0 / np.diag(Gamma)) - Gi, -1)
+    return a, c, b @ Gi, float(Gamma[0, 0])
+
+
+_G34 = 4.3586652150845900e-01
+TABLEAUS = {
+    # Verwer, Spee, Blom & Hundsdorfer (1999): 2 stages, order 2 for any W, L-stable.
+    # Given directly in transformed form (u_i = h gamma k_i of its own stage equations).
+    "ros2": (
+        np.array([[0.0, 0.0], [1.0 / GAMMA, 0.0]]),
+        np.array([[0.0, 0.0], [-2.0 / GAMMA, 0.0]]),
+        np.array([1.5 / GAMMA, 0.5 / GAMMA]),
+        GAMMA,
+    ),
+    # Rang & Angermann (2005), ROS34PW2: 4 stages, W-method of order 3, L-stable,
+    # stiffly accurate.
+    "ros34pw2": _transformed(
+        [
+            [0, 0, 0, 0],
+            [8.7173304301691801e-01, 0, 0, 0],
+            [8.4457060015369423e-01, -1.1299064236484185e-01, 0, 0],
+            [0, 0, 1, 0],
+        ],
+        [
+            [_G34, 0, 0, 0],
+            [-8.7173304301691801e-01, _G34, 0, 0],
+            [-9.0338057013044082e-01, 5.4180672388095326e-02, _G34, 0],
+            [2.4212380706095346e-01, -1.2232505839045147e00, 5.4526025533510214e-01, _G34],
+        ],
+        [2.4212380706095346e-01, -1.2232505839045147e00, 1.5452602553351020e00, _G34],
+    ),
+}
+"""Plant integrators by name: the transformed tableau (a, c, m, gamma)."""
 
 
 @njit(cache=_CACHE)
-def plant_step_ws(plant, q, dq, tau_eff, fb, fc, fpsi, friction_on, h, q_out, dq_out, pws):
-    """One ROS2 step of length ``h`` with the torque held. Returns False on failure.
+def make_rosenbrock_workspace(n, stages):
+    """Scratch for :func:`rosenbrock_step_ws`."""
+    return (make_workspace(n), np.empty((n, n)), np.empty((n, n)), np.empty((n, n)),
+            np.empty((2 * stages, n)), np.empty((6, n)))  # fmt: skip
 
-    Stage equations, with ``W = I - gamma h J`` and ``J = [[0, I], [0, -M0^{-1} D0]]``:
-    ``W k1 = f(x)``, ``W k2 = f(x + h k1) - 2 k1``, ``x' = x + h (3 k1 + k2) / 2``.
-    The velocity block of ``W k = r`` is ``(M0 + gamma h D0) k_v = M0 r_v``, and
-    ``k_q = r_q + gamma h k_v``. With ``f_v = M^{-1} F`` stage 1 needs no solve
-    with M0: ``(M0 + gamma h D0) k1_v = F0``.
-    """
+
+@njit(cache=_CACHE)
+def rosenbrock_step_ws(plant, q, dq, tau_eff, fb, fc, fpsi, friction_on, h, q_out, dq_out,
+                       rws, ta, tc, tm, gamma):  # fmt: skip
+    """One step of a Rosenbrock-W method given by its transformed tableau; False on failure."""
     n = q.shape[0]
-    ws, M, Wm, L, vec = pws
+    s = tm.shape[0]
+    ws, M0, Wf, Mi, U, vec = rws
     F = vec[0]
     D = vec[1]
-    k1v = vec[2]
-    q2 = vec[3]
-    dq2 = vec[4]
-    a2 = vec[5]
-    rhs = vec[6]
-    gh = GAMMA * h
-    plant_force(plant, q, dq, tau_eff, fb, fc, fpsi, friction_on, Wm, F, D, ws)
-    # Wm holds M0; keep M0 in M for stage 2's right-hand side, factor M0 + gh D0.
-    for i in range(n):
-        for j in range(n):
-            M[i, j] = Wm[i, j]
-        Wm[i, i] += gh * D[i]
-    if not cholesky(Wm, L):
-        return False
-    cho_solve(L, F, k1v)
-    # Stage 2 at x + h k1, with k1_q = dq + gh k1_v.
-    for i in range(n):
-        q2[i] = q[i] + h * (dq[i] + gh * k1v[i])
-        dq2[i] = dq[i] + h * k1v[i]
-    plant_force(plant, q2, dq2, tau_eff, fb, fc, fpsi, friction_on, Wm, F, D, ws)
-    # a2 = M2^{-1} F2: Wm holds M2 now and is factored in place (lower triangle).
-    if not cholesky(Wm, Wm):
-        return False
-    cho_solve(Wm, F, a2)
-    for i in range(n):
-        acc = 0.0
-        for j in range(n):
-            acc += M[i, j] * (a2[j] - 2.0 * k1v[j])
-        rhs[i] = acc
-    cho_solve(L, rhs, rhs)  # k2_v
-    for i in range(n):
-        k1q = dq[i] + gh * k1v[i]
-        k2q = dq2[i] - 2.0 * k1q + gh * rhs[i]
-        q_out[i] = q[i] + h * (1.5 * k1q + 0.5 * k2q)
-        dq_out[i] = dq[i] + h * (1.5 * k1v[i] + 0.5 * rhs[i])
+    qi = vec[2]
+    dqi = vec[3]
+    fv = vec[4]
+    rhs = vec[5]
+    hg = h * gamma
+    for i in range(s):
+        for r in range(n):
+            acc_q = q[r]
+            acc_v = dq[r]
+            for j in range(i):
+                acc_q += ta[i, j] * U[j, r]
+                acc_v += ta[i, j] * U[s + j, r]
+            qi[r] = acc_q
+            dqi[r] = acc_v
+        if i == 0:
+            plant_force(plant, qi, dqi, tau_eff, fb, fc, fpsi, friction_on, M0, F, D, ws)
+            for r in range(n):
+                for c in range(n):
+                    Wf[r, c] = M0[r, c] / hg
+                Wf[r, r] += D[r]
+            if not cholesky(Wf, Wf):
+                return False
+            for r in range(n):
+                rhs[r] = F[r]  # M0 f_v = F0
+        else:
+            plant_force(plant, qi, dqi, tau_eff, fb, fc, fpsi, friction_on, Mi, F, D, ws)
+            if not cholesky(Mi, Mi):
+                return False
+            cho_solve(Mi, F, fv)
+            for r in range(n):
+                acc = fv[r]
+                for j in range(i):
+                    acc += tc[i, j] / h * U[s + j, r]
+                fv[r] = acc
+            for r in range(n):
+                acc = 0.0
+                for c in range(n):
+                    acc += M0[r, c] * fv[c]
+                rhs[r] = acc
+        cho_solve(Wf, rhs, rhs)  # u_v
+        for r in range(n):
+            rq = dqi[r]
+            for j in range(i):
+                rq += tc[i, j] / h * U[j, r]
+            U[s + i, r] = rhs[r]
+            U[i, r] = hg * (rq + rhs[r])
+    for r in range(n):
+        acc_q = q[r]
+        acc_v = dq[r]
+        for i in range(s):
+            acc_q += tm[i] * U[i, r]
+            acc_v += tm[i] * U[s + i, r]
+        q_out[r] = acc_q
+        dq_out[r] = acc_v
     return True
+
+
+_ROS2 = TABLEAUS["ros2"]
+
+
+@njit(cache=_CACHE)
+def plant_step(plant, q, dq, tau_eff, fb, fc, fpsi, friction_on, h, q_out, dq_out):
+    """One ROS2 step with its own scratch (for calls from Python and tests)."""
+    ta, tc, tm, gamma = _ROS2
+    rws = make_rosenbrock_workspace(q.shape[0], tm.shape[0])
+    return rosenbrock_step_ws(plant, q, dq, tau_eff, fb, fc, fpsi, friction_on, h, q_out, dq_out,
+                              rws, ta, tc, tm, gamma)  # fmt: skip
 
 
 # ---------------------------------------------------------------- the run
@@ -286,6 +355,10 @@ def run_loop(
     law_sign,
     max_speed,
     max_error,
+    ta,
+    tc,
+    tm,
+    gamma,
     out_q,
     out_dq,
     out_tau,
@@ -312,7 +385,7 @@ def run_loop(
     fail_k = n_samples - 1
     fail_joint = -1
     cws = make_controller_workspace(n, mu1.shape[0])
-    pws = make_plant_workspace(n)
+    rws = make_rosenbrock_workspace(n, tm.shape[0])
     for k in range(n_samples):
         t = k * ts
         # --- check the state, then sample the controller
@@ -363,7 +436,8 @@ def run_loop(
                 tau_eff[i] = alpha[i] * tau[i] if eff_on else tau[i]
             h = (seg_end - seg_start) / substeps
             for _ in range(substeps):
-                if not plant_step_ws(plant, q, dq, tau_eff, fb, fc, fpsi, fric_on, h, qn, dqn, pws):
+                if not rosenbrock_step_ws(plant, q, dq, tau_eff, fb, fc, fpsi, fric_on, h, qn, dqn,
+                                          rws, ta, tc, tm, gamma):  # fmt: skip
                     status = NONFINITE
                     break
                 q[:] = qn
@@ -385,3 +459,34 @@ def run_loop(
                 out_dhat[kk, i] = np.nan
                 out_s[kk, i] = np.nan
     return status, fail_k, fail_joint
+
+
+@njit(cache=_CACHE, parallel=True)
+def run_batch(
+    plant, nom, ts, n_samples, substeps, qd, dqd, ddqd,
+    fric_onset, fb, fc, fpsi, eff_onset, alpha,
+    lam, kgain, eta, mu1, mu2, width, gain, leak, law_sign, max_speed, max_error,
+    ta, tc, tm, gamma,
+    out_q, out_dq, out_tau, out_d, out_dhat, out_s, W, status, fail_k, fail_joint,
+):  # fmt: skip
+    """:func:`run_loop` over a batch, in parallel: every argument gains a leading axis B.
+
+    ``plant`` and ``nom`` are tuples of stacked arm arrays; ``qd`` etc. are
+    (B, N, n) with N the longest run; run b uses its first ``n_samples[b]`` rows.
+    """
+    for b in prange(qd.shape[0]):
+        pb = (plant[0][b], plant[1][b], plant[2][b], plant[3][b], plant[4][b], plant[5][b])
+        nb = (nom[0][b], nom[1][b], nom[2][b], nom[3][b], nom[4][b], nom[5][b])
+        nk = n_samples[b]
+        st, k, j = run_loop(
+            pb, nb, ts[b], nk, substeps[b], qd[b, :nk], dqd[b, :nk], ddqd[b, :nk],
+            qd[b, 0].copy(), np.zeros(qd.shape[2]),
+            fric_onset[b], fb[b], fc[b], fpsi[b], eff_onset[b], alpha[b],
+            lam[b], kgain[b], eta[b], mu1[b], mu2[b], width[b], gain[b], leak[b], law_sign[b],
+            max_speed[b], max_error[b], ta, tc, tm, gamma,
+            out_q[b, :nk], out_dq[b, :nk], out_tau[b, :nk], out_d[b, :nk], out_dhat[b, :nk],
+            out_s[b, :nk], W[b],
+        )  # fmt: skip
+        status[b] = st
+        fail_k[b] = k
+        fail_joint[b] = j

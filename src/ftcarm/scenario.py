@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from ._loop import TABLEAUS
 from ._toml import Reader, builtin_names, parse, resolve
 from .arm import Arm, load_arm
 from .controllers import CENTER_LAYOUTS, LAWS, REGISTRY, RBFParams, SMCParams
@@ -28,7 +29,8 @@ from .simulate import sample_count
 class Simulation:
     duration: float = 30.0  # s
     sample_time: float = 0.01  # Ts, s
-    substeps: int = 10  # ROS2 plant steps per hold interval
+    substeps: int = 10  # plant steps per hold interval
+    integrator: str = "ros2"  # a name in ftcarm._loop.TABLEAUS
     max_speed: float = 100.0  # rad/s: faster is a diverged run
     max_error: float = 2 * np.pi  # rad: a larger tracking error is a diverged run
 
@@ -158,6 +160,7 @@ def _simulation(r: Reader) -> Simulation:
         duration=duration,
         sample_time=ts,
         substeps=r.number("substeps", d.substeps, integer=True, min=1),
+        integrator=r.string("integrator", d.integrator, choices=list(TABLEAUS)),
         max_speed=r.number("max_speed", d.max_speed, positive=True),
         max_error=r.number("max_error", d.max_error, positive=True),
     )

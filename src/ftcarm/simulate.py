@@ -100,8 +100,23 @@ def snap_to_samples(t_on: float, ts: float) -> float:
     return k * ts if abs(t_on / ts - k) < 1e-9 else t_on
 
 
-def simulate(scenario: Any, controller: str = "smc_rbf") -> SimResult:
-    """Run ``scenario`` (a :class:`~ftcarm.scenario.Scenario`) under one of its controllers."""
+@dataclass
+class _Inputs:
+    """One run's inputs for the compiled loop (everything but the output buffers)."""
+
+    plant: tuple[Array, ...]
+    nom: tuple[Array, ...]
+    ref: JointReference
+    ts: float
+    n_samples: int
+    substeps: int
+    faults: tuple[float, Array, Array, Array, float, Array]
+    ctrl: tuple[Any, ...]
+    limits: tuple[float, float]
+    integrator: str
+
+
+def _inputs(scenario: Any, controller: str) -> _Inputs:
     sc = scenario
     if controller not in sc.controllers:
         known = ", ".join(sc.controllers)
@@ -110,34 +125,117 @@ def simulate(scenario: Any, controller: str = "smc_rbf") -> SimResult:
     ts = sim.sample_time
     n_samples = sample_count(sim.duration, ts)
     nominal: Arm = sc.arm
-    plant: Arm = sc.plant_arm
     ref = _reference_cached(nominal, sc.reference, ts, n_samples)
     n = nominal.n
     fa = fault_arrays(sc.faults, n)
     q_range = (ref.q.min(axis=0), ref.q.max(axis=0))
     ca = controller_arrays(sc.controllers[controller], n, q_range, sc.seed)
-    logs = {k: np.empty((n_samples, n)) for k in ("q", "dq", "tau", "d", "d_hat", "s")}
-    W = ca.W0.copy()
+    return _Inputs(
+        plant=arm_tuple(sc.plant_arm), nom=arm_tuple(nominal), ref=ref, ts=ts,
+        n_samples=n_samples, substeps=sim.substeps,
+        faults=(snap_to_samples(fa.fric_onset, ts), fa.b, fa.c, fa.psi,
+                snap_to_samples(fa.eff_onset, ts), fa.alpha),
+        ctrl=(ca.lam, ca.k, ca.eta, ca.mu1, ca.mu2, ca.width, ca.gain, ca.leak, ca.law_sign,
+              ca.W0),
+        limits=(sim.max_speed, sim.max_error), integrator=sim.integrator,
+    )  # fmt: skip
+
+
+def _message(controller: str, status: int, k_fail: int, joint: int, inp: _Inputs) -> str:
+    if status == _loop.OK:
+        return f"completed {inp.n_samples} samples"
+    return (
+        f"{controller}: {STATUS_TEXT[int(status)]} at t = {k_fail * inp.ts:.4g} s, "
+        f"joint {joint + 1} (|dq| > {inp.limits[0]:g} rad/s or |q - q_ref| > "
+        f"{inp.limits[1]:g} rad or a non-finite value)"
+    )
+
+
+LOGS = ("q", "dq", "tau", "d", "d_hat", "s")
+
+
+def simulate(scenario: Any, controller: str = "smc_rbf") -> SimResult:
+    """Run ``scenario`` (a :class:`~ftcarm.scenario.Scenario`) under one of its controllers."""
+    inp = _inputs(scenario, controller)
+    n = inp.ref.q.shape[1]
+    logs = {k: np.empty((inp.n_samples, n)) for k in LOGS}
+    *ctrl, W0 = inp.ctrl
+    W = W0.copy()
     status, k_fail, joint = _loop.run_loop(
-        arm_tuple(plant), arm_tuple(nominal), ts, n_samples, sim.substeps,
-        ref.q, ref.dq, ref.ddq, ref.q[0].copy(), np.zeros(n),
-        snap_to_samples(fa.fric_onset, ts), fa.b, fa.c, fa.psi,
-        snap_to_samples(fa.eff_onset, ts), fa.alpha,
-        ca.lam, ca.k, ca.eta, ca.mu1, ca.mu2, ca.width, ca.gain, ca.leak, ca.law_sign,
-        sim.max_speed, sim.max_error,
-        logs["q"], logs["dq"], logs["tau"], logs["d"], logs["d_hat"], logs["s"], W,
+        inp.plant, inp.nom, inp.ts, inp.n_samples, inp.substeps,
+        inp.ref.q, inp.ref.dq, inp.ref.ddq, inp.ref.q[0].copy(), np.zeros(n),
+        *inp.faults, *ctrl, *inp.limits, *_loop.TABLEAUS[inp.integrator],
+        *(logs[k] for k in LOGS), W,
     )  # fmt: skip
-    ok = status == _loop.OK
-    if ok:
-        message = f"completed {n_samples} samples"
-    else:
-        what = STATUS_TEXT[int(status)]
-        message = (
-            f"{controller}: {what} at t = {k_fail * ts:.4g} s, joint {joint + 1} "
-            f"(|dq| > {sim.max_speed:g} rad/s or |q - q_ref| > {sim.max_error:g} rad "
-            "or a non-finite value)"
-        )
     return SimResult(
-        scenario=sc.name, controller=controller, t=ref.t, q_ref=ref.q, dq_ref=ref.dq,
-        W_final=W, success=ok, message=message, phases=sc.phases(), **logs,
+        scenario=scenario.name, controller=controller, t=inp.ref.t, q_ref=inp.ref.q,
+        dq_ref=inp.ref.dq, W_final=W, success=status == _loop.OK,
+        message=_message(controller, status, k_fail, joint, inp), phases=scenario.phases(),
+        **logs,
     )  # fmt: skip
+
+
+def simulate_batch(scenarios: Any, controller: str = "smc_rbf") -> list[SimResult]:
+    """Run many scenarios under one controller name in one compiled, parallel call.
+
+    The scenarios may differ in any parameter (faults, friction, gains, Ts,
+    mass scale); runs are grouped by what must match inside one kernel call
+    (arm size, neuron count, integrator) and padded to the longest run. Results
+    come back in input order and equal :func:`simulate`'s, bit for bit.
+    """
+    scenarios = list(scenarios)
+    inputs = [_inputs(sc, controller) for sc in scenarios]
+    results: list[SimResult | None] = [None] * len(scenarios)
+    groups: dict[tuple, list[int]] = {}
+    for i, inp in enumerate(inputs):
+        key = (inp.ref.q.shape[1], inp.ctrl[3].shape[0], inp.integrator)
+        groups.setdefault(key, []).append(i)
+    for (_n, _m, integrator), idx in groups.items():
+        batch = [inputs[i] for i in idx]
+        out = _run_group(batch, integrator)
+        for j, i in enumerate(idx):
+            inp, k = batch[j], batch[j].n_samples
+            status, fail_k, fail_joint, W, logs = out
+            results[i] = SimResult(
+                scenario=scenarios[i].name, controller=controller, t=inp.ref.t, q_ref=inp.ref.q,
+                dq_ref=inp.ref.dq, W_final=W[j], success=status[j] == _loop.OK,
+                message=_message(controller, status[j], fail_k[j], fail_joint[j], inp),
+                phases=scenarios[i].phases(), **{name: logs[name][j, :k] for name in LOGS},
+            )  # fmt: skip
+    return [r for r in results if r is not None]
+
+
+def _stack(batch: list[_Inputs], get: Any) -> Array:
+    return np.ascontiguousarray(np.stack([get(b) for b in batch]))
+
+
+def _padded(batch: list[_Inputs], get: Any) -> Array:
+    n = batch[0].ref.q.shape[1]
+    out = np.full((len(batch), max(b.n_samples for b in batch), n), np.nan)
+    for j, b in enumerate(batch):
+        out[j, : b.n_samples] = get(b)
+    return out
+
+
+def _run_group(batch: list[_Inputs], integrator: str) -> tuple[Any, ...]:
+    """One :func:`ftcarm._loop.run_batch` call over runs of matching shapes."""
+    B = len(batch)
+    N = max(b.n_samples for b in batch)
+    n = batch[0].ref.q.shape[1]
+    plant = tuple(_stack(batch, lambda b, k=k: b.plant[k]) for k in range(6))
+    nom = tuple(_stack(batch, lambda b, k=k: b.nom[k]) for k in range(6))
+    faults = [_stack(batch, lambda b, k=k: b.faults[k]) for k in range(6)]
+    ctrl = [_stack(batch, lambda b, k=k: b.ctrl[k]) for k in range(10)]
+    W = ctrl.pop()
+    logs = {k: np.full((B, N, n), np.nan) for k in LOGS}
+    status = np.zeros(B, dtype=np.int64)
+    fail_k = np.zeros(B, dtype=np.int64)
+    fail_joint = np.zeros(B, dtype=np.int64)
+    _loop.run_batch(
+        plant, nom, _stack(batch, lambda b: b.ts), _stack(batch, lambda b: b.n_samples),
+        _stack(batch, lambda b: b.substeps), _padded(batch, lambda b: b.ref.q),
+        _padded(batch, lambda b: b.ref.dq), _padded(batch, lambda b: b.ref.ddq), *faults, *ctrl,
+        _stack(batch, lambda b: b.limits[0]), _stack(batch, lambda b: b.limits[1]),
+        *_loop.TABLEAUS[integrator], *(logs[k] for k in LOGS), W, status, fail_k, fail_joint,
+    )  # fmt: skip
+    return status, fail_k, fail_joint, W, logs
