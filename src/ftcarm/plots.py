@@ -1,0 +1,579 @@
+"""Figures of simulation results: the paper's Figures 4-8 and a one-run overview.
+
+``paper_figures(results, out_dir, ...)`` writes ``fig4_tracking.png`` ..
+``fig8_torque.png`` (shared/paper.md §4.3, shared/design.md §6);
+``plot_result(result)`` draws tracking, error, estimate and torque of one run
+(``SimResult.plot()`` calls it).
+
+Figures are :class:`matplotlib.figure.Figure` objects on an Agg canvas, never
+made through ``pyplot``: nothing enters pyplot's list of open figures, so
+nothing is left open, and no backend is picked for the user's session. The
+core modules never import this one.
+
+Readability conventions:
+
+- angles in degrees (the logs are radians), torques in N·m, time in s;
+- the switching term ``-eta sign(s)`` makes the torque, and with it d_t, flip
+  sign from one sample to the next. A trace that chatters like that is drawn
+  twice: every sample as a light band, and its 0.1 s centred moving average as
+  a solid line, so the slow content stays visible. The legend and the title
+  say so;
+- where a few spikes would dwarf the signal, a panel's y-axis is limited to the
+  0.5-99.5 percentiles of its data, and the panel title says so, with the
+  full data range.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    from .faults import Fault
+    from .simulate import SimResult
+
+DISPLAY_NAMES = {"smc": "SMC", "smc_rbf": "SMC-RBFNN"}
+# The paper (§4.3): black the reference, blue SMC, red SMC-RBFNN.
+COLORS = {"smc": "tab:blue", "smc_rbf": "tab:red"}
+_OTHER_COLORS = ("tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:olive", "tab:cyan")
+REFERENCE_COLOR = "black"
+
+FIGURE_FILES = (
+    "fig4_tracking.png",
+    "fig5_error.png",
+    "fig6_estimate.png",
+    "fig7_estimation_error.png",
+    "fig8_torque.png",
+)
+
+SMOOTH_WINDOW = 0.1  # s: moving average drawn over chattering traces
+_LW = 1.0  # line width of a trace
+_RAW_ALPHA = 0.3  # the light band of every sample under a chattering trace
+_CHATTER = 0.03  # a trace chatters if (x - mean) has an RMS over 3 % of its robust span
+_CLIP_PERCENTILE = 0.5  # robust limits: the [0.5, 99.5] percentiles of a panel's data
+_CLIP_SLACK = 0.5  # clip only if the data leave those limits by over 50 % of their span
+_LABEL_ROOM = 0.12  # extra headroom (fraction of the y-span) for the fault labels
+
+
+def display_name(controller: str) -> str:
+    """``smc`` -> ``SMC``, ``smc_rbf`` -> ``SMC-RBFNN``; any other name as is."""
+    return DISPLAY_NAMES.get(controller, controller)
+
+
+def controller_colors(names: Iterable[str]) -> dict[str, str]:
+    """Blue SMC, red SMC-RBFNN as in the paper; other controllers get other colours."""
+    out: dict[str, str] = {}
+    spare = 0
+    for name in names:
+        if name in COLORS:
+            out[name] = COLORS[name]
+        else:
+            out[name] = _OTHER_COLORS[spare % len(_OTHER_COLORS)]
+            spare += 1
+    return out
+
+
+def fault_annotations(faults: Sequence[Fault]) -> tuple[list[float], list[str]]:
+    """Onsets and labels of faults: ``"friction"``, ``"α = 0.5"`` (per joint if they differ)."""
+    onsets, labels = [], []
+    for f in faults:
+        onsets.append(float(f.onset))
+        alpha = getattr(f, "alpha", None)
+        if f.kind == "efficiency" and alpha is not None:
+            a = np.atleast_1d(np.asarray(alpha, dtype=float))
+            text = f"{a[0]:g}" if np.all(a == a[0]) else "(" + ", ".join(f"{x:g}" for x in a) + ")"
+            labels.append(f"α = {text}")
+        else:
+            labels.append(str(f.kind))
+    return onsets, labels
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def _new_figure(size: tuple[float, float], dpi: float) -> Figure:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=size, dpi=dpi, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _has_estimator(result: SimResult) -> bool:
+    return bool(np.any(np.nan_to_num(np.asarray(result.d_hat)) != 0.0))
+
+
+def _run_label(result: SimResult, name: str) -> str:
+    return display_name(name) + ("" if result.success else " (stopped early)")
+
+
+def _moving_mean(t: np.ndarray, x: np.ndarray, window: float = SMOOTH_WINDOW) -> np.ndarray:
+    """Centred moving average over ``window`` s along axis 0, an even number of samples.
+
+    An even window cancels the period-2 (one sample up, one down) chattering
+    exactly. Near the ends the window shrinks; a NaN (a stopped run) spreads
+    over one window.
+    """
+    t = np.asarray(t, dtype=float)
+    ts = float(np.median(np.diff(t))) if t.size > 1 else 1.0
+    w = max(2, round(window / ts))
+    w += w % 2
+    kernel = np.ones(w)
+    count = np.convolve(np.ones(t.size), kernel, mode="same")
+    cols = [np.convolve(col, kernel, mode="same") / count for col in np.atleast_2d(x.T)]
+    return np.stack(cols, axis=-1).reshape(x.shape)
+
+
+def _chatters(t: np.ndarray, y: np.ndarray) -> bool:
+    """Whether any column of ``y`` (N, n) moves much faster than its 0.1 s average."""
+    for col in np.atleast_2d(np.asarray(y, dtype=float).T):
+        ok = np.isfinite(col)
+        if ok.sum() < 8:
+            continue
+        lo, hi = np.percentile(col[ok], [_CLIP_PERCENTILE, 100.0 - _CLIP_PERCENTILE])
+        span = hi - lo
+        if span <= 0:
+            continue
+        resid = col - _moving_mean(t, col)  # NaN within a window of a NaN sample
+        resid = resid[np.isfinite(resid)]
+        if resid.size and np.sqrt(np.mean(resid**2)) > _CHATTER * span:
+            return True
+    return False
+
+
+@dataclass
+class _Series:
+    """One line per joint panel: ``y`` is (N, n) in display units."""
+
+    label: str
+    t: np.ndarray
+    y: np.ndarray
+    color: str
+    lw: float = _LW
+    ls: str = "-"
+    zorder: float = 3.0
+    smooth: bool = False  # decided once for all joints, so the legend holds for every panel
+
+    def draw(self, ax: Axes, j: int) -> np.ndarray:
+        col = self.y[:, j]
+        if self.smooth:
+            ax.plot(self.t, col, color=self.color, lw=0.5, alpha=_RAW_ALPHA, zorder=1)
+            mean = _moving_mean(self.t, col)
+            ax.plot(
+                self.t,
+                mean,
+                color=self.color,
+                lw=self.lw + 0.2,
+                ls=self.ls,
+                label=self.label,
+                zorder=self.zorder,
+            )
+        else:
+            ax.plot(
+                self.t,
+                col,
+                color=self.color,
+                lw=self.lw,
+                ls=self.ls,
+                label=self.label,
+                zorder=self.zorder,
+            )
+        return col
+
+
+def _series(label: str, t: Any, y: Any, color: str, **kw: Any) -> _Series:
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    s = _Series(label, t, y, color, **kw)
+    s.smooth = _chatters(t, y)
+    if s.smooth:
+        s.label += f", {SMOOTH_WINDOW:g} s mean"
+    return s
+
+
+def _robust_limits(
+    arrays: Sequence[np.ndarray],
+) -> tuple[tuple[float, float] | None, tuple[float, float] | None]:
+    """(y-limits, or None to autoscale; the full (min, max) if clipped, else None)."""
+    data = np.concatenate([np.ravel(a) for a in arrays]) if arrays else np.empty(0)
+    data = data[np.isfinite(data)]
+    if data.size == 0:
+        return None, None
+    full_lo, full_hi = float(data.min()), float(data.max())
+    lo, hi = np.percentile(data, [_CLIP_PERCENTILE, 100.0 - _CLIP_PERCENTILE])
+    span = float(hi - lo)
+    if span <= 0.0:
+        return None, None
+    if full_lo >= lo - _CLIP_SLACK * span and full_hi <= hi + _CLIP_SLACK * span:
+        return None, None
+    pad = 0.1 * span
+    return (float(lo - pad), float(hi + pad)), (full_lo, full_hi)
+
+
+def _finish_panel(
+    ax: Axes,
+    title: str,
+    ylabel: str,
+    unit: str,
+    arrays: Sequence[np.ndarray],
+    t_end: float,
+    label_room: bool,
+    xlabel: bool = True,
+) -> bool:
+    """Limits, labels, title; returns whether the y-axis was clipped."""
+    ax.set_xlim(0.0, t_end)
+    if xlabel:
+        ax.set_xlabel("time (s)")
+    ax.set_ylabel(ylabel)
+    ax.grid(True, lw=0.4, alpha=0.5)
+    ylim, full = _robust_limits(arrays)
+    if ylim is not None and full is not None:
+        ax.set_ylim(*ylim)
+        title += f" [y clipped: data span {full[0]:.3g} to {full[1]:.3g} {unit}]"
+    if label_room:
+        lo, hi = ax.get_ylim()
+        ax.set_ylim(lo, hi + _LABEL_ROOM * (hi - lo))
+    ax.set_title(title, fontsize=10)
+    return full is not None
+
+
+def _group_faults(
+    onsets: Sequence[float], labels: Sequence[str], t_end: float
+) -> dict[float, list[str]]:
+    grouped: dict[float, list[str]] = {}
+    for t_on, lab in zip(onsets, labels, strict=True):
+        if np.isfinite(t_on) and 0.0 <= t_on <= t_end:
+            grouped.setdefault(float(t_on), []).append(lab)
+    return grouped
+
+
+def _mark_faults(ax: Axes, grouped: Mapping[float, list[str]], text: bool = True) -> None:
+    """Vertical dashed lines at the fault onsets, labelled at the top of the panel."""
+    for t_on, labs in grouped.items():
+        ax.axvline(t_on, color="0.3", ls="--", lw=0.9, zorder=2)
+        if text:
+            ax.text(
+                t_on,
+                0.985,
+                " " + " + ".join(labs),
+                transform=ax.get_xaxis_transform(),
+                ha="left",
+                va="top",
+                fontsize=8,
+                color="0.2",
+                zorder=5,
+            )
+
+
+def _fault_lists(
+    fault_onsets: Sequence[float],
+    fault_labels: Sequence[str] | None,
+    faults: Sequence[Fault] | None,
+) -> tuple[list[float], list[str]]:
+    if faults is not None:
+        if len(fault_onsets) or fault_labels is not None:
+            raise ValueError("pass either faults or fault_onsets/fault_labels, not both")
+        return fault_annotations(faults)
+    onsets = [float(x) for x in fault_onsets]
+    if fault_labels is None:
+        return onsets, ["fault"] * len(onsets)
+    labels = [str(x) for x in fault_labels]
+    if len(labels) != len(onsets):
+        raise ValueError(f"{len(labels)} fault labels for {len(onsets)} onsets; give one each")
+    return onsets, labels
+
+
+def _n_joints(results: Mapping[str, SimResult]) -> int:
+    ns = {np.asarray(r.q).shape[1] for r in results.values()}
+    if len(ns) != 1:
+        raise ValueError(f"results have different numbers of joints: {sorted(ns)}")
+    return ns.pop()
+
+
+def _panel_title(j: int) -> str:
+    return f"({chr(ord('a') + j)}) Joint {j + 1}" if j < 26 else f"Joint {j + 1}"
+
+
+def _raw_band_handle(color: str = "0.45") -> Any:
+    from matplotlib.lines import Line2D
+
+    return Line2D([], [], color=color, lw=4, alpha=_RAW_ALPHA + 0.1, label="every sample")
+
+
+# ----------------------------------------------------------------------------- paper figures
+
+
+def _joint_figure(
+    series: Sequence[_Series],
+    n: int,
+    t_end: float,
+    suptitle: str,
+    ylabel: str,
+    unit: str,
+    faults: Mapping[float, list[str]],
+    dpi: float,
+    zero_line: bool = False,
+    note: str | None = None,
+) -> Figure:
+    """One panel per joint (2 columns), every series in every panel, one legend."""
+    fig = _new_figure((10.0, 3.4 * -(-n // 2) + 0.6), dpi)
+    ncols = 2 if n > 1 else 1
+    grid = fig.subplots(-(-n // ncols), ncols, squeeze=False).ravel()  # every panel its own ticks
+    for extra in grid[n:]:
+        extra.set_visible(False)
+    clipped = False
+    for j, ax in enumerate(grid[:n]):
+        arrays = [s.draw(ax, j) for s in series]
+        if zero_line:
+            ax.axhline(0.0, color="0.5", lw=0.6, zorder=2)
+        _mark_faults(ax, faults)
+        clipped |= _finish_panel(ax, _panel_title(j), ylabel, unit, arrays, t_end, bool(faults))
+        if note is not None:
+            ax.text(
+                0.5,
+                0.5,
+                note,
+                transform=ax.transAxes,
+                ha="center",
+                va="center",
+                fontsize=9,
+                color="0.3",
+            )
+    handles, names = grid[0].get_legend_handles_labels()
+    if any(s.smooth for s in series):
+        handles.append(_raw_band_handle())
+        names.append("every sample (light)")
+        suptitle += (
+            f"\nchattering traces: light = every sample, solid = {SMOOTH_WINDOW:g} s moving mean"
+        )
+    if clipped:
+        suptitle += f"\ny-axes marked 'clipped' show the {_CLIP_PERCENTILE:g}-"
+        suptitle += f"{100 - _CLIP_PERCENTILE:g} percentile range of the data"
+    fig.suptitle(suptitle, fontsize=12)
+    if handles:
+        fig.legend(
+            handles, names, loc="outside lower center", ncol=min(len(handles), 5), fontsize=9
+        )
+    return fig
+
+
+def paper_figure_set(
+    results: Mapping[str, SimResult],
+    fault_onsets: Sequence[float] = (),
+    fault_labels: Sequence[str] | None = None,
+    *,
+    faults: Sequence[Fault] | None = None,
+    dpi: float = 120,
+) -> dict[str, Figure]:
+    """The five figures of :func:`paper_figures` as Figures keyed by file name (not saved)."""
+    if not results:
+        raise ValueError("no results to plot")
+    onsets, labels = _fault_lists(fault_onsets, fault_labels, faults)
+    n = _n_joints(results)
+    t_end = max(float(np.asarray(r.t)[-1]) for r in results.values())
+    marks = _group_faults(onsets, labels, t_end)
+    colors = controller_colors(results)
+    scen = sorted({r.scenario for r in results.values()})
+    where = f" — scenario {', '.join(scen)}"
+    runs = list(results.items())
+    estimating = [(c, r) for c, r in runs if _has_estimator(r)]
+    common = {"n": n, "t_end": t_end, "faults": marks, "dpi": dpi}
+    figs: dict[str, Figure] = {}
+
+    # Figure 4: theta and theta_d. The reference is drawn once per distinct q_ref.
+    tracking: list[_Series] = []
+    refs: list[np.ndarray] = []
+    for _, r in runs:
+        if not any(np.array_equal(r.q_ref, x) for x in refs):
+            refs.append(np.asarray(r.q_ref))
+            label = "θd (reference)" if not tracking else f"θd, {r.scenario}"
+            tracking.append(
+                _series(label, r.t, np.degrees(r.q_ref), REFERENCE_COLOR, lw=1.8, zorder=2.5)
+            )
+    tracking += [_series(_run_label(r, c), r.t, np.degrees(r.q), colors[c]) for c, r in runs]
+    figs["fig4_tracking.png"] = _joint_figure(
+        tracking,
+        suptitle="Joint angles θ and reference θd" + where,
+        ylabel="θ (deg)",
+        unit="deg",
+        **common,
+    )
+
+    # Figure 5: tracking error.
+    errors = [_series(_run_label(r, c), r.t, np.degrees(r.error), colors[c]) for c, r in runs]
+    figs["fig5_error.png"] = _joint_figure(
+        errors,
+        suptitle="Tracking error e = θ − θd" + where,
+        ylabel="e (deg)",
+        unit="deg",
+        zero_line=True,
+        **common,
+    )
+
+    # Figure 6: D_hat against d_t, for the controllers with an estimator.
+    note = None if estimating else "no controller has an estimator (D̂ ≡ 0)"
+    single = len(estimating) == 1
+    estimate: list[_Series] = []
+    for c, r in estimating:
+        name = display_name(c)
+        d_color = REFERENCE_COLOR if single else colors[c]
+        d_label = "d_t (lumped uncertainty)" if single else f"d_t, {name}"
+        estimate.append(_series(d_label, r.t, r.d, d_color, ls="-" if single else "--", zorder=2.5))
+        estimate.append(_series(f"D̂, {name}", r.t, r.d_hat, colors[c], lw=1.6))
+    figs["fig6_estimate.png"] = _joint_figure(
+        estimate,
+        suptitle="Lumped uncertainty d_t and its RBFNN estimate D̂" + where,
+        ylabel="d_t, D̂ (N·m)",
+        unit="N·m",
+        zero_line=True,
+        note=note,
+        **common,
+    )
+
+    # Figure 7: estimation error d_t - D_hat.
+    est_err = [
+        _series(f"d_t − D̂, {display_name(c)}", r.t, r.estimation_error, colors[c])
+        for c, r in estimating
+    ]
+    figs["fig7_estimation_error.png"] = _joint_figure(
+        est_err,
+        suptitle="Estimation error d_t − D̂" + where,
+        ylabel="d_t − D̂ (N·m)",
+        unit="N·m",
+        zero_line=True,
+        note=note,
+        **common,
+    )
+
+    # Figure 8: control torques.
+    torques = [_series(_run_label(r, c), r.t, r.tau, colors[c]) for c, r in runs]
+    figs["fig8_torque.png"] = _joint_figure(
+        torques,
+        suptitle="Control torques τ" + where,
+        ylabel="τ (N·m)",
+        unit="N·m",
+        zero_line=True,
+        **common,
+    )
+    return figs
+
+
+def paper_figures(
+    results: Mapping[str, SimResult],
+    out_dir: Path | str,
+    fault_onsets: Sequence[float] = (),
+    dpi: float = 120,
+    *,
+    fault_labels: Sequence[str] | None = None,
+    faults: Sequence[Fault] | None = None,
+) -> list[Path]:
+    """Write the paper's Figures 4-8 for ``results`` (controller name -> run) into ``out_dir``.
+
+    - ``fig4_tracking.png``: θ of every controller and θd (black) per joint, deg;
+    - ``fig5_error.png``: tracking error θ − θd per joint, deg;
+    - ``fig6_estimate.png``: D̂ against d_t per joint for the controllers with an
+      estimator (``d_hat`` not all zero), N·m;
+    - ``fig7_estimation_error.png``: d_t − D̂ per joint for those controllers, N·m;
+    - ``fig8_torque.png``: control torques τ per joint, N·m.
+
+    Fault onsets (s) are dashed vertical lines labelled with ``fault_labels``
+    (one per onset; "fault" if not given); ``faults=scenario.faults`` gives both.
+    Returns the paths written, in the order above.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    figs = paper_figure_set(results, fault_onsets, fault_labels, faults=faults, dpi=dpi)
+    paths = []
+    for name, fig in figs.items():
+        path = out / name
+        fig.savefig(path, dpi=dpi)
+        fig.clear()  # not in pyplot's list: freed as soon as it is no longer referenced
+        paths.append(path)
+    return paths
+
+
+# ----------------------------------------------------------------------------- one run
+
+
+def plot_result(
+    result: SimResult,
+    fault_onsets: Sequence[float] = (),
+    ax: Any = None,
+    *,
+    fault_labels: Sequence[str] | None = None,
+    faults: Sequence[Fault] | None = None,
+) -> Figure:
+    """Overview of one run: rows tracking, error, D̂ against d_t, torque; a column per joint.
+
+    ``ax``: a (4, n) array of Axes to draw into (a new Figure if None).
+    Returns the Figure.
+    """
+    onsets, labels = _fault_lists(fault_onsets, fault_labels, faults)
+    n = np.asarray(result.q).shape[1]
+    if ax is None:
+        fig = _new_figure((3.2 * n + 0.8, 9.5), 100)
+        axes = fig.subplots(4, n, sharex=True, squeeze=False)
+    else:
+        axes = np.asarray(ax, dtype=object).reshape(4, -1) if np.size(ax) == 4 * n else None
+        if axes is None:
+            raise ValueError(f"plot_result needs a (4, {n}) array of Axes, got {np.shape(ax)}")
+        fig = axes[0, 0].get_figure()
+    t = np.asarray(result.t, dtype=float)
+    t_end = float(t[-1])
+    marks = _group_faults(onsets, labels, t_end)
+    color = controller_colors([result.controller])[result.controller]
+    rows: list[tuple[str, str, list[_Series]]] = [
+        (
+            "θ (deg)",
+            "deg",
+            [
+                _series("θd", t, np.degrees(result.q_ref), REFERENCE_COLOR, lw=1.6, zorder=2.5),
+                _series("θ", t, np.degrees(result.q), color),
+            ],
+        ),
+        ("e (deg)", "deg", [_series("e = θ − θd", t, np.degrees(result.error), color)]),
+        (
+            "d_t, D̂ (N·m)",
+            "N·m",
+            [_series("d_t", t, result.d, REFERENCE_COLOR, zorder=2.5)]
+            + ([_series("D̂", t, result.d_hat, color, lw=1.6)] if _has_estimator(result) else []),
+        ),
+        ("τ (N·m)", "N·m", [_series("τ", t, result.tau, color)]),
+    ]
+    for i, (ylabel, unit, series) in enumerate(rows):
+        for j in range(n):
+            a = axes[i, j]
+            arrays = [s.draw(a, j) for s in series]
+            _mark_faults(a, marks, text=(i == 0))
+            title = f"Joint {j + 1}" if i == 0 else ""
+            _finish_panel(
+                a,
+                title,
+                ylabel if j == 0 else "",
+                unit,
+                arrays,
+                t_end,
+                label_room=bool(marks) and i == 0,
+                xlabel=(i == 3),
+            )
+        if ax is None:
+            axes[i, -1].legend(
+                loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False
+            )
+    status = "" if result.success else f"\n{result.message}"
+    smooth = any(s.smooth for _, _, row in rows for s in row)
+    note = f"\nchattering traces: light = every sample, solid = {SMOOTH_WINDOW:g} s mean"
+    fig.suptitle(
+        f"{display_name(result.controller)}, scenario {result.scenario}{status}"
+        + (note if smooth else ""),
+        fontsize=12,
+    )
+    return fig
