@@ -3,7 +3,7 @@
 from .arm import Arm, Joint, load_arm
 from .errors import ConfigError, SimulationError
 from .scenario import Scenario, load_scenario
-from .simulate import SimResult, simulate
+from .simulate import SimResult, simulate, simulate_batch
 
 __all__ = [
     "Arm",
@@ -15,5 +15,6 @@ __all__ = [
     "load_arm",
     "load_scenario",
     "simulate",
+    "simulate_batch",
 ]
 __version__ = "0.1.0"
