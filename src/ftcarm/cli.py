@@ -107,6 +107,22 @@ def _scenario_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .sweep import load_sweep, run_sweep
+    from .sweep_report import terminal_summary
+
+    spec = load_sweep(args.spec)
+    out = Path(args.out) if args.out else Path("results") / "sweeps" / spec.name
+    table = run_sweep(
+        spec, out, runs=args.runs, workers=args.workers, scheduler=args.scheduler,
+        fresh=args.fresh,
+    )  # fmt: skip
+    print(terminal_summary(spec, table, out))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ftcarm", description="Fault-tolerant control of robot manipulators."
@@ -137,6 +153,15 @@ def build_parser() -> argparse.ArgumentParser:
     p = sc.add_parser("show", help="print a scenario as TOML, ready to copy and edit")
     p.add_argument("name", help="built-in name or TOML path")
     p.set_defaults(func=_scenario_show)
+
+    p = sub.add_parser("sweep", help="Monte Carlo robustness sweep (docs/sweeps.md)")
+    p.add_argument("spec", help="built-in sweep name (paper-robustness) or TOML path")
+    p.add_argument("--runs", type=int, help="number of runs (default: the spec's runs)")
+    p.add_argument("--out", help="results folder (default results/sweeps/<name>/)")
+    p.add_argument("--workers", type=int, help="local worker processes (default: every core)")
+    p.add_argument("--scheduler", help="run on a dask.distributed cluster: tcp://host:8786")
+    p.add_argument("--fresh", action="store_true", help="discard results of an edited spec")
+    p.set_defaults(func=_sweep)
     return parser
 
 

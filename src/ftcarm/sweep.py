@@ -1,0 +1,897 @@
+"""Robustness sweeps: Monte Carlo over faults and parameters, locally or on a Dask cluster.
+
+``load_sweep("paper-robustness" | path) -> SweepSpec`` reads and validates a
+sweep spec (TOML, docs/sweeps.md); ``run_sweep(spec, out_dir) -> pyarrow.Table``
+runs what ``out_dir`` does not hold yet and returns one row per
+``(run, controller)``.
+
+- A run is identified by ``(spec hash, run index)``. Its parameters come from
+  :func:`run_parameters`: a random parameter is drawn from its own stream
+  ``numpy.random.default_rng([seed, index, crc32(name)])``; grid parameters
+  take combination ``index mod (grid size)`` of their Cartesian product. So a
+  run's result depends neither on the worker count nor on the order in which
+  runs finish, and growing ``runs`` keeps the runs already done.
+- Work goes out in chunks of runs; a chunk runs every controller through
+  :func:`ftcarm.simulate.simulate_batch` (numba threads set to 1, so that
+  workers x threads = cores) and comes back as a table that the calling
+  process writes as one part file, atomically (temporary name, then
+  ``os.replace``). Running again completes only the missing runs.
+- The spec hash covers everything that changes a result (the base scenario
+  as loaded, controllers, seed, parameters, the ftcarm version) and nothing
+  that does not (``name``, ``description``, ``runs``, ``chunk``). Part files
+  carry it in their names, ``manifest.json`` records it, and a folder that
+  holds another hash's results is refused (``fresh=True`` discards them).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import hashlib
+import json
+import math
+import os
+import sys
+import threading
+import time
+import zlib
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ._toml import Reader, builtin_names, parse, resolve
+from .errors import ConfigError
+from .faults import Efficiency, Friction, fault_arrays
+from .metrics import Phase
+from .reference import joint_reference
+from .scenario import Scenario, load_scenario
+from .simulate import SimResult, sample_count, simulate_batch
+
+FORMAT = 1  # of the spec hash and the part files; bump when either changes meaning
+MANIFEST = "manifest.json"
+RESULTS = "results.parquet"
+PART_PREFIX = "part-"
+_TMP_MARK = ".tmp-"
+
+# --------------------------------------------------------------------------- distributions
+
+
+@dataclass(frozen=True)
+class Fixed:
+    """Always ``value``."""
+
+    value: float
+
+    def describe(self) -> str:
+        return f"{self.value:g}"
+
+
+@dataclass(frozen=True)
+class Uniform:
+    """``U(low, high)``."""
+
+    low: float
+    high: float
+
+    def draw(self, rng: np.random.Generator) -> float:
+        return float(rng.uniform(self.low, self.high))
+
+    def describe(self) -> str:
+        return f"U({self.low:g}, {self.high:g})"
+
+
+@dataclass(frozen=True)
+class LogUniform:
+    """``exp(U(log low, log high))``: uniform in the logarithm, ``0 < low``."""
+
+    low: float
+    high: float
+
+    def draw(self, rng: np.random.Generator) -> float:
+        return float(np.exp(rng.uniform(np.log(self.low), np.log(self.high))))
+
+    def describe(self) -> str:
+        return f"logU({self.low:g}, {self.high:g})"
+
+
+@dataclass(frozen=True)
+class Grid:
+    """One of ``values``: grids combine as a Cartesian product, cycled over the runs."""
+
+    values: tuple[float, ...]
+
+    def describe(self) -> str:
+        return "grid [" + ", ".join(f"{v:g}" for v in self.values) + "]"
+
+
+Distribution = Fixed | Uniform | LogUniform | Grid
+DISTRIBUTIONS = ("fixed", "uniform", "loguniform", "grid")
+
+
+@dataclass(frozen=True)
+class ParamInfo:
+    """What a sweep parameter does to the base scenario, its unit and its range."""
+
+    doc: str
+    unit: str
+    low: float | None = None  # inclusive
+    high: float | None = None  # inclusive; "duration": the base scenario's duration
+    positive: bool = False
+    random: bool = True  # False: fixed values or grids only
+
+
+PARAMETERS: dict[str, ParamInfo] = {
+    "friction_onset": ParamInfo("onset of the friction fault(s)", "s", 0.0, math.inf),
+    "efficiency_onset": ParamInfo("onset of the efficiency fault", "s", 0.0, math.inf),
+    "alpha": ParamInfo("actuator efficiency after its onset, every joint", "", 0.0, 1.0),
+    "friction_scale": ParamInfo(
+        "multiplies viscous b and Coulomb c of the friction fault(s)", "", positive=True
+    ),
+    "mass_scale": ParamInfo(
+        "multiplies the plant's mass_scale (payload: masses and inertias)", "", positive=True
+    ),
+    "lambda_scale": ParamInfo("multiplies lambda of every controller", "", positive=True),
+    "eta_scale": ParamInfo("multiplies eta of every controller", "", positive=True),
+    "k_scale": ParamInfo("multiplies k of every controller", "", positive=True),
+    "sample_time": ParamInfo(
+        "controller period Ts (must divide the duration)", "s", positive=True, random=False
+    ),
+}
+"""Sweep parameters by name: every ``*_scale`` multiplies the base scenario's value."""
+
+
+# --------------------------------------------------------------------------- the spec
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A validated sweep: a base scenario and how each run departs from it."""
+
+    name: str
+    base: Scenario
+    controllers: tuple[str, ...]
+    parameters: tuple[tuple[str, Distribution], ...]  # in file order (grids: slowest first)
+    runs: int
+    seed: int
+    chunk: int | None = None  # runs per task; None: chosen from the work and the workers
+    description: str = ""
+    source: str = "<memory>"
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        return tuple(name for name, _ in self.parameters)
+
+    @property
+    def grid_size(self) -> int:
+        return math.prod(len(d.values) for _, d in self.parameters if isinstance(d, Grid))
+
+    @property
+    def n_joints(self) -> int:
+        return self.base.arm.n
+
+    @property
+    def n_phases(self) -> int:
+        return len(phase_edges(self.base)) - 1
+
+    @functools.cached_property
+    def hash(self) -> str:
+        """16 hex digits of SHA-256 over what determines the results (:func:`spec_identity`)."""
+        text = json.dumps(spec_identity(self), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    def replace(self, **changes: Any) -> SweepSpec:
+        return dataclasses.replace(self, **changes)
+
+
+def list_sweeps() -> list[str]:
+    return builtin_names("sweeps")
+
+
+def load_sweep(name_or_path: str | Path) -> SweepSpec:
+    """Load a sweep spec by built-in name or from a TOML path; validated."""
+    source, text = resolve(name_or_path, "sweeps")
+    builtin = source.endswith("(built-in)")
+    base_dir = None if builtin else Path(name_or_path).parent
+    stem = str(name_or_path) if builtin else Path(name_or_path).stem
+    return sweep_from_dict(parse(source, text), source, base_dir, default_name=stem)
+
+
+def sweep_from_dict(
+    data: dict[str, Any], source: str, base_dir: Path | None = None, default_name: str = "sweep"
+) -> SweepSpec:
+    top = Reader(source, data)
+    name = top.string("name", default_name)
+    if not name or any(c in name for c in "/\\\0") or name in (".", ".."):
+        raise top.error("name", f"must be usable as a folder name, got {name!r}")
+    description = top.string("description", "")
+    base = _load_base(top.string("scenario"), base_dir, top)
+    controllers = _controllers(top, base)
+    runs = top.number("runs", integer=True, min=1)
+    seed = top.number("seed", 0, integer=True, min=0)
+    chunk = top.number("chunk", 0, integer=True, min=0) or None
+    params = top.sub("parameters")
+    parameters = tuple((key, _parameter(params, key, base)) for key in params.table)
+    params.done()
+    top.done()
+    spec = SweepSpec(
+        name=name, base=base, controllers=controllers, parameters=parameters, runs=runs,
+        seed=seed, chunk=chunk, description=description, source=source,
+    )  # fmt: skip
+    _check_runs_buildable(spec)
+    return spec
+
+
+def _load_base(name: str, base_dir: Path | None, top: Reader) -> Scenario:
+    try:
+        if base_dir is not None and not Path(name).is_absolute() and (base_dir / name).is_file():
+            return load_scenario(base_dir / name)
+        return load_scenario(name)
+    except ConfigError as exc:
+        if exc.key:  # an error inside the scenario file names that file and its key
+            raise
+        raise top.error("scenario", f"{name!r}: {exc.message}") from None
+
+
+def _controllers(top: Reader, base: Scenario) -> tuple[str, ...]:
+    value = top.raw("controllers", list(base.controllers))
+    if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
+        raise top.error("controllers", "expected a non-empty list of controller names")
+    for i, c in enumerate(value):
+        if c not in base.controllers:
+            known = ", ".join(base.controllers)
+            msg = f"{c!r} is not in scenario {base.name!r} ({known})"
+            raise top.error(f"controllers[{i}]", msg)
+    if len(set(value)) != len(value):
+        raise top.error("controllers", "names a controller twice")
+    return tuple(value)
+
+
+def _parameter(params: Reader, key: str, base: Scenario) -> Distribution:
+    if key not in PARAMETERS:
+        known = ", ".join(PARAMETERS)
+        raise params.error(key, f"unknown sweep parameter (known: {known})")
+    info = PARAMETERS[key]
+    kinds = {Friction: "friction", Efficiency: "efficiency"}
+    needs = {"friction_onset": Friction, "friction_scale": Friction, "efficiency_onset": Efficiency,
+             "alpha": Efficiency}  # fmt: skip
+    if key in needs and not any(isinstance(f, needs[key]) for f in base.faults):
+        raise params.error(key, f"scenario {base.name!r} has no {kinds[needs[key]]} fault to vary")
+    if key == "alpha" and sum(isinstance(f, Efficiency) for f in base.faults) > 1:
+        raise params.error(key, f"scenario {base.name!r} has several efficiency faults")
+    hi = base.simulation.duration if info.high == math.inf else info.high
+
+    def number(r: Reader, name: str, value: Any = None) -> float:
+        """``r[name]``, or ``value`` reported as ``r[name]`` (a bare number, a grid entry)."""
+        one = r if value is None else Reader(r.source, {name: value}, r.prefix)
+        return one.number(name, min=info.low, max=hi, positive=info.positive)
+
+    raw = params.raw(key)
+    if isinstance(raw, (int, float)) and not isinstance(raw, bool):
+        out: Distribution = Fixed(number(params, key, raw))
+        if key == "sample_time":
+            _check_sample_time(params, key, out.value, base)
+        return out
+    if not isinstance(raw, dict):
+        raise params.error(key, "expected a number or a table such as { dist = 'uniform', ... }")
+    r = params.sub(key)
+    allowed = DISTRIBUTIONS if info.random else ("fixed", "grid")
+    dist = r.string("dist", choices=allowed)
+    if dist == "fixed":
+        out = Fixed(number(r, "value"))
+        if key == "sample_time":
+            _check_sample_time(r, "value", out.value, base)
+    elif dist == "grid":
+        values = r.raw("values")
+        if not isinstance(values, list) or not values:
+            raise r.error("values", "expected a non-empty list of numbers")
+        names = [f"values[{i}]" for i in range(len(values))]
+        out = Grid(tuple(number(r, k, v) for k, v in zip(names, values, strict=True)))
+        if key == "sample_time":
+            for k, v in zip(names, out.values, strict=True):
+                _check_sample_time(r, k, v, base)
+    else:
+        low, high = number(r, "low"), number(r, "high")
+        if low > high:
+            raise r.error("high", f"must be >= low ({low:g}), got {high:g}")
+        if dist == "loguniform" and not low > 0:
+            raise r.error("low", f"must be > 0 for a log-uniform distribution, got {low:g}")
+        out = Uniform(low, high) if dist == "uniform" else LogUniform(low, high)
+    r.done()
+    return out
+
+
+def _check_sample_time(r: Reader, key: str, ts: float, base: Scenario) -> None:
+    """``ts`` must divide the duration, and the reference must be feasible at its samples."""
+    T = base.simulation.duration
+    steps = T / ts
+    if ts > T or abs(steps - round(steps)) > 1e-9 * steps:
+        raise r.error(key, f"{ts:g} s does not divide the duration {T:g} s into whole samples")
+    t = np.arange(sample_count(T, ts)) * ts
+    try:
+        joint_reference(base.arm, base.reference, t)
+    except (ValueError, ConfigError) as exc:
+        msg = exc.message if isinstance(exc, ConfigError) else str(exc)
+        raise r.error(key, f"trajectory not feasible: {msg}") from None
+
+
+def _check_runs_buildable(spec: SweepSpec) -> None:
+    """Build run 0's scenario: whatever would fail in every run fails here, at load time."""
+    sc = run_scenario(spec, 0)
+    try:  # the scenario loader lets through faults that the simulator cannot combine
+        fault_arrays(sc.faults, sc.arm.n)
+    except ValueError as exc:
+        raise ConfigError(spec.base.source, "faults", str(exc)) from None
+
+
+# --------------------------------------------------------------------------- runs
+
+
+def run_parameters(spec: SweepSpec, index: int) -> dict[str, float]:
+    """Parameter values of run ``index``; depends only on the spec and ``index``.
+
+    Grids: the Cartesian product of every grid's values, in file order with the
+    last grid varying fastest (like :func:`itertools.product`), cycled:
+    run ``index`` takes combination ``index mod grid_size``. Random parameters:
+    one draw from ``default_rng([seed, index, crc32(name)])``, so adding or
+    reordering parameters leaves the other parameters' draws unchanged.
+    """
+    grids = [(n, d) for n, d in spec.parameters if isinstance(d, Grid)]
+    combo: dict[str, float] = {}
+    rest = index % spec.grid_size
+    for name, d in reversed(grids):
+        rest, pos = divmod(rest, len(d.values))
+        combo[name] = d.values[pos]
+    out: dict[str, float] = {}
+    for name, d in spec.parameters:
+        if isinstance(d, Fixed):
+            out[name] = d.value
+        elif isinstance(d, Grid):
+            out[name] = combo[name]
+        else:
+            rng = np.random.default_rng([spec.seed, index, zlib.crc32(name.encode())])
+            out[name] = d.draw(rng)
+    return out
+
+
+def run_scenario(spec: SweepSpec, index: int, params: dict[str, float] | None = None) -> Scenario:
+    """The base scenario with run ``index``'s parameters applied, for the spec's controllers."""
+    p = run_parameters(spec, index) if params is None else params
+    base = spec.base
+    n = base.arm.n
+    faults = []
+    for f in base.faults:
+        if isinstance(f, Friction):
+            s = p.get("friction_scale")
+            if s is not None:
+                f = dataclasses.replace(
+                    f, viscous=tuple(v * s for v in f.viscous),
+                    coulomb=tuple(c * s for c in f.coulomb),
+                )  # fmt: skip
+            if "friction_onset" in p:
+                f = dataclasses.replace(f, onset=p["friction_onset"])
+        elif isinstance(f, Efficiency):
+            if "alpha" in p:
+                f = dataclasses.replace(f, alpha=(p["alpha"],) * n)
+            if "efficiency_onset" in p:
+                f = dataclasses.replace(f, onset=p["efficiency_onset"])
+        faults.append(f)
+    controllers = {}
+    for c in spec.controllers:
+        gains = base.controllers[c]
+        for key, attr in (("lambda_scale", "lam"), ("eta_scale", "eta"), ("k_scale", "k")):
+            if key in p:
+                scaled = tuple(g * p[key] for g in getattr(gains, attr))
+                gains = dataclasses.replace(gains, **{attr: scaled})
+        controllers[c] = gains
+    sim = base.simulation
+    if "sample_time" in p:
+        sim = dataclasses.replace(sim, sample_time=p["sample_time"])
+    return base.replace(
+        name=f"{spec.name}#{index}", faults=tuple(faults), controllers=controllers,
+        simulation=sim, mass_scale=base.mass_scale * p.get("mass_scale", 1.0),
+    )  # fmt: skip
+
+
+def phase_edges(sc: Scenario) -> list[float]:
+    """Edges of the metric phases ``[0, t1), [t1, t2), ..., [t_last, T]``.
+
+    Like :meth:`Scenario.phases` but with a fixed count, so that every run has
+    the same columns: one inner edge per fault kind present (friction,
+    efficiency), at its onset clipped to ``[0, T]``, in time order. Where the
+    onsets are distinct and inside ``(0, T)`` the phases are exactly
+    ``sc.phases()``; otherwise a window can be empty (its RMSE is NaN).
+    Fixed ``[metrics] phases`` in the base scenario are used as they are.
+    """
+    T = sc.simulation.duration
+    if sc.phase_bounds is not None:
+        return [0.0, *(b for b in sc.phase_bounds if 0.0 < b < T), T]
+    inner = []
+    for kind in (Friction, Efficiency):
+        onsets = [f.onset for f in sc.faults if isinstance(f, kind)]
+        if onsets:
+            inner.append(min(max(onsets[0], 0.0), T))
+    return [0.0, *sorted(inner), T]
+
+
+def status_of(result: SimResult) -> str:
+    """``"ok"``, ``"diverged"`` or ``"non-finite state"``."""
+    return result.status
+
+
+def columns(spec: SweepSpec) -> list[tuple[str, str]]:
+    """``(name, type)`` of every result column, in order (docs/sweeps.md)."""
+    n, P = spec.n_joints, spec.n_phases
+    cols = [("run", "int64"), ("controller", "string")]
+    cols += [(name, "float64") for name in spec.param_names]
+    cols += [("status", "string")]
+    cols += [(f"rmse_deg_{j + 1}", "float64") for j in range(n)]
+    cols += [(f"rmse_deg_phase{p + 1}_j{j + 1}", "float64") for p in range(P) for j in range(n)]
+    cols += [(f"phase{p + 1}_t0", "float64") for p in range(P)]
+    cols += [("message", "string")]
+    return cols
+
+
+def schema(spec: SweepSpec) -> Any:
+    import pyarrow as pa
+
+    types = {"int64": pa.int64(), "float64": pa.float64(), "string": pa.string()}
+    meta = {"ftcarm.sweep": spec.name, "ftcarm.spec_hash": spec.hash}
+    return pa.schema([(name, types[t]) for name, t in columns(spec)], metadata=meta)
+
+
+_KERNEL_LOCK = threading.Lock()  # numba's workqueue layer forbids concurrent parallel calls
+
+
+def run_chunk(spec: SweepSpec, runs: Sequence[int], threads: int | None = 1) -> Any:
+    """Simulate ``runs`` under every controller of ``spec``: a table of ``len(runs) x controllers``.
+
+    ``threads`` sets numba's thread count for this thread first (1 in worker
+    processes, so that workers x threads = cores; None leaves it as it is).
+    Rows come run by run, controllers in spec order.
+    """
+    import numba
+    import pyarrow as pa
+
+    if threads is not None:
+        numba.set_num_threads(threads)
+    runs = [int(i) for i in runs]
+    params = [run_parameters(spec, i) for i in runs]
+    scenarios = [run_scenario(spec, i, p) for i, p in zip(runs, params, strict=True)]
+    with _KERNEL_LOCK:
+        results = {c: simulate_batch(scenarios, c) for c in spec.controllers}
+    rows: dict[str, list[Any]] = {name: [] for name, _ in columns(spec)}
+    n, P = spec.n_joints, spec.n_phases
+    for k, (index, sc) in enumerate(zip(runs, scenarios, strict=True)):
+        edges = phase_edges(sc)
+        phases = [Phase(edges[i], edges[i + 1], closed=i == P - 1) for i in range(P)]
+        for c in spec.controllers:
+            res = results[c][k]
+            rows["run"].append(index)
+            rows["controller"].append(c)
+            for name in spec.param_names:
+                rows[name].append(params[k][name])
+            status = status_of(res)
+            rows["status"].append(status)
+            overall, per_phase = _rmse(res, phases, ok=status == "ok", n=n)
+            for j in range(n):
+                rows[f"rmse_deg_{j + 1}"].append(overall[j])
+                for p in range(P):
+                    rows[f"rmse_deg_phase{p + 1}_j{j + 1}"].append(per_phase[p][j])
+            for p in range(P):
+                rows[f"phase{p + 1}_t0"].append(edges[p])
+            rows["message"].append(res.message)
+    return pa.table(rows, schema=schema(spec))
+
+
+def _rmse(res: SimResult, phases: list[Phase], ok: bool, n: int) -> tuple[Any, list[Any]]:
+    nan = np.full(n, np.nan)
+    if not ok:
+        return nan, [nan] * len(phases)
+    per_phase = []
+    for ph in phases:
+        if ph.mask(res.t).any():
+            per_phase.append(res.rmse(t0=ph.t0, t1=None if ph.closed else ph.t1))
+        else:  # an empty window: onsets that coincide or lie outside [0, T]
+            per_phase.append(nan)
+    return res.rmse(), per_phase
+
+
+# --------------------------------------------------------------------------- identity
+
+
+def spec_identity(spec: SweepSpec) -> dict[str, Any]:
+    """What the spec hash covers: everything that changes a run's result, nothing else."""
+    from . import __version__
+
+    return {
+        "format": FORMAT,
+        "ftcarm": __version__,
+        "scenario": _canonical(spec.base),
+        "controllers": list(spec.controllers),
+        "seed": spec.seed,
+        "parameters": [[name, type(d).__name__, _canonical(d)] for name, d in spec.parameters],
+    }
+
+
+_NOT_HASHED = {"name", "description", "source"}
+
+
+def _canonical(obj: Any) -> Any:
+    """Plain JSON data for a scenario (dataclasses, tuples, arrays), labels left out."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        out = {"__type__": type(obj).__name__}
+        for f in dataclasses.fields(obj):
+            if f.init and f.name not in _NOT_HASHED:
+                out[f.name] = _canonical(getattr(obj, f.name))
+        return out
+    if isinstance(obj, dict):
+        return {str(k): _canonical(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_canonical(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _canonical(obj.tolist())
+    if isinstance(obj, (bool, int, str)) or obj is None:
+        return obj
+    if isinstance(obj, (float, np.floating)):
+        return repr(float(obj))  # exact, and inf/nan as text
+    raise TypeError(f"cannot hash a {type(obj).__name__}")  # pragma: no cover
+
+
+# --------------------------------------------------------------------------- the folder
+
+
+class Store:
+    """A results folder: manifest, part files of one spec hash, the consolidated table."""
+
+    def __init__(self, spec: SweepSpec, out_dir: Path) -> None:
+        self.spec = spec
+        self.dir = Path(out_dir)
+        self.hash = spec.hash
+
+    # parts ----------------------------------------------------------------
+    def part_name(self, runs: Sequence[int]) -> str:
+        return f"{PART_PREFIX}{self.hash}-{min(runs):06d}-{max(runs):06d}.parquet"
+
+    def parts(self) -> list[Path]:
+        return sorted(self.dir.glob(f"{PART_PREFIX}{self.hash}-*.parquet"))
+
+    def foreign_parts(self) -> list[Path]:
+        ours = set(self.parts())
+        return [p for p in self.dir.glob(f"{PART_PREFIX}*.parquet") if p not in ours]
+
+    def write_part(self, table: Any, runs: Sequence[int]) -> Path:
+        path = self.dir / self.part_name(runs)
+        _atomic_parquet(table, path)
+        return path
+
+    def done_runs(self) -> set[int]:
+        """Runs with a row for every controller in the part files (unreadable parts ignored)."""
+        import pyarrow.parquet as pq
+
+        seen: dict[int, set[str]] = {}
+        for path in self.parts():
+            try:
+                t = pq.read_table(path, columns=["run", "controller"])
+            except Exception as exc:  # a damaged part counts as missing; it gets rewritten
+                print(f"ftcarm sweep: ignoring unreadable {path.name}: {exc}", file=sys.stderr)
+                continue
+            for r, c in zip(t["run"].to_pylist(), t["controller"].to_pylist(), strict=True):
+                seen.setdefault(r, set()).add(c)
+        want = set(self.spec.controllers)
+        return {r for r, cs in seen.items() if want <= cs}
+
+    def read(self, runs: int) -> Any:
+        """Every row of runs ``0..runs-1`` from the parts: sorted, one per (run, controller)."""
+        import pyarrow as pa
+        import pyarrow.compute as pc
+        import pyarrow.parquet as pq
+
+        sch = schema(self.spec)
+        tables = []
+        for path in self.parts():
+            try:
+                tables.append(pq.read_table(path, schema=sch))
+            except Exception:  # reported by done_runs
+                continue
+        if not tables:
+            return sch.empty_table()
+        t = pa.concat_tables(tables)
+        t = t.filter(pc.less(t["run"], runs))
+        ctrl = pc.index_in(t["controller"], value_set=pa.array(self.spec.controllers))
+        key = t["run"].to_numpy() * len(self.spec.controllers) + ctrl.to_numpy()
+        _, first = np.unique(key, return_index=True)  # sorted keys, first occurrence
+        return t.take(pa.array(first)).replace_schema_metadata(sch.metadata)
+
+    # manifest -------------------------------------------------------------
+    def open(self, fresh: bool) -> None:
+        """Create the folder; refuse (or with ``fresh`` clear) results of another spec hash."""
+        self.dir.mkdir(parents=True, exist_ok=True)
+        path = self.dir / MANIFEST
+        old = None
+        if path.exists():
+            try:
+                old = json.loads(path.read_text(encoding="utf-8")).get("spec_hash")
+            except (OSError, ValueError, AttributeError):
+                old = "<unreadable>"
+        stale = (old is not None and old != self.hash) or bool(self.foreign_parts())
+        if stale and not fresh:
+            raise ConfigError(
+                self.spec.source, "",
+                f"{self.dir} holds results of a different spec (hash {old or 'in part names'}, "
+                f"this spec {self.hash}); pass --fresh (fresh=True) to discard them, "
+                "or choose another --out",
+            )  # fmt: skip
+        if fresh:
+            self.clear()
+        self._clean_temporaries()
+        if old != self.hash or fresh:
+            manifest = {
+                "sweep": self.spec.name, "spec_hash": self.hash, "source": self.spec.source,
+                "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                "identity": spec_identity(self.spec),
+            }  # fmt: skip
+            _atomic_text(json.dumps(manifest, indent=2) + "\n", path)
+
+    def clear(self) -> None:
+        """Remove what a sweep writes here (parts of any hash, results, summary, figures)."""
+        from .sweep_report import OUTPUTS
+
+        for p in self.dir.glob(f"{PART_PREFIX}*.parquet"):
+            p.unlink()
+        for name in (MANIFEST, RESULTS, *OUTPUTS):
+            (self.dir / name).unlink(missing_ok=True)
+
+    def _clean_temporaries(self) -> None:
+        """Remove temporary files left by a killed process (whose pid is no longer alive)."""
+        for p in self.dir.glob(f".*{_TMP_MARK}*"):
+            pid = p.name.rsplit(_TMP_MARK, 1)[-1].split(".")[0]
+            if pid.isdigit() and not _alive(int(pid)):
+                p.unlink(missing_ok=True)
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # pragma: no cover - someone else's process
+        return True
+    return True
+
+
+def _tmp_path(path: Path) -> Path:
+    return path.with_name(f".{path.name}{_TMP_MARK}{os.getpid()}.{threading.get_ident()}")
+
+
+def _atomic_parquet(table: Any, path: Path) -> None:
+    import pyarrow.parquet as pq
+
+    tmp = _tmp_path(path)
+    try:
+        pq.write_table(table, tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def _atomic_text(text: str, path: Path) -> None:
+    tmp = _tmp_path(path)
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+# --------------------------------------------------------------------------- execution
+
+
+def chunks(runs: Sequence[int], size: int) -> list[list[int]]:
+    """Consecutive groups of ``size`` runs (the last may be shorter)."""
+    runs = list(runs)
+    return [runs[i : i + size] for i in range(0, len(runs), size)]
+
+
+def default_workers() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def _chunk_size(spec: SweepSpec, n_missing: int, parallel: int) -> int:
+    if spec.chunk:
+        return spec.chunk
+    # About four chunks per worker (load balance), at most 25 runs (progress, resume granularity).
+    return max(1, min(25, math.ceil(n_missing / (4 * max(parallel, 1)))))
+
+
+def _init_worker() -> None:  # pragma: no cover - runs in the worker processes
+    """One numba thread per worker process; end the process when its parent is gone.
+
+    A pool worker blocks on a queue whose write end it holds itself, so a parent
+    killed with SIGKILL would leave it waiting forever: a watchdog thread ends it
+    once it is re-parented (within a second, or when the chunk in hand returns).
+    """
+    import numba
+
+    numba.set_num_threads(1)
+    parent = os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="ftcarm-parent-watch", daemon=True).start()
+
+
+Done = Callable[[list[int], Any], None]
+
+
+def _run_local(spec: SweepSpec, work: list[list[int]], workers: int, done: Done) -> None:
+    """Run the chunks in this process (1 worker) or in a pool of ``workers`` processes."""
+    if workers == 1:
+        import numba
+
+        before = numba.get_num_threads()
+        try:
+            for runs in work:
+                done(runs, run_chunk(spec, runs, threads=1))
+        finally:
+            numba.set_num_threads(before)
+        return
+    import multiprocessing
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    # spawn, not fork: a forked child of a process whose OpenMP/TBB threads are running can hang.
+    ctx = multiprocessing.get_context("spawn")
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker)
+    try:
+        pending = {pool.submit(run_chunk, spec, runs, 1): runs for runs in work}
+        while pending:
+            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                done(pending.pop(fut), fut.result())
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _run_dask(spec: SweepSpec, work: list[list[int]], scheduler: str, done: Done) -> None:
+    """Run the chunks on an existing dask.distributed cluster; this process writes the parts."""
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise ConfigError(
+            "--scheduler", scheduler, "needs dask.distributed: pip install 'ftcarm[cluster]'"
+        ) from None
+    try:
+        # The connect timeout is dask's (distributed.comm.timeouts.connect, 30 s by default).
+        client = Client(scheduler, set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise ConfigError("--scheduler", scheduler, f"cannot connect: {exc}") from None
+    futures = []
+    try:
+        [spec_f] = client.scatter([spec], broadcast=True, hash=False)
+        for runs in work:
+            key = f"ftcarm-sweep-{spec.hash}-{runs[0]}-{runs[-1]}"
+            futures.append(client.submit(run_chunk, spec_f, runs, 1, key=key, pure=False))
+        runs_of = {f.key: runs for f, runs in zip(futures, work, strict=True)}
+        for fut in as_completed(futures, loop=client.loop):
+            done(runs_of[fut.key], fut.result())
+            fut.release()
+    finally:
+        if futures:
+            client.cancel(futures)
+        client.close()
+
+
+def run_sweep(
+    spec: SweepSpec,
+    out_dir: str | Path,
+    runs: int | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress: bool = True,
+    fresh: bool = False,
+    summary: bool = True,
+) -> Any:
+    """Run the runs ``0..runs-1`` of ``spec`` that ``out_dir`` lacks; return all as a table.
+
+    ``workers``: processes on this machine (default: every core); ``scheduler``:
+    the address of a dask.distributed scheduler (``tcp://host:8786``) to run on
+    instead. ``progress``: a tqdm bar on stderr (shown only when stderr is a
+    terminal). ``fresh``: discard the results of another spec in ``out_dir``
+    instead of refusing. ``summary``: write summary.md and the box plots.
+    Returns a :class:`pyarrow.Table`, one row per (run, controller), sorted;
+    also written to ``out_dir/results.parquet``.
+    """
+    n_runs = spec.runs if runs is None else runs
+    if isinstance(n_runs, bool) or not isinstance(n_runs, int) or n_runs < 1:
+        raise ConfigError("--runs", "", f"must be a whole number >= 1, got {n_runs!r}")
+    if scheduler is not None and workers is not None:
+        msg = "is for this machine; with --scheduler the cluster decides"
+        raise ConfigError("--workers", "", msg)
+    if workers is not None and (isinstance(workers, bool) or workers < 1):
+        raise ConfigError("--workers", "", f"must be >= 1, got {workers!r}")
+    store = Store(spec, Path(out_dir))
+    store.open(fresh)
+    have = store.done_runs()
+    missing = [i for i in range(n_runs) if i not in have]
+    parallel = workers or default_workers()
+    work = chunks(missing, _chunk_size(spec, len(missing), parallel))
+    if progress and have and missing:
+        print(
+            f"ftcarm sweep: {n_runs - len(missing)} of {n_runs} runs already in {store.dir}; "
+            f"running {len(missing)}",
+            file=sys.stderr,
+        )
+    if work:
+        with _progress(progress, n_runs, n_runs - len(missing)) as bar:
+
+            def done(chunk_runs: list[int], table: Any) -> None:
+                store.write_part(table, chunk_runs)
+                bar.update(len(chunk_runs))
+
+            if scheduler is not None:
+                _run_dask(spec, work, scheduler, done)
+            else:
+                _run_local(spec, work, min(parallel, len(work)), done)
+    table = store.read(n_runs)
+    _atomic_parquet(table, store.dir / RESULTS)
+    if summary:
+        from .sweep_report import write_summary
+
+        write_summary(spec, table, store.dir)
+    return table
+
+
+class _progress:
+    """A tqdm bar on stderr when ``enabled`` and stderr is a terminal; a no-op otherwise."""
+
+    def __init__(self, enabled: bool, total: int, initial: int) -> None:
+        self.bar = None
+        if enabled:
+            from tqdm import tqdm
+
+            # disable=None: tqdm turns itself off when stderr is not a terminal.
+            self.bar = tqdm(
+                total=total, initial=initial, unit="run", file=sys.stderr, disable=None,
+                desc="sweep", dynamic_ncols=True,
+            )  # fmt: skip
+
+    def __enter__(self) -> _progress:
+        return self
+
+    def update(self, n: int) -> None:
+        if self.bar is not None:
+            self.bar.update(n)
+
+    def __exit__(self, *exc: object) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+__all__ = [
+    "PARAMETERS",
+    "Fixed",
+    "Grid",
+    "LogUniform",
+    "SweepSpec",
+    "Uniform",
+    "columns",
+    "list_sweeps",
+    "load_sweep",
+    "phase_edges",
+    "run_chunk",
+    "run_parameters",
+    "run_scenario",
+    "run_sweep",
+]

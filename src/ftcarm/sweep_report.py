@@ -1,0 +1,286 @@
+"""Summaries of a sweep's results table: summary.md, box plots, paired win rates.
+
+``write_summary(spec, table, out_dir)`` writes ``summary.md`` (status counts,
+quantiles of RMSE per joint and controller, overall and per phase, how often
+each controller beats the first one, paired by run) and two PNG box plots.
+Pure NumPy over the :mod:`pyarrow` table; figures on an Agg canvas, never
+through pyplot (as :mod:`ftcarm.plots`).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .plots import COLORS, DISPLAY_NAMES
+
+if TYPE_CHECKING:
+    from .sweep import SweepSpec
+
+QUANTILES = (5, 25, 50, 75, 95)
+BOXPLOT = "rmse_boxplot.png"
+PHASE_BOXPLOT = "rmse_phase_boxplot.png"
+SUMMARY = "summary.md"
+OUTPUTS = (SUMMARY, BOXPLOT, PHASE_BOXPLOT)
+STATUSES = ("ok", "diverged", "non-finite state")
+
+
+def display(controller: str) -> str:
+    return DISPLAY_NAMES.get(controller, controller)
+
+
+def by_run(table: Any, controller: str, column: str) -> tuple[np.ndarray, np.ndarray]:
+    """``(runs, values)`` of one controller's column, sorted by run."""
+    import pyarrow.compute as pc
+
+    t = table.filter(pc.equal(table["controller"], controller))
+    runs = t["run"].to_numpy()
+    col = t[column]
+    values = col.to_numpy(zero_copy_only=False)
+    order = np.argsort(runs, kind="stable")
+    return runs[order], values[order]
+
+
+def ok_values(table: Any, controller: str, column: str) -> np.ndarray:
+    """The column's values over the controller's runs that finished (status "ok")."""
+    _, status = by_run(table, controller, "status")
+    _, v = by_run(table, controller, column)
+    v = v[status == "ok"].astype(float)
+    return v[np.isfinite(v)]
+
+
+def win_rates(table: Any, challenger: str, baseline: str, columns: list[str]) -> dict[str, Any]:
+    """How often ``challenger`` has a lower value than ``baseline``, paired by run.
+
+    Per column, and for all columns at once (lower on every one). A run that
+    did not finish counts as an infinite RMSE; runs where both failed are left
+    out. Returns ``{"n": pairs, "per_column": [share...], "all": share}``.
+    """
+    runs_c, st_c = by_run(table, challenger, "status")
+    runs_b, st_b = by_run(table, baseline, "status")
+    _, ic, ib = np.intersect1d(runs_c, runs_b, return_indices=True)
+    both_failed = (st_c[ic] != "ok") & (st_b[ib] != "ok")
+    keep = ~both_failed
+    wins = []
+    for col in columns:
+        vc = by_run(table, challenger, col)[1][ic].astype(float)
+        vb = by_run(table, baseline, col)[1][ib].astype(float)
+        vc = np.where((st_c[ic] == "ok") & np.isfinite(vc), vc, np.inf)
+        vb = np.where((st_b[ib] == "ok") & np.isfinite(vb), vb, np.inf)
+        wins.append((vc < vb)[keep])
+    n = int(keep.sum())
+    if n == 0 or not wins:
+        return {"n": n, "per_column": [np.nan] * len(columns), "all": np.nan}
+    w = np.array(wins)
+    return {"n": n, "per_column": w.mean(axis=1).tolist(), "all": float(w.all(axis=0).mean())}
+
+
+def _md_table(head: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def _fmt(x: float, digits: int = 3) -> str:
+    return "–" if not np.isfinite(x) else f"{x:.{digits}f}"
+
+
+def _pct(x: float) -> str:
+    return "–" if not np.isfinite(x) else f"{100 * x:.1f} %"
+
+
+def quantile_rows(spec: SweepSpec, table: Any, column: str, label: list[str]) -> list[list[str]]:
+    rows = []
+    for c in spec.controllers:
+        v = ok_values(table, c, column)
+        q = np.percentile(v, QUANTILES) if v.size else np.full(len(QUANTILES), np.nan)
+        mean = v.mean() if v.size else np.nan
+        rows.append([*label, display(c), str(v.size), _fmt(mean), *(_fmt(x) for x in q)])
+    return rows
+
+
+def phase_labels(spec: SweepSpec) -> list[str]:
+    """What each phase column means, for the base scenario's faults."""
+    P = spec.n_phases
+    if spec.base.phase_bounds is not None:
+        edges = [f"{e:g} s" for e in (0.0, *spec.base.phase_bounds, spec.base.simulation.duration)]
+        return [f"[{edges[p]}, {edges[p + 1]}{']' if p == P - 1 else ')'}" for p in range(P)]
+    if P == 1:
+        return ["[0, T]"]
+    ordinal = {1: "1st", 2: "2nd", 3: "3rd"}
+    names = ["0", *(f"{ordinal.get(p, f'{p}th')} onset" for p in range(1, P)), "T"]
+    return [f"[{names[p]}, {names[p + 1]}{']' if p == P - 1 else ')'}" for p in range(P)]
+
+
+def summary_markdown(spec: SweepSpec, table: Any, out_dir: Path | None = None) -> str:
+    n, P = spec.n_joints, spec.n_phases
+    base = spec.base
+    done = len(set(table["run"].to_pylist()))
+    out = [f"# Sweep `{spec.name}`", ""]
+    if spec.description:
+        out += [spec.description, ""]
+    params = ", ".join(f"`{name}` ~ {d.describe()}" for name, d in spec.parameters) or "none"
+    out += [
+        f"- spec: {spec.source}, hash `{spec.hash}`, seed {spec.seed}",
+        f"- base scenario: `{base.name}` ({base.source}), {base.simulation.duration:g} s, "
+        f"Ts = {base.simulation.sample_time:g} s",
+        f"- runs: {done}; controllers: " + ", ".join(display(c) for c in spec.controllers),
+        f"- parameters: {params}",
+        "- phases: "
+        + ", ".join(f"phase{p + 1} = {lab}" for p, lab in enumerate(phase_labels(spec)))
+        + " (the onsets of each run's own faults, in time order)",
+        "",
+        "## Status",
+        "",
+    ]
+    rows = []
+    for c in spec.controllers:
+        _, st = by_run(table, c, "status")
+        other = int(np.sum(~np.isin(st, STATUSES)))
+        rows.append([display(c), *(str(int(np.sum(st == s))) for s in STATUSES), str(other)])
+    out += [_md_table(["controller", *STATUSES, "other"], rows), ""]
+
+    qhead = ["n", "mean", *(f"{q} %" for q in QUANTILES)]
+    out += ["## RMSE per joint (deg), eq. (31), over the whole run", ""]
+    out += ["Quantiles over the runs that finished (status ok).", ""]
+    rows = []
+    for j in range(n):
+        rows += quantile_rows(spec, table, f"rmse_deg_{j + 1}", [f"J{j + 1}"])
+    out += [_md_table(["joint", "controller", *qhead], rows), ""]
+
+    if P > 1:
+        out += ["## RMSE per phase and joint (deg)", ""]
+        rows = []
+        labels = phase_labels(spec)
+        for p in range(P):
+            for j in range(n):
+                col = f"rmse_deg_phase{p + 1}_j{j + 1}"
+                rows += quantile_rows(spec, table, col, [f"phase{p + 1} {labels[p]}", f"J{j + 1}"])
+        out += [_md_table(["phase", "joint", "controller", *qhead], rows), ""]
+
+    baseline = spec.controllers[0]
+    for c in spec.controllers[1:]:
+        out += [f"## {display(c)} against {display(baseline)}, paired by run", ""]
+        out += [
+            f"Share of runs in which {display(c)} has the lower RMSE than {display(baseline)}: "
+            "per joint, and on all joints at once. A run that did not finish counts as an "
+            "infinite RMSE; runs where both failed are left out.",
+            "",
+        ]
+        windows = [("whole run", [f"rmse_deg_{j + 1}" for j in range(n)])]
+        if P > 1:
+            windows += [
+                (f"phase{p + 1}", [f"rmse_deg_phase{p + 1}_j{j + 1}" for j in range(n)])
+                for p in range(P)
+            ]
+        rows = []
+        for label, cols in windows:
+            w = win_rates(table, c, baseline, cols)
+            rows.append([label, str(w["n"]), *(_pct(x) for x in w["per_column"]), _pct(w["all"])])
+        head = ["window", "runs", *(f"J{j + 1}" for j in range(n)), "all joints"]
+        out += [_md_table(head, rows), ""]
+
+    out += ["## Box plots", "", f"![RMSE per joint]({BOXPLOT})", ""]
+    if P > 1:
+        out += [f"![RMSE per phase and joint]({PHASE_BOXPLOT})", ""]
+    return "\n".join(out)
+
+
+def _color(c: str, i: int) -> str:
+    others = ("tab:green", "tab:orange", "tab:purple", "tab:brown")
+    return COLORS.get(c, others[i % len(others)])
+
+
+def boxplot_figure(spec: SweepSpec, table: Any, phases: bool = False) -> Any:
+    """Box plots of RMSE (deg): one panel per joint (and per phase with ``phases``)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    n, P = spec.n_joints, spec.n_phases
+    rows = P if phases else 1
+    fig = Figure(figsize=(3.0 * n, 2.9 * rows + 0.6), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(rows, n, squeeze=False)
+    labels = phase_labels(spec)
+    for p in range(rows):
+        for j in range(n):
+            ax = axes[p, j]
+            col = f"rmse_deg_phase{p + 1}_j{j + 1}" if phases else f"rmse_deg_{j + 1}"
+            data = [ok_values(table, c, col) for c in spec.controllers]
+            names = [display(c) for c in spec.controllers]
+            if not any(d.size for d in data):
+                ax.text(0.5, 0.5, "no finished runs", ha="center", va="center",
+                        transform=ax.transAxes)  # fmt: skip
+                continue
+            box = ax.boxplot(
+                [d if d.size else [np.nan] for d in data], tick_labels=names, whis=(5, 95),
+                patch_artist=True, showfliers=True, flierprops={"markersize": 2, "alpha": 0.4},
+                medianprops={"color": "black"},
+            )  # fmt: skip
+            for i, (patch, c) in enumerate(zip(box["boxes"], spec.controllers, strict=True)):
+                patch.set_facecolor(_color(c, i))
+                patch.set_alpha(0.55)
+            title = f"joint {j + 1}"
+            if phases:
+                title = f"phase{p + 1} {labels[p]}, {title}"
+            ax.set_title(title, fontsize=9)
+            ax.grid(axis="y", alpha=0.3)
+            if j == 0:
+                ax.set_ylabel("RMSE (deg)")
+    runs = len(set(table["run"].to_pylist()))
+    what = "per phase and joint" if phases else "per joint"
+    fig.suptitle(
+        f"Sweep {spec.name}: RMSE {what}, {runs} runs (box 25-75 %, whiskers 5-95 %)",
+        fontsize=10,
+    )
+    return fig
+
+
+def write_summary(spec: SweepSpec, table: Any, out_dir: Path) -> list[Path]:
+    """Write summary.md and the box plots into ``out_dir`` (each file atomically)."""
+    out_dir = Path(out_dir)
+    written = []
+    figures = [(BOXPLOT, False)] + ([(PHASE_BOXPLOT, True)] if spec.n_phases > 1 else [])
+    for name, phases in figures:
+        path = out_dir / name
+        tmp = path.with_name(f".{name}.tmp-{os.getpid()}.png")
+        boxplot_figure(spec, table, phases=phases).savefig(tmp, dpi=110)
+        os.replace(tmp, path)
+        written.append(path)
+    path = out_dir / SUMMARY
+    tmp = path.with_name(f".{SUMMARY}.tmp-{os.getpid()}")
+    tmp.write_text(summary_markdown(spec, table, out_dir), encoding="utf-8")
+    os.replace(tmp, path)
+    written.append(path)
+    return written
+
+
+def terminal_summary(spec: SweepSpec, table: Any, out_dir: Path) -> str:
+    """A few lines for the terminal: status counts, median RMSE, win rates."""
+    n = spec.n_joints
+    runs = len(set(table["run"].to_pylist()))
+    lines = [f"# sweep {spec.name!r} ({spec.source}, hash {spec.hash}): {runs} runs"]
+    head = ["controller", "ok", "failed", *(f"median J{j + 1}" for j in range(n))]
+    rows = []
+    for c in spec.controllers:
+        _, st = by_run(table, c, "status")
+        med = [np.median(v) if v.size else np.nan for v in
+               (ok_values(table, c, f"rmse_deg_{j + 1}") for j in range(n))]  # fmt: skip
+        rows.append([display(c), str(int(np.sum(st == "ok"))), str(int(np.sum(st != "ok")))]
+                    + [_fmt(m) for m in med])  # fmt: skip
+    widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
+    for r in [head, *rows]:
+        lines.append("  ".join(x.rjust(w) for x, w in zip(r, widths, strict=True)))
+    baseline = spec.controllers[0]
+    for c in spec.controllers[1:]:
+        w = win_rates(table, c, baseline, [f"rmse_deg_{j + 1}" for j in range(n)])
+        per = ", ".join(f"J{j + 1} {_pct(x)}" for j, x in enumerate(w["per_column"]))
+        lines.append(
+            f"# {display(c)} beats {display(baseline)} (lower RMSE, paired by run): "
+            f"{per}; all joints at once {_pct(w['all'])}"
+        )
+    lines.append(f"# wrote {out_dir}/ (results.parquet, {', '.join(OUTPUTS)})")
+    return "\n".join(lines)
