@@ -19,7 +19,7 @@ from ._toml import Reader, builtin_names, parse, resolve
 from .arm import Arm, load_arm
 from .controllers import CENTER_LAYOUTS, LAWS, REGISTRY, RBFParams, SMCParams
 from .errors import ConfigError
-from .faults import Efficiency, Fault, Friction
+from .faults import Efficiency, Fault, Friction, fault_arrays
 from .metrics import Phase
 from .reference import CosineLine, joint_reference
 from .simulate import sample_count
@@ -132,6 +132,10 @@ def scenario_from_dict(data: dict[str, Any], source: str, base: Path | None = No
         simulation=sim, description=description, seed=seed, mass_scale=mass_scale,
         phase_bounds=bounds, source=source,
     )  # fmt: skip
+    try:
+        fault_arrays(faults, arm.n)
+    except ValueError as exc:
+        raise top.error("faults", str(exc)) from None
     _check_reachable(sc)
     return sc
 

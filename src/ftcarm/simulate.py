@@ -50,6 +50,7 @@ class SimResult:
     success: bool
     message: str
     phases: tuple[Phase, ...] = field(default=())
+    status: str = "ok"  # "ok", "diverged" or "non-finite state"
 
     @property
     def error(self) -> Array:
@@ -171,7 +172,7 @@ def simulate(scenario: Any, controller: str = "smc_rbf") -> SimResult:
         scenario=scenario.name, controller=controller, t=inp.ref.t, q_ref=inp.ref.q,
         dq_ref=inp.ref.dq, W_final=W, success=status == _loop.OK,
         message=_message(controller, status, k_fail, joint, inp), phases=scenario.phases(),
-        **logs,
+        status=STATUS_TEXT[int(status)], **logs,
     )  # fmt: skip
 
 
@@ -200,7 +201,8 @@ def simulate_batch(scenarios: Any, controller: str = "smc_rbf") -> list[SimResul
                 scenario=scenarios[i].name, controller=controller, t=inp.ref.t, q_ref=inp.ref.q,
                 dq_ref=inp.ref.dq, W_final=W[j], success=status[j] == _loop.OK,
                 message=_message(controller, status[j], fail_k[j], fail_joint[j], inp),
-                phases=scenarios[i].phases(), **{name: logs[name][j, :k] for name in LOGS},
+                phases=scenarios[i].phases(), status=STATUS_TEXT[int(status[j])],
+                **{name: logs[name][j, :k] for name in LOGS},
             )  # fmt: skip
     return [r for r in results if r is not None]
 
