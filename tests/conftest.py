@@ -7,7 +7,7 @@ import dataclasses
 import pytest
 
 from ftcarm.scenario import Scenario, load_scenario
-from ftcarm.simulate import SimResult, simulate
+from ftcarm.simulator import SimResult, simulate
 
 
 @pytest.fixture(scope="session")

@@ -21,7 +21,7 @@ from ftcarm.controllers import arm_tuple
 from ftcarm.faults import Efficiency, Friction, fault_arrays
 from ftcarm.oracles.radau import PlantODE, plant_rhs, simulate_radau
 from ftcarm.scenario import load_scenario
-from ftcarm.simulate import simulate
+from ftcarm.simulator import simulate
 
 # Radau settings for the closed-loop checks: at rtol 1e-8 Radau agrees with
 # rtol 1e-10 to ~1e-11 rad over the full 30 s (docs/integrator.md).

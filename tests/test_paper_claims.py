@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 
 from ftcarm.metrics import correlation
-from ftcarm.simulate import simulate
+from ftcarm.simulator import simulate
 
 
 def _phase(res, t0, t1):

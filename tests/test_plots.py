@@ -14,7 +14,7 @@ from matplotlib.figure import Figure
 
 from ftcarm import plots
 from ftcarm.scenario import load_scenario
-from ftcarm.simulate import simulate
+from ftcarm.simulator import simulate
 
 matplotlib.use("Agg")
 
@@ -156,7 +156,7 @@ def test_plot_result_returns_figure(short):
 
 def test_core_does_not_import_matplotlib():
     code = (
-        "import sys, ftcarm, ftcarm.simulate, ftcarm.scenario, ftcarm.metrics, ftcarm.cli\n"
+        "import sys, ftcarm, ftcarm.simulator, ftcarm.scenario, ftcarm.metrics, ftcarm.cli\n"
         "assert 'matplotlib' not in sys.modules, 'core imported matplotlib'\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)

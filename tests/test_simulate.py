@@ -6,7 +6,7 @@ import dataclasses
 
 import numpy as np
 
-from ftcarm.simulate import simulate, simulate_batch
+from ftcarm.simulator import simulate, simulate_batch
 from tests.conftest import short_scenario
 
 

@@ -177,7 +177,7 @@ def test_outputs_and_summary(reference, tiny):
     for name in ("rmse_boxplot.png", "rmse_phase_boxplot.png"):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # Metrics equal what SMC-independent code computes from a plain simulate() of run 3.
-    from ftcarm.simulate import simulate
+    from ftcarm.simulator import simulate
 
     sc = run_scenario(spec, 3)
     res = simulate(sc, "smc_rbf")

@@ -3,7 +3,7 @@
 from .arm import Arm, Joint, load_arm
 from .errors import ConfigError, SimulationError
 from .scenario import Scenario, load_scenario
-from .simulate import SimResult, simulate, simulate_batch
+from .simulator import SimResult, simulate, simulate_batch
 
 __all__ = [
     "Arm",

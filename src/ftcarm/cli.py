@@ -48,7 +48,7 @@ def _run(args: argparse.Namespace) -> int:
 
     from . import report
     from .scenario import load_scenario
-    from .simulate import simulate
+    from .simulator import simulate
 
     sc = load_scenario(args.scenario)
     names = list(sc.controllers)

@@ -37,7 +37,7 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
     from .faults import Fault
-    from .simulate import SimResult
+    from .simulator import SimResult
 
 DISPLAY_NAMES = {"smc": "SMC", "smc_rbf": "SMC-RBFNN"}
 # The paper (§4.3): black the reference, blue SMC, red SMC-RBFNN.

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from .metrics import correlation
-from .simulate import SimResult
+from .simulator import SimResult
 
 # The paper's Table 2 (RMSE, degrees, on the paper's unpublished arm): a reference only.
 PAPER_TABLE2 = {

@@ -22,7 +22,7 @@ from .errors import ConfigError
 from .faults import Efficiency, Fault, Friction, fault_arrays
 from .metrics import Phase
 from .reference import CosineLine, joint_reference
-from .simulate import sample_count
+from .simulator import sample_count
 
 
 @dataclass(frozen=True)

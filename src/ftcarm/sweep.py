@@ -12,7 +12,7 @@ runs what ``out_dir`` does not hold yet and returns one row per
   run's result depends neither on the worker count nor on the order in which
   runs finish, and growing ``runs`` keeps the runs already done.
 - Work goes out in chunks of runs; a chunk runs every controller through
-  :func:`ftcarm.simulate.simulate_batch` (numba threads set to 1, so that
+  :func:`ftcarm.simulator.simulate_batch` (numba threads set to 1, so that
   workers x threads = cores) and comes back as a table that the calling
   process writes as one part file, atomically (temporary name, then
   ``os.replace``). Running again completes only the missing runs.
@@ -48,7 +48,7 @@ from .faults import Efficiency, Friction, fault_arrays
 from .metrics import Phase
 from .reference import joint_reference
 from .scenario import Scenario, load_scenario
-from .simulate import SimResult, sample_count, simulate_batch
+from .simulator import SimResult, sample_count, simulate_batch
 
 FORMAT = 1  # of the spec hash and the part files; bump when either changes meaning
 MANIFEST = "manifest.json"
