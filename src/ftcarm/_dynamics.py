@@ -30,6 +30,10 @@ import numpy as np
 from numba import njit, prange
 
 _CACHE = True
+# Numba-level inlining of the small helpers of the hot path: it lets Numba drop the
+# reference counting of every array passed between them (about 2x on mass_and_bias_ws,
+# benchmarks/bench_sim.py), at some compile time.
+_INLINE = "always"
 
 
 @njit(cache=_CACHE)
@@ -48,7 +52,7 @@ def make_workspace(n):
     )
 
 
-@njit(cache=_CACHE)
+@njit(cache=_CACHE, inline=_INLINE)
 def frames(dh, q, R, o):
     """Forward kinematics: rotations ``R`` (n+1, 3, 3) and origins ``o`` (n+1, 3).
 
@@ -81,7 +85,7 @@ def frames(dh, q, R, o):
             o[i + 1, r] = o[i, r] + P0 * tx + P1 * ty + P2 * tz
 
 
-@njit(cache=_CACHE)
+@njit(cache=_CACHE, inline=_INLINE)
 def _link_state(dh, com, inertia, q, R, o, c, Iw):
     """Frames plus each link's world COM ``c`` (n, 3) and world inertia ``Iw`` (n, 3, 3)."""
     n = dh.shape[0]
@@ -102,7 +106,7 @@ def _link_state(dh, com, inertia, q, R, o, c, Iw):
                 Iw[i, r, s] = t0 * Ri[s, 0] + t1 * Ri[s, 1] + t2 * Ri[s, 2]
 
 
-@njit(cache=_CACHE)
+@njit(cache=_CACHE, inline=_INLINE)
 def _point_jacobian(R, o, p0, p1, p2, last, J):
     """Linear Jacobian (3, n) of the point ``(p0, p1, p2)`` on link ``last`` (0-based)."""
     n = J.shape[1]
@@ -182,14 +186,14 @@ def tool_jacobian(dh, tool, q, dq, p, J, dJ):
                     dJ[r, j] += tmp[r, j] * dq[k]
 
 
-@njit(cache=_CACHE)
+@njit(cache=_CACHE, inline=_INLINE)
 def _link_jacobians(R, o, c, Jv):
     n = c.shape[0]
     for i in range(n):
         _point_jacobian(R, o, c[i, 0], c[i, 1], c[i, 2], i, Jv[i])
 
 
-@njit(cache=_CACHE)
+@njit(cache=_CACHE, inline=_INLINE)
 def _assemble_mass(R, mass, Iw, armature, Jv, M):
     n = mass.shape[0]
     M[:, :] = 0.0
@@ -215,7 +219,7 @@ def _assemble_mass(R, mass, Iw, armature, Jv, M):
             M[b, a] = M[a, b]
 
 
-@njit(cache=_CACHE)
+@njit(cache=_CACHE, inline=_INLINE)
 def _bias_from_state(R, o, c, Iw, mass, gvec, dq, h, f, tw):
     """``h = C(q, dq) dq + G(q)`` from the link state, in O(n^2), without allocating.
 
@@ -267,7 +271,7 @@ def _bias_from_state(R, o, c, Iw, mass, gvec, dq, h, f, tw):
         h[j] = R[j, 0, 2] * s0 + R[j, 1, 2] * s1 + R[j, 2, 2] * s2
 
 
-@njit(cache=_CACHE)
+@njit(cache=_CACHE, inline=_INLINE)
 def mass_and_bias_ws(dh, mass, com, inertia, armature, gvec, q, dq, M, h, ws):
     """M(q) and ``h = C(q, dq) dq + G(q)`` from one kinematics pass; no allocation."""
     R, o, c, Iw, Jv, f, tw, _dJ, _dM = ws
@@ -424,8 +428,10 @@ def bias_forces(dh, mass, com, inertia, gvec, q, dq, h):
 
 
 # ---------------------------------------------------------------- batch forms
-# One state of shape (n,) or a batch of shape (B, n); the batch loops run in
-# parallel over B.
+# One state of shape (n,) or a batch of shape (B, n); the dynamics batch loops run
+# in parallel over B. The kinematics ones stay serial: the reference builds on them
+# at every scenario load, and a parallel kernel costs seconds to compile for
+# microseconds of work.
 
 
 @njit(cache=_CACHE, parallel=True)
@@ -452,13 +458,13 @@ def bias_forces_batch(dh, mass, com, inertia, gvec, q, dq, h):
         bias_forces(dh, mass, com, inertia, gvec, q[b], dq[b], h[b])
 
 
-@njit(cache=_CACHE, parallel=True)
+@njit(cache=_CACHE)
 def tool_position_batch(dh, tool, q, out):
-    for b in prange(q.shape[0]):
+    for b in range(q.shape[0]):
         tool_position(dh, tool, q[b], out[b])
 
 
-@njit(cache=_CACHE, parallel=True)
+@njit(cache=_CACHE)
 def tool_jacobian_batch(dh, tool, q, dq, p, J, dJ):
-    for b in prange(q.shape[0]):
+    for b in range(q.shape[0]):
         tool_jacobian(dh, tool, q[b], dq[b], p[b], J[b], dJ[b])

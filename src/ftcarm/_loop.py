@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ._dynamics import controller_terms_ws, make_workspace, mass_and_bias_ws
+from ._dynamics import _INLINE, controller_terms_ws, make_workspace, mass_and_bias_ws
 
 _CACHE = True
 GAMMA = 1.0 + 1.0 / np.sqrt(2.0)
@@ -37,7 +37,7 @@ DIVERGED = 1
 NONFINITE = 2
 
 
-@njit(cache=_CACHE)
+@njit(cache=_CACHE, inline=_INLINE)
 def cholesky(A, L):
     """Lower Cholesky factor of a small SPD matrix into ``L``; False if not positive definite.
 
@@ -59,7 +59,7 @@ def cholesky(A, L):
     return True
 
 
-@njit(cache=_CACHE)
+@njit(cache=_CACHE, inline=_INLINE)
 def cho_solve(L, b, x):
     """Solve ``L L^T x = b`` in place of ``x`` (``b`` and ``x`` may be the same array)."""
     n = L.shape[0]
@@ -172,7 +172,7 @@ def smc_rbf_step_ws(nom, lam, kgain, eta, mu1, mu2, width, gain, leak, law_sign,
 # ---------------------------------------------------------------- plant
 
 
-@njit(cache=_CACHE)
+@njit(cache=_CACHE, inline=_INLINE)
 def plant_force(plant, q, dq, tau_eff, fb, fc, fpsi, friction_on, M, F, D, ws):
     """M(q), the force ``F = alpha tau - C dq - G - tau_fric`` and the friction slope ``D``."""
     dh, mass, com, inertia, armature, gvec = plant
@@ -268,18 +268,19 @@ def rosenbrock_step_ws(plant, q, dq, tau_eff, fb, fc, fpsi, friction_on, h, q_ou
                 acc_v += ta[i, j] * U[s + j, r]
             qi[r] = acc_q
             dqi[r] = acc_v
+        # One call site, so the inlined dynamics are compiled once.
+        plant_force(plant, qi, dqi, tau_eff, fb, fc, fpsi, friction_on, Mi, F, D, ws)
         if i == 0:
-            plant_force(plant, qi, dqi, tau_eff, fb, fc, fpsi, friction_on, M0, F, D, ws)
             for r in range(n):
                 for c in range(n):
-                    Wf[r, c] = M0[r, c] / hg
+                    M0[r, c] = Mi[r, c]
+                    Wf[r, c] = Mi[r, c] / hg
                 Wf[r, r] += D[r]
             if not cholesky(Wf, Wf):
                 return False
             for r in range(n):
                 rhs[r] = F[r]  # M0 f_v = F0
         else:
-            plant_force(plant, qi, dqi, tau_eff, fb, fc, fpsi, friction_on, Mi, F, D, ws)
             if not cholesky(Mi, Mi):
                 return False
             cho_solve(Mi, F, fv)
