@@ -75,16 +75,6 @@ def cho_solve(L, b, x):
         x[i] = acc / L[i, i]
 
 
-@njit(cache=_CACHE)
-def chol_solve(A, b, x):
-    """Solve A x = b for a small SPD matrix A (A is not modified); False if not SPD."""
-    L = np.empty_like(A)
-    if not cholesky(A, L):
-        return False
-    cho_solve(L, b, x)
-    return True
-
-
 # ---------------------------------------------------------------- controller
 
 

@@ -162,12 +162,6 @@ class Reader:
                 raise self.error(name, f"must be one of {', '.join(options)}; got {value!r}")
         return value
 
-    def boolean(self, name: str, default: Any = None) -> bool:
-        value = self._get(name, _REQUIRED if default is None else default)
-        if not isinstance(value, bool):
-            raise self.error(name, f"expected true or false, got {value!r}")
-        return value
-
     def table_list(self, name: str, default: Any = None) -> list[Reader]:
         value = self._get(name, _REQUIRED if default is None else default)
         if not isinstance(value, list) or not all(isinstance(v, Mapping) for v in value):
