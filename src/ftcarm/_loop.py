@@ -10,13 +10,13 @@ Sampled-data semantics (design §5), with ``t_k = k Ts``, ``k = 0..N``:
 A fault with onset ``t_on`` acts for ``t >= t_on``; a hold interval that
 contains an onset is split there, so onsets need not fall on samples.
 
-The plant is integrated over each hold interval with ``substeps`` steps of
-the two-stage Rosenbrock W-method ROS2 (Verwer et al. 1999, gamma = 1 + 1/√2),
-whose W matrix carries only the stiff friction Jacobian
-``D = diag(b + c/psi · sech²(dq/psi))``. ROS2 is second order for any W and
-L-stable for the exact one, so the stiff tanh friction (slope up to
+The plant is integrated over each hold interval with ``substeps`` steps of a
+Rosenbrock W-method (:data:`TABLEAUS`: ROS2 by default, Verwer et al. 1999,
+gamma = 1 + 1/√2; or ROS34PW2) whose W matrix carries only the stiff friction
+Jacobian ``D = diag(b + c/psi · sech²(dq/psi))``. ROS2 is second order for any
+W and L-stable for the exact one, so the stiff tanh friction (slope up to
 2000 N·m·s/rad) costs no step-size limit. docs/integrator.md has the
-convergence study that picked the default.
+convergence study that picked the default (20 substeps, 0.5 ms).
 
 Every array is plain; the arm is a tuple ``(dh, mass, com, inertia, armature, gvec)``.
 """
