@@ -127,6 +127,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ftcarm", description="Fault-tolerant control of robot manipulators."
     )
+    from . import __version__
+
+    parser.add_argument("--version", action="version", version=f"ftcarm {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     arm = sub.add_parser("arm", help="inspect arm descriptions").add_subparsers(
