@@ -18,7 +18,7 @@ from . import _loop
 from .arm import Arm
 from .controllers import arm_tuple, controller_arrays
 from .faults import fault_arrays
-from .metrics import Phase, rmse_table
+from .metrics import Phase, rmse, rmse_table
 from .reference import JointReference, joint_reference
 
 Array = NDArray[np.float64]
@@ -68,8 +68,6 @@ class SimResult:
         The last phase of a run includes its final sample, so the phases of the
         paper, ``[0,10), [10,20), [20,30]``, together cover every sample once.
         """
-        from .metrics import rmse
-
         return rmse(self.t, self.error, t0, t1, degrees=degrees)
 
     def summary(self) -> dict[str, Any]:
