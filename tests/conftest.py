@@ -20,12 +20,19 @@ def paper_runs(paper: Scenario) -> dict[str, SimResult]:
     return {name: simulate(paper, name) for name in paper.controllers}
 
 
-def short_scenario(sc: Scenario, duration: float = 2.0, friction: float = 0.5, eff: float = 1.0):
-    """The paper scenario shortened, with the fault onsets moved into the window."""
+def short_scenario(
+    sc: Scenario,
+    duration: float = 2.0,
+    friction: float = 0.5,
+    eff: float = 1.0,
+    substeps: int | None = None,
+) -> Scenario:
+    """The scenario shortened to ``duration``, the fault onsets moved into the window."""
     faults = []
     for f in sc.faults:
         onset = friction if f.kind == "friction" else eff
         faults.append(dataclasses.replace(f, onset=onset))
-    return sc.replace(
-        simulation=dataclasses.replace(sc.simulation, duration=duration), faults=tuple(faults)
-    )
+    sim = dataclasses.replace(sc.simulation, duration=duration)
+    if substeps is not None:
+        sim = dataclasses.replace(sim, substeps=substeps)
+    return sc.replace(simulation=sim, faults=tuple(faults))

@@ -33,6 +33,7 @@ from ftcarm.oracles.pinocchio_model import pinocchio_arm
 from ftcarm.reference import joint_reference
 from ftcarm.scenario import Scenario
 from ftcarm.simulator import simulate, simulate_batch
+from tests.conftest import short_scenario
 
 GAMMA = 1.0 + 1.0 / np.sqrt(2.0)
 TOL = 1e-9
@@ -137,12 +138,7 @@ def slow_run(sc: Scenario, controller: str) -> dict[str, np.ndarray]:
 
 def _with_faults(sc: Scenario, t_fric: float, t_eff: float, duration: float) -> Scenario:
     """The paper scenario shortened to ``duration``, onsets moved into it, 10 substeps."""
-    faults = tuple(
-        dataclasses.replace(f, onset=t_fric if isinstance(f, Friction) else t_eff)
-        for f in sc.faults
-    )
-    sim = dataclasses.replace(sc.simulation, duration=duration, substeps=10)
-    return sc.replace(simulation=sim, faults=faults)
+    return short_scenario(sc, duration, friction=t_fric, eff=t_eff, substeps=10)
 
 
 @pytest.mark.parametrize("controller", ["smc", "smc_rbf"])

@@ -22,6 +22,7 @@ from ftcarm.faults import Efficiency, Friction, fault_arrays
 from ftcarm.oracles.radau import PlantODE, plant_rhs, simulate_radau
 from ftcarm.scenario import load_scenario
 from ftcarm.simulator import simulate
+from tests.conftest import short_scenario
 
 # Radau settings for the closed-loop checks: at rtol 1e-8 Radau agrees with
 # rtol 1e-10 to ~1e-11 rad over the full 30 s (docs/integrator.md).
@@ -43,25 +44,12 @@ def paper():
     return load_scenario("paper")
 
 
-def short_paper(paper, duration, fric_onset, eff_onset, substeps=None):
-    """The paper scenario cut to ``duration`` with the fault onsets moved."""
-    faults = tuple(
-        dataclasses.replace(f, onset=fric_onset if isinstance(f, Friction) else eff_onset)
-        for f in paper.faults
-    )
-    assert {type(f) for f in faults} == {Friction, Efficiency}
-    sim = dataclasses.replace(paper.simulation, duration=duration)
-    if substeps is not None:
-        sim = dataclasses.replace(sim, substeps=substeps)
-    return paper.replace(simulation=sim, faults=faults)
-
-
 # ---------------------------------------------------------------- (a) short window
 
 
 @pytest.fixture(scope="module")
 def window_runs(paper):
-    sc = short_paper(paper, 2.0, fric_onset=0.5, eff_onset=1.0, substeps=SUBSTEPS)
+    sc = short_scenario(paper, 2.0, friction=0.5, eff=1.0, substeps=SUBSTEPS)
     runs = {}
     for name in ("smc", "smc_rbf"):
         runs[name] = (simulate(sc, name), simulate_radau(sc, name, rtol=RTOL, atol=ATOL))

@@ -15,6 +15,7 @@ from matplotlib.figure import Figure
 from ftcarm import plots
 from ftcarm.scenario import load_scenario
 from ftcarm.simulator import simulate
+from tests.conftest import short_scenario
 
 matplotlib.use("Agg")
 
@@ -25,10 +26,7 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 @pytest.fixture(scope="module")
 def short():
     """The paper scenario cut to 2 s, friction from 0.5 s and alpha = 0.5 from 1.0 s."""
-    sc = load_scenario("paper")
-    onsets = {"friction": 0.5, "efficiency": 1.0}
-    faults = tuple(dataclasses.replace(f, onset=onsets[f.kind]) for f in sc.faults)
-    sc = sc.replace(simulation=dataclasses.replace(sc.simulation, duration=2.0), faults=faults)
+    sc = short_scenario(load_scenario("paper"), 2.0, friction=0.5, eff=1.0)
     results = {c: simulate(sc, c) for c in sc.controllers}
     return sc, results
 
