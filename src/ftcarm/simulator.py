@@ -151,6 +151,7 @@ def _message(controller: str, status: int, k_fail: int, joint: int, inp: _Inputs
 
 
 LOGS = ("q", "dq", "tau", "d", "d_hat", "s")
+DEFAULT_LANES = 32  # runs per SIMD group in simulate_batch (docs/performance.md)
 
 
 def simulate(scenario: Any, controller: str = "smc_rbf") -> SimResult:
@@ -174,24 +175,35 @@ def simulate(scenario: Any, controller: str = "smc_rbf") -> SimResult:
     )  # fmt: skip
 
 
-def simulate_batch(scenarios: Any, controller: str = "smc_rbf") -> list[SimResult]:
+def simulate_batch(
+    scenarios: Any, controller: str = "smc_rbf", lanes: int = DEFAULT_LANES
+) -> list[SimResult]:
     """Run many scenarios under one controller name in one compiled, parallel call.
 
     The scenarios may differ in any parameter (faults, friction, gains, Ts,
     mass scale); runs are grouped by what must match inside one kernel call
-    (arm size, neuron count, integrator) and padded to the longest run. Results
-    come back in input order and equal :func:`simulate`'s, bit for bit.
+    (arm size, neuron count, integrator; with lanes also Ts, duration and
+    substeps) and padded to the longest run. With ``lanes > 0`` each group runs
+    ``lanes`` scenarios in lockstep, one per SIMD lane (:mod:`ftcarm._lanes`);
+    ``lanes=0`` runs them one by one, in parallel over the cores. Either way
+    the results come back in input order and equal :func:`simulate`'s, bit
+    for bit.
     """
+    if lanes < 0:
+        raise ValueError(f"lanes must be >= 0, got {lanes}")
     scenarios = list(scenarios)
     inputs = [_inputs(sc, controller) for sc in scenarios]
     results: list[SimResult | None] = [None] * len(scenarios)
     groups: dict[tuple, list[int]] = {}
     for i, inp in enumerate(inputs):
-        key = (inp.ref.q.shape[1], inp.ctrl[3].shape[0], inp.integrator)
+        key: tuple = (inp.ref.q.shape[1], inp.ctrl[3].shape[0], inp.integrator)
+        if lanes:
+            key += (inp.ts, inp.n_samples, inp.substeps)
         groups.setdefault(key, []).append(i)
-    for (_n, _m, integrator), idx in groups.items():
+    for key, idx in groups.items():
+        integrator = key[2]
         batch = [inputs[i] for i in idx]
-        out = _run_group(batch, integrator)
+        out = _run_group(batch, integrator, lanes)
         for j, i in enumerate(idx):
             inp, k = batch[j], batch[j].n_samples
             status, fail_k, fail_joint, W, logs = out
@@ -217,8 +229,10 @@ def _padded(batch: list[_Inputs], get: Any) -> Array:
     return out
 
 
-def _run_group(batch: list[_Inputs], integrator: str) -> tuple[Any, ...]:
-    """One :func:`ftcarm._loop.run_batch` call over runs of matching shapes."""
+def _run_group(batch: list[_Inputs], integrator: str, lanes: int = 0) -> tuple[Any, ...]:
+    """One compiled call over runs of matching shapes: :func:`ftcarm._loop.run_batch`,
+    or with ``lanes > 0`` :func:`ftcarm._lanes.run_batch_lanes` (runs must then share
+    Ts, duration and substeps)."""
     B = len(batch)
     N = max(b.n_samples for b in batch)
     n = batch[0].ref.q.shape[1]
@@ -231,11 +245,18 @@ def _run_group(batch: list[_Inputs], integrator: str) -> tuple[Any, ...]:
     status = np.zeros(B, dtype=np.int64)
     fail_k = np.zeros(B, dtype=np.int64)
     fail_joint = np.zeros(B, dtype=np.int64)
-    _loop.run_batch(
+    kernel = _loop.run_batch
+    extra: tuple[int, ...] = ()
+    if lanes > 0:
+        from ._lanes import run_batch_lanes
+
+        kernel, extra = run_batch_lanes, (lanes,)
+    kernel(
         plant, nom, _stack(batch, lambda b: b.ts), _stack(batch, lambda b: b.n_samples),
         _stack(batch, lambda b: b.substeps), _padded(batch, lambda b: b.ref.q),
         _padded(batch, lambda b: b.ref.dq), _padded(batch, lambda b: b.ref.ddq), *faults, *ctrl,
         _stack(batch, lambda b: b.limits[0]), _stack(batch, lambda b: b.limits[1]),
         *_loop.TABLEAUS[integrator], *(logs[k] for k in LOGS), W, status, fail_k, fail_joint,
+        *extra,
     )  # fmt: skip
     return status, fail_k, fail_joint, W, logs

@@ -1,0 +1,55 @@
+"""The lane-major batch kernel equals the one-run loop bit for bit (ftcarm._lanes)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from ftcarm.simulator import LOGS, simulate, simulate_batch
+from tests.conftest import short_scenario
+
+
+def _variants(paper):
+    base = short_scenario(paper, duration=0.8, friction=0.2, eff=0.4)
+    fric, eff = base.faults
+    ctrl = base.controllers["smc_rbf"]
+    return [
+        base,
+        base.replace(mass_scale=1.25),
+        base.replace(faults=(dataclasses.replace(fric, onset=0.2049), eff)),  # mid-interval
+        base.replace(faults=(fric, dataclasses.replace(eff, onset=0.2033, alpha=(0.3,) * 4))),
+        base.replace(faults=(dataclasses.replace(fric, coulomb=(80.0,) * 4), eff)),
+        base.replace(controllers={"smc_rbf": dataclasses.replace(ctrl, k=(5.0, 5.0, 5.0, 3.0))}),
+        base.replace(faults=()),
+        base.replace(  # diverges: the row must stop where the one-run loop stops
+            simulation=dataclasses.replace(base.simulation, max_error=2e-4)
+        ),
+    ]
+
+
+@pytest.mark.parametrize("lanes", [3, 32])
+def test_lanes_equal_simulate_bit_for_bit(paper, lanes):
+    scs = _variants(paper)
+    batch = simulate_batch(scs, "smc_rbf", lanes=lanes)
+    assert not batch[-1].success and batch[-1].status == "diverged"
+    for sc, got in zip(scs, batch, strict=True):
+        ref = simulate(sc, "smc_rbf")
+        assert got.status == ref.status and got.message == ref.message
+        for name in LOGS:
+            np.testing.assert_array_equal(getattr(got, name), getattr(ref, name), err_msg=name)
+        np.testing.assert_array_equal(got.W_final, ref.W_final)
+
+
+def test_lanes_group_by_sample_time(paper):
+    base = short_scenario(paper, duration=0.5)
+    fast = base.replace(simulation=dataclasses.replace(base.simulation, sample_time=0.005))
+    out = simulate_batch([base, fast, base], "smc", lanes=8)
+    assert [len(r.t) for r in out] == [51, 101, 51]
+    np.testing.assert_array_equal(out[1].q, simulate(fast, "smc").q)
+
+
+def test_negative_lanes_refused(paper):
+    with pytest.raises(ValueError, match="lanes"):
+        simulate_batch([paper], "smc", lanes=-1)
