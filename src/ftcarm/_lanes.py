@@ -22,10 +22,11 @@ from numba import njit, prange
 from ._loop import DIVERGED, NONFINITE, OK, make_controller_workspace, smc_rbf_step_ws
 
 _CACHE = True
-_INLINE = "never"  # calls are amortized over the lanes; inlining only costs compile time
+# No Numba-level inlining here (unlike the one-run kernels): a call is paid once
+# for all lanes, and inlining would only cost compile time.
 
 
-@njit(cache=_CACHE, inline=_INLINE)
+@njit(cache=_CACHE)
 def _frames(dh, q, R, o, trig):
     """``trig`` (6, L) scratch: the lane's cosines and sines, so the lane loops hold no calls."""
     n = dh.shape[0]
@@ -62,7 +63,7 @@ def _frames(dh, q, R, o, trig):
                 o[i + 1, r, ln] = o[i, r, ln] + P0 * tx + P1 * ty + P2 * tz
 
 
-@njit(cache=_CACHE, inline=_INLINE)
+@njit(cache=_CACHE)
 def _link_state(dh, com, inertia, q, R, o, c, Iw, trig):
     n = dh.shape[0]
     L = q.shape[1]
@@ -89,7 +90,7 @@ def _link_state(dh, com, inertia, q, R, o, c, Iw, trig):
                     )
 
 
-@njit(cache=_CACHE, inline=_INLINE)
+@njit(cache=_CACHE)
 def _link_jacobians(R, o, c, Jv):
     n = c.shape[0]
     L = c.shape[2]
@@ -111,7 +112,7 @@ def _link_jacobians(R, o, c, Jv):
                     Jv[i, 2, j, ln] = 0.0
 
 
-@njit(cache=_CACHE, inline=_INLINE)
+@njit(cache=_CACHE)
 def _assemble_mass(R, mass, Iw, armature, Jv, M):
     n = mass.shape[0]
     L = mass.shape[1]
@@ -143,7 +144,7 @@ def _assemble_mass(R, mass, Iw, armature, Jv, M):
                 M[b, a, ln] = M[a, b, ln]
 
 
-@njit(cache=_CACHE, inline=_INLINE)
+@njit(cache=_CACHE)
 def _bias(R, o, c, Iw, mass, gvec, dq, h, f, tw, st):
     """``h = C dq + G``; ``st`` (9, L) holds w, al, a_o per lane (the scalar twin's locals)."""
     n = mass.shape[0]
@@ -224,7 +225,7 @@ def make_lane_workspace(n, stages, L):
     )
 
 
-@njit(cache=_CACHE, inline=_INLINE)
+@njit(cache=_CACHE)
 def _cholesky(A, Lf, ok, acc):
     """In-place-able lower Cholesky per lane; ``ok[ln]`` cleared where not positive definite."""
     n = A.shape[0]
@@ -246,7 +247,7 @@ def _cholesky(A, Lf, ok, acc):
                     Lf[i, j, ln] = acc[ln] / Lf[j, j, ln]
 
 
-@njit(cache=_CACHE, inline=_INLINE)
+@njit(cache=_CACHE)
 def _cho_solve(Lf, b, x, acc):
     n = Lf.shape[0]
     nl = Lf.shape[2]
