@@ -26,38 +26,16 @@ from __future__ import annotations
 
 import argparse
 import platform
-import time
 from collections.abc import Callable
 
 import numba
 import numpy as np
+from _timing import best_us
 from numba import njit
 
 from ftcarm import _dynamics as K
 from ftcarm import load_arm
 from ftcarm.arm import Arm
-
-
-def best_us(fn: Callable[[], object], repeat: int, round_ms: float) -> float:
-    """Best-of-``repeat`` microseconds per call of ``fn``."""
-    for _ in range(3):  # warm up (compiles on the first call)
-        fn()
-    number = 1
-    while True:  # calibrate the loop length to about round_ms
-        t0 = time.perf_counter()
-        for _ in range(number):
-            fn()
-        elapsed = time.perf_counter() - t0
-        if elapsed >= round_ms / 1e3 or number >= 1 << 24:
-            break
-        number *= 2
-    best = float("inf")
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        for _ in range(number):
-            fn()
-        best = min(best, time.perf_counter() - t0)
-    return best / number * 1e6
 
 
 # Compiled loops: each calls one kernel once per state of Q (so nothing is loop-invariant).
@@ -198,7 +176,7 @@ def main(argv: list[str] | None = None) -> int:
     print(head)
     print("|" + "---|" * (head.count("|") - 1))
     for name, fns in table.items():
-        t = {col: best_us(fn, args.repeat, args.round_ms) for col, fn in fns.items()}
+        t = {col: best_us(fn, args.repeat, args.round_ms / 1e3) for col, fn in fns.items()}
         loop, per_state, pin_t = t["loop"] / B, t["batch"] / B, t["pinocchio"]
         print(
             f"| {name} | {t['method']:.2f} | {t['kernel']:.2f} | {loop:.2f} | {t['batch']:.1f} "

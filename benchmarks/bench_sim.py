@@ -45,11 +45,12 @@ from typing import Any, ClassVar
 
 import numba
 import numpy as np
+from _timing import best_of, best_us
 from numba import njit
 
 from ftcarm import _dynamics, _loop
 from ftcarm.controllers import LAWS, make_controller
-from ftcarm.faults import Efficiency, Friction
+from ftcarm.faults import Efficiency, Friction, fault_arrays
 from ftcarm.metrics import rmse
 from ftcarm.oracles.pinocchio_model import pinocchio_arm
 from ftcarm.reference import joint_reference
@@ -57,37 +58,6 @@ from ftcarm.scenario import Scenario, load_scenario
 from ftcarm.simulator import simulate, simulate_batch
 
 CONTROLLERS = ("smc", "smc_rbf")
-
-
-def best_of(fn: Callable[[], object], repeat: int) -> float:
-    """Best wall time (s) of ``repeat`` calls."""
-    best = math.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
-
-
-def best_us(fn: Callable[[], object], repeat: int = 7, round_s: float = 0.05) -> float:
-    """Best-of-``repeat`` µs per call of ``fn`` over loops of about ``round_s``."""
-    for _ in range(3):
-        fn()
-    number = 1
-    while True:
-        t0 = time.perf_counter()
-        for _ in range(number):
-            fn()
-        if time.perf_counter() - t0 >= round_s or number >= 1 << 22:
-            break
-        number *= 2
-    best = math.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        for _ in range(number):
-            fn()
-        best = min(best, time.perf_counter() - t0)
-    return best / number * 1e6
 
 
 # ---------------------------------------------------------------- (a) the baseline
@@ -103,15 +73,39 @@ class BaselineRun:
     newton_iterations: float  # mean per plant step
 
 
-def _fault_values(sc: Scenario) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, float, Any]:
-    n = sc.arm.n
-    fric = next(f for f in sc.faults if isinstance(f, Friction))
-    eff = next(f for f in sc.faults if isinstance(f, Efficiency))
-    b = np.broadcast_to(np.asarray(fric.viscous, dtype=float), n).copy()
-    c = np.broadcast_to(np.asarray(fric.coulomb, dtype=float), n).copy()
-    psi = np.broadcast_to(np.asarray(fric.psi, dtype=float), n).copy()
-    alpha = np.broadcast_to(np.asarray(eff.alpha, dtype=float), n).copy()
-    return fric.onset, b, c, psi, eff.onset, alpha
+def baseline_control(pin: Any, nm: Any, nd: Any, gains: Any, net: Any, ts: float,
+                     q: np.ndarray, dq: np.ndarray, qd: np.ndarray, dqd: np.ndarray,
+                     ddqd: np.ndarray, W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """The baseline's controller, written plainly: eqs. (10), (13)-(15), (21) and the adaptation
+    law with NumPy and Pinocchio's nominal M, C, G. ``gains`` is ``(lambda, k, eta)``; ``net``
+    is ``(mu1, mu2, 1/b², law sign, Delta, rho)``, or None for plain SMC. Returns
+    ``(tau, W_next)``."""
+    lam, kk, eta = gains
+    M = pin.crba(nm, nd, q)
+    M = np.triu(M) + np.triu(M, 1).T
+    C = pin.computeCoriolisMatrix(nm, nd, q, dq)
+    G = pin.computeGeneralizedGravity(nm, nd, q)
+    e, de = q - qd, dq - dqd
+    s = de + lam * e
+    tau = M @ (ddqd - lam * de) + C @ (dqd - lam * e) - kk * s + G - eta * np.sign(s)
+    if net is None:
+        return tau, W
+    mu1, mu2, inv_b2, law, gain, leak = net
+    H = np.exp(-(np.sum((q - mu1) ** 2, axis=1) + np.sum((qd - mu2) ** 2, axis=1)) * inv_b2)
+    tau = tau + W.T @ H
+    W = W - ts * gain * (law * np.outer(H, s) + leak * np.linalg.norm(s) * W)
+    return tau, W
+
+
+def _controller_setup(params: Any, n: int) -> tuple[Any, Any, np.ndarray]:
+    """``(gains, net, W0)`` for :func:`baseline_control`: Table 1's values, paper centres."""
+    gains = tuple(np.asarray(x, dtype=float) for x in (params.lam, params.k, params.eta))
+    rbf = params.rbf
+    if rbf is None:
+        return gains, None, np.zeros((0, n))
+    mu = np.full((rbf.neurons, n), rbf.center_value)
+    net = (mu, mu, 1.0 / rbf.width**2, LAWS[rbf.law], rbf.gain, rbf.leakage)
+    return gains, net, np.zeros((rbf.neurons, n))
 
 
 def baseline_run(sc: Scenario, controller: str, duration: float, h: float = 1e-3) -> BaselineRun:
@@ -125,15 +119,17 @@ def baseline_run(sc: Scenario, controller: str, duration: float, h: float = 1e-3
     steps_per_sample = round(ts / h)
     t = np.arange(n_samples) * ts
     ref = joint_reference(sc.arm, sc.reference, t)  # input data, outside the timing
-    t_fric, b, c, psi, t_eff, alpha_fault = _fault_values(sc)
-    params = sc.controllers[controller]
-    lam, kk, eta = (np.asarray(x, dtype=float) for x in (params.lam, params.k, params.eta))
-    rbf = params.rbf
+    fa = fault_arrays(sc.faults, sc.arm.n)
+    t_fric, b, c, psi, t_eff, alpha_fault = (
+        fa.fric_onset,
+        fa.b,
+        fa.c,
+        fa.psi,
+        fa.eff_onset,
+        fa.alpha,
+    )
     n = sc.arm.n
-    if rbf is not None:
-        mu1 = mu2 = np.full((rbf.neurons, n), rbf.center_value)
-        W = np.zeros((rbf.neurons, n))
-        inv_b2, law = 1.0 / rbf.width**2, LAWS[rbf.law]
+    gains, net, W = _controller_setup(sc.controllers[controller], n)
     q_log = np.empty((n_samples, n))
     q, v = ref.q[0].copy(), np.zeros(n)
     newton = 0
@@ -144,18 +140,9 @@ def baseline_run(sc: Scenario, controller: str, duration: float, h: float = 1e-3
         if k == n_samples - 1:
             break
         # controller at t_k, Pinocchio's nominal M, C, G
-        qd, dqd, ddqd = ref.q[k], ref.dq[k], ref.ddq[k]
-        M = pin.crba(nm, nd, q)
-        M = np.triu(M) + np.triu(M, 1).T
-        C = pin.computeCoriolisMatrix(nm, nd, q, v)
-        G = pin.computeGeneralizedGravity(nm, nd, q)
-        e, de = q - qd, v - dqd
-        s = de + lam * e
-        tau = M @ (ddqd - lam * de) + C @ (dqd - lam * e) - kk * s + G - eta * np.sign(s)
-        if rbf is not None:
-            H = np.exp(-(np.sum((q - mu1) ** 2, axis=1) + np.sum((qd - mu2) ** 2, axis=1)) * inv_b2)
-            tau = tau + W.T @ H
-            W = W - ts * rbf.gain * (law * np.outer(H, s) + rbf.leakage * np.linalg.norm(s) * W)
+        tau, W = baseline_control(
+            pin, nm, nd, gains, net, ts, q, v, ref.q[k], ref.dq[k], ref.ddq[k], W
+        )
         # plant over [t_k, t_k + Ts): semi-implicit Euler, implicit friction by Newton
         tk = k * ts
         fric_on = tk >= t_fric
@@ -191,33 +178,14 @@ def baseline_controller_us(sc: Scenario, kind: str) -> float:
     import pinocchio as pin
 
     nom = pinocchio_arm(sc.arm)
-    nm, nd = nom.model, nom.data
-    params = sc.controllers[kind]
-    lam, kk, eta = (np.asarray(x, dtype=float) for x in (params.lam, params.k, params.eta))
-    rbf = params.rbf
     n = sc.arm.n
+    gains, net, W = _controller_setup(sc.controllers[kind], n)
     rng = np.random.default_rng(0)
     q, dq, qd, dqd, ddqd = (rng.uniform(-1, 1, n) for _ in range(5))
-    mu = np.full((rbf.neurons, n), rbf.center_value) if rbf else np.zeros((0, n))
-    W = np.zeros((mu.shape[0], n))
-    inv_b2 = 1.0 / rbf.width**2 if rbf else 0.0
-
-    def step() -> object:
-        M = pin.crba(nm, nd, q)
-        M = np.triu(M) + np.triu(M, 1).T
-        C = pin.computeCoriolisMatrix(nm, nd, q, dq)
-        G = pin.computeGeneralizedGravity(nm, nd, q)
-        e, de = q - qd, dq - dqd
-        s = de + lam * e
-        tau = M @ (ddqd - lam * de) + C @ (dqd - lam * e) - kk * s + G - eta * np.sign(s)
-        if rbf is not None:
-            H = np.exp(-(np.sum((q - mu) ** 2, axis=1) + np.sum((qd - mu) ** 2, axis=1)) * inv_b2)
-            tau = tau + W.T @ H
-            gain = 0.01 * rbf.gain
-            return tau, W - gain * (np.outer(H, s) + rbf.leakage * np.linalg.norm(s) * W)
-        return tau
-
-    return best_us(step)
+    ts = sc.simulation.sample_time
+    return best_us(
+        lambda: baseline_control(pin, nom.model, nom.data, gains, net, ts, q, dq, qd, dqd, ddqd, W)
+    )
 
 
 # ---------------------------------------------------------------- (c) the scenarios
