@@ -206,6 +206,17 @@ def _bias(R, o, c, Iw, mass, gvec, dq, h, f, tw, st):
 
 
 @njit(cache=_CACHE)
+def lane_mass_and_bias(plant, q, dq, M, h, ws):
+    """M(q) and ``h = C(q, dq) dq + G(q)`` per lane (ftcarm._codegen replaces this per arm)."""
+    dh, mass, com, inertia, armature, gvec = plant
+    R, o, c, Iw, Jv, f, tw, st, _M0, _Wf, _Mi, _U, _vec = ws
+    _link_state(dh, com, inertia, q, R, o, c, Iw, st)
+    _link_jacobians(R, o, c, Jv)
+    _assemble_mass(R, mass, Iw, armature, Jv, M)
+    _bias(R, o, c, Iw, mass, gvec, dq, h, f, tw, st)
+
+
+@njit(cache=_CACHE)
 def make_lane_workspace(n, stages, L):
     """Scratch for :func:`_step`, lane-major."""
     return (
@@ -272,8 +283,7 @@ def _cho_solve(Lf, b, x, acc):
 @njit(cache=_CACHE)
 def _step(plant, q, dq, tau_eff, fb, fc, fpsi, fric, h, q_out, dq_out, ws, ta, tc, tm, gamma, ok):
     """One Rosenbrock-W step per lane (each lane its own ``h``); mirrors rosenbrock_step_ws."""
-    dh, mass, com, inertia, armature, gvec = plant
-    R, o, c, Iw, Jv, f, tw, st, M0, Wf, Mi, U, vec = ws
+    _R, _o, _c, _Iw, _Jv, _f, _tw, st, M0, Wf, Mi, U, vec = ws
     n = q.shape[0]
     L = q.shape[1]
     s = tm.shape[0]
@@ -294,10 +304,7 @@ def _step(plant, q, dq, tau_eff, fb, fc, fpsi, fric, h, q_out, dq_out, ws, ta, t
                 qi[r, ln] = acc_q
                 dqi[r, ln] = acc_v
         # plant force: M, F = alpha tau - C dq - G - fric * tau_fric, D = fric * slope
-        _link_state(dh, com, inertia, qi, R, o, c, Iw, st)
-        _link_jacobians(R, o, c, Jv)
-        _assemble_mass(R, mass, Iw, armature, Jv, Mi)
-        _bias(R, o, c, Iw, mass, gvec, dqi, F, f, tw, st)
+        lane_mass_and_bias(plant, qi, dqi, Mi, F, ws)
         for r in range(n):
             for ln in range(L):
                 Fr = tau_eff[r, ln] - F[r, ln]

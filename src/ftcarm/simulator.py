@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _loop
+from . import _codegen, _loop
 from .arm import Arm
 from .controllers import arm_tuple, controller_arrays
 from .faults import fault_arrays
@@ -114,6 +114,12 @@ class _Inputs:
     limits: tuple[float, float]
     integrator: str
 
+    @property
+    def structure(self) -> _codegen.Structure:
+        """The plant's structure: which generated kernels run it (ftcarm._codegen)."""
+        dh, mass, com, inertia, _armature, gvec = self.plant
+        return _codegen.structure_of(dh, mass, com, inertia, gvec)
+
 
 def _inputs(scenario: Any, controller: str) -> _Inputs:
     sc = scenario
@@ -161,7 +167,7 @@ def simulate(scenario: Any, controller: str = "smc_rbf") -> SimResult:
     logs = {k: np.empty((inp.n_samples, n)) for k in LOGS}
     *ctrl, W0 = inp.ctrl
     W = W0.copy()
-    status, k_fail, joint = _loop.run_loop(
+    status, k_fail, joint = _codegen.kernels(inp.structure).run_loop(
         inp.plant, inp.nom, inp.ts, inp.n_samples, inp.substeps,
         inp.ref.q, inp.ref.dq, inp.ref.ddq, inp.ref.q[0].copy(), np.zeros(n),
         *inp.faults, *ctrl, *inp.limits, *_loop.TABLEAUS[inp.integrator],
@@ -196,14 +202,13 @@ def simulate_batch(
     results: list[SimResult | None] = [None] * len(scenarios)
     groups: dict[tuple, list[int]] = {}
     for i, inp in enumerate(inputs):
-        key: tuple = (inp.ref.q.shape[1], inp.ctrl[3].shape[0], inp.integrator)
+        key: tuple = (inp.structure, inp.ctrl[3].shape[0], inp.integrator)
         if lanes:
             key += (inp.ts, inp.n_samples, inp.substeps)
         groups.setdefault(key, []).append(i)
     for key, idx in groups.items():
-        integrator = key[2]
         batch = [inputs[i] for i in idx]
-        out = _run_group(batch, integrator, lanes)
+        out = _run_group(batch, key[0], key[2], lanes)
         for j, i in enumerate(idx):
             inp, k = batch[j], batch[j].n_samples
             status, fail_k, fail_joint, W, logs = out
@@ -229,10 +234,12 @@ def _padded(batch: list[_Inputs], get: Any) -> Array:
     return out
 
 
-def _run_group(batch: list[_Inputs], integrator: str, lanes: int = 0) -> tuple[Any, ...]:
-    """One compiled call over runs of matching shapes: :func:`ftcarm._loop.run_batch`,
+def _run_group(
+    batch: list[_Inputs], structure: _codegen.Structure, integrator: str, lanes: int = 0
+) -> tuple[Any, ...]:
+    """One compiled call over runs of one plant structure: :func:`ftcarm._loop.run_batch`,
     or with ``lanes > 0`` :func:`ftcarm._lanes.run_batch_lanes` (runs must then share
-    Ts, duration and substeps)."""
+    Ts, duration and substeps), from that structure's kernels (:mod:`ftcarm._codegen`)."""
     B = len(batch)
     N = max(b.n_samples for b in batch)
     n = batch[0].ref.q.shape[1]
@@ -245,12 +252,11 @@ def _run_group(batch: list[_Inputs], integrator: str, lanes: int = 0) -> tuple[A
     status = np.zeros(B, dtype=np.int64)
     fail_k = np.zeros(B, dtype=np.int64)
     fail_joint = np.zeros(B, dtype=np.int64)
-    kernel = _loop.run_batch
+    mod = _codegen.kernels(structure)
+    kernel = mod.run_batch
     extra: tuple[int, ...] = ()
     if lanes > 0:
-        from ._lanes import run_batch_lanes
-
-        kernel, extra = run_batch_lanes, (lanes,)
+        kernel, extra = mod.run_batch_lanes, (lanes,)
     kernel(
         plant, nom, _stack(batch, lambda b: b.ts), _stack(batch, lambda b: b.n_samples),
         _stack(batch, lambda b: b.substeps), _padded(batch, lambda b: b.ref.q),
