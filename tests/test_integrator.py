@@ -226,7 +226,9 @@ def test_onset_inside_hold_interval(paper, fault):
             expected = fa.b * res.dq[k] + fa.c * np.tanh(res.dq[k] / fa.psi)
         else:
             expected = -(fa.alpha - 1.0) * res.tau[k]
-        np.testing.assert_array_equal(res.d[k], expected)
+        # Equal up to rounding: NumPy's vectorized tanh and the libm tanh of the compiled
+        # loop may differ in the last bit.
+        np.testing.assert_allclose(res.d[k], expected, rtol=1e-14, atol=0)
     diff = np.abs(fast.q - radau.q).max(axis=1)
     assert diff[:k].max() < Q_TOL_SMOOTH
     # Switching friction on mid-step is a jump in the force; ROS2 crosses it at

@@ -3,7 +3,9 @@
 Copies the installed ``ftcarm`` package to a temporary folder, replaces the
 plant-force evaluation inside ``rosenbrock_step_ws`` by a trivial stand-in
 (same shapes, no dynamics), and times one step both ways on varying states
-(so the compiler cannot hoist work out of the timing loop), one thread.
+(so the compiler cannot hoist work out of the timing loop), one thread. The
+step runs in the paper arm's kernels of :mod:`ftcarm._codegen` (generated
+dynamics); with ``FTCARM_CODEGEN=0`` in the generic ones.
 
 Run: NUMBA_NUM_THREADS=1 python benchmarks/experiments/step_cost_split.py
 """
@@ -34,10 +36,12 @@ TIMER = textwrap.dedent(
     from numba import njit
     sys.path.insert(0, sys.argv[1])
     import ftcarm
-    from ftcarm import _loop as L
+    from ftcarm import _codegen
     from ftcarm.controllers import arm_tuple
     assert ftcarm.__file__.startswith(sys.argv[1]), ftcarm.__file__
     a = arm_tuple(ftcarm.load_arm("paper"))
+    # the paper arm's kernels (generated dynamics; FTCARM_CODEGEN=0: the generic ones)
+    L = _codegen.kernels(_codegen.structure_of(a[0], a[1], a[2], a[3], a[5]))
     ta, tc, tm, g = L.TABLEAUS["ros2"]
 
     @njit

@@ -232,13 +232,14 @@ def make_lane_workspace(n, stages, L):
         np.empty((n, n, L)),  # Wf
         np.empty((n, n, L)),  # Mi
         np.empty((2 * stages, n, L)),  # U
-        np.empty((6, n, L)),  # F, D, qi, dqi, fv, rhs
+        np.empty((8, n, L)),  # F, D, qi, dqi, fv, rhs, 1/diag of W's and M's factors
     )
 
 
 @njit(cache=_CACHE)
-def _cholesky(A, Lf, ok, acc):
-    """In-place-able lower Cholesky per lane; ``ok[ln]`` cleared where not positive definite."""
+def _cholesky(A, Lf, inv, ok, acc):
+    """In-place-able lower Cholesky per lane, ``inv = 1 / diag``; ``ok[ln]`` cleared where
+    not positive definite."""
     n = A.shape[0]
     nl = A.shape[2]
     for i in range(n):
@@ -252,14 +253,16 @@ def _cholesky(A, Lf, ok, acc):
                 for ln in range(nl):
                     if not acc[ln] > 0.0:
                         ok[ln] = False
-                    Lf[i, i, ln] = np.sqrt(acc[ln])
+                    d = np.sqrt(acc[ln])
+                    Lf[i, i, ln] = d
+                    inv[i, ln] = 1.0 / d
             else:
                 for ln in range(nl):
-                    Lf[i, j, ln] = acc[ln] / Lf[j, j, ln]
+                    Lf[i, j, ln] = acc[ln] * inv[j, ln]
 
 
 @njit(cache=_CACHE)
-def _cho_solve(Lf, b, x, acc):
+def _cho_solve(Lf, inv, b, x, acc):
     n = Lf.shape[0]
     nl = Lf.shape[2]
     for i in range(n):
@@ -269,7 +272,7 @@ def _cho_solve(Lf, b, x, acc):
             for ln in range(nl):
                 acc[ln] -= Lf[i, k, ln] * x[k, ln]
         for ln in range(nl):
-            x[i, ln] = acc[ln] / Lf[i, i, ln]
+            x[i, ln] = acc[ln] * inv[i, ln]
     for i in range(n - 1, -1, -1):
         for ln in range(nl):
             acc[ln] = x[i, ln]
@@ -277,7 +280,7 @@ def _cho_solve(Lf, b, x, acc):
             for ln in range(nl):
                 acc[ln] -= Lf[k, i, ln] * x[k, ln]
         for ln in range(nl):
-            x[i, ln] = acc[ln] / Lf[i, i, ln]
+            x[i, ln] = acc[ln] * inv[i, ln]
 
 
 @njit(cache=_CACHE)
@@ -293,6 +296,8 @@ def _step(plant, q, dq, tau_eff, fb, fc, fpsi, fric, h, q_out, dq_out, ws, ta, t
     dqi = vec[3]
     fv = vec[4]
     rhs = vec[5]
+    inv_w = vec[6]
+    inv_m = vec[7]
     for i in range(s):
         for r in range(n):
             for ln in range(L):
@@ -320,21 +325,21 @@ def _step(plant, q, dq, tau_eff, fb, fc, fpsi, fric, h, q_out, dq_out, ws, ta, t
                 for cc in range(n):
                     for ln in range(L):
                         M0[r, cc, ln] = Mi[r, cc, ln]
-                        Wf[r, cc, ln] = Mi[r, cc, ln] / (h[ln] * gamma)
+                        Wf[r, cc, ln] = Mi[r, cc, ln] * (1.0 / (h[ln] * gamma))
                 for ln in range(L):
                     Wf[r, r, ln] += D[r, ln]
-            _cholesky(Wf, Wf, ok, st[8])
+            _cholesky(Wf, Wf, inv_w, ok, st[8])
             for r in range(n):
                 for ln in range(L):
                     rhs[r, ln] = F[r, ln]
         else:
-            _cholesky(Mi, Mi, ok, st[8])
-            _cho_solve(Mi, F, fv, st[8])
+            _cholesky(Mi, Mi, inv_m, ok, st[8])
+            _cho_solve(Mi, inv_m, F, fv, st[8])
             for r in range(n):
                 for ln in range(L):
                     acc = fv[r, ln]
                     for j in range(i):
-                        acc += tc[i, j] / h[ln] * U[s + j, r, ln]
+                        acc += tc[i, j] * (1.0 / h[ln]) * U[s + j, r, ln]
                     fv[r, ln] = acc
             for r in range(n):
                 for ln in range(L):
@@ -342,12 +347,12 @@ def _step(plant, q, dq, tau_eff, fb, fc, fpsi, fric, h, q_out, dq_out, ws, ta, t
                     for cc in range(n):
                         acc += M0[r, cc, ln] * fv[cc, ln]
                     rhs[r, ln] = acc
-        _cho_solve(Wf, rhs, rhs, st[8])
+        _cho_solve(Wf, inv_w, rhs, rhs, st[8])
         for r in range(n):
             for ln in range(L):
                 rq = dqi[r, ln]
                 for j in range(i):
-                    rq += tc[i, j] / h[ln] * U[j, r, ln]
+                    rq += tc[i, j] * (1.0 / h[ln]) * U[j, r, ln]
                 U[s + i, r, ln] = rhs[r, ln]
                 U[i, r, ln] = (h[ln] * gamma) * (rq + rhs[r, ln])
     for r in range(n):

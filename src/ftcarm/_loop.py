@@ -38,11 +38,15 @@ NONFINITE = 2
 
 
 @njit(cache=_CACHE, inline=_INLINE)
-def cholesky(A, L):
-    """Lower Cholesky factor of a small SPD matrix into ``L``; False if not positive definite.
+def cholesky(A, L, inv):
+    """Lower Cholesky factor of a small SPD matrix into ``L``, ``inv = 1 / diag(L)``;
+    False if not positive definite.
 
     Hand-written because LAPACK via ``np.linalg`` costs more in call overhead
-    than a 4x4 factorization, and this runs 10^5 times per run.
+    than a 4x4 factorization, and this runs 10^5 times per run. The reciprocal
+    diagonal turns the divisions of the factorization and of every solve into
+    multiplications: a division's latency is about three multiplications', and
+    these chains are what a plant step waits on.
     """
     n = A.shape[0]
     for i in range(n):
@@ -53,26 +57,29 @@ def cholesky(A, L):
             if i == j:
                 if not acc > 0.0:
                     return False
-                L[i, i] = np.sqrt(acc)
+                d = np.sqrt(acc)
+                L[i, i] = d
+                inv[i] = 1.0 / d
             else:
-                L[i, j] = acc / L[j, j]
+                L[i, j] = acc * inv[j]
     return True
 
 
 @njit(cache=_CACHE, inline=_INLINE)
-def cho_solve(L, b, x):
-    """Solve ``L L^T x = b`` in place of ``x`` (``b`` and ``x`` may be the same array)."""
+def cho_solve(L, inv, b, x):
+    """Solve ``L L^T x = b`` in place of ``x`` (``b`` and ``x`` may be the same array);
+    ``inv`` is ``1 / diag(L)`` from :func:`cholesky`."""
     n = L.shape[0]
     for i in range(n):
         acc = b[i]
         for k in range(i):
             acc -= L[i, k] * x[k]
-        x[i] = acc / L[i, i]
+        x[i] = acc * inv[i]
     for i in range(n - 1, -1, -1):
         acc = x[i]
         for k in range(i + 1, n):
             acc -= L[k, i] * x[k]
-        x[i] = acc / L[i, i]
+        x[i] = acc * inv[i]
 
 
 # ---------------------------------------------------------------- controller
@@ -232,7 +239,7 @@ TABLEAUS = {
 def make_rosenbrock_workspace(n, stages):
     """Scratch for :func:`rosenbrock_step_ws`."""
     return (make_workspace(n), np.empty((n, n)), np.empty((n, n)), np.empty((n, n)),
-            np.empty((2 * stages, n)), np.empty((6, n)))  # fmt: skip
+            np.empty((2 * stages, n)), np.empty((8, n)))  # fmt: skip
 
 
 @njit(cache=_CACHE)
@@ -248,7 +255,11 @@ def rosenbrock_step_ws(plant, q, dq, tau_eff, fb, fc, fpsi, friction_on, h, q_ou
     dqi = vec[3]
     fv = vec[4]
     rhs = vec[5]
+    inv_w = vec[6]  # 1 / diag of W's factor
+    inv_m = vec[7]  # 1 / diag of M(q_i)'s factor
     hg = h * gamma
+    inv_hg = 1.0 / hg
+    inv_h = 1.0 / h
     for i in range(s):
         for r in range(n):
             acc_q = q[r]
@@ -264,31 +275,31 @@ def rosenbrock_step_ws(plant, q, dq, tau_eff, fb, fc, fpsi, friction_on, h, q_ou
             for r in range(n):
                 for c in range(n):
                     M0[r, c] = Mi[r, c]
-                    Wf[r, c] = Mi[r, c] / hg
+                    Wf[r, c] = Mi[r, c] * inv_hg
                 Wf[r, r] += D[r]
-            if not cholesky(Wf, Wf):
+            if not cholesky(Wf, Wf, inv_w):
                 return False
             for r in range(n):
                 rhs[r] = F[r]  # M0 f_v = F0
         else:
-            if not cholesky(Mi, Mi):
+            if not cholesky(Mi, Mi, inv_m):
                 return False
-            cho_solve(Mi, F, fv)
+            cho_solve(Mi, inv_m, F, fv)
             for r in range(n):
                 acc = fv[r]
                 for j in range(i):
-                    acc += tc[i, j] / h * U[s + j, r]
+                    acc += tc[i, j] * inv_h * U[s + j, r]
                 fv[r] = acc
             for r in range(n):
                 acc = 0.0
                 for c in range(n):
                     acc += M0[r, c] * fv[c]
                 rhs[r] = acc
-        cho_solve(Wf, rhs, rhs)  # u_v
+        cho_solve(Wf, inv_w, rhs, rhs)  # u_v
         for r in range(n):
             rq = dqi[r]
             for j in range(i):
-                rq += tc[i, j] / h * U[j, r]
+                rq += tc[i, j] * inv_h * U[j, r]
             U[s + i, r] = rhs[r]
             U[i, r] = hg * (rq + rhs[r])
     for r in range(n):

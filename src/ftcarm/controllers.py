@@ -7,8 +7,9 @@ Every controller is used the same way (style.md)::
     tau, state, info = ctrl.step(t, q, dq, ref, state)
 
 ``ref`` is ``(qd, dqd, ddqd)``. The step calls the same compiled kernel as the
-simulator's loop (:func:`ftcarm._loop.smc_rbf_step`), so what a 1 kHz hardware
-loop would run is what the simulations ran.
+simulator's loop (:func:`ftcarm._loop.smc_rbf_step`, with the arm's generated
+terms from :mod:`ftcarm._codegen`), so what a 1 kHz hardware loop would run is
+what the simulations ran.
 
 - ``smc``: the passive FTC, eqs. (10), (13)-(15).
 - ``smc_rbf``: the active FTC, eqs. (6)-(9), (21): SMC plus ``D̂ = Ŵᵀ H``.
@@ -28,7 +29,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _loop
+from . import _codegen
 from .arm import Arm
 
 Array = NDArray[np.float64]
@@ -160,6 +161,12 @@ class SlidingModeController:
     def __post_init__(self) -> None:
         self.arrays = controller_arrays(self.params, self.arm.n, self.q_range, self.seed)
         self._nom = arm_tuple(self.arm)
+        # The kernels of this arm's structure: the same generated controller terms as the
+        # simulator's loop (ftcarm._codegen), so a step from here equals a step there.
+        dh, mass, com, inertia, _armature, gvec = self._nom
+        self._step = _codegen.kernels(
+            _codegen.structure_of(dh, mass, com, inertia, gvec)
+        ).smc_rbf_step
 
     def initial_state(self) -> Array:
         return self.arrays.W0.copy()
@@ -173,7 +180,7 @@ class SlidingModeController:
         tau, d_hat, s = np.empty(n), np.empty(n), np.empty(n)
         W_next = np.empty_like(state)
         qd, dqd, ddqd = (np.ascontiguousarray(x, dtype=float) for x in ref)
-        _loop.smc_rbf_step(
+        self._step(
             self._nom, a.lam, a.k, a.eta, a.mu1, a.mu2, a.width, a.gain, a.leak, a.law_sign,
             self.sample_time, np.ascontiguousarray(q, dtype=float),
             np.ascontiguousarray(dq, dtype=float), qd, dqd, ddqd, state, tau, d_hat, s, W_next,

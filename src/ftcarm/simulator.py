@@ -115,10 +115,12 @@ class _Inputs:
     integrator: str
 
     @property
-    def structure(self) -> _codegen.Structure:
-        """The plant's structure: which generated kernels run it (ftcarm._codegen)."""
-        dh, mass, com, inertia, _armature, gvec = self.plant
-        return _codegen.structure_of(dh, mass, com, inertia, gvec)
+    def structure(self) -> tuple[_codegen.Structure, _codegen.Structure]:
+        """The plant's and the nominal arm's structures: which generated kernels run this."""
+        return tuple(  # type: ignore[return-value]
+            _codegen.structure_of(dh, mass, com, inertia, gvec)
+            for dh, mass, com, inertia, _armature, gvec in (self.plant, self.nom)
+        )
 
 
 def _inputs(scenario: Any, controller: str) -> _Inputs:
@@ -167,7 +169,7 @@ def simulate(scenario: Any, controller: str = "smc_rbf") -> SimResult:
     logs = {k: np.empty((inp.n_samples, n)) for k in LOGS}
     *ctrl, W0 = inp.ctrl
     W = W0.copy()
-    status, k_fail, joint = _codegen.kernels(inp.structure).run_loop(
+    status, k_fail, joint = _codegen.kernels(*inp.structure).run_loop(
         inp.plant, inp.nom, inp.ts, inp.n_samples, inp.substeps,
         inp.ref.q, inp.ref.dq, inp.ref.ddq, inp.ref.q[0].copy(), np.zeros(n),
         *inp.faults, *ctrl, *inp.limits, *_loop.TABLEAUS[inp.integrator],
@@ -235,7 +237,7 @@ def _padded(batch: list[_Inputs], get: Any) -> Array:
 
 
 def _run_group(
-    batch: list[_Inputs], structure: _codegen.Structure, integrator: str, lanes: int = 0
+    batch: list[_Inputs], structure: tuple[_codegen.Structure, ...], integrator: str, lanes: int = 0
 ) -> tuple[Any, ...]:
     """One compiled call over runs of one plant structure: :func:`ftcarm._loop.run_batch`,
     or with ``lanes > 0`` :func:`ftcarm._lanes.run_batch_lanes` (runs must then share
@@ -252,7 +254,7 @@ def _run_group(
     status = np.zeros(B, dtype=np.int64)
     fail_k = np.zeros(B, dtype=np.int64)
     fail_joint = np.zeros(B, dtype=np.int64)
-    mod = _codegen.kernels(structure)
+    mod = _codegen.kernels(*structure)
     kernel = mod.run_batch
     extra: tuple[int, ...] = ()
     if lanes > 0:
