@@ -48,7 +48,9 @@ import numpy as np
 from _timing import best_of, best_us
 from numba import njit
 
-from ftcarm import _dynamics, _loop
+from ftcarm import _codegen
+from ftcarm import _dynamics as _generic_dynamics
+from ftcarm import _loop as _generic_loop
 from ftcarm.controllers import LAWS, make_controller
 from ftcarm.faults import Efficiency, Friction, fault_arrays
 from ftcarm.metrics import rmse
@@ -58,6 +60,21 @@ from ftcarm.scenario import Scenario, load_scenario
 from ftcarm.simulator import simulate, simulate_batch
 
 CONTROLLERS = ("smc", "smc_rbf")
+
+# The kernels the simulator runs for the paper arm: its generated module
+# (ftcarm._codegen; the generic ftcarm._loop with FTCARM_CODEGEN=0). Bound in main()
+# before anything below compiles: Numba resolves these globals at compile time.
+_loop: Any = _generic_loop
+_dynamics: Any = _generic_dynamics
+
+
+def use_kernels_of(sc: Scenario) -> types.ModuleType:
+    """Point this benchmark's compiled parts at the kernels that run ``sc``."""
+    global _loop, _dynamics
+    sim_mod = importlib.import_module("ftcarm.simulator")
+    mod = _codegen.kernels(*sim_mod._inputs(sc, "smc").structure)
+    _loop = _dynamics = mod
+    return mod
 
 
 # ---------------------------------------------------------------- (a) the baseline
@@ -393,10 +410,11 @@ def _counting_numpy() -> types.SimpleNamespace:
 
 @contextlib.contextmanager
 def _python_kernels() -> Iterator[None]:
-    """Swap every compiled kernel of ``_loop`` and ``_dynamics`` for its Python source."""
+    """Swap every compiled kernel of the kernel modules for its Python source."""
     saved = []
     shim = _counting_numpy()
-    for mod in (_loop, _dynamics):
+    mods = {id(m): m for m in (_loop, _dynamics, _generic_loop, _generic_dynamics)}
+    for mod in mods.values():
         for name, obj in list(vars(mod).items()):
             if hasattr(obj, "py_func"):
                 saved.append((mod, name, obj))
@@ -619,6 +637,7 @@ def main(argv: list[str] | None = None) -> int:
     sc = load_scenario("paper")
     if args.substeps is not None:
         sc = sc.replace(simulation=dataclasses.replace(sc.simulation, substeps=args.substeps))
+    kernels = use_kernels_of(sc)
     T = sc.simulation.duration
     ts = sc.simulation.sample_time
     n_samples = round(T / ts) + 1
@@ -631,6 +650,8 @@ def main(argv: list[str] | None = None) -> int:
         f"(other processes share these cores: times are best-of)"
     )
     report["substeps"] = sc.simulation.substeps
+    report["kernels"] = kernels.__name__
+    print(f"# kernels: {kernels.__name__} ({getattr(kernels, '__file__', 'ftcarm._loop')})")
     print(
         f"# paper scenario: {T:g} s, Ts = {ts:g} s ({n_samples} samples), "
         f"{sc.simulation.substeps} {sc.simulation.integrator} plant steps per sample "

@@ -27,8 +27,12 @@ from tests.conftest import short_scenario
 # Radau settings for the closed-loop checks: at rtol 1e-8 Radau agrees with
 # rtol 1e-10 to ~1e-11 rad over the full 30 s (docs/integrator.md).
 RTOL, ATOL = 1e-8, 1e-10
-# The plant steps per hold interval that docs/integrator.md recommends (the
-# 30 s study; at 10 this 2 s window's SMC RMSE is 1.8% off, too close to 2%).
+# The short-window convergence check runs at 20 plant steps per hold interval:
+# there this 2 s window (faults from 0.5 s) is within 0.3% of Radau. At the scenario
+# default of 10 (docs/integrator.md §6: the full 30 s study meets every tolerance of
+# the paper issue) its SMC RMSE is 1.8% off, too close to 2% to be a stable test; the
+# window is mostly fault phase, and test_short_window_default_substeps holds the
+# default to the fault-phase tolerance of 5%.
 SUBSTEPS = 20
 # Before the friction onset the fast path follows Radau to ~1e-4 rad (its own
 # O(h²) error). After it the sampled sign(s) chatters: a tiny difference flips
@@ -69,6 +73,18 @@ def test_short_window_matches_radau(window_runs, controller):
     # The loop is the same: the first sample's torque and estimate agree exactly.
     np.testing.assert_array_equal(fast.tau[0], radau.tau[0])
     np.testing.assert_array_equal(fast.d_hat[:2], radau.d_hat[:2])
+
+
+@pytest.mark.parametrize("controller", ["smc", "smc_rbf"])
+def test_short_window_default_substeps(paper, controller):
+    sc = short_scenario(paper, 2.0, friction=0.5, eff=1.0)
+    assert sc.simulation.substeps == 10
+    fast = simulate(sc, controller)
+    radau = simulate_radau(sc, controller, rtol=RTOL, atol=ATOL)
+    rel = np.abs(fast.rmse() / radau.rmse() - 1.0)
+    assert rel.max() < 0.05, f"per-joint RMSE differs by {rel} from Radau"
+    dev = np.abs(fast.q - radau.q).max(axis=1)
+    assert dev[fast.t < 0.5].max() < Q_TOL_SMOOTH
 
 
 def test_short_window_logs_consistent(window_runs):

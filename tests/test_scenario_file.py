@@ -65,7 +65,7 @@ BAD = [
      "faults[0].psi"),
     ("negative psi", "psi = [0.05, 0.05, 0.025, 0.35]", "psi = -0.05", "faults[0].psi[0]"),
     ("unknown controller type", "[controllers.smc]", "[controllers.pid]", "controllers.pid.type"),
-    ("non-integer substeps", "substeps = 20", "substeps = 2.5", "simulation.substeps"),
+    ("non-integer substeps", "substeps = 10", "substeps = 2.5", "simulation.substeps"),
 ]  # fmt: skip
 
 

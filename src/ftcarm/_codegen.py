@@ -388,8 +388,8 @@ def _generic() -> types.ModuleType:
     from . import _lanes, _loop
 
     mod = types.ModuleType("ftcarm._generic_kernels")
-    mod.__dict__.update(vars(_lanes))
-    mod.__dict__.update(vars(_loop))
+    for src in (_lanes, _loop):
+        mod.__dict__.update((k, v) for k, v in vars(src).items() if not k.startswith("__"))
     return mod
 
 

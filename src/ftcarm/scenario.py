@@ -29,7 +29,7 @@ from .simulator import sample_count
 class Simulation:
     duration: float = 30.0  # s
     sample_time: float = 0.01  # Ts, s
-    substeps: int = 20  # plant steps per hold interval (docs/integrator.md §6)
+    substeps: int = 10  # plant steps per hold interval (docs/integrator.md §6)
     integrator: str = "ros2"  # a name in ftcarm._loop.TABLEAUS
     max_speed: float = 100.0  # rad/s: faster is a diverged run
     max_error: float = 2 * np.pi  # rad: a larger tracking error is a diverged run

@@ -1,0 +1,155 @@
+"""The generated kernels (ftcarm._codegen) against Pinocchio, their lane twin and the cache.
+
+The generated plant dynamics and controller terms are what every simulation runs,
+so they get the oracle test of the hand-written kernels, on the paper arm and on
+the irregular second arm (every DH parameter, offset and product of inertia
+non-zero, gravity off the z axis).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ftcarm import _codegen, load_arm
+from ftcarm.arm import Arm
+from ftcarm.controllers import arm_tuple
+from ftcarm.simulator import simulate
+from tests.conftest import short_scenario
+from tests.test_dynamics_pinocchio import SECOND_ARM, random_states
+
+pytest.importorskip("pinocchio")
+from ftcarm.oracles.pinocchio_model import pinocchio_arm
+
+TOL = 1e-9
+
+
+def structure(arm: Arm) -> _codegen.Structure:
+    dh, mass, com, inertia, _armature, gvec = arm_tuple(arm)
+    return _codegen.structure_of(dh, mass, com, inertia, gvec)
+
+
+@pytest.fixture(scope="module", params=["paper", "second"])
+def arm(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Arm:
+    if request.param == "paper":
+        return load_arm("paper")
+    path = tmp_path_factory.mktemp("arms") / "skew.toml"
+    path.write_text(SECOND_ARM, encoding="utf-8")
+    return load_arm(path)
+
+
+def test_plant_dynamics_match_pinocchio(arm: Arm) -> None:
+    mod = _codegen.kernels(structure(arm))
+    pin = pinocchio_arm(arm)
+    a = arm_tuple(arm)
+    ws = mod.make_workspace(arm.n)
+    M, h = np.empty((arm.n, arm.n)), np.empty(arm.n)
+    err = 0.0
+    for q, dq in zip(*random_states(250, seed=11), strict=True):
+        mod.mass_and_bias_ws(*a, q, dq, M, h, ws)
+        err = max(err, np.abs(M - pin.mass_matrix(q)).max())
+        err = max(err, np.abs(h - pin.bias_forces(q, dq)).max())
+    assert err < TOL
+
+
+def test_controller_terms_match_pinocchio(arm: Arm) -> None:
+    mod = _codegen.kernels(structure(arm))
+    pin = pinocchio_arm(arm)
+    a = arm_tuple(arm)
+    ws = mod.make_workspace(arm.n)
+    M, C, G = np.empty((arm.n, arm.n)), np.empty((arm.n, arm.n)), np.empty(arm.n)
+    err = 0.0
+    for q, dq in zip(*random_states(250, seed=12), strict=True):
+        mod.controller_terms_ws(*a, q, dq, M, C, G, ws)
+        err = max(
+            err,
+            np.abs(M - pin.mass_matrix(q)).max(),
+            np.abs(C - pin.coriolis_matrix(q, dq)).max(),
+            np.abs(G - pin.gravity(q)).max(),
+        )
+    assert err < TOL
+
+
+def test_lane_twin_is_bit_identical(arm: Arm) -> None:
+    """The lane-major function computes each lane exactly as the one-state function."""
+    mod = _codegen.kernels(structure(arm))
+    a = arm_tuple(arm)
+    L, n = 8, arm.n
+    q, dq = (x.T.copy() for x in random_states(L, seed=13))  # (n, L)
+    lanes = tuple(np.ascontiguousarray(np.moveaxis(np.stack([x] * L), 0, -1)) for x in a)
+    ws = mod.make_lane_workspace(n, 2, L)
+    ML, hL = np.empty((n, n, L)), np.empty((n, L))
+    mod.lane_mass_and_bias(lanes, q, dq, ML, hL, ws)
+    M, h, ws1 = np.empty((n, n)), np.empty(n), mod.make_workspace(n)
+    for ln in range(L):
+        mod.mass_and_bias_ws(*a, q[:, ln].copy(), dq[:, ln].copy(), M, h, ws1)
+        np.testing.assert_array_equal(ML[:, :, ln], M)
+        np.testing.assert_array_equal(hL[:, ln], h)
+
+
+def test_zeros_are_baked_in_values_are_not() -> None:
+    """The paper arm's zero products of inertia are not even loaded; its masses are."""
+    arm = load_arm("paper")
+    src = _codegen.dynamics_source(structure(arm))
+    assert "inertia[0, 0, 1]" not in src and "com[1, 1]" not in src
+    assert "mass[1]" in src and "inertia[1, 0, 0]" in src
+    # Scaling the masses (the scenario's mass_scale) keeps the structure: one module.
+    scaled = _codegen.structure_of(arm.dh, 2 * arm.masses, arm.coms, 2 * arm.inertias, arm.gvec)
+    assert scaled == structure(arm)
+    assert _codegen.kernels(scaled) is _codegen.kernels(structure(arm))
+
+
+def test_generic_and_generated_kernels_agree(paper, monkeypatch: pytest.MonkeyPatch) -> None:
+    """FTCARM_CODEGEN=0 runs the generic kernels: the same run to rounding, before the
+    chattering SMC turns rounding into different samples (friction from 0.5 s)."""
+    sc = short_scenario(paper, 0.5, friction=0.5, eff=1.0)
+    generated = {c: simulate(sc, c) for c in ("smc", "smc_rbf")}
+    monkeypatch.setenv("FTCARM_CODEGEN", "0")
+    assert _codegen.kernels(structure(paper.arm)).__name__ == "ftcarm._generic_kernels"
+    for c, run in generated.items():
+        generic = simulate(sc, c)
+        assert np.abs(generic.q - run.q).max() < TOL
+        assert np.abs(generic.tau - run.tau).max() < 1e-6
+
+
+def test_warm_process_does_not_run_sympy(paper, tmp_path: Path) -> None:
+    """The generated file is found by a key of its inputs: a second process imports it
+    without importing SymPy (a warm `ftcarm run` must not pay for code generation)."""
+    code = textwrap.dedent(
+        """
+        import sys
+        from ftcarm.scenario import load_scenario
+        from ftcarm.simulator import _inputs
+        from ftcarm import _codegen
+        mod = _codegen.kernels(*_inputs(load_scenario("paper"), "smc").structure)
+        print(mod.__file__, "sympy" in sys.modules)
+        """
+    )
+    env = {"FTCARM_CACHE_DIR": str(tmp_path), "PATH": "/usr/bin:/bin"}
+    cmd = [sys.executable, "-c", code]
+    first, second = (
+        subprocess.run(cmd, capture_output=True, text=True, check=True, env=env).stdout.split()
+        for _ in range(2)
+    )
+    assert first == [first[0], "True"] and Path(first[0]).parent == tmp_path / "kernels"
+    assert second == [first[0], "False"]
+
+
+def test_unwritable_cache_falls_back_to_a_temporary_folder(tmp_path: Path) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    path = _codegen._write("x = 1\n", blocker / "kernels" / "k.py")
+    assert path.read_text() == "x = 1\n" and blocker not in path.parents
+
+
+def test_long_arms_use_the_generic_kernels() -> None:
+    """Arms past MAX_JOINTS use the generic kernels instead of slow symbolic work."""
+    arm = load_arm("paper")
+    st = dataclasses.replace(structure(arm), dh=arm.dh.tolist() * 3)  # 12 joints
+    assert not _codegen.enabled(st)
