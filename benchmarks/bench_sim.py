@@ -474,8 +474,8 @@ def op_counts(sc: Scenario) -> dict[str, dict[str, int]]:
             m = ca.mu1.shape[0]
             cws = _loop.make_controller_workspace(n, m)
             _loop.smc_rbf_step_ws(
-                _obj(arm_tuple(sc.arm)), _obj(ca.lam), _obj(ca.k), _obj(ca.eta), _obj(ca.mu1),
-                _obj(ca.mu2), Counted(ca.width), Counted(ca.gain), Counted(ca.leak),
+                _obj(arm_tuple(sc.arm)), _obj(ca.lam), _obj(ca.k), _obj(ca.eta), _obj(ca.mu1.T),
+                _obj(ca.mu2.T), Counted(ca.width), Counted(ca.gain), Counted(ca.leak),
                 Counted(ca.law_sign), Counted(0.01), _obj(q), _obj(dq), _obj(q * 0.9),
                 _obj(dq * 0.9), _obj(dq), _obj(np.ones((m, n))), _obj(np.zeros(n)),
                 _obj(np.zeros(n)), _obj(np.zeros(n)), _obj(np.zeros((m, n))), cws,
@@ -540,7 +540,7 @@ def _time_terms(nom, Q, DQ):
 def _time_controller(nom, lam, kg, eta, mu1, mu2, width, gain, leak, sign, ts, Q, DQ, QD, DQD,
                      DDQD):  # fmt: skip
     n = Q.shape[1]
-    m = mu1.shape[0]
+    m = mu1.shape[1]
     cws = _loop.make_controller_workspace(n, m)
     W, Wn = np.zeros((m, n)), np.zeros((m, n))
     tau, dh, s = np.empty(n), np.empty(n), np.empty(n)
@@ -580,7 +580,8 @@ def part_costs(sc: Scenario, logs: Any) -> dict[str, float]:
     out["controller_terms_ws"] = us(lambda: _time_terms(nom, Q, DQ))
     for kind in CONTROLLERS:
         ca = controller_arrays(sc.controllers[kind], n)
-        args = (ca.lam, ca.k, ca.eta, ca.mu1, ca.mu2, ca.width, ca.gain, ca.leak, ca.law_sign)
+        mu1, mu2 = (np.ascontiguousarray(c.T) for c in (ca.mu1, ca.mu2))  # (n, m)
+        args = (ca.lam, ca.k, ca.eta, mu1, mu2, ca.width, ca.gain, ca.leak, ca.law_sign)
         out[f"controller_{kind}"] = us(
             lambda args=args: _time_controller(nom, *args, 0.01, Q, DQ, QD, DQD, DDQD)
         )

@@ -380,7 +380,7 @@ def _to_lanes(x, b0, nl):
 
 @njit(cache=_CACHE, parallel=True)
 def run_batch_lanes(
-    plant, nom, ts, n_samples, substeps, qd, dqd, ddqd,
+    plant, nom, ts, n_samples, substeps, qd, dqd, ddqd, ref,
     fric_onset, fb, fc, fpsi, eff_onset, alpha,
     lam, kgain, eta, mu1, mu2, width, gain, leak, law_sign, max_speed, max_error,
     ta, tc, tm, gamma,
@@ -391,14 +391,14 @@ def run_batch_lanes(
     Every run of one call shares ``ts``, ``n_samples`` and ``substeps`` (the
     caller groups runs so); the rest may differ run by run.
     """
-    B = qd.shape[0]
+    B = ts.shape[0]
     n = qd.shape[2]
     n_chunks = (B + lanes - 1) // lanes
     for chunk in prange(n_chunks):
         b0 = chunk * lanes
         nl = min(lanes, B - b0)
         _run_chunk(
-            plant, nom, ts, n_samples, substeps, qd, dqd, ddqd,
+            plant, nom, ts, n_samples, substeps, qd, dqd, ddqd, ref,
             fric_onset, fb, fc, fpsi, eff_onset, alpha,
             lam, kgain, eta, mu1, mu2, width, gain, leak, law_sign, max_speed, max_error,
             ta, tc, tm, gamma,
@@ -409,7 +409,7 @@ def run_batch_lanes(
 
 @njit(cache=_CACHE)
 def _run_chunk(
-    plant, nom, ts_all, n_samples_all, substeps_all, qd, dqd, ddqd,
+    plant, nom, ts_all, n_samples_all, substeps_all, qd, dqd, ddqd, ref,
     fric_onset, fb, fc, fpsi, eff_onset, alpha,
     lam, kgain, eta, mu1, mu2, width, gain, leak, law_sign, max_speed, max_error,
     ta, tc, tm, gamma,
@@ -431,7 +431,7 @@ def _run_chunk(
     dqL = np.zeros((n, nl))
     for ln in range(nl):
         for i in range(n):
-            qL[i, ln] = qd[b0 + ln, 0, i]
+            qL[i, ln] = qd[ref[b0 + ln], 0, i]
     qn = np.empty((n, nl))
     dqn = np.empty((n, nl))
     tauL = np.empty((n, nl))
@@ -446,7 +446,7 @@ def _run_chunk(
     qs = np.empty(n)
     dqs = np.empty(n)
     tau = np.empty(n)
-    m = mu1.shape[1]
+    m = mu1.shape[2]
     W_next = np.empty((m, n))
     cws = make_controller_workspace(n, m)
     for ln in range(nl):
@@ -460,6 +460,7 @@ def _run_chunk(
             if not alive[ln]:
                 continue
             b = b0 + ln
+            r = ref[b]
             for i in range(n):
                 qs[i] = qL[i, ln]
                 dqs[i] = dqL[i, ln]
@@ -468,7 +469,7 @@ def _run_chunk(
                     status[b] = NONFINITE
                     fail_joint[b] = i
                     break
-                if abs(dqs[i]) > max_speed[b] or abs(qs[i] - qd[b, k, i]) > max_error[b]:
+                if abs(dqs[i]) > max_speed[b] or abs(qs[i] - qd[r, k, i]) > max_error[b]:
                     status[b] = DIVERGED
                     fail_joint[b] = i
                     break
@@ -479,7 +480,7 @@ def _run_chunk(
             nb = (nom[0][b], nom[1][b], nom[2][b], nom[3][b], nom[4][b], nom[5][b])
             smc_rbf_step_ws(
                 nb, lam[b], kgain[b], eta[b], mu1[b], mu2[b], width[b], gain[b], leak[b],
-                law_sign[b], ts, qs, dqs, qd[b, k], dqd[b, k], ddqd[b, k], W[b], tau,
+                law_sign[b], ts, qs, dqs, qd[r, k], dqd[r, k], ddqd[r, k], W[b], tau,
                 out_dhat[b, k], out_s[b, k], W_next, cws,
             )  # fmt: skip
             W[b][:, :] = W_next

@@ -87,17 +87,26 @@ def cho_solve(L, inv, b, x):
 
 @njit(cache=_CACHE)
 def rbf_hidden(q, qd, mu1, mu2, width, H):
-    """Hidden layer, eq. (6): h_j = exp(-(|q - mu1_j|² + |qd - mu2_j|²) / b²)."""
-    m = mu1.shape[0]
-    n = q.shape[0]
+    """Hidden layer, eq. (6): h_j = exp(-(|q - mu1_j|² + |qd - mu2_j|²) / b²).
+
+    The centres come one column per neuron, ``mu1``, ``mu2`` (n, m), and the sums
+    run joint by joint over all neurons at once (in ``H``): contiguous loops the
+    compiler vectorizes, 1.6x faster than neuron by neuron at m = 100, with each
+    neuron's sum in the same order as before.
+    """
+    n, m = mu1.shape
     inv_b2 = 1.0 / (width * width)
     for j in range(m):
-        acc = 0.0
-        for i in range(n):
-            d1 = q[i] - mu1[j, i]
-            d2 = qd[i] - mu2[j, i]
-            acc += d1 * d1 + d2 * d2
-        H[j] = np.exp(-acc * inv_b2)
+        H[j] = 0.0
+    for i in range(n):
+        qi = q[i]
+        qdi = qd[i]
+        for j in range(m):
+            d1 = qi - mu1[i, j]
+            d2 = qdi - mu2[i, j]
+            H[j] += d1 * d1 + d2 * d2
+    for j in range(m):
+        H[j] = np.exp(-H[j] * inv_b2)
 
 
 @njit(cache=_CACHE)
@@ -111,7 +120,7 @@ def make_controller_workspace(n, m):
 def smc_rbf_step(nom, lam, kgain, eta, mu1, mu2, width, gain, leak, law_sign, ts,
                  q, dq, qd, dqd, ddqd, W, tau, d_hat, s, W_next):  # fmt: skip
     """:func:`smc_rbf_step_ws` with its own scratch (for calls from Python)."""
-    cws = make_controller_workspace(q.shape[0], mu1.shape[0])
+    cws = make_controller_workspace(q.shape[0], mu1.shape[1])
     smc_rbf_step_ws(nom, lam, kgain, eta, mu1, mu2, width, gain, leak, law_sign, ts,
                     q, dq, qd, dqd, ddqd, W, tau, d_hat, s, W_next, cws)  # fmt: skip
 
@@ -123,7 +132,8 @@ def smc_rbf_step_ws(nom, lam, kgain, eta, mu1, mu2, width, gain, leak, law_sign,
 
     ``u = M(q)(ddqd - lam de) + C(q, dq)(dqd - lam e) - k s + G(q) - eta sign(s) + W^T H``
     with ``e = q - qd``, ``s = de + lam e``. Plain SMC is this with zero
-    neurons (``mu1.shape[0] == 0``), so ``D̂ = 0``.
+    neurons (``mu1.shape[1] == 0``), so ``D̂ = 0``. The centres ``mu1``, ``mu2`` are
+    (n, m), one column per neuron.
 
     Adaptation, forward Euler over ``ts``:
     ``W_next = W - ts gain (law_sign H s^T + leak |s| W)``; ``law_sign = +1`` is
@@ -131,7 +141,7 @@ def smc_rbf_step_ws(nom, lam, kgain, eta, mu1, mu2, width, gain, leak, law_sign,
     ``C`` is the full Christoffel-form Coriolis matrix of the nominal arm.
     """
     n = q.shape[0]
-    m = mu1.shape[0]
+    m = mu1.shape[1]
     dh, mass, com, inertia, armature, gvec = nom
     ws, M, C, G, H, a, v = cws
     controller_terms_ws(dh, mass, com, inertia, armature, gvec, q, dq, M, C, G, ws)
@@ -386,7 +396,7 @@ def run_loop(
     status = OK
     fail_k = n_samples - 1
     fail_joint = -1
-    cws = make_controller_workspace(n, mu1.shape[0])
+    cws = make_controller_workspace(n, mu1.shape[1])
     rws = make_rosenbrock_workspace(n, tm.shape[0])
     for k in range(n_samples):
         t = k * ts
@@ -465,7 +475,7 @@ def run_loop(
 
 @njit(cache=_CACHE, parallel=True)
 def run_batch(
-    plant, nom, ts, n_samples, substeps, qd, dqd, ddqd,
+    plant, nom, ts, n_samples, substeps, qd, dqd, ddqd, ref,
     fric_onset, fb, fc, fpsi, eff_onset, alpha,
     lam, kgain, eta, mu1, mu2, width, gain, leak, law_sign, max_speed, max_error,
     ta, tc, tm, gamma,
@@ -474,15 +484,16 @@ def run_batch(
     """:func:`run_loop` over a batch, in parallel: every argument gains a leading axis B.
 
     ``plant`` and ``nom`` are tuples of stacked arm arrays; ``qd`` etc. are
-    (B, N, n) with N the longest run; run b uses its first ``n_samples[b]`` rows.
+    (R, N, n), the R distinct references with N the longest run, and run b follows
+    ``qd[ref[b]]``, using its first ``n_samples[b]`` rows.
     """
-    for b in prange(qd.shape[0]):
+    for b in prange(ts.shape[0]):
         pb = (plant[0][b], plant[1][b], plant[2][b], plant[3][b], plant[4][b], plant[5][b])
         nb = (nom[0][b], nom[1][b], nom[2][b], nom[3][b], nom[4][b], nom[5][b])
         nk = n_samples[b]
         st, k, j = run_loop(
-            pb, nb, ts[b], nk, substeps[b], qd[b, :nk], dqd[b, :nk], ddqd[b, :nk],
-            qd[b, 0].copy(), np.zeros(qd.shape[2]),
+            pb, nb, ts[b], nk, substeps[b], qd[ref[b], :nk], dqd[ref[b], :nk],
+            ddqd[ref[b], :nk], qd[ref[b], 0].copy(), np.zeros(qd.shape[2]),
             fric_onset[b], fb[b], fc[b], fpsi[b], eff_onset[b], alpha[b],
             lam[b], kgain[b], eta[b], mu1[b], mu2[b], width[b], gain[b], leak[b], law_sign[b],
             max_speed[b], max_error[b], ta, tc, tm, gamma,

@@ -164,9 +164,10 @@ class SlidingModeController:
         # The kernels of this arm's structure: the same generated controller terms as the
         # simulator's loop (ftcarm._codegen), so a step from here equals a step there.
         dh, mass, com, inertia, _armature, gvec = self._nom
-        self._step = _codegen.kernels(
-            _codegen.structure_of(dh, mass, com, inertia, gvec)
-        ).smc_rbf_step
+        structure = _codegen.structure_of(dh, mass, com, inertia, gvec)
+        self._step = _codegen.kernels(structure).smc_rbf_step
+        # The kernel takes the centres one column per neuron, (n, m).
+        self._centres = tuple(np.ascontiguousarray(c.T) for c in (self.arrays.mu1, self.arrays.mu2))
 
     def initial_state(self) -> Array:
         return self.arrays.W0.copy()
@@ -181,7 +182,7 @@ class SlidingModeController:
         W_next = np.empty_like(state)
         qd, dqd, ddqd = (np.ascontiguousarray(x, dtype=float) for x in ref)
         self._step(
-            self._nom, a.lam, a.k, a.eta, a.mu1, a.mu2, a.width, a.gain, a.leak, a.law_sign,
+            self._nom, a.lam, a.k, a.eta, *self._centres, a.width, a.gain, a.leak, a.law_sign,
             self.sample_time, np.ascontiguousarray(q, dtype=float),
             np.ascontiguousarray(dq, dtype=float), qd, dqd, ddqd, state, tau, d_hat, s, W_next,
         )  # fmt: skip

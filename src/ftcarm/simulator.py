@@ -142,8 +142,8 @@ def _inputs(scenario: Any, controller: str) -> _Inputs:
         n_samples=n_samples, substeps=sim.substeps,
         faults=(snap_to_samples(fa.fric_onset, ts), fa.b, fa.c, fa.psi,
                 snap_to_samples(fa.eff_onset, ts), fa.alpha),
-        ctrl=(ca.lam, ca.k, ca.eta, ca.mu1, ca.mu2, ca.width, ca.gain, ca.leak, ca.law_sign,
-              ca.W0),
+        ctrl=(ca.lam, ca.k, ca.eta, np.ascontiguousarray(ca.mu1.T),
+              np.ascontiguousarray(ca.mu2.T), ca.width, ca.gain, ca.leak, ca.law_sign, ca.W0),
         limits=(sim.max_speed, sim.max_error), integrator=sim.integrator,
     )  # fmt: skip
 
@@ -204,7 +204,7 @@ def simulate_batch(
     results: list[SimResult | None] = [None] * len(scenarios)
     groups: dict[tuple, list[int]] = {}
     for i, inp in enumerate(inputs):
-        key: tuple = (inp.structure, inp.ctrl[3].shape[0], inp.integrator)
+        key: tuple = (inp.structure, inp.ctrl[3].shape[1], inp.integrator)
         if lanes:
             key += (inp.ts, inp.n_samples, inp.substeps)
         groups.setdefault(key, []).append(i)
@@ -228,12 +228,28 @@ def _stack(batch: list[_Inputs], get: Any) -> Array:
     return np.ascontiguousarray(np.stack([get(b) for b in batch]))
 
 
-def _padded(batch: list[_Inputs], get: Any) -> Array:
-    n = batch[0].ref.q.shape[1]
-    out = np.full((len(batch), max(b.n_samples for b in batch), n), np.nan)
+def _references(batch: list[_Inputs]) -> tuple[Array, Array, Array, Array]:
+    """The distinct references of a batch, padded to the longest, and each run's index.
+
+    Runs of one sweep usually share one (cached) reference: passing it once
+    instead of once per run saves copying and memory (3 x 96 MB for 1000 paper runs).
+    """
+    index: dict[int, int] = {}
+    refs: list[JointReference] = []
+    ref = np.empty(len(batch), dtype=np.int64)
     for j, b in enumerate(batch):
-        out[j, : b.n_samples] = get(b)
-    return out
+        ref[j] = index.setdefault(id(b.ref), len(refs))
+        if ref[j] == len(refs):
+            refs.append(b.ref)
+    N = max(b.n_samples for b in batch)
+    out = []
+    for name in ("q", "dq", "ddq"):
+        arr = np.full((len(refs), N, refs[0].q.shape[1]), np.nan)
+        for r, jr in enumerate(refs):
+            x = getattr(jr, name)
+            arr[r, : x.shape[0]] = x[:N]
+        out.append(arr)
+    return out[0], out[1], out[2], ref
 
 
 def _run_group(
@@ -250,7 +266,9 @@ def _run_group(
     faults = [_stack(batch, lambda b, k=k: b.faults[k]) for k in range(6)]
     ctrl = [_stack(batch, lambda b, k=k: b.ctrl[k]) for k in range(10)]
     W = ctrl.pop()
-    logs = {k: np.full((B, N, n), np.nan) for k in LOGS}
+    # Not NaN-filled: the kernels write every sample of a run (NaN after a failure), and
+    # only a run's own samples are read back.
+    logs = {k: np.empty((B, N, n)) for k in LOGS}
     status = np.zeros(B, dtype=np.int64)
     fail_k = np.zeros(B, dtype=np.int64)
     fail_joint = np.zeros(B, dtype=np.int64)
@@ -261,8 +279,7 @@ def _run_group(
         kernel, extra = mod.run_batch_lanes, (lanes,)
     kernel(
         plant, nom, _stack(batch, lambda b: b.ts), _stack(batch, lambda b: b.n_samples),
-        _stack(batch, lambda b: b.substeps), _padded(batch, lambda b: b.ref.q),
-        _padded(batch, lambda b: b.ref.dq), _padded(batch, lambda b: b.ref.ddq), *faults, *ctrl,
+        _stack(batch, lambda b: b.substeps), *_references(batch), *faults, *ctrl,
         _stack(batch, lambda b: b.limits[0]), _stack(batch, lambda b: b.limits[1]),
         *_loop.TABLEAUS[integrator], *(logs[k] for k in LOGS), W, status, fail_k, fail_joint,
         *extra,
