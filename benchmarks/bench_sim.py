@@ -910,13 +910,14 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def cli_times() -> dict[str, float]:
-    """Wall time of ``python -m ftcarm run paper``: fresh Numba cache, then the same cache."""
+    """Wall time of ``python -m ftcarm run paper``: fresh caches (Numba's and ftcarm's
+    generated kernels, so cold includes code generation and compiling), then the same."""
     import subprocess
     import tempfile
 
     out: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as cache, tempfile.TemporaryDirectory() as dest:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache, FTCARM_CACHE_DIR=cache)
         for i, label in enumerate(("cold", "warm", "warm2")):
             cmd = [sys.executable, "-m", "ftcarm", "run", "paper", "--out", f"{dest}/r{i}"]
             t0 = time.perf_counter()
