@@ -93,6 +93,16 @@ def test_lane_twin_is_bit_identical(arm: Arm) -> None:
         np.testing.assert_array_equal(hL[:, ln], h)
 
 
+def test_irregular_arms_keep_the_generic_controller_terms(arm: Arm) -> None:
+    """SymPy's Christoffel symbols take minutes for an arm with no zeros to exploit."""
+    from ftcarm import _dynamics
+
+    mod = _codegen.kernels(structure(arm))
+    generic = mod.controller_terms_ws is _dynamics.controller_terms_ws
+    assert generic == (_codegen.plant_ops(structure(arm)) > _codegen.CONTROLLER_MAX_OPS)
+    assert generic == (arm.name != "paper")
+
+
 def test_zeros_are_baked_in_values_are_not() -> None:
     """The paper arm's zero products of inertia are not even loaded; its masses are."""
     arm = load_arm("paper")
