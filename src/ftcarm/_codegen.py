@@ -240,6 +240,22 @@ def _straight_line(sym: _Sym, outputs: list[Any]) -> tuple[list[tuple[str, str]]
     return load_lines, body, [pr.doprint(e) for e in reduced], ops
 
 
+def _mass_assignments(n: int, outs: list[str]) -> str:
+    """Lines that store M from its printed upper triangle (``outs``' first entries), with
+    the armature on the diagonal; ``{L}`` stands for a lane index (``.format(L=...)``)."""
+    lines = []
+    k = 0
+    for a in range(n):
+        for b in range(a, n):
+            if a == b:
+                lines.append(f"M[{a}, {a}{{L}}] = {outs[k]} + armature[{a}{{L}}]")
+            else:
+                lines.append(f"M[{a}, {b}{{L}}] = {outs[k]}")
+                lines.append(f"M[{b}, {a}{{L}}] = M[{a}, {b}{{L}}]")
+            k += 1
+    return "\n".join(lines)
+
+
 def controller_source(st: Structure) -> str:
     """Python source of the generated ``controller_terms_ws``: M, the Christoffel C and G.
 
@@ -263,16 +279,8 @@ def controller_source(st: Structure) -> str:
     upper = [Mm[a, b] for a in range(n) for b in range(a, n)]
     flat_c = [C[i][j] for i in range(n) for j in range(n)]
     load_lines, body, outs, ops = _straight_line(sym, upper + flat_c + G)
-    assign = []
-    k = 0
-    for a in range(n):
-        for b in range(a, n):
-            if a == b:
-                assign.append(f"M[{a}, {a}] = {outs[k]} + armature[{a}]")
-            else:
-                assign.append(f"M[{a}, {b}] = {outs[k]}")
-                assign.append(f"M[{b}, {a}] = M[{a}, {b}]")
-            k += 1
+    assign = _mass_assignments(n, outs).format(L="").splitlines()
+    k = n * (n + 1) // 2
     for i in range(n):
         for j in range(n):
             assign.append(f"C[{i}, {j}] = {outs[k]}")
@@ -295,18 +303,8 @@ def dynamics_source(st: Structure) -> str:
     sym = _symbolic(st)
     upper = [sym.M[a, b] for a in range(n) for b in range(a, n)]
     load_lines, body, outs, ops = _straight_line(sym, upper + list(sym.h))
-    outs_M, outs_h = outs[: len(upper)], outs[len(upper) :]
-    assign = []
-    k = 0
-    for a in range(n):
-        for b in range(a, n):
-            e = outs_M[k]
-            if a == b:
-                assign.append(f"M[{a}, {a}{{L}}] = {e} + armature[{a}{{L}}]")
-            else:
-                assign.append(f"M[{a}, {b}{{L}}] = {e}")
-                assign.append(f"M[{b}, {a}{{L}}] = M[{a}, {b}{{L}}]")
-            k += 1
+    outs_h = outs[len(upper) :]
+    assign = _mass_assignments(n, outs).splitlines()
     assign += [f"h[{j}{{L}}] = {e}" for j, e in enumerate(outs_h)]
 
     def lane(code: str) -> str:  # q[0] -> q[0, ln], com[1, 2] -> com[1, 2, ln]
