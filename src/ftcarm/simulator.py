@@ -81,9 +81,14 @@ class SimResult:
 
 
 @functools.lru_cache(maxsize=64)
-def _reference_cached(arm: Arm, reference: Any, ts: float, n_samples: int) -> JointReference:
+def _reference_cached(
+    arm: Arm, reference: Any, ts: float, n_samples: int
+) -> tuple[JointReference, tuple[Array, Array]]:
+    """The joint reference and its per-joint range (for spread RBF centres), computed once
+    for the runs of a sweep that share them."""
     t = np.arange(n_samples) * ts
-    return joint_reference(arm, reference, t)
+    ref = joint_reference(arm, reference, t)
+    return ref, (ref.q.min(axis=0), ref.q.max(axis=0))
 
 
 def sample_count(duration: float, ts: float) -> int:
@@ -132,10 +137,9 @@ def _inputs(scenario: Any, controller: str) -> _Inputs:
     ts = sim.sample_time
     n_samples = sample_count(sim.duration, ts)
     nominal: Arm = sc.arm
-    ref = _reference_cached(nominal, sc.reference, ts, n_samples)
+    ref, q_range = _reference_cached(nominal, sc.reference, ts, n_samples)
     n = nominal.n
     fa = fault_arrays(sc.faults, n)
-    q_range = (ref.q.min(axis=0), ref.q.max(axis=0))
     ca = controller_arrays(sc.controllers[controller], n, q_range, sc.seed)
     return _Inputs(
         plant=arm_tuple(sc.plant_arm), nom=arm_tuple(nominal), ref=ref, ts=ts,
