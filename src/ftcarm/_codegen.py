@@ -417,11 +417,17 @@ def _generic() -> types.ModuleType:
 def _key(plant: Structure, nominal: Structure) -> str:
     """Names the generated file by everything its text depends on (the structures, the
     loop templates, this generator's own source, SymPy's version), so a warm process
-    finds it without running SymPy and a changed generator never reuses an old file."""
+    finds it without running SymPy and a changed generator never reuses an old file.
+
+    ``ftcarm._dynamics``' source is in the key too: the generated module calls into it,
+    and Numba's cache of a function does not notice a change in a callee's module.
+    """
     from importlib.metadata import version
 
-    generator = inspect.getsource(sys.modules[__name__])
-    parts = (version("sympy"), repr(plant), repr(nominal), _template(), generator)
+    from . import _dynamics
+
+    sources = (_template(), inspect.getsource(sys.modules[__name__]), inspect.getsource(_dynamics))
+    parts = (version("sympy"), repr(plant), repr(nominal), *sources)
     return hashlib.sha256(repr(parts).encode()).hexdigest()[:20]
 
 
