@@ -163,3 +163,20 @@ def test_long_arms_use_the_generic_kernels() -> None:
     arm = load_arm("paper")
     st = dataclasses.replace(structure(arm), dh=arm.dh.tolist() * 3)  # 12 joints
     assert not _codegen.enabled(st)
+
+
+def test_cache_info_and_clear(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    from ftcarm.cli import main
+
+    monkeypatch.setenv("FTCARM_CACHE_DIR", str(tmp_path))
+    kernels = tmp_path / "kernels"
+    (kernels / "__pycache__").mkdir(parents=True)
+    (kernels / "ftcarm_kernels_abc.py").write_text("x = 1\n")
+    (kernels / "__pycache__" / "ftcarm_kernels_abc.f-1.py311.nbi").write_bytes(b"0" * 1000)
+    assert main(["cache", "info"]) == 0
+    out = capsys.readouterr().out
+    assert str(kernels) in out and "1 generated modules" in out
+    assert main(["cache", "clear"]) == 0
+    assert "removed 2 files" in capsys.readouterr().out
+    assert not kernels.exists()
+    assert main(["cache", "clear"]) == 0 and "removed 0 files" in capsys.readouterr().out

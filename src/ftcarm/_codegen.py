@@ -380,6 +380,37 @@ def cache_dir() -> Path:
     return Path(base) / "ftcarm"
 
 
+def kernels_dir() -> Path:
+    """Where the generated modules (and Numba's caches of them) live."""
+    return cache_dir() / "kernels"
+
+
+def cache_summary() -> tuple[Path, int, int]:
+    """``(folder, generated modules, bytes on disk including Numba's caches)``."""
+    d = kernels_dir()
+    if not d.is_dir():
+        return d, 0, 0
+    modules = len(list(d.glob("ftcarm_kernels_*.py")))
+    size = sum(f.stat().st_size for f in d.rglob("*") if f.is_file())
+    return d, modules, size
+
+
+def clear_cache() -> int:
+    """Delete every generated module and its Numba cache; returns the files removed.
+
+    The next run generates and compiles again (a cold start). Processes that have
+    a module loaded keep working.
+    """
+    import shutil
+
+    d = kernels_dir()
+    if not d.is_dir():
+        return 0
+    count = sum(1 for f in d.rglob("*") if f.is_file())
+    shutil.rmtree(d, ignore_errors=True)
+    return count
+
+
 def enabled(st: Structure) -> bool:
     return os.environ.get("FTCARM_CODEGEN", "1") != "0" and 1 <= st.n <= MAX_JOINTS
 
@@ -435,7 +466,7 @@ def _load(plant: Structure, nominal: Structure) -> types.ModuleType:
     name = f"ftcarm_kernels_{_key(plant, nominal)}"
     if name in sys.modules:
         return sys.modules[name]
-    path = cache_dir() / "kernels" / f"{name}.py"
+    path = kernels_dir() / f"{name}.py"
     if not path.exists():
         path = _write(module_source(plant, nominal), path)
     spec = importlib.util.spec_from_file_location(name, path)

@@ -123,6 +123,19 @@ def _sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cache(args: argparse.Namespace) -> int:
+    from . import _codegen
+
+    if args.cache_command == "clear":
+        removed = _codegen.clear_cache()
+        print(f"# removed {removed} files from {_codegen.kernels_dir()}")
+        return 0
+    folder, modules, size = _codegen.cache_summary()
+    print(f"# generated kernels: {folder} (FTCARM_CACHE_DIR sets the parent)")
+    print(f"# {modules} generated modules, {size / 1e6:.1f} MB with their compiled caches")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ftcarm", description="Fault-tolerant control of robot manipulators."
@@ -165,6 +178,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", help="run on a dask.distributed cluster: tcp://host:8786")
     p.add_argument("--fresh", action="store_true", help="discard results of an edited spec")
     p.set_defaults(func=_sweep)
+
+    cache = sub.add_parser(
+        "cache", help="the generated, compiled kernels (docs/arm.md)"
+    ).add_subparsers(dest="cache_command", required=True)
+    p = cache.add_parser("info", help="where they are and how much space they take")
+    p.set_defaults(func=_cache)
+    p = cache.add_parser("clear", help="delete them (the next run generates them again)")
+    p.set_defaults(func=_cache)
     return parser
 
 
