@@ -1,10 +1,11 @@
 """The closed loop for many runs in lockstep, one run per SIMD lane.
 
 Every plant array gains a trailing lane axis ``(..., L)`` and the innermost
-loops run over lanes, so the compiler vectorizes across runs and the long
-dependent chains of the dynamics (rotations multiplied link after link) run
-side by side. Each function mirrors its one-run twin in :mod:`ftcarm._dynamics`
-or :mod:`ftcarm._loop` operation for operation, so a lane's results equal
+loops run over lanes, so the long dependent chains of a step run side by side
+and the simple loops can vectorize across runs (the Cholesky factorisations and
+solves do; the dynamics' loop does not, docs/performance.md). Each function
+mirrors its one-run twin in :mod:`ftcarm._dynamics` (or the generated one of
+:mod:`ftcarm._codegen`) or :mod:`ftcarm._loop` operation for operation, so a lane's results equal
 :func:`ftcarm._loop.run_loop`'s bit for bit (tests/test_lanes.py); keep them in
 step when either changes.
 

@@ -16,7 +16,7 @@ gamma = 1 + 1/√2; or ROS34PW2) whose W matrix carries only the stiff friction
 Jacobian ``D = diag(b + c/psi · sech²(dq/psi))``. ROS2 is second order for any
 W and L-stable for the exact one, so the stiff tanh friction (slope up to
 2000 N·m·s/rad) costs no step-size limit. docs/integrator.md has the
-convergence study that picked the default (20 substeps, 0.5 ms).
+convergence study that picked the default (10 substeps, 1 ms).
 
 Every array is plain; the arm is a tuple ``(dh, mass, com, inertia, armature, gvec)``.
 """
