@@ -91,8 +91,8 @@ def rbf_hidden(q, qd, mu1, mu2, width, H):
 
     The centres come one column per neuron, ``mu1``, ``mu2`` (n, m), and the sums
     run joint by joint over all neurons at once (in ``H``): contiguous loops the
-    compiler vectorizes, 1.6x faster than neuron by neuron at m = 100, with each
-    neuron's sum in the same order as before.
+    compiler vectorizes, 1.55x faster than neuron by neuron at m = 100
+    (benchmarks/experiments/rbf_layout.py), with each neuron's sum in the same order.
     """
     n, m = mu1.shape
     inv_b2 = 1.0 / (width * width)
