@@ -297,13 +297,20 @@ def controller_source(st: Structure) -> str:
     )
 
 
-def dynamics_source(st: Structure) -> str:
-    """Python source of the generated ``mass_and_bias_ws`` and ``lane_mass_and_bias``."""
+@functools.lru_cache(maxsize=8)
+def _plant_code(st: Structure) -> tuple[list[tuple[str, str]], list[str], list[str], int]:
+    """:func:`_straight_line` of the plant's M (upper triangle) and h, once per structure."""
     n = st.n
     sym = _symbolic(st)
     upper = [sym.M[a, b] for a in range(n) for b in range(a, n)]
-    load_lines, body, outs, ops = _straight_line(sym, upper + list(sym.h))
-    outs_h = outs[len(upper) :]
+    return _straight_line(sym, upper + list(sym.h))
+
+
+def dynamics_source(st: Structure) -> str:
+    """Python source of the generated ``mass_and_bias_ws`` and ``lane_mass_and_bias``."""
+    n = st.n
+    load_lines, body, outs, ops = _plant_code(st)
+    outs_h = outs[n * (n + 1) // 2 :]
     assign = _mass_assignments(n, outs).splitlines()
     assign += [f"h[{j}{{L}}] = {e}" for j, e in enumerate(outs_h)]
 
@@ -351,12 +358,7 @@ def _template() -> str:
 
 def plant_ops(st: Structure) -> int:
     """Operation count of the generated plant dynamics (SymPy's ``count_ops``)."""
-    import sympy as sp
-
-    sym = _symbolic(st)
-    upper = [sym.M[a, b] for a in range(st.n) for b in range(a, st.n)]
-    temps, reduced = sp.cse(upper + list(sym.h), optimizations="basic")
-    return sum(sp.count_ops(e) for _, e in temps) + sum(sp.count_ops(e) for e in reduced)
+    return _plant_code(st)[3]
 
 
 def module_source(plant: Structure, nominal: Structure) -> str:
