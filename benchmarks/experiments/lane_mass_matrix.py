@@ -23,7 +23,7 @@ from ftcarm import load_arm
 def lanes_mass(dh, mass, com, inertia, armature, q, reps):
     n, nl = q.shape
     ws = LN.make_lane_workspace(n, 2, nl)
-    R, o, c, Iw, Jv, _f, _tw, st, M, _Wf, _Mi, _U, _vec = ws
+    R, o, c, Iw, Jv, _f, _tw, st, M, _Wf, _Mi, _U, _vec, _inv_h = ws
     for k in range(reps):
         for ln in range(nl):
             q[0, ln] += 1e-6 * (k % 7)  # a new state every call

@@ -438,6 +438,7 @@ def kernels(plant: Structure, nominal: Structure | None = None) -> types.ModuleT
     return mod
 
 
+@functools.cache
 def _generic() -> types.ModuleType:
     from . import _lanes, _loop
 

@@ -210,7 +210,7 @@ def _bias(R, o, c, Iw, mass, gvec, dq, h, f, tw, st):
 def lane_mass_and_bias(plant, q, dq, M, h, ws):
     """M(q) and ``h = C(q, dq) dq + G(q)`` per lane (ftcarm._codegen replaces this per arm)."""
     dh, mass, com, inertia, armature, gvec = plant
-    R, o, c, Iw, Jv, f, tw, st, _M0, _Wf, _Mi, _U, _vec = ws
+    R, o, c, Iw, Jv, f, tw, st, _M0, _Wf, _Mi, _U, _vec, _inv_h = ws
     _link_state(dh, com, inertia, q, R, o, c, Iw, st)
     _link_jacobians(R, o, c, Jv)
     _assemble_mass(R, mass, Iw, armature, Jv, M)
@@ -234,6 +234,7 @@ def make_lane_workspace(n, stages, L):
         np.empty((n, n, L)),  # Mi
         np.empty((2 * stages, n, L)),  # U
         np.empty((8, n, L)),  # F, D, qi, dqi, fv, rhs, 1/diag of W's and M's factors
+        np.empty((2, L)),  # per lane 1 / (h gamma) and 1 / h
     )
 
 
@@ -287,7 +288,7 @@ def _cho_solve(Lf, inv, b, x, acc):
 @njit(cache=_CACHE)
 def _step(plant, q, dq, tau_eff, fb, fc, fpsi, fric, h, q_out, dq_out, ws, ta, tc, tm, gamma, ok):
     """One Rosenbrock-W step per lane (each lane its own ``h``); mirrors rosenbrock_step_ws."""
-    _R, _o, _c, _Iw, _Jv, _f, _tw, st, M0, Wf, Mi, U, vec = ws
+    _R, _o, _c, _Iw, _Jv, _f, _tw, st, M0, Wf, Mi, U, vec, inv_h = ws
     n = q.shape[0]
     L = q.shape[1]
     s = tm.shape[0]
@@ -299,6 +300,10 @@ def _step(plant, q, dq, tau_eff, fb, fc, fpsi, fric, h, q_out, dq_out, ws, ta, t
     rhs = vec[5]
     inv_w = vec[6]
     inv_m = vec[7]
+    # Once per step, as the one-run twin's inv_hg and inv_h (the same values).
+    for ln in range(L):
+        inv_h[0, ln] = 1.0 / (h[ln] * gamma)
+        inv_h[1, ln] = 1.0 / h[ln]
     for i in range(s):
         for r in range(n):
             for ln in range(L):
@@ -326,7 +331,7 @@ def _step(plant, q, dq, tau_eff, fb, fc, fpsi, fric, h, q_out, dq_out, ws, ta, t
                 for cc in range(n):
                     for ln in range(L):
                         M0[r, cc, ln] = Mi[r, cc, ln]
-                        Wf[r, cc, ln] = Mi[r, cc, ln] * (1.0 / (h[ln] * gamma))
+                        Wf[r, cc, ln] = Mi[r, cc, ln] * inv_h[0, ln]
                 for ln in range(L):
                     Wf[r, r, ln] += D[r, ln]
             _cholesky(Wf, Wf, inv_w, ok, st[8])
@@ -340,7 +345,7 @@ def _step(plant, q, dq, tau_eff, fb, fc, fpsi, fric, h, q_out, dq_out, ws, ta, t
                 for ln in range(L):
                     acc = fv[r, ln]
                     for j in range(i):
-                        acc += tc[i, j] * (1.0 / h[ln]) * U[s + j, r, ln]
+                        acc += tc[i, j] * inv_h[1, ln] * U[s + j, r, ln]
                     fv[r, ln] = acc
             for r in range(n):
                 for ln in range(L):
@@ -353,7 +358,7 @@ def _step(plant, q, dq, tau_eff, fb, fc, fpsi, fric, h, q_out, dq_out, ws, ta, t
             for ln in range(L):
                 rq = dqi[r, ln]
                 for j in range(i):
-                    rq += tc[i, j] * (1.0 / h[ln]) * U[j, r, ln]
+                    rq += tc[i, j] * inv_h[1, ln] * U[j, r, ln]
                 U[s + i, r, ln] = rhs[r, ln]
                 U[i, r, ln] = (h[ln] * gamma) * (rq + rhs[r, ln])
     for r in range(n):
