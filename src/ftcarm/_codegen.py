@@ -51,6 +51,8 @@ from typing import Any
 
 import numpy as np
 
+from . import feedback
+
 CODEGEN_VERSION = 1  # printed in the generated docstrings
 # Above this many joints the symbolic expressions grow past what is worth generating
 # (SymPy time grows quickly); the generic kernels serve such arms.
@@ -347,11 +349,18 @@ def _template() -> str:
     from . import _lanes, _loop
 
     def lines(mod: types.ModuleType) -> str:
-        return "\n".join(
-            line.replace("from ._dynamics import", "from ftcarm._dynamics import")
-            for line in inspect.getsource(mod).splitlines()
-            if not line.startswith(("from ._loop import", "from __future__"))
-        )
+        out, skipping = [], False
+        for line in inspect.getsource(mod).splitlines():
+            # _lanes' import of _loop's names (one line or parenthesized) is dropped: the
+            # generated module defines them itself.
+            if line.startswith(("from ._loop import", "from __future__")):
+                skipping = line.rstrip().endswith("(")
+                continue
+            if skipping:
+                skipping = not line.startswith(")")
+                continue
+            out.append(line.replace("from ._dynamics import", "from ftcarm._dynamics import"))
+        return "\n".join(out)
 
     return lines(_loop) + "\n\n# ---- ftcarm._lanes\n" + lines(_lanes)
 
@@ -438,6 +447,24 @@ def kernels(plant: Structure, nominal: Structure | None = None) -> types.ModuleT
     return mod
 
 
+_ANNOUNCED: set[int] = set()
+
+
+def announce_compile(mod: types.ModuleType, name: str) -> None:
+    """Say on stderr that ``mod.name`` is about to be compiled, when Numba has no cache of
+    it: the first run for an arm is otherwise silent for ~15 s."""
+    fn = getattr(mod, name)
+    if id(fn) in _ANNOUNCED or fn.signatures:
+        return
+    _ANNOUNCED.add(id(fn))
+    try:  # Numba's on-disk cache index of the function (a private attribute, hence the guard)
+        if os.path.exists(fn._cache._cache_file._index_path):
+            return
+    except AttributeError:  # pragma: no cover - another Numba version
+        pass
+    feedback.note(f"compiling {name} for this arm (first run; ~15 s, cached afterwards)")
+
+
 @functools.cache
 def _generic() -> types.ModuleType:
     from . import _lanes, _loop
@@ -471,6 +498,10 @@ def _load(plant: Structure, nominal: Structure) -> types.ModuleType:
         return sys.modules[name]
     path = kernels_dir() / f"{name}.py"
     if not path.exists():
+        feedback.note(
+            f"first run for this {plant.n}-joint arm structure: generating its kernels "
+            f"(~5 s; kept in {path.parent})"
+        )
         path = _write(module_source(plant, nominal), path)
     spec = importlib.util.spec_from_file_location(name, path)
     assert spec is not None and spec.loader is not None

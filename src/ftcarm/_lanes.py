@@ -20,7 +20,15 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ._loop import DIVERGED, NONFINITE, OK, make_controller_workspace, smc_rbf_step_ws
+from ._loop import (
+    DIVERGED,
+    INTERRUPTED,
+    NONFINITE,
+    OK,
+    PROGRESS_EVERY,
+    make_controller_workspace,
+    smc_rbf_step_ws,
+)
 
 _CACHE = True
 # No Numba-level inlining here (unlike the one-run kernels): a call is paid once
@@ -384,13 +392,14 @@ def _to_lanes(x, b0, nl):
     return out
 
 
-@njit(cache=_CACHE, parallel=True)
+@njit(cache=_CACHE, parallel=True, nogil=True)
 def run_batch_lanes(
     plant, nom, ts, n_samples, substeps, qd, dqd, ddqd, ref,
     fric_onset, fb, fc, fpsi, eff_onset, alpha,
     lam, kgain, eta, mu1, mu2, width, gain, leak, law_sign, max_speed, max_error,
     ta, tc, tm, gamma,
-    out_q, out_dq, out_tau, out_d, out_dhat, out_s, W, status, fail_k, fail_joint, lanes,
+    out_q, out_dq, out_tau, out_d, out_dhat, out_s, W, status, fail_k, fail_joint, stop, done,
+    lanes,
 ):  # fmt: skip
     """:func:`ftcarm._loop.run_batch` with ``lanes`` runs per SIMD group; same arguments.
 
@@ -409,7 +418,7 @@ def run_batch_lanes(
             lam, kgain, eta, mu1, mu2, width, gain, leak, law_sign, max_speed, max_error,
             ta, tc, tm, gamma,
             out_q, out_dq, out_tau, out_d, out_dhat, out_s, W, status, fail_k, fail_joint,
-            b0, nl, n,
+            stop, done, b0, nl, n,
         )  # fmt: skip
 
 
@@ -420,7 +429,7 @@ def _run_chunk(
     lam, kgain, eta, mu1, mu2, width, gain, leak, law_sign, max_speed, max_error,
     ta, tc, tm, gamma,
     out_q, out_dq, out_tau, out_d, out_dhat, out_s, W, status, fail_k, fail_joint,
-    b0, nl, n,
+    stop, done, b0, nl, n,
 ):  # fmt: skip
     ts = ts_all[b0]
     n_samples = n_samples_all[b0]
@@ -462,6 +471,16 @@ def _run_chunk(
         fail_joint[b] = -1
     for k in range(n_samples):
         t = k * ts
+        if stop[0] != 0:
+            for ln in range(nl):
+                if alive[ln]:
+                    status[b0 + ln] = INTERRUPTED
+                    fail_k[b0 + ln] = k
+                    alive[ln] = False
+            break
+        if k % PROGRESS_EVERY == 0:
+            for ln in range(nl):
+                done[b0 + ln] = k
         for ln in range(nl):
             if not alive[ln]:
                 continue
@@ -565,3 +584,5 @@ def _run_chunk(
                     out_d[b, kk, i] = np.nan
                     out_dhat[b, kk, i] = np.nan
                     out_s[b, kk, i] = np.nan
+        else:
+            done[b] = n_samples

@@ -35,6 +35,9 @@ GAMMA = 1.0 + 1.0 / np.sqrt(2.0)
 OK = 0
 DIVERGED = 1
 NONFINITE = 2
+INTERRUPTED = 3  # the caller set ``stop[0]`` (Ctrl-C): the logs are incomplete
+
+PROGRESS_EVERY = 64  # samples between two writes of ``done`` (each write is a shared cache line)
 
 
 @njit(cache=_CACHE, inline=_INLINE)
@@ -338,7 +341,7 @@ def plant_step(plant, q, dq, tau_eff, fb, fc, fpsi, friction_on, h, q_out, dq_ou
 # ---------------------------------------------------------------- the run
 
 
-@njit(cache=_CACHE)
+@njit(cache=_CACHE, nogil=True)
 def run_loop(
     plant,
     nom,
@@ -378,12 +381,19 @@ def run_loop(
     out_dhat,
     out_s,
     W,
+    stop,
+    done,
 ):
     """Run ``n_samples`` controller samples (t_0 .. t_{n_samples-1}); logs at each sample.
 
     ``W`` holds the initial RBF weights and is left holding the final ones.
     Returns ``(status, k, joint)``: the sample and joint where a run failed, or
     ``(OK, n_samples - 1, -1)``. Logs past a failure are NaN.
+
+    ``stop`` and ``done`` are one-element int64 arrays shared with the caller,
+    which runs this (``nogil``) in a thread of its own: a non-zero ``stop[0]``
+    ends the run at the next sample with status :data:`INTERRUPTED`, and
+    ``done[0]`` counts the samples finished (every :data:`PROGRESS_EVERY`).
     """
     n = q0.shape[0]
     q = q0.copy()
@@ -400,6 +410,12 @@ def run_loop(
     rws = make_rosenbrock_workspace(n, tm.shape[0])
     for k in range(n_samples):
         t = k * ts
+        if stop[0] != 0:
+            status = INTERRUPTED
+            fail_k = k
+            break
+        if k % PROGRESS_EVERY == 0:
+            done[0] = k
         # --- check the state, then sample the controller
         for i in range(n):
             if not (np.isfinite(q[i]) and np.isfinite(dq[i])):
@@ -470,22 +486,25 @@ def run_loop(
                 out_d[kk, i] = np.nan
                 out_dhat[kk, i] = np.nan
                 out_s[kk, i] = np.nan
+    else:
+        done[0] = n_samples
     return status, fail_k, fail_joint
 
 
-@njit(cache=_CACHE, parallel=True)
+@njit(cache=_CACHE, parallel=True, nogil=True)
 def run_batch(
     plant, nom, ts, n_samples, substeps, qd, dqd, ddqd, ref,
     fric_onset, fb, fc, fpsi, eff_onset, alpha,
     lam, kgain, eta, mu1, mu2, width, gain, leak, law_sign, max_speed, max_error,
     ta, tc, tm, gamma,
-    out_q, out_dq, out_tau, out_d, out_dhat, out_s, W, status, fail_k, fail_joint,
+    out_q, out_dq, out_tau, out_d, out_dhat, out_s, W, status, fail_k, fail_joint, stop, done,
 ):  # fmt: skip
     """:func:`run_loop` over a batch, in parallel: every argument gains a leading axis B.
 
     ``plant`` and ``nom`` are tuples of stacked arm arrays; ``qd`` etc. are
     (R, N, n), the R distinct references with N the longest run, and run b follows
-    ``qd[ref[b]]``, using its first ``n_samples[b]`` rows.
+    ``qd[ref[b]]``, using its first ``n_samples[b]`` rows. ``stop`` is shared by
+    every run, ``done`` is (B,): run b's finished samples.
     """
     for b in prange(ts.shape[0]):
         pb = (plant[0][b], plant[1][b], plant[2][b], plant[3][b], plant[4][b], plant[5][b])
@@ -498,7 +517,7 @@ def run_batch(
             lam[b], kgain[b], eta[b], mu1[b], mu2[b], width[b], gain[b], leak[b], law_sign[b],
             max_speed[b], max_error[b], ta, tc, tm, gamma,
             out_q[b, :nk], out_dq[b, :nk], out_tau[b, :nk], out_d[b, :nk], out_dhat[b, :nk],
-            out_s[b, :nk], W[b],
+            out_s[b, :nk], W[b], stop, done[b : b + 1],
         )  # fmt: skip
         status[b] = st
         fail_k[b] = k

@@ -8,9 +8,12 @@ arrays before it and wraps the logs after it. Time is on axis 0 of every log.
 from __future__ import annotations
 
 import functools
+import threading
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -18,12 +21,19 @@ from . import _codegen, _loop
 from .arm import Arm
 from .controllers import arm_tuple, controller_arrays
 from .faults import fault_arrays
+from .feedback import Progress
 from .metrics import Phase, rmse, rmse_table
 from .reference import JointReference, joint_reference
 
 Array = NDArray[np.float64]
 
-STATUS_TEXT = {_loop.OK: "ok", _loop.DIVERGED: "diverged", _loop.NONFINITE: "non-finite state"}
+STATUS_TEXT = {
+    _loop.OK: "ok",
+    _loop.DIVERGED: "diverged",
+    _loop.NONFINITE: "non-finite state",
+    _loop.INTERRUPTED: "interrupted",
+}
+KERNEL_THREAD = "ftcarm-kernel"
 
 
 @dataclass
@@ -166,19 +176,72 @@ LOGS = ("q", "dq", "tau", "d", "d_hat", "s")
 DEFAULT_LANES = 32  # runs per SIMD group in simulate_batch (docs/performance.md)
 
 
-def simulate(scenario: Any, controller: str = "smc_rbf") -> SimResult:
-    """Run ``scenario`` (a :class:`~ftcarm.scenario.Scenario`) under one of its controllers."""
+def run_kernel(
+    kernel: Any,
+    args: tuple,
+    runs: int,
+    extra: tuple = (),
+    on_done: Callable[[int], Any] | None = None,
+) -> Any:
+    """``kernel(*args, stop, done, *extra)`` in a thread of its own, so that Ctrl-C works.
+
+    A compiled kernel holds the interpreter until it returns, so a
+    KeyboardInterrupt could not be raised before. The kernels are ``nogil``:
+    this thread waits for it in short slices, passes the samples finished so
+    far (``done``: one count per run, ``runs`` of them) to ``on_done``, and on
+    KeyboardInterrupt sets ``stop``,
+    which ends the kernel at its next sample, and re-raises. A kernel still
+    compiling then is left to finish in its daemon thread.
+    """
+    stop = np.zeros(1, dtype=np.int64)
+    done = np.zeros(runs, dtype=np.int64)
+    box: dict[str, Any] = {}
+    threads = numba.get_num_threads()  # thread-local in Numba: carried into the new thread
+
+    def target() -> None:
+        try:
+            numba.set_num_threads(threads)
+            box["out"] = kernel(*args, stop, done, *extra)
+        except BaseException as exc:  # handed to the waiting thread
+            box["exc"] = exc
+
+    worker = threading.Thread(target=target, name=KERNEL_THREAD, daemon=True)
+    worker.start()
+    try:
+        while worker.is_alive():
+            worker.join(0.05)
+            if on_done is not None:
+                on_done(int(done.sum()))
+    except BaseException:
+        stop[0] = 1
+        worker.join(1.0)
+        raise
+    if "exc" in box:
+        raise box["exc"]
+    return box["out"]
+
+
+def simulate(scenario: Any, controller: str = "smc_rbf", progress: bool = False) -> SimResult:
+    """Run ``scenario`` (a :class:`~ftcarm.scenario.Scenario`) under one of its controllers.
+
+    ``progress``: show progress on stderr (:mod:`ftcarm.feedback`). Ctrl-C stops
+    the compiled run within a sample and raises KeyboardInterrupt.
+    """
     inp = _inputs(scenario, controller)
     n = inp.ref.q.shape[1]
     logs = {k: np.empty((inp.n_samples, n)) for k in LOGS}
     *ctrl, W0 = inp.ctrl
     W = W0.copy()
-    status, k_fail, joint = _codegen.kernels(*inp.structure).run_loop(
+    mod = _codegen.kernels(*inp.structure)
+    _codegen.announce_compile(mod, "run_loop")
+    args = (
         inp.plant, inp.nom, inp.ts, inp.n_samples, inp.substeps,
         inp.ref.q, inp.ref.dq, inp.ref.ddq, inp.ref.q[0].copy(), np.zeros(n),
         *inp.faults, *ctrl, *inp.limits, *_loop.TABLEAUS[inp.integrator],
         *(logs[k] for k in LOGS), W,
     )  # fmt: skip
+    with Progress(inp.n_samples, f"{scenario.name} {controller}", enabled=progress) as bar:
+        status, k_fail, joint = run_kernel(mod.run_loop, args, 1, on_done=bar.set)
     return SimResult(
         scenario=scenario.name, controller=controller, t=inp.ref.t, q_ref=inp.ref.q,
         dq_ref=inp.ref.dq, W_final=W, success=status == _loop.OK,
@@ -188,7 +251,7 @@ def simulate(scenario: Any, controller: str = "smc_rbf") -> SimResult:
 
 
 def simulate_batch(
-    scenarios: Any, controller: str = "smc_rbf", lanes: int = DEFAULT_LANES
+    scenarios: Any, controller: str = "smc_rbf", lanes: int = DEFAULT_LANES, progress: bool = False
 ) -> list[SimResult]:
     """Run many scenarios under one controller name in one compiled, parallel call.
 
@@ -199,7 +262,7 @@ def simulate_batch(
     ``lanes`` scenarios in lockstep, one per SIMD lane (:mod:`ftcarm._lanes`);
     ``lanes=0`` runs them one by one, in parallel over the cores. Either way
     the results come back in input order and equal :func:`simulate`'s, bit
-    for bit.
+    for bit. ``progress`` and Ctrl-C: as in :func:`simulate`.
     """
     if lanes < 0:
         raise ValueError(f"lanes must be >= 0, got {lanes}")
@@ -212,9 +275,16 @@ def simulate_batch(
         if lanes:
             key += (inp.ts, inp.n_samples, inp.substeps)
         groups.setdefault(key, []).append(i)
+    total = sum(inp.n_samples for inp in inputs)
+    with Progress(total, f"batch of {len(inputs)} {controller}", enabled=progress) as bar:
+        outs = {}
+        for key, idx in groups.items():
+            before = bar.count
+            outs[key] = _run_group([inputs[i] for i in idx], key[0], key[2], lanes, bar)
+            bar.set(before + sum(inputs[i].n_samples for i in idx))
     for key, idx in groups.items():
         batch = [inputs[i] for i in idx]
-        out = _run_group(batch, key[0], key[2], lanes)
+        out = outs[key]
         for j, i in enumerate(idx):
             inp, k = batch[j], batch[j].n_samples
             status, fail_k, fail_joint, W, logs = out
@@ -257,7 +327,11 @@ def _references(batch: list[_Inputs]) -> tuple[Array, Array, Array, Array]:
 
 
 def _run_group(
-    batch: list[_Inputs], structure: tuple[_codegen.Structure, ...], integrator: str, lanes: int = 0
+    batch: list[_Inputs],
+    structure: tuple[_codegen.Structure, ...],
+    integrator: str,
+    lanes: int = 0,
+    progress: Progress | None = None,
 ) -> tuple[Any, ...]:
     """One compiled call over runs of one plant structure: :func:`ftcarm._loop.run_batch`,
     or with ``lanes > 0`` :func:`ftcarm._lanes.run_batch_lanes` (runs must then share
@@ -277,15 +351,20 @@ def _run_group(
     fail_k = np.zeros(B, dtype=np.int64)
     fail_joint = np.zeros(B, dtype=np.int64)
     mod = _codegen.kernels(*structure)
-    kernel = mod.run_batch
-    extra: tuple[int, ...] = ()
-    if lanes > 0:
-        kernel, extra = mod.run_batch_lanes, (lanes,)
-    kernel(
+    name, extra = ("run_batch_lanes", (lanes,)) if lanes > 0 else ("run_batch", ())
+    _codegen.announce_compile(mod, name)
+    args = (
         plant, nom, _stack(batch, lambda b: b.ts), _stack(batch, lambda b: b.n_samples),
         _stack(batch, lambda b: b.substeps), *_references(batch), *faults, *ctrl,
         _stack(batch, lambda b: b.limits[0]), _stack(batch, lambda b: b.limits[1]),
         *_loop.TABLEAUS[integrator], *(logs[k] for k in LOGS), W, status, fail_k, fail_joint,
-        *extra,
     )  # fmt: skip
+    on_done = None
+    if progress is not None:
+        base = progress.count  # this group's samples count on top of the groups before it
+
+        def on_done(count: int) -> None:
+            progress.set(base + count)
+
+    run_kernel(getattr(mod, name), args, B, extra, on_done)
     return status, fail_k, fail_joint, W, logs
