@@ -8,12 +8,14 @@ scenario ships built in (``ftcarm/scenarios/paper.toml``, printed by
 from __future__ import annotations
 
 import dataclasses
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from . import limits
 from ._loop import TABLEAUS
 from ._toml import Reader, builtin_names, parse, resolve
 from .arm import Arm, load_arm
@@ -100,6 +102,7 @@ def load_scenario(name_or_path: str | Path = "paper") -> Scenario:
 def scenario_from_dict(data: dict[str, Any], source: str, base: Path | None = None) -> Scenario:
     top = Reader(source, data)
     name = top.string("name")
+    check_name(top, "name", name)
     description = top.string("description", "")
     seed = top.number("seed", 0, integer=True, min=0)
     arm_name = top.string("arm", "paper")
@@ -136,8 +139,44 @@ def scenario_from_dict(data: dict[str, Any], source: str, base: Path | None = No
         fault_arrays(faults, arm.n)
     except ValueError as exc:
         raise top.error("faults", str(exc)) from None
+    check_size(sc)
     _check_reachable(sc)
     return sc
+
+
+NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
+
+
+def check_name(r: Reader, key: str, name: str) -> None:
+    """A scenario's or sweep's ``name`` names its results folder: a safe slug, nothing that
+    could lead outside ``results/`` (``..``, ``/``) or hide (a leading dot)."""
+    if not NAME_PATTERN.fullmatch(name):
+        raise r.error(
+            key,
+            f"{name!r} is not a valid name: 1-64 letters, digits, '.', '_' or '-', "
+            "starting with a letter or digit (it names the results folder)",
+        )
+
+
+def check_size(sc: Scenario) -> None:
+    """Every size the scenario sets, against the memory and time budgets (:mod:`ftcarm.limits`),
+    before anything is allocated. The samples alone are checked when [simulation] is read."""
+    sim, d = sc.simulation, Simulation()
+    samples = sample_count(sim.duration, sim.sample_time)
+    held = len(sc.controllers)  # `ftcarm run` keeps every controller's logs
+    n = sc.arm.n
+    samples_key = (
+        ("simulation.duration", sim.duration)
+        if sim.duration / d.duration > d.sample_time / sim.sample_time
+        else ("simulation.sample_time", sim.sample_time)
+    )
+    key, value = ("simulation.substeps", sim.substeps) if sim.substeps > d.substeps else samples_key
+    limits.check_run(sc.source, key, value, limits.RunSize(samples, n, sim.substeps), held)
+    for name, params in sc.controllers.items():
+        m = params.rbf.neurons if params.rbf is not None else 0
+        if m > RBFParams().neurons:
+            key, value = f"controllers.{name}.rbf.neurons", m
+        limits.check_run(sc.source, key, value, limits.RunSize(samples, n, sim.substeps, m), held)
 
 
 def _load_arm_for(arm_name: str, base: Path | None, top: Reader) -> Arm:
@@ -158,6 +197,11 @@ def _simulation(r: Reader) -> Simulation:
     if ts > duration:
         raise r.error("sample_time", f"must not exceed the duration ({duration:g} s)")
     steps = duration / ts
+    key = "duration" if duration / d.duration > d.sample_time / ts else "sample_time"
+    if not steps < 1e15:  # far over any budget; round() and the checks below need a finite count
+        raise r.error(key, f"duration / sample_time = {steps:.3g} samples is far too many")
+    limits.check_run(r.source, r.key(key), duration if key == "duration" else ts,
+                     limits.RunSize(sample_count(duration, ts), 1))  # fmt: skip
     if abs(steps - round(steps)) > 1e-9 * steps:
         raise r.error("sample_time", f"duration {duration:g} s is not a whole number of samples")
     sim = Simulation(
