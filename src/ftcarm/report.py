@@ -8,23 +8,23 @@ Output contract (other tools read these):
 - ``<controller>.csv``: one row per controller sample; columns ``t, q1..qn,
   q_ref1..q_refn, dq1..dqn, tau1..taun, d1..dn, d_hat1..d_hatn``; SI units, radians.
 
-:func:`write_results` writes into a temporary folder beside the target and
-moves it into place only when everything is written, so a failed run leaves an
-existing results folder as it was.
+:func:`write_results` writes into a staging folder inside the target and
+renames each file into place only when everything is written, so a failed run
+leaves an existing results folder as it was; it replaces only files that
+ftcarm wrote there (``manifest.json``, :mod:`ftcarm.outdir`).
 """
 
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import tempfile
-from collections.abc import Callable, Mapping
+import time
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from . import outdir
 from .metrics import correlation
 from .simulator import SimResult
 
@@ -51,6 +51,38 @@ def write_csv(path: Path, result: SimResult) -> None:
     np.savetxt(path, data, delimiter=",", header=",".join(csv_columns(n)), comments="", fmt="%.10g")
 
 
+def run_info() -> dict[str, Any]:
+    """Where and how results were made: ftcarm's version, the time, the platform, the command."""
+    import platform
+    import sys
+
+    from . import __version__
+
+    return {
+        "ftcarm_version": __version__,
+        "time": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "platform": platform.platform(),
+        "machine": platform.machine(),
+        "processor": _cpu_name(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "command": sys.argv,
+    }
+
+
+def _cpu_name() -> str:
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    import platform
+
+    return platform.processor()
+
+
 def estimate_quality(result: SimResult, t0: float) -> dict[str, Any] | None:
     """How D̂ follows d_t from ``t0`` on: per-joint correlation and RMS of d_t - D̂."""
     if not np.any(result.d_hat):
@@ -65,11 +97,14 @@ def estimate_quality(result: SimResult, t0: float) -> dict[str, Any] | None:
     }
 
 
-def summary(scenario: Any, results: Mapping[str, SimResult]) -> dict[str, Any]:
+def summary(
+    scenario: Any, results: Mapping[str, SimResult], meta: Mapping[str, Any] | None = None
+) -> dict[str, Any]:
     first_fault = min((f.onset for f in scenario.faults), default=0.0)
     out: dict[str, Any] = {
         "scenario": scenario.name,
         "source": scenario.source,
+        "run": dict(meta or run_info()),
         "units": {"rmse_deg": "deg", "rmse_rad": "rad", "t0": "s", "t1": "s"},
         "controllers": {},
     }
@@ -85,48 +120,62 @@ def summary(scenario: Any, results: Mapping[str, SimResult]) -> dict[str, Any]:
     return out
 
 
+FIGURES = (
+    "fig4_tracking.png", "fig5_error.png", "fig6_estimate.png", "fig7_estimation_error.png",
+    "fig8_torque.png",
+)  # fmt: skip
+"""Every figure name :func:`ftcarm.plots.paper_figures` may write."""
+
+
+def output_names(controllers: Iterable[str], figures: bool, files: Iterable[str] = ()) -> list[str]:
+    """The names a run writes into its folder (the figures that it may write)."""
+    return ["summary.json", *(f"{c}.csv" for c in controllers), *files,
+            *(FIGURES if figures else ())]  # fmt: skip
+
+
+def check_out(out_dir: Path, controllers: Iterable[str], figures: bool, files: Iterable[str] = ()):
+    """Refuse, before any work, a results folder that :func:`write_results` would refuse."""
+    out_dir = Path(out_dir)
+    prev = outdir.read_manifest(out_dir) if out_dir.is_dir() else None
+    owned = (prev or {}).get("files", {})
+    outdir.prepare(out_dir, "run", output_names(controllers, figures, files), owned, create=False)
+
+
 def write_results(
     out_dir: Path,
     scenario: Any,
     results: Mapping[str, SimResult],
     figures: Callable[[Path], list[Path]] | None = None,
+    files: Mapping[str, str] | None = None,
+    meta: Mapping[str, Any] | None = None,
 ) -> Path:
-    """Write summary.json, a CSV per controller and the figures; replace ``out_dir`` atomically."""
+    """Write summary.json, a CSV per controller, the text ``files`` (name -> text) and the
+    figures into ``out_dir``, replacing only the files ftcarm owns there (:mod:`ftcarm.outdir`).
+
+    ``meta`` goes into summary.json's ``"run"`` entry (version, time, command line...).
+    """
     out_dir = Path(out_dir)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=out_dir.parent))
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it 0700; results are ordinary files
-        with open(tmp / "summary.json", "w", encoding="utf-8") as fh:
-            json.dump(summary(scenario, results), fh, indent=2)
-            fh.write("\n")
-        for name, res in results.items():
-            write_csv(tmp / f"{name}.csv", res)
-        if figures is not None:
-            figures(tmp)
-        _replace_dir(tmp, out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+    files = dict(files or {})
+    prev = outdir.read_manifest(out_dir) if out_dir.is_dir() else None
+    owned = (prev or {}).get("files", {})
+    names = output_names(results, figures is not None, files)
+    outdir.prepare(out_dir, "run", names, owned)
+    with outdir.Staging(out_dir) as st:
+        try:
+            with open(st.path / "summary.json", "w", encoding="utf-8") as fh:
+                json.dump(summary(scenario, results, meta), fh, indent=2)
+                fh.write("\n")
+            for name, res in results.items():
+                write_csv(st.path / f"{name}.csv", res)
+            for name, text in files.items():
+                (st.path / name).write_text(text, encoding="utf-8")
+            if figures is not None:
+                figures(st.path)
+        except OSError as exc:
+            raise outdir.os_error(out_dir, exc) from None
+        written = sorted(p.name for p in st.path.iterdir())
+        st.commit(written, outdir.run_manifest(prev, written))
     return out_dir
-
-
-def _replace_dir(new: Path, target: Path) -> None:
-    """Move ``new`` to ``target``; an old ``target`` is removed only after the move."""
-    old = None
-    if target.exists():
-        old = target.with_name(f".{target.name}.old-{os.getpid()}")
-        os.replace(target, old)
-    try:
-        os.replace(new, target)
-    except BaseException:
-        if old is not None:
-            os.replace(old, target)
-        raise
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
 
 
 # ---------------------------------------------------------------- terminal tables
