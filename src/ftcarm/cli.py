@@ -9,6 +9,7 @@ status 2, never a traceback.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 
@@ -17,6 +18,9 @@ import numpy as np
 from .errors import ConfigError, SimulationError
 
 EXIT_BAD_INPUT = 2
+EXIT_ALL_FAILED = 1  # a sweep whose every run failed
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports it
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE: stdout was closed early (`ftcarm run | head -1`)
 
 
 def _arm_show(args: argparse.Namespace) -> int:
@@ -52,8 +56,12 @@ def _run(args: argparse.Namespace) -> int:
 
     sc = load_scenario(args.scenario)
     names = list(sc.controllers)
-    if args.controllers:
+    if args.controllers is not None:
         names = [c.strip() for c in args.controllers.split(",") if c.strip()]
+        if not names:
+            raise ConfigError(
+                "--controllers", "", f"names no controller ({', '.join(sc.controllers)})"
+            )
         unknown = [c for c in names if c not in sc.controllers]
         if unknown:
             raise ConfigError(
@@ -61,13 +69,16 @@ def _run(args: argparse.Namespace) -> int:
                 unknown[0],
                 f"not in scenario {sc.name!r} ({', '.join(sc.controllers)})",
             )
+    out = Path(args.out) if args.out else Path("results") / sc.name
+    files = _resolved_files(sc)
+    report.check_out(out, names, not args.no_figures, files)  # before the work, not after
+    print(f"# scenario {sc.name!r} ({sc.source}): {sc.description}", flush=True)
     results = {}
     for name in names:
-        res = simulate(sc, name)
+        res = simulate(sc, name, progress=True)
         if not res.success:
             raise SimulationError(f"{sc.source}: {res.message}; nothing written")
         results[name] = res
-    out = Path(args.out) if args.out else Path("results") / sc.name
 
     figures = None
     if not args.no_figures:
@@ -76,19 +87,21 @@ def _run(args: argparse.Namespace) -> int:
         def figures(tmp: Path) -> list[Path]:
             return paper_figures(results, tmp, faults=sc.faults)
 
-    report.write_results(out, sc, results, figures)
-    print(f"# scenario {sc.name!r} ({sc.source}): {sc.description}")
+    report.write_results(out, sc, results, figures, files)
     print(f"# RMSE per joint over t = 0 .. {sc.simulation.duration:g} s, eq. (31)")
     print(report.table2(results, with_paper=sc.name == "paper"))
     print()
     print("# RMSE (deg) per phase")
     print(report.phase_table(results))
     print()
-    print(
-        f"# wrote {out}/ (summary.json, {', '.join(n + '.csv' for n in names)}"
-        f"{', fig4..fig8' if figures else ''})"
-    )
+    written = ["summary.json", *(n + ".csv" for n in names), *files]
+    print(f"# wrote {out}/ ({', '.join(written)}{', fig4..fig8' if figures else ''})")
     return 0
+
+
+def _resolved_files(sc: object) -> dict[str, str]:
+    """The scenario as resolved TOML files, to be saved beside the results."""
+    return {}
 
 
 def _scenario_list(args: argparse.Namespace) -> int:
@@ -117,9 +130,18 @@ def _sweep(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("results") / "sweeps" / spec.name
     table = run_sweep(
         spec, out, runs=args.runs, workers=args.workers, scheduler=args.scheduler,
-        fresh=args.fresh,
+        fresh=args.fresh, progress=not args.quiet,
     )  # fmt: skip
     print(terminal_summary(spec, table, out))
+    statuses = table["status"].to_pylist()
+    if statuses and all(s != "ok" for s in statuses):
+        print(
+            f"ftcarm: error: every run of sweep {spec.name!r} failed "
+            f"({statuses.count('diverged')} diverged, {statuses.count('non-finite state')} "
+            f"non-finite); see {out}/summary.md",
+            file=sys.stderr,
+        )
+        return EXIT_ALL_FAILED
     return 0
 
 
@@ -143,6 +165,10 @@ def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
     parser.add_argument("--version", action="version", version=f"ftcarm {__version__}")
+    parser.add_argument(
+        "-q", "--quiet", action="store_true",
+        help="no progress or notes on stderr (errors are still printed)",
+    )  # fmt: skip
     sub = parser.add_subparsers(dest="command", required=True)
 
     arm = sub.add_parser("arm", help="inspect arm descriptions").add_subparsers(
@@ -192,14 +218,38 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    from . import feedback
+
+    feedback.set_quiet(args.quiet)
     try:
         return int(args.func(args) or 0)
     except (ConfigError, SimulationError) as exc:
         print(f"ftcarm: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except BrokenPipeError:
+        # The reader went away: say nothing more, and keep Python from complaining when it
+        # flushes stdout at exit.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
     except KeyboardInterrupt:
-        print("ftcarm: interrupted", file=sys.stderr)
-        return 130
+        print("ftcarm: interrupted", file=sys.stderr, flush=True)
+        if _kernel_still_running():  # a kernel still compiling: do not wait for it at exit
+            sys.stdout.flush()
+            os._exit(EXIT_INTERRUPTED)
+        return EXIT_INTERRUPTED
+    except OSError as exc:  # the environment, not ftcarm: still one line, not a traceback
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"ftcarm: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+def _kernel_still_running() -> bool:
+    import threading
+
+    from .simulator import KERNEL_THREAD
+
+    return any(t.name == KERNEL_THREAD and t.is_alive() for t in threading.enumerate())
 
 
 if __name__ == "__main__":  # pragma: no cover

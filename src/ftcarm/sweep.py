@@ -31,6 +31,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import sys
 import threading
 import time
@@ -42,18 +43,21 @@ from typing import Any
 
 import numpy as np
 
+from . import feedback, limits, outdir
 from ._toml import Reader, builtin_names, parse, resolve
 from .errors import ConfigError
 from .faults import Efficiency, Friction, fault_arrays
+from .feedback import Progress
 from .metrics import Phase
 from .reference import joint_reference
-from .scenario import Scenario, load_scenario
+from .scenario import Scenario, check_name, load_scenario
 from .simulator import SimResult, sample_count, simulate_batch
 
 FORMAT = 1  # of the spec hash and the part files; bump when either changes meaning
 MANIFEST = "manifest.json"
 RESULTS = "results.parquet"
 PART_PREFIX = "part-"
+SPEC_FILES = ("sweep.toml", "scenario.toml", "arm.toml")  # the resolved spec, re-runnable
 _TMP_MARK = ".tmp-"
 
 # --------------------------------------------------------------------------- distributions
@@ -204,8 +208,7 @@ def sweep_from_dict(
 ) -> SweepSpec:
     top = Reader(source, data)
     name = top.string("name", default_name)
-    if not name or any(c in name for c in "/\\\0") or name in (".", ".."):
-        raise top.error("name", f"must be usable as a folder name, got {name!r}")
+    check_name(top, "name", name)
     description = top.string("description", "")
     base = _load_base(top.string("scenario"), base_dir, top)
     controllers = _controllers(top, base)
@@ -220,8 +223,27 @@ def sweep_from_dict(
         name=name, base=base, controllers=controllers, parameters=parameters, runs=runs,
         seed=seed, chunk=chunk, description=description, source=source,
     )  # fmt: skip
+    limits.check_rows(source, "runs", runs, len(controllers))
+    if chunk is not None:
+        check_chunk(spec, source, "chunk", chunk)
     _check_runs_buildable(spec)
     return spec
+
+
+def check_chunk(spec: SweepSpec, source: str, key: str, chunk: int) -> None:
+    """A chunk of runs is simulated at once: its logs must fit the memory budget."""
+    sim = spec.base.simulation
+    neurons = max((p.rbf.neurons for p in spec.base.controllers.values() if p.rbf), default=0)
+    ts = min([sim.sample_time, *_sample_times(spec)])
+    size = limits.RunSize(sample_count(sim.duration, ts), spec.n_joints, sim.substeps, neurons)
+    limits.check_run(source, key, chunk, size, runs_held=chunk)
+
+
+def _sample_times(spec: SweepSpec) -> list[float]:
+    for name, d in spec.parameters:
+        if name == "sample_time":
+            return list(d.values) if isinstance(d, Grid) else [d.value]  # type: ignore[union-attr]
+    return []
 
 
 def _load_base(name: str, base_dir: Path | None, top: Reader) -> Scenario:
@@ -307,6 +329,12 @@ def _check_sample_time(r: Reader, key: str, ts: float, base: Scenario) -> None:
     """``ts`` must divide the duration, and the reference must be feasible at its samples."""
     T = base.simulation.duration
     steps = T / ts
+    if not steps < 1e15:
+        raise r.error(key, f"{ts:g} s makes {steps:.3g} samples, far too many")
+    sim = base.simulation
+    neurons = max((p.rbf.neurons for p in base.controllers.values() if p.rbf), default=0)
+    size = limits.RunSize(sample_count(T, ts), base.arm.n, sim.substeps, neurons)
+    limits.check_run(r.source, r.key(key), ts, size)
     if ts > T or abs(steps - round(steps)) > 1e-9 * steps:
         raise r.error(key, f"{ts:g} s does not divide the duration {T:g} s into whole samples")
     t = np.arange(sample_count(T, ts)) * ts
@@ -607,8 +635,12 @@ class Store:
 
     # manifest -------------------------------------------------------------
     def open(self, fresh: bool) -> None:
-        """Create the folder; refuse (or with ``fresh`` clear) results of another spec hash."""
-        self.dir.mkdir(parents=True, exist_ok=True)
+        """Create the folder; refuse (or with ``fresh`` clear) results of another spec hash.
+
+        A folder that no sweep wrote (no sweep manifest) is written into as long as none of
+        its files has the name of a sweep output (:mod:`ftcarm.outdir`); its files stay.
+        """
+        outdir.prepare(self.dir, "sweep", self.outputs(), self.owned())
         path = self.dir / MANIFEST
         old = None
         if path.exists():
@@ -635,33 +667,35 @@ class Store:
             }  # fmt: skip
             _atomic_text(json.dumps(manifest, indent=2) + "\n", path)
 
+    def outputs(self) -> list[str]:
+        """Names a sweep writes here (the part files found here, since theirs vary)."""
+        from .sweep_report import OUTPUTS
+
+        parts = (
+            [p.name for p in self.dir.glob(f"{PART_PREFIX}*.parquet")] if self.dir.is_dir() else []
+        )
+        return [RESULTS, *OUTPUTS, *SPEC_FILES, *parts]
+
+    def owned(self) -> list[str]:
+        """Everything :meth:`outputs` names, if a sweep's manifest marks the folder as ours."""
+        ours = self.dir.is_dir() and outdir.manifest_kind(outdir.read_manifest(self.dir)) == "sweep"
+        return self.outputs() if ours else []
+
     def clear(self) -> None:
         """Remove what a sweep writes here (parts of any hash, results, summary, figures)."""
         from .sweep_report import OUTPUTS
 
         for p in self.dir.glob(f"{PART_PREFIX}*.parquet"):
             p.unlink()
-        for name in (MANIFEST, RESULTS, *OUTPUTS):
+        for name in (MANIFEST, RESULTS, *OUTPUTS, *SPEC_FILES):
             (self.dir / name).unlink(missing_ok=True)
 
     def _clean_temporaries(self) -> None:
         """Remove temporary files left by a killed process (whose pid is no longer alive)."""
         for p in self.dir.glob(f".*{_TMP_MARK}*"):
             pid = p.name.rsplit(_TMP_MARK, 1)[-1].split(".")[0]
-            if pid.isdigit() and not _alive(int(pid)):
+            if pid.isdigit() and not outdir.alive(int(pid)):
                 p.unlink(missing_ok=True)
-
-
-def _alive(pid: int) -> bool:
-    if pid == os.getpid():
-        return True
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # pragma: no cover - someone else's process
-        return True
-    return True
 
 
 def _tmp_path(path: Path) -> Path:
@@ -720,8 +754,12 @@ def _init_worker() -> None:  # pragma: no cover - runs in the worker processes
     killed with SIGKILL would leave it waiting forever: a watchdog thread ends it
     once it is re-parented (within a second, or when the chunk in hand returns).
     """
+    import signal
+
     import numba
 
+    # Ctrl-C reaches the whole process group; the parent alone handles it and ends the pool.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     numba.set_num_threads(1)
     parent = os.getppid()
 
@@ -749,19 +787,38 @@ def _run_local(spec: SweepSpec, work: list[list[int]], workers: int, done: Done)
             numba.set_num_threads(before)
         return
     import multiprocessing
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     # spawn, not fork: a forked child of a process whose OpenMP/TBB threads are running can hang.
+    # A Pool, not a ProcessPoolExecutor: terminate() ends the workers at once on Ctrl-C.
     ctx = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker)
+    pool = ctx.Pool(processes=workers, initializer=_init_worker)
     try:
-        pending = {pool.submit(run_chunk, spec, runs, 1): runs for runs in work}
-        while pending:
-            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for fut in finished:
-                done(pending.pop(fut), fut.result())
+        tasks = pool.imap_unordered(_chunk_task, [(spec, runs) for runs in work])
+        for runs, table in tasks:
+            done(runs, table)
+        pool.close()
+    except BaseException:
+        pool.terminate()  # SIGTERM: a worker inside a compiled kernel ends too
+        raise
     finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+        pool.join()
+
+
+def _chunk_task(job: tuple[SweepSpec, list[int]]) -> tuple[list[int], Any]:
+    spec, runs = job
+    return runs, run_chunk(spec, runs, 1)
+
+
+SCHEDULER_PATTERN = re.compile(r"(tcp|tls|ucx|ws|wss|inproc)://[^\s/:]+(:\d{1,5})?/?")
+
+
+def check_scheduler(address: str) -> None:
+    """A scheduler address must look like ``tcp://host:8786``: refused at once otherwise,
+    instead of dask's connect timeout and its noise at exit."""
+    if not SCHEDULER_PATTERN.fullmatch(address):
+        raise ConfigError(
+            "--scheduler", "", f"{address!r} is not a scheduler address such as tcp://host:8786"
+        )
 
 
 def _run_dask(spec: SweepSpec, work: list[list[int]], scheduler: str, done: Done) -> None:
@@ -772,6 +829,7 @@ def _run_dask(spec: SweepSpec, work: list[list[int]], scheduler: str, done: Done
         raise ConfigError(
             "--scheduler", scheduler, "needs dask.distributed: pip install 'ftcarm[cluster]'"
         ) from None
+    check_scheduler(scheduler)
     try:
         # The connect timeout is dask's (distributed.comm.timeouts.connect, 30 s by default).
         client = Client(scheduler, set_as_default=False)
@@ -816,25 +874,35 @@ def run_sweep(
     n_runs = spec.runs if runs is None else runs
     if isinstance(n_runs, bool) or not isinstance(n_runs, int) or n_runs < 1:
         raise ConfigError("--runs", "", f"must be a whole number >= 1, got {n_runs!r}")
+    limits.check_rows("--runs", "", n_runs, len(spec.controllers))
     if scheduler is not None and workers is not None:
         msg = "is for this machine; with --scheduler the cluster decides"
         raise ConfigError("--workers", "", msg)
     if workers is not None and (isinstance(workers, bool) or workers < 1):
         raise ConfigError("--workers", "", f"must be >= 1, got {workers!r}")
+    if scheduler is not None:
+        check_scheduler(scheduler)
+    cores = default_workers()
+    if workers is not None and workers > cores:
+        feedback.note(f"--workers {workers} is more than the {cores} cores here: using {cores}")
+        workers = cores
     store = Store(spec, Path(out_dir))
     store.open(fresh)
     have = store.done_runs()
     missing = [i for i in range(n_runs) if i not in have]
-    parallel = workers or default_workers()
+    parallel = workers or cores
     work = chunks(missing, _chunk_size(spec, len(missing), parallel))
-    if progress and have and missing:
-        print(
-            f"ftcarm sweep: {n_runs - len(missing)} of {n_runs} runs already in {store.dir}; "
-            f"running {len(missing)}",
-            file=sys.stderr,
+    if progress:
+        where = f"on {scheduler}" if scheduler else f"{min(parallel, max(len(work), 1))} workers"
+        already = f", {n_runs - len(missing)} already done" if have and missing else ""
+        feedback.note(
+            f"sweep {spec.name!r}: {n_runs} runs x {len(spec.controllers)} controllers "
+            f"({', '.join(spec.controllers)}){already}; {len(missing)} to run, {where}, "
+            f"into {store.dir}"
         )
     if work:
-        with _progress(progress, n_runs, n_runs - len(missing)) as bar:
+        with Progress(n_runs, f"sweep {spec.name}", unit="run", enabled=progress) as bar:
+            bar.set(n_runs - len(missing))
 
             def done(chunk_runs: list[int], table: Any) -> None:
                 store.write_part(table, chunk_runs)
@@ -845,38 +913,15 @@ def run_sweep(
             else:
                 _run_local(spec, work, min(parallel, len(work)), done)
     table = store.read(n_runs)
-    _atomic_parquet(table, store.dir / RESULTS)
-    if summary:
-        from .sweep_report import write_summary
+    try:
+        _atomic_parquet(table, store.dir / RESULTS)
+        if summary:
+            from .sweep_report import write_summary
 
-        write_summary(spec, table, store.dir)
+            write_summary(spec, table, store.dir)
+    except OSError as exc:
+        raise outdir.os_error(store.dir, exc) from None
     return table
-
-
-class _progress:
-    """A tqdm bar on stderr when ``enabled`` and stderr is a terminal; a no-op otherwise."""
-
-    def __init__(self, enabled: bool, total: int, initial: int) -> None:
-        self.bar = None
-        if enabled:
-            from tqdm import tqdm
-
-            # disable=None: tqdm turns itself off when stderr is not a terminal.
-            self.bar = tqdm(
-                total=total, initial=initial, unit="run", file=sys.stderr, disable=None,
-                desc="sweep", dynamic_ncols=True,
-            )  # fmt: skip
-
-    def __enter__(self) -> _progress:
-        return self
-
-    def update(self, n: int) -> None:
-        if self.bar is not None:
-            self.bar.update(n)
-
-    def __exit__(self, *exc: object) -> None:
-        if self.bar is not None:
-            self.bar.close()
 
 
 __all__ = [
