@@ -350,3 +350,18 @@ def test_to_toml_round_trip_awkward_strings(tmp_path: Path) -> None:
     path = tmp_path / "odd.toml"
     path.write_text(arm.to_toml(), encoding="utf-8")
     assert_same_arm(load_arm(path), arm)
+
+
+def test_to_toml_round_trip_numpy_scalars(tmp_path: Path) -> None:
+    """Joint numbers that are numpy scalars (as arithmetic on arrays gives) write as TOML floats."""
+    paper = load_arm("paper")
+    joints = [
+        dataclasses.replace(j, a=np.float64(j.a) * 1.1, mass=np.float64(j.mass) / 3.0)
+        for j in paper.joints
+    ]
+    arm = Arm.from_joints("scaled", joints, paper.gravity_vector, paper.tool)
+    path = tmp_path / "scaled.toml"
+    path.write_text(arm.to_toml(), encoding="utf-8")
+    again = load_arm(path)
+    assert again.joints == arm.joints  # exact: repr(float) round-trips every float
+    assert_same_arm(again, arm)

@@ -266,8 +266,11 @@ class Arm:
     def to_toml(self) -> str:
         """The arm as TOML, in the format :func:`load_arm` reads."""
 
+        def num(x: float) -> str:  # exact; float() so that a numpy scalar is a TOML float
+            return repr(float(x))
+
         def vec(v) -> str:
-            return "[" + ", ".join(repr(float(x)) for x in v) + "]"
+            return "[" + ", ".join(num(x) for x in v) + "]"
 
         lines = [
             f"name = {toml_string(self.name)}",
@@ -280,12 +283,12 @@ class Arm:
                 "",
                 "[[joints]]",
                 f"name = {toml_string(j.name)}",
-                f"a = {j.a!r}",
-                f"alpha = {j.alpha!r}",
-                f"d = {j.d!r}",
-                f"offset = {j.offset!r}",
-                f"armature = {j.armature!r}",
-                f"mass = {j.mass!r}",
+                f"a = {num(j.a)}",
+                f"alpha = {num(j.alpha)}",
+                f"d = {num(j.d)}",
+                f"offset = {num(j.offset)}",
+                f"armature = {num(j.armature)}",
+                f"mass = {num(j.mass)}",
                 f"com = {vec(j.com)}",
                 f"inertia = {vec(j.inertia)}",
             ]
