@@ -1,0 +1,205 @@
+"""Resolved scenarios and sweep specs: every setting written out as TOML, numbers exact.
+
+``scenario_files(sc)`` and ``sweep_files(spec)`` return ``{file name: TOML
+text}`` for a results folder. Each file holds every field, defaults included,
+so that ``ftcarm run scenario.toml`` (``ftcarm sweep sweep.toml``) in that
+folder loads the same scenario (spec) as the one that produced the results
+and reproduces its numbers bit for bit:
+
+- floats are written as ``repr(float(x))``, which TOML reads back as the same
+  double (``inf`` and ``nan`` are TOML too, though the loaders refuse them);
+- a built-in arm is named (``arm = "paper"``) only when its data is exactly
+  the built-in's; any other arm is written beside the scenario as
+  ``arm.toml`` (:meth:`ftcarm.arm.Arm.to_toml`), which the scenario loader
+  resolves relative to the scenario file.
+
+TOML is written by hand, as :meth:`~ftcarm.arm.Arm.to_toml` does: no TOML
+writer library is a dependency (``tomllib`` only reads). Every file is parsed
+back before it is returned, so a writer bug shows here and not at re-run time.
+"""
+
+from __future__ import annotations
+
+import operator
+import re
+from collections.abc import Iterable
+
+from ._toml import builtin_names, parse, toml_string
+from .arm import Arm, load_arm
+from .controllers import SMCParams
+from .faults import Efficiency, Fault, Friction
+from .reference import CosineLine
+from .scenario import Scenario
+from .sweep import Distribution, Fixed, Grid, LogUniform, SweepSpec, Uniform
+
+SCENARIO_FILE = "scenario.toml"
+ARM_FILE = "arm.toml"
+SWEEP_FILE = "sweep.toml"
+
+
+def scenario_files(sc: Scenario) -> dict[str, str]:
+    """``{"scenario.toml": ...}``, plus ``"arm.toml"`` unless the arm is a built-in one."""
+    files = {}
+    arm = _builtin_name(sc.arm)
+    if arm is None:
+        arm = ARM_FILE
+        files[ARM_FILE] = _header("arm of scenario.toml", "ftcarm run scenario.toml") + (
+            sc.arm.to_toml()
+        )
+    files[SCENARIO_FILE] = _header("scenario", "ftcarm run scenario.toml") + _scenario(sc, arm)
+    return _checked(dict(sorted(files.items())))
+
+
+def sweep_files(spec: SweepSpec) -> dict[str, str]:
+    """``{"sweep.toml": ..., "scenario.toml": ...}`` (and ``"arm.toml"``): the spec and its base."""
+    lines = [
+        f"name = {toml_string(spec.name)}",
+        f"description = {toml_string(spec.description)}",
+        f"scenario = {toml_string(SCENARIO_FILE)}",
+        f"controllers = [{', '.join(toml_string(c) for c in spec.controllers)}]",
+        f"runs = {_int(spec.runs)}",
+        f"seed = {_int(spec.seed)}",
+    ]
+    if spec.chunk is not None:
+        lines.append(f"chunk = {_int(spec.chunk)}")
+    lines += ["", "[parameters]"]
+    lines += [f"{_key(name)} = {_distribution(d)}" for name, d in spec.parameters]
+    text = _header("sweep spec", "ftcarm sweep sweep.toml") + "\n".join(lines) + "\n"
+    return {**_checked({SWEEP_FILE: text}), **scenario_files(spec.base)}
+
+
+# --------------------------------------------------------------------------- pieces
+
+
+def _header(what: str, command: str) -> str:
+    from . import __version__
+
+    return (
+        f"# Resolved {what}, written by ftcarm {__version__}: every setting spelled out,\n"
+        f"# numbers exact. `{command}` in this folder re-runs it.\n"
+    )
+
+
+def _builtin_name(arm: Arm) -> str | None:
+    """The built-in name of ``arm`` if its data is exactly that built-in arm's, else None.
+
+    ``Arm.source`` alone is not enough: the plant arm of a scaled scenario keeps
+    its nominal arm's source (``"paper (built-in)"``) under another name.
+    """
+    if arm.name in builtin_names("arms") and arm.to_toml() == load_arm(arm.name).to_toml():
+        return arm.name
+    return None
+
+
+def _scenario(sc: Scenario, arm: str) -> str:
+    sim, ref = sc.simulation, sc.reference
+    if not isinstance(ref, CosineLine):
+        raise TypeError(f"cannot write a {type(ref).__name__} reference")
+    lines = [
+        f"name = {toml_string(sc.name)}",
+        f"description = {toml_string(sc.description)}",
+        f"seed = {_int(sc.seed)}",
+        f"arm = {toml_string(arm)}",
+        "",
+        "[simulation]",
+        f"duration = {_num(sim.duration)}",
+        f"sample_time = {_num(sim.sample_time)}",
+        f"substeps = {_int(sim.substeps)}",
+        f"integrator = {toml_string(sim.integrator)}",
+        f"max_speed = {_num(sim.max_speed)}",
+        f"max_error = {_num(sim.max_error)}",
+        "",
+        "[plant]",
+        f"mass_scale = {_num(sc.mass_scale)}",
+        "",
+        "[reference]",
+        'kind = "cosine_line"',
+        f"center = {_vec(ref.center)}",
+        f"amplitude = {_vec(ref.amplitude)}",
+        f"frequency = {_num(ref.frequency)}",
+        f"phase = {_num(ref.phase)}",
+        f"pitch = {_num(ref.pitch)}",
+    ]
+    for fault in sc.faults:
+        lines += ["", "[[faults]]", *_fault(fault)]
+    if sc.phase_bounds is not None:
+        lines += ["", "[metrics]", f"phases = {_vec(sc.phase_bounds)}"]
+    for name, params in sc.controllers.items():
+        lines += ["", f"[controllers.{_key(name)}]", *_controller(name, params)]
+    return "\n".join(lines) + "\n"
+
+
+def _fault(f: Fault) -> list[str]:
+    if isinstance(f, Friction):
+        values = [("viscous", f.viscous), ("coulomb", f.coulomb), ("psi", f.psi)]
+    elif isinstance(f, Efficiency):
+        values = [("alpha", f.alpha)]
+    else:
+        raise TypeError(f"cannot write a {type(f).__name__} fault")
+    head = [f"kind = {toml_string(f.kind)}", f"onset = {_num(f.onset)}"]
+    return head + [f"{key} = {_vec(v)}" for key, v in values]
+
+
+def _controller(name: str, p: SMCParams) -> list[str]:
+    # The two registry types differ only in the RBF network (controllers.REGISTRY).
+    kind = "smc" if p.rbf is None else "smc_rbf"
+    lines = [
+        f"type = {toml_string(kind)}",
+        f"lambda = {_vec(p.lam)}",
+        f"eta = {_vec(p.eta)}",
+        f"k = {_vec(p.k)}",
+    ]
+    if p.rbf is not None:
+        r = p.rbf
+        lines += [
+            "",
+            f"[controllers.{_key(name)}.rbf]",
+            f"neurons = {_int(r.neurons)}",
+            f"width = {_num(r.width)}",
+            f"gain = {_num(r.gain)}",
+            f"leakage = {_num(r.leakage)}",
+            f"law = {toml_string(r.law)}",
+            f"centers = {toml_string(r.centers)}",
+            f"center_value = {_num(r.center_value)}",
+            f"spread = {_num(r.spread)}",
+        ]
+    return lines
+
+
+def _distribution(d: Distribution) -> str:
+    if isinstance(d, Fixed):
+        return f'{{ dist = "fixed", value = {_num(d.value)} }}'
+    if isinstance(d, Grid):
+        return f'{{ dist = "grid", values = {_vec(d.values)} }}'
+    if isinstance(d, (Uniform, LogUniform)):
+        dist = "uniform" if isinstance(d, Uniform) else "loguniform"
+        return f'{{ dist = "{dist}", low = {_num(d.low)}, high = {_num(d.high)} }}'
+    raise TypeError(f"cannot write a {type(d).__name__} distribution")
+
+
+def _checked(files: dict[str, str]) -> dict[str, str]:
+    """``files``, each parsed once with tomllib (raises ``ConfigError`` on a writer bug)."""
+    for name, text in files.items():
+        parse(f"<written {name}>", text)
+    return files
+
+
+# --------------------------------------------------------------------------- values
+
+
+def _num(x: float) -> str:
+    """A TOML float that reads back as exactly ``x`` (repr of a float, inf and nan included)."""
+    return repr(float(x))
+
+
+def _int(x: int) -> str:
+    return str(operator.index(x))  # an integer (numpy's too); a float raises TypeError
+
+
+def _vec(values: Iterable[float]) -> str:
+    return "[" + ", ".join(_num(x) for x in values) + "]"
+
+
+def _key(name: str) -> str:
+    """``name`` as a TOML key: bare where TOML allows it, else quoted."""
+    return name if re.fullmatch(r"[A-Za-z0-9_-]+", name) else toml_string(name)
