@@ -9,8 +9,10 @@ non-zero, gravity off the z axis).
 from __future__ import annotations
 
 import dataclasses
+import os
 import subprocess
 import sys
+import tempfile
 import textwrap
 from pathlib import Path
 
@@ -151,11 +153,25 @@ def test_warm_process_does_not_run_sympy(paper, tmp_path: Path) -> None:
     assert second == [first[0], "False"]
 
 
-def test_unwritable_cache_falls_back_to_a_temporary_folder(tmp_path: Path) -> None:
+def test_unwritable_cache_falls_back_to_one_reused_folder(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys
+) -> None:
+    """An unwritable FTCARM_CACHE_DIR: one fixed fallback folder, said once, reused (not a
+    new temporary folder, and a cold compile, on every run)."""
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")
-    path = _codegen._write("x = 1\n", blocker / "kernels" / "k.py")
-    assert path.read_text() == "x = 1\n" and blocker not in path.parents
+    monkeypatch.setenv("FTCARM_CACHE_DIR", str(blocker))
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
+    _codegen._usable_kernels_dir.cache_clear()
+    try:
+        first = _codegen.kernels_dir()
+        assert first == tmp_path / "tmp" / f"ftcarm-{os.getuid()}" / "kernels"
+        assert "cannot write the kernel cache" in capsys.readouterr().err
+        _codegen._usable_kernels_dir.cache_clear()  # a later process
+        assert _codegen.kernels_dir() == first
+        assert sorted(p.name for p in (tmp_path / "tmp").iterdir()) == [f"ftcarm-{os.getuid()}"]
+    finally:
+        _codegen._usable_kernels_dir.cache_clear()
 
 
 def test_long_arms_use_the_generic_kernels() -> None:

@@ -392,8 +392,33 @@ def cache_dir() -> Path:
 
 
 def kernels_dir() -> Path:
-    """Where the generated modules (and Numba's caches of them) live."""
-    return cache_dir() / "kernels"
+    """Where the generated modules (and Numba's caches of them) live:
+    ``$FTCARM_CACHE_DIR/kernels``, or, if that cannot be written, one fixed folder per
+    user in the system's temporary folder (said once on stderr), reused by later runs."""
+    return _usable_kernels_dir(str(cache_dir() / "kernels"))
+
+
+def fallback_kernels_dir() -> Path:
+    uid = os.getuid() if hasattr(os, "getuid") else "user"
+    return Path(tempfile.gettempdir()) / f"ftcarm-{uid}" / "kernels"
+
+
+@functools.lru_cache(maxsize=8)
+def _usable_kernels_dir(wanted: str) -> Path:
+    for d in (Path(wanted), fallback_kernels_dir()):
+        try:
+            d.mkdir(parents=True, exist_ok=True)
+            with tempfile.NamedTemporaryFile(dir=d, prefix=".probe-"):
+                pass
+        except OSError:
+            continue
+        if d != Path(wanted):
+            feedback.note(
+                f"cannot write the kernel cache {wanted}; using {d} instead "
+                "(set FTCARM_CACHE_DIR to a writable folder)"
+            )
+        return d
+    raise OSError(f"no writable folder for the generated kernels ({wanted}, {d})")
 
 
 def cache_summary() -> tuple[Path, int, int]:
@@ -512,18 +537,14 @@ def _load(plant: Structure, nominal: Structure) -> types.ModuleType:
 
 
 def _write(src: str, path: Path) -> Path:
-    """Write the generated file (into a fresh temporary folder if ``path``'s is not writable).
-
-    Written to a temporary name and renamed, so concurrent processes never see half a file.
-    """
-    for d in (path.parent, Path(tempfile.mkdtemp(prefix="ftcarm-kernels-"))):
-        try:
-            d.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=d, suffix=".tmp")
-            with os.fdopen(fd, "w") as fh:
-                fh.write(src)
-            os.replace(tmp, d / path.name)
-            return d / path.name
-        except OSError:
-            continue
-    raise OSError(f"cannot write generated kernels {path.name}")
+    """Write the generated file; to a temporary name, then renamed, so concurrent
+    processes never see half a file."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(src)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path

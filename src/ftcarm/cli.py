@@ -101,7 +101,9 @@ def _run(args: argparse.Namespace) -> int:
 
 def _resolved_files(sc: object) -> dict[str, str]:
     """The scenario as resolved TOML files, to be saved beside the results."""
-    return {}
+    from .resolved import scenario_files
+
+    return scenario_files(sc)  # type: ignore[arg-type]
 
 
 def _scenario_list(args: argparse.Namespace) -> int:
@@ -180,7 +182,14 @@ def build_parser() -> argparse.ArgumentParser:
     p = arm.add_parser("list", help="list the built-in arms")
     p.set_defaults(func=_arm_list)
 
-    p = sub.add_parser("run", help="simulate a scenario: tables, summary.json, CSVs, figures")
+    quiet = argparse.ArgumentParser(add_help=False)
+    quiet.add_argument(
+        "-q", "--quiet", action="store_true", default=argparse.SUPPRESS,
+        help="no progress or notes on stderr (errors are still printed)",
+    )  # fmt: skip
+    p = sub.add_parser(
+        "run", parents=[quiet], help="simulate a scenario: tables, summary.json, CSVs, figures"
+    )
     p.add_argument("scenario", nargs="?", default="paper", help="built-in name or TOML path")
     p.add_argument("--out", help="results folder (default results/<scenario>/)")
     p.add_argument("--controllers", help="comma-separated subset of the scenario's controllers")
@@ -196,7 +205,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("name", help="built-in name or TOML path")
     p.set_defaults(func=_scenario_show)
 
-    p = sub.add_parser("sweep", help="Monte Carlo robustness sweep (docs/sweeps.md)")
+    p = sub.add_parser(
+        "sweep", parents=[quiet], help="Monte Carlo robustness sweep (docs/sweeps.md)"
+    )
     p.add_argument("spec", help="built-in sweep name (paper-robustness) or TOML path")
     p.add_argument("--runs", type=int, help="number of runs (default: the spec's runs)")
     p.add_argument("--out", help="results folder (default results/sweeps/<name>/)")

@@ -54,6 +54,7 @@ def write_csv(path: Path, result: SimResult) -> None:
 def run_info() -> dict[str, Any]:
     """Where and how results were made: ftcarm's version, the time, the platform, the command."""
     import platform
+    import shlex
     import sys
 
     from . import __version__
@@ -66,7 +67,7 @@ def run_info() -> dict[str, Any]:
         "processor": _cpu_name(),
         "python": platform.python_version(),
         "numpy": np.__version__,
-        "command": sys.argv,
+        "command": shlex.join(["ftcarm", *sys.argv[1:]]),
     }
 
 

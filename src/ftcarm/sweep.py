@@ -888,6 +888,13 @@ def run_sweep(
         workers = cores
     store = Store(spec, Path(out_dir))
     store.open(fresh)
+    from .resolved import sweep_files
+
+    try:
+        for name, text in sweep_files(spec).items():  # the spec as run, re-runnable as is
+            _atomic_text(text, store.dir / name)
+    except OSError as exc:
+        raise outdir.os_error(store.dir, exc) from None
     have = store.done_runs()
     missing = [i for i in range(n_runs) if i not in have]
     parallel = workers or cores
