@@ -52,30 +52,49 @@ def ok_values(table: Any, controller: str, column: str) -> np.ndarray:
     return v[np.isfinite(v)]
 
 
-def win_rates(table: Any, challenger: str, baseline: str, columns: list[str]) -> dict[str, Any]:
-    """How often ``challenger`` has a lower value than ``baseline``, paired by run.
+WIN_TOLERANCE = 0.01
+"""A win needs an RMSE lower by more than this fraction of the other's; closer is a tie.
+Without it, two controllers that are equal up to rounding (before any fault) would
+"win" half the runs each by chance."""
 
-    Per column, and for all columns at once (lower on every one). A run that
+
+def win_rates(
+    table: Any, challenger: str, baseline: str, columns: list[str], tol: float = WIN_TOLERANCE
+) -> dict[str, Any]:
+    """How often ``challenger`` has a lower value than ``baseline`` by more than ``tol``
+    (relative), paired by run; ties are the runs within ``tol`` of each other.
+
+    Per column, and for all columns at once (a win on every one). A run that
     did not finish counts as an infinite RMSE; runs where both failed are left
-    out. Returns ``{"n": pairs, "per_column": [share...], "all": share}``.
+    out. Returns ``{"n": pairs, "per_column": [share...], "ties_per_column":
+    [share...], "all": share, "tolerance": tol}``.
     """
     runs_c, st_c = by_run(table, challenger, "status")
     runs_b, st_b = by_run(table, baseline, "status")
     _, ic, ib = np.intersect1d(runs_c, runs_b, return_indices=True)
     both_failed = (st_c[ic] != "ok") & (st_b[ib] != "ok")
     keep = ~both_failed
-    wins = []
+    wins, ties = [], []
     for col in columns:
         vc = by_run(table, challenger, col)[1][ic].astype(float)
         vb = by_run(table, baseline, col)[1][ib].astype(float)
         vc = np.where((st_c[ic] == "ok") & np.isfinite(vc), vc, np.inf)
         vb = np.where((st_b[ib] == "ok") & np.isfinite(vb), vb, np.inf)
-        wins.append((vc < vb)[keep])
+        with np.errstate(invalid="ignore"):  # inf against inf: neither wins, a tie
+            win = vc < (1.0 - tol) * vb
+            loss = vb < (1.0 - tol) * vc
+        wins.append(win[keep])
+        ties.append((~win & ~loss)[keep])
     n = int(keep.sum())
     if n == 0 or not wins:
-        return {"n": n, "per_column": [np.nan] * len(columns), "all": np.nan}
+        nan = [np.nan] * len(columns)
+        return {"n": n, "per_column": nan, "ties_per_column": nan, "all": np.nan, "tolerance": tol}
     w = np.array(wins)
-    return {"n": n, "per_column": w.mean(axis=1).tolist(), "all": float(w.all(axis=0).mean())}
+    return {
+        "n": n, "per_column": w.mean(axis=1).tolist(),
+        "ties_per_column": np.array(ties).mean(axis=1).tolist(),
+        "all": float(w.all(axis=0).mean()), "tolerance": tol,
+    }  # fmt: skip
 
 
 def _md_table(head: list[str], rows: list[list[str]]) -> str:
@@ -165,9 +184,10 @@ def summary_markdown(spec: SweepSpec, table: Any, out_dir: Path | None = None) -
     for c in spec.controllers[1:]:
         out += [f"## {display(c)} against {display(baseline)}, paired by run", ""]
         out += [
-            f"Share of runs in which {display(c)} has the lower RMSE than {display(baseline)}: "
-            "per joint, and on all joints at once. A run that did not finish counts as an "
-            "infinite RMSE; runs where both failed are left out.",
+            f"Share of runs in which {display(c)} has the lower RMSE than {display(baseline)} "
+            f"by more than {WIN_TOLERANCE:.0%} of it, per joint (in brackets: the share within "
+            f"{WIN_TOLERANCE:.0%} of each other, ties), and on all joints at once. A run that "
+            "did not finish counts as an infinite RMSE; runs where both failed are left out.",
             "",
         ]
         windows = [("whole run", [f"rmse_deg_{j + 1}" for j in range(n)])]
@@ -179,7 +199,11 @@ def summary_markdown(spec: SweepSpec, table: Any, out_dir: Path | None = None) -
         rows = []
         for label, cols in windows:
             w = win_rates(table, c, baseline, cols)
-            rows.append([label, str(w["n"]), *(_pct(x) for x in w["per_column"]), _pct(w["all"])])
+            per = [
+                f"{_pct(x)} ({_pct(t)})"
+                for x, t in zip(w["per_column"], w["ties_per_column"], strict=True)
+            ]
+            rows.append([label, str(w["n"]), *per, _pct(w["all"])])
         head = ["window", "runs", *(f"J{j + 1}" for j in range(n)), "all joints"]
         out += [_md_table(head, rows), ""]
 
@@ -279,7 +303,8 @@ def terminal_summary(spec: SweepSpec, table: Any, out_dir: Path) -> str:
         w = win_rates(table, c, baseline, [f"rmse_deg_{j + 1}" for j in range(n)])
         per = ", ".join(f"J{j + 1} {_pct(x)}" for j, x in enumerate(w["per_column"]))
         lines.append(
-            f"# {display(c)} beats {display(baseline)} (lower RMSE, paired by run): "
+            f"# {display(c)} beats {display(baseline)} (RMSE lower by > {WIN_TOLERANCE:.0%}, "
+            "paired by run): "
             f"{per}; all joints at once {_pct(w['all'])}"
         )
     lines.append(f"# wrote {out_dir}/ (results.parquet, {', '.join(OUTPUTS)})")
