@@ -29,7 +29,7 @@ def _short(tmp_path: Path, extra: dict[str, str] | None = None) -> Path:
 
 def _run(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "ftcarm", "run", *args], capture_output=True, text=True
+        [sys.executable, "-m", "ftcarm", "run", "--quiet", *args], capture_output=True, text=True
     )
 
 
@@ -80,14 +80,22 @@ def test_failed_run_leaves_existing_results_as_they_were(tmp_path):
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".keep")]  # no temp left
 
 
-def test_successful_run_replaces_old_results(tmp_path):
+def test_successful_run_replaces_its_own_results_and_no_others(tmp_path):
     out = tmp_path / "res"
     out.mkdir()
-    (out / "stale.txt").write_text("old")
-    proc = _run(str(_short(tmp_path)), "--out", str(out), "--no-figures", "--controllers", "smc")
+    (out / "notes.txt").write_text("mine")
+    args = ("--out", str(out), "--no-figures", "--controllers", "smc")
+    assert _run(str(_short(tmp_path)), *args).returncode == 0
+    first = (out / "smc.csv").read_text()
+    longer = _short(tmp_path, {"duration = 3.0": "duration = 4.0"})
+    proc = _run(str(longer), *args)
     assert proc.returncode == 0, proc.stderr
-    assert sorted(p.name for p in out.iterdir()) == ["smc.csv", "summary.json"]
-    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".res")]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "manifest.json", "notes.txt", "scenario.toml", "smc.csv", "summary.json"
+    ]  # fmt: skip
+    assert (out / "notes.txt").read_text() == "mine"
+    assert len((out / "smc.csv").read_text()) > len(first)  # the new run's, 401 samples
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no staging left
 
 
 def test_unknown_controller_option(tmp_path):

@@ -94,7 +94,7 @@ def everything(tmp_path: Path) -> Scenario:
                     centers="lhs", center_value=0.25, spread=0.125)  # fmt: skip
     psi = (0.05, 0.06, 0.07, 0.08)
     return Scenario(
-        name='every "option"',
+        name="every-option",
         arm=arm,
         reference=CosineLine(
             center=(0.37, 0.01, 0.41),
@@ -243,7 +243,7 @@ def test_paper_robustness_round_trip(tmp_path: Path) -> None:
 def test_sweep_with_every_distribution_round_trip(tmp_path: Path) -> None:
     base = write(scenario_files(everything(tmp_path)), tmp_path / "base")
     spec_text = """
-name = "all kinds"
+name = "all-kinds"
 description = "grids, fixed values, log-uniform, a chunk"
 scenario = "base/scenario.toml"
 controllers = ["tuned v2", "smc_rbf"]

@@ -289,7 +289,7 @@ def test_killed_sweep_resumes_to_the_same_table(tmp_path):
 
     again = _cli(str(spec_path), "--out", str(out), "--workers", "2")
     assert again.returncode == 0, again.stderr
-    assert "already in" in again.stderr and "Traceback" not in again.stderr
+    assert "already done" in again.stderr and "Traceback" not in again.stderr
     for name, mtime in parts.items():  # what was done stays, untouched
         assert (out / name).stat().st_mtime_ns == mtime
     spec = load_sweep(spec_path)
