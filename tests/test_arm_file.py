@@ -1,8 +1,8 @@
 """The arm data file: the paper arm's numbers, validation errors, CLI, round trip.
 
-A bad file must fail when it is read, with one line that names the file and the
-dotted key (shared/style.md: "validate a model when it is built"); the CLI turns
-that line into ``ftcarm: error: ...`` and exit status 2.
+A bad file must fail when it is read (a model is validated when it is built),
+with one line that names the file and the dotted key; the CLI turns that line
+into ``ftcarm: error: ...`` and exit status 2.
 """
 
 from __future__ import annotations
@@ -159,7 +159,7 @@ BAD_IDS = [case[0] for case in BAD_FILES]
 
 # ------------------------------------------------------------------ the paper arm's data
 def cylinder_inertia(m: float, length: float, axis: int) -> list[float]:
-    """design.md §2: solid cylinder r = 0.03, axial m r²/2, transverse m (3 r² + L²)/12."""
+    """docs/paper.md §5: solid cylinder r = 0.03, axial m r²/2, transverse m (3 r² + L²)/12."""
     moments = [m * (3 * R_CYLINDER**2 + length**2) / 12] * 3
     moments[axis] = m * R_CYLINDER**2 / 2
     return [*moments, 0.0, 0.0, 0.0]

@@ -1,9 +1,9 @@
 """The hand-written kernels against Pinocchio, at many random states.
 
-Pinocchio is the oracle (shared/style.md: "hand-derived dynamics are tested
-against a general engine at many random states"). Both are built from the same
-data file, so a second, deliberately irregular arm proves that any serial
-revolute chain is one data file away, not just the paper arm.
+Pinocchio is the oracle: hand-derived dynamics are tested against a general
+engine at many random states. Both are built from the same data file, so a
+second, deliberately irregular arm proves that any serial revolute chain is
+one data file away, not just the paper arm.
 """
 
 from __future__ import annotations

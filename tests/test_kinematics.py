@@ -1,6 +1,6 @@
 """Forward kinematics, Jacobians and inverse kinematics of the paper arm.
 
-Oracles: design.md's closed-form tool point, central finite differences for J
+Oracles: the closed-form tool point of docs/paper.md §5, central finite differences for J
 and dJ/dt, and FK itself for IK (round trips over the reachable workspace).
 """
 
@@ -32,7 +32,7 @@ def random_states(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def closed_form_tool(q: np.ndarray) -> np.ndarray:
-    """design.md §2: r = a2 c2 + a3 c23 + a4 c234, x = r c1, y = r s1, z = d1 + ..."""
+    """docs/paper.md §5: r = a2 c2 + a3 c23 + a4 c234, x = r c1, y = r s1, z = d1 + ..."""
     q1, q2, q3, q4 = q.T
     r = A2 * np.cos(q2) + A3 * np.cos(q2 + q3) + A4 * np.cos(q2 + q3 + q4)
     z = D1 + A2 * np.sin(q2) + A3 * np.sin(q2 + q3) + A4 * np.sin(q2 + q3 + q4)

@@ -1,4 +1,4 @@
-"""The paper's claims, on our arm (design §5): the shape of Table 2, not its numbers."""
+"""The paper's claims, on our arm (docs/paper.md §6.5): the shape of Table 2, not its numbers."""
 
 from __future__ import annotations
 

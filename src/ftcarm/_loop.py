@@ -1,6 +1,7 @@
 """Compiled closed loop: controller step, plant step, and the sampled-data run.
 
-Sampled-data semantics (design §5), with ``t_k = k Ts``, ``k = 0..N``:
+Sampled-data semantics (docs/paper.md §3.6, docs/integrator.md §2), with ``t_k = k Ts``,
+``k = 0..N``:
 
     tau_k         = controller(t_k, q(t_k), dq(t_k), ref_k, state_k)
     state_{k+1}   = controller state update (RBF weights, forward Euler over Ts)
@@ -137,7 +138,7 @@ def smc_rbf_step_ws(nom, lam, kgain, eta, mu1, mu2, width, gain, leak, law_sign,
 
     Adaptation, forward Euler over ``ts``:
     ``W_next = W - ts gain (law_sign H s^T + leak |s| W)``; ``law_sign = +1`` is
-    the Lyapunov-consistent law of design §4, ``-1`` the sign printed as eq. (9).
+    the Lyapunov-consistent law of docs/paper.md §3.4, ``-1`` the sign printed as eq. (9).
     ``C`` is the full Christoffel-form Coriolis matrix of the nominal arm.
     """
     n = q.shape[0]

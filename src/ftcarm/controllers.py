@@ -1,6 +1,6 @@
 """Controllers: parameters as data, a step function with explicit state, a registry.
 
-Every controller is used the same way (style.md)::
+Every controller is used the same way::
 
     ctrl = make_controller("smc_rbf", arm, params)
     state = ctrl.initial_state()
@@ -14,7 +14,7 @@ what the simulations ran.
 - ``smc``: the passive FTC, eqs. (10), (13)-(15).
 - ``smc_rbf``: the active FTC, eqs. (6)-(9), (21): SMC plus ``D̂ = Ŵᵀ H``.
 
-Adaptation law (design §4): ``law = "consistent"`` is
+Adaptation law (docs/paper.md §3.4): ``law = "consistent"`` is
 ``Ŵ' = -Δ (H sᵀ + ρ |s| Ŵ)``, the sign the Lyapunov proof needs with
 ``e = q - qd``; ``law = "printed"`` is eq. (9) as printed,
 ``Ŵ' = Δ (H sᵀ - ρ |s| Ŵ)``, kept for comparison: it pushes the estimate the

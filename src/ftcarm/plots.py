@@ -1,7 +1,7 @@
 """Figures of simulation results: the paper's Figures 4-8 and a one-run overview.
 
 ``paper_figures(results, out_dir, ...)`` writes ``fig4_tracking.png`` ..
-``fig8_torque.png`` (shared/paper.md §4.3, shared/design.md §6);
+``fig8_torque.png`` (docs/paper.md §6.6);
 ``plot_result(result)`` draws tracking, error, estimate and torque of one run
 (``SimResult.plot()`` calls it).
 

@@ -2,7 +2,7 @@
 
 The paper's eq. (29) is a :class:`CosineLine`: ``x_d(t) = center + amplitude ·
 cos(2π f t)``. Joint references follow from the arm's closed-form inverse
-kinematics with the tool pitch held (design §3), and their derivatives from
+kinematics with the tool pitch held (docs/paper.md §6.1), and their derivatives from
 the augmented Jacobian ``A = [J; a]`` (``a`` the pitch row, pitch rate 0):
 
     dqd  = A⁻¹ [dx_d; 0]

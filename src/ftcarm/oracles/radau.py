@@ -1,7 +1,7 @@
 """The sampled closed loop with the plant integrated by scipy's Radau, as an oracle.
 
 ``simulate_radau(scenario, controller) -> SimResult`` runs the same sampled-data
-loop as :func:`ftcarm.simulator.simulate` (design §5, :mod:`ftcarm._loop`):
+loop as :func:`ftcarm.simulator.simulate` (docs/paper.md §3.6, :mod:`ftcarm._loop`):
 
     tau_k       = controller(t_k, q(t_k), dq(t_k), ref_k, W_k)      t_k = k Ts
     tau(t)      = tau_k  for t in [t_k, t_{k+1})                    (zero-order hold)
