@@ -29,10 +29,10 @@ processes (the cache key holds the dispatcher's address, numba#2956), and a warm
 :mod:`ftcarm._lanes`) is written into a file beside the generated dynamics, whose
 definitions replace the generic ``mass_and_bias_ws`` and ``lane_mass_and_bias``
 before anything compiles (Numba resolves globals at compile time). The file is
-named by a hash of its own text, lives in the user's cache directory
-(``FTCARM_CACHE_DIR``, else ``$XDG_CACHE_HOME/ftcarm`` or ``~/.cache/ftcarm``) and
-Numba caches it there like any module. ``FTCARM_CODEGEN=0`` selects the generic
-kernels instead (tests compare the two).
+named by a hash of its own text, lives in the folder ``kernels`` of the user's
+cache directory (``$FTCARM_CACHE_DIR``, else ``$XDG_CACHE_HOME/ftcarm`` or
+``~/.cache/ftcarm``; :func:`kernels_dir`) and Numba caches it there like any module.
+``FTCARM_CODEGEN=0`` selects the generic kernels instead (tests compare the two).
 """
 
 from __future__ import annotations
