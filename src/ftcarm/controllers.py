@@ -2,7 +2,7 @@
 
 Every controller is used the same way::
 
-    ctrl = make_controller("smc_rbf", arm, params)
+    ctrl = make_controller("smc_rbf", arm, params)  # params: SMCParams; default Table 1
     state = ctrl.initial_state()
     tau, state, info = ctrl.step(t, q, dq, ref, state)
 
