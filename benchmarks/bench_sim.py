@@ -601,6 +601,7 @@ def run_loop_only(sc: Scenario, controller: str, repeat: int) -> float:
             inp.plant, inp.nom, inp.ts, inp.n_samples, inp.substeps,
             inp.ref.q, inp.ref.dq, inp.ref.ddq, inp.ref.q[0].copy(), np.zeros(n),
             *inp.faults, *ctrl, *inp.limits, *_loop.TABLEAUS[inp.integrator], *logs, W0.copy(),
+            np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64),  # stop, done
         )  # fmt: skip
 
     call()
