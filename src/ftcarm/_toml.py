@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 import sys
 from collections.abc import Iterable, Mapping
 from importlib import resources
@@ -30,7 +31,7 @@ def resolve(name_or_path: str | Path, folder: str) -> tuple[str, str]:
         res = resources.files("ftcarm") / folder / f"{text_name}.toml"
         return f"{text_name} (built-in)", res.read_text(encoding="utf-8")
     path = Path(name_or_path)
-    if not path.is_file():
+    if not is_file(path):
         known = ", ".join(builtin_names(folder))
         raise ConfigError(path, "", f"no such file, and not a built-in name ({known})")
     try:
@@ -39,11 +40,21 @@ def resolve(name_or_path: str | Path, folder: str) -> tuple[str, str]:
         raise ConfigError(path, "", f"cannot read: {exc}") from None
 
 
+def is_file(path: Path) -> bool:
+    """``path.is_file()``, but False for names the OS refuses (too long, NUL bytes)."""
+    try:
+        return path.is_file()
+    except (OSError, ValueError):
+        return False
+
+
 def parse(source: str, text: str) -> dict[str, Any]:
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(source, "", f"TOML syntax error: {exc}") from None
+    except ValueError as exc:  # an integer of more than sys.get_int_max_str_digits() digits
+        raise ConfigError(source, "", f"cannot read as TOML: {exc}") from None
 
 
 _TOML_ESCAPES = {
@@ -63,8 +74,8 @@ def toml_string(text: str) -> str:
     for ch in text:
         if ch in _TOML_ESCAPES:
             out.append(_TOML_ESCAPES[ch])
-        elif ord(ch) < 0x20 or ord(ch) == 0x7F:  # other control characters
-            out.append(f"\\u{ord(ch):04x}")
+        elif not ch.isprintable():  # control characters, line and paragraph separators
+            out.append(f"\\u{ord(ch):04x}" if ord(ch) < 0x10000 else f"\\U{ord(ch):08x}")
         else:
             out.append(ch)
     return '"' + "".join(out) + '"'
@@ -85,6 +96,9 @@ class Reader:
         self._seen: set[str] = set()
 
     def key(self, name: str) -> str:
+        """The dotted key of ``name``; a name that is no bare TOML key is shown quoted."""
+        if not _PLAIN_NAME.match(name):
+            name = toml_string(name)
         return f"{self.prefix}.{name}" if self.prefix else name
 
     def error(self, name: str, message: str) -> ConfigError:
@@ -116,9 +130,12 @@ class Reader:
 
     def _check_number(self, name, value, lo, hi, positive, integer):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.error(name, f"expected a number, got {type(value).__name__} {value!r}")
+            raise self.error(name, f"expected a number, got {type(value).__name__} {_show(value)}")
         if integer and not isinstance(value, int):
             raise self.error(name, f"expected an integer, got {value!r}")
+        if isinstance(value, int) and not -(2**63) <= value < 2**63:
+            bits = value.bit_length() + 1  # with the sign; str() may refuse so many digits
+            raise self.error(name, f"TOML integers have 64 bits, got one of {bits} bits")
         if not math.isfinite(value):
             raise self.error(name, f"must be finite, got {value!r}")
         if positive and not value > 0:
@@ -155,11 +172,11 @@ class Reader:
     def string(self, name: str, default: Any = None, choices: Iterable[str] | None = None) -> str:
         value = self._get(name, _REQUIRED if default is None else default)
         if not isinstance(value, str):
-            raise self.error(name, f"expected a string, got {type(value).__name__} {value!r}")
+            raise self.error(name, f"expected a string, got {type(value).__name__} {_show(value)}")
         if choices is not None:
             options = list(choices)
             if value not in options:
-                raise self.error(name, f"must be one of {', '.join(options)}; got {value!r}")
+                raise self.error(name, f"must be one of {', '.join(options)}; got {_show(value)}")
         return value
 
     def table_list(self, name: str, default: Any = None) -> list[Reader]:
@@ -184,4 +201,14 @@ class Reader:
             raise self.error(unknown[0], f"unknown key (known here: {known})")
 
 
+def _show(value: Any, limit: int = 80) -> str:
+    """``repr(value)`` for a message: shortened, and never failing on huge integers."""
+    try:
+        text = repr(value)
+    except ValueError:  # more digits than sys.get_int_max_str_digits()
+        text = f"<{type(value).__name__} too large to show>"
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 _REQUIRED = object()
+_PLAIN_NAME = re.compile(r"[A-Za-z0-9_-]+(\[\d+\])*\Z")  # a bare key, or one with [i]

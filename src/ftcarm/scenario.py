@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from ._loop import TABLEAUS
-from ._toml import Reader, builtin_names, parse, resolve
+from ._toml import Reader, builtin_names, is_file, parse, resolve
 from .arm import Arm, load_arm
 from .controllers import CENTER_LAYOUTS, LAWS, REGISTRY, RBFParams, SMCParams
 from .errors import ConfigError
@@ -142,7 +142,7 @@ def scenario_from_dict(data: dict[str, Any], source: str, base: Path | None = No
 
 def _load_arm_for(arm_name: str, base: Path | None, top: Reader) -> Arm:
     try:
-        if base is not None and not Path(arm_name).is_absolute() and (base / arm_name).is_file():
+        if base is not None and not Path(arm_name).is_absolute() and is_file(base / arm_name):
             return load_arm(base / arm_name)
         return load_arm(arm_name)
     except ConfigError as exc:

@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from ._toml import Reader, builtin_names, parse, resolve
+from ._toml import Reader, builtin_names, is_file, parse, resolve
 from .errors import ConfigError
 from .faults import Efficiency, Friction, fault_arrays
 from .metrics import Phase
@@ -226,7 +226,7 @@ def sweep_from_dict(
 
 def _load_base(name: str, base_dir: Path | None, top: Reader) -> Scenario:
     try:
-        if base_dir is not None and not Path(name).is_absolute() and (base_dir / name).is_file():
+        if base_dir is not None and not Path(name).is_absolute() and is_file(base_dir / name):
             return load_scenario(base_dir / name)
         return load_scenario(name)
     except ConfigError as exc:

@@ -1,0 +1,119 @@
+"""Data-file readers: one regression test per defect that the fuzzer
+(tests/test_fuzz_readers.py) or issue 9 found. Loading only, nothing simulated."""
+
+from __future__ import annotations
+
+import copy
+from importlib import resources
+from typing import Any
+
+import pytest
+
+from ftcarm._toml import parse, toml_string
+from ftcarm.errors import ConfigError
+from ftcarm.scenario import load_scenario, scenario_from_dict
+from ftcarm.sweep import sweep_from_dict
+
+
+def _shipped(folder: str, name: str) -> dict[str, Any]:
+    text = (resources.files("ftcarm") / folder / f"{name}.toml").read_text(encoding="utf-8")
+    return parse(name, text)
+
+
+SCENARIO = _shipped("scenarios", "paper")
+SWEEP = _shipped("sweeps", "paper-robustness")
+
+
+def _scenario(**changes: Any) -> dict[str, Any]:
+    """The paper scenario as a dict, ``changes`` applied by dotted key ("a.b": value)."""
+    data = copy.deepcopy(SCENARIO)
+    for dotted, value in changes.items():
+        *path, last = dotted.split("__")
+        node = data
+        for p in path:
+            node = node[int(p)] if isinstance(node, list) else node[p]
+        node[last] = value
+    return data
+
+
+def _refused(data: dict[str, Any], key: str, reader=scenario_from_dict, **kw: Any) -> ConfigError:
+    with pytest.raises(ConfigError) as info:
+        reader(data, "bad.toml", **kw)
+    err = info.value
+    assert err.key == key, str(err)
+    assert "\n" not in str(err) and len(str(err).splitlines()) == 1, repr(str(err))
+    return err
+
+
+# --------------------------------------------------------------------------- Reader
+
+
+@pytest.mark.parametrize(
+    ("dotted", "key"),
+    [("seed", "seed"), ("simulation__max_speed", "simulation.max_speed"),
+     ("reference__center", "reference.center[0]")],
+)  # fmt: skip
+def test_integer_beyond_64_bits_is_refused_not_overflow(dotted, key):
+    # was: OverflowError (int too large to convert to float) from math.isfinite
+    err = _refused(_scenario(**{dotted: 10**400}), key)
+    assert "64 bits" in err.message
+
+
+def test_integer_beyond_64_bits_in_a_sweep(tmp_path):
+    data = {**copy.deepcopy(SWEEP), "chunk": 2**64}
+    _refused(data, "chunk", sweep_from_dict)
+
+
+def test_integer_too_long_for_python_in_a_file(tmp_path):
+    # was: ValueError (int max str digits) from tomllib, not a TOMLDecodeError
+    path = tmp_path / "long.toml"
+    path.write_text("seed = " + "1" * 5000 + "\n")
+    with pytest.raises(ConfigError) as info:
+        load_scenario(path)
+    assert info.value.source == str(path) and "\n" not in str(info.value)
+
+
+def test_huge_integer_in_a_message_does_not_fail_to_print():
+    # was: ValueError from repr() of an int of more than 4300 digits
+    err = _refused(_scenario(description=10**5000), "description")
+    assert "too large to show" in err.message
+
+
+def test_long_value_in_a_message_is_shortened():
+    err = _refused(_scenario(description=[0.1] * 10_000), "description")
+    assert len(str(err)) < 200
+
+
+@pytest.mark.parametrize("name", ["x" * 300, "y" * 5000])
+def test_too_long_file_name_is_no_such_file(tmp_path, name):
+    # was: OSError (File name too long) from Path.is_file
+    _refused(_scenario(arm=name), "arm", base=tmp_path)
+    _refused({**copy.deepcopy(SWEEP), "scenario": name}, "scenario", sweep_from_dict,
+             base_dir=tmp_path)  # fmt: skip
+    with pytest.raises(ConfigError, match="no such file"):
+        load_scenario(name)
+
+
+@pytest.mark.parametrize(
+    ("where", "name", "key"),
+    [((), "", '""'),  # was: key "" (no key at all) and the line "bad.toml: unknown key"
+     (("simulation",), "a\nb", 'simulation."a\\nb"'),  # was: a line break in the message
+     (("simulation",), "a.b", 'simulation."a.b"'),
+     (("faults", 0), "\u2028", 'faults[0]."\\u2028"'),
+     (("controllers",), "my ctrl", 'controllers."my ctrl".type')],
+)  # fmt: skip
+def test_odd_key_names_are_quoted_on_one_line(where, name, key):
+    data = _scenario()
+    node = data
+    for p in where:
+        node = node[p]
+    node[name] = {} if where == ("controllers",) else 1.0
+    _refused(data, key)
+
+
+@pytest.mark.parametrize("text", ["\u2028", "\u2029", "\x85", "\u202e", "a\x1fb", "\U0001f4a5"])
+def test_toml_string_escapes_what_would_break_a_line_and_round_trips(text):
+    quoted = toml_string(text)
+    assert quoted.isprintable()
+    assert len(quoted.splitlines()) == 1
+    assert parse("x", f"a = {quoted}\n") == {"a": text}
