@@ -117,3 +117,18 @@ def test_toml_string_escapes_what_would_break_a_line_and_round_trips(text):
     assert quoted.isprintable()
     assert len(quoted.splitlines()) == 1
     assert parse("x", f"a = {quoted}\n") == {"a": text}
+
+
+# --------------------------------------------------------------------------- reference
+
+
+@pytest.mark.parametrize(
+    ("dotted", "value", "why"),
+    [("reference__frequency", 1e308, "out of reach"),  # was: RuntimeWarning (invalid, cos)
+     ("reference__amplitude", 1e308, "out of reach"),  # was: RuntimeWarning (overflow, IK)
+     ("reference__center", [0.38, 0.0, 1e300], "out of reach"),
+     ("reference__frequency", 1e154, "acceleration is not finite")],  # was: accepted
+)  # fmt: skip
+def test_overflowing_reference_is_refused_without_warnings(dotted, value, why):
+    err = _refused(_scenario(**{dotted: value}), "reference")
+    assert why in err.message

@@ -55,8 +55,22 @@ class JointReference:
 
 
 def joint_reference(arm: Arm, ref: CosineLine, t: Array) -> JointReference:
-    """``qd, dqd, ddqd`` at times ``t`` (raises ``ValueError`` if a point is unreachable)."""
-    t = np.asarray(t, dtype=float)
+    """``qd, dqd, ddqd`` at times ``t`` (raises ``ValueError`` if a point is unreachable).
+
+    Also ``ValueError`` where the reference is not finite (a huge amplitude or
+    frequency overflows); no floating-point warnings on the way.
+    """
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        out = _joint_reference(arm, ref, np.asarray(t, dtype=float))
+    for what, x in (("position", out.q), ("velocity", out.dq), ("acceleration", out.ddq)):
+        bad = ~np.isfinite(x).all(axis=-1)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ValueError(f"the reference's joint {what} is not finite at t = {out.t[i]:g} s")
+    return out
+
+
+def _joint_reference(arm: Arm, ref: CosineLine, t: Array) -> JointReference:
     p, dp, ddp = ref.task(t)
     q = arm.inverse_kinematics(p, pitch=ref.pitch)
     n = arm.n
