@@ -4,12 +4,15 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
+import math
 from importlib import resources
 from typing import Any
 
 import pytest
 
 from ftcarm._toml import parse, toml_string
+from ftcarm.arm import Arm, arm_from_dict, load_arm
 from ftcarm.errors import ConfigError
 from ftcarm.scenario import load_scenario, scenario_from_dict
 from ftcarm.sweep import sweep_from_dict
@@ -22,6 +25,7 @@ def _shipped(folder: str, name: str) -> dict[str, Any]:
 
 SCENARIO = _shipped("scenarios", "paper")
 SWEEP = _shipped("sweeps", "paper-robustness")
+ARM = _shipped("arms", "paper")
 
 
 def _scenario(**changes: Any) -> dict[str, Any]:
@@ -132,3 +136,38 @@ def test_toml_string_escapes_what_would_break_a_line_and_round_trips(text):
 def test_overflowing_reference_is_refused_without_warnings(dotted, value, why):
     err = _refused(_scenario(**{dotted: value}), "reference")
     assert why in err.message
+
+
+# --------------------------------------------------------------------------- arm
+
+
+def _arm_with(**joint0: Any) -> dict[str, Any]:
+    data = copy.deepcopy(ARM)
+    data["joints"][0].update(joint0)
+    return data
+
+
+def test_huge_negative_inertia_is_reported_as_it_is():
+    # was: RuntimeWarning (overflow) from np.round in the message
+    err = _refused(
+        _arm_with(inertia=[-1e308, 1.0, 1.0, 0, 0, 0]), "joints[0].inertia", arm_from_dict
+    )
+    assert "not positive definite" in err.message and "-1e+308" in err.message
+
+
+def test_huge_inertia_checks_the_triangle_inequality_without_overflow():
+    # was: RuntimeWarning (overflow in I1 + I2)
+    arm = arm_from_dict(_arm_with(inertia=[1e308, 1e308, 1e308, 0, 0, 0]), "big.toml")
+    assert isinstance(arm, Arm)
+
+
+@pytest.mark.parametrize("field", ["mass", "armature", "inertia"])
+def test_arm_with_infinite_values_is_refused(field):
+    # was: accepted (only the TOML reader checked finiteness; a scaled arm overflows)
+    paper = load_arm("paper")
+    j = paper.joints[0]
+    value = (math.inf, *j.inertia[1:]) if field == "inertia" else math.inf
+    joints = [dataclasses.replace(j, **{field: value}), *paper.joints[1:]]
+    with pytest.raises(ConfigError) as info:
+        Arm.from_joints("inf", joints)
+    assert info.value.key == f"joints[0].{field}" and info.value.message == "must be finite"

@@ -296,28 +296,41 @@ def _validate_physics(arm: Arm) -> None:
     """Checks that catch silently wrong dynamics: masses, inertias, armature."""
     for i, j in enumerate(arm.joints):
         key = f"joints[{i}]"
+        for name in ("a", "alpha", "d", "offset", "armature", "mass", "com", "inertia"):
+            if not np.all(np.isfinite(getattr(j, name))):  # a scaled arm can overflow
+                raise ConfigError(arm.source, f"{key}.{name}", "must be finite")
         if not j.mass > 0:
             raise ConfigError(arm.source, f"{key}.mass", f"must be > 0, got {j.mass!r}")
         if j.armature < 0:
             raise ConfigError(arm.source, f"{key}.armature", f"must be >= 0, got {j.armature!r}")
-        eig = np.linalg.eigvalsh(j.inertia_matrix())
-        if not eig[0] > 0:
-            raise ConfigError(
-                arm.source,
-                f"{key}.inertia",
-                f"not positive definite (principal moments {np.round(eig, 12).tolist()}); "
-                f"order is {_INERTIA_KEYS}",
-            )
-        # A rigid body's principal moments obey the triangle inequality.
-        if eig[0] + eig[1] < eig[2] * (1 - 1e-9):
-            raise ConfigError(
-                arm.source,
-                f"{key}.inertia",
-                f"principal moments {np.round(eig, 12).tolist()} break the triangle "
-                "inequality (I1 + I2 >= I3): no rigid body has them",
-            )
+        with np.errstate(over="ignore", invalid="ignore"):  # moments near the float limit
+            eig = np.linalg.eigvalsh(j.inertia_matrix())
+            if not eig[0] > 0:
+                raise ConfigError(
+                    arm.source,
+                    f"{key}.inertia",
+                    f"not positive definite (principal moments {_moments(eig)}); "
+                    f"order is {_INERTIA_KEYS}",
+                )
+            # A rigid body's principal moments obey the triangle inequality.
+            if eig[0] + eig[1] < eig[2] * (1 - 1e-9):
+                raise ConfigError(
+                    arm.source,
+                    f"{key}.inertia",
+                    f"principal moments {_moments(eig)} break the triangle "
+                    "inequality (I1 + I2 >= I3): no rigid body has them",
+                )
     if not np.all(np.isfinite(arm.gvec)):
         raise ConfigError(arm.source, "gravity", "must be finite")
+    if not np.all(np.isfinite(arm.tool_point)):
+        raise ConfigError(arm.source, "tool", "must be finite")
+
+
+def _moments(eig: Array) -> list[float]:
+    """Principal moments for a message: rounded to 1e-12 (noise shows as 0), huge ones kept."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        rounded = np.round(eig, 12)
+    return np.where(np.isfinite(rounded), rounded, eig).tolist()
 
 
 def load_arm(name_or_path: str | Path = "paper") -> Arm:
