@@ -171,3 +171,26 @@ def test_arm_with_infinite_values_is_refused(field):
     with pytest.raises(ConfigError) as info:
         Arm.from_joints("inf", joints)
     assert info.value.key == f"joints[0].{field}" and info.value.message == "must be finite"
+
+
+# --------------------------------------------------------------------------- plant mass_scale
+
+
+@pytest.mark.parametrize("scale", [1e308, 1e-320])
+def test_mass_scale_that_breaks_the_plant_arm_names_mass_scale(scale):
+    # was: 1e308 accepted (infinite plant masses); 1e-320 refused as the arm file's inertia
+    err = _refused(_scenario(plant__mass_scale=scale), "plant.mass_scale")
+    assert err.source == "bad.toml" and "plant arm" in err.message
+
+
+@pytest.mark.parametrize(
+    "value",
+    [1e308, {"dist": "uniform", "low": 1e-320, "high": 1.0},
+     {"dist": "loguniform", "low": 0.5, "high": 1e308}, {"dist": "grid", "values": [1.0, 1e-320]}],
+)  # fmt: skip
+def test_sweep_mass_scale_that_breaks_the_plant_arm_names_the_parameter(value):
+    # was: a ConfigError on the arm file's joints[0] (run 0), or nothing (another run)
+    data = copy.deepcopy(SWEEP)
+    data["parameters"]["mass_scale"] = value
+    err = _refused(data, "parameters.mass_scale", sweep_from_dict)
+    assert err.source == "bad.toml"

@@ -108,6 +108,7 @@ def scenario_from_dict(data: dict[str, Any], source: str, base: Path | None = No
     sim = _simulation(top.sub("simulation"))
     plant = top.sub("plant")
     mass_scale = plant.number("mass_scale", 1.0, positive=True)
+    _check_plant(plant, arm, mass_scale)
     plant.done()
     reference = _reference(top.sub("reference"))
     faults = tuple(_fault(r, arm.n) for r in top.table_list("faults", []))
@@ -149,6 +150,15 @@ def _load_arm_for(arm_name: str, base: Path | None, top: Reader) -> Arm:
         if exc.key:  # an error inside the arm file names that file
             raise
         raise top.error("arm", exc.message) from None
+
+
+def _check_plant(r: Reader, arm: Arm, mass_scale: float) -> None:
+    """The scaled plant arm must be valid; the error names ``mass_scale``, not the arm file."""
+    try:
+        _scaled_arm(arm, mass_scale)
+    except ConfigError as exc:
+        msg = f"{mass_scale:g} makes the plant arm invalid ({exc.key}: {exc.message})"
+        raise r.error("mass_scale", msg) from None
 
 
 def _simulation(r: Reader) -> Simulation:

@@ -319,11 +319,31 @@ def _check_sample_time(r: Reader, key: str, ts: float, base: Scenario) -> None:
 
 def _check_runs_buildable(spec: SweepSpec) -> None:
     """Build run 0's scenario: whatever would fail in every run fails here, at load time."""
+    _check_mass_scale(spec)
     sc = run_scenario(spec, 0)
     try:  # the scenario loader lets through faults that the simulator cannot combine
         fault_arrays(sc.faults, sc.arm.n)
     except ValueError as exc:
         raise ConfigError(spec.base.source, "faults", str(exc)) from None
+
+
+def _check_mass_scale(spec: SweepSpec) -> None:
+    """The plant arm at both ends of a ``mass_scale`` range must be valid (named as the cause)."""
+    for name, d in spec.parameters:
+        if name != "mass_scale":
+            continue
+        if isinstance(d, Fixed):
+            ends: tuple[float, ...] = (d.value,)
+        elif isinstance(d, Grid):
+            ends = d.values
+        else:
+            ends = (d.low, d.high)
+        for v in ends:
+            try:
+                spec.base.replace(mass_scale=spec.base.mass_scale * v)
+            except ConfigError as exc:
+                msg = f"{v:g} makes the plant arm invalid ({exc.key}: {exc.message})"
+                raise ConfigError(spec.source, "parameters.mass_scale", msg) from None
 
 
 # --------------------------------------------------------------------------- runs
