@@ -194,3 +194,18 @@ def test_sweep_mass_scale_that_breaks_the_plant_arm_names_the_parameter(value):
     data["parameters"]["mass_scale"] = value
     err = _refused(data, "parameters.mass_scale", sweep_from_dict)
     assert err.source == "bad.toml"
+
+
+# --------------------------------------------------------------------------- issue 9: 3a-3c
+
+
+@pytest.mark.parametrize("chunk", [0, -1])
+def test_sweep_chunk_must_be_at_least_one(chunk):
+    # was: chunk = 0 accepted as "automatic"
+    err = _refused({**copy.deepcopy(SWEEP), "chunk": chunk}, "chunk", sweep_from_dict)
+    assert err.message == f"must be >= 1, got {chunk}"
+
+
+def test_sweep_chunk_absent_is_automatic_and_one_is_kept():
+    assert sweep_from_dict(copy.deepcopy(SWEEP), "ok.toml").chunk is None
+    assert sweep_from_dict({**copy.deepcopy(SWEEP), "chunk": 1}, "ok.toml").chunk == 1

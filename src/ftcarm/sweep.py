@@ -211,7 +211,7 @@ def sweep_from_dict(
     controllers = _controllers(top, base)
     runs = top.number("runs", integer=True, min=1)
     seed = top.number("seed", 0, integer=True, min=0)
-    chunk = top.number("chunk", 0, integer=True, min=0) or None
+    chunk = top.number("chunk", integer=True, min=1) if top.has("chunk") else None  # None: auto
     params = top.sub("parameters")
     parameters = tuple((key, _parameter(params, key, base)) for key in params.table)
     params.done()
