@@ -209,3 +209,30 @@ def test_sweep_chunk_must_be_at_least_one(chunk):
 def test_sweep_chunk_absent_is_automatic_and_one_is_kept():
     assert sweep_from_dict(copy.deepcopy(SWEEP), "ok.toml").chunk is None
     assert sweep_from_dict({**copy.deepcopy(SWEEP), "chunk": 1}, "ok.toml").chunk == 1
+
+
+@pytest.mark.parametrize(("i", "onset"), [(0, 30.5), (1, 1e300)])
+def test_fault_onset_after_the_run_is_refused(i, onset):
+    # was: accepted; the fault never acted
+    err = _refused(_scenario(**{f"faults__{i}__onset": onset}), f"faults[{i}].onset")
+    assert "would never act" in err.message
+
+
+def test_fault_onset_at_the_end_of_the_run_is_kept():
+    # the sweeps' onset ranges end at the duration too: "no fault within the run"
+    sc = scenario_from_dict(_scenario(faults__1__onset=30.0), "ok.toml")
+    assert sc.faults[1].onset == 30.0
+
+
+@pytest.mark.parametrize(
+    ("phases", "i"),
+    [([0.0, 10.0], 0), ([10.0, 30.0], 1), ([10.0, 45.0], 1), ([-1.0], 0),  # were dropped
+     ([10.0, 10.0], 1), ([20.0, 10.0], 1)],  # an empty window; decreasing
+)  # fmt: skip
+def test_phase_boundaries_outside_the_run_or_not_increasing_are_refused(phases, i):
+    _refused(_scenario(metrics={"phases": phases}), f"metrics.phases[{i}]")
+
+
+def test_phase_boundaries_inside_the_run_are_used():
+    sc = scenario_from_dict(_scenario(metrics={"phases": [5.0, 25.0]}), "ok.toml")
+    assert [(p.t0, p.t1) for p in sc.phases()] == [(0, 5), (5, 25), (25, 30)]

@@ -111,13 +111,18 @@ def scenario_from_dict(data: dict[str, Any], source: str, base: Path | None = No
     _check_plant(plant, arm, mass_scale)
     plant.done()
     reference = _reference(top.sub("reference"))
-    faults = tuple(_fault(r, arm.n) for r in top.table_list("faults", []))
+    faults = tuple(_fault(r, arm.n, sim.duration) for r in top.table_list("faults", []))
     metrics = top.sub("metrics")
     bounds = None
     if metrics.has("phases"):
-        bounds = tuple(metrics.vector("phases", min=0.0))
-        if list(bounds) != sorted(bounds):
-            raise metrics.error("phases", "phase boundaries must increase")
+        bounds = tuple(metrics.vector("phases"))
+        for i, b in enumerate(bounds):
+            if not 0.0 < b < sim.duration:
+                msg = f"{b:g} s is not inside the run (0, {sim.duration:g}) s"
+                raise metrics.error(f"phases[{i}]", msg)
+            if i and not b > bounds[i - 1]:
+                msg = f"phase boundaries must increase, got {b:g} s after {bounds[i - 1]:g} s"
+                raise metrics.error(f"phases[{i}]", msg)
     metrics.done()
     ctrl_table = top.sub("controllers", required=True)
     controllers = {}
@@ -196,9 +201,12 @@ def _reference(r: Reader) -> CosineLine:
     return ref
 
 
-def _fault(r: Reader, n: int) -> Fault:
+def _fault(r: Reader, n: int, duration: float) -> Fault:
     kind = r.string("kind", choices=["friction", "efficiency"])
     onset = r.number("onset", 0.0, min=0.0)
+    if onset > duration:
+        msg = f"{onset:g} s is after the end of the run ({duration:g} s): the fault would never act"
+        raise r.error("onset", msg)
     fault: Fault
     if kind == "friction":
         fault = Friction(
