@@ -13,9 +13,10 @@ import pytest
 
 from ftcarm._toml import parse, toml_string
 from ftcarm.arm import Arm, arm_from_dict, load_arm
+from ftcarm.cli import main
 from ftcarm.errors import ConfigError
 from ftcarm.scenario import load_scenario, scenario_from_dict
-from ftcarm.sweep import sweep_from_dict
+from ftcarm.sweep import load_sweep, sweep_from_dict
 
 
 def _shipped(folder: str, name: str) -> dict[str, Any]:
@@ -236,3 +237,59 @@ def test_phase_boundaries_outside_the_run_or_not_increasing_are_refused(phases, 
 def test_phase_boundaries_inside_the_run_are_used():
     sc = scenario_from_dict(_scenario(metrics={"phases": [5.0, 25.0]}), "ok.toml")
     assert [(p.t0, p.t1) for p in sc.phases()] == [(0, 5), (5, 25), (25, 30)]
+
+
+FILES = {"arm": ("arms", "paper"), "scenario": ("scenarios", "paper"),
+         "sweep": ("sweeps", "paper-robustness")}  # fmt: skip
+LOADERS = {"arm": load_arm, "scenario": load_scenario, "sweep": load_sweep}
+EXPECTED = {
+    "arm": 'this is an arm file, not {what} (ftcarm arm show {path}, or arm = "{path}" in a '
+    "scenario)",
+    "scenario": "this is a scenario file, not {what} (ftcarm run {path})",
+    "sweep": "this is a sweep spec, not {what} (ftcarm sweep {path})",
+}
+WHAT = {"arm": "an arm file", "scenario": "a scenario file", "sweep": "a sweep spec"}
+MIXES = [(given, wanted) for given in FILES for wanted in FILES if given != wanted]
+
+
+def _copy(tmp_path, kind: str):
+    folder, name = FILES[kind]
+    path = tmp_path / "my.toml"
+    path.write_text((resources.files("ftcarm") / folder / f"{name}.toml").read_text("utf-8"))
+    return path
+
+
+@pytest.mark.parametrize(("given", "wanted"), MIXES, ids=[f"{g}-as-{w}" for g, w in MIXES])
+def test_a_file_of_another_kind_says_what_it_is(tmp_path, given, wanted):
+    # was: "unknown key" errors about the first key that the other reader does not know
+    path = _copy(tmp_path, given)
+    with pytest.raises(ConfigError) as info:
+        LOADERS[wanted](path)
+    expected = EXPECTED[given].format(what=WHAT[wanted], path=path)
+    assert str(info.value) == f"{path}: {expected}"
+
+
+@pytest.mark.parametrize(
+    ("given", "argv"),
+    [("scenario", ["arm", "show"]), ("arm", ["run", "--no-figures", "--out", "OUT"]),
+     ("scenario", ["sweep", "--out", "OUT"]), ("sweep", ["run", "--no-figures", "--out", "OUT"])],
+)  # fmt: skip
+def test_cli_file_of_another_kind_is_one_line(tmp_path, capsys, given, argv):
+    path = _copy(tmp_path, given)
+    out = tmp_path / "out"
+    assert main([str(out) if a == "OUT" else a for a in argv] + [str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"ftcarm: error: {path}: this is "), err
+    assert not out.exists()
+
+
+def test_a_scenario_named_as_the_arm_of_a_scenario(tmp_path):
+    path = _copy(tmp_path, "scenario")
+    err = _refused(_scenario(arm=str(path)), "arm")
+    assert err.message.startswith("this is a scenario file, not an arm file (ftcarm run ")
+
+
+def test_files_of_unclear_kind_get_the_usual_errors():
+    # keys of two kinds (a scenario with a stray runs key): the reader names the key
+    _refused({**_scenario(), "runs": 3}, "runs")
+    _refused({"name": "x"}, "joints", arm_from_dict)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import re
+import shlex
 import sys
 from collections.abc import Iterable, Mapping
 from importlib import resources
@@ -55,6 +56,41 @@ def parse(source: str, text: str) -> dict[str, Any]:
         raise ConfigError(source, "", f"TOML syntax error: {exc}") from None
     except ValueError as exc:  # an integer of more than sys.get_int_max_str_digits() digits
         raise ConfigError(source, "", f"cannot read as TOML: {exc}") from None
+
+
+# Top-level keys that only one kind of data file has, and how that kind is used.
+_KIND_KEYS = {
+    "arm": ("joints", "gravity", "tool"),
+    "scenario": ("arm", "simulation", "plant", "reference", "faults", "metrics"),
+    "sweep": ("scenario", "runs", "chunk", "parameters"),
+}
+_KIND_NAMES = {"arm": "an arm file", "scenario": "a scenario file", "sweep": "a sweep spec"}
+_KIND_USE = {
+    "arm": "ftcarm arm show {0}, or arm = {1} in a scenario",
+    "scenario": "ftcarm run {0}",
+    "sweep": "ftcarm sweep {0}",
+}
+
+
+def file_kind(data: Any) -> str | None:
+    """``"arm"``, ``"scenario"`` or ``"sweep"`` from the top-level keys; None if unclear."""
+    if not isinstance(data, Mapping):
+        return None
+    kinds = {kind for kind, keys in _KIND_KEYS.items() if any(k in data for k in keys)}
+    if isinstance(data.get("controllers"), Mapping):  # a sweep spec lists controller names
+        kinds.add("scenario")
+    return kinds.pop() if len(kinds) == 1 else None
+
+
+def expect_kind(source: str, data: Any, kind: str) -> None:
+    """Refuse a data file of another kind in one line: a scenario where an arm is expected..."""
+    found = file_kind(data)
+    if found is None or found == kind:
+        return
+    name = source.removesuffix(" (built-in)")
+    use = _KIND_USE[found].format(shlex.quote(name), toml_string(name))
+    msg = f"this is {_KIND_NAMES[found]}, not {_KIND_NAMES[kind]} ({use})"
+    raise ConfigError(source, "", msg)
 
 
 _TOML_ESCAPES = {

@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _dynamics as K
-from ._toml import Reader, parse, resolve, toml_string
+from ._toml import Reader, expect_kind, parse, resolve, toml_string
 from .errors import ConfigError
 
 Array = NDArray[np.float64]
@@ -340,6 +340,7 @@ def load_arm(name_or_path: str | Path = "paper") -> Arm:
 
 
 def arm_from_dict(data: dict, source: str) -> Arm:
+    expect_kind(source, data, "arm")
     top = Reader(source, data)
     name = top.string("name")
     description = top.string("description", "")

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from ._loop import TABLEAUS
-from ._toml import Reader, builtin_names, is_file, parse, resolve
+from ._toml import Reader, builtin_names, expect_kind, is_file, parse, resolve
 from .arm import Arm, load_arm
 from .controllers import CENTER_LAYOUTS, LAWS, REGISTRY, RBFParams, SMCParams
 from .errors import ConfigError
@@ -98,6 +98,7 @@ def load_scenario(name_or_path: str | Path = "paper") -> Scenario:
 
 
 def scenario_from_dict(data: dict[str, Any], source: str, base: Path | None = None) -> Scenario:
+    expect_kind(source, data, "scenario")
     top = Reader(source, data)
     name = top.string("name")
     description = top.string("description", "")

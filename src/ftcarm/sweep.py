@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from ._toml import Reader, builtin_names, is_file, parse, resolve
+from ._toml import Reader, builtin_names, expect_kind, is_file, parse, resolve
 from .errors import ConfigError
 from .faults import Efficiency, Friction, fault_arrays
 from .metrics import Phase
@@ -202,6 +202,7 @@ def load_sweep(name_or_path: str | Path) -> SweepSpec:
 def sweep_from_dict(
     data: dict[str, Any], source: str, base_dir: Path | None = None, default_name: str = "sweep"
 ) -> SweepSpec:
+    expect_kind(source, data, "sweep")
     top = Reader(source, data)
     name = top.string("name", default_name)
     if not name or any(c in name for c in "/\\\0") or name in (".", ".."):
