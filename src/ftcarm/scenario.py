@@ -17,7 +17,7 @@ import numpy as np
 
 from . import limits
 from ._loop import TABLEAUS
-from ._toml import Reader, builtin_names, parse, resolve
+from ._toml import Reader, builtin_names, expect_kind, is_file, parse, resolve
 from .arm import Arm, load_arm
 from .controllers import CENTER_LAYOUTS, LAWS, REGISTRY, RBFParams, SMCParams
 from .errors import ConfigError
@@ -100,6 +100,7 @@ def load_scenario(name_or_path: str | Path = "paper") -> Scenario:
 
 
 def scenario_from_dict(data: dict[str, Any], source: str, base: Path | None = None) -> Scenario:
+    expect_kind(source, data, "scenario")
     top = Reader(source, data)
     name = top.string("name")
     check_name(top, "name", name)
@@ -111,15 +112,21 @@ def scenario_from_dict(data: dict[str, Any], source: str, base: Path | None = No
     sim = _simulation(top.sub("simulation"))
     plant = top.sub("plant")
     mass_scale = plant.number("mass_scale", 1.0, positive=True)
+    _check_plant(plant, arm, mass_scale)
     plant.done()
     reference = _reference(top.sub("reference"))
-    faults = tuple(_fault(r, arm.n) for r in top.table_list("faults", []))
+    faults = tuple(_fault(r, arm.n, sim.duration) for r in top.table_list("faults", []))
     metrics = top.sub("metrics")
     bounds = None
     if metrics.has("phases"):
-        bounds = tuple(metrics.vector("phases", min=0.0))
-        if list(bounds) != sorted(bounds):
-            raise metrics.error("phases", "phase boundaries must increase")
+        bounds = tuple(metrics.vector("phases"))
+        for i, b in enumerate(bounds):
+            if not 0.0 < b < sim.duration:
+                msg = f"{b:g} s is not inside the run (0, {sim.duration:g}) s"
+                raise metrics.error(f"phases[{i}]", msg)
+            if i and not b > bounds[i - 1]:
+                msg = f"phase boundaries must increase, got {b:g} s after {bounds[i - 1]:g} s"
+                raise metrics.error(f"phases[{i}]", msg)
     metrics.done()
     ctrl_table = top.sub("controllers", required=True)
     controllers = {}
@@ -181,13 +188,22 @@ def check_size(sc: Scenario) -> None:
 
 def _load_arm_for(arm_name: str, base: Path | None, top: Reader) -> Arm:
     try:
-        if base is not None and not Path(arm_name).is_absolute() and (base / arm_name).is_file():
+        if base is not None and not Path(arm_name).is_absolute() and is_file(base / arm_name):
             return load_arm(base / arm_name)
         return load_arm(arm_name)
     except ConfigError as exc:
         if exc.key:  # an error inside the arm file names that file
             raise
         raise top.error("arm", exc.message) from None
+
+
+def _check_plant(r: Reader, arm: Arm, mass_scale: float) -> None:
+    """The scaled plant arm must be valid; the error names ``mass_scale``, not the arm file."""
+    try:
+        _scaled_arm(arm, mass_scale)
+    except ConfigError as exc:
+        msg = f"{mass_scale:g} makes the plant arm invalid ({exc.key}: {exc.message})"
+        raise r.error("mass_scale", msg) from None
 
 
 def _simulation(r: Reader) -> Simulation:
@@ -230,9 +246,12 @@ def _reference(r: Reader) -> CosineLine:
     return ref
 
 
-def _fault(r: Reader, n: int) -> Fault:
+def _fault(r: Reader, n: int, duration: float) -> Fault:
     kind = r.string("kind", choices=["friction", "efficiency"])
     onset = r.number("onset", 0.0, min=0.0)
+    if onset > duration:
+        msg = f"{onset:g} s is after the end of the run ({duration:g} s): the fault would never act"
+        raise r.error("onset", msg)
     fault: Fault
     if kind == "friction":
         fault = Friction(

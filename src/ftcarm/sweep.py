@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 
 from . import feedback, limits, outdir
-from ._toml import Reader, builtin_names, parse, resolve
+from ._toml import Reader, builtin_names, expect_kind, is_file, parse, resolve
 from .errors import ConfigError
 from .faults import Efficiency, Friction, fault_arrays
 from .feedback import Progress
@@ -206,6 +206,7 @@ def load_sweep(name_or_path: str | Path) -> SweepSpec:
 def sweep_from_dict(
     data: dict[str, Any], source: str, base_dir: Path | None = None, default_name: str = "sweep"
 ) -> SweepSpec:
+    expect_kind(source, data, "sweep")
     top = Reader(source, data)
     name = top.string("name", default_name)
     check_name(top, "name", name)
@@ -214,7 +215,7 @@ def sweep_from_dict(
     controllers = _controllers(top, base)
     runs = top.number("runs", integer=True, min=1)
     seed = top.number("seed", 0, integer=True, min=0)
-    chunk = top.number("chunk", 0, integer=True, min=0) or None
+    chunk = top.number("chunk", integer=True, min=1) if top.has("chunk") else None  # None: auto
     params = top.sub("parameters")
     parameters = tuple((key, _parameter(params, key, base)) for key in params.table)
     params.done()
@@ -248,7 +249,7 @@ def _sample_times(spec: SweepSpec) -> list[float]:
 
 def _load_base(name: str, base_dir: Path | None, top: Reader) -> Scenario:
     try:
-        if base_dir is not None and not Path(name).is_absolute() and (base_dir / name).is_file():
+        if base_dir is not None and not Path(name).is_absolute() and is_file(base_dir / name):
             return load_scenario(base_dir / name)
         return load_scenario(name)
     except ConfigError as exc:
@@ -347,11 +348,31 @@ def _check_sample_time(r: Reader, key: str, ts: float, base: Scenario) -> None:
 
 def _check_runs_buildable(spec: SweepSpec) -> None:
     """Build run 0's scenario: whatever would fail in every run fails here, at load time."""
+    _check_mass_scale(spec)
     sc = run_scenario(spec, 0)
     try:  # the scenario loader lets through faults that the simulator cannot combine
         fault_arrays(sc.faults, sc.arm.n)
     except ValueError as exc:
         raise ConfigError(spec.base.source, "faults", str(exc)) from None
+
+
+def _check_mass_scale(spec: SweepSpec) -> None:
+    """The plant arm at both ends of a ``mass_scale`` range must be valid (named as the cause)."""
+    for name, d in spec.parameters:
+        if name != "mass_scale":
+            continue
+        if isinstance(d, Fixed):
+            ends: tuple[float, ...] = (d.value,)
+        elif isinstance(d, Grid):
+            ends = d.values
+        else:
+            ends = (d.low, d.high)
+        for v in ends:
+            try:
+                spec.base.replace(mass_scale=spec.base.mass_scale * v)
+            except ConfigError as exc:
+                msg = f"{v:g} makes the plant arm invalid ({exc.key}: {exc.message})"
+                raise ConfigError(spec.source, "parameters.mass_scale", msg) from None
 
 
 # --------------------------------------------------------------------------- runs
