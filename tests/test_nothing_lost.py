@@ -290,7 +290,9 @@ def test_ctrl_c_stops_a_batch_within_a_second(paper):
 
 def test_ctrl_c_stops_a_sweep_and_keeps_its_finished_parts(tmp_path):
     spec = tmp_path / "s.toml"
-    scenario = _short(tmp_path, {"duration = 3.0": "duration = 60.0"})
+    # Runs of about a second each, in chunks of one: the interrupt lands inside a compiled run.
+    long = {"duration = 3.0": "duration = 300.0", "substeps = 10 ": "substeps = 40 "}
+    scenario = _short(tmp_path, long)
     spec.write_text(f'scenario = "{scenario.name}"\nruns = 400\nchunk = 1\n')
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "ftcarm", "sweep", str(spec), "--out", str(out), "--workers", "1"]
@@ -299,6 +301,7 @@ def test_ctrl_c_stops_a_sweep_and_keeps_its_finished_parts(tmp_path):
         while len(list(out.glob("part-*.parquet"))) < 2:
             assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
             time.sleep(0.1)
+        time.sleep(0.3)  # into the next chunk's runs
         t0 = time.monotonic()
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=30)
@@ -315,14 +318,21 @@ def test_ctrl_c_stops_a_sweep_and_keeps_its_finished_parts(tmp_path):
 
 @pytest.mark.parametrize("args", [["run", "--no-figures", "-q"], ["arm", "show", "paper"]])
 def test_closed_stdout_is_quiet(tmp_path, args):
+    """`ftcarm run | head -1`: the reader is gone before ftcarm writes (made certain here by
+    closing the pipe's read end first): no BrokenPipeError traceback, exit 141."""
     if args[0] == "run":
         args = [*args, str(_short(tmp_path)), "--out", str(tmp_path / "out")]
-    proc = subprocess.run(
-        f"{sys.executable} -m ftcarm {' '.join(args)} | head -1", shell=True,
-        capture_output=True, text=True, cwd=tmp_path,
-    )  # fmt: skip
-    assert proc.returncode == 0 and proc.stdout.count("\n") == 1
-    assert "Traceback" not in proc.stderr and "BrokenPipe" not in proc.stderr, proc.stderr
+    r, w = os.pipe()
+    os.close(r)
+    try:
+        proc = subprocess.run([sys.executable, "-m", "ftcarm", *args], stdout=w,
+                              stderr=subprocess.PIPE, text=True, cwd=tmp_path)  # fmt: skip
+    finally:
+        os.close(w)
+    assert proc.returncode == 141, proc.stderr
+    assert proc.stderr == ""
+    if args[0] == "run":
+        assert (tmp_path / "out" / "summary.json").exists()  # the results were written first
 
 
 def test_malformed_scheduler_is_one_line_at_once(tmp_path):

@@ -72,7 +72,7 @@ def _run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("results") / sc.name
     files = _resolved_files(sc)
     report.check_out(out, names, not args.no_figures, files)  # before the work, not after
-    print(f"# scenario {sc.name!r} ({sc.source}): {sc.description}", flush=True)
+    _say(f"# scenario {sc.name!r} ({sc.source}): {sc.description}")
     results = {}
     for name in names:
         res = simulate(sc, name, progress=True)
@@ -88,15 +88,39 @@ def _run(args: argparse.Namespace) -> int:
             return paper_figures(results, tmp, faults=sc.faults)
 
     report.write_results(out, sc, results, figures, files)
-    print(f"# RMSE per joint over t = 0 .. {sc.simulation.duration:g} s, eq. (31)")
-    print(report.table2(results, with_paper=sc.name == "paper"))
-    print()
-    print("# RMSE (deg) per phase")
-    print(report.phase_table(results))
-    print()
     written = ["summary.json", *(n + ".csv" for n in names), *files]
-    print(f"# wrote {out}/ ({', '.join(written)}{', fig4..fig8' if figures else ''})")
+    _say(
+        f"# RMSE per joint over t = 0 .. {sc.simulation.duration:g} s, eq. (31)",
+        report.table2(results, with_paper=sc.name == "paper"),
+        "",
+        "# RMSE (deg) per phase",
+        report.phase_table(results),
+        "",
+        f"# wrote {out}/ ({', '.join(written)}{', fig4..fig8' if figures else ''})",
+    )
     return 0
+
+
+_stdout_closed = False
+
+
+def _say(*lines: str) -> None:
+    """Print to stdout; a closed stdout (`ftcarm run | head -1`) does not stop the work:
+    the rest goes to /dev/null and the command ends with exit status 141."""
+    global _stdout_closed
+    if _stdout_closed:
+        return
+    try:
+        print(*lines, sep="\n", flush=True)
+    except BrokenPipeError:
+        _stdout_closed = True
+        _silence_stdout()
+
+
+def _silence_stdout() -> None:
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    os.close(devnull)
 
 
 def _resolved_files(sc: object) -> dict[str, str]:
@@ -233,15 +257,15 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     feedback.set_quiet(args.quiet)
     try:
-        return int(args.func(args) or 0)
+        status = int(args.func(args) or 0)
+        return EXIT_BROKEN_PIPE if _stdout_closed and status == 0 else status
     except (ConfigError, SimulationError) as exc:
         print(f"ftcarm: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except BrokenPipeError:
         # The reader went away: say nothing more, and keep Python from complaining when it
         # flushes stdout at exit.
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
+        _silence_stdout()
         return EXIT_BROKEN_PIPE
     except KeyboardInterrupt:
         print("ftcarm: interrupted", file=sys.stderr, flush=True)
