@@ -189,9 +189,9 @@ def run_kernel(
     KeyboardInterrupt could not be raised before. The kernels are ``nogil``:
     this thread waits for it in short slices, passes the samples finished so
     far (``done``: one count per run, ``runs`` of them) to ``on_done``, and on
-    KeyboardInterrupt sets ``stop``,
-    which ends the kernel at its next sample, and re-raises. A kernel still
-    compiling then is left to finish in its daemon thread.
+    KeyboardInterrupt sets ``stop``, which ends the kernel at its next sample,
+    and re-raises. A kernel still compiling then is left to finish in its
+    daemon thread (the CLI then exits without waiting for it).
     """
     stop = np.zeros(1, dtype=np.int64)
     done = np.zeros(runs, dtype=np.int64)
@@ -276,25 +276,23 @@ def simulate_batch(
             key += (inp.ts, inp.n_samples, inp.substeps)
         groups.setdefault(key, []).append(i)
     total = sum(inp.n_samples for inp in inputs)
-    with Progress(total, f"batch of {len(inputs)} {controller}", enabled=progress) as bar:
-        outs = {}
+    bar = Progress(total, f"batch of {len(inputs)} {controller}", enabled=progress)
+    with bar:
         for key, idx in groups.items():
+            batch = [inputs[i] for i in idx]
             before = bar.count
-            outs[key] = _run_group([inputs[i] for i in idx], key[0], key[2], lanes, bar)
-            bar.set(before + sum(inputs[i].n_samples for i in idx))
-    for key, idx in groups.items():
-        batch = [inputs[i] for i in idx]
-        out = outs[key]
-        for j, i in enumerate(idx):
-            inp, k = batch[j], batch[j].n_samples
-            status, fail_k, fail_joint, W, logs = out
-            results[i] = SimResult(
-                scenario=scenarios[i].name, controller=controller, t=inp.ref.t, q_ref=inp.ref.q,
-                dq_ref=inp.ref.dq, W_final=W[j], success=status[j] == _loop.OK,
-                message=_message(controller, status[j], fail_k[j], fail_joint[j], inp),
-                phases=scenarios[i].phases(), status=STATUS_TEXT[int(status[j])],
-                **{name: logs[name][j, :k] for name in LOGS},
-            )  # fmt: skip
+            status, fail_k, fail_joint, W, logs = _run_group(batch, key[0], key[2], lanes, bar)
+            bar.set(before + sum(b.n_samples for b in batch))
+            for j, i in enumerate(idx):
+                inp, k = batch[j], batch[j].n_samples
+                results[i] = SimResult(
+                    scenario=scenarios[i].name, controller=controller, t=inp.ref.t,
+                    q_ref=inp.ref.q, dq_ref=inp.ref.dq, W_final=W[j],
+                    success=status[j] == _loop.OK,
+                    message=_message(controller, status[j], fail_k[j], fail_joint[j], inp),
+                    phases=scenarios[i].phases(), status=STATUS_TEXT[int(status[j])],
+                    **{name: logs[name][j, :k] for name in LOGS},
+                )  # fmt: skip
     return [r for r in results if r is not None]
 
 
