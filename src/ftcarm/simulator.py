@@ -17,7 +17,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _codegen, _loop
+from . import _codegen, _loop, limits
 from .arm import Arm
 from .controllers import arm_tuple, controller_arrays
 from .faults import fault_arrays
@@ -130,6 +130,12 @@ class _Inputs:
     integrator: str
 
     @property
+    def size(self) -> limits.RunSize:
+        """What the run's cost depends on (:mod:`ftcarm.limits`)."""
+        return limits.RunSize(self.n_samples, self.ref.q.shape[1], self.substeps,
+                              self.ctrl[3].shape[1])  # fmt: skip
+
+    @property
     def structure(self) -> tuple[_codegen.Structure, _codegen.Structure]:
         """The plant's and the nominal arm's structures: which generated kernels run this."""
         return tuple(  # type: ignore[return-value]
@@ -176,12 +182,19 @@ LOGS = ("q", "dq", "tau", "d", "d_hat", "s")
 DEFAULT_LANES = 32  # runs per SIMD group in simulate_batch (docs/performance.md)
 
 
+INLINE_SECONDS = 0.2
+"""Runs estimated shorter than this (:meth:`ftcarm.limits.RunSize.seconds`, a pessimistic
+model) are called in the calling thread: starting a thread costs ~0.6 ms (2 % of a paper
+run), and Ctrl-C then takes effect when the run returns, well within a second."""
+
+
 def run_kernel(
     kernel: Any,
     args: tuple,
     runs: int,
     extra: tuple = (),
     on_done: Callable[[int], Any] | None = None,
+    inline: bool = False,
 ) -> Any:
     """``kernel(*args, stop, done, *extra)`` in a thread of its own, so that Ctrl-C works.
 
@@ -191,10 +204,13 @@ def run_kernel(
     far (``done``: one count per run, ``runs`` of them) to ``on_done``, and on
     KeyboardInterrupt sets ``stop``, which ends the kernel at its next sample,
     and re-raises. A kernel still compiling then is left to finish in its
-    daemon thread (the CLI then exits without waiting for it).
+    daemon thread (the CLI then exits without waiting for it). ``inline``:
+    call it in this thread instead (a short run, :data:`INLINE_SECONDS`).
     """
     stop = np.zeros(1, dtype=np.int64)
     done = np.zeros(runs, dtype=np.int64)
+    if inline:
+        return kernel(*args, stop, done, *extra)
     box: dict[str, Any] = {}
     threads = numba.get_num_threads()  # thread-local in Numba: carried into the new thread
 
@@ -241,7 +257,8 @@ def simulate(scenario: Any, controller: str = "smc_rbf", progress: bool = False)
         *(logs[k] for k in LOGS), W,
     )  # fmt: skip
     with Progress(inp.n_samples, f"{scenario.name} {controller}", enabled=progress) as bar:
-        status, k_fail, joint = run_kernel(mod.run_loop, args, 1, on_done=bar.set)
+        short = inp.size.seconds() < INLINE_SECONDS and mod.run_loop.signatures
+        status, k_fail, joint = run_kernel(mod.run_loop, args, 1, on_done=bar.set, inline=short)
     return SimResult(
         scenario=scenario.name, controller=controller, t=inp.ref.t, q_ref=inp.ref.q,
         dq_ref=inp.ref.dq, W_final=W, success=status == _loop.OK,
