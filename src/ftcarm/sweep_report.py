@@ -307,5 +307,7 @@ def terminal_summary(spec: SweepSpec, table: Any, out_dir: Path) -> str:
             "paired by run): "
             f"{per}; all joints at once {_pct(w['all'])}"
         )
-    lines.append(f"# wrote {out_dir}/ (results.parquet, {', '.join(OUTPUTS)})")
+    lines.append(
+        f"# wrote {out_dir}/ (results.parquet, {', '.join(OUTPUTS)}, sweep.toml, scenario.toml)"
+    )
     return "\n".join(lines)
