@@ -28,8 +28,8 @@ import ftcarm
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC_FILES: list[Path] = [
+    ROOT / "README.md",
     *sorted((ROOT / "docs").glob("*.md")),
-    # More files to check go here (README.md is left out while it is being rewritten).
 ]
 
 FENCE = re.compile(r"^```python[ \t]*\n(.*?)^```[ \t]*$", re.MULTILINE | re.DOTALL)

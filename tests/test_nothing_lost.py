@@ -441,3 +441,30 @@ def test_the_saved_scenario_reruns_bit_for_bit(run_with_figures, tmp_path):
         np.loadtxt(again / "smc.csv", delimiter=",", skiprows=1),
         np.loadtxt(out / "smc.csv", delimiter=",", skiprows=1),
     )
+
+
+# ------------------------------------------------------------------ 7. docs that stand alone
+
+
+def test_scenario_show_lists_every_setting():
+    """`ftcarm scenario show paper` claims "every setting": each key the reader takes."""
+    import dataclasses as dc
+    import re as re_
+
+    from ftcarm.controllers import RBFParams
+    from ftcarm.scenario import Simulation
+
+    keys = set(re_.findall(r"^#?\s*([a-z_]+)\s*=", PAPER_TOML, flags=re_.MULTILINE))
+    names = {f.name for f in dc.fields(RBFParams)} | {f.name for f in dc.fields(Simulation)}
+    names |= {"name", "description", "arm", "seed", "mass_scale", "phases"}
+    assert names <= keys, names - keys
+    assert "[metrics]" in PAPER_TOML
+
+
+def test_shipped_files_cite_no_file_outside_the_package():
+    import ftcarm
+
+    root = Path(ftcarm.__file__).parent
+    docs = Path(__file__).resolve().parents[1] / "docs"
+    for path in [*root.rglob("*.py"), *root.rglob("*.toml"), *docs.glob("*.md")]:
+        assert "shared/" not in path.read_text(encoding="utf-8"), path
