@@ -210,7 +210,10 @@ def run_kernel(
     stop = np.zeros(1, dtype=np.int64)
     done = np.zeros(runs, dtype=np.int64)
     if inline:
-        return kernel(*args, stop, done, *extra)
+        out = kernel(*args, stop, done, *extra)
+        if on_done is not None:
+            on_done(int(done.sum()))
+        return out
     box: dict[str, Any] = {}
     threads = numba.get_num_threads()  # thread-local in Numba: carried into the new thread
 
