@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
+from importlib import resources
+from typing import Any
 
 import pytest
 
+from ftcarm._toml import parse
 from ftcarm.scenario import Scenario, load_scenario
 from ftcarm.simulator import SimResult, simulate
 
@@ -18,6 +21,12 @@ def paper() -> Scenario:
 @pytest.fixture(scope="session")
 def paper_runs(paper: Scenario) -> dict[str, SimResult]:
     return {name: simulate(paper, name) for name in paper.controllers}
+
+
+def shipped(folder: str, name: str) -> dict[str, Any]:
+    """A data file shipped in ``ftcarm/<folder>``, parsed to a dict."""
+    text = (resources.files("ftcarm") / folder / f"{name}.toml").read_text(encoding="utf-8")
+    return parse(name, text)
 
 
 def short_scenario(

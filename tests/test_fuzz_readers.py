@@ -14,7 +14,6 @@ import copy
 import datetime
 import math
 import os
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +25,7 @@ from ftcarm.arm import Arm, arm_from_dict
 from ftcarm.errors import ConfigError
 from ftcarm.scenario import Scenario, scenario_from_dict
 from ftcarm.sweep import SweepSpec, phase_edges, run_parameters, sweep_from_dict
+from tests.conftest import shipped
 
 EXAMPLES = int(os.environ.get("FTCARM_FUZZ_EXAMPLES", "300"))
 FUZZ = settings(
@@ -37,14 +37,9 @@ FUZZ = settings(
 )
 
 
-def _shipped(folder: str, name: str) -> dict[str, Any]:
-    text = (resources.files("ftcarm") / folder / f"{name}.toml").read_text(encoding="utf-8")
-    return parse(name, text)
-
-
-SCENARIO = _shipped("scenarios", "paper")
-SWEEP = _shipped("sweeps", "paper-robustness")
-ARM = _shipped("arms", "paper")
+SCENARIO = shipped("scenarios", "paper")
+SWEEP = shipped("sweeps", "paper-robustness")
+ARM = shipped("arms", "paper")
 
 
 def _richer(data: dict[str, Any], **tables: dict[str, Any]) -> dict[str, Any]:

@@ -17,16 +17,11 @@ from ftcarm.cli import main
 from ftcarm.errors import ConfigError
 from ftcarm.scenario import load_scenario, scenario_from_dict
 from ftcarm.sweep import load_sweep, sweep_from_dict
+from tests.conftest import shipped
 
-
-def _shipped(folder: str, name: str) -> dict[str, Any]:
-    text = (resources.files("ftcarm") / folder / f"{name}.toml").read_text(encoding="utf-8")
-    return parse(name, text)
-
-
-SCENARIO = _shipped("scenarios", "paper")
-SWEEP = _shipped("sweeps", "paper-robustness")
-ARM = _shipped("arms", "paper")
+SCENARIO = shipped("scenarios", "paper")
+SWEEP = shipped("sweeps", "paper-robustness")
+ARM = shipped("arms", "paper")
 
 
 def _scenario(**changes: Any) -> dict[str, Any]:
