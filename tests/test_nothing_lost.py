@@ -381,6 +381,19 @@ def test_sweep_whose_every_run_failed_exits_1(tmp_path):
     assert "Traceback" not in proc.stderr
 
 
+def test_a_grid_larger_than_the_runs_is_said(tmp_path, capsys):
+    from ftcarm.sweep import load_sweep, run_sweep
+
+    scenario = _short(tmp_path)
+    spec = tmp_path / "g.toml"
+    spec.write_text(
+        f'scenario = "{scenario.name}"\nruns = 2\ncontrollers = ["smc"]\n[parameters]\n'
+        'alpha = { dist = "grid", values = [0.5, 0.6, 0.7] }\n'
+    )
+    run_sweep(load_sweep(spec), tmp_path / "out", workers=1, summary=False)
+    assert "the grids have 3 combinations and 2 runs take only the first" in capsys.readouterr().err
+
+
 def test_progress_lines_when_not_a_terminal(monkeypatch, capsys):
     monkeypatch.setattr(feedback, "LINE_EVERY", 0.0)
     with feedback.Progress(10, "work", unit="run") as p:

@@ -928,6 +928,11 @@ def run_sweep(
             f"({', '.join(spec.controllers)}){already}; {len(missing)} to run, {where}, "
             f"into {store.dir}"
         )
+    if progress and spec.grid_size > n_runs:
+        feedback.note(
+            f"the grids have {spec.grid_size} combinations and {n_runs} runs take only the "
+            "first of them (raise runs to cover them all)"
+        )
     if work:
         with Progress(n_runs, f"sweep {spec.name}", unit="run", enabled=progress) as bar:
             bar.set(n_runs - len(missing))
