@@ -186,3 +186,17 @@ def test_ik_refuses_other_arm_shapes(arm: Arm) -> None:
     other = Arm.from_joints("bent", joints)
     with pytest.raises(ConfigError, match="yaw \\+ planar 3R"):
         other.inverse_kinematics(np.array([0.38, 0.0, 0.4]))
+
+
+def test_link_points_are_the_rigid_arm_ending_at_the_tool() -> None:
+    """link_points (for drawing): base, frame origins, tool; its last point is the tool and
+    the distance between consecutive points does not depend on q (rigid links)."""
+    arm = load_arm("paper")
+    q = np.random.default_rng(3).uniform(-2, 2, (50, arm.n))
+    pts = arm.link_points(q)
+    assert pts.shape == (50, arm.n + 2, 3)
+    np.testing.assert_allclose(pts[:, -1], arm.tool_position(q), atol=1e-12)
+    np.testing.assert_array_equal(pts[:, 0], 0.0)
+    lengths = np.linalg.norm(np.diff(pts, axis=1), axis=2)
+    np.testing.assert_allclose(lengths, lengths[:1].repeat(50, axis=0), atol=1e-12)
+    np.testing.assert_array_equal(arm.link_points(q[0]), pts[0])

@@ -165,6 +165,21 @@ class Arm:
             K.tool_position(self.dh, self.tool_point, q, out)
         return out
 
+    def link_points(self, q: ArrayLike) -> Array:
+        """The arm as a polyline, for drawing: the base origin, each frame's origin and the
+        tool point, (n + 2, 3), or (B, n + 2, 3) for a batch of states (metres)."""
+        q, batch = self._state(q)
+        qs = q if batch else q[None]
+        n = self.n
+        out = np.empty((qs.shape[0], n + 2, 3))
+        R = np.empty((n + 1, 3, 3))
+        o = np.empty((n + 1, 3))
+        for k, qk in enumerate(qs):
+            K.frames(self.dh, qk, R, o)
+            out[k, : n + 1] = o
+            out[k, n + 1] = o[n] + R[n] @ self.tool_point
+        return out if batch else out[0]
+
     def jacobian(self, q: ArrayLike) -> Array:
         """Linear Jacobian of the tool point, d(tool)/dq: (3, n) or (B, 3, n)."""
         return self.jacobian_and_derivative(q, np.zeros_like(np.asarray(q, dtype=float)))[1]
