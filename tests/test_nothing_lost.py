@@ -481,3 +481,16 @@ def test_shipped_files_cite_no_file_outside_the_package():
     docs = Path(__file__).resolve().parents[1] / "docs"
     for path in [*root.rglob("*.py"), *root.rglob("*.toml"), *docs.glob("*.md")]:
         assert "shared/" not in path.read_text(encoding="utf-8"), path
+
+
+def test_a_results_folder_reads_back(run_with_figures, tmp_path):
+    from ftcarm.report import read_results
+
+    _, out = run_with_figures
+    folder = read_results(out)
+    assert list(folder.logs) == ["smc", "smc_rbf"] and folder.scenario.name == "short"
+    for name, log in folder.logs.items():
+        rmse = folder.summary["controllers"][name]["rmse_deg"]
+        np.testing.assert_allclose(log.rmse(), rmse, rtol=1e-8)  # the CSV holds 10 digits
+    with pytest.raises(ConfigError, match="not a results folder"):
+        read_results(tmp_path)

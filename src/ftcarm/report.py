@@ -19,12 +19,14 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from . import outdir
+from .errors import ConfigError
 from .metrics import correlation
 from .simulator import SimResult
 
@@ -49,6 +51,65 @@ def write_csv(path: Path, result: SimResult) -> None:
     n = result.q.shape[1]
     data = np.column_stack([result.t] + [getattr(result, f) for f in CSV_FIELDS])
     np.savetxt(path, data, delimiter=",", header=",".join(csv_columns(n)), comments="", fmt="%.10g")
+
+
+@dataclass(frozen=True)
+class RunFolder:
+    """A run's results folder read back: the resolved scenario, summary.json, and one
+    :class:`~ftcarm.simulator.SimResult`-like log per controller (from its CSV)."""
+
+    path: Path
+    scenario: Any
+    summary: dict[str, Any]
+    logs: dict[str, SimResult]
+
+
+def read_results(folder: str | Path) -> RunFolder:
+    """Read a folder written by ``ftcarm run``: ``scenario.toml``, ``summary.json`` and the
+    CSVs of the controllers in the summary. Missing or foreign content is a ConfigError
+    naming the file (one line in the CLI)."""
+    from .scenario import load_scenario
+
+    folder = Path(folder)
+    is_run = folder.is_dir() and outdir.manifest_kind(outdir.read_manifest(folder)) == "run"
+    if not is_run:
+        raise ConfigError(folder, "", "is not a results folder of `ftcarm run` (no run manifest)")
+    path = folder / "summary.json"
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        controllers = list(data["controllers"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ConfigError(path, "", f"cannot read the run's summary: {exc}") from None
+    scenario_file = folder / "scenario.toml"
+    if not scenario_file.is_file():
+        raise ConfigError(scenario_file, "", "missing: the folder was written by an older ftcarm")
+    sc = load_scenario(scenario_file)
+    logs = {}
+    for name in controllers:
+        logs[name] = read_csv(folder / f"{name}.csv", sc, name)
+    return RunFolder(folder, sc, data, logs)
+
+
+def read_csv(path: Path, scenario: Any, controller: str) -> SimResult:
+    """One controller's CSV (:func:`write_csv`) back as a SimResult (``s`` and ``W_final``
+    are not in the CSV: zeros and an empty array)."""
+    n = scenario.arm.n
+    try:
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    except (OSError, ValueError) as exc:
+        raise ConfigError(path, "", f"cannot read: {exc}") from None
+    if data.shape[1] != 1 + n * len(CSV_FIELDS):
+        raise ConfigError(
+            path, "", f"expected {1 + n * len(CSV_FIELDS)} columns, got {data.shape[1]}"
+        )
+    cols = {f: data[:, 1 + i * n : 1 + (i + 1) * n] for i, f in enumerate(CSV_FIELDS)}
+    return SimResult(
+        scenario=scenario.name, controller=controller, t=data[:, 0], q=cols["q"], dq=cols["dq"],
+        q_ref=cols["q_ref"], dq_ref=np.full_like(cols["q"], np.nan), tau=cols["tau"],
+        d=cols["d"], d_hat=cols["d_hat"], s=np.zeros_like(cols["q"]), W_final=np.empty(0),
+        success=bool(np.all(np.isfinite(cols["q"]))), message="read from " + path.name,
+        phases=scenario.phases(),
+    )  # fmt: skip
 
 
 def run_info() -> dict[str, Any]:
