@@ -181,9 +181,10 @@ def check_size(sc: Scenario) -> None:
     limits.check_run(sc.source, key, value, limits.RunSize(samples, n, sim.substeps), held)
     for name, params in sc.controllers.items():
         m = params.rbf.neurons if params.rbf is not None else 0
-        if m > RBFParams().neurons:
-            key, value = f"controllers.{name}.rbf.neurons", m
-        limits.check_run(sc.source, key, value, limits.RunSize(samples, n, sim.substeps, m), held)
+        ckey, cvalue = (
+            (f"controllers.{name}.rbf.neurons", m) if m > RBFParams().neurons else (key, value)
+        )
+        limits.check_run(sc.source, ckey, cvalue, limits.RunSize(samples, n, sim.substeps, m), held)
 
 
 def _load_arm_for(arm_name: str, base: Path | None, top: Reader) -> Arm:
