@@ -130,6 +130,20 @@ def _resolved_files(sc: object) -> dict[str, str]:
     return scenario_files(sc)  # type: ignore[arg-type]
 
 
+def _animate(args: argparse.Namespace) -> int:
+    from .animate import animate
+
+    a = animate(
+        args.dir, args.controller, args.out, fps=args.fps, speed=args.speed,
+        progress=not args.quiet,
+    )  # fmt: skip
+    _say(
+        f"# wrote {a.path} ({a.frames} frames, {a.duration:g} s at {a.fps:g} fps, "
+        f"{a.size / 1e6:.2f} MB)"
+    )
+    return 0
+
+
 def _scenario_list(args: argparse.Namespace) -> int:
     from .scenario import list_scenarios, load_scenario
 
@@ -219,6 +233,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controllers", help="comma-separated subset of the scenario's controllers")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.set_defaults(func=_run)
+
+    p = sub.add_parser(
+        "animate", parents=[quiet], help="the arm in 3D over a run, as a GIF or MP4",
+        description="Animate a results folder of `ftcarm run`: the arm in 3D per controller, "
+        "side by side, with the tool path and the reference tool path (docs/animate.md).",
+    )  # fmt: skip
+    p.add_argument("dir", help="results folder written by `ftcarm run`")
+    p.add_argument("--controller", help="draw only this controller (default: all, side by side)")
+    p.add_argument("--out", help="FILE.gif or FILE.mp4 (default DIR/arm.gif; .mp4 needs ffmpeg)")
+    p.add_argument("--fps", type=float, default=10.0, help="frames per second (default 10)")
+    p.add_argument(
+        "--speed", type=float, default=2.0,
+        help="simulated seconds per second of animation (default 2: a 30 s run plays in 15 s)",
+    )  # fmt: skip
+    p.set_defaults(func=_animate)
 
     sc = sub.add_parser("scenario", help="list or print scenarios").add_subparsers(
         dest="scenario_command", required=True
