@@ -236,10 +236,8 @@ def _mp4_writer() -> Callable[[Path, Iterator[np.ndarray], float], None]:
                 proc.stdin.write(np.ascontiguousarray(rgb).tobytes())
         finally:
             if proc is not None:
-                assert proc.stdin is not None
-                proc.stdin.close()
-                err = proc.stderr.read().decode(errors="replace") if proc.stderr else ""
-                if proc.wait() != 0:
+                err = proc.communicate()[1].decode(errors="replace")  # closes stdin, waits
+                if proc.returncode != 0:
                     last = (err.strip().splitlines() or ["no message"])[-1]
                     raise OSError(f"ffmpeg failed: {last}")
 

@@ -138,7 +138,7 @@ def _animate(args: argparse.Namespace) -> int:
         progress=not args.quiet,
     )  # fmt: skip
     _say(
-        f"# wrote {a.path} ({a.frames} frames, {a.duration:g} s at {a.fps:g} fps, "
+        f"# wrote {a.path} ({a.frames} frames, {a.duration:.1f} s at {a.fps:g} fps, "
         f"{a.size / 1e6:.2f} MB)"
     )
     return 0

@@ -1,0 +1,136 @@
+"""`ftcarm animate`: the GIF of a short run, its ownership, and one line for bad input."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from ftcarm import animate as anim
+from ftcarm.cli import main
+from ftcarm.scenario import scenario_text
+
+PANEL = round(anim.PANEL_INCHES * anim.DPI)  # px, one controller's panel
+
+
+def _short(tmp_path: Path, extra: dict[str, str] | None = None) -> Path:
+    text = scenario_text("paper")
+    edits = {"duration = 30.0": "duration = 3.0", "onset = 10.0": "onset = 1.0",
+             "onset = 20.0": "onset = 2.0", 'name = "paper"': 'name = "short"'}  # fmt: skip
+    edits.update(extra or {})
+    for old, new in edits.items():
+        assert old in text
+        text = text.replace(old, new, 1)
+    path = tmp_path / "short.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory) -> Path:
+    tmp = tmp_path_factory.mktemp("anim")
+    out = tmp / "run"
+    cmd = [sys.executable, "-m", "ftcarm", "run", str(_short(tmp)), "--out", str(out)]
+    proc = subprocess.run([*cmd, "--no-figures", "-q"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def _frames(path: Path) -> tuple[tuple[int, int], list[np.ndarray], list[int]]:
+    """The GIF's size, its frames (RGB) and their durations (ms)."""
+    with Image.open(path) as img:
+        frames, durations = [], []
+        for k in range(img.n_frames):
+            img.seek(k)
+            durations.append(img.info["duration"])
+            frames.append(np.asarray(img.convert("RGB")))
+        return img.size, frames, durations
+
+
+def _one_line_error(capsys, *argv: str) -> str:
+    assert main(["-q", "animate", *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("ftcarm: error: ") and len(err.strip().splitlines()) == 1, err
+    return err
+
+
+def test_default_gif_both_controllers_in_the_manifest(run_dir, capsys):
+    assert main(["-q", "animate", str(run_dir)]) == 0
+    line = capsys.readouterr().out.strip()
+    gif = run_dir / "arm.gif"
+    # 3 s at 2x and 10 fps: a frame every 0.2 s, t = 0 .. 3 both included.
+    assert line == f"# wrote {gif} (16 frames, 1.6 s at 10 fps, {gif.stat().st_size / 1e6:.2f} MB)"
+    size, frames, durations = _frames(gif)
+    assert len(frames) == 16 and set(durations) == {100}
+    assert size == (2 * PANEL, PANEL)
+    assert not np.array_equal(frames[0], frames[-1])  # the arm moves, the title changes
+    assert not np.array_equal(frames[7], frames[8])
+    manifest = json.loads((run_dir / "manifest.json").read_text())
+    assert "arm.gif" in manifest["files"] and "summary.json" in manifest["files"]
+    assert not list(run_dir.glob(".ftcarm-staging-*"))
+    assert main(["-q", "animate", str(run_dir)]) == 0  # its own file: replaced
+
+
+def test_one_controller_to_a_new_file(run_dir, tmp_path, capsys):
+    out = tmp_path / "one.gif"
+    argv = [str(run_dir), "--controller", "smc_rbf", "--out", str(out)]
+    argv += ["--fps", "4", "--speed", "1"]
+    assert main(["-q", "animate", *argv]) == 0
+    size, frames, durations = _frames(out)
+    assert len(frames) == 13 and set(durations) == {250}  # every 0.25 s of 0 .. 3 s
+    assert size == (PANEL, PANEL)  # one panel
+    before = out.read_bytes()
+    capsys.readouterr()
+    assert "exists" in _one_line_error(capsys, *argv)  # never replaced
+    assert out.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["one.gif"]  # no temporary left
+
+
+@pytest.mark.parametrize(
+    ("argv", "expect"),
+    [
+        (["{tmp}"], "is not a results folder"),
+        (["{run}", "--controller", "pid"], "--controller: pid: not in the run"),
+        (["{run}", "--fps", "0"], "--fps: must be a number > 0"),
+        (["{run}", "--speed", "-1"], "--speed: must be a number > 0"),
+        (["{run}", "--speed", "nan"], "--speed: must be a number > 0"),
+        (["{run}", "--out", "{tmp}/arm.avi"], "unknown suffix '.avi'"),
+        (["{run}", "--speed", "0.001"], "at most 3000: lower --fps or raise --speed"),
+        (["{run}", "--fps", "100"], "over 50 for a GIF"),
+        (["{run}", "--out", "{tmp}/no/arm.gif"], "is not a folder"),
+    ],
+)
+def test_bad_input_is_one_line(run_dir, tmp_path, capsys, argv, expect):
+    argv = [a.format(run=run_dir, tmp=tmp_path) for a in argv]
+    assert expect in _one_line_error(capsys, *argv)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_users_gif_in_the_run_folder_is_not_replaced(run_dir, capsys):
+    mine = run_dir / "mine.gif"
+    mine.write_bytes(b"not ftcarm's")
+    try:
+        assert "not written by ftcarm" in _one_line_error(capsys, str(run_dir), "--out", str(mine))
+        assert mine.read_bytes() == b"not ftcarm's"
+    finally:
+        mine.unlink()
+
+
+def test_mp4_without_ffmpeg_says_how_to_get_it(run_dir, tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(anim, "find_ffmpeg", lambda: None)
+    err = _one_line_error(capsys, str(run_dir), "--out", str(tmp_path / "arm.mp4"))
+    assert "pip install imageio-ffmpeg" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.skipif(anim.find_ffmpeg() is None, reason="no ffmpeg (pip install imageio-ffmpeg)")
+def test_mp4_with_ffmpeg(run_dir, tmp_path):
+    out = tmp_path / "arm.mp4"
+    assert main(["-q", "animate", str(run_dir), "--out", str(out)]) == 0
+    assert out.stat().st_size > 1000 and out.read_bytes()[4:8] == b"ftyp"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["arm.mp4"]
