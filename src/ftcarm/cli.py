@@ -245,7 +245,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fps", type=float, default=10.0, help="frames per second (default 10)")
     p.add_argument(
         "--speed", type=float, default=2.0,
-        help="simulated seconds per second of animation (default 2: a 30 s run plays in 15 s)",
+        help="simulated seconds per second of animation (default 2: 30 s play in about 15 s)",
     )  # fmt: skip
     p.set_defaults(func=_animate)
 
