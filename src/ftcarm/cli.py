@@ -50,7 +50,7 @@ def _arm_list(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from . import report
+    from . import report, webreport
     from .scenario import load_scenario
     from .simulator import simulate
 
@@ -71,7 +71,8 @@ def _run(args: argparse.Namespace) -> int:
             )
     out = Path(args.out) if args.out else Path("results") / sc.name
     files = _resolved_files(sc)
-    report.check_out(out, names, not args.no_figures, files)  # before the work, not after
+    extra = [webreport.REPORT] if args.report else []
+    report.check_out(out, names, not args.no_figures, [*files, *extra])  # before the work
     _say(f"# scenario {sc.name!r} ({sc.source}): {sc.description}")
     results = {}
     for name in names:
@@ -98,6 +99,21 @@ def _run(args: argparse.Namespace) -> int:
         "",
         f"# wrote {out}/ ({', '.join(written)}{', fig4..fig8' if figures else ''})",
     )
+    if args.report:
+        _say(_write_report(out))
+    return 0
+
+
+def _write_report(folder: object) -> str:
+    """Write folder/report.html (ftcarm.webreport); the line that says where and how big."""
+    from .webreport import write_report
+
+    path = write_report(folder)  # type: ignore[arg-type]
+    return f"# wrote {path} ({path.stat().st_size / 1e6:.1f} MB)"
+
+
+def _report(args: argparse.Namespace) -> int:
+    _say(_write_report(args.folder))
     return 0
 
 
@@ -159,6 +175,8 @@ def _sweep(args: argparse.Namespace) -> int:
         fresh=args.fresh, progress=not args.quiet,
     )  # fmt: skip
     print(terminal_summary(spec, table, out))
+    if args.report:
+        print(_write_report(out))
     statuses = table["status"].to_pylist()
     if statuses and all(s != "ok" for s in statuses):
         print(
@@ -218,6 +236,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="results folder (default results/<scenario>/)")
     p.add_argument("--controllers", help="comma-separated subset of the scenario's controllers")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--report", action="store_true", help="also write report.html (docs/report.md)")
     p.set_defaults(func=_run)
 
     sc = sub.add_parser("scenario", help="list or print scenarios").add_subparsers(
@@ -238,7 +257,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, help="local worker processes (default: every core)")
     p.add_argument("--scheduler", help="run on a dask.distributed cluster: tcp://host:8786")
     p.add_argument("--fresh", action="store_true", help="discard results of an edited spec")
+    p.add_argument("--report", action="store_true", help="also write report.html (docs/report.md)")
     p.set_defaults(func=_sweep)
+
+    p = sub.add_parser(
+        "report", help="write DIR/report.html: one interactive HTML file (docs/report.md)"
+    )
+    p.add_argument(
+        "folder", metavar="DIR", help="a results folder of `ftcarm run` or `ftcarm sweep`"
+    )
+    p.set_defaults(func=_report)
 
     cache = sub.add_parser(
         "cache", help="the generated, compiled kernels (docs/arm.md)"

@@ -58,6 +58,7 @@ MANIFEST = "manifest.json"
 RESULTS = "results.parquet"
 PART_PREFIX = "part-"
 SPEC_FILES = ("sweep.toml", "scenario.toml", "arm.toml")  # the resolved spec, re-runnable
+REPORT = "report.html"  # `ftcarm report` / `--report` (ftcarm.webreport), when asked for
 _TMP_MARK = ".tmp-"
 
 # --------------------------------------------------------------------------- distributions
@@ -695,7 +696,7 @@ class Store:
         parts = (
             [p.name for p in self.dir.glob(f"{PART_PREFIX}*.parquet")] if self.dir.is_dir() else []
         )
-        return [RESULTS, *OUTPUTS, *SPEC_FILES, *parts]
+        return [RESULTS, *OUTPUTS, REPORT, *SPEC_FILES, *parts]
 
     def owned(self) -> list[str]:
         """Everything :meth:`outputs` names, if a sweep's manifest marks the folder as ours."""
@@ -708,7 +709,7 @@ class Store:
 
         for p in self.dir.glob(f"{PART_PREFIX}*.parquet"):
             p.unlink()
-        for name in (MANIFEST, RESULTS, *OUTPUTS, *SPEC_FILES):
+        for name in (MANIFEST, RESULTS, *OUTPUTS, REPORT, *SPEC_FILES):
             (self.dir / name).unlink(missing_ok=True)
 
     def _clean_temporaries(self) -> None:
