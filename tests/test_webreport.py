@@ -116,7 +116,8 @@ def test_report_holds_the_tables_of_summary_json(run_report):
 def test_time_plots_mark_the_fault_onsets_and_share_one_time_axis(run_report):
     specs = _specs((run_report[1] / REPORT).read_text(encoding="utf-8"))
     assert list(specs) == ["plot-time", "plot-task", "plot-3d"]
-    fig = specs["plot-time"]["fig"]
+    fig, shared_x = specs["plot-time"]["fig"], _array(specs["plot-time"]["extra"]["x"])
+    assert len(shared_x) == 301 and shared_x[-1] == pytest.approx(3.0)  # every sample
     n_subplots = 4 * 4  # rows (θ, error, τ, d) x joints
     xs = [s["x0"] for s in fig["layout"]["shapes"] if s["type"] == "line"]
     assert sorted(set(xs)) == [1.0, 2.0] and len(xs) == 2 * n_subplots
@@ -127,8 +128,8 @@ def test_time_plots_mark_the_fault_onsets_and_share_one_time_axis(run_report):
     assert "friction" in texts and "α = 0.5" in texts
     names = {tr["name"] for tr in fig["data"]}
     assert {"θd (reference)", "SMC", "SMC-RBFNN", "SMC-RBFNN: D̂"} <= names
-    for tr in fig["data"]:
-        assert len(_array(tr["x"])) == len(_array(tr["y"])) <= MAX_POINTS + 1
+    for tr in fig["data"]:  # the time axis is embedded once, for every trace
+        assert "x" not in tr and len(_array(tr["y"])) == len(shared_x) <= MAX_POINTS + 1
     task = specs["plot-task"]["fig"]
     assert {tr["name"] for tr in task["data"]} == {"x_d (reference)", "SMC", "SMC-RBFNN"}
 
@@ -184,10 +185,11 @@ def test_a_foreign_folder_is_refused(tmp_path):
 
 
 def test_subsample_keeps_the_ends_and_bounds_the_points():
-    for n in (1, 2, 300, 3000, 3001, 30001):
+    for n in (1, 2, 300, 3000, 3001, 3002, 30001, 299_999):
         idx = subsample(n, MAX_POINTS)
         assert idx[0] == 0 and idx[-1] == n - 1 and len(idx) <= MAX_POINTS + 1
         assert np.all(np.diff(idx) > 0)
+    assert len(subsample(3001, MAX_POINTS)) == 3001  # the paper's 30 s at 10 ms: all of it
 
 
 SPEC = """

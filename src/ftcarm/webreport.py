@@ -117,8 +117,9 @@ def display(controller: str) -> str:
 
 
 def subsample(n: int, most: int) -> np.ndarray:
-    """Indices of at most ``most`` (+1) evenly strided samples of ``n``, the last included."""
-    step = max(1, math.ceil(n / most))
+    """Indices of evenly strided samples of ``n``, at most ``most + 1`` (``most`` intervals),
+    the first and the last included: 3001 samples (30 s at 10 ms) stay 3001 for 3000."""
+    step = max(1, math.ceil((n - 1) / most))
     idx = np.arange(0, n, step)
     if n and idx[-1] != n - 1:
         idx = np.append(idx, n - 1)
@@ -144,9 +145,28 @@ def _details(title: str, text: str) -> str:
     return f"<details><summary>{_esc(title)}</summary><pre>{_esc(text)}</pre></details>"
 
 
-def _plot(div_id: str, fig: Any, extra: dict[str, Any] | None = None, height: int = 0) -> str:
-    """A div and its figure as JSON in a script tag, rendered by the page's script."""
-    spec = '{"fig":' + fig.to_json() + ',"extra":' + json.dumps(extra or {}) + "}"
+def _plot(
+    div_id: str,
+    fig: Any,
+    extra: dict[str, Any] | None = None,
+    height: int = 0,
+    share_x: bool = False,
+) -> str:
+    """A div and its figure as JSON in a script tag, rendered by the page's script.
+
+    ``share_x``: the first trace's ``x`` (the time axis) is embedded once, as ``extra.x``,
+    and the page's script gives it back to every trace that had the same (half the bytes)."""
+    from plotly.io.json import to_json_plotly
+
+    data = fig.to_plotly_json()  # arrays as base64 typed-array specs already
+    extra = dict(extra or {})
+    if share_x and data["data"]:
+        x = data["data"][0].get("x")
+        for trace in data["data"]:
+            if trace.get("x") == x:
+                del trace["x"]
+        extra["x"] = x
+    spec = to_json_plotly({"fig": data, "extra": extra})
     spec = spec.replace("</", "<\\/")  # no "</script>" inside the tag (valid JSON escape)
     style = f' style="height:{height}px"' if height else ""
     return (
@@ -217,12 +237,16 @@ def run_report_html(run: Any) -> str:
         "Drag to zoom (all time axes move together), double-click to reset; hover or click a "
         "time to move the 3D arm there; click a legend entry to hide a trace."
     )
+    n_samples = len(next(iter(logs.values())).t)
+    step = int(np.diff(subsample(n_samples, MAX_POINTS)[:2])[0]) if n_samples > 1 else 1
+    if step > 1:
+        hint += f" Every {step}th of the {n_samples} samples is drawn; the CSVs hold them all."
     parts.append(f'<h2 id="time">Joints over time</h2><p class="hint">{hint}</p>')
     fig = _time_figure(sc, logs)
-    parts.append(_plot("plot-time", fig, {"link": True}, height=fig.layout.height))
+    parts.append(_plot("plot-time", fig, {"link": True}, fig.layout.height, True))
     parts.append('<h2 id="task">Tool path in task space</h2>')
     fig = _task_figure(sc, logs)
-    parts.append(_plot("plot-task", fig, {"link": True}, height=fig.layout.height))
+    parts.append(_plot("plot-task", fig, {"link": True}, fig.layout.height, True))
     parts.append('<h2 id="arm3d">The arm in 3D</h2>')
     fig, times = _arm_figure(sc, logs)
     parts.append(_plot("plot-3d", fig, {"frame_times": times}, height=fig.layout.height))
@@ -394,21 +418,20 @@ def _arm_figure(sc: Any, logs: dict[str, Any]) -> tuple[Any, list[float]]:
     n_pts = first.q.shape[1] + 2
     sizes = [7] + [5] * (n_pts - 2) + [8]  # base, joints, tool
 
-    def arms(k: int) -> list[Any]:
-        return [
-            go.Scatter3d(
-                x=_f4(p[k, :, 0]),
-                y=_f4(p[k, :, 1]),
-                z=_f4(p[k, :, 2]),
-                name=f"{display(c)} arm",
-                mode="lines+markers",
-                line={"color": color(c, i), "width": 7},
-                marker={"size": sizes, "color": color(c, i)},
-                legendgroup=c,
-                hovertemplate="%{x:.3f}, %{y:.3f}, %{z:.3f} m<extra>" + display(c) + "</extra>",
-            )
-            for i, (c, p) in enumerate(points.items())
-        ]
+    def arms(k: int, style: bool = True) -> list[Any]:
+        """The arms at frame ``k``; in a frame only the points (the style stays the trace's)."""
+        out = []
+        for i, (c, p) in enumerate(points.items()):
+            xyz = {"x": _f4(p[k, :, 0]), "y": _f4(p[k, :, 1]), "z": _f4(p[k, :, 2])}
+            if style:
+                xyz.update(
+                    name=f"{display(c)} arm", mode="lines+markers", legendgroup=c,
+                    line={"color": color(c, i), "width": 7},
+                    marker={"size": sizes, "color": color(c, i)},
+                    hovertemplate="%{x:.3f}, %{y:.3f}, %{z:.3f} m<extra>" + display(c) + "</extra>",
+                )  # fmt: skip
+            out.append(go.Scatter3d(**xyz))
+        return out
 
     def title(k: int) -> str:
         return f"t = {times[k]:.2f} s · {_fault_text(sc.faults, times[k])}"
@@ -427,7 +450,12 @@ def _arm_figure(sc: Any, logs: dict[str, Any]) -> tuple[Any, list[float]]:
         ))  # fmt: skip
     arm_traces = list(range(len(points)))
     frames = [
-        go.Frame(name=str(k), data=arms(k), traces=arm_traces, layout={"title": {"text": title(k)}})
+        go.Frame(
+            name=str(k),
+            data=arms(k, style=False),
+            traces=arm_traces,
+            layout={"title": {"text": title(k)}},
+        )
         for k in range(len(times))
     ]
     duration = max(30, round(1000 * (times[-1] - times[0]) / max(1, len(times) - 1)))
@@ -671,6 +699,7 @@ _APP_JS = r"""
   var jobs = specs.map(function (el) {
     var spec = JSON.parse(el.textContent), div = document.getElementById(el.dataset.plot);
     var fig = spec.fig, extra = spec.extra || {};
+    if (extra.x) fig.data.forEach(function (tr) { if (tr.x === undefined) tr.x = extra.x; });
     return Plotly.newPlot(div, fig.data, fig.layout || {}, config).then(function (gd) {
       if (extra.frame_times && fig.frames) {
         scene = gd; frameTimes = extra.frame_times;
