@@ -455,3 +455,4 @@ def test_unreachable_scheduler_is_one_line(tmp_path):
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.splitlines()[-1].startswith("ftcarm: error: --scheduler: tcp://127.0.0.1:9")
     assert "Traceback" not in proc.stderr
+    assert not (tmp_path / "o").exists()  # the cluster is reached before the folder is made

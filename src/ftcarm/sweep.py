@@ -843,10 +843,11 @@ def check_scheduler(address: str) -> None:
         )
 
 
-def _run_dask(spec: SweepSpec, work: list[list[int]], scheduler: str, done: Done) -> None:
-    """Run the chunks on an existing dask.distributed cluster; this process writes the parts."""
+def _connect(scheduler: str) -> Any:
+    """A dask.distributed client of ``scheduler``, or one line saying why not (before the
+    results folder is touched)."""
     try:
-        from distributed import Client, as_completed
+        from distributed import Client
     except ImportError:
         raise ConfigError(
             "--scheduler", scheduler, "needs dask.distributed: pip install 'ftcarm[cluster]'"
@@ -854,9 +855,15 @@ def _run_dask(spec: SweepSpec, work: list[list[int]], scheduler: str, done: Done
     check_scheduler(scheduler)
     try:
         # The connect timeout is dask's (distributed.comm.timeouts.connect, 30 s by default).
-        client = Client(scheduler, set_as_default=False)
+        return Client(scheduler, set_as_default=False)
     except (OSError, TimeoutError, ValueError) as exc:
         raise ConfigError("--scheduler", scheduler, f"cannot connect: {exc}") from None
+
+
+def _run_dask(spec: SweepSpec, work: list[list[int]], client: Any, done: Done) -> None:
+    """Run the chunks on an existing dask.distributed cluster; this process writes the parts."""
+    from distributed import as_completed
+
     futures = []
     try:
         [spec_f] = client.scatter([spec], broadcast=True, hash=False)
@@ -870,7 +877,6 @@ def _run_dask(spec: SweepSpec, work: list[list[int]], scheduler: str, done: Done
     finally:
         if futures:
             client.cancel(futures)
-        client.close()
 
 
 def run_sweep(
@@ -908,7 +914,21 @@ def run_sweep(
     if workers is not None and workers > cores:
         feedback.note(f"--workers {workers} is more than the {cores} cores here: using {cores}")
         workers = cores
-    store = Store(spec, Path(out_dir))
+    client = _connect(scheduler) if scheduler is not None else None
+    try:
+        return _sweep_into(spec, Path(out_dir), n_runs, workers or cores, client, scheduler,
+                           progress, fresh, summary)  # fmt: skip
+    finally:
+        if client is not None:
+            client.close()
+
+
+def _sweep_into(
+    spec: SweepSpec, out_dir: Path, n_runs: int, parallel: int, client: Any,
+    scheduler: str | None, progress: bool, fresh: bool, summary: bool,
+) -> Any:  # fmt: skip
+    """:func:`run_sweep` once its arguments are checked (and the cluster reached)."""
+    store = Store(spec, out_dir)
     store.open(fresh)
     from .resolved import sweep_files
 
@@ -919,7 +939,6 @@ def run_sweep(
         raise outdir.os_error(store.dir, exc) from None
     have = store.done_runs()
     missing = [i for i in range(n_runs) if i not in have]
-    parallel = workers or cores
     work = chunks(missing, _chunk_size(spec, len(missing), parallel))
     if progress:
         where = f"on {scheduler}" if scheduler else f"{min(parallel, max(len(work), 1))} workers"
@@ -942,8 +961,8 @@ def run_sweep(
                 store.write_part(table, chunk_runs)
                 bar.update(len(chunk_runs))
 
-            if scheduler is not None:
-                _run_dask(spec, work, scheduler, done)
+            if client is not None:
+                _run_dask(spec, work, client, done)
             else:
                 _run_local(spec, work, min(parallel, len(work)), done)
     table = store.read(n_runs)
