@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import dataclasses
 from importlib import resources
+from pathlib import Path
 from typing import Any
 
 import pytest
 
 from ftcarm._toml import parse
-from ftcarm.scenario import Scenario, load_scenario
+from ftcarm.scenario import Scenario, load_scenario, scenario_text
 from ftcarm.simulator import SimResult, simulate
 
 
@@ -27,6 +28,21 @@ def shipped(folder: str, name: str) -> dict[str, Any]:
     """A data file shipped in ``ftcarm/<folder>``, parsed to a dict."""
     text = (resources.files("ftcarm") / folder / f"{name}.toml").read_text(encoding="utf-8")
     return parse(name, text)
+
+
+def short_scenario_file(tmp_path: Path, extra: dict[str, str] | None = None) -> Path:
+    """The paper scenario's TOML shortened to 3 s (faults at 1 s and 2 s), named "short",
+    with ``extra`` text replacements, written to ``tmp_path/short.toml``."""
+    text = scenario_text("paper")
+    edits = {"duration = 30.0": "duration = 3.0", "onset = 10.0": "onset = 1.0",
+             "onset = 20.0": "onset = 2.0", 'name = "paper"': 'name = "short"'}  # fmt: skip
+    edits.update(extra or {})
+    for old, new in edits.items():
+        assert old in text
+        text = text.replace(old, new, 1)
+    path = tmp_path / "short.toml"
+    path.write_text(text)
+    return path
 
 
 def short_scenario(

@@ -13,22 +13,9 @@ from PIL import Image
 
 from ftcarm import animate as anim
 from ftcarm.cli import main
-from ftcarm.scenario import scenario_text
+from tests.conftest import short_scenario_file as _short
 
 PANEL = round(anim.PANEL_INCHES * anim.DPI)  # px, one controller's panel
-
-
-def _short(tmp_path: Path, extra: dict[str, str] | None = None) -> Path:
-    text = scenario_text("paper")
-    edits = {"duration = 30.0": "duration = 3.0", "onset = 10.0": "onset = 1.0",
-             "onset = 20.0": "onset = 2.0", 'name = "paper"': 'name = "short"'}  # fmt: skip
-    edits.update(extra or {})
-    for old, new in edits.items():
-        assert old in text
-        text = text.replace(old, new, 1)
-    path = tmp_path / "short.toml"
-    path.write_text(text)
-    return path
 
 
 @pytest.fixture(scope="module")

@@ -5,26 +5,12 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from ftcarm.report import csv_columns
-from ftcarm.scenario import scenario_text
-
-
-def _short(tmp_path: Path, extra: dict[str, str] | None = None) -> Path:
-    text = scenario_text("paper")
-    edits = {"duration = 30.0": "duration = 3.0", "onset = 10.0": "onset = 1.0",
-             "onset = 20.0": "onset = 2.0", 'name = "paper"': 'name = "short"'}  # fmt: skip
-    edits.update(extra or {})
-    for old, new in edits.items():
-        assert old in text
-        text = text.replace(old, new, 1)
-    path = tmp_path / "short.toml"
-    path.write_text(text)
-    return path
+from tests.conftest import short_scenario_file as _short
 
 
 def _run(*args: str) -> subprocess.CompletedProcess:

@@ -24,7 +24,7 @@ from ftcarm import feedback, limits, outdir
 from ftcarm.errors import ConfigError
 from ftcarm.scenario import scenario_from_dict, scenario_text
 from ftcarm.simulator import simulate, simulate_batch
-from tests.test_cli_run import _short
+from tests.conftest import short_scenario_file as _short
 
 PAPER_TOML = scenario_text("paper")
 

@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 import ftcarm
-from ftcarm.scenario import scenario_text
+from tests.conftest import short_scenario_file as _short
 
 CHROMIUM = shutil.which("chromium") or (
     "/usr/bin/chromium" if os.path.exists("/usr/bin/chromium") else None
@@ -35,18 +35,6 @@ TIMEOUT = 180  # s: bound on every subprocess wait
 WIDTH = 1400
 OFFLINE = ["--proxy-server=127.0.0.1:9", "--host-resolver-rules=MAP * ~NOTFOUND"]
 SPEC_RE = re.compile(r'<script type="application/json" data-plot="([\w-]+)">(.*?)</script>', re.S)
-
-
-def _short(tmp_path: Path) -> Path:
-    text = scenario_text("paper")
-    edits = {"duration = 30.0": "duration = 3.0", "onset = 10.0": "onset = 1.0",
-             "onset = 20.0": "onset = 2.0", 'name = "paper"': 'name = "short"'}  # fmt: skip
-    for old, new in edits.items():
-        assert old in text
-        text = text.replace(old, new, 1)
-    path = tmp_path / "short.toml"
-    path.write_text(text)
-    return path
 
 
 def _chromium(url: str, profile: Path, *args: str) -> subprocess.CompletedProcess:

@@ -17,25 +17,12 @@ import numpy as np
 import pytest
 
 import ftcarm
-from ftcarm.scenario import scenario_text
 from ftcarm.sweep import Store, load_sweep
 from ftcarm.webreport import MAX_FRAMES, MAX_POINTS, REPORT, subsample
+from tests.conftest import short_scenario_file as _short
 
 TIMEOUT = 300  # s: bound on every subprocess wait
 SPEC_RE = re.compile(r'<script type="application/json" data-plot="([\w-]+)">(.*?)</script>', re.S)
-
-
-def _short(tmp_path: Path, extra: dict[str, str] | None = None) -> Path:
-    text = scenario_text("paper")
-    edits = {"duration = 30.0": "duration = 3.0", "onset = 10.0": "onset = 1.0",
-             "onset = 20.0": "onset = 2.0", 'name = "paper"': 'name = "short"'}  # fmt: skip
-    edits.update(extra or {})
-    for old, new in edits.items():
-        assert old in text
-        text = text.replace(old, new, 1)
-    path = tmp_path / "short.toml"
-    path.write_text(text)
-    return path
 
 
 def _cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
