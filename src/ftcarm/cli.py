@@ -312,7 +312,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     from . import feedback
 
+    global _stdout_closed
+    _stdout_closed = False
+    quiet_before = feedback.quiet()
     feedback.set_quiet(args.quiet)
+    try:
+        return _dispatch(args)
+    finally:  # main() may be called again in the same process (tests, notebooks)
+        feedback.set_quiet(quiet_before)
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    """Run the command; every error a user can cause ends as one line and an exit status."""
     try:
         status = int(args.func(args) or 0)
         return EXIT_BROKEN_PIPE if _stdout_closed and status == 0 else status
