@@ -479,8 +479,10 @@ def test_shipped_files_cite_no_file_outside_the_package():
 
     root = Path(ftcarm.__file__).parent
     docs = Path(__file__).resolve().parents[1] / "docs"
-    for path in [*root.rglob("*.py"), *root.rglob("*.toml"), *docs.glob("*.md")]:
-        assert "shared/" not in path.read_text(encoding="utf-8"), path
+    readme = docs.parent / "README.md"
+    for path in [*root.rglob("*.py"), *root.rglob("*.toml"), *docs.glob("*.md"), readme]:
+        text = path.read_text(encoding="utf-8")
+        assert "shared/" not in text and "design.md" not in text, path
 
 
 def test_a_results_folder_reads_back(run_with_figures, tmp_path):
