@@ -143,14 +143,7 @@ def animate(
 
 def _write_owned(folder: Path, name: str, write: Callable[[Path], None]) -> None:
     """Write ``folder/name`` as one of the run's files: staged, renamed in, in the manifest."""
-    prev = outdir.read_manifest(folder)
-    outdir.prepare(folder, "run", [name], (prev or {}).get("files", {}))
-    with outdir.Staging(folder) as st:
-        try:
-            write(st.path / name)
-        except OSError as exc:
-            raise outdir.os_error(folder, exc) from None
-        st.commit([name], outdir.run_manifest(prev, [name]))
+    outdir.write_run_files(folder, [name], lambda staging: write(staging / name))
 
 
 def _write_new(target: Path, write: Callable[[Path], None]) -> None:

@@ -12,6 +12,7 @@ import argparse
 import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
@@ -48,8 +49,6 @@ def _arm_list(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from . import report, webreport
     from .scenario import load_scenario
     from .simulator import simulate
@@ -89,7 +88,7 @@ def _run(args: argparse.Namespace) -> int:
             return paper_figures(results, tmp, faults=sc.faults)
 
     report.write_results(out, sc, results, figures, files)
-    written = ["summary.json", *(n + ".csv" for n in names), *files]
+    written = report.output_names(names, False, files)
     _say(
         f"# RMSE per joint over t = 0 .. {sc.simulation.duration:g} s, eq. (31)",
         report.table2(results, with_paper=sc.name == "paper"),
@@ -104,11 +103,11 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _write_report(folder: object) -> str:
+def _write_report(folder: str | Path) -> str:
     """Write folder/report.html (ftcarm.webreport); the line that says where and how big."""
     from .webreport import write_report
 
-    path = write_report(folder)  # type: ignore[arg-type]
+    path = write_report(folder)
     return f"# wrote {path} ({path.stat().st_size / 1e6:.1f} MB)"
 
 
@@ -177,8 +176,6 @@ def _scenario_show(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from .sweep import load_sweep, run_sweep
     from .sweep_report import terminal_summary
 
@@ -190,7 +187,7 @@ def _sweep(args: argparse.Namespace) -> int:
     )  # fmt: skip
     print(terminal_summary(spec, table, out))
     if args.report:
-        print(_write_report(out))
+        _say(_write_report(out))
     statuses = table["status"].to_pylist()
     if statuses and all(s != "ok" for s in statuses):
         print(

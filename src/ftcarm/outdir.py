@@ -25,7 +25,7 @@ import os
 import shutil
 import tempfile
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
@@ -49,7 +49,8 @@ def os_error(path: str | Path, exc: OSError) -> OutputError:
 
 
 def read_manifest(folder: Path) -> dict[str, Any] | None:
-    """The folder's manifest, ``None`` if it has none; {} if it is unreadable or not ftcarm's."""
+    """The folder's manifest, ``None`` if it has none (or there is no such folder); {} if it is
+    unreadable or not ftcarm's."""
     path = folder / MANIFEST
     if not path.exists():
         return None
@@ -179,3 +180,33 @@ def run_manifest(previous: dict[str, Any] | None, written: Iterable[str]) -> dic
     for name in written:
         files[name] = now
     return {"ftcarm": {"kind": "run", "version": __version__}, "files": dict(sorted(files.items()))}
+
+
+def owned_files(manifest: dict[str, Any] | None) -> dict[str, str]:
+    """The files a run's manifest says ftcarm wrote (name -> time of the run)."""
+    return dict((manifest or {}).get("files", {}))
+
+
+def check_run_outputs(folder: Path, outputs: Iterable[str]) -> None:
+    """Refuse, before any work and creating nothing, what :func:`write_run_files` would."""
+    prepare(folder, "run", outputs, owned_files(read_manifest(folder)), create=False)
+
+
+def write_run_files(
+    folder: Path, outputs: Iterable[str], write: Callable[[Path], object]
+) -> list[str]:
+    """Write a run's files into ``folder``: ``write(staging)`` puts them into a staging
+    folder, then they are renamed in and listed in the manifest; returns their names.
+
+    ``outputs``: every name ``write`` may write, checked against the user's files first.
+    """
+    prev = read_manifest(folder)
+    prepare(folder, "run", outputs, owned_files(prev))
+    with Staging(folder) as st:
+        try:
+            write(st.path)
+        except OSError as exc:
+            raise os_error(folder, exc) from None
+        written = sorted(p.name for p in st.path.iterdir())
+        st.commit(written, run_manifest(prev, written))
+    return written

@@ -197,10 +197,7 @@ def output_names(controllers: Iterable[str], figures: bool, files: Iterable[str]
 
 def check_out(out_dir: Path, controllers: Iterable[str], figures: bool, files: Iterable[str] = ()):
     """Refuse, before any work, a results folder that :func:`write_results` would refuse."""
-    out_dir = Path(out_dir)
-    prev = outdir.read_manifest(out_dir) if out_dir.is_dir() else None
-    owned = (prev or {}).get("files", {})
-    outdir.prepare(out_dir, "run", output_names(controllers, figures, files), owned, create=False)
+    outdir.check_run_outputs(Path(out_dir), output_names(controllers, figures, files))
 
 
 def write_results(
@@ -218,25 +215,19 @@ def write_results(
     """
     out_dir = Path(out_dir)
     files = dict(files or {})
-    prev = outdir.read_manifest(out_dir) if out_dir.is_dir() else None
-    owned = (prev or {}).get("files", {})
-    names = output_names(results, figures is not None, files)
-    outdir.prepare(out_dir, "run", names, owned)
-    with outdir.Staging(out_dir) as st:
-        try:
-            with open(st.path / "summary.json", "w", encoding="utf-8") as fh:
-                json.dump(summary(scenario, results, meta), fh, indent=2)
-                fh.write("\n")
-            for name, res in results.items():
-                write_csv(st.path / f"{name}.csv", res)
-            for name, text in files.items():
-                (st.path / name).write_text(text, encoding="utf-8")
-            if figures is not None:
-                figures(st.path)
-        except OSError as exc:
-            raise outdir.os_error(out_dir, exc) from None
-        written = sorted(p.name for p in st.path.iterdir())
-        st.commit(written, outdir.run_manifest(prev, written))
+
+    def write(staging: Path) -> None:
+        with open(staging / "summary.json", "w", encoding="utf-8") as fh:
+            json.dump(summary(scenario, results, meta), fh, indent=2)
+            fh.write("\n")
+        for name, res in results.items():
+            write_csv(staging / f"{name}.csv", res)
+        for name, text in files.items():
+            (staging / name).write_text(text, encoding="utf-8")
+        if figures is not None:
+            figures(staging)
+
+    outdir.write_run_files(out_dir, output_names(results, figures is not None, files), write)
     return out_dir
 
 

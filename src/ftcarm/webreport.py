@@ -63,7 +63,7 @@ def write_report(folder: str | Path) -> Path:
     manifest = outdir.read_manifest(folder) if folder.is_dir() else None
     kind = outdir.manifest_kind(manifest)
     if kind == "run":
-        return _write_run(folder, manifest or {})
+        return _write_run(folder)
     if kind == "sweep":
         return _write_sweep(folder)
     if not folder.exists():
@@ -73,18 +73,13 @@ def write_report(folder: str | Path) -> Path:
     )
 
 
-def _write_run(folder: Path, manifest: dict[str, Any]) -> Path:
+def _write_run(folder: Path) -> Path:
     from .report import read_results
 
     text = run_report_html(read_results(folder))
-    owned = manifest.get("files", {})
-    outdir.prepare(folder, "run", [REPORT], owned)
-    with outdir.Staging(folder) as st:
-        try:
-            (st.path / REPORT).write_text(text, encoding="utf-8")
-        except OSError as exc:
-            raise outdir.os_error(folder, exc) from None
-        st.commit([REPORT], outdir.run_manifest(manifest, [REPORT]))
+    outdir.write_run_files(
+        folder, [REPORT], lambda staging: (staging / REPORT).write_text(text, encoding="utf-8")
+    )
     return folder / REPORT
 
 
@@ -566,18 +561,25 @@ def sweep_report_html(folder: Path) -> str:
     return _page(f"sweep {name}", "\n".join(parts))
 
 
+def _box_data(values: Any, controller: str, columns: list[tuple[str, str]]) -> tuple[list, Any]:
+    """One controller's values of ``columns`` (name, label) as a box trace's x labels and y."""
+    xs: list[str] = []
+    ys = []
+    for column, label in columns:
+        v = values(column, controller)
+        xs += [label] * len(v)
+        ys.append(v)
+    return xs, _f4(np.concatenate(ys) if ys else [])
+
+
 def _box_figure(controllers: list[str], joints: list[int], values: Any) -> Any:
     import plotly.graph_objects as go
 
     fig = go.Figure()
     for k, c in enumerate(controllers):
-        xs, ys = [], []
-        for j in joints:
-            v = values(f"rmse_deg_{j}", c)
-            xs += [f"joint {j}"] * len(v)
-            ys.append(v)
+        xs, ys = _box_data(values, c, [(f"rmse_deg_{j}", f"joint {j}") for j in joints])
         fig.add_box(
-            x=xs, y=_f4(np.concatenate(ys) if ys else []), name=display(c),
+            x=xs, y=ys, name=display(c),
             marker_color=color(c, k), boxpoints="outliers", offsetgroup=c,
         )  # fmt: skip
     fig.update_layout(
@@ -599,13 +601,10 @@ def _phase_box_figure(
     fig = make_subplots(rows=1, cols=n_phases, subplot_titles=titles, horizontal_spacing=0.04)
     for p in range(n_phases):
         for k, c in enumerate(controllers):
-            xs, ys = [], []
-            for j in joints:
-                v = values(f"rmse_deg_phase{p + 1}_j{j}", c)
-                xs += [f"J{j}"] * len(v)
-                ys.append(v)
+            cols = [(f"rmse_deg_phase{p + 1}_j{j}", f"J{j}") for j in joints]
+            xs, ys = _box_data(values, c, cols)
             fig.add_box(
-                x=xs, y=_f4(np.concatenate(ys) if ys else []), name=display(c),
+                x=xs, y=ys, name=display(c),
                 marker_color=color(c, k), boxpoints=False, offsetgroup=c, legendgroup=c,
                 showlegend=p == 0, row=1, col=p + 1,
             )  # fmt: skip
