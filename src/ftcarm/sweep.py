@@ -234,11 +234,15 @@ def sweep_from_dict(
 
 def check_chunk(spec: SweepSpec, source: str, key: str, chunk: int) -> None:
     """A chunk of runs is simulated at once: its logs must fit the memory budget."""
-    sim = spec.base.simulation
-    neurons = max((p.rbf.neurons for p in spec.base.controllers.values() if p.rbf), default=0)
-    ts = min([sim.sample_time, *_sample_times(spec)])
-    size = limits.RunSize(sample_count(sim.duration, ts), spec.n_joints, sim.substeps, neurons)
-    limits.check_run(source, key, chunk, size, runs_held=chunk)
+    ts = min([spec.base.simulation.sample_time, *_sample_times(spec)])
+    limits.check_run(source, key, chunk, _run_size(spec.base, ts), runs_held=chunk)
+
+
+def _run_size(base: Scenario, ts: float) -> limits.RunSize:
+    """The largest run of ``base`` at sample time ``ts``: its controller with most neurons."""
+    sim = base.simulation
+    neurons = max((p.rbf.neurons for p in base.controllers.values() if p.rbf), default=0)
+    return limits.RunSize(sample_count(sim.duration, ts), base.arm.n, sim.substeps, neurons)
 
 
 def _sample_times(spec: SweepSpec) -> list[float]:
@@ -333,10 +337,7 @@ def _check_sample_time(r: Reader, key: str, ts: float, base: Scenario) -> None:
     steps = T / ts
     if not steps < 1e15:
         raise r.error(key, f"{ts:g} s makes {steps:.3g} samples, far too many")
-    sim = base.simulation
-    neurons = max((p.rbf.neurons for p in base.controllers.values() if p.rbf), default=0)
-    size = limits.RunSize(sample_count(T, ts), base.arm.n, sim.substeps, neurons)
-    limits.check_run(r.source, r.key(key), ts, size)
+    limits.check_run(r.source, r.key(key), ts, _run_size(base, ts))
     if ts > T or abs(steps - round(steps)) > 1e-9 * steps:
         raise r.error(key, f"{ts:g} s does not divide the duration {T:g} s into whole samples")
     t = np.arange(sample_count(T, ts)) * ts
@@ -908,8 +909,6 @@ def run_sweep(
         raise ConfigError("--workers", "", msg)
     if workers is not None and (isinstance(workers, bool) or workers < 1):
         raise ConfigError("--workers", "", f"must be >= 1, got {workers!r}")
-    if scheduler is not None:
-        check_scheduler(scheduler)
     cores = default_workers()
     if workers is not None and workers > cores:
         feedback.note(f"--workers {workers} is more than the {cores} cores here: using {cores}")
