@@ -214,3 +214,13 @@ def test_cache_info_and_clear(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, c
     assert "removed 2 files" in capsys.readouterr().out
     assert not kernels.exists()
     assert main(["cache", "clear"]) == 0 and "removed 0 files" in capsys.readouterr().out
+
+
+def test_a_cleared_cache_is_written_again_in_the_same_process(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("FTCARM_CACHE_DIR", str(tmp_path))
+    folder = _codegen.kernels_dir()
+    _codegen.clear_cache()
+    assert not folder.exists()
+    assert _codegen._write("x = 1\n", folder / "k.py").read_text() == "x = 1\n"

@@ -539,6 +539,7 @@ def _load(plant: Structure, nominal: Structure) -> types.ModuleType:
 def _write(src: str, path: Path) -> Path:
     """Write the generated file; to a temporary name, then renamed, so concurrent
     processes never see half a file."""
+    path.parent.mkdir(parents=True, exist_ok=True)  # again: `clear_cache` may have removed it
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
     try:
         with os.fdopen(fd, "w") as fh:
