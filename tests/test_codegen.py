@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 from ftcarm import _codegen, load_arm
+from ftcarm._model import stack_arms
 from ftcarm.arm import Arm
 from ftcarm.controllers import arm_tuple
 from ftcarm.simulator import simulate
@@ -37,6 +38,21 @@ def structure(arm: Arm) -> _codegen.Structure:
     return _codegen.structure_of(dh, mass, com, inertia, gvec)
 
 
+def module(st: _codegen.Structure, lanes: int = 1):
+    """The kernel module of an arm structure (smc, no faults) with ``lanes`` lanes."""
+    return _codegen.kernels(_codegen.Parts(st, st, "ftcarm.controllers.smc", (), "ros2", lanes))
+
+
+def plant_terms(mod, arm: Arm, q, dq):
+    """M and h of one state through the module's lane-major plant_dynamics (one lane)."""
+    n = arm.n
+    M, h = np.empty((n, n, 1)), np.empty((n, 1))
+    runs = np.zeros(1, dtype=np.int64)
+    mod.plant_dynamics(stack_arms([arm_tuple(arm)]), runs, q[:, None].copy(),
+                       dq[:, None].copy(), M, h, mod.make_dynamics_workspace())  # fmt: skip
+    return M[:, :, 0], h[:, 0]
+
+
 @pytest.fixture(scope="module", params=["paper", "second"])
 def arm(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Arm:
     if request.param == "paper":
@@ -47,28 +63,25 @@ def arm(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
 
 
 def test_plant_dynamics_match_pinocchio(arm: Arm) -> None:
-    mod = _codegen.kernels(structure(arm))
+    mod = module(structure(arm))
     pin = pinocchio_arm(arm)
-    a = arm_tuple(arm)
-    ws = mod.make_workspace(arm.n)
-    M, h = np.empty((arm.n, arm.n)), np.empty(arm.n)
     err = 0.0
     for q, dq in zip(*random_states(250, seed=11), strict=True):
-        mod.mass_and_bias_ws(*a, q, dq, M, h, ws)
+        M, h = plant_terms(mod, arm, q, dq)
         err = max(err, np.abs(M - pin.mass_matrix(q)).max())
         err = max(err, np.abs(h - pin.bias_forces(q, dq)).max())
     assert err < TOL
 
 
 def test_controller_terms_match_pinocchio(arm: Arm) -> None:
-    mod = _codegen.kernels(structure(arm))
+    mod = module(structure(arm))
     pin = pinocchio_arm(arm)
     a = arm_tuple(arm)
-    ws = mod.make_workspace(arm.n)
+    ws = mod.make_nominal_workspace()
     M, C, G = np.empty((arm.n, arm.n)), np.empty((arm.n, arm.n)), np.empty(arm.n)
     err = 0.0
     for q, dq in zip(*random_states(250, seed=12), strict=True):
-        mod.controller_terms_ws(*a, q, dq, M, C, G, ws)
+        mod.nominal_terms(a, q, dq, M, C, G, ws)
         err = max(
             err,
             np.abs(M - pin.mass_matrix(q)).max(),
@@ -79,18 +92,16 @@ def test_controller_terms_match_pinocchio(arm: Arm) -> None:
 
 
 def test_lane_twin_is_bit_identical(arm: Arm) -> None:
-    """The lane-major function computes each lane exactly as the one-state function."""
-    mod = _codegen.kernels(structure(arm))
-    a = arm_tuple(arm)
+    """The 8-lane module's dynamics compute each lane exactly as the one-lane module's."""
     L, n = 8, arm.n
+    mod = module(structure(arm), L)
     q, dq = (x.T.copy() for x in random_states(L, seed=13))  # (n, L)
-    lanes = tuple(np.ascontiguousarray(np.moveaxis(np.stack([x] * L), 0, -1)) for x in a)
-    ws = mod.make_lane_workspace(n, 2, L)
     ML, hL = np.empty((n, n, L)), np.empty((n, L))
-    mod.lane_mass_and_bias(lanes, q, dq, ML, hL, ws)
-    M, h, ws1 = np.empty((n, n)), np.empty(n), mod.make_workspace(n)
+    arms = stack_arms([arm_tuple(arm)] * L)
+    mod.plant_dynamics(arms, np.arange(L), q, dq, ML, hL, mod.make_dynamics_workspace())
+    one = module(structure(arm))
     for ln in range(L):
-        mod.mass_and_bias_ws(*a, q[:, ln].copy(), dq[:, ln].copy(), M, h, ws1)
+        M, h = plant_terms(one, arm, q[:, ln].copy(), dq[:, ln].copy())
         np.testing.assert_array_equal(ML[:, :, ln], M)
         np.testing.assert_array_equal(hL[:, ln], h)
 
@@ -99,7 +110,7 @@ def test_irregular_arms_keep_the_generic_controller_terms(arm: Arm) -> None:
     """SymPy's Christoffel symbols take minutes for an arm with no zeros to exploit."""
     from ftcarm import _dynamics
 
-    mod = _codegen.kernels(structure(arm))
+    mod = module(structure(arm))
     generic = mod.controller_terms_ws is _dynamics.controller_terms_ws
     assert generic == (_codegen.plant_ops(structure(arm)) > _codegen.CONTROLLER_MAX_OPS)
     assert generic == (arm.name != "paper")
@@ -109,12 +120,12 @@ def test_zeros_are_baked_in_values_are_not() -> None:
     """The paper arm's zero products of inertia are not even loaded; its masses are."""
     arm = load_arm("paper")
     src = _codegen.dynamics_source(structure(arm))
-    assert "inertia[0, 0, 1]" not in src and "com[1, 1]" not in src
-    assert "mass[1]" in src and "inertia[1, 0, 0]" in src
+    assert "inertia[b, 0, 0, 1]" not in src and "com[b, 1, 1]" not in src
+    assert "mass[b, 1]" in src and "inertia[b, 1, 0, 0]" in src
     # Scaling the masses (the scenario's mass_scale) keeps the structure: one module.
     scaled = _codegen.structure_of(arm.dh, 2 * arm.masses, arm.coms, 2 * arm.inertias, arm.gvec)
     assert scaled == structure(arm)
-    assert _codegen.kernels(scaled) is _codegen.kernels(structure(arm))
+    assert module(scaled) is module(structure(arm))
 
 
 def test_generic_and_generated_kernels_agree(paper, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -123,7 +134,8 @@ def test_generic_and_generated_kernels_agree(paper, monkeypatch: pytest.MonkeyPa
     sc = short_scenario(paper, 0.5, friction=0.5, eff=1.0)
     generated = {c: simulate(sc, c) for c in ("smc", "smc_rbf")}
     monkeypatch.setenv("FTCARM_CODEGEN", "0")
-    assert _codegen.kernels(structure(paper.arm)).__name__ == "ftcarm._generic_kernels"
+    text = Path(module(structure(paper.arm)).__file__).read_text()
+    assert "plant dynamics: ftcarm._dynamics' generic kernels" in text
     for c, run in generated.items():
         generic = simulate(sc, c)
         assert np.abs(generic.q - run.q).max() < TOL
@@ -139,7 +151,7 @@ def test_warm_process_does_not_run_sympy(paper, tmp_path: Path) -> None:
         from ftcarm.scenario import load_scenario
         from ftcarm.simulator import _inputs
         from ftcarm import _codegen
-        mod = _codegen.kernels(*_inputs(load_scenario("paper"), "smc").structure)
+        mod = _codegen.kernels(_inputs(load_scenario("paper"), "smc").parts())
         print(mod.__file__, "sympy" in sys.modules)
         """
     )

@@ -40,7 +40,7 @@ def test_step_equals_paper_formulas(arm, kind):
     params = REGISTRY[kind]
     q_range = (np.full(4, -1.0), np.full(4, 1.0))
     ctrl = make_controller(kind, arm, sample_time=0.01, q_range=q_range)
-    mu = np.hstack([ctrl.arrays.mu1, ctrl.arrays.mu2])
+    mu = rbf_centers(params.rbf, 4, q_range, 0) if params.rbf else np.zeros((0, 8))
     for _ in range(20):
         q, dq, qd, dqd, ddqd = (rng.uniform(-1.5, 1.5, 4) for _ in range(5))
         W = rng.normal(size=ctrl.initial_state().shape)

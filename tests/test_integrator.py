@@ -15,13 +15,11 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from ftcarm import _loop
 from ftcarm.arm import Arm
-from ftcarm.controllers import arm_tuple
-from ftcarm.faults import Efficiency, Friction, fault_arrays
-from ftcarm.oracles.radau import PlantODE, plant_rhs, simulate_radau
+from ftcarm.faults import Efficiency, Friction
+from ftcarm.oracles.radau import Faults, PlantODE, simulate_radau
 from ftcarm.scenario import load_scenario
-from ftcarm.simulator import simulate
+from ftcarm.simulator import plant_stepper, simulate
 from tests.conftest import short_scenario
 
 # Radau settings for the closed-loop checks: at rtol 1e-8 Radau agrees with
@@ -100,19 +98,34 @@ def test_short_window_logs_consistent(window_runs):
 # ---------------------------------------------------------------- (b) order
 
 
+class _Fric:
+    """The paper's friction fault acting from t = 0, and its b, c, psi as arrays."""
+
+    def __init__(self, paper):
+        self.fault = dataclasses.replace(
+            next(f for f in paper.faults if isinstance(f, Friction)), onset=0.0
+        )
+        self.b, self.c, self.psi = (np.array(x) for x in (self.fault.viscous,
+                                    self.fault.coulomb, self.fault.psi))  # fmt: skip
+
+
 def _ros2(arm, fa, q0, dq0, tau, h, T):
-    plant = arm_tuple(arm)
+    step = plant_stepper(arm, [fa.fault])
     q, dq = q0.copy(), dq0.copy()
-    qn, dqn = np.empty_like(q), np.empty_like(dq)
     for _ in range(round(T / h)):
-        assert _loop.plant_step(plant, q, dq, tau, fa.b, fa.c, fa.psi, True, h, qn, dqn)
-        q[:], dq[:] = qn, dqn
+        q, dq, ok = step(q, dq, tau, 0.0, h)
+        assert ok
     return np.concatenate([q, dq])
 
 
+def _ode(arm, fa):
+    faults = Faults([fa.fault], arm.n, 0.01)
+    faults.at(0.0)
+    return PlantODE(arm, faults)
+
+
 def _radau_plant(arm, fa, q0, dq0, tau, T):
-    ode = PlantODE(arm, fa.b, fa.c, fa.psi)
-    ode.friction_on = True
+    ode = _ode(arm, fa)
     ode.tau_eff = tau
     y0 = np.concatenate([q0, dq0])
     sol = solve_ivp(ode, (0.0, T), y0, method="Radau", rtol=1e-12, atol=1e-14, jac=ode.jacobian)
@@ -139,7 +152,7 @@ Q0 = np.array([0.3, 0.4, -0.8, 0.4])
 )
 def test_ros2_second_order(paper, case, h0, which):
     arm = paper.plant_arm
-    fa = fault_arrays(paper.faults, arm.n)
+    fa = _Fric(paper)
     G = arm.gravity(Q0)
     if case == "sliding":
         tau = G + np.array([60.0, -60.0, 55.0, -55.0])
@@ -159,7 +172,7 @@ def test_ros2_second_order(paper, case, h0, which):
 def test_ros2_stiff_error_small_at_practical_step(paper):
     """At the default step (1 ms) in the stiff creep regime the error is tiny."""
     arm = paper.plant_arm
-    fa = fault_arrays(paper.faults, arm.n)
+    fa = _Fric(paper)
     tau = arm.gravity(Q0) + 20.0
     dq0 = np.zeros(arm.n)
     ref = _radau_plant(arm, fa, Q0, dq0, tau, 0.2)
@@ -182,7 +195,7 @@ def test_stiff_friction_10ms_step_settles(paper):
     """
     base = paper.plant_arm
     arm = Arm.from_joints(base.name + "-no-gravity", list(base.joints), (0.0, 0.0, 0.0), base.tool)
-    fa = fault_arrays(paper.faults, arm.n)
+    fa = _Fric(paper)
     tau = np.array([10.0, -10.0, 5.0, 2.0])
     expected = np.array(
         [
@@ -191,23 +204,23 @@ def test_stiff_friction_10ms_step_settles(paper):
         ]
     )
     h, steps = 0.01, 200
-    plant = arm_tuple(arm)
+    step = plant_stepper(arm, [fa.fault])
     q, dq = Q0.copy(), np.zeros(arm.n)
-    qn, dqn = np.empty_like(q), np.empty_like(dq)
     peak = 0.0
     for _ in range(steps):
-        assert _loop.plant_step(plant, q, dq, tau, fa.b, fa.c, fa.psi, True, h, qn, dqn)
-        q[:], dq[:] = qn, dqn
+        q, dq, ok = step(q, dq, tau, 0.0, h)
+        assert ok
         peak = max(peak, np.abs(dq).max())
     assert peak < 2 * np.abs(expected).max()
     np.testing.assert_allclose(dq, expected, rtol=1e-4)
 
     y = np.concatenate([Q0, np.zeros(arm.n)])
-    args = (*plant, fa.b, fa.c, fa.psi, True, tau)
+    ode = _ode(arm, fa)
+    ode.tau_eff = tau
     worst = 0.0
     for _ in range(steps):
-        f1 = plant_rhs(*args, y)
-        y = y + 0.5 * h * (f1 + plant_rhs(*args, y + h * f1))
+        f1 = ode(0.0, y)
+        y = y + 0.5 * h * (f1 + ode(0.0, y + h * f1))
         worst = max(worst, np.abs(y[arm.n :] - expected).max())
     assert not np.isfinite(worst) or worst > 100 * np.abs(expected).max()
 
@@ -235,13 +248,14 @@ def test_onset_inside_hold_interval(paper, fault):
     radau = simulate_radau(sc, "smc", rtol=RTOL, atol=ATOL)
     assert fast.success and radau.success
     k = 51  # the first sample after the onset, t = 0.51
-    fa = fault_arrays(sc.faults, sc.arm.n)
+    (f,) = sc.faults
     for res in (fast, radau):
         assert np.all(res.d[:k] == 0.0)  # t_k < 0.505: the fault is not acting at t_k+
         if fault is Friction:
-            expected = fa.b * res.dq[k] + fa.c * np.tanh(res.dq[k] / fa.psi)
+            b, c, psi = (np.array(x) for x in (f.viscous, f.coulomb, f.psi))
+            expected = b * res.dq[k] + c * np.tanh(res.dq[k] / psi)
         else:
-            expected = -(fa.alpha - 1.0) * res.tau[k]
+            expected = -(np.array(f.alpha) - 1.0) * res.tau[k]
         # Equal up to rounding: NumPy's vectorized tanh and the libm tanh of the compiled
         # loop may differ in the last bit.
         np.testing.assert_allclose(res.d[k], expected, rtol=1e-14, atol=0)

@@ -119,10 +119,11 @@ def test_stopped_run_is_drawn_and_labelled(short):
     """A run that stopped has NaN logs after the stop: drawn up to it, said in the legend."""
     _, results = short
     r = results["smc"]
-    logs = {k: getattr(r, k).copy() for k in ("q", "dq", "tau", "d", "d_hat", "s")}
-    for a in logs.values():
+    logs = {k: getattr(r, k).copy() for k in ("q", "dq", "tau", "d")}
+    signals = {k: v.copy() for k, v in r.signals.items()}
+    for a in (*logs.values(), *signals.values()):
         a[120:] = np.nan
-    stopped = dataclasses.replace(r, success=False, message="diverged", **logs)
+    stopped = dataclasses.replace(r, success=False, message="diverged", signals=signals, **logs)
     figs = plots.paper_figure_set({"smc": stopped, "smc_rbf": results["smc_rbf"]}, dpi=60)
     texts = _legend_texts(figs["fig8_torque.png"])
     assert "SMC (stopped early), 0.1 s mean" in texts  # the chattering torque, averaged

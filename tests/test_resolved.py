@@ -108,8 +108,10 @@ def everything(tmp_path: Path) -> Scenario:
                 viscous=(1.0, 2.0, 3.0, 4.0), coulomb=(10.0, 20.0, 30.0, 40.0), psi=psi, onset=1.0
             ),
             Efficiency(alpha=(0.9, 0.8, 0.7, 0.6), onset=2.0),
-            Friction(viscous=(0.5,) * 4, coulomb=(0.25,) * 4, psi=psi, onset=1.0),
-            Efficiency(alpha=(0.5,) * 4, onset=2.0),
+            Friction(
+                viscous=(0.5,) * 4, coulomb=(0.25,) * 4, psi=psi, onset=1.5, end=2.5, joints=(1, 3)
+            ),
+            Efficiency(alpha=(0.5,) * 4, onset=2.0, end=2.75, joints=(4,)),
         ),
         controllers={
             "smc_rbf": SMCParams(
@@ -216,7 +218,11 @@ def test_rerun_is_bit_for_bit(paper: Scenario, tmp_path: Path) -> None:
         assert a.success and a.status == "ok", a.message
         for f in dataclasses.fields(a):
             x, y = getattr(a, f.name), getattr(b, f.name)
-            if isinstance(x, np.ndarray):
+            if isinstance(x, dict):
+                assert x.keys() == y.keys(), f"{name}: {f.name}"
+                for k in x:
+                    assert np.array_equal(x[k], y[k]), f"{name}: {f.name}.{k}"
+            elif isinstance(x, np.ndarray):
                 assert np.array_equal(x, y), f"{name}: {f.name}"
             else:
                 assert x == y, f"{name}: {f.name}"

@@ -123,17 +123,3 @@ def test_scenario_show_round_trips(tmp_path):
     assert sc.name == "paper" and set(sc.controllers) == {"smc", "smc_rbf"}
     listed = _cli("scenario", "list")
     assert listed.returncode == 0 and listed.stdout.startswith("paper")
-
-
-def test_two_frictions_with_different_onsets_is_one_clear_error(tmp_path):
-    text = scenario_text("paper") + (
-        '\n[[faults]]\nkind = "friction"\nonset = 12.0\nviscous = 1.0\ncoulomb = 1.0\n'
-        "psi = [0.05, 0.05, 0.025, 0.35]\n"
-    )
-    path = tmp_path / "two.toml"
-    path.write_text(text)
-    with pytest.raises(ConfigError) as info:
-        load_scenario(path)
-    assert info.value.key == "faults" and "onset" in info.value.message
-    proc = _cli("run", str(path), "--no-figures", "--out", str(tmp_path / "o"))
-    assert proc.returncode == 2 and "Traceback" not in proc.stderr

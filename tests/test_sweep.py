@@ -409,24 +409,6 @@ def test_unreachable_base_scenario_names_its_file(tmp_path):
     assert info.value.source == str(scenario) and info.value.key == "reference"
 
 
-def test_faults_the_simulator_cannot_combine_fail_at_load(tmp_path):
-    path = _spec(tmp_path)
-    scenario = tmp_path / "short.toml"
-    psi = "[0.05, 0.05, 0.025, 0.35]"
-    second = f'[[faults]]\nkind = "friction"\nonset = 0.9\nviscous = 1\ncoulomb = 1\npsi = {psi}\n'
-    scenario.write_text(scenario.read_text() + second)
-    _rewrite(path, "friction_onset =", "# friction_onset =")
-    with pytest.raises(ConfigError) as info:  # two friction faults, two onsets
-        load_sweep(path)
-    assert info.value.source == str(scenario) and info.value.key == "faults"
-    # The base scenario is itself invalid (the scenario loader refuses it), so
-    # sweeping the friction onset does not rescue it.
-    _rewrite(path, "# friction_onset =", "friction_onset =")
-    with pytest.raises(ConfigError) as info:
-        load_sweep(path)
-    assert info.value.source == str(scenario) and info.value.key == "faults"
-
-
 def test_cli_bad_input_one_line_no_traceback(tmp_path):
     path = _bad(tmp_path, "runs = 8", "runs = -3")
     proc = _cli(str(path), "--out", str(tmp_path / "out"))

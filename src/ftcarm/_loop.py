@@ -1,36 +1,53 @@
-"""Compiled closed loop: controller step, plant step, and the sampled-data run.
+"""The closed loop, written once for a single run and for lanes of runs in lockstep.
 
 Sampled-data semantics (docs/paper.md §3.6, docs/integrator.md §2), with ``t_k = k Ts``,
 ``k = 0..N``:
 
     tau_k         = controller(t_k, q(t_k), dq(t_k), ref_k, state_k)
-    state_{k+1}   = controller state update (RBF weights, forward Euler over Ts)
+    state_{k+1}   = the controller's state update
     tau(t)        = tau_k            for t in [t_k, t_{k+1})   (zero-order hold)
-    plant         M q'' + C q' + G + tau_fric(t, q') = alpha(t) tau(t)
+    plant         M q'' + C q' + G + sum of fault forces(q, q') = actuator faults(tau(t))
 
-A fault with onset ``t_on`` acts for ``t >= t_on``; a hold interval that
-contains an onset is split there, so onsets need not fall on samples.
+A fault instance acts for ``onset <= t < end``; a hold interval that contains an onset
+or an end is split there, so they need not fall on samples.
 
 The plant is integrated over each hold interval with ``substeps`` steps of a
 Rosenbrock W-method (:data:`TABLEAUS`: ROS2 by default, Verwer et al. 1999,
-gamma = 1 + 1/√2; or ROS34PW2) whose W matrix carries only the stiff friction
-Jacobian ``D = diag(b + c/psi · sech²(dq/psi))``. ROS2 is second order for any
-W and L-stable for the exact one, so the stiff tanh friction (slope up to
-2000 N·m·s/rad) costs no step-size limit. docs/integrator.md has the
+gamma = 1 + 1/√2; or ROS34PW2) whose W matrix carries only the stiff Jacobian of the
+fault forces in q' (for friction ``D = diag(b + c/psi · sech²(dq/psi))``). ROS2 is
+second order for any W and L-stable for the exact one, so the stiff tanh friction
+(slope up to 2000 N·m·s/rad) costs no step-size limit. docs/integrator.md has the
 convergence study that picked the default (10 substeps, 1 ms).
 
-Every array is plain; the arm is a tuple ``(dh, mass, com, inertia, armature, gvec)``.
+**One source.** The kernels below are template pieces, not compiled here:
+:mod:`ftcarm._codegen` writes them into a generated module after the definitions they
+use, which it writes from the run's parts (docs/performance.md):
+
+- ``NJ`` joints, ``NL`` lanes, ``NS`` stages and the tableau ``TA, TC, TM, GAMMA``, as
+  constants, so that every joint, lane and stage loop has a compile-time trip count;
+- ``plant_dynamics(arm, q, dq, M, h, ws)``: M and ``C dq + G`` of every lane (generated
+  straight-line code, or the generic kernels of :mod:`ftcarm._dynamics` lane by lane);
+- ``nominal_terms(nom, q, dq, M, C, G, ws)``: what the controller needs of its arm;
+- ``controller_step`` and ``controller_signals``: the controller component's compiled law
+  (:mod:`ftcarm.controllers`);
+- ``fault_activity``, ``fault_force`` and ``fault_actuator``: the fault components present
+  (:mod:`ftcarm.faults`), dispatched at generation, not per step.
+
+Arrays are lane-major, the lane last: ``q[joint, lane]``. With ``NL = 1`` (a single run)
+the lane loops vanish at compile time and the code is the scalar loop; with ``NL = 32``
+the same lines run 32 runs side by side and the lane loops vectorize. A lane's results
+equal the single run's bit for bit (tests/test_lanes.py): the operations per lane are the
+same lines.
+
+The four inputs of a run (:mod:`ftcarm._model`): ``PlantModel`` (the plant arm and the
+fault instances, packed per kind), ``ControllerModel`` (the nominal arm, the packed
+parameters and the initial state), ``Settings`` (sample time, samples, substeps, limits)
+and ``Reference``; the kernel writes ``Outputs``. Every array has a leading run axis.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
-
-from ._dynamics import _INLINE, controller_terms_ws, make_workspace, mass_and_bias_ws
-
-_CACHE = True
-GAMMA = 1.0 + 1.0 / np.sqrt(2.0)
 
 # Status codes of a run.
 OK = 0
@@ -41,172 +58,16 @@ INTERRUPTED = 3  # the caller set ``stop[0]`` (Ctrl-C): the logs are incomplete
 PROGRESS_EVERY = 64  # samples between two writes of ``done`` (each write is a shared cache line)
 
 
-@njit(cache=_CACHE, inline=_INLINE)
-def cholesky(A, L, inv):
-    """Lower Cholesky factor of a small SPD matrix into ``L``, ``inv = 1 / diag(L)``;
-    False if not positive definite.
-
-    Hand-written because LAPACK via ``np.linalg`` costs more in call overhead
-    than a 4x4 factorization, and this runs 10^5 times per run. The reciprocal
-    diagonal turns the divisions of the factorization and of every solve into
-    multiplications: a division's latency is about three multiplications', and
-    these chains are what a plant step waits on.
-    """
-    n = A.shape[0]
-    for i in range(n):
-        for j in range(i + 1):
-            acc = A[i, j]
-            for k in range(j):
-                acc -= L[i, k] * L[j, k]
-            if i == j:
-                if not acc > 0.0:
-                    return False
-                d = np.sqrt(acc)
-                L[i, i] = d
-                inv[i] = 1.0 / d
-            else:
-                L[i, j] = acc * inv[j]
-    return True
-
-
-@njit(cache=_CACHE, inline=_INLINE)
-def cho_solve(L, inv, b, x):
-    """Solve ``L L^T x = b`` in place of ``x`` (``b`` and ``x`` may be the same array);
-    ``inv`` is ``1 / diag(L)`` from :func:`cholesky`."""
-    n = L.shape[0]
-    for i in range(n):
-        acc = b[i]
-        for k in range(i):
-            acc -= L[i, k] * x[k]
-        x[i] = acc * inv[i]
-    for i in range(n - 1, -1, -1):
-        acc = x[i]
-        for k in range(i + 1, n):
-            acc -= L[k, i] * x[k]
-        x[i] = acc * inv[i]
-
-
-# ---------------------------------------------------------------- controller
-
-
-@njit(cache=_CACHE)
-def rbf_hidden(q, qd, mu1, mu2, width, H):
-    """Hidden layer, eq. (6): h_j = exp(-(|q - mu1_j|² + |qd - mu2_j|²) / b²).
-
-    The centres come one column per neuron, ``mu1``, ``mu2`` (n, m), and the sums
-    run joint by joint over all neurons at once (in ``H``): contiguous loops the
-    compiler vectorizes, 1.55x faster than neuron by neuron at m = 100
-    (benchmarks/experiments/rbf_layout.py), with each neuron's sum in the same order.
-    """
-    n, m = mu1.shape
-    inv_b2 = 1.0 / (width * width)
-    for j in range(m):
-        H[j] = 0.0
-    for i in range(n):
-        qi = q[i]
-        qdi = qd[i]
-        for j in range(m):
-            d1 = qi - mu1[i, j]
-            d2 = qdi - mu2[i, j]
-            H[j] += d1 * d1 + d2 * d2
-    for j in range(m):
-        H[j] = np.exp(-H[j] * inv_b2)
-
-
-@njit(cache=_CACHE)
-def make_controller_workspace(n, m):
-    """Scratch for :func:`smc_rbf_step_ws`: dynamics workspace, M, C, G, H, a, v."""
-    return (make_workspace(n), np.empty((n, n)), np.empty((n, n)), np.empty(n), np.empty(m),
-            np.empty(n), np.empty(n))  # fmt: skip
-
-
-@njit(cache=_CACHE)
-def smc_rbf_step(nom, lam, kgain, eta, mu1, mu2, width, gain, leak, law_sign, ts,
-                 q, dq, qd, dqd, ddqd, W, tau, d_hat, s, W_next):  # fmt: skip
-    """:func:`smc_rbf_step_ws` with its own scratch (for calls from Python)."""
-    cws = make_controller_workspace(q.shape[0], mu1.shape[1])
-    smc_rbf_step_ws(nom, lam, kgain, eta, mu1, mu2, width, gain, leak, law_sign, ts,
-                    q, dq, qd, dqd, ddqd, W, tau, d_hat, s, W_next, cws)  # fmt: skip
-
-
-@njit(cache=_CACHE)
-def smc_rbf_step_ws(nom, lam, kgain, eta, mu1, mu2, width, gain, leak, law_sign, ts,
-                    q, dq, qd, dqd, ddqd, W, tau, d_hat, s, W_next, cws):  # fmt: skip
-    """One sample of SMC (eqs. 10, 13-15) plus the RBF estimate (eqs. 6-9, 21).
-
-    ``u = M(q)(ddqd - lam de) + C(q, dq)(dqd - lam e) - k s + G(q) - eta sign(s) + W^T H``
-    with ``e = q - qd``, ``s = de + lam e``. Plain SMC is this with zero
-    neurons (``mu1.shape[1] == 0``), so ``D̂ = 0``. The centres ``mu1``, ``mu2`` are
-    (n, m), one column per neuron.
-
-    Adaptation, forward Euler over ``ts``:
-    ``W_next = W - ts gain (law_sign H s^T + leak |s| W)``; ``law_sign = +1`` is
-    the Lyapunov-consistent law of docs/paper.md §3.4, ``-1`` the sign printed as eq. (9).
-    ``C`` is the full Christoffel-form Coriolis matrix of the nominal arm.
-    """
-    n = q.shape[0]
-    m = mu1.shape[1]
-    dh, mass, com, inertia, armature, gvec = nom
-    ws, M, C, G, H, a, v = cws
-    controller_terms_ws(dh, mass, com, inertia, armature, gvec, q, dq, M, C, G, ws)
-    for i in range(n):
-        e = q[i] - qd[i]
-        de = dq[i] - dqd[i]
-        s[i] = de + lam[i] * e
-        a[i] = ddqd[i] - lam[i] * de
-        v[i] = dqd[i] - lam[i] * e
-    rbf_hidden(q, qd, mu1, mu2, width, H)
-    snorm = 0.0
-    for i in range(n):
-        snorm += s[i] * s[i]
-    snorm = np.sqrt(snorm)
-    for i in range(n):
-        acc = G[i] - kgain[i] * s[i]
-        for j in range(n):
-            acc += M[i, j] * a[j] + C[i, j] * v[j]
-        sg = 0.0
-        if s[i] > 0.0:
-            sg = 1.0
-        elif s[i] < 0.0:
-            sg = -1.0
-        acc -= eta[i] * sg
-        est = 0.0
-        for j in range(m):
-            est += W[j, i] * H[j]
-        d_hat[i] = est
-        tau[i] = acc + est
-    for j in range(m):
-        for i in range(n):
-            W_next[j, i] = W[j, i] - ts * gain * (law_sign * H[j] * s[i] + leak * snorm * W[j, i])
-
-
-# ---------------------------------------------------------------- plant
-
-
-@njit(cache=_CACHE, inline=_INLINE)
-def plant_force(plant, q, dq, tau_eff, fb, fc, fpsi, friction_on, M, F, D, ws):
-    """M(q), the force ``F = alpha tau - C dq - G - tau_fric`` and the friction slope ``D``."""
-    dh, mass, com, inertia, armature, gvec = plant
-    mass_and_bias_ws(dh, mass, com, inertia, armature, gvec, q, dq, M, F, ws)
-    n = q.shape[0]
-    for i in range(n):
-        F[i] = tau_eff[i] - F[i]
-        if friction_on:
-            th = np.tanh(dq[i] / fpsi[i])
-            F[i] -= fb[i] * dq[i] + fc[i] * th
-            D[i] = fb[i] + fc[i] / fpsi[i] * (1.0 - th * th)
-        else:
-            D[i] = 0.0
-
-
 # ---------------------------------------------------------------- Rosenbrock-W family
 #
 # Transformed form (Hairer & Wanner, Solving ODEs II, IV.7 (7.25)): with
 # W = I/(h gamma) - J,
 #     W u_i = f(x + sum_{j<i} a_ij u_j) + sum_{j<i} (c_ij / h) u_j,   x' = x + sum_i m_i u_i.
-# J carries only the friction slope, so the velocity block of W u = r reads
+# J carries only the fault forces' slope in q', so the velocity block of W u = r reads
 #     (M0/(h gamma) + D0) u_v = M0 r_v,   u_q = h gamma (r_q + u_v),
 # and f_v = M(q_i)^{-1} F_i at each stage.
+
+GAMMA = 1.0 + 1.0 / np.sqrt(2.0)
 
 
 def _transformed(alpha, Gamma, b):
@@ -249,20 +110,71 @@ TABLEAUS = {
 """Plant integrators by name: the transformed tableau (a, c, m, gamma)."""
 
 
-@njit(cache=_CACHE)
-def make_rosenbrock_workspace(n, stages):
-    """Scratch for :func:`rosenbrock_step_ws`."""
-    return (make_workspace(n), np.empty((n, n)), np.empty((n, n)), np.empty((n, n)),
-            np.empty((2 * stages, n)), np.empty((8, n)))  # fmt: skip
+# ---------------------------------------------------------------- template pieces
+#
+# Names used here and defined by the generated module: NJ, NL, NS, TA, TC, TM, GAMMA,
+# plant_dynamics, make_dynamics_workspace, nominal_terms, make_nominal_workspace,
+# controller_step, CONTROLLER_WORKSPACE, fault_activity, fault_instances, fault_force,
+# fault_actuator, and Numba's njit. Every piece is decorated there (see _codegen.PIECES).
+
+# fmt: off
+# ruff: noqa: F821
 
 
-@njit(cache=_CACHE)
-def rosenbrock_step_ws(plant, q, dq, tau_eff, fb, fc, fpsi, friction_on, h, q_out, dq_out,
-                       rws, ta, tc, tm, gamma):  # fmt: skip
-    """One step of a Rosenbrock-W method given by its transformed tableau; False on failure."""
-    n = q.shape[0]
-    s = tm.shape[0]
-    ws, M0, Wf, Mi, U, vec = rws
+def cholesky(A, Lf, inv, ok):
+    """Lower Cholesky factor per lane into ``Lf`` (may be ``A``), ``inv = 1 / diag``;
+    ``ok[ln]`` cleared where not positive definite.
+
+    Hand-written because LAPACK via ``np.linalg`` costs more in call overhead than a
+    4x4 factorization, and this runs 10^5 times per run. The reciprocal diagonal turns
+    the divisions of the factorization and of every solve into multiplications: a
+    division's latency is about three multiplications', and these chains are what a
+    plant step waits on.
+    """
+    for i in range(NJ):
+        for j in range(i + 1):
+            for ln in range(NL):
+                acc = A[i, j, ln]
+                for k in range(j):
+                    acc -= Lf[i, k, ln] * Lf[j, k, ln]
+                if i == j:
+                    if not acc > 0.0:
+                        ok[ln] = False
+                        acc = 1.0  # any positive value: the lane's step is discarded
+                    d = np.sqrt(acc)
+                    Lf[i, i, ln] = d
+                    inv[i, ln] = 1.0 / d
+                else:
+                    Lf[i, j, ln] = acc * inv[j, ln]
+
+
+def cho_solve(Lf, inv, b, x):
+    """Solve ``Lf Lf^T x = b`` per lane (``b`` and ``x`` may be the same array)."""
+    for i in range(NJ):
+        for ln in range(NL):
+            acc = b[i, ln]
+            for k in range(i):
+                acc -= Lf[i, k, ln] * x[k, ln]
+            x[i, ln] = acc * inv[i, ln]
+    for i in range(NJ - 1, -1, -1):
+        for ln in range(NL):
+            acc = x[i, ln]
+            for k in range(i + 1, NJ):
+                acc -= Lf[k, i, ln] * x[k, ln]
+            x[i, ln] = acc * inv[i, ln]
+
+
+def make_step_workspace():
+    """Scratch of :func:`rosenbrock_step`: M0, W, M(q_i), the stages, vectors, 1/h."""
+    return (np.empty((NJ, NJ, NL)), np.empty((NJ, NJ, NL)), np.empty((NJ, NJ, NL)),
+            np.empty((2 * NS, NJ, NL)), np.empty((8, NJ, NL)), np.empty((2, NL)),
+            make_dynamics_workspace())
+
+
+def rosenbrock_step(plant, runs, q, dq, tau_app, act, h, q_out, dq_out, ok, sws):
+    """One Rosenbrock-W step per lane, each lane with its own ``h``; ``ok[ln]`` cleared
+    where a matrix was not positive definite. Lane ``ln`` is run ``runs[ln]``."""
+    M0, Wf, Mi, U, vec, inv_h, dws = sws
     F = vec[0]
     D = vec[1]
     qi = vec[2]
@@ -271,255 +183,291 @@ def rosenbrock_step_ws(plant, q, dq, tau_eff, fb, fc, fpsi, friction_on, h, q_ou
     rhs = vec[5]
     inv_w = vec[6]  # 1 / diag of W's factor
     inv_m = vec[7]  # 1 / diag of M(q_i)'s factor
-    hg = h * gamma
-    inv_hg = 1.0 / hg
-    inv_h = 1.0 / h
-    for i in range(s):
-        for r in range(n):
-            acc_q = q[r]
-            acc_v = dq[r]
-            for j in range(i):
-                acc_q += ta[i, j] * U[j, r]
-                acc_v += ta[i, j] * U[s + j, r]
-            qi[r] = acc_q
-            dqi[r] = acc_v
-        # One call site, so the inlined dynamics are compiled once.
-        plant_force(plant, qi, dqi, tau_eff, fb, fc, fpsi, friction_on, Mi, F, D, ws)
-        if i == 0:
-            for r in range(n):
-                for c in range(n):
-                    M0[r, c] = Mi[r, c]
-                    Wf[r, c] = Mi[r, c] * inv_hg
-                Wf[r, r] += D[r]
-            if not cholesky(Wf, Wf, inv_w):
-                return False
-            for r in range(n):
-                rhs[r] = F[r]  # M0 f_v = F0
-        else:
-            if not cholesky(Mi, Mi, inv_m):
-                return False
-            cho_solve(Mi, inv_m, F, fv)
-            for r in range(n):
-                acc = fv[r]
+    for ln in range(NL):
+        inv_h[0, ln] = 1.0 / (h[ln] * GAMMA)
+        inv_h[1, ln] = 1.0 / h[ln]
+    for i in range(NS):
+        for r in range(NJ):
+            for ln in range(NL):
+                acc_q = q[r, ln]
+                acc_v = dq[r, ln]
                 for j in range(i):
-                    acc += tc[i, j] * inv_h * U[s + j, r]
-                fv[r] = acc
-            for r in range(n):
-                acc = 0.0
-                for c in range(n):
-                    acc += M0[r, c] * fv[c]
-                rhs[r] = acc
+                    acc_q += TA[i, j] * U[j, r, ln]
+                    acc_v += TA[i, j] * U[NS + j, r, ln]
+                qi[r, ln] = acc_q
+                dqi[r, ln] = acc_v
+        # F = faulty actuators' torque - C dq - G - fault forces; D = the forces' slope
+        plant_dynamics(plant.arm, runs, qi, dqi, Mi, F, dws)
+        for r in range(NJ):
+            for ln in range(NL):
+                f, slope = fault_force(plant.faults, runs[ln], act, ln, r, qi[r, ln], dqi[r, ln])
+                F[r, ln] = (tau_app[r, ln] - F[r, ln]) - f
+                D[r, ln] = slope
+        if i == 0:
+            for r in range(NJ):
+                for c in range(NJ):
+                    for ln in range(NL):
+                        M0[r, c, ln] = Mi[r, c, ln]
+                        Wf[r, c, ln] = Mi[r, c, ln] * inv_h[0, ln]
+                for ln in range(NL):
+                    Wf[r, r, ln] += D[r, ln]
+            cholesky(Wf, Wf, inv_w, ok)
+            for r in range(NJ):
+                for ln in range(NL):
+                    rhs[r, ln] = F[r, ln]  # M0 f_v = F0
+        else:
+            cholesky(Mi, Mi, inv_m, ok)
+            cho_solve(Mi, inv_m, F, fv)
+            for r in range(NJ):
+                for ln in range(NL):
+                    acc = fv[r, ln]
+                    for j in range(i):
+                        acc += TC[i, j] * inv_h[1, ln] * U[NS + j, r, ln]
+                    fv[r, ln] = acc
+            for r in range(NJ):
+                for ln in range(NL):
+                    acc = 0.0
+                    for c in range(NJ):
+                        acc += M0[r, c, ln] * fv[c, ln]
+                    rhs[r, ln] = acc
         cho_solve(Wf, inv_w, rhs, rhs)  # u_v
-        for r in range(n):
-            rq = dqi[r]
-            for j in range(i):
-                rq += tc[i, j] * inv_h * U[j, r]
-            U[s + i, r] = rhs[r]
-            U[i, r] = hg * (rq + rhs[r])
-    for r in range(n):
-        acc_q = q[r]
-        acc_v = dq[r]
-        for i in range(s):
-            acc_q += tm[i] * U[i, r]
-            acc_v += tm[i] * U[s + i, r]
-        q_out[r] = acc_q
-        dq_out[r] = acc_v
-    return True
+        for r in range(NJ):
+            for ln in range(NL):
+                rq = dqi[r, ln]
+                for j in range(i):
+                    rq += TC[i, j] * inv_h[1, ln] * U[j, r, ln]
+                U[NS + i, r, ln] = rhs[r, ln]
+                U[i, r, ln] = (h[ln] * GAMMA) * (rq + rhs[r, ln])
+    for r in range(NJ):
+        for ln in range(NL):
+            acc_q = q[r, ln]
+            acc_v = dq[r, ln]
+            for i in range(NS):
+                acc_q += TM[i] * U[i, r, ln]
+                acc_v += TM[i] * U[NS + i, r, ln]
+            q_out[r, ln] = acc_q
+            dq_out[r, ln] = acc_v
 
 
-_ROS2 = TABLEAUS["ros2"]
+def run_chunk(plant, ctrl, sim, ref, out, stop, done, b0, nl):
+    """Runs ``b0 .. b0 + nl - 1`` (``nl <= NL``; they share Ts, samples and substeps) in
+    lockstep, one per lane; lanes past ``nl`` copy run ``b0`` and are never written.
 
-
-@njit(cache=_CACHE)
-def plant_step(plant, q, dq, tau_eff, fb, fc, fpsi, friction_on, h, q_out, dq_out):
-    """One ROS2 step with its own scratch (for calls from Python and tests)."""
-    ta, tc, tm, gamma = _ROS2
-    rws = make_rosenbrock_workspace(q.shape[0], tm.shape[0])
-    return rosenbrock_step_ws(plant, q, dq, tau_eff, fb, fc, fpsi, friction_on, h, q_out, dq_out,
-                              rws, ta, tc, tm, gamma)  # fmt: skip
-
-
-# ---------------------------------------------------------------- the run
-
-
-@njit(cache=_CACHE, nogil=True)
-def run_loop(
-    plant,
-    nom,
-    ts,
-    n_samples,
-    substeps,
-    qd,
-    dqd,
-    ddqd,
-    q0,
-    dq0,
-    fric_onset,
-    fb,
-    fc,
-    fpsi,
-    eff_onset,
-    alpha,
-    lam,
-    kgain,
-    eta,
-    mu1,
-    mu2,
-    width,
-    gain,
-    leak,
-    law_sign,
-    max_speed,
-    max_error,
-    ta,
-    tc,
-    tm,
-    gamma,
-    out_q,
-    out_dq,
-    out_tau,
-    out_d,
-    out_dhat,
-    out_s,
-    W,
-    stop,
-    done,
-):
-    """Run ``n_samples`` controller samples (t_0 .. t_{n_samples-1}); logs at each sample.
-
-    ``W`` holds the initial RBF weights and is left holding the final ones.
-    Returns ``(status, k, joint)``: the sample and joint where a run failed, or
-    ``(OK, n_samples - 1, -1)``. Logs past a failure are NaN.
-
-    ``stop`` and ``done`` are one-element int64 arrays shared with the caller,
-    which runs this (``nogil``) in a thread of its own: a non-zero ``stop[0]``
-    ends the run at the next sample with status :data:`INTERRUPTED`, and
-    ``done[0]`` counts the samples finished (every :data:`PROGRESS_EVERY`).
+    Writes every sample of ``out`` for these runs (NaN after a failure), each run's final
+    controller state, status, failing sample and joint. ``stop`` is shared with the
+    caller: a non-zero ``stop[0]`` ends the runs at the next sample with status
+    :data:`INTERRUPTED`; ``done[b]`` counts run b's finished samples (every
+    :data:`PROGRESS_EVERY`).
     """
-    n = q0.shape[0]
-    q = q0.copy()
-    dq = dq0.copy()
-    W_next = W.copy()
-    tau = np.empty(n)
-    tau_eff = np.empty(n)
-    qn = np.empty(n)
-    dqn = np.empty(n)
-    status = OK
-    fail_k = n_samples - 1
-    fail_joint = -1
-    cws = make_controller_workspace(n, mu1.shape[1])
-    rws = make_rosenbrock_workspace(n, tm.shape[0])
+    ts = sim.ts[b0]
+    n_samples = sim.n_samples[b0]
+    substeps = sim.substeps[b0]
+    n_inst = out.faults.shape[2]
+    X = ctrl.state0.shape[1]
+    sws = make_step_workspace()
+    nws = make_nominal_workspace()
+    cw = np.empty(CONTROLLER_WORKSPACE(NJ, ctrl.params[b0], X))
+    q = np.empty((NJ, NL))
+    dq = np.zeros((NJ, NL))
+    qn = np.empty((NJ, NL))
+    dqn = np.empty((NJ, NL))
+    tau_l = np.empty((NJ, NL))
+    tau_app = np.empty((NJ, NL))
+    h = np.ones(NL)
+    act = np.zeros((NL, n_inst), dtype=np.bool_)
+    moving = np.zeros(NL, dtype=np.bool_)  # lanes integrating the current segment
+    ok = np.ones(NL, dtype=np.bool_)
+    alive = np.zeros(NL, dtype=np.bool_)
+    seg_start = np.empty(NL)
+    seg_end = np.empty(NL)
+    qs = np.empty(NJ)
+    dqs = np.empty(NJ)
+    tau = np.empty(NJ)
+    M = np.empty((NJ, NJ))
+    C = np.empty((NJ, NJ))
+    G = np.empty(NJ)
+    x = np.empty((NL, X))
+    x_next = np.empty(X)
+    runs = np.empty(NL, dtype=np.int64)
+    for ln in range(NL):
+        b = b0 + min(ln, nl - 1)
+        runs[ln] = b
+        for i in range(NJ):
+            q[i, ln] = ref.q[ref.index[b], 0, i]
+        for j in range(X):
+            x[ln, j] = ctrl.state0[b, j]
+    for ln in range(nl):
+        b = b0 + ln
+        alive[ln] = True
+        out.status[b] = OK
+        out.fail_k[b] = n_samples - 1
+        out.fail_joint[b] = -1
     for k in range(n_samples):
         t = k * ts
         if stop[0] != 0:
-            status = INTERRUPTED
-            fail_k = k
+            for ln in range(nl):
+                if alive[ln]:
+                    out.status[b0 + ln] = INTERRUPTED
+                    out.fail_k[b0 + ln] = k
+                    alive[ln] = False
             break
         if k % PROGRESS_EVERY == 0:
-            done[0] = k
-        # --- check the state, then sample the controller
-        for i in range(n):
-            if not (np.isfinite(q[i]) and np.isfinite(dq[i])):
-                status = NONFINITE
-                fail_joint = i
-                break
-            if abs(dq[i]) > max_speed or abs(q[i] - qd[k, i]) > max_error:
-                status = DIVERGED
-                fail_joint = i
-                break
-        if status != OK:
-            fail_k = k
-            break
-        smc_rbf_step_ws(
-            nom, lam, kgain, eta, mu1, mu2, width, gain, leak, law_sign, ts,
-            q, dq, qd[k], dqd[k], ddqd[k], W, tau, out_dhat[k], out_s[k], W_next, cws,
-        )  # fmt: skip
-        W[:, :] = W_next
-        fric_now = t >= fric_onset
-        eff_now = t >= eff_onset
-        for i in range(n):
-            out_q[k, i] = q[i]
-            out_dq[k, i] = dq[i]
-            out_tau[k, i] = tau[i]
-            # lumped uncertainty, eq. (2): d = tau_fric - (alpha - 1) tau, at t_k+
-            d = 0.0
-            if fric_now:
-                d += fb[i] * dq[i] + fc[i] * np.tanh(dq[i] / fpsi[i])
-            if eff_now:
-                d -= (alpha[i] - 1.0) * tau[i]
-            out_d[k, i] = d
+            for ln in range(nl):
+                done[b0 + ln] = k
+        # --- per lane: check the state, sample the controller, log
+        for ln in range(nl):
+            if not alive[ln]:
+                continue
+            b = b0 + ln
+            r = ref.index[b]
+            for i in range(NJ):
+                qs[i] = q[i, ln]
+                dqs[i] = dq[i, ln]
+            for i in range(NJ):
+                if not (np.isfinite(qs[i]) and np.isfinite(dqs[i])):
+                    out.status[b] = NONFINITE
+                    out.fail_joint[b] = i
+                    break
+                if abs(dqs[i]) > sim.max_speed[b] or abs(qs[i] - ref.q[r, k, i]) > sim.max_error[b]:
+                    out.status[b] = DIVERGED
+                    out.fail_joint[b] = i
+                    break
+            if out.status[b] != OK:
+                out.fail_k[b] = k
+                alive[ln] = False
+                continue
+            nom = (ctrl.nom.dh[b], ctrl.nom.mass[b], ctrl.nom.com[b], ctrl.nom.inertia[b],
+                   ctrl.nom.armature[b], ctrl.nom.gvec[b])
+            nominal_terms(nom, qs, dqs, M, C, G, nws)
+            controller_step(ctrl.params[b], x[ln], ts, t, qs, dqs, ref.q[r, k], ref.dq[r, k],
+                            ref.ddq[r, k], M, C, G, tau, x_next, out.signals[b, k], cw)
+            for j in range(X):
+                x[ln, j] = x_next[j]
+            fault_activity(plant, b, t, act, ln)
+            for g in range(n_inst):
+                out.faults[b, k, g] = 1 if act[ln, g] else 0
+            for i in range(NJ):
+                out.q[b, k, i] = qs[i]
+                out.dq[b, k, i] = dqs[i]
+                out.tau[b, k, i] = tau[i]
+                tau_l[i, ln] = tau[i]
+                # lumped uncertainty, eq. (2): M q'' + C q' + G = tau - d, at t_k+
+                f, _slope = fault_force(plant.faults, b, act, ln, i, qs[i], dqs[i])
+                out.d[b, k, i] = f - (fault_actuator(plant.faults, b, act, ln, i, tau[i]) - tau[i])
         if k == n_samples - 1:
             break
-        # --- hold tau over [t, t + ts), split at fault onsets inside it
+        # --- hold tau over [t, t + ts), split at the fault onsets and ends inside it
         t_end = (k + 1) * ts
-        seg_start = t
-        while seg_start < t_end:
-            seg_end = t_end
-            if seg_start < fric_onset < seg_end:
-                seg_end = fric_onset
-            if seg_start < eff_onset < seg_end:
-                seg_end = eff_onset
-            fric_on = seg_start >= fric_onset
-            eff_on = seg_start >= eff_onset
-            for i in range(n):
-                tau_eff[i] = alpha[i] * tau[i] if eff_on else tau[i]
-            h = (seg_end - seg_start) / substeps
-            for _ in range(substeps):
-                if not rosenbrock_step_ws(plant, q, dq, tau_eff, fb, fc, fpsi, fric_on, h, qn, dqn,
-                                          rws, ta, tc, tm, gamma):  # fmt: skip
-                    status = NONFINITE
-                    break
-                q[:] = qn
-                dq[:] = dqn
-            if status != OK:
+        for ln in range(NL):
+            seg_start[ln] = t
+        while True:
+            any_moving = False
+            for ln in range(NL):
+                b = runs[ln]
+                moving[ln] = alive[ln] and seg_start[ln] < t_end
+                if not moving[ln]:
+                    h[ln] = 1.0  # any finite step: the lane's results are discarded
+                    continue
+                any_moving = True
+                s0 = seg_start[ln]
+                e = t_end
+                for j in range(plant.events.shape[1]):
+                    ev = plant.events[b, j]
+                    if s0 < ev < e:
+                        e = ev
+                seg_end[ln] = e
+                fault_activity(plant, b, s0, act, ln)
+                for i in range(NJ):
+                    tau_app[i, ln] = fault_actuator(plant.faults, b, act, ln, i, tau_l[i, ln])
+                h[ln] = (e - s0) / substeps
+            if not any_moving:
                 break
-            seg_start = seg_end
-        if status != OK:
-            fail_k = k + 1
-            fail_joint = 0
-            break
-    if status != OK:
-        for kk in range(fail_k, n_samples):
-            for i in range(n):
-                out_q[kk, i] = np.nan
-                out_dq[kk, i] = np.nan
-                out_tau[kk, i] = np.nan
-                out_d[kk, i] = np.nan
-                out_dhat[kk, i] = np.nan
-                out_s[kk, i] = np.nan
-    else:
-        done[0] = n_samples
-    return status, fail_k, fail_joint
+            for _ in range(substeps):
+                for ln in range(NL):
+                    ok[ln] = True
+                rosenbrock_step(plant, runs, q, dq, tau_app, act, h, qn, dqn, ok, sws)
+                for ln in range(NL):
+                    if not moving[ln]:
+                        continue
+                    if ok[ln]:
+                        for i in range(NJ):
+                            q[i, ln] = qn[i, ln]
+                            dq[i, ln] = dqn[i, ln]
+                    else:
+                        b = b0 + ln
+                        out.status[b] = NONFINITE
+                        out.fail_k[b] = k + 1
+                        out.fail_joint[b] = 0
+                        alive[ln] = False
+                        moving[ln] = False
+            for ln in range(NL):
+                if moving[ln]:
+                    seg_start[ln] = seg_end[ln]
+    for ln in range(nl):
+        b = b0 + ln
+        for j in range(X):
+            out.state[b, j] = x[ln, j]
+        if out.status[b] != OK:
+            for kk in range(out.fail_k[b], n_samples):
+                for i in range(NJ):
+                    out.q[b, kk, i] = np.nan
+                    out.dq[b, kk, i] = np.nan
+                    out.tau[b, kk, i] = np.nan
+                    out.d[b, kk, i] = np.nan
+                for si in range(out.signals.shape[2]):
+                    for i in range(NJ):
+                        out.signals[b, kk, si, i] = np.nan
+        else:
+            done[b] = n_samples
 
 
-@njit(cache=_CACHE, parallel=True, nogil=True)
-def run_batch(
-    plant, nom, ts, n_samples, substeps, qd, dqd, ddqd, ref,
-    fric_onset, fb, fc, fpsi, eff_onset, alpha,
-    lam, kgain, eta, mu1, mu2, width, gain, leak, law_sign, max_speed, max_error,
-    ta, tc, tm, gamma,
-    out_q, out_dq, out_tau, out_d, out_dhat, out_s, W, status, fail_k, fail_joint, stop, done,
-):  # fmt: skip
-    """:func:`run_loop` over a batch, in parallel: every argument gains a leading axis B.
+def controller_sample(nom, params, x, ts, t, q, dq, qd, dqd, ddqd, tau, x_next, signals):
+    """One controller sample from Python (:meth:`ftcarm.controllers.Controller.step`):
+    the nominal terms and the law, exactly as :func:`run_chunk` calls them."""
+    M = np.empty((NJ, NJ))
+    C = np.empty((NJ, NJ))
+    G = np.empty(NJ)
+    nominal_terms(nom, q, dq, M, C, G, make_nominal_workspace())
+    cw = np.empty(CONTROLLER_WORKSPACE(NJ, params, x.shape[0]))
+    controller_step(params, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, cw)
 
-    ``plant`` and ``nom`` are tuples of stacked arm arrays; ``qd`` etc. are
-    (R, N, n), the R distinct references with N the longest run, and run b follows
-    ``qd[ref[b]]``, using its first ``n_samples[b]`` rows. ``stop`` is shared by
-    every run, ``done`` is (B,): run b's finished samples.
-    """
-    for b in prange(ts.shape[0]):
-        pb = (plant[0][b], plant[1][b], plant[2][b], plant[3][b], plant[4][b], plant[5][b])
-        nb = (nom[0][b], nom[1][b], nom[2][b], nom[3][b], nom[4][b], nom[5][b])
-        nk = n_samples[b]
-        st, k, j = run_loop(
-            pb, nb, ts[b], nk, substeps[b], qd[ref[b], :nk], dqd[ref[b], :nk],
-            ddqd[ref[b], :nk], qd[ref[b], 0].copy(), np.zeros(qd.shape[2]),
-            fric_onset[b], fb[b], fc[b], fpsi[b], eff_onset[b], alpha[b],
-            lam[b], kgain[b], eta[b], mu1[b], mu2[b], width[b], gain[b], leak[b], law_sign[b],
-            max_speed[b], max_error[b], ta, tc, tm, gamma,
-            out_q[b, :nk], out_dq[b, :nk], out_tau[b, :nk], out_d[b, :nk], out_dhat[b, :nk],
-            out_s[b, :nk], W[b], stop, done[b : b + 1],
-        )  # fmt: skip
-        status[b] = st
-        fail_k[b] = k
-        fail_joint[b] = j
+
+def plant_sample(plant, q, dq, tau, t, h, q_out, dq_out):
+    """One plant step of one run from Python (tests, benchmarks): the faults active at
+    ``t`` act on ``tau`` held over ``h``; False where a matrix was not positive definite."""
+    act = np.zeros((NL, fault_instances(plant.faults)), dtype=np.bool_)
+    fault_activity(plant, 0, t, act, 0)
+    qq = np.empty((NJ, NL))
+    dd = np.empty((NJ, NL))
+    ta = np.empty((NJ, NL))
+    for i in range(NJ):
+        for ln in range(NL):
+            qq[i, ln] = q[i]
+            dd[i, ln] = dq[i]
+            ta[i, ln] = fault_actuator(plant.faults, 0, act, 0, i, tau[i])
+    hh = np.full(NL, h)
+    ok = np.ones(NL, dtype=np.bool_)
+    qn = np.empty((NJ, NL))
+    dqn = np.empty((NJ, NL))
+    runs = np.zeros(NL, dtype=np.int64)
+    rosenbrock_step(plant, runs, qq, dd, ta, act, hh, qn, dqn, ok, make_step_workspace())
+    for i in range(NJ):
+        q_out[i] = qn[i, 0]
+        dq_out[i] = dqn[i, 0]
+    return ok[0]
+
+
+# fmt: on
+
+PIECES = (
+    ("cholesky", "inline"),
+    ("cho_solve", "inline"),
+    ("make_step_workspace", "inline"),
+    ("rosenbrock_step", "inline"),
+    ("run_chunk", "nogil"),
+    ("controller_sample", ""),
+    ("plant_sample", ""),
+)
+"""The template's pieces in the order the generated module defines them, each with how it
+is compiled: ``inline`` (Numba-level, into its one caller) or ``nogil`` (the entry point,
+run in threads of the caller's: :func:`ftcarm.simulator.run_chunks`)."""

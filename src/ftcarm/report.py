@@ -91,8 +91,8 @@ def read_results(folder: str | Path) -> RunFolder:
 
 
 def read_csv(path: Path, scenario: Any, controller: str) -> SimResult:
-    """One controller's CSV (:func:`write_csv`) back as a SimResult (``s`` and ``W_final``
-    are not in the CSV: zeros and an empty array)."""
+    """One controller's CSV (:func:`write_csv`) back as a SimResult (``s`` and the final
+    state are not in the CSV: zeros and an empty array)."""
     n = scenario.arm.n
     try:
         data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
@@ -106,7 +106,8 @@ def read_csv(path: Path, scenario: Any, controller: str) -> SimResult:
     return SimResult(
         scenario=scenario.name, controller=controller, t=data[:, 0], q=cols["q"], dq=cols["dq"],
         q_ref=cols["q_ref"], dq_ref=np.full_like(cols["q"], np.nan), tau=cols["tau"],
-        d=cols["d"], d_hat=cols["d_hat"], s=np.zeros_like(cols["q"]), W_final=np.empty(0),
+        d=cols["d"], signals={"d_hat": cols["d_hat"], "s": np.zeros_like(cols["q"])},
+        state_final=np.empty(0),
         success=bool(np.all(np.isfinite(cols["q"]))), message="read from " + path.name,
         phases=scenario.phases(),
     )  # fmt: skip

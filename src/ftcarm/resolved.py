@@ -23,11 +23,14 @@ from __future__ import annotations
 import operator
 import re
 from collections.abc import Iterable
+from typing import Any
 
+import numpy as np
+
+from . import components
 from ._toml import builtin_names, parse, toml_string
 from .arm import Arm, load_arm
-from .controllers import SMCParams
-from .faults import Efficiency, Fault, Friction
+from .faults import Fault
 from .reference import CosineLine
 from .scenario import Scenario
 from .sweep import Distribution, Fixed, Grid, LogUniform, SweepSpec, Uniform
@@ -130,40 +133,30 @@ def _scenario(sc: Scenario, arm: str) -> str:
 
 
 def _fault(f: Fault) -> list[str]:
-    if isinstance(f, Friction):
-        values = [("viscous", f.viscous), ("coulomb", f.coulomb), ("psi", f.psi)]
-    elif isinstance(f, Efficiency):
-        values = [("alpha", f.alpha)]
-    else:
-        raise TypeError(f"cannot write a {type(f).__name__} fault")
-    head = [f"kind = {toml_string(f.kind)}", f"onset = {_num(f.onset)}"]
-    return head + [f"{key} = {_vec(v)}" for key, v in values]
+    """Every field of the fault (its component's declarations), its kind first."""
+    return [f"kind = {toml_string(f.kind)}", *components.params_toml(f, "faults")]
 
 
-def _controller(name: str, p: SMCParams) -> list[str]:
-    # The two registry types differ only in the RBF network (controllers.REGISTRY).
-    kind = "smc" if p.rbf is None else "smc_rbf"
-    lines = [
-        f"type = {toml_string(kind)}",
-        f"lambda = {_vec(p.lam)}",
-        f"eta = {_vec(p.eta)}",
-        f"k = {_vec(p.k)}",
+def _controller(name: str, p: Any) -> list[str]:
+    """``type`` and every field of the controller's parameters, sub-tables after."""
+    return [
+        f"type = {toml_string(p.kind)}",
+        *components.params_toml(p, f"controllers.{_key(name)}"),
     ]
-    if p.rbf is not None:
-        r = p.rbf
-        lines += [
-            "",
-            f"[controllers.{_key(name)}.rbf]",
-            f"neurons = {_int(r.neurons)}",
-            f"width = {_num(r.width)}",
-            f"gain = {_num(r.gain)}",
-            f"leakage = {_num(r.leakage)}",
-            f"law = {toml_string(r.law)}",
-            f"centers = {toml_string(r.centers)}",
-            f"center_value = {_num(r.center_value)}",
-            f"spread = {_num(r.spread)}",
-        ]
-    return lines
+
+
+def toml_value(v: Any) -> str:
+    """A parameter value as TOML: a float that reads back exactly, an integer, a string, or
+    a list of them."""
+    if isinstance(v, str):
+        return toml_string(v)
+    if isinstance(v, bool):
+        raise TypeError("no boolean parameters")
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    if isinstance(v, (int, np.integer)):
+        return _int(v)
+    return _num(v)
 
 
 def _distribution(d: Distribution) -> str:

@@ -15,13 +15,13 @@ from typing import Any
 
 import numpy as np
 
-from . import limits
+from . import components, limits
 from ._loop import TABLEAUS
 from ._toml import Reader, builtin_names, expect_kind, is_file, parse, resolve
 from .arm import Arm, load_arm
-from .controllers import CENTER_LAYOUTS, LAWS, REGISTRY, RBFParams, SMCParams
+from .controllers import RBFParams
 from .errors import ConfigError
-from .faults import Efficiency, Fault, Friction, fault_arrays
+from .faults import Fault
 from .metrics import Phase
 from .reference import CosineLine, joint_reference
 from .simulator import sample_count
@@ -43,7 +43,7 @@ class Scenario:
     arm: Arm  # the controller's nominal model
     reference: CosineLine
     faults: tuple[Fault, ...]
-    controllers: dict[str, SMCParams]
+    controllers: dict[str, Any]  # name -> a controller component's parameters
     simulation: Simulation = Simulation()
     description: str = ""
     seed: int = 0
@@ -142,10 +142,6 @@ def scenario_from_dict(data: dict[str, Any], source: str, base: Path | None = No
         simulation=sim, description=description, seed=seed, mass_scale=mass_scale,
         phase_bounds=bounds, source=source,
     )  # fmt: skip
-    try:
-        fault_arrays(faults, arm.n)
-    except ValueError as exc:
-        raise top.error("faults", str(exc)) from None
     check_size(sc)
     _check_reachable(sc)
     return sc
@@ -180,7 +176,8 @@ def check_size(sc: Scenario) -> None:
     key, value = ("simulation.substeps", sim.substeps) if sim.substeps > d.substeps else samples_key
     limits.check_run(sc.source, key, value, limits.RunSize(samples, n, sim.substeps), held)
     for name, params in sc.controllers.items():
-        m = params.rbf.neurons if params.rbf is not None else 0
+        rbf = getattr(params, "rbf", None)
+        m = rbf.neurons if rbf is not None else 0
         ckey, cvalue = (
             (f"controllers.{name}.rbf.neurons", m) if m > RBFParams().neurons else (key, value)
         )
@@ -248,50 +245,41 @@ def _reference(r: Reader) -> CosineLine:
 
 
 def _fault(r: Reader, n: int, duration: float) -> Fault:
-    kind = r.string("kind", choices=["friction", "efficiency"])
-    onset = r.number("onset", 0.0, min=0.0)
-    if onset > duration:
-        msg = f"{onset:g} s is after the end of the run ({duration:g} s): the fault would never act"
+    """One ``[[faults]]`` entry: its kind's component reads and checks the rest."""
+    kind = r.string("kind", choices=list(components.FAULTS))
+    comp = components.fault(kind)
+    fault = components.read_params(comp.Params, r, n, _fault_defaults(comp.Params))
+    if fault.onset > duration:
+        msg = (f"{fault.onset:g} s is after the end of the run ({duration:g} s): "
+               "the fault would never act")  # fmt: skip
         raise r.error("onset", msg)
-    fault: Fault
-    if kind == "friction":
-        fault = Friction(
-            viscous=tuple(r.vector("viscous", n, min=0.0)),
-            coulomb=tuple(r.vector("coulomb", n, min=0.0)),
-            psi=tuple(r.vector("psi", n, positive=True)),
-            onset=onset,
-        )
-    else:
-        fault = Efficiency(alpha=tuple(r.vector("alpha", n, min=0.0, max=1.0)), onset=onset)
-    r.done()
     return fault
 
 
-def _controller(r: Reader, name: str, n: int) -> SMCParams:
-    kind = r.string("type", name if name in REGISTRY else None, choices=list(REGISTRY))
-    d = REGISTRY[kind]
-    lam = tuple(r.vector("lambda", n, list(d.lam), positive=True))
-    eta = tuple(r.vector("eta", n, list(d.eta), min=0.0))
-    k = tuple(r.vector("k", n, list(d.k), min=0.0))
-    rbf = d.rbf
-    if r.has("rbf"):
-        if rbf is None:
-            raise r.error("rbf", f"controller type {kind!r} has no RBF network")
-        rr = r.sub("rbf")
-        rd = RBFParams()
-        rbf = RBFParams(
-            neurons=rr.number("neurons", rd.neurons, integer=True, min=1),
-            width=rr.number("width", rd.width, positive=True),
-            gain=rr.number("gain", rd.gain, min=0.0),
-            leakage=rr.number("leakage", rd.leakage, min=0.0),
-            law=rr.string("law", rd.law, choices=list(LAWS)),
-            centers=rr.string("centers", rd.centers, choices=CENTER_LAYOUTS),
-            center_value=rr.number("center_value", rd.center_value),
-            spread=rr.number("spread", rd.spread, min=0.0),
-        )
-        rr.done()
-    r.done()
-    return SMCParams(lam=lam, eta=eta, k=k, rbf=rbf)
+def _fault_defaults(cls: type) -> Any:
+    """An instance holding each field's default, None for the required ones (read_params'
+    ``default``: a required key must then be present)."""
+    values = {f.name: (None if f.default is dataclasses.MISSING else f.default)
+              for f in dataclasses.fields(cls) if f.init}  # fmt: skip
+    obj = object.__new__(cls)
+    for k, v in values.items():
+        object.__setattr__(obj, k, v)
+    return obj
+
+
+def _controller(r: Reader, name: str, n: int) -> Any:
+    """One ``[controllers.NAME]`` table: ``type`` (default: NAME) picks the component,
+    which reads and checks the rest."""
+    kind = r.string("type", name if name in components.CONTROLLERS else None,
+                    choices=list(components.CONTROLLERS))  # fmt: skip
+    comp = components.controller(kind)
+    try:
+        default = comp.default_params(n)
+    except ValueError as exc:  # no default gains for this arm: every gain must be given
+        default = _fault_defaults(comp.Params)
+        if not r.table:
+            raise r.error("type", str(exc)) from None
+    return components.read_params(comp.Params, r, n, default)
 
 
 def _check_reachable(sc: Scenario) -> None:

@@ -17,10 +17,20 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _codegen, _loop, limits
+from . import _codegen, _loop, components, faults, limits
+from ._model import (
+    ArmArrays,
+    ControllerModel,
+    FaultArrays,
+    Outputs,
+    PlantModel,
+    Reference,
+    Settings,
+    outputs,
+    stack_arms,
+)
 from .arm import Arm
-from .controllers import arm_tuple, controller_arrays
-from .faults import fault_arrays
+from .controllers import arm_tuple
 from .feedback import Progress
 from .metrics import Phase, rmse, rmse_table
 from .reference import JointReference, joint_reference
@@ -40,9 +50,13 @@ KERNEL_THREAD = "ftcarm-kernel"
 class SimResult:
     """Logs of one run at the controller samples; time on axis 0.
 
-    ``q, dq, q_ref, tau, d, d_hat, s`` are (N, n): joint angles and rates,
-    reference, commanded torque, lumped uncertainty d_t (eq. 2), its RBF
-    estimate D̂, and the sliding variable. SI units, radians.
+    ``q, dq, q_ref, tau, d`` are (N, n): joint angles and rates, reference, commanded
+    torque and lumped uncertainty d_t (eq. 2). ``signals`` holds the controller's own
+    signals by name, (N, n) each; ``d_hat`` (the RBF estimate D̂; zero for a controller
+    without an estimate) and ``s`` (the sliding variable; NaN for one without) are two of
+    them. ``fault_active`` (N, I) says which fault instance acted at each sample
+    (``fault_names``). ``state_final`` is the controller's final state (``W_final`` the
+    RBF weights as (m, n)). SI units, radians.
     """
 
     scenario: str
@@ -54,13 +68,29 @@ class SimResult:
     dq_ref: Array
     tau: Array
     d: Array
-    d_hat: Array
-    s: Array
-    W_final: Array
+    signals: dict[str, Array]
+    state_final: Array
     success: bool
     message: str
     phases: tuple[Phase, ...] = field(default=())
     status: str = "ok"  # "ok", "diverged" or "non-finite state"
+    fault_active: Array | None = None
+    fault_names: tuple[str, ...] = ()
+
+    @property
+    def d_hat(self) -> Array:
+        """The controller's estimate D̂ of d (zero where it has none), (N, n)."""
+        return self.signals.get("d_hat", np.zeros_like(self.q))
+
+    @property
+    def s(self) -> Array:
+        """The sliding variable (NaN for a controller without one), (N, n)."""
+        return self.signals.get("s", np.full_like(self.q, np.nan))
+
+    @property
+    def W_final(self) -> Array:
+        """The final RBF weights (m, n) (the final state as one row per neuron)."""
+        return self.state_final.reshape(-1, self.q.shape[1])
 
     @property
     def error(self) -> Array:
@@ -106,41 +136,61 @@ def sample_count(duration: float, ts: float) -> int:
     return round(duration / ts) + 1
 
 
-def snap_to_samples(t_on: float, ts: float) -> float:
-    """An onset within 1e-9 Ts of a sample instant is put exactly on it (k * Ts)."""
-    if not np.isfinite(t_on):
-        return t_on
-    k = round(t_on / ts)
-    return k * ts if abs(t_on / ts - k) < 1e-9 else t_on
-
-
 @dataclass
 class _Inputs:
-    """One run's inputs for the compiled loop (everything but the output buffers)."""
+    """One run's inputs for the compiled loop, as one-run models (run axis of 1)."""
 
-    plant: tuple[Array, ...]
-    nom: tuple[Array, ...]
+    plant: PlantModel
+    ctrl: ControllerModel
+    sim: Settings
     ref: JointReference
-    ts: float
-    n_samples: int
-    substeps: int
-    faults: tuple[float, Array, Array, Array, float, Array]
-    ctrl: tuple[Any, ...]
-    limits: tuple[float, float]
+    component: Any  # the controller's module
+    fault_kinds: tuple[str, ...]
+    fault_names: tuple[str, ...]
     integrator: str
+    limits: tuple[float, float]
+
+    @property
+    def ts(self) -> float:
+        return float(self.sim.ts[0])
+
+    @property
+    def n_samples(self) -> int:
+        return int(self.sim.n_samples[0])
+
+    @property
+    def substeps(self) -> int:
+        return int(self.sim.substeps[0])
 
     @property
     def size(self) -> limits.RunSize:
         """What the run's cost depends on (:mod:`ftcarm.limits`)."""
-        return limits.RunSize(self.n_samples, self.ref.q.shape[1], self.substeps,
-                              self.ctrl[3].shape[1])  # fmt: skip
+        n = self.ref.q.shape[1]
+        neurons = self.ctrl.state0.shape[1] // n
+        return limits.RunSize(self.n_samples, n, self.substeps, neurons)
 
     @property
     def structure(self) -> tuple[_codegen.Structure, _codegen.Structure]:
         """The plant's and the nominal arm's structures: which generated kernels run this."""
         return tuple(  # type: ignore[return-value]
-            _codegen.structure_of(dh, mass, com, inertia, gvec)
-            for dh, mass, com, inertia, _armature, gvec in (self.plant, self.nom)
+            _codegen.structure_of(a.dh[0], a.mass[0], a.com[0], a.inertia[0], a.gvec[0])
+            for a in (self.plant.arm, self.ctrl.nom)
+        )
+
+    def parts(self, lanes: int = 1) -> _codegen.Parts:
+        """What the kernel module for this run is written from."""
+        plant, nominal = self.structure
+        return _codegen.Parts(plant, nominal, self.component.__name__, self.fault_kinds,
+                              self.integrator, lanes)  # fmt: skip
+
+    def group_key(self) -> tuple:
+        """Runs with equal keys can share one kernel call (array shapes match)."""
+        return (
+            self.parts(),
+            self.ctrl.params.shape[1],
+            self.ctrl.state0.shape[1],
+            tuple(f.onset.shape[1] for f in self.plant.faults),
+            self.plant.events.shape[1],
         )
 
 
@@ -155,16 +205,21 @@ def _inputs(scenario: Any, controller: str) -> _Inputs:
     nominal: Arm = sc.arm
     ref, q_range = _reference_cached(nominal, sc.reference, ts, n_samples)
     n = nominal.n
-    fa = fault_arrays(sc.faults, n)
-    ca = controller_arrays(sc.controllers[controller], n, q_range, sc.seed)
+    kinds = faults.kinds_present(sc.faults)
+    fault_arrays, events = faults.pack(sc.faults, n, ts, kinds)
+    params = sc.controllers[controller]
+    comp = components.controller_of(params)
+    ctx = components.Context(n, q_range, sc.seed, ts)
+    names = tuple(f"{k}.{j + 1}" for k in kinds
+                  for j in range(sum(f.kind == k for f in sc.faults)))  # fmt: skip
     return _Inputs(
-        plant=arm_tuple(sc.plant_arm), nom=arm_tuple(nominal), ref=ref, ts=ts,
-        n_samples=n_samples, substeps=sim.substeps,
-        faults=(snap_to_samples(fa.fric_onset, ts), fa.b, fa.c, fa.psi,
-                snap_to_samples(fa.eff_onset, ts), fa.alpha),
-        ctrl=(ca.lam, ca.k, ca.eta, np.ascontiguousarray(ca.mu1.T),
-              np.ascontiguousarray(ca.mu2.T), ca.width, ca.gain, ca.leak, ca.law_sign, ca.W0),
-        limits=(sim.max_speed, sim.max_error), integrator=sim.integrator,
+        plant=PlantModel(stack_arms([arm_tuple(sc.plant_arm)]), fault_arrays, events),
+        ctrl=ControllerModel(stack_arms([arm_tuple(nominal)]), comp.pack(params, ctx)[None, :],
+                             comp.initial_state(params, ctx)[None, :]),
+        sim=Settings(np.array([ts]), np.array([n_samples]), np.array([sim.substeps]),
+                     np.array([sim.max_speed]), np.array([sim.max_error])),
+        ref=ref, component=comp, fault_kinds=kinds, fault_names=names,
+        integrator=sim.integrator, limits=(sim.max_speed, sim.max_error),
     )  # fmt: skip
 
 
@@ -246,28 +301,8 @@ def simulate(scenario: Any, controller: str = "smc_rbf", progress: bool = False)
     ``progress``: show progress on stderr (:mod:`ftcarm.feedback`). Ctrl-C stops
     the compiled run within a sample and raises KeyboardInterrupt.
     """
-    inp = _inputs(scenario, controller)
-    n = inp.ref.q.shape[1]
-    logs = {k: np.empty((inp.n_samples, n)) for k in LOGS}
-    *ctrl, W0 = inp.ctrl
-    W = W0.copy()
-    mod = _codegen.kernels(*inp.structure)
-    _codegen.announce_compile(mod, "run_loop")
-    args = (
-        inp.plant, inp.nom, inp.ts, inp.n_samples, inp.substeps,
-        inp.ref.q, inp.ref.dq, inp.ref.ddq, inp.ref.q[0].copy(), np.zeros(n),
-        *inp.faults, *ctrl, *inp.limits, *_loop.TABLEAUS[inp.integrator],
-        *(logs[k] for k in LOGS), W,
-    )  # fmt: skip
-    with Progress(inp.n_samples, f"{scenario.name} {controller}", enabled=progress) as bar:
-        short = inp.size.seconds() < INLINE_SECONDS and mod.run_loop.signatures
-        status, k_fail, joint = run_kernel(mod.run_loop, args, 1, on_done=bar.set, inline=short)
-    return SimResult(
-        scenario=scenario.name, controller=controller, t=inp.ref.t, q_ref=inp.ref.q,
-        dq_ref=inp.ref.dq, W_final=W, success=status == _loop.OK,
-        message=_message(controller, status, k_fail, joint, inp), phases=scenario.phases(),
-        status=STATUS_TEXT[int(status)], **logs,
-    )  # fmt: skip
+    return _run([_inputs(scenario, controller)], [scenario], controller, 0, progress,
+                f"{scenario.name} {controller}")[0]  # fmt: skip
 
 
 def simulate_batch(
@@ -277,50 +312,64 @@ def simulate_batch(
 
     The scenarios may differ in any parameter (faults, friction, gains, Ts,
     mass scale); runs are grouped by what must match inside one kernel call
-    (arm size, neuron count, integrator; with lanes also Ts, duration and
-    substeps) and padded to the longest run. With ``lanes > 0`` each group runs
-    ``lanes`` scenarios in lockstep, one per SIMD lane (:mod:`ftcarm._lanes`);
-    ``lanes=0`` runs them one by one, in parallel over the cores. Either way
-    the results come back in input order and equal :func:`simulate`'s, bit
-    for bit. ``progress`` and Ctrl-C: as in :func:`simulate`.
+    (arm structure, controller and fault kinds, array sizes, integrator; with lanes
+    also Ts, duration and substeps). With ``lanes > 0`` each group runs ``lanes``
+    scenarios in lockstep, one per SIMD lane; ``lanes=0`` runs them one by one, in
+    parallel over the cores. Either way the same template (:mod:`ftcarm._loop`) runs,
+    the results come back in input order and equal :func:`simulate`'s, bit for bit.
+    ``progress`` and Ctrl-C: as in :func:`simulate`.
     """
     if lanes < 0:
         raise ValueError(f"lanes must be >= 0, got {lanes}")
     scenarios = list(scenarios)
     inputs = [_inputs(sc, controller) for sc in scenarios]
-    results: list[SimResult | None] = [None] * len(scenarios)
+    return _run(inputs, scenarios, controller, lanes, progress,
+                f"batch of {len(inputs)} {controller}")  # fmt: skip
+
+
+def _run(
+    inputs: list[_Inputs], scenarios: list[Any], controller: str, lanes: int, progress: bool,
+    label: str,
+) -> list[SimResult]:  # fmt: skip
+    results: list[SimResult | None] = [None] * len(inputs)
     groups: dict[tuple, list[int]] = {}
     for i, inp in enumerate(inputs):
-        key: tuple = (inp.structure, inp.ctrl[3].shape[1], inp.integrator)
+        key = inp.group_key()
         if lanes:
             key += (inp.ts, inp.n_samples, inp.substeps)
         groups.setdefault(key, []).append(i)
     total = sum(inp.n_samples for inp in inputs)
-    bar = Progress(total, f"batch of {len(inputs)} {controller}", enabled=progress)
-    with bar:
-        for key, idx in groups.items():
+    with Progress(total, label, enabled=progress) as bar:
+        for idx in groups.values():
             batch = [inputs[i] for i in idx]
             before = bar.count
-            status, fail_k, fail_joint, W, logs = _run_group(batch, key[0], key[2], lanes, bar)
+            out = _run_group(batch, lanes, bar)
             bar.set(before + sum(b.n_samples for b in batch))
             for j, i in enumerate(idx):
-                inp, k = batch[j], batch[j].n_samples
-                results[i] = SimResult(
-                    scenario=scenarios[i].name, controller=controller, t=inp.ref.t,
-                    q_ref=inp.ref.q, dq_ref=inp.ref.dq, W_final=W[j],
-                    success=status[j] == _loop.OK,
-                    message=_message(controller, status[j], fail_k[j], fail_joint[j], inp),
-                    phases=scenarios[i].phases(), status=STATUS_TEXT[int(status[j])],
-                    **{name: logs[name][j, :k] for name in LOGS},
-                )  # fmt: skip
+                results[i] = _result(scenarios[i], controller, batch[j], out, j)
     return [r for r in results if r is not None]
 
 
-def _stack(batch: list[_Inputs], get: Any) -> Array:
-    return np.ascontiguousarray(np.stack([get(b) for b in batch]))
+def _result(sc: Any, controller: str, inp: _Inputs, out: Outputs, j: int) -> SimResult:
+    k = inp.n_samples
+    names = inp.component.SIGNALS
+    signals = {name: out.signals[j, :k, i] for i, name in enumerate(names)}
+    st = int(out.status[j])
+    return SimResult(
+        scenario=sc.name, controller=controller, t=inp.ref.t, q=out.q[j, :k], dq=out.dq[j, :k],
+        q_ref=inp.ref.q, dq_ref=inp.ref.dq, tau=out.tau[j, :k], d=out.d[j, :k],
+        signals=signals, state_final=out.state[j], success=st == _loop.OK,
+        message=_message(controller, st, int(out.fail_k[j]), int(out.fail_joint[j]), inp),
+        phases=sc.phases(), status=STATUS_TEXT[st], fault_active=out.faults[j, :k],
+        fault_names=inp.fault_names,
+    )  # fmt: skip
 
 
-def _references(batch: list[_Inputs]) -> tuple[Array, Array, Array, Array]:
+def _cat(arrays: list[Array]) -> Array:
+    return np.ascontiguousarray(np.concatenate(arrays, axis=0))
+
+
+def _references(batch: list[_Inputs]) -> Reference:
     """The distinct references of a batch, padded to the longest, and each run's index.
 
     Runs of one sweep usually share one (cached) reference: passing it once
@@ -341,42 +390,41 @@ def _references(batch: list[_Inputs]) -> tuple[Array, Array, Array, Array]:
             x = getattr(jr, name)
             arr[r, : x.shape[0]] = x[:N]
         out.append(arr)
-    return out[0], out[1], out[2], ref
+    return Reference(out[0], out[1], out[2], ref)
 
 
-def _run_group(
-    batch: list[_Inputs],
-    structure: tuple[_codegen.Structure, ...],
-    integrator: str,
-    lanes: int = 0,
-    progress: Progress | None = None,
-) -> tuple[Any, ...]:
-    """One compiled call over runs of one plant structure: :func:`ftcarm._loop.run_batch`,
-    or with ``lanes > 0`` :func:`ftcarm._lanes.run_batch_lanes` (runs must then share
-    Ts, duration and substeps), from that structure's kernels (:mod:`ftcarm._codegen`)."""
+def _stack_models(batch: list[_Inputs]) -> tuple[PlantModel, ControllerModel, Settings]:
+    """The one-run models of ``batch`` (same group) stacked along the run axis."""
+    first = batch[0]
+    arm = ArmArrays(*(_cat([b.plant.arm[k] for b in batch]) for k in range(6)))
+    nom = ArmArrays(*(_cat([b.ctrl.nom[k] for b in batch]) for k in range(6)))
+    fa = tuple(
+        FaultArrays(*(_cat([b.plant.faults[c][k] for b in batch]) for k in range(4)))
+        for c in range(len(first.plant.faults))
+    )
+    plant = PlantModel(arm, fa, _cat([b.plant.events for b in batch]))
+    ctrl = ControllerModel(nom, _cat([b.ctrl.params for b in batch]),
+                           _cat([b.ctrl.state0 for b in batch]))  # fmt: skip
+    sim = Settings(*(_cat([b.sim[k] for b in batch]) for k in range(5)))
+    return plant, ctrl, sim
+
+
+def _run_group(batch: list[_Inputs], lanes: int = 0, progress: Progress | None = None) -> Outputs:
+    """One compiled kernel over runs of one group: the one-lane module's ``run_chunk`` for
+    a single run or ``lanes = 0`` (each run its own chunk), or the ``lanes``-lane module's
+    (runs must then share Ts, duration and substeps); chunks run in threads
+    (:func:`run_chunks`)."""
     B = len(batch)
     N = max(b.n_samples for b in batch)
-    n = batch[0].ref.q.shape[1]
-    plant = tuple(_stack(batch, lambda b, k=k: b.plant[k]) for k in range(6))
-    nom = tuple(_stack(batch, lambda b, k=k: b.nom[k]) for k in range(6))
-    faults = [_stack(batch, lambda b, k=k: b.faults[k]) for k in range(6)]
-    ctrl = [_stack(batch, lambda b, k=k: b.ctrl[k]) for k in range(10)]
-    W = ctrl.pop()
-    # Not NaN-filled: the kernels write every sample of a run (NaN after a failure), and
-    # only a run's own samples are read back.
-    logs = {k: np.empty((B, N, n)) for k in LOGS}
-    status = np.zeros(B, dtype=np.int64)
-    fail_k = np.zeros(B, dtype=np.int64)
-    fail_joint = np.zeros(B, dtype=np.int64)
-    mod = _codegen.kernels(*structure)
-    name, extra = ("run_batch_lanes", (lanes,)) if lanes > 0 else ("run_batch", ())
-    _codegen.announce_compile(mod, name)
-    args = (
-        plant, nom, _stack(batch, lambda b: b.ts), _stack(batch, lambda b: b.n_samples),
-        _stack(batch, lambda b: b.substeps), *_references(batch), *faults, *ctrl,
-        _stack(batch, lambda b: b.limits[0]), _stack(batch, lambda b: b.limits[1]),
-        *_loop.TABLEAUS[integrator], *(logs[k] for k in LOGS), W, status, fail_k, fail_joint,
-    )  # fmt: skip
+    first = batch[0]
+    n = first.ref.q.shape[1]
+    plant, ctrl, sim = _stack_models(batch)
+    ref = _references(batch)
+    instances = sum(f.onset.shape[1] for f in plant.faults)
+    out = outputs(B, N, n, len(first.component.SIGNALS), instances, ctrl.state0.shape[1])
+    nl = 1 if B == 1 or lanes == 0 else lanes
+    mod = _codegen.kernels(first.parts(nl))
+    _codegen.announce_compile(mod, "run_chunk")
     on_done = None
     if progress is not None:
         base = progress.count  # this group's samples count on top of the groups before it
@@ -384,5 +432,53 @@ def _run_group(
         def on_done(count: int) -> None:
             progress.set(base + count)
 
-    run_kernel(getattr(mod, name), args, B, extra, on_done)
-    return status, fail_k, fail_joint, W, logs
+    args = (plant, ctrl, sim, ref, out)
+    if B == 1:
+        short = first.size.seconds() < INLINE_SECONDS and mod.run_chunk.signatures
+        run_kernel(mod.run_chunk, args, 1, (0, 1), on_done, inline=bool(short))
+    else:
+        run_kernel(functools.partial(run_chunks, mod.run_chunk, nl), args, B, (), on_done)
+    return out
+
+
+def run_chunks(kernel: Any, nl: int, *args: Any) -> None:
+    """``kernel(*models, stop, done, b0, nl)`` over every chunk of ``nl`` runs, in
+    ``numba.get_num_threads()`` threads (the kernels are ``nogil``).
+
+    Threads of our own rather than a Numba ``prange``: Numba's parallel loops cannot take
+    the named-tuple models, each chunk is long (tens of ms per run), and a kernel without
+    ``parallel=True`` compiles faster. ``stop`` (in ``args``) ends every chunk, running or
+    not yet started, at its next sample.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    B = args[2].ts.shape[0]
+    starts = range(0, B, nl)
+    threads = max(1, min(numba.get_num_threads(), len(starts)))
+    if threads == 1:
+        for b0 in starts:
+            kernel(*args, b0, min(nl, B - b0))
+        return
+    with ThreadPoolExecutor(threads, thread_name_prefix=KERNEL_THREAD) as pool:
+        for f in [pool.submit(kernel, *args, b0, min(nl, B - b0)) for b0 in starts]:
+            f.result()
+
+
+def plant_stepper(arm: Arm, fault_list: Any = (), integrator: str = "ros2") -> Callable:
+    """One plant step from Python, as the loop takes it (tests, benchmarks):
+    ``step(q, dq, tau, t, h) -> (q_next, dq_next, ok)`` with the faults acting at ``t``
+    on ``tau``, held over one Rosenbrock-W step of length ``h``."""
+    kinds = faults.kinds_present(fault_list)
+    fa, events = faults.pack(fault_list, arm.n, 1.0, kinds)
+    plant = PlantModel(stack_arms([arm_tuple(arm)]), fa, events)
+    st = _codegen.structure_of(arm.dh, arm.masses, arm.coms, arm.inertias, arm.gvec)
+    parts = _codegen.Parts(st, st, "ftcarm.controllers.smc", kinds, integrator, 1)
+    kernel = _codegen.kernels(parts).plant_sample
+
+    def step(q: Any, dq: Any, tau: Any, t: float, h: float) -> tuple[Array, Array, bool]:
+        qn, dqn = np.empty(arm.n), np.empty(arm.n)
+        ok = kernel(plant, np.asarray(q, dtype=float), np.asarray(dq, dtype=float),
+                    np.asarray(tau, dtype=float), float(t), float(h), qn, dqn)  # fmt: skip
+        return qn, dqn, bool(ok)
+
+    return step

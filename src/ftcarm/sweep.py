@@ -43,10 +43,10 @@ from typing import Any
 
 import numpy as np
 
-from . import feedback, limits, outdir
+from . import feedback, limits, outdir, paths
 from ._toml import Reader, builtin_names, expect_kind, is_file, parse, resolve
 from .errors import ConfigError
-from .faults import Efficiency, Friction, fault_arrays
+from .faults import kinds_present
 from .feedback import Progress
 from .metrics import Phase
 from .reference import joint_reference
@@ -114,38 +114,6 @@ class Grid:
 
 Distribution = Fixed | Uniform | LogUniform | Grid
 DISTRIBUTIONS = ("fixed", "uniform", "loguniform", "grid")
-
-
-@dataclass(frozen=True)
-class ParamInfo:
-    """What a sweep parameter does to the base scenario, its unit and its range."""
-
-    doc: str
-    unit: str
-    low: float | None = None  # inclusive
-    high: float | None = None  # inclusive; "duration": the base scenario's duration
-    positive: bool = False
-    random: bool = True  # False: fixed values or grids only
-
-
-PARAMETERS: dict[str, ParamInfo] = {
-    "friction_onset": ParamInfo("onset of the friction fault(s)", "s", 0.0, math.inf),
-    "efficiency_onset": ParamInfo("onset of the efficiency fault", "s", 0.0, math.inf),
-    "alpha": ParamInfo("actuator efficiency after its onset, every joint", "", 0.0, 1.0),
-    "friction_scale": ParamInfo(
-        "multiplies viscous b and Coulomb c of the friction fault(s)", "", positive=True
-    ),
-    "mass_scale": ParamInfo(
-        "multiplies the plant's mass_scale (payload: masses and inertias)", "", positive=True
-    ),
-    "lambda_scale": ParamInfo("multiplies lambda of every controller", "", positive=True),
-    "eta_scale": ParamInfo("multiplies eta of every controller", "", positive=True),
-    "k_scale": ParamInfo("multiplies k of every controller", "", positive=True),
-    "sample_time": ParamInfo(
-        "controller period Ts (must divide the duration)", "s", positive=True, random=False
-    ),
-}
-"""Sweep parameters by name: every ``*_scale`` multiplies the base scenario's value."""
 
 
 # --------------------------------------------------------------------------- the spec
@@ -218,7 +186,7 @@ def sweep_from_dict(
     seed = top.number("seed", 0, integer=True, min=0)
     chunk = top.number("chunk", integer=True, min=1) if top.has("chunk") else None  # None: auto
     params = top.sub("parameters")
-    parameters = tuple((key, _parameter(params, key, base)) for key in params.table)
+    parameters = tuple((key, _parameter(params, key, base, controllers)) for key in params.table)
     params.done()
     top.done()
     spec = SweepSpec(
@@ -241,13 +209,14 @@ def check_chunk(spec: SweepSpec, source: str, key: str, chunk: int) -> None:
 def _run_size(base: Scenario, ts: float) -> limits.RunSize:
     """The largest run of ``base`` at sample time ``ts``: its controller with most neurons."""
     sim = base.simulation
-    neurons = max((p.rbf.neurons for p in base.controllers.values() if p.rbf), default=0)
+    rbfs = [getattr(p, "rbf", None) for p in base.controllers.values()]
+    neurons = max((r.neurons for r in rbfs if r is not None), default=0)
     return limits.RunSize(sample_count(sim.duration, ts), base.arm.n, sim.substeps, neurons)
 
 
 def _sample_times(spec: SweepSpec) -> list[float]:
     for name, d in spec.parameters:
-        if name == "sample_time":
+        if target(spec, name).section == "simulation":
             return list(d.values) if isinstance(d, Grid) else [d.value]  # type: ignore[union-attr]
     return []
 
@@ -277,19 +246,16 @@ def _controllers(top: Reader, base: Scenario) -> tuple[str, ...]:
     return tuple(value)
 
 
-def _parameter(params: Reader, key: str, base: Scenario) -> Distribution:
-    if key not in PARAMETERS:
-        known = ", ".join(PARAMETERS)
-        raise params.error(key, f"unknown sweep parameter (known: {known})")
-    info = PARAMETERS[key]
-    kinds = {Friction: "friction", Efficiency: "efficiency"}
-    needs = {"friction_onset": Friction, "friction_scale": Friction, "efficiency_onset": Efficiency,
-             "alpha": Efficiency}  # fmt: skip
-    if key in needs and not any(isinstance(f, needs[key]) for f in base.faults):
-        raise params.error(key, f"scenario {base.name!r} has no {kinds[needs[key]]} fault to vary")
-    if key == "alpha" and sum(isinstance(f, Efficiency) for f in base.faults) > 1:
-        raise params.error(key, f"scenario {base.name!r} has several efficiency faults")
-    hi = base.simulation.duration if info.high == math.inf else info.high
+def target(spec: SweepSpec, key: str) -> paths.Target:
+    """Where parameter ``key`` of ``spec`` acts (:mod:`ftcarm.paths`)."""
+    return paths.resolve(spec.source, key, spec.base, spec.controllers)
+
+
+def _parameter(
+    params: Reader, key: str, base: Scenario, controllers: tuple[str, ...]
+) -> Distribution:
+    info = paths.resolve(params.source, key, base, controllers)
+    hi = info.high
 
     def number(r: Reader, name: str, value: Any = None) -> float:
         """``r[name]``, or ``value`` reported as ``r[name]`` (a bare number, a grid entry)."""
@@ -299,7 +265,7 @@ def _parameter(params: Reader, key: str, base: Scenario) -> Distribution:
     raw = params.raw(key)
     if isinstance(raw, (int, float)) and not isinstance(raw, bool):
         out: Distribution = Fixed(number(params, key, raw))
-        if key == "sample_time":
+        if info.section == "simulation":
             _check_sample_time(params, key, out.value, base)
         return out
     if not isinstance(raw, dict):
@@ -309,7 +275,7 @@ def _parameter(params: Reader, key: str, base: Scenario) -> Distribution:
     dist = r.string("dist", choices=allowed)
     if dist == "fixed":
         out = Fixed(number(r, "value"))
-        if key == "sample_time":
+        if info.section == "simulation":
             _check_sample_time(r, "value", out.value, base)
     elif dist == "grid":
         values = r.raw("values")
@@ -317,7 +283,7 @@ def _parameter(params: Reader, key: str, base: Scenario) -> Distribution:
             raise r.error("values", "expected a non-empty list of numbers")
         names = [f"values[{i}]" for i in range(len(values))]
         out = Grid(tuple(number(r, k, v) for k, v in zip(names, values, strict=True)))
-        if key == "sample_time":
+        if info.section == "simulation":
             for k, v in zip(names, out.values, strict=True):
                 _check_sample_time(r, k, v, base)
     else:
@@ -351,17 +317,14 @@ def _check_sample_time(r: Reader, key: str, ts: float, base: Scenario) -> None:
 def _check_runs_buildable(spec: SweepSpec) -> None:
     """Build run 0's scenario: whatever would fail in every run fails here, at load time."""
     _check_mass_scale(spec)
-    sc = run_scenario(spec, 0)
-    try:  # the scenario loader lets through faults that the simulator cannot combine
-        fault_arrays(sc.faults, sc.arm.n)
-    except ValueError as exc:
-        raise ConfigError(spec.base.source, "faults", str(exc)) from None
+    run_scenario(spec, 0)
 
 
 def _check_mass_scale(spec: SweepSpec) -> None:
     """The plant arm at both ends of a ``mass_scale`` range must be valid (named as the cause)."""
     for name, d in spec.parameters:
-        if name != "mass_scale":
+        t = target(spec, name)
+        if t.section != "plant":
             continue
         if isinstance(d, Fixed):
             ends: tuple[float, ...] = (d.value,)
@@ -371,10 +334,10 @@ def _check_mass_scale(spec: SweepSpec) -> None:
             ends = (d.low, d.high)
         for v in ends:
             try:
-                spec.base.replace(mass_scale=spec.base.mass_scale * v)
+                paths.apply(spec.base, t, v, spec.controllers)
             except ConfigError as exc:
                 msg = f"{v:g} makes the plant arm invalid ({exc.key}: {exc.message})"
-                raise ConfigError(spec.source, "parameters.mass_scale", msg) from None
+                raise ConfigError(spec.source, f"parameters.{name}", msg) from None
 
 
 # --------------------------------------------------------------------------- runs
@@ -408,50 +371,21 @@ def run_parameters(spec: SweepSpec, index: int) -> dict[str, float]:
 
 
 def run_scenario(spec: SweepSpec, index: int, params: dict[str, float] | None = None) -> Scenario:
-    """The base scenario with run ``index``'s parameters applied, for the spec's controllers."""
+    """The base scenario with run ``index``'s parameters applied (in file order), for the
+    spec's controllers."""
     p = run_parameters(spec, index) if params is None else params
-    base = spec.base
-    n = base.arm.n
-    faults = []
-    for f in base.faults:
-        if isinstance(f, Friction):
-            s = p.get("friction_scale")
-            if s is not None:
-                f = dataclasses.replace(
-                    f, viscous=tuple(v * s for v in f.viscous),
-                    coulomb=tuple(c * s for c in f.coulomb),
-                )  # fmt: skip
-            if "friction_onset" in p:
-                f = dataclasses.replace(f, onset=p["friction_onset"])
-        elif isinstance(f, Efficiency):
-            if "alpha" in p:
-                f = dataclasses.replace(f, alpha=(p["alpha"],) * n)
-            if "efficiency_onset" in p:
-                f = dataclasses.replace(f, onset=p["efficiency_onset"])
-        faults.append(f)
-    controllers = {}
-    for c in spec.controllers:
-        gains = base.controllers[c]
-        for key, attr in (("lambda_scale", "lam"), ("eta_scale", "eta"), ("k_scale", "k")):
-            if key in p:
-                scaled = tuple(g * p[key] for g in getattr(gains, attr))
-                gains = dataclasses.replace(gains, **{attr: scaled})
-        controllers[c] = gains
-    sim = base.simulation
-    if "sample_time" in p:
-        sim = dataclasses.replace(sim, sample_time=p["sample_time"])
-    return base.replace(
-        name=f"{spec.name}#{index}", faults=tuple(faults), controllers=controllers,
-        simulation=sim, mass_scale=base.mass_scale * p.get("mass_scale", 1.0),
-    )  # fmt: skip
+    sc = spec.base.replace(controllers={c: spec.base.controllers[c] for c in spec.controllers})
+    for key, value in p.items():
+        sc = paths.apply(sc, target(spec, key), value, spec.controllers)
+    return sc.replace(name=f"{spec.name}#{index}")
 
 
 def phase_edges(sc: Scenario) -> list[float]:
     """Edges of the metric phases ``[0, t1), [t1, t2), ..., [t_last, T]``.
 
     Like :meth:`Scenario.phases` but with a fixed count, so that every run has
-    the same columns: one inner edge per fault kind present (friction,
-    efficiency), at its onset clipped to ``[0, T]``, in time order. Where the
+    the same columns: one inner edge per fault kind present (in registry order), at its
+    first instance's onset clipped to ``[0, T]``, in time order. Where the
     onsets are distinct and inside ``(0, T)`` the phases are exactly
     ``sc.phases()``; otherwise a window can be empty (its RMSE is NaN).
     Fixed ``[metrics] phases`` in the base scenario are used as they are.
@@ -460,8 +394,8 @@ def phase_edges(sc: Scenario) -> list[float]:
     if sc.phase_bounds is not None:
         return [0.0, *(b for b in sc.phase_bounds if 0.0 < b < T), T]
     inner = []
-    for kind in (Friction, Efficiency):
-        onsets = [f.onset for f in sc.faults if isinstance(f, kind)]
+    for kind in kinds_present(sc.faults):
+        onsets = [f.onset for f in sc.faults if f.kind == kind]
         if onsets:
             inner.append(min(max(onsets[0], 0.0), T))
     return [0.0, *sorted(inner), T]
@@ -977,7 +911,6 @@ def _sweep_into(
 
 
 __all__ = [
-    "PARAMETERS",
     "Fixed",
     "Grid",
     "LogUniform",

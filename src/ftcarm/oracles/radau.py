@@ -3,23 +3,22 @@
 ``simulate_radau(scenario, controller) -> SimResult`` runs the same sampled-data
 loop as :func:`ftcarm.simulator.simulate` (docs/paper.md §3.6, :mod:`ftcarm._loop`):
 
-    tau_k       = controller(t_k, q(t_k), dq(t_k), ref_k, W_k)      t_k = k Ts
-    tau(t)      = tau_k  for t in [t_k, t_{k+1})                    (zero-order hold)
-    plant       M(q) q'' + C(q, dq) dq + G(q) + tau_fric(t, dq) = alpha(t) tau(t)
+    tau_k       = controller(t_k, q(t_k), dq(t_k), ref_k, state_k)      t_k = k Ts
+    tau(t)      = tau_k  for t in [t_k, t_{k+1})                        (zero-order hold)
+    plant       M(q) q'' + C(q, dq) dq + G(q) + fault forces(t, q, dq) = actuators(t, tau(t))
 
-with a fault acting for ``t >= onset`` and a hold interval that contains an
-onset split there. Only the plant integration differs: each hold segment is
+with a fault acting for ``onset <= t < end`` and a hold interval that contains an
+onset or end split there. Only the plant integration differs: each hold segment is
 one ``solve_ivp(method="Radau")`` call at tight tolerances instead of
-``substeps`` ROS2 steps. The controller is the same kernel
-(:class:`ftcarm.controllers.SlidingModeController` calls
-:func:`ftcarm._loop.smc_rbf_step`); the plant's right-hand side is written here
+``substeps`` ROS2 steps. The controller is the same compiled law
+(:class:`ftcarm.controllers.Controller`); the plant's right-hand side is written here
 from the dynamics kernels of :mod:`ftcarm._dynamics` (``mass_matrix``,
-``bias_forces``, tested against Pinocchio) and NumPy, sharing no code with
-``_loop.plant_step``.
+``bias_forces``, tested against Pinocchio), the fault components' laws and NumPy,
+sharing no code with the loop template of :mod:`ftcarm._loop`.
 
 The Jacobian given to Radau is exact in its velocity block,
-``d(ddq)/d(dq) = -M⁻¹ (2 C + D)`` with ``D = diag(b + c/psi sech²(dq/psi))``
-the stiff friction slope (``∂(C(q, dq) dq)/∂dq = 2 C`` for the Christoffel-form
+``d(ddq)/d(dq) = -M⁻¹ (2 C + D)`` with ``D`` the fault forces' slope (for friction
+``diag(b + c/psi sech²(dq/psi))``) (``∂(C(q, dq) dq)/∂dq = 2 C`` for the Christoffel-form
 C), and central differences in its position block ``d(ddq)/dq``. It only steers
 Radau's Newton iterations; the accuracy is set by ``rtol``/``atol``.
 """
@@ -31,61 +30,90 @@ import itertools
 from typing import Any
 
 import numpy as np
-from numba import njit
 from scipy.integrate import solve_ivp
 
-from .. import _loop
+from .. import _loop, components
 from .._dynamics import bias_forces, coriolis_matrix, mass_matrix
 from ..arm import Arm
-from ..controllers import SlidingModeController
-from ..faults import fault_arrays
+from ..controllers import Controller
+from ..faults import snap_to_samples
 from ..reference import joint_reference
-from ..simulator import STATUS_TEXT, SimResult, sample_count, snap_to_samples
+from ..simulator import STATUS_TEXT, SimResult, sample_count
 
 Array = np.ndarray
 
 
-@njit(cache=True)
-def plant_rhs(dh, mass, com, inertia, armature, gvec, b, c, psi, friction_on, tau_eff, y):
-    """``y' = (dq, M(q)⁻¹ (tau_eff - C(q, dq) dq - G(q) - tau_fric(dq)))``, ``y = (q, dq)``.
+class Faults:
+    """The scenario's fault instances, evaluated here in NumPy from each component's law
+    (its ``FORCE`` or ``ACTUATOR``, called as plain Python): what acts at time ``t``."""
 
-    ``tau_fric = b dq + c tanh(dq / psi)`` (eq. 5) when ``friction_on``, else 0.
-    """
-    n = dh.shape[0]
-    q = y[:n].copy()
-    dq = y[n:].copy()
-    M = np.empty((n, n))
-    h = np.empty(n)
-    mass_matrix(dh, mass, com, inertia, armature, q, M)
-    bias_forces(dh, mass, com, inertia, gvec, q, dq, h)
-    F = tau_eff - h
-    if friction_on:
-        F -= b * dq + c * np.tanh(dq / psi)
-    out = np.empty(2 * n)
-    out[:n] = dq
-    out[n:] = np.linalg.solve(M, F)
-    return out
+    def __init__(self, faults: Any, n: int, ts: float) -> None:
+        self.n = n
+        self.items = []
+        for f in faults:
+            comp = components.fault(f.kind)
+            fn = comp.FORCE if comp.EFFECT == "force" else comp.ACTUATOR
+            self.items.append((f, comp.EFFECT, getattr(fn, "py_func", fn), comp.levels(f, n),
+                               f.mask(n), snap_to_samples(f.onset, ts),
+                               snap_to_samples(f.end, ts)))  # fmt: skip
+        self.events = sorted({t for it in self.items for t in it[5:7] if np.isfinite(t)})
+        self.active: list[Any] = []
+
+    def at(self, t: float) -> None:
+        """Select the instances acting at ``t`` (onset <= t < end)."""
+        self.active = [it for it in self.items if it[5] <= t < it[6]]
+
+    def force(self, q: Array, dq: Array) -> tuple[Array, Array]:
+        """The active fault forces and their slope in dq, per joint."""
+        f = np.zeros(self.n)
+        slope = np.zeros(self.n)
+        for _, effect, fn, lv, mask, _on, _end in self.active:
+            if effect != "force":
+                continue
+            for i in np.flatnonzero(mask):
+                fi, si = fn(lv[i], q[i], dq[i])
+                f[i] += fi
+                slope[i] += si
+        return f, slope
+
+    def actuator(self, tau: Array) -> Array:
+        u = np.array(tau, dtype=float)
+        for _, effect, fn, lv, mask, _on, _end in self.active:
+            if effect == "actuator":
+                for i in np.flatnonzero(mask):
+                    u[i] = fn(lv[i], u[i])
+        return u
 
 
 class PlantODE:
     """The plant with a held torque as ``fun(t, y)`` and ``jac(t, y)`` for ``solve_ivp``.
 
-    Set ``tau_eff`` (= alpha tau) and ``friction_on`` before each hold segment.
+    Set ``tau_eff`` (the applied torque) and the faults' active set before each segment.
     """
 
-    def __init__(self, arm: Arm, b: Array, c: Array, psi: Array) -> None:
+    def __init__(self, arm: Arm, faults: Faults) -> None:
         self.n = n = arm.n
         self.arm_arrays = (arm.dh, arm.masses, arm.coms, arm.inertias, arm.armatures, arm.gvec)
-        self.b, self.c, self.psi = b, c, psi
+        self.faults = faults
         self.tau_eff = np.zeros(n)
-        self.friction_on = False
         self._M = np.empty((n, n))
         self._C = np.empty((n, n))
 
     def __call__(self, t: float, y: Array) -> Array:
-        return plant_rhs(
-            *self.arm_arrays, self.b, self.c, self.psi, self.friction_on, self.tau_eff, y
-        )
+        """``y' = (dq, M(q)⁻¹ (tau_eff - C(q, dq) dq - G(q) - fault forces))``, ``y = (q, dq)``."""
+        n = self.n
+        dh, mass, com, inertia, armature, gvec = self.arm_arrays
+        q = np.ascontiguousarray(y[:n])
+        dq = np.ascontiguousarray(y[n:])
+        M = np.empty((n, n))
+        h = np.empty(n)
+        mass_matrix(dh, mass, com, inertia, armature, q, M)
+        bias_forces(dh, mass, com, inertia, gvec, q, dq, h)
+        f, _ = self.faults.force(q, dq)
+        out = np.empty(2 * n)
+        out[:n] = dq
+        out[n:] = np.linalg.solve(M, self.tau_eff - h - f)
+        return out
 
     def jacobian(self, t: float, y: Array) -> Array:
         n = self.n
@@ -103,10 +131,7 @@ class PlantODE:
         dq = np.ascontiguousarray(y[n:])
         mass_matrix(dh, mass, com, inertia, armature, q, self._M)
         coriolis_matrix(dh, mass, com, inertia, q, dq, self._C)
-        slope = np.zeros(n)
-        if self.friction_on:
-            th = np.tanh(dq / self.psi)
-            slope = self.b + self.c / self.psi * (1.0 - th * th)
+        _, slope = self.faults.force(q, dq)
         J[n:, n:] = -np.linalg.solve(self._M, 2.0 * self._C + np.diag(slope))
         return J
 
@@ -134,17 +159,13 @@ def simulate_radau(
     N = sample_count(sim.duration, ts)
     n = sc.arm.n
     ref = joint_reference(sc.arm, sc.reference, np.arange(N) * ts)
-    fa = fault_arrays(sc.faults, n)
-    fric_onset = snap_to_samples(fa.fric_onset, ts)
-    eff_onset = snap_to_samples(fa.eff_onset, ts)
+    faults = Faults(sc.faults, n, ts)
     q_range = (ref.q.min(axis=0), ref.q.max(axis=0))
-    ctrl = SlidingModeController(
-        sc.arm, sc.controllers[controller], ts, q_range=q_range, seed=sc.seed
-    )
-    ode = PlantODE(sc.plant_arm, fa.b, fa.c, fa.psi)
-
-    logs = {k: np.full((N, n), np.nan) for k in ("q", "dq", "tau", "d", "d_hat", "s")}
-    W = ctrl.initial_state()
+    ctrl = Controller(sc.arm, sc.controllers[controller], ts, q_range=q_range, seed=sc.seed)
+    ode = PlantODE(sc.plant_arm, faults)
+    names = ctrl.component.SIGNALS
+    logs = {k: np.full((N, n), np.nan) for k in ("q", "dq", "tau", "d", *names)}
+    x = ctrl.initial_state()
     q = ref.q[0].copy()
     dq = np.zeros(n)
     failure = ""
@@ -158,26 +179,22 @@ def simulate_radau(
         ):
             failure = f"{STATUS_TEXT[_loop.DIVERGED]} at t = {t:.4g} s"
             break
-        tau, W, info = ctrl.step(t, q, dq, (ref.q[k], ref.dq[k], ref.ddq[k]), W)
-        # Lumped uncertainty, eq. (2), at t_k+: d = tau_fric(dq) - (alpha - 1) tau.
-        d = np.zeros(n)
-        if t >= fric_onset:
-            d += fa.b * dq + fa.c * np.tanh(dq / fa.psi)
-        if t >= eff_onset:
-            d -= (fa.alpha - 1.0) * tau
-        for key, val in (("q", q), ("dq", dq), ("tau", tau), ("d", d)):
+        tau, x, info = ctrl.step(t, q, dq, (ref.q[k], ref.dq[k], ref.ddq[k]), x)
+        # Lumped uncertainty, eq. (2), at t_k+: d = fault forces - (applied - commanded).
+        faults.at(t)
+        f, _ = faults.force(q, dq)
+        d = f - (faults.actuator(tau) - tau)
+        for key, val in (("q", q), ("dq", dq), ("tau", tau), ("d", d), *info.items()):
             logs[key][k] = val
-        logs["d_hat"][k] = info["d_hat"]
-        logs["s"][k] = info["s"]
         if k == N - 1:
             break
-        # Hold tau over [t_k, t_{k+1}), split at any fault onset inside it.
+        # Hold tau over [t_k, t_{k+1}), split at any fault onset or end inside it.
         t_end = (k + 1) * ts
-        cuts = sorted({t, t_end} | {x for x in (fric_onset, eff_onset) if t < x < t_end})
+        cuts = sorted({t, t_end} | {x_ for x_ in faults.events if t < x_ < t_end})
         y = np.concatenate([q, dq])
         for a, b in itertools.pairwise(cuts):
-            ode.friction_on = a >= fric_onset
-            ode.tau_eff = fa.alpha * tau if a >= eff_onset else tau.copy()
+            faults.at(a)
+            ode.tau_eff = faults.actuator(tau)
             sol = solve_ivp(ode, (a, b), y, method="Radau", rtol=rtol, atol=atol, jac=ode.jacobian)
             if not sol.success:
                 failure = f"Radau failed on [{a:.6g}, {b:.6g}] s: {sol.message}"
@@ -191,7 +208,8 @@ def simulate_radau(
     ok = not failure
     return SimResult(
         scenario=sc.name, controller=controller, t=ref.t, q_ref=ref.q, dq_ref=ref.dq,
-        W_final=W, success=ok,
+        q=logs["q"], dq=logs["dq"], tau=logs["tau"], d=logs["d"],
+        signals={k: logs[k] for k in names}, state_final=np.asarray(x).ravel(), success=ok,
         message=f"completed {N} samples (Radau)" if ok else f"{controller}: {failure}",
-        phases=sc.phases(), **logs,
+        phases=sc.phases(),
     )  # fmt: skip

@@ -1,0 +1,107 @@
+"""What the compiled loop takes: constant models and the output buffers, as named tuples.
+
+As in Pinocchio (``Model`` / ``Data``) and MuJoCo (``mjModel`` / ``mjData``), what never
+changes during a run is apart from what does:
+
+=================  =====================================================  ===============
+tuple              holds                                                  changes
+=================  =====================================================  ===============
+``PlantModel``     the plant arm, the fault instances packed per kind,    never
+                   every onset and end (where hold intervals split)
+``ControllerModel``the nominal arm, the controller's packed parameters,   never
+                   its initial state (a flat vector)
+``Settings``       sample time, samples, substeps, divergence limits      never
+``Reference``      the joint reference(s) and which one each run follows  never
+``Outputs``        logs, fault activity, final state, status              every sample
+=================  =====================================================  ===============
+
+The state of a run (q, q̇, the controller state, workspaces) lives inside the kernel,
+allocated once per chunk of runs. Every array has a leading run axis ``B``, so one
+single run and a batch are the same call. Numba takes named tuples as arguments and
+caches kernels over them (they are module-level classes).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+
+
+class ArmArrays(NamedTuple):
+    """An arm's values per run (the structure is baked into the generated code)."""
+
+    dh: Array  # (B, n, 4): a, alpha, d, offset
+    mass: Array  # (B, n)
+    com: Array  # (B, n, 3)
+    inertia: Array  # (B, n, 3, 3)
+    armature: Array  # (B, n)
+    gvec: Array  # (B, 3)
+
+
+class FaultArrays(NamedTuple):
+    """The instances of one fault kind, per run: I instances, K levels per joint."""
+
+    mask: NDArray[np.bool_]  # (B, I, n): the joints it acts on
+    onset: Array  # (B, I): acts for onset <= t < end
+    end: Array  # (B, I)
+    levels: Array  # (B, I, n, K)
+
+
+class PlantModel(NamedTuple):
+    arm: ArmArrays
+    faults: tuple[FaultArrays, ...]  # one per kind present, in the generated module's order
+    events: Array  # (B, E): every finite onset and end, inf-padded
+
+
+class ControllerModel(NamedTuple):
+    nom: ArmArrays
+    params: Array  # (B, P): the component's packed parameters
+    state0: Array  # (B, X): its initial state
+
+
+class Settings(NamedTuple):
+    ts: Array  # (B,)
+    n_samples: NDArray[np.int64]  # (B,)
+    substeps: NDArray[np.int64]  # (B,)
+    max_speed: Array  # (B,)
+    max_error: Array  # (B,)
+
+
+class Reference(NamedTuple):
+    q: Array  # (R, N, n): R distinct references, N the longest run
+    dq: Array
+    ddq: Array
+    index: NDArray[np.int64]  # (B,): run b follows reference index[b]
+
+
+class Outputs(NamedTuple):
+    q: Array  # (B, N, n)
+    dq: Array
+    tau: Array  # commanded torque
+    d: Array  # lumped uncertainty, eq. (2)
+    signals: Array  # (B, N, S, n): the controller's own signals (d_hat, s, ...)
+    faults: NDArray[np.int8]  # (B, N, I): fault instance g active at t_k
+    state: Array  # (B, X): final controller state
+    status: NDArray[np.int64]  # (B,)
+    fail_k: NDArray[np.int64]
+    fail_joint: NDArray[np.int64]
+
+
+def stack_arms(arms: list[tuple[Array, ...]]) -> ArmArrays:
+    """Stack per-run ``(dh, mass, com, inertia, armature, gvec)`` tuples along a run axis."""
+    return ArmArrays(*(np.ascontiguousarray(np.stack([a[k] for a in arms])) for k in range(6)))
+
+
+def outputs(B: int, N: int, n: int, signals: int, instances: int, state: int) -> Outputs:
+    """Output buffers; not NaN-filled: the kernel writes every sample of a run."""
+    return Outputs(
+        *(np.empty((B, N, n)) for _ in range(4)),
+        np.empty((B, N, signals, n)),
+        np.zeros((B, N, instances), dtype=np.int8),
+        np.empty((B, state)),
+        *(np.zeros(B, dtype=np.int64) for _ in range(3)),
+    )

@@ -1,0 +1,257 @@
+"""Components: controllers and fault kinds as modules, found through two registries.
+
+A component is one module. Its parameter dataclass is the single description of what a
+user can set: every field is declared with :func:`param` (its TOML key, unit, bounds, and
+whether it holds one value per joint), and from those declarations come the TOML schema
+and its validation (:func:`read_params`), the written ``scenario.toml``
+(:func:`params_toml`), the sweepable parameters (:func:`numeric_fields`) and the docs
+(``ftcarm controller list``, ``ftcarm fault list``).
+
+A **controller** module defines ``NAME``, ``SUMMARY`` (one line), ``EQUATIONS`` (the law
+and its source), ``Params``, ``TERMS`` (what it needs of the nominal arm each sample:
+``"MCG"`` for M(q), the Christoffel C(q, q̇) and G(q); ``"G"`` for G alone), ``SIGNALS``
+(the per-joint signals it logs each sample), ``default_params(n)``, ``pack(params, ctx)``
+(the parameters as one flat float vector), ``initial_state(params, ctx)`` (a flat
+vector, possibly empty), and the compiled ``STEP`` and ``WORKSPACE``::
+
+    STEP(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, w)
+    WORKSPACE(n, p, state_size) -> int   # scratch floats STEP needs in w
+
+A **fault** module defines ``NAME``, ``SUMMARY``, ``EQUATIONS``, ``Params`` (a
+:class:`FaultParams`: every fault has ``onset``, ``end`` and ``joints``), ``EFFECT``
+(``"force"``: a generalized force in the plant, ``FORCE(levels, q, dq) -> (f, df/dq̇)``
+per joint; ``"actuator"``: a change of the applied torque, ``ACTUATOR(levels, tau) ->
+tau``), ``LEVELS`` (the per-joint level fields, in order), and ``SCALED`` (the fields
+that ``faults.<kind>.scale`` multiplies in a sweep).
+
+The simulator writes the compiled pieces of the components a run uses into one
+generated module (:mod:`ftcarm._codegen`); nothing else in ftcarm names a component.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import math
+import types
+import typing
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ._toml import Reader
+
+CONTROLLERS: dict[str, str] = {
+    "smc": "ftcarm.controllers.smc",
+    "smc_rbf": "ftcarm.controllers.smc_rbf",
+}
+"""Controller components by name: the module that defines each."""
+
+FAULTS: dict[str, str] = {
+    "friction": "ftcarm.faults.friction",
+    "efficiency": "ftcarm.faults.efficiency",
+}
+"""Fault components by kind; the generated loop applies them in this order."""
+
+
+def controller(name: str) -> types.ModuleType:
+    """The module of controller ``name``; KeyError naming the known ones."""
+    if name not in CONTROLLERS:
+        raise KeyError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
+    return importlib.import_module(CONTROLLERS[name])
+
+
+def fault(kind: str) -> types.ModuleType:
+    """The module of fault kind ``kind``; KeyError naming the known ones."""
+    if kind not in FAULTS:
+        raise KeyError(f"unknown fault kind {kind!r}; known: {', '.join(FAULTS)}")
+    return importlib.import_module(FAULTS[kind])
+
+
+def controller_of(params: Any) -> types.ModuleType:
+    """The controller module whose ``Params`` ``params`` is (its ``kind``)."""
+    return controller(params.kind)
+
+
+@dataclass(frozen=True)
+class Context:
+    """What a controller's ``pack`` and ``initial_state`` may depend on besides its
+    parameters: the joints, the reference's joint range (for spread RBF centres), the
+    scenario's seed and the sample time."""
+
+    n: int
+    q_range: tuple[np.ndarray, np.ndarray] | None = None
+    seed: int = 0
+    sample_time: float = 0.01
+
+
+# --------------------------------------------------------------------------- parameters
+
+
+def param(
+    default: Any = dataclasses.MISSING,
+    doc: str = "",
+    *,
+    unit: str = "",
+    key: str | None = None,
+    per_joint: bool = False,
+    min: float | None = None,
+    max: float | None = None,
+    positive: bool = False,
+    integer: bool = False,
+    choices: tuple[str, ...] | None = None,
+    sweep: bool = True,
+) -> Any:
+    """A parameter field: ``default``, a one-line ``doc``, and what the TOML reader checks.
+
+    ``key``: its TOML name when the field name cannot be (``lambda``). ``per_joint``:
+    a tuple with one value per joint (a scalar in TOML is broadcast). A field whose
+    default is a dataclass instance is a sub-table; ``None`` there means "absent".
+    ``sweep=False``: not a sweep parameter (e.g. a count that changes array sizes).
+    """
+    meta = dict(doc=doc, unit=unit, key=key, per_joint=per_joint, min=min, max=max,
+                positive=positive, integer=integer, choices=choices, sweep=sweep)  # fmt: skip
+    if default is dataclasses.MISSING:
+        return field(metadata=meta)
+    if isinstance(default, (list, dict)) or dataclasses.is_dataclass(default):
+        return field(default_factory=lambda: default, metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+def toml_key(f: dataclasses.Field) -> str:
+    return f.metadata.get("key") or f.name
+
+
+def _sub_type(cls: type, f: dataclasses.Field) -> type | None:
+    """The dataclass type of a sub-table field (``RBFParams | None`` -> RBFParams)."""
+    hint = typing.get_type_hints(cls)[f.name]
+    for t in (hint, *typing.get_args(hint)):
+        if dataclasses.is_dataclass(t):
+            return t  # type: ignore[return-value]
+    return None
+
+
+def read_params(cls: type, r: Reader, n: int, default: Any) -> Any:
+    """Read ``cls`` (a component's parameter dataclass) from table ``r``: every key is
+    checked against the field declarations, unset keys keep ``default``'s values, and an
+    unknown key is an error naming the file and the key."""
+    values: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        if not f.init or "doc" not in f.metadata:
+            continue
+        m, key, cur = f.metadata, toml_key(f), getattr(default, f.name)
+        sub = _sub_type(cls, f)
+        if sub is not None:
+            if r.has(key):
+                if cur is None:
+                    raise r.error(key, f"{default.kind!r} has no {key!r} table")
+                values[f.name] = read_params(sub, r.sub(key), n, cur)
+            else:
+                values[f.name] = cur
+            continue
+        if not r.has(key) and (cur is not None or f.default is None):
+            values[f.name] = cur  # unset: the default (None for an optional one, e.g. joints)
+            continue
+        bounds = dict(min=m["min"], max=m["max"], positive=m["positive"])
+        if m["choices"] is not None:
+            values[f.name] = r.string(key, cur, choices=m["choices"])
+        elif m["per_joint"]:
+            vec = r.vector(key, n, None if cur is None else list(cur), **bounds)
+            values[f.name] = tuple(vec)
+        elif f.name == "joints":
+            values[f.name] = _joint_list(r, key, n, cur)
+        else:
+            values[f.name] = r.number(key, cur, integer=m["integer"], **bounds)
+    r.done()
+    out = cls(**values)
+    check = getattr(out, "check", None)
+    if check is not None:
+        check(r)
+    return out
+
+
+def _joint_list(r: Reader, key: str, n: int, default: Any) -> tuple[int, ...]:
+    raw = r.raw(key, default)
+    if not isinstance(raw, (list, tuple)) or not raw:
+        raise r.error(key, f"expected a non-empty list of joint numbers 1..{n}")
+    out = []
+    for i, v in enumerate(raw):
+        if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= n:
+            raise r.error(f"{key}[{i}]", f"expected a joint number 1..{n}, got {v!r}")
+        out.append(int(v))
+    if len(set(out)) != len(out):
+        raise r.error(key, "a joint is listed twice")
+    return tuple(sorted(out))
+
+
+def params_toml(params: Any, table: str) -> list[str]:
+    """TOML lines of ``params`` under ``[table]`` (sub-tables after it), every field
+    written, defaults included; reads back with :func:`read_params` to the same value."""
+    from .resolved import toml_value
+
+    lines: list[str] = []
+    subs: list[str] = []
+    for f in dataclasses.fields(params):
+        if "doc" not in f.metadata or not f.init:
+            continue
+        v = getattr(params, f.name)
+        if v is None:
+            continue
+        if dataclasses.is_dataclass(v):
+            subs += ["", f"[{table}.{toml_key(f)}]", *params_toml(v, f"{table}.{toml_key(f)}")]
+            continue
+        if isinstance(v, float) and math.isinf(v):
+            continue  # the default "never" of an end time; TOML has inf but users rarely read it
+        lines.append(f"{toml_key(f)} = {toml_value(v)}")
+    return lines + subs
+
+
+def numeric_fields(cls: type, prefix: str = "") -> dict[str, dataclasses.Field]:
+    """The sweepable numeric fields of a parameter dataclass by dotted TOML path
+    (``rbf.gain``), sub-tables included."""
+    out: dict[str, dataclasses.Field] = {}
+    for f in dataclasses.fields(cls):
+        if "doc" not in f.metadata or not f.metadata["sweep"]:
+            continue
+        sub = _sub_type(cls, f)
+        if sub is not None:
+            out.update(numeric_fields(sub, f"{prefix}{toml_key(f)}."))
+        elif f.metadata["choices"] is None:
+            out[prefix + toml_key(f)] = f
+    return out
+
+
+def field_doc(f: dataclasses.Field) -> str:
+    m = f.metadata
+    unit = f" [{m['unit']}]" if m["unit"] else ""
+    joint = ", per joint" if m["per_joint"] else ""
+    return f"{m['doc']}{unit}{joint}"
+
+
+# --------------------------------------------------------------------------- faults
+
+
+NEVER = float("inf")
+
+
+@dataclass(frozen=True, kw_only=True)
+class FaultParams:
+    """What every fault has: when it acts (``onset <= t < end``) and on which joints."""
+
+    onset: float = param(0.0, "time the fault starts acting", unit="s", min=0.0)
+    end: float = param(NEVER, "time it stops acting (default: never)", unit="s", min=0.0)
+    joints: tuple[int, ...] | None = param(
+        None, "joints it acts on, numbered from 1 (default: all)", sweep=False
+    )
+
+    def mask(self, n: int) -> np.ndarray:
+        if self.joints is None:
+            return np.ones(n, dtype=bool)
+        m = np.zeros(n, dtype=bool)
+        m[[j - 1 for j in self.joints]] = True
+        return m
+
+    def check(self, r: Reader) -> None:
+        if not self.end > self.onset:
+            raise r.error("end", f"must be after the onset ({self.onset:g} s), got {self.end:g}")

@@ -1,0 +1,115 @@
+"""Controllers: components found by name (:data:`ftcarm.components.CONTROLLERS`).
+
+Every controller is used the same way::
+
+    ctrl = make_controller("smc_rbf", arm)   # params: the component's Params; default its own
+    state = ctrl.initial_state()
+    tau, state, info = ctrl.step(t, q, dq, ref, state)
+
+``ref`` is ``(qd, dqd, ddqd)``; ``info`` holds the controller's signals by name
+(``d_hat`` and ``s`` for the sliding-mode ones). The step calls the same compiled law,
+with the same nominal-arm terms, as the simulator's loop (the generated module of
+:mod:`ftcarm._codegen`), so what a 1 kHz hardware loop would run is what the
+simulations ran. ``ftcarm controller list`` prints every controller with its equations.
+"""
+
+from __future__ import annotations
+
+import types
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .. import _codegen, components
+from ..arm import Arm
+from .smc import (
+    CENTER_LAYOUTS,
+    LAWS,
+    TABLE1_ETA,
+    TABLE1_K,
+    TABLE1_LAMBDA,
+    RBFParams,
+    SMCParams,
+    rbf_centers,
+)
+
+Array = NDArray[np.float64]
+
+__all__ = [
+    "CENTER_LAYOUTS", "LAWS", "REGISTRY", "TABLE1_ETA", "TABLE1_K", "TABLE1_LAMBDA", "Controller",
+    "RBFParams", "SMCParams", "arm_tuple", "default_params", "make_controller", "rbf_centers",
+]  # fmt: skip
+
+
+def default_params(name: str, n: int = 4) -> Any:
+    """Controller ``name``'s default parameters for an ``n``-joint arm."""
+    return components.controller(name).default_params(n)
+
+
+REGISTRY: dict[str, Any] = {name: default_params(name) for name in components.CONTROLLERS}
+"""Controller names, each with its default parameters for the paper arm."""
+
+
+def arm_tuple(arm: Arm) -> tuple[Array, ...]:
+    """The arm as the tuple the compiled kernels take."""
+    return (arm.dh, arm.masses, arm.coms, arm.inertias, arm.armatures, arm.gvec)
+
+
+@dataclass
+class Controller:
+    """A controller component on a nominal arm, as a step function with explicit state."""
+
+    arm: Arm
+    params: Any
+    sample_time: float = 0.01
+    q_range: tuple[Array, Array] | None = None
+    seed: int = 0
+    component: types.ModuleType = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self.component = components.controller_of(self.params)
+        ctx = components.Context(self.arm.n, self.q_range, self.seed, self.sample_time)
+        self.packed = self.component.pack(self.params, ctx)
+        self._x0 = self.component.initial_state(self.params, ctx)
+        self._nom = arm_tuple(self.arm)
+        self._step = _codegen.controller_kernels(self.arm, self.component).controller_sample
+
+    @property
+    def name(self) -> str:
+        return self.params.kind
+
+    def initial_state(self) -> Array:
+        """The initial state, in the component's own shape (Ŵ as (m, n) for smc_rbf)."""
+        view = getattr(self.component, "state_view", None)
+        x0 = self._x0.copy()
+        return view(x0, self.arm.n) if view is not None else x0
+
+    def step(
+        self, t: float, q: Any, dq: Any, ref: tuple[Any, Any, Any], state: Array
+    ) -> tuple[Array, Array, dict[str, Array]]:
+        """``(t, q, dq, (qd, dqd, ddqd), state) -> (tau, state_next, signals)``; no mutation."""
+        n = self.arm.n
+        signals = self.component.SIGNALS
+        tau = np.empty(n)
+        sig = np.empty((len(signals), n))
+        state = np.ascontiguousarray(state, dtype=float)
+        x = state.ravel()
+        x_next = np.empty_like(x)
+        qd, dqd, ddqd = (np.ascontiguousarray(v, dtype=float) for v in ref)
+        self._step(self._nom, self.packed, x, float(self.sample_time), float(t),
+                   np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(dq, dtype=float),
+                   qd, dqd, ddqd, tau, x_next, sig)  # fmt: skip
+        return tau, x_next.reshape(state.shape), {s: sig[i] for i, s in enumerate(signals)}
+
+
+def make_controller(
+    kind: str, arm: Arm, params: Any = None, sample_time: float = 0.01, **kw: Any
+) -> Controller:
+    """A controller by registry name; ``params`` default to the component's defaults."""
+    comp = components.controller(kind)
+    params = comp.default_params(arm.n) if params is None else params
+    if params.kind != kind:
+        raise ValueError(f"parameters of a {params.kind!r} controller given for {kind!r}")
+    return Controller(arm, params, sample_time, **kw)

@@ -1,0 +1,223 @@
+"""``smc``: the paper's passive FTC, sliding-mode control on the nominal arm.
+
+Eqs. (10), (13)-(15) of the paper (docs/paper.md §3), with ``e = q - qd``::
+
+    s   = ė + λ e
+    τ   = M(q)(q̈d - λ ė) + C(q, q̇)(q̇d - λ e) + G(q) - k s - η sign(s) + D̂
+
+``C`` is the Christoffel-form Coriolis matrix of the nominal arm; ``sign(0) = 0``. Plain
+SMC has ``D̂ = 0``; :mod:`ftcarm.controllers.smc_rbf` adds the RBF estimate
+``D̂ = Ŵᵀ H(q, qd)`` with the same compiled law (this module's :func:`step` with m > 0
+neurons). Discrete: τ is computed at each sample from the measured state and held.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from ..components import Context, param
+
+NAME = "smc"
+SUMMARY = "sliding-mode control (the paper's passive FTC)"
+EQUATIONS = "docs/paper.md §3.2, eqs. (10), (13)-(15); Table 1 gains"
+TERMS = "MCG"
+SIGNALS = ("d_hat", "s")
+
+# Table 1: λ = 6.5 diag(6.5, 6.5, 6, 6), η = 6.5 diag(6.5, 6.5, 6, 6), k = 3.5 diag(3, 3, 3, 2).
+TABLE1_LAMBDA = (42.25, 42.25, 39.0, 39.0)
+TABLE1_ETA = (42.25, 42.25, 39.0, 39.0)
+TABLE1_K = (10.5, 10.5, 10.5, 7.0)
+
+LAWS = {"consistent": 1.0, "printed": -1.0}
+CENTER_LAYOUTS = ("paper", "grid", "lhs")
+
+
+@dataclass(frozen=True)
+class RBFParams:
+    """RBF network of eqs. (6)-(9); defaults are Table 1."""
+
+    neurons: int = param(100, "hidden neurons m", integer=True, min=1, sweep=False)
+    width: float = param(10.0, "Gaussian width b", positive=True)
+    gain: float = param(0.4, "adaptation gain Δ", min=0.0)
+    leakage: float = param(0.15, "leakage ρ", min=0.0)
+    law: str = param("consistent", "adaptation law: 'consistent' (Lyapunov, docs/paper.md "
+                     "§3.4) or 'printed' (eq. (9) as printed)", choices=tuple(LAWS))  # fmt: skip
+    centers: str = param("paper", "centre layout: every centre at center_value ('paper'), or "
+                         "spread over the reference's range", choices=CENTER_LAYOUTS)  # fmt: skip
+    center_value: float = param(0.5, "value of every centre component, centers = 'paper'",
+                                unit="rad")  # fmt: skip
+    spread: float = param(0.3, "margin beyond the reference's joint range, 'grid' and 'lhs'",
+                          unit="rad", min=0.0)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class SMCParams:
+    """Sliding-mode gains (diagonals); defaults are Table 1. ``rbf=None`` is plain SMC."""
+
+    lam: tuple[float, ...] = param(TABLE1_LAMBDA, "sliding-surface slope λ", unit="1/s",
+                                   key="lambda", per_joint=True, positive=True)  # fmt: skip
+    eta: tuple[float, ...] = param(TABLE1_ETA, "switching gain η", unit="N·m",
+                                   per_joint=True, min=0.0)  # fmt: skip
+    k: tuple[float, ...] = param(TABLE1_K, "reaching gain k", unit="N·m·s/rad",
+                                 per_joint=True, min=0.0)  # fmt: skip
+    rbf: RBFParams | None = param(None, "RBF network (smc_rbf only)")
+
+    @property
+    def kind(self) -> str:
+        return "smc" if self.rbf is None else "smc_rbf"
+
+
+def default_params(n: int) -> SMCParams:
+    """Table 1 for the paper arm (n = 4)."""
+    if n != len(TABLE1_LAMBDA):
+        raise ValueError(
+            f"smc has default gains for 4 joints only (Table 1); give lambda, eta and k "
+            f"for this {n}-joint arm"
+        )
+    return SMCParams()
+
+
+def rbf_centers(rbf: RBFParams, n: int, q_range: tuple | None, seed: int) -> np.ndarray:
+    """Centres ``(m, 2n)``: columns ``[:n]`` are μ1 (for q), ``[n:]`` μ2 (for qd).
+
+    ``paper``: every centre equal (Table 1), so the m neurons act as one adaptive
+    term. ``grid``: m points spread evenly along the diagonal of the reference's
+    joint range (widened by ``spread``). ``lhs``: a Latin hypercube over that box
+    (``scipy.stats.qmc``), seeded.
+    """
+    m = rbf.neurons
+    if rbf.centers == "paper" or q_range is None:
+        return np.full((m, 2 * n), rbf.center_value)
+    lo = np.asarray(q_range[0]) - rbf.spread
+    hi = np.asarray(q_range[1]) + rbf.spread
+    if rbf.centers == "grid":
+        u = np.linspace(0.0, 1.0, m)[:, None] * np.ones(n)
+    else:
+        from scipy.stats import qmc
+
+        u = qmc.LatinHypercube(d=n, seed=seed).random(m)
+    mu = lo + u * (hi - lo)
+    return np.hstack([mu, mu])
+
+
+def pack(params: SMCParams, ctx: Context) -> np.ndarray:
+    """``[λ, k, η (n each), b, Δ, ρ, law sign, μ1, μ2 ((n, m) each, one column per neuron)]``."""
+    n, rbf = ctx.n, params.rbf
+    if rbf is None:
+        head = [1.0, 0.0, 0.0, 1.0]
+        mu = np.zeros((0, 2 * n))
+    else:
+        head = [rbf.width, rbf.gain, rbf.leakage, LAWS[rbf.law]]
+        mu = rbf_centers(rbf, n, ctx.q_range, ctx.seed)
+    return np.concatenate([params.lam, params.k, params.eta, head,
+                           mu[:, :n].T.ravel(), mu[:, n:].T.ravel()]).astype(float)  # fmt: skip
+
+
+def initial_state(params: SMCParams, ctx: Context) -> np.ndarray:
+    """The RBF weights Ŵ (m, n), flat, zero; empty for plain SMC."""
+    m = 0 if params.rbf is None else params.rbf.neurons
+    return np.zeros(m * ctx.n)
+
+
+def state_view(x: np.ndarray, n: int) -> np.ndarray:
+    """The state as the weight matrix Ŵ (m, n)."""
+    return x.reshape(-1, n)
+
+
+@njit(cache=True)
+def workspace(n, p, state_size):
+    """H (m), a and v (n each)."""
+    return state_size // n + 2 * n
+
+
+@njit(cache=True)
+def rbf_hidden(q, qd, mu1, mu2, width, H):
+    """Hidden layer, eq. (6): h_j = exp(-(|q - mu1_j|² + |qd - mu2_j|²) / b²).
+
+    The centres come one column per neuron, ``mu1``, ``mu2`` (n, m), and the sums
+    run joint by joint over all neurons at once (in ``H``): contiguous loops the
+    compiler vectorizes, 1.55x faster than neuron by neuron at m = 100
+    (benchmarks/experiments/rbf_layout.py), with each neuron's sum in the same order.
+    """
+    n, m = mu1.shape
+    inv_b2 = 1.0 / (width * width)
+    for j in range(m):
+        H[j] = 0.0
+    for i in range(n):
+        qi = q[i]
+        qdi = qd[i]
+        for j in range(m):
+            d1 = qi - mu1[i, j]
+            d2 = qdi - mu2[i, j]
+            H[j] += d1 * d1 + d2 * d2
+    for j in range(m):
+        H[j] = np.exp(-H[j] * inv_b2)
+
+
+@njit(cache=True)
+def step(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, w):
+    """One sample of SMC (eqs. 10, 13-15) plus the RBF estimate (eqs. 6-9, 21).
+
+    ``u = M(q)(ddqd - lam de) + C(q, dq)(dqd - lam e) - k s + G(q) - eta sign(s) + W^T H``
+    with ``e = q - qd``, ``s = de + lam e``. Plain SMC is this with zero
+    neurons, so ``D̂ = 0``. Adaptation, forward Euler over ``ts``:
+    ``W_next = W - ts gain (law_sign H s^T + leak |s| W)``; ``law_sign = +1`` is
+    the Lyapunov-consistent law of docs/paper.md §3.4, ``-1`` the sign printed as eq. (9).
+    Signals: ``signals[0]`` = D̂, ``signals[1]`` = s.
+    """
+    n = q.shape[0]
+    m = x.shape[0] // n
+    lam = p[0:n]
+    kgain = p[n : 2 * n]
+    eta = p[2 * n : 3 * n]
+    width = p[3 * n]
+    gain = p[3 * n + 1]
+    leak = p[3 * n + 2]
+    law_sign = p[3 * n + 3]
+    o = 3 * n + 4
+    mu1 = p[o : o + n * m].reshape((n, m))
+    mu2 = p[o + n * m : o + 2 * n * m].reshape((n, m))
+    W = x.reshape((m, n))
+    W_next = x_next.reshape((m, n))
+    H = w[:m]
+    a = w[m : m + n]
+    v = w[m + n : m + 2 * n]
+    d_hat = signals[0]
+    s = signals[1]
+    for i in range(n):
+        e = q[i] - qd[i]
+        de = dq[i] - dqd[i]
+        s[i] = de + lam[i] * e
+        a[i] = ddqd[i] - lam[i] * de
+        v[i] = dqd[i] - lam[i] * e
+    rbf_hidden(q, qd, mu1, mu2, width, H)
+    snorm = 0.0
+    for i in range(n):
+        snorm += s[i] * s[i]
+    snorm = np.sqrt(snorm)
+    for i in range(n):
+        acc = G[i] - kgain[i] * s[i]
+        for j in range(n):
+            acc += M[i, j] * a[j] + C[i, j] * v[j]
+        sg = 0.0
+        if s[i] > 0.0:
+            sg = 1.0
+        elif s[i] < 0.0:
+            sg = -1.0
+        acc -= eta[i] * sg
+        est = 0.0
+        for j in range(m):
+            est += W[j, i] * H[j]
+        d_hat[i] = est
+        tau[i] = acc + est
+    for j in range(m):
+        for i in range(n):
+            W_next[j, i] = W[j, i] - ts * gain * (law_sign * H[j] * s[i] + leak * snorm * W[j, i])
+
+
+Params = SMCParams
+STEP = step
+WORKSPACE = workspace

@@ -1,0 +1,70 @@
+"""Faults: components found by kind (:data:`ftcarm.components.FAULTS`).
+
+A fault acts on the plant only, for ``onset <= t < end``, on the joints it names
+(all by default); any number of instances of any kind may be combined (forces add,
+actuator faults apply in list order). The controller never sees them: it works on the
+nominal arm. The lumped uncertainty of eq. (2), ``d`` with ``M q̈ + C q̇ + G = τ - d``,
+is what the faults do: ``d = Σ forces - (τ_applied - τ)``; the simulator logs it with
+each instance's activity. ``ftcarm fault list`` prints every kind.
+
+- :class:`Friction`, eq. (5): ``tau_fric = b dq + c tanh(dq / psi)`` per joint.
+- :class:`Efficiency`, eq. (30): the actuators deliver ``alpha tau``, ``0 <= alpha <= 1``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from .. import components
+from .._model import FaultArrays
+from ..components import NEVER, FaultParams
+from .efficiency import Efficiency
+from .friction import Friction
+
+Fault = FaultParams  # any fault component's parameters
+
+__all__ = ["NEVER", "Efficiency", "Fault", "FaultParams", "Friction", "kinds_present", "pack"]
+
+
+def kinds_present(faults: Sequence[Any]) -> tuple[str, ...]:
+    """The fault kinds of ``faults``, in registry order (the generated module's order)."""
+    present = {f.kind for f in faults}
+    return tuple(k for k in components.FAULTS if k in present)
+
+
+def snap_to_samples(t: float, ts: float) -> float:
+    """A time within 1e-9 Ts of a sample instant is put exactly on it (k * Ts)."""
+    if not np.isfinite(t):
+        return t
+    k = round(t / ts)
+    return k * ts if abs(t / ts - k) < 1e-9 else t
+
+
+def pack(
+    faults: Sequence[Any], n: int, ts: float, kinds: Sequence[str] | None = None
+) -> tuple[tuple[FaultArrays, ...], np.ndarray]:
+    """The fault instances of one run as arrays per kind (``kinds``, default: those present),
+    each with a leading run axis of 1, and every finite onset and end (snapped to samples)."""
+    kinds = kinds_present(faults) if kinds is None else tuple(kinds)
+    out = []
+    events: list[float] = []
+    for kind in kinds:
+        comp = components.fault(kind)
+        inst = [f for f in faults if f.kind == kind]
+        K = len(comp.LEVELS)
+        mask = np.zeros((1, len(inst), n), dtype=bool)
+        onset = np.zeros((1, len(inst)))
+        end = np.zeros((1, len(inst)))
+        levels = np.zeros((1, len(inst), n, K))
+        for j, f in enumerate(inst):
+            mask[0, j] = f.mask(n)
+            onset[0, j] = snap_to_samples(f.onset, ts)
+            end[0, j] = snap_to_samples(f.end, ts)
+            levels[0, j] = comp.levels(f, n)
+            events += [t for t in (onset[0, j], end[0, j]) if np.isfinite(t)]
+        out.append(FaultArrays(mask, onset, end, levels))
+    ev = np.array(sorted(set(events)), dtype=float)[None, :]
+    return tuple(out), ev

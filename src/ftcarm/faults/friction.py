@@ -1,0 +1,53 @@
+"""``friction``: viscous plus smooth Coulomb friction in the joints, eq. (5).
+
+``tau_fric = b q̇ + c tanh(q̇ / ψ)`` per joint, a force the plant feels (docs/paper.md §2.2):
+``M q̈ + C q̇ + G + tau_fric = tau``. Its slope ``b + c/ψ sech²(q̇/ψ)`` (up to 2000 N·m·s/rad
+on the paper arm) goes into the integrator's W matrix, so the stiffness costs no step limit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from ..components import FaultParams, param
+
+NAME = "friction"
+SUMMARY = "viscous + smooth Coulomb joint friction, b dq + c tanh(dq / psi)"
+EQUATIONS = "docs/paper.md §2.2, eq. (5)"
+EFFECT = "force"
+LEVELS = ("viscous", "coulomb", "psi")
+SCALED = ("viscous", "coulomb")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Friction(FaultParams):
+    """Viscous plus smooth Coulomb friction, eq. (5), from ``onset`` (s) on."""
+
+    viscous: tuple[float, ...] = param(doc="viscous coefficient b", unit="N·m·s/rad",
+                                       per_joint=True, min=0.0)  # fmt: skip
+    coulomb: tuple[float, ...] = param(doc="Coulomb level c", unit="N·m", per_joint=True,
+                                       min=0.0)  # fmt: skip
+    psi: tuple[float, ...] = param(doc="smoothing velocity ψ", unit="rad/s", per_joint=True,
+                                   positive=True)  # fmt: skip
+    kind = "friction"
+
+
+Params = Friction
+
+
+def levels(p: Friction, n: int) -> np.ndarray:
+    """(n, 3): b, c, ψ per joint."""
+    return np.stack([p.viscous, p.coulomb, p.psi], axis=1).astype(float)
+
+
+@njit(cache=True, inline="always")
+def force(lv, q, dq):
+    """``(b dq + c tanh(dq/ψ), b + c/ψ sech²(dq/ψ))`` of one joint."""
+    th = np.tanh(dq / lv[2])
+    return lv[0] * dq + lv[1] * th, lv[0] + lv[1] / lv[2] * (1.0 - th * th)
+
+
+FORCE = force
