@@ -45,6 +45,7 @@ from ._toml import Reader
 CONTROLLERS: dict[str, str] = {
     "smc": "ftcarm.controllers.smc",
     "smc_rbf": "ftcarm.controllers.smc_rbf",
+    "pd_g": "ftcarm.controllers.pd_g",
 }
 """Controller components by name: the module that defines each."""
 

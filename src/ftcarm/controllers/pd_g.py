@@ -1,0 +1,88 @@
+"""``pd_g``: PD control plus gravity compensation.
+
+The classic joint-space law (Takegaki & Arimoto, 1981; Spong, Hutchinson & Vidyasagar,
+*Robot Modeling and Control*, 2006, §8.4), with this controller's own error convention
+``e = qd - q`` (the reference minus the measured angle, so positive gains push toward
+the reference)::
+
+    τ = Kp e + Kd ė + G(q),    e = qd - q,  ė = q̇d - q̇
+
+``G`` is the gravity of the nominal arm; nothing else of the model is used. Without
+faults and for a constant reference it is globally asymptotically stable for any
+positive gains; it has no term against friction or an actuator loss, which is what a
+comparison with the fault-tolerant controllers shows. Discrete: τ is computed at each
+sample from the measured state and held over Ts; no state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from ..components import Context, param
+
+NAME = "pd_g"
+SUMMARY = "PD plus gravity compensation, tau = Kp e + Kd de + G(q), e = qd - q"
+EQUATIONS = "docs/controllers.md (pd_g); Spong et al. 2006, §8.4"
+TERMS = "G"
+SIGNALS = ()
+
+PAPER_KP = (110.0, 155.0, 75.0, 40.0)
+PAPER_KD = (11.0, 15.5, 7.5, 4.0)
+
+
+@dataclass(frozen=True)
+class PDGParams:
+    """Proportional and derivative gains per joint; defaults for the paper arm.
+
+    The defaults put each joint's loop at ω = 20 rad/s, critically damped, on the largest
+    diagonal entry of the paper arm's M along its reference (0.273, 0.389, 0.185,
+    0.104 kg·m²): ``Kp = ω² M_ii``, ``Kd = 2 ω M_ii``, rounded. Sampled at Ts = 0.01 s
+    the derivative loop needs ``Kd Ts / M_ii < 2``; 400 N·m·s/rad-scale gains make the
+    light fourth joint diverge within 0.1 s.
+    """
+
+    kp: tuple[float, ...] = param(PAPER_KP, "proportional gain Kp", unit="N·m/rad",
+                                  per_joint=True, min=0.0)  # fmt: skip
+    kd: tuple[float, ...] = param(PAPER_KD, "derivative gain Kd", unit="N·m·s/rad",
+                                  per_joint=True, min=0.0)  # fmt: skip
+    kind = "pd_g"
+
+
+Params = PDGParams
+
+
+def default_params(n: int) -> PDGParams:
+    """The paper arm's gains (n = 4)."""
+    if n != len(PAPER_KP):
+        raise ValueError(f"pd_g has default gains for the 4-joint paper arm only; give kp and "
+                         f"kd for this {n}-joint arm")  # fmt: skip
+    return PDGParams()
+
+
+def pack(params: PDGParams, ctx: Context) -> np.ndarray:
+    """``[Kp (n), Kd (n)]``."""
+    return np.concatenate([params.kp, params.kd]).astype(float)
+
+
+def initial_state(params: PDGParams, ctx: Context) -> np.ndarray:
+    return np.zeros(0)
+
+
+@njit(cache=True)
+def workspace(n, p, state_size):
+    return 0
+
+
+@njit(cache=True)
+def step(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, w):
+    """``τ = Kp (qd - q) + Kd (q̇d - q̇) + G(q)``."""
+    n = q.shape[0]
+    for i in range(n):
+        tau[i] = p[i] * (qd[i] - q[i]) + p[n + i] * (dqd[i] - dq[i]) + G[i]
+
+
+STEP = step
+WORKSPACE = workspace
