@@ -52,6 +52,7 @@ CONTROLLERS: dict[str, str] = {
 FAULTS: dict[str, str] = {
     "friction": "ftcarm.faults.friction",
     "efficiency": "ftcarm.faults.efficiency",
+    "torque_bias": "ftcarm.faults.torque_bias",
 }
 """Fault components by kind; the generated loop applies them in this order."""
 
