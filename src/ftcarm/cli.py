@@ -48,6 +48,20 @@ def _arm_list(args: argparse.Namespace) -> int:
     return 0
 
 
+def _components(args: argparse.Namespace) -> int:
+    from . import components
+
+    kind = args.command  # "controller" or "fault"
+    if args.sub_command == "list":
+        print("\n".join(components.listing(kind)))
+        return 0
+    try:
+        print("\n".join(components.describe(kind, args.name)))
+    except KeyError as exc:
+        raise ConfigError(f"ftcarm {kind} show", args.name, exc.args[0]) from None
+    return 0
+
+
 def _run(args: argparse.Namespace) -> int:
     from . import report, webreport
     from .scenario import load_scenario
@@ -264,6 +278,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="simulated seconds per second of animation (default 2: 30 s play in about 15 s)",
     )  # fmt: skip
     p.set_defaults(func=_animate)
+
+    for kind, what in (("controller", "controllers"), ("fault", "fault kinds")):
+        comp = sub.add_parser(kind, help=f"list the {what} or show one's parameters")
+        comp_sub = comp.add_subparsers(dest="sub_command", required=True)
+        p = comp_sub.add_parser("list", help=f"every {kind}, with its equations' source")
+        p.set_defaults(func=_components)
+        p = comp_sub.add_parser("show", help=f"a {kind}'s parameters: TOML key, default, unit")
+        p.add_argument("name")
+        p.set_defaults(func=_components)
 
     sc = sub.add_parser("scenario", help="list or print scenarios").add_subparsers(
         dest="scenario_command", required=True

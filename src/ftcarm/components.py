@@ -209,16 +209,20 @@ def params_toml(params: Any, table: str) -> list[str]:
     return lines + subs
 
 
-def numeric_fields(cls: type, prefix: str = "") -> dict[str, dataclasses.Field]:
-    """The sweepable numeric fields of a parameter dataclass by dotted TOML path
-    (``rbf.gain``), sub-tables included."""
+def numeric_fields(obj: Any, prefix: str = "") -> dict[str, dataclasses.Field]:
+    """The sweepable numeric fields of a parameter dataclass (a class, or an instance:
+    then its absent sub-tables, e.g. plain SMC's ``rbf``, are left out) by dotted TOML
+    path (``rbf.gain``)."""
+    cls = obj if isinstance(obj, type) else type(obj)
     out: dict[str, dataclasses.Field] = {}
     for f in dataclasses.fields(cls):
         if "doc" not in f.metadata or not f.metadata["sweep"]:
             continue
         sub = _sub_type(cls, f)
         if sub is not None:
-            out.update(numeric_fields(sub, f"{prefix}{toml_key(f)}."))
+            value = sub if isinstance(obj, type) else getattr(obj, f.name)
+            if value is not None:
+                out.update(numeric_fields(value, f"{prefix}{toml_key(f)}."))
         elif f.metadata["choices"] is None:
             out[prefix + toml_key(f)] = f
     return out
@@ -257,3 +261,61 @@ class FaultParams:
     def check(self, r: Reader) -> None:
         if not self.end > self.onset:
             raise r.error("end", f"must be after the onset ({self.onset:g} s), got {self.end:g}")
+
+
+# --------------------------------------------------------------------------- docs
+
+
+def listing(kind: str) -> list[str]:
+    """One line per registered controller (``kind = "controller"``) or fault kind:
+    name, one-line summary, where its equations are."""
+    names, get = (CONTROLLERS, controller) if kind == "controller" else (FAULTS, fault)
+    width = max(len(n) for n in names)
+    return [f"{n:<{width}}  {get(n).SUMMARY}  [{get(n).EQUATIONS}]" for n in names]
+
+
+def describe(kind: str, name: str) -> list[str]:
+    """The parameters of controller or fault ``name``: TOML key, default, unit, meaning."""
+    mod = controller(name) if kind == "controller" else fault(name)
+    lines = [f"# {name}: {mod.SUMMARY}", f"# equations: {mod.EQUATIONS}"]
+    if kind == "controller":
+        try:
+            default: Any = mod.default_params(4)
+        except ValueError:
+            default = None
+        lines.append(f"# needs of the nominal arm: {mod.TERMS}; logs: "
+                     f"{', '.join(mod.SIGNALS) or 'nothing of its own'}")  # fmt: skip
+    else:
+        default = None
+        lines.append(f"# effect: {mod.EFFECT}; faults.{name}.scale multiplies "
+                     f"{', '.join(mod.SCALED)}")  # fmt: skip
+    lines.append("")
+    lines += _field_lines(mod.Params, default, "")
+    return lines
+
+
+def _field_lines(cls: type, default: Any, prefix: str) -> list[str]:
+    out = []
+    for f in dataclasses.fields(cls):
+        if "doc" not in f.metadata or not f.init:
+            continue
+        sub = _sub_type(cls, f)
+        value = getattr(default, f.name) if default is not None else f.default
+        if sub is not None:
+            table = f"{prefix}{toml_key(f)}"
+            out.append(f"[{table}]  {f.metadata['doc']}")
+            out += _field_lines(sub, value if dataclasses.is_dataclass(value) else None,
+                                f"{table}.")  # fmt: skip
+            continue
+        if value is dataclasses.MISSING:
+            shown = "required"
+        elif value is None:
+            shown = "all" if f.name == "joints" else "-"
+        elif isinstance(value, float) and math.isinf(value):
+            shown = "never"
+        else:
+            from .resolved import toml_value
+
+            shown = toml_value(value)
+        out.append(f"{prefix}{toml_key(f)} = {shown}    # {field_doc(f)}")
+    return out

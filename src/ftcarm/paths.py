@@ -63,21 +63,23 @@ def describe_all(base: Any, controllers: tuple[str, ...]) -> list[tuple[str, str
     """Every path a sweep on ``base`` could vary, with its doc (``ftcarm sweep --params``)."""
     out = [(a, f"alias of {p}") for a, p in ALIASES.items()]
     for name in controllers:
-        cls = type(base.controllers[name])
-        for path, f in components.numeric_fields(cls).items():
+        for path, f in components.numeric_fields(base.controllers[name]).items():
             out.append((f"controllers.{name}.{path}", components.field_doc(f)))
     for i, f in enumerate(base.faults):
-        for path, fl in components.numeric_fields(type(f)).items():
+        for path, fl in components.numeric_fields(f).items():
             out.append((f"faults.{i + 1}.{path}", f"{f.kind}: {components.field_doc(fl)}"))
     out.append(("plant.mass_scale", "plant masses and inertias relative to the nominal arm"))
     out.append(("simulation.sample_time", "controller period Ts (must divide the duration)"))
     return out
 
 
-def resolve(source: str, key: str, base: Any, controllers: tuple[str, ...]) -> Target:
+def resolve(
+    source: str, key: str, base: Any, controllers: tuple[str, ...], where: str | None = None
+) -> Target:
     """The :class:`Target` of sweep parameter ``key`` (a path or an alias) on scenario
-    ``base``; a ConfigError naming ``parameters.<key>`` if it names nothing there."""
-    where = f"parameters.{key}"
+    ``base``; a ConfigError naming ``where`` (default ``parameters.<key>``) if it names
+    nothing there."""
+    where = where or f"parameters.{key}"
 
     def fail(msg: str) -> ConfigError:
         return ConfigError(source, where, msg)
@@ -101,7 +103,7 @@ def resolve(source: str, key: str, base: Any, controllers: tuple[str, ...]) -> T
         names = list(controllers) if sel == "*" else [sel]
         if sel != "*" and sel not in controllers:
             raise fail(f"the sweep runs no controller {sel!r} (it runs {', '.join(controllers)})")
-        fields = [components.numeric_fields(type(base.controllers[c])) for c in names]
+        fields = [components.numeric_fields(base.controllers[c]) for c in names]
         if not all(fpath in f for f in fields):
             known = ", ".join(sorted(set().union(*fields)))
             raise fail(f"no numeric parameter {fpath!r} in controller(s) {', '.join(names)} "
@@ -116,7 +118,7 @@ def resolve(source: str, key: str, base: Any, controllers: tuple[str, ...]) -> T
         if len(parts) == 2:
             raise fail("a fault path needs a field (e.g. faults.friction.onset) or .scale")
         fpath = ".".join(parts[2:])
-        fields = [components.numeric_fields(type(f)) for f in chosen]
+        fields = [components.numeric_fields(f) for f in chosen]
         if not all(fpath in f for f in fields):
             known = ", ".join(sorted(set().union(*fields)))
             raise fail(f"no numeric parameter {fpath!r} in fault {sel!r} (known: {known})")

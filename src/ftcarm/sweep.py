@@ -254,7 +254,7 @@ def target(spec: SweepSpec, key: str) -> paths.Target:
 def _parameter(
     params: Reader, key: str, base: Scenario, controllers: tuple[str, ...]
 ) -> Distribution:
-    info = paths.resolve(params.source, key, base, controllers)
+    info = paths.resolve(params.source, key, base, controllers, params.key(key))
     hi = info.high
 
     def number(r: Reader, name: str, value: Any = None) -> float:
