@@ -1,0 +1,594 @@
+"""An arm as a kinematic tree of revolute joints, Pinocchio style.
+
+An :class:`ArmModel` is a frozen description: per joint its parent (-1 for the
+base), the placement of its frame in the parent joint's frame at q = 0, its
+rotation axis, the inertial of the body it moves, armature, limits, damping and
+friction; plus the gravity vector and a tool point. Algorithms take the model
+and a state and change nothing::
+
+    model = builtin_arm_model("ur5")    # or from_dh(arm), from_urdf(path), load_arm_model(path)
+    M = model.mass_matrix(q)            # (n, n) or (B, n, n)
+    b = model.bias_forces(q, dq)        # C(q, dq) dq + G(q)
+    tau = model.ns_torque(q, dq, v, a)  # M a + C(q, dq) v + G (Niemeyer–Slotine)
+
+Conventions (as Pinocchio's): joint i's frame sits at ``(R_i, p_i)`` in its
+parent's frame at q = 0 (``x_parent = R_i x_i + p_i``) and turns by
+``Rot(axis_i, q_i)`` about its own origin, so at q its pose in the parent's
+frame is ``(R_i Rot(axis_i, q_i), p_i)``. The body joint i moves has its
+centre of mass and its inertia (about the centre of mass) in joint frame i.
+The kernels are :mod:`ftcarm._rnea`; :meth:`ArmModel.arrays` packs a model for
+them. SI units, radians.
+
+File formats: the tree TOML format (``format = "tree"``, see
+``docs/arm-tree.md``; :meth:`ArmModel.to_toml` writes it), the DH format of
+:mod:`ftcarm.arm` (converted by :func:`from_dh`) and URDF
+(:func:`ftcarm.urdf.from_urdf`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import _rnea as K
+from ._toml import Reader, expect_kind, is_file, parse, toml_string
+from .arm import Arm, arm_from_dict, load_arm
+from .errors import ConfigError
+
+Array = NDArray[np.float64]
+
+_INERTIA_KEYS = "[ixx, iyy, izz, ixy, ixz, iyz]"
+_LIMITS = ("lower", "upper", "velocity", "effort")
+
+
+@dataclass(frozen=True)
+class TreeJoint:
+    """One revolute joint and the body it moves.
+
+    ``rotation`` (row-major 3×3) and ``translation`` place the joint frame in
+    its parent joint's frame at q = 0; ``axis`` is a unit vector in the joint
+    frame; ``com`` and ``inertia`` ([ixx, iyy, izz, ixy, ixz, iyz], about the
+    centre of mass) are in the joint frame. Limits are ``inf`` where not given.
+    ``link`` names the source's link (URDF), for messages.
+    """
+
+    name: str
+    parent: int
+    rotation: tuple[tuple[float, float, float], ...]
+    translation: tuple[float, float, float]
+    axis: tuple[float, float, float]
+    mass: float
+    com: tuple[float, float, float]
+    inertia: tuple[float, float, float, float, float, float]
+    armature: float = 0.0
+    damping: float = 0.0
+    friction: float = 0.0
+    lower: float = -math.inf
+    upper: float = math.inf
+    velocity: float = math.inf
+    effort: float = math.inf
+    link: str = ""
+
+    def inertia_matrix(self) -> Array:
+        ixx, iyy, izz, ixy, ixz, iyz = self.inertia
+        return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+
+
+class TreeArrays(NamedTuple):
+    """The packed model the kernels of :mod:`ftcarm._rnea` take (read-only arrays)."""
+
+    parents: NDArray[np.int64]  # (n,)
+    R: Array  # (n, 3, 3)
+    p: Array  # (n, 3)
+    axes: Array  # (n, 3)
+    mass: Array  # (n,)
+    com: Array  # (n, 3)
+    inertia: Array  # (n, 3, 3)
+    armature: Array  # (n,)
+    gravity: Array  # (3,)
+    tool_frame: int
+    tool_point: Array  # (3,)
+
+
+@dataclass(frozen=True, eq=False)
+class ArmModel:
+    """A validated kinematic tree of revolute joints (checked when built: no invalid one exists).
+
+    ``tool_frame`` is the index of the joint whose frame carries the tool point
+    ``tool_point`` (default: the last joint).
+    """
+
+    name: str
+    joints: tuple[TreeJoint, ...]
+    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
+    tool_frame: int = -1
+    tool_point: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    description: str = ""
+    source: str = "<memory>"
+    _arrays: TreeArrays = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "joints", tuple(self.joints))
+        if self.tool_frame == -1 and self.joints:
+            object.__setattr__(self, "tool_frame", len(self.joints) - 1)
+        _validate(self)
+        js = self.joints
+        arrays = TreeArrays(
+            parents=np.array([j.parent for j in js], dtype=np.int64),
+            R=np.array([j.rotation for j in js], dtype=float),
+            p=np.array([j.translation for j in js], dtype=float),
+            axes=np.array([j.axis for j in js], dtype=float),
+            mass=np.array([j.mass for j in js], dtype=float),
+            com=np.array([j.com for j in js], dtype=float),
+            inertia=np.array([j.inertia_matrix() for j in js], dtype=float),
+            armature=np.array([j.armature for j in js], dtype=float),
+            gravity=np.array(self.gravity, dtype=float),
+            tool_frame=int(self.tool_frame),
+            tool_point=np.array(self.tool_point, dtype=float),
+        )
+        for value in arrays:
+            if isinstance(value, np.ndarray):
+                value.setflags(write=False)
+        object.__setattr__(self, "_arrays", arrays)
+
+    # ------------------------------------------------------------- facts
+    @property
+    def n(self) -> int:
+        """Number of joints (degrees of freedom)."""
+        return len(self.joints)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(j.name for j in self.joints)
+
+    @property
+    def total_mass(self) -> float:
+        return float(sum(j.mass for j in self.joints))
+
+    def arrays(self) -> TreeArrays:
+        """Packed arrays for :mod:`ftcarm._rnea` (``parents`` int64, R, p, axes, inertials...)."""
+        return self._arrays
+
+    def limits(self) -> dict[str, Array]:
+        """``lower``, ``upper``, ``velocity``, ``effort``, ``damping``, ``friction``: (n,) each."""
+        keys = (*_LIMITS, "damping", "friction")
+        return {k: np.array([getattr(j, k) for j in self.joints], dtype=float) for k in keys}
+
+    def is_chain(self) -> bool:
+        """True when every joint's parent is the joint before it (a serial arm)."""
+        return all(j.parent == i - 1 for i, j in enumerate(self.joints))
+
+    # ------------------------------------------------------------- dynamics
+    def _state(self, x: ArrayLike, what: str = "q") -> tuple[Array, bool]:
+        x = np.ascontiguousarray(x, dtype=float)
+        if x.ndim not in (1, 2) or x.shape[-1] != self.n:
+            raise ValueError(
+                f"expected {what} of shape ({self.n},) or (B, {self.n}), got {x.shape}"
+            )
+        return x, x.ndim == 2
+
+    def _states(self, q: ArrayLike, *rest: tuple[str, ArrayLike]) -> tuple[Any, ...]:
+        q, batch = self._state(q)
+        out = [q]
+        for what, x in rest:
+            x, _ = self._state(x, what)
+            if x.shape != q.shape:
+                raise ValueError(f"q and {what} shapes differ: {q.shape} vs {x.shape}")
+            out.append(x)
+        return (*out, batch)
+
+    def _lead(self, q: Array, batch: bool) -> tuple[int, ...]:
+        return (q.shape[0],) if batch else ()
+
+    def _body(self) -> tuple[Array, ...]:
+        a = self._arrays
+        return a.parents, a.R, a.p, a.axes, a.mass, a.com, a.inertia
+
+    def mass_matrix(self, q: ArrayLike) -> Array:
+        """Joint-space inertia M(q) by CRBA, armature included: (n, n) or (B, n, n)."""
+        q, batch = self._state(q)
+        out = np.empty((*self._lead(q, batch), self.n, self.n))
+        fn = K.mass_matrix_batch if batch else K.mass_matrix
+        fn(*self._body(), self._arrays.armature, q, out)
+        return out
+
+    def bias_forces(self, q: ArrayLike, dq: ArrayLike) -> Array:
+        """``C(q, dq) dq + G(q)`` by RNEA: (n,) or (B, n)."""
+        q, dq, batch = self._states(q, ("dq", dq))
+        out = np.empty(q.shape)
+        fn = K.bias_forces_batch if batch else K.bias_forces
+        fn(*self._body(), self._arrays.gravity, q, dq, out)
+        return out
+
+    def gravity_torques(self, q: ArrayLike) -> Array:
+        """G(q), the torques that hold the arm still: (n,) or (B, n)."""
+        q, batch = self._state(q)
+        out = np.empty(q.shape)
+        fn = K.gravity_batch if batch else K.gravity_torque
+        fn(*self._body(), self._arrays.gravity, q, out)
+        return out
+
+    def coriolis_matrix(self, q: ArrayLike, dq: ArrayLike) -> Array:
+        """Christoffel-consistent C(q, dq) (dM/dt - 2C skew): (n, n) or (B, n, n)."""
+        q, dq, batch = self._states(q, ("dq", dq))
+        out = np.empty((*self._lead(q, batch), self.n, self.n))
+        fn = K.coriolis_matrix_batch if batch else K.coriolis_matrix
+        fn(*self._body(), q, dq, out)
+        return out
+
+    def ns_torque(self, q: ArrayLike, dq: ArrayLike, v: ArrayLike, a: ArrayLike) -> Array:
+        """Niemeyer–Slotine ``M(q) a + C(q, dq) v + G(q)``, armature in M: (n,) or (B, n)."""
+        q, dq, v, a, batch = self._states(q, ("dq", dq), ("v", v), ("a", a))
+        out = np.empty(q.shape)
+        fn = K.ns_torque_batch if batch else K.ns_torque
+        fn(*self._body(), self._arrays.armature, self._arrays.gravity, q, dq, v, a, out)
+        return out
+
+    # ------------------------------------------------------------- kinematics
+    def frames(self, q: ArrayLike) -> tuple[Array, Array]:
+        """Every joint frame in the base frame at one state: rotations (n, 3, 3), origins (n, 3)."""
+        q, batch = self._state(q)
+        if batch:
+            raise ValueError("frames takes one state, shape (n,)")
+        oR, op = np.empty((self.n, 3, 3)), np.empty((self.n, 3))
+        a = self._arrays
+        K.forward_kinematics(a.parents, a.R, a.p, a.axes, q, oR, op)
+        return oR, op
+
+    def jacobian_and_derivative(self, q: ArrayLike, dq: ArrayLike) -> tuple[Array, Array, Array]:
+        """Tool position (3,), its linear Jacobian J (3, n) and dJ/dt along dq (3, n)."""
+        q, dq, batch = self._states(q, ("dq", dq))
+        lead = self._lead(q, batch)
+        pos, J, dJ = (
+            np.empty((*lead, 3)),
+            np.empty((*lead, 3, self.n)),
+            np.empty((*lead, 3, self.n)),
+        )
+        a = self._arrays
+        fn = K.tool_jacobian_batch if batch else K.tool_jacobian
+        fn(a.parents, a.R, a.p, a.axes, a.tool_frame, a.tool_point, q, dq, pos, J, dJ)
+        return pos, J, dJ
+
+    def tool_position(self, q: ArrayLike) -> Array:
+        """Tool point in the base frame: (3,) or (B, 3)."""
+        q = np.asarray(q, dtype=float)
+        return self.jacobian_and_derivative(q, np.zeros_like(q))[0]
+
+    def jacobian(self, q: ArrayLike) -> Array:
+        """Linear Jacobian of the tool point: (3, n) or (B, 3, n)."""
+        q = np.asarray(q, dtype=float)
+        return self.jacobian_and_derivative(q, np.zeros_like(q))[1]
+
+    # ------------------------------------------------------------- files
+    def to_toml(self) -> str:
+        """The model in the tree TOML format that :func:`load_arm_model` reads (exact floats)."""
+
+        def num(x: float) -> str:
+            return repr(float(x))
+
+        def vec(v: Any) -> str:
+            return "[" + ", ".join(num(x) for x in np.ravel(v)) + "]"
+
+        lines = [
+            'format = "tree"',
+            f"name = {toml_string(self.name)}",
+            f"description = {toml_string(self.description)}",
+            f"gravity = {vec(self.gravity)}",
+            f"tool_frame = {toml_string(self.joints[self.tool_frame].name)}",
+            f"tool = {vec(self.tool_point)}",
+        ]
+        for j in self.joints:
+            lines += ["", "[[joints]]", f"name = {toml_string(j.name)}"]
+            if j.link:
+                lines.append(f"link = {toml_string(j.link)}")
+            if j.parent >= 0:
+                lines.append(f"parent = {toml_string(self.joints[j.parent].name)}")
+            lines += [
+                f"rotation = {vec(j.rotation)}",
+                f"translation = {vec(j.translation)}",
+                f"axis = {vec(j.axis)}",
+                f"mass = {num(j.mass)}",
+                f"com = {vec(j.com)}",
+                f"inertia = {vec(j.inertia)}",
+            ]
+            for key in ("armature", "damping", "friction"):
+                if getattr(j, key) != 0.0:
+                    lines.append(f"{key} = {num(getattr(j, key))}")
+            for key in _LIMITS:
+                if math.isfinite(getattr(j, key)):
+                    lines.append(f"{key} = {num(getattr(j, key))}")
+        return "\n".join(lines) + "\n"
+
+
+# ---------------------------------------------------------------- validation
+
+
+def _validate(model: ArmModel) -> None:
+    """Checks that catch silently wrong dynamics, each a one-line ConfigError."""
+    src = model.source
+    if not model.joints:
+        raise ConfigError(src, "joints", "an arm needs at least one joint")
+    seen: dict[str, int] = {}
+    for i, j in enumerate(model.joints):
+        key = f"joints[{i}]"
+        who = f"joint {j.name!r}"
+        if not j.name:
+            raise ConfigError(src, f"{key}.name", "must not be empty")
+        if j.name in seen:
+            raise ConfigError(
+                src, f"{key}.name", f"{who} appears twice (also joints[{seen[j.name]}])"
+            )
+        seen[j.name] = i
+        if not -1 <= j.parent < i:
+            raise ConfigError(
+                src,
+                f"{key}.parent",
+                f"{who}: parent index {j.parent} is not a joint before it (-1 = base): "
+                "joints must come parents first",
+            )
+        for name in ("rotation", "translation", "axis", "mass", "com", "inertia"):
+            value = np.asarray(getattr(j, name), dtype=float)
+            expect = {"rotation": (3, 3), "inertia": (6,), "mass": ()}.get(name, (3,))
+            if value.shape != expect:
+                raise ConfigError(src, f"{key}.{name}", f"{who}: expected shape {expect}")
+            if not np.all(np.isfinite(value)):
+                raise ConfigError(src, f"{key}.{name}", f"{who}: must be finite")
+        rot = np.array(j.rotation, dtype=float)
+        if np.abs(rot.T @ rot - np.eye(3)).max() > 1e-9 or np.linalg.det(rot) < 0:
+            raise ConfigError(src, f"{key}.rotation", f"{who}: not a rotation matrix")
+        if abs(np.linalg.norm(j.axis) - 1.0) > 1e-9:
+            raise ConfigError(
+                src, f"{key}.axis", f"{who}: must be a unit vector, got {list(j.axis)}"
+            )
+        if not j.mass > 0:
+            raise ConfigError(src, f"{key}.mass", f"{who}: must be > 0, got {j.mass!r}")
+        _check_inertia(src, f"{key}.inertia", who, j.inertia_matrix())
+        for name in ("armature", "damping", "friction"):
+            value = getattr(j, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ConfigError(src, f"{key}.{name}", f"{who}: must be >= 0, got {value!r}")
+        if math.isnan(j.lower) or math.isnan(j.upper) or not j.lower <= j.upper:
+            raise ConfigError(
+                src, f"{key}.lower", f"{who}: lower limit {j.lower!r} above upper {j.upper!r}"
+            )
+        for name in ("velocity", "effort"):
+            if not getattr(j, name) > 0:
+                raise ConfigError(src, f"{key}.{name}", f"{who}: must be > 0")
+    if not 0 <= model.tool_frame < len(model.joints):
+        raise ConfigError(src, "tool_frame", f"no joint {model.tool_frame}")
+    for name in ("gravity", "tool_point"):
+        value = np.asarray(getattr(model, name), dtype=float)
+        if value.shape != (3,) or not np.all(np.isfinite(value)):
+            raise ConfigError(src, name, "must be 3 finite numbers")
+
+
+def _check_inertia(source: str, key: str, who: str, inertia: Array) -> None:
+    """Positive definite, and principal moments that obey the triangle inequality."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        eig = np.linalg.eigvalsh(inertia)
+    moments = np.round(eig, 12).tolist()
+    if not eig[0] > 0:
+        raise ConfigError(
+            source,
+            key,
+            f"{who}: inertia not positive definite (principal moments {moments}); "
+            f"order is {_INERTIA_KEYS}",
+        )
+    if eig[0] + eig[1] < eig[2] * (1 - 1e-9):
+        raise ConfigError(
+            source,
+            key,
+            f"{who}: principal moments {moments} break the triangle inequality "
+            "(I1 + I2 >= I3): no rigid body has them",
+        )
+
+
+# ---------------------------------------------------------------- DH arms
+
+
+def _rz(angle: float) -> Array:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _dh_body(a: float, alpha: float, d: float) -> tuple[Array, Array]:
+    """``Tz(d) Tx(a) Rx(alpha)``: DH link frame i in joint frame i (rotation, translation)."""
+    ca, sa = math.cos(alpha), math.sin(alpha)
+    return np.array([[1.0, 0.0, 0.0], [0.0, ca, -sa], [0.0, sa, ca]]), np.array([a, 0.0, d])
+
+
+def _tuple3x3(m: Array) -> tuple[tuple[float, float, float], ...]:
+    return tuple(tuple(float(x) for x in row) for row in m)
+
+
+def _inertia6(m: Array) -> tuple[float, float, float, float, float, float]:
+    return (m[0, 0], m[1, 1], m[2, 2], m[0, 1], m[0, 2], m[1, 2])
+
+
+def from_dh(arm: Arm) -> ArmModel:
+    """The DH arm as a tree, exactly (same M, C, G to rounding).
+
+    DH row i: ``T_i = Rz(q_i + offset_i) Tz(d_i) Tx(a_i) Rx(alpha_i)``, link i's
+    inertial in DH frame i. Joint frame i is DH frame i-1 turned by
+    ``Rz(offset_i)``, so joint i's placement in joint frame i-1 is
+    ``B_{i-1} Rz(offset_i)`` with ``B_k = Tz(d_k) Tx(a_k) Rx(alpha_k)`` (and
+    ``Rz(offset_0)`` for the first), its axis z; link i's COM and inertia move
+    to joint frame i by the constant ``B_i``, and so does the tool point
+    (``B_{n-1}``).
+    """
+    joints = []
+    prev_R, prev_p = np.eye(3), np.zeros(3)
+    for i, j in enumerate(arm.joints):
+        R = prev_R @ _rz(j.offset)
+        B_R, B_p = _dh_body(j.a, j.alpha, j.d)
+        com = B_R @ np.array(j.com) + B_p
+        inertia = B_R @ j.inertia_matrix() @ B_R.T
+        joints.append(
+            TreeJoint(
+                name=j.name,
+                parent=i - 1,
+                rotation=_tuple3x3(R),
+                translation=tuple(float(x) for x in prev_p),
+                axis=(0.0, 0.0, 1.0),
+                mass=j.mass,
+                com=tuple(float(x) for x in com),
+                inertia=tuple(float(x) for x in _inertia6(inertia)),
+                armature=j.armature,
+            )
+        )
+        prev_R, prev_p = B_R, B_p
+    tool = prev_R @ arm.tool_point + prev_p
+    return ArmModel(
+        name=arm.name,
+        joints=tuple(joints),
+        gravity=tuple(float(g) for g in arm.gvec),
+        tool_frame=len(joints) - 1,
+        tool_point=tuple(float(x) for x in tool),
+        description=arm.description,
+        source=arm.source,
+    )
+
+
+# ---------------------------------------------------------------- tree TOML
+
+
+def model_from_dict(data: dict, source: str) -> ArmModel:
+    """An :class:`ArmModel` from a parsed TOML file: the tree format, or the DH format."""
+    expect_kind(source, data, "arm")
+    if "format" not in data:
+        return from_dh(arm_from_dict(data, source))
+    top = Reader(source, data)
+    top.string("format", choices=["tree"])
+    name = top.string("name")
+    description = top.string("description", "")
+    gravity = tuple(top.vector("gravity", 3, [0.0, 0.0, -9.81]))
+    joints: list[TreeJoint] = []
+    index: dict[str, int] = {}
+    for jr in top.table_list("joints"):
+        jname = jr.string("name")
+        if jname in index:
+            raise jr.error("name", f"joint {jname!r} appears twice")
+        parent_name = jr.string("parent", "")
+        if parent_name and parent_name not in index:
+            raise jr.error(
+                "parent", f"no joint {parent_name!r} before this one (parents come first)"
+            )
+        rot = jr.vector("rotation", 9)
+        unlimited = (-math.inf, math.inf, math.inf, math.inf)
+        limits = {  # absent = unlimited (the Reader refuses a non-finite number)
+            k: jr.number(k) if jr.has(k) else d for k, d in zip(_LIMITS, unlimited, strict=True)
+        }
+        joints.append(
+            TreeJoint(
+                name=jname,
+                link=jr.string("link", ""),
+                parent=index[parent_name] if parent_name else -1,
+                rotation=(tuple(rot[0:3]), tuple(rot[3:6]), tuple(rot[6:9])),
+                translation=tuple(jr.vector("translation", 3)),
+                axis=tuple(jr.vector("axis", 3)),
+                mass=jr.number("mass", positive=True),
+                com=tuple(jr.vector("com", 3)),
+                inertia=tuple(jr.vector("inertia", 6)),
+                armature=jr.number("armature", 0.0, min=0.0),
+                damping=jr.number("damping", 0.0, min=0.0),
+                friction=jr.number("friction", 0.0, min=0.0),
+                **limits,
+            )
+        )
+        index[jname] = len(joints) - 1
+        jr.done()
+    tool_name = top.string("tool_frame", joints[-1].name if joints else "")
+    if joints and tool_name not in index:
+        raise top.error("tool_frame", f"no joint {tool_name!r}")
+    tool = tuple(top.vector("tool", 3, [0.0, 0.0, 0.0]))
+    top.done()
+    return ArmModel(
+        name=name,
+        joints=tuple(joints),
+        gravity=gravity,  # type: ignore[arg-type]
+        tool_frame=index.get(tool_name, -1),
+        tool_point=tool,  # type: ignore[arg-type]
+        description=description,
+        source=source,
+    )
+
+
+# ---------------------------------------------------------------- built-ins
+
+# name -> (one-line description, URDF file in ftcarm/arms, tip link, locked joints)
+_BUILTINS: dict[str, tuple[str, str | None, str | None, dict[str, float] | None]] = {
+    "paper": ("4-DOF yaw + planar 3R arm of docs/paper.md §5 (its DH table)", None, None, None),
+    "ur5": (
+        "Universal Robots UR5, 6 DOF (example-robot-data ur_description), tool at tool0",
+        "ur5.urdf",
+        "tool0",
+        None,
+    ),
+    "panda": (
+        "Franka Emika Panda, 7 DOF (example-robot-data panda_description), "
+        "fingers locked closed, tool at panda_hand_tcp",
+        "panda.urdf",
+        "panda_hand_tcp",
+        {"panda_finger_joint1": 0.0, "panda_finger_joint2": 0.0},
+    ),
+}
+
+
+def builtin_names() -> list[str]:
+    """Names of the built-in tree arms: ``paper``, ``ur5``, ``panda``."""
+    return list(_BUILTINS)
+
+
+def builtin_description(name: str) -> str:
+    return _BUILTINS[name][0]
+
+
+def builtin_urdf_spec(name: str) -> tuple[Path, str | None, dict[str, float] | None]:
+    """The shipped URDF of a built-in arm, its tip link and locked joints (not for ``paper``)."""
+    _desc, urdf, tip, lock = _BUILTINS[name]
+    if urdf is None:
+        raise ValueError(f"built-in arm {name!r} has no URDF")
+    return Path(str(resources.files("ftcarm") / "arms" / urdf)), tip, lock
+
+
+def builtin_arm_model(name: str) -> ArmModel:
+    """A built-in arm as an :class:`ArmModel`.
+
+    ``paper`` comes from the DH file ``arms/paper.toml`` through :func:`from_dh`;
+    ``ur5`` and ``panda`` from ``arms/tree/NAME.toml``, the tree form of the
+    shipped ``arms/NAME.urdf`` written by :func:`ftcarm.urdf.from_urdf` (a test
+    checks the two agree, bit for bit), so that loading a built-in needs no
+    URDF parser.
+    """
+    if name not in _BUILTINS:
+        raise ConfigError(name, "", f"no built-in arm of this name ({', '.join(_BUILTINS)})")
+    if name == "paper":
+        return from_dh(load_arm("paper"))
+    res = resources.files("ftcarm") / "arms" / "tree" / f"{name}.toml"
+    source = f"{name} (built-in)"
+    return model_from_dict(parse(source, res.read_text(encoding="utf-8")), source)
+
+
+def load_arm_model(name_or_path: str | Path) -> ArmModel:
+    """A built-in name, a tree or DH TOML file, or a URDF file (whole tree, default tip)."""
+    if isinstance(name_or_path, str) and name_or_path in _BUILTINS:
+        return builtin_arm_model(name_or_path)
+    path = Path(name_or_path)
+    if not is_file(path):
+        known = ", ".join(_BUILTINS)
+        raise ConfigError(path, "", f"no such file, and not a built-in name ({known})")
+    if path.suffix.lower() == ".urdf":
+        from .urdf import from_urdf
+
+        return from_urdf(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(path, "", f"cannot read: {exc}") from None
+    return model_from_dict(parse(str(path), text), str(path))
