@@ -233,48 +233,48 @@ def from_urdf(
             path_joints.add(parent_joint[n].name)
             n = parent_joint[n].parent
 
-    # Walk the subtree below the base depth first, children in file order. Each link
-    # gets (body index, pose in that body's joint frame); -1 is the base body.
+    # Walk the subtree below the base depth first, children in file order (as Pinocchio's
+    # parser does). Each link gets (body index, pose in that body's joint frame); -1 is the
+    # base body.
     order: list[tuple[Any, int, Array]] = []  # (joint, parent body, placement 4x4)
     pose: dict[str, tuple[int, Array]] = {base: (-1, np.eye(4))}
-    stack = [base]
-    while stack:
-        n = stack.pop()
-        body, T_link = pose[n]
-        for j in reversed(children[n]):
-            T = T_link @ _origin(j.origin)
-            if movable(j):
-                if j.type not in _MOVABLE:
-                    raise ConfigError(
-                        src,
-                        f"joint {j.name!r}",
-                        f"{j.type} joints are not supported (only revolute and continuous); "
-                        f"lock it at a position with lock={{{j.name!r}: value}}",
-                    )
-                if path_joints is not None and j.name not in path_joints:
-                    raise ConfigError(
-                        src,
-                        f"joint {j.name!r}",
-                        f"is movable but not on the path from {base!r} to the tip {tip!r}; "
-                        f"lock it with lock={{{j.name!r}: value}}",
-                    )
-                if j.mimic is not None:
-                    raise ConfigError(
-                        src, f"joint {j.name!r}", "mimic joints are not supported; lock it"
-                    )
-                order.append((j, body, T))
-                pose[j.child] = (len(order) - 1, np.eye(4))
-            else:
-                if j.name in lock:
-                    M = np.eye(4)
-                    axis = _unit_axis(src, j)
-                    if j.type == "prismatic":
-                        M[:3, 3] = axis * lock[j.name]
-                    else:
-                        M[:3, :3] = _rot(axis, lock[j.name])
-                    T = T @ M
-                pose[j.child] = (body, T)
-            stack.append(j.child)
+    stack = list(reversed(children[base]))
+    while stack:  # preorder: a joint, then its child link's joints in file order
+        j = stack.pop()
+        body, T_link = pose[j.parent]
+        T = T_link @ _origin(j.origin)
+        if movable(j):
+            if j.type not in _MOVABLE:
+                raise ConfigError(
+                    src,
+                    f"joint {j.name!r}",
+                    f"{j.type} joints are not supported (only revolute and continuous); "
+                    f"lock it at a position with lock={{{j.name!r}: value}}",
+                )
+            if path_joints is not None and j.name not in path_joints:
+                raise ConfigError(
+                    src,
+                    f"joint {j.name!r}",
+                    f"is movable but not on the path from {base!r} to the tip {tip!r}; "
+                    f"lock it with lock={{{j.name!r}: value}}",
+                )
+            if j.mimic is not None:
+                raise ConfigError(
+                    src, f"joint {j.name!r}", "mimic joints are not supported; lock it"
+                )
+            order.append((j, body, T))
+            pose[j.child] = (len(order) - 1, np.eye(4))
+        else:
+            if j.name in lock:
+                L = np.eye(4)
+                axis = _unit_axis(src, j)
+                if j.type == "prismatic":
+                    L[:3, 3] = axis * lock[j.name]
+                else:
+                    L[:3, :3] = _rot(axis, lock[j.name])
+                T = T @ L
+            pose[j.child] = (body, T)
+        stack.extend(reversed(children[j.child]))
     if not order:
         raise ConfigError(src, "", f"no revolute or continuous joint below the base {base!r}")
 
