@@ -21,8 +21,9 @@ A **fault** module defines ``NAME``, ``SUMMARY``, ``EQUATIONS``, ``Params`` (a
 :class:`FaultParams`: every fault has ``onset``, ``end`` and ``joints``), ``EFFECT``
 (``"force"``: a generalized force in the plant, ``FORCE(levels, q, dq) -> (f, df/dq̇)``
 per joint; ``"actuator"``: a change of the applied torque, ``ACTUATOR(levels, tau) ->
-tau``), ``LEVELS`` (the per-joint level fields, in order), and ``SCALED`` (the fields
-that ``faults.<kind>.scale`` multiplies in a sweep).
+tau``), ``LEVELS`` (the per-joint level fields, in the order the compiled law reads
+them as ``levels[0], levels[1], ...``), and ``SCALED`` (the fields that
+``faults.<kind>.scale`` multiplies in a sweep).
 
 The simulator writes the compiled pieces of the components a run uses into one
 generated module (:mod:`ftcarm._codegen`); nothing else in ftcarm names a component.

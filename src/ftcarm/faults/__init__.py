@@ -43,6 +43,11 @@ def snap_to_samples(t: float, ts: float) -> float:
     return k * ts if abs(t / ts - k) < 1e-9 else t
 
 
+def level_values(comp: Any, f: Any) -> np.ndarray:
+    """(n, K): the fault's per-joint level fields (its kind's ``LEVELS``) side by side."""
+    return np.stack([np.asarray(getattr(f, name), dtype=float) for name in comp.LEVELS], axis=1)
+
+
 def pack(
     faults: Sequence[Any], n: int, ts: float, kinds: Sequence[str] | None = None
 ) -> tuple[tuple[FaultArrays, ...], np.ndarray]:
@@ -63,7 +68,7 @@ def pack(
             mask[0, j] = f.mask(n)
             onset[0, j] = snap_to_samples(f.onset, ts)
             end[0, j] = snap_to_samples(f.end, ts)
-            levels[0, j] = comp.levels(f, n)
+            levels[0, j] = level_values(comp, f)
             events += [t for t in (onset[0, j], end[0, j]) if np.isfinite(t)]
         out.append(FaultArrays(mask, onset, end, levels))
     ev = np.array(sorted(set(events)), dtype=float)[None, :]

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
 from numba import njit
 
 from ..components import FaultParams, param
@@ -30,11 +29,6 @@ class Efficiency(FaultParams):
 
 
 Params = Efficiency
-
-
-def levels(p: Efficiency, n: int) -> np.ndarray:
-    """(n, 1): α per joint."""
-    return np.asarray(p.alpha, dtype=float)[:, None]
 
 
 @njit(cache=True, inline="always")

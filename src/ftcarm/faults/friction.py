@@ -38,11 +38,6 @@ class Friction(FaultParams):
 Params = Friction
 
 
-def levels(p: Friction, n: int) -> np.ndarray:
-    """(n, 3): b, c, ψ per joint."""
-    return np.stack([p.viscous, p.coulomb, p.psi], axis=1).astype(float)
-
-
 @njit(cache=True, inline="always")
 def force(lv, q, dq):
     """``(b dq + c tanh(dq/ψ), b + c/ψ sech²(dq/ψ))`` of one joint."""

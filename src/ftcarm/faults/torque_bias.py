@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
 from numba import njit
 
 from ..components import FaultParams, param
@@ -31,11 +30,6 @@ class TorqueBias(FaultParams):
 
 
 Params = TorqueBias
-
-
-def levels(p: TorqueBias, n: int) -> np.ndarray:
-    """(n, 1): b per joint."""
-    return np.asarray(p.bias, dtype=float)[:, None]
 
 
 @njit(cache=True, inline="always")

@@ -36,7 +36,7 @@ from .. import _loop, components
 from .._dynamics import bias_forces, coriolis_matrix, mass_matrix
 from ..arm import Arm
 from ..controllers import Controller
-from ..faults import snap_to_samples
+from ..faults import level_values, snap_to_samples
 from ..reference import joint_reference
 from ..simulator import STATUS_TEXT, SimResult, sample_count
 
@@ -53,7 +53,7 @@ class Faults:
         for f in faults:
             comp = components.fault(f.kind)
             fn = comp.FORCE if comp.EFFECT == "force" else comp.ACTUATOR
-            self.items.append((f, comp.EFFECT, getattr(fn, "py_func", fn), comp.levels(f, n),
+            self.items.append((f, comp.EFFECT, getattr(fn, "py_func", fn), level_values(comp, f),
                                f.mask(n), snap_to_samples(f.onset, ts),
                                snap_to_samples(f.end, ts)))  # fmt: skip
         self.events = sorted({t for it in self.items for t in it[5:7] if np.isfinite(t)})
