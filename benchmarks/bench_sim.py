@@ -1,6 +1,6 @@
 """Time the paper run: a plain Python + Pinocchio baseline against ftcarm's compiled loop.
 
-    python benchmarks/bench_sim.py [--quick] [--batch N] [--repeat R] [--json PATH]
+    python benchmarks/bench_sim.py [--quick] [--batch N] [--lanes L] [--repeat R] [--json PATH]
 
 Everything below runs in one process and prints one report:
 
@@ -11,19 +11,33 @@ Everything below runs in one process and prints one report:
     ``M (v+ - v)/h = alpha tau - nle(q, v) - b v+ - c tanh(v+/psi)`` for v+ by
     Newton (Jacobian ``M/h + diag(b + c/psi sech^2)``), then ``q+ = q + h v+``.
     Controller (SMC / SMC-RBFNN in NumPy on the Pinocchio M, C, G, consistent
-    law, forward Euler) every Ts = 0.01 s, zero-order hold; the paper's faults.
+    law, forward Euler) every Ts = 0.01 s, zero-order hold; the scenario's
+    Friction and Efficiency faults (read from ``sc.faults``: one of each at most).
     One full 30 s run per controller (``--quick``: 3 s, extrapolated x10).
 (b) ftcarm: ``simulate(paper, controller)`` after warm-up, best of R; also the
-    compiled ``run_loop`` alone, and the run predicted from its parts.
+    compiled kernel alone (the generated module's ``run_chunk`` for one run, its
+    inputs prepared as ``simulator._run_group`` does), and the run predicted from
+    its parts (one ROS2 step, the plant dynamics, the controller's nominal terms and
+    one controller sample, each timed in a compiled loop over the run's states).
 (c) ftcarm: ``simulate_batch`` of N paper-like scenarios (alpha ~ U(0.2, 1),
     friction scale on b and c ~ U(0.5, 2), friction onset ~ U(5, 15),
-    efficiency onset ~ U(15, 25)) for smc_rbf: wall time, runs/s, threads.
+    efficiency onset ~ U(15, 25)) for smc_rbf: wall time, runs/s, threads; with
+    ``--lanes`` runs per SIMD group (default ``simulator.DEFAULT_LANES``) and with
+    ``lanes=0`` (one run per chunk).
 (d) ``make_controller(kind, arm).step`` called from Python: µs per call.
 
-plus a floor estimate (the arithmetic of one plant step and one controller
-step, counted by running the kernels' Python sources on counting floats,
-against what this machine does per second, measured with Numba loops) and the
-RMSE of the baseline against ftcarm's for the same scenario.
+plus a floor estimate and the RMSE of the baseline against ftcarm's for the same
+scenario. The floor: the arithmetic of one plant step (friction on / off), one plant
+dynamics evaluation, the nominal terms and one controller sample, counted by running
+the generated kernel module's own Python source (the file Numba compiles:
+``mod.__file__``, with the loop template's pieces ``rosenbrock_step``, ``cholesky``,
+``cho_solve`` and the hooks ``plant_dynamics``, ``nominal_terms``, ``fault_force``,
+the controller component's ``step``) uncompiled, NJ = 4, NL = 1, NS = 2, on NumPy
+object arrays of counting floats. Counted: float additions and subtractions
+("add"), multiplications, divisions, comparisons and the calls of tanh, exp, sqrt,
+sin and cos; not counted: negation, abs, index arithmetic, loads and stores, and
+anything the compiler folds away. The floor is those operations at what this machine
+does per second on one core (Numba loops: independent mul+add chains, each function).
 """
 
 from __future__ import annotations
@@ -32,7 +46,6 @@ import argparse
 import collections
 import contextlib
 import dataclasses
-import importlib
 import json
 import math
 import os
@@ -41,6 +54,7 @@ import sys
 import time
 import types
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any, ClassVar
 
 import numba
@@ -48,11 +62,9 @@ import numpy as np
 from _timing import best_of, best_us
 from numba import njit
 
-from ftcarm import _codegen
-from ftcarm import _dynamics as _generic_dynamics
-from ftcarm import _loop as _generic_loop
+from ftcarm import _codegen, _model, simulator
 from ftcarm.controllers import LAWS, make_controller
-from ftcarm.faults import Efficiency, Friction, fault_arrays
+from ftcarm.faults import Efficiency, Friction
 from ftcarm.metrics import rmse
 from ftcarm.oracles.pinocchio_model import pinocchio_arm
 from ftcarm.reference import joint_reference
@@ -61,20 +73,10 @@ from ftcarm.simulator import simulate, simulate_batch
 
 CONTROLLERS = ("smc", "smc_rbf")
 
-# The kernels the simulator runs for the paper arm: its generated module
-# (ftcarm._codegen; the generic ftcarm._loop with FTCARM_CODEGEN=0). Bound in main()
-# before anything below compiles: Numba resolves these globals at compile time.
-_loop: Any = _generic_loop
-_dynamics: Any = _generic_dynamics
 
-
-def use_kernels_of(sc: Scenario) -> types.ModuleType:
-    """Point this benchmark's compiled parts at the kernels that run ``sc``."""
-    global _loop, _dynamics
-    sim_mod = importlib.import_module("ftcarm.simulator")
-    mod = _codegen.kernels(*sim_mod._inputs(sc, "smc").structure)
-    _loop = _dynamics = mod
-    return mod
+def kernels_of(sc: Scenario, controller: str, lanes: int = 1) -> types.ModuleType:
+    """The generated kernel module that runs ``sc`` under ``controller`` (``lanes`` lanes)."""
+    return _codegen.kernels(simulator._inputs(sc, controller).parts(lanes))
 
 
 # ---------------------------------------------------------------- (a) the baseline
@@ -88,6 +90,45 @@ class BaselineRun:
     wall_s: float
     plant_steps: int
     newton_iterations: float  # mean per plant step
+
+
+@dataclasses.dataclass
+class BaselineFaults:
+    """The scenario's faults as the baseline uses them: per-joint arrays, zero friction and
+    alpha = 1 on the joints a fault does not name; onsets and ends in seconds."""
+
+    fric_onset: float
+    fric_end: float
+    b: np.ndarray
+    c: np.ndarray
+    psi: np.ndarray
+    eff_onset: float
+    eff_end: float
+    alpha: np.ndarray
+
+
+def baseline_faults(sc: Scenario) -> BaselineFaults:
+    """Read the Friction and Efficiency dataclasses of ``sc.faults`` (one of each at most)."""
+    n = sc.arm.n
+    fric = [f for f in sc.faults if isinstance(f, Friction)]
+    eff = [f for f in sc.faults if isinstance(f, Efficiency)]
+    other = [f for f in sc.faults if not isinstance(f, Friction | Efficiency)]
+    if len(fric) > 1 or len(eff) > 1 or other:
+        raise SystemExit("the baseline handles one Friction and one Efficiency fault at most")
+    out = BaselineFaults(math.inf, math.inf, np.zeros(n), np.zeros(n), np.ones(n),
+                         math.inf, math.inf, np.ones(n))  # fmt: skip
+    if fric:
+        f = fric[0]
+        m = f.mask(n)
+        out.fric_onset, out.fric_end = f.onset, f.end
+        out.b = np.where(m, np.broadcast_to(np.asarray(f.viscous, dtype=float), n), 0.0)
+        out.c = np.where(m, np.broadcast_to(np.asarray(f.coulomb, dtype=float), n), 0.0)
+        out.psi = np.where(m, np.broadcast_to(np.asarray(f.psi, dtype=float), n), 1.0)
+    if eff:
+        e = eff[0]
+        out.eff_onset, out.eff_end = e.onset, e.end
+        out.alpha = np.where(e.mask(n), np.broadcast_to(np.asarray(e.alpha, dtype=float), n), 1.0)
+    return out
 
 
 def baseline_control(pin: Any, nm: Any, nd: Any, gains: Any, net: Any, ts: float,
@@ -136,15 +177,8 @@ def baseline_run(sc: Scenario, controller: str, duration: float, h: float = 1e-3
     steps_per_sample = round(ts / h)
     t = np.arange(n_samples) * ts
     ref = joint_reference(sc.arm, sc.reference, t)  # input data, outside the timing
-    fa = fault_arrays(sc.faults, sc.arm.n)
-    t_fric, b, c, psi, t_eff, alpha_fault = (
-        fa.fric_onset,
-        fa.b,
-        fa.c,
-        fa.psi,
-        fa.eff_onset,
-        fa.alpha,
-    )
+    fa = baseline_faults(sc)
+    b, c, psi, alpha_fault = fa.b, fa.c, fa.psi, fa.alpha
     n = sc.arm.n
     gains, net, W = _controller_setup(sc.controllers[controller], n)
     q_log = np.empty((n_samples, n))
@@ -162,8 +196,8 @@ def baseline_run(sc: Scenario, controller: str, duration: float, h: float = 1e-3
         )
         # plant over [t_k, t_k + Ts): semi-implicit Euler, implicit friction by Newton
         tk = k * ts
-        fric_on = tk >= t_fric
-        tau_eff = alpha_fault * tau if tk >= t_eff else tau
+        fric_on = fa.fric_onset <= tk < fa.fric_end
+        tau_eff = alpha_fault * tau if fa.eff_onset <= tk < fa.eff_end else tau
         for _ in range(steps_per_sample):
             Mq = pin.crba(pm, pd, q)
             Mq = np.triu(Mq) + np.triu(Mq, 1).T
@@ -387,6 +421,9 @@ class Counted:
 
 
 def _counting_numpy() -> types.SimpleNamespace:
+    """NumPy, except that float arrays are object arrays of :class:`Counted` and the
+    functions the kernels call count themselves."""
+
     def fn(name: str, f: Callable[[float], float]) -> Callable[[Any], Counted]:
         def call(x: Any) -> Counted:
             Counted.counts[name] += 1
@@ -394,44 +431,83 @@ def _counting_numpy() -> types.SimpleNamespace:
 
         return call
 
-    def empty(shape: Any, *_: Any) -> np.ndarray:
-        a = np.empty(shape, dtype=object)
-        a.fill(Counted(0.0))
-        return a
+    def filled(value: float) -> Callable[..., np.ndarray]:
+        def make(shape: Any, dtype: Any = float) -> np.ndarray:
+            if np.dtype(dtype) != np.float64:  # bool and integer arrays stay real
+                return np.full(shape, value, dtype=dtype)
+            a = np.empty(shape, dtype=object)
+            a.fill(Counted(value))
+            return a
+
+        return make
 
     shim = types.SimpleNamespace(**{k: getattr(np, k) for k in dir(np) if not k.startswith("__")})
-    shim.empty = shim.zeros = empty
-    shim.empty_like = lambda a: empty(a.shape)
-    for name, f in (("tanh", math.tanh), ("exp", math.exp), ("sqrt", math.sqrt)):
+    shim.empty = shim.zeros = filled(0.0)
+    shim.ones = filled(1.0)
+    shim.empty_like = lambda a: shim.empty(a.shape, a.dtype if a.dtype != object else float)
+    for name, f in (("tanh", math.tanh), ("exp", math.exp), ("sqrt", math.sqrt),
+                    ("sin", math.sin), ("cos", math.cos)):  # fmt: skip
         setattr(shim, name, fn(name, f))
-    shim.sin, shim.cos = fn("sin", math.sin), fn("cos", math.cos)
     return shim
 
 
+def _identity_njit(*args: Any, **_kw: Any) -> Any:
+    """``njit`` for the uncompiled copy: ``@njit(...)`` and ``@njit`` leave the function."""
+    if len(args) == 1 and callable(args[0]):
+        return args[0]
+    return lambda f: f
+
+
 @contextlib.contextmanager
-def _python_kernels() -> Iterator[None]:
-    """Swap every compiled kernel of the kernel modules for its Python source."""
-    saved = []
+def _python_kernels(mod: types.ModuleType) -> Iterator[dict[str, Any]]:
+    """The generated module ``mod`` as uncompiled Python on counting floats: its source file
+    executed anew without Numba (``njit`` is the identity) in a namespace whose ``np`` is
+    :func:`_counting_numpy`; the compiled functions it imports (the controller component's
+    law, the fault components' forces, :mod:`ftcarm._dynamics`) are swapped for their
+    Python sources in their own modules, with the same NumPy, until the block ends."""
     shim = _counting_numpy()
-    mods = {id(m): m for m in (_loop, _dynamics, _generic_loop, _generic_dynamics)}
-    for mod in mods.values():
-        for name, obj in list(vars(mod).items()):
+    src = Path(mod.__file__).read_text()
+    head = "from numba import njit\n"
+    assert head in src, f"{mod.__file__}: no `{head.strip()}` line; update this benchmark"
+    ns: dict[str, Any] = {"__name__": f"{mod.__name__}_counting", "njit": _identity_njit}
+    exec(compile(src.replace(head, ""), mod.__file__, "exec"), ns)
+    saved: list[tuple[Any, str, Any]] = []
+
+    def swap(space: Any, name: str, value: Any) -> None:
+        saved.append((space, name, getattr(space, name)))
+        setattr(space, name, value)
+
+    seen: set[str] = set()
+    todo = [v.py_func.__module__ for v in ns.values() if hasattr(v, "py_func")]
+    while todo:
+        name = todo.pop()
+        if name in seen:
+            continue
+        seen.add(name)
+        dep = sys.modules[name]
+        for attr, obj in list(vars(dep).items()):
             if hasattr(obj, "py_func"):
-                saved.append((mod, name, obj))
-                setattr(mod, name, obj.py_func)
-        saved.append((mod, "np", mod.np))
-        mod.np = shim
+                todo.append(obj.py_func.__module__)
+                swap(dep, attr, obj.py_func)
+        if hasattr(dep, "np"):
+            swap(dep, "np", shim)
+    for name, obj in list(ns.items()):
+        if hasattr(obj, "py_func"):
+            ns[name] = obj.py_func
+    ns["np"] = shim
     try:
-        yield
+        yield ns
     finally:
-        for mod, name, obj in saved:
-            setattr(mod, name, obj)
+        for space, name, obj in reversed(saved):
+            setattr(space, name, obj)
 
 
 def _obj(a: Any) -> Any:
+    """Float arrays and floats as counting ones; tuples (named tuples too) element by element."""
     if isinstance(a, tuple):
-        return tuple(_obj(x) for x in a)
-    if isinstance(a, np.ndarray):
+        items = [_obj(x) for x in a]
+        return type(a)(*items) if hasattr(a, "_fields") else tuple(items)
+    if isinstance(a, np.ndarray) and a.dtype == np.float64:
         out = np.empty(a.shape, dtype=object)
         for idx in np.ndindex(a.shape):
             out[idx] = Counted(a[idx])
@@ -441,44 +517,58 @@ def _obj(a: Any) -> Any:
     return a
 
 
-def op_counts(sc: Scenario) -> dict[str, dict[str, int]]:
-    """Arithmetic of one ROS2 plant step (friction on / off) and one controller sample."""
-    from ftcarm.controllers import arm_tuple, controller_arrays
-    from ftcarm.faults import fault_arrays
+def _lane(x: np.ndarray) -> np.ndarray:
+    """One run's vector as the lane-major ``(NJ, 1)`` the template takes."""
+    return np.ascontiguousarray(np.asarray(x, dtype=float)[:, None])
 
+
+def op_counts(sc: Scenario) -> dict[str, dict[str, int]]:
+    """Arithmetic of one ROS2 plant step (friction on / off), one plant dynamics evaluation,
+    the nominal terms and one controller sample, from the generated modules' Python source."""
     n = sc.arm.n
     rng = np.random.default_rng(1)
     q, dq, tau = rng.uniform(-1, 1, n), rng.uniform(-1, 1, n), rng.uniform(-20, 20, n)
-    fa = fault_arrays(sc.faults, n)
-    ta, tc, tm, gamma = _loop.TABLEAUS["ros2"]
-    plant = arm_tuple(sc.plant_arm)
     out: dict[str, dict[str, int]] = {}
-    with _python_kernels():
+    inp = simulator._inputs(sc, "smc_rbf")
+    if sc.simulation.integrator != "ros2":
+        inp = dataclasses.replace(inp, integrator="ros2")
+    fric = [g for g, name in enumerate(inp.fault_names) if name.startswith("friction.")]
+    with _python_kernels(_codegen.kernels(inp.parts(1))) as K:
+        assert (K["NJ"], K["NL"], K["NS"]) == (n, 1, 2), (K["NJ"], K["NL"], K["NS"])
+        plant = _obj(inp.plant)
+        runs = np.zeros(1, dtype=np.int64)
         for label, on in (("plant_step_friction", True), ("plant_step_no_friction", False)):
+            act = np.zeros((1, len(inp.fault_names)), dtype=np.bool_)
+            act[0, fric] = on
             Counted.counts.clear()
-            rws = _loop.make_rosenbrock_workspace(n, 2)
-            _loop.rosenbrock_step_ws(
-                _obj(plant), _obj(q), _obj(dq), _obj(tau), _obj(fa.b), _obj(fa.c), _obj(fa.psi),
-                on, Counted(1e-3), _obj(np.zeros(n)), _obj(np.zeros(n)), rws,
-                _obj(ta), _obj(tc), _obj(tm), Counted(gamma),
+            K["rosenbrock_step"](
+                plant, runs, _obj(_lane(q)), _obj(_lane(dq)), _obj(_lane(tau)), act,
+                _obj(np.full(1, 1e-3)), _obj(np.zeros((n, 1))), _obj(np.zeros((n, 1))),
+                np.ones(1, dtype=np.bool_), K["make_step_workspace"](),
             )  # fmt: skip
             out[label] = dict(Counted.counts)
         Counted.counts.clear()
-        M, hb = _obj(np.zeros((n, n))), _obj(np.zeros(n))
-        _dynamics.mass_and_bias_ws(*_obj(plant), _obj(q), _obj(dq), M, hb,
-                                   _dynamics.make_workspace(n))  # fmt: skip
-        out["mass_and_bias_ws"] = dict(Counted.counts)
-        for kind in CONTROLLERS:
-            ca = controller_arrays(sc.controllers[kind], n)
+        K["plant_dynamics"](plant.arm, runs, _obj(_lane(q)), _obj(_lane(dq)),
+                            _obj(np.zeros((n, n, 1))), _obj(np.zeros((n, 1))),
+                            K["make_dynamics_workspace"]())  # fmt: skip
+        out["plant_dynamics"] = dict(Counted.counts)
+    for kind in CONTROLLERS:
+        inp = simulator._inputs(sc, kind)
+        nom = _obj(tuple(a[0] for a in inp.ctrl.nom))
+        with _python_kernels(_codegen.kernels(inp.parts(1))) as K:
+            if kind == "smc_rbf":
+                Counted.counts.clear()
+                K["nominal_terms"](nom, _obj(q), _obj(dq), _obj(np.zeros((n, n))),
+                                   _obj(np.zeros((n, n))), _obj(np.zeros(n)),
+                                   K["make_nominal_workspace"]())  # fmt: skip
+                out["nominal_terms"] = dict(Counted.counts)
+            X = inp.ctrl.state0.shape[1]
+            S = len(inp.component.SIGNALS)
             Counted.counts.clear()
-            m = ca.mu1.shape[0]
-            cws = _loop.make_controller_workspace(n, m)
-            _loop.smc_rbf_step_ws(
-                _obj(arm_tuple(sc.arm)), _obj(ca.lam), _obj(ca.k), _obj(ca.eta), _obj(ca.mu1.T),
-                _obj(ca.mu2.T), Counted(ca.width), Counted(ca.gain), Counted(ca.leak),
-                Counted(ca.law_sign), Counted(0.01), _obj(q), _obj(dq), _obj(q * 0.9),
-                _obj(dq * 0.9), _obj(dq), _obj(np.ones((m, n))), _obj(np.zeros(n)),
-                _obj(np.zeros(n)), _obj(np.zeros(n)), _obj(np.zeros((m, n))), cws,
+            K["controller_sample"](
+                nom, _obj(inp.ctrl.params[0]), _obj(np.ones(X)), Counted(0.01), 0.0, _obj(q),
+                _obj(dq), _obj(q * 0.9), _obj(dq * 0.9), _obj(dq), _obj(np.zeros(n)),
+                _obj(np.zeros(X)), _obj(np.zeros((S, n))),
             )  # fmt: skip
             out[f"controller_{kind}"] = dict(Counted.counts)
     return out
@@ -496,125 +586,184 @@ def floor_seconds(counts: dict[str, int], rates: dict[str, float]) -> float:
 # ---------------------------------------------------------------- compiled parts
 
 
-@njit(cache=False)
-def _time_plant(plant, Q, DQ, TAU, fb, fc, fpsi, fric_on, h, ta, tc, tm, gamma):
-    n = Q.shape[1]
-    rws = _loop.make_rosenbrock_workspace(n, tm.shape[0])
-    qn, dqn = np.empty(n), np.empty(n)
-    acc = 0.0
-    for k in range(Q.shape[0]):
-        _loop.rosenbrock_step_ws(plant, Q[k], DQ[k], TAU[k], fb, fc, fpsi, fric_on, h, qn, dqn,
-                                 rws, ta, tc, tm, gamma)  # fmt: skip
-        acc += qn[0]
-    return acc
+def _part_timers(mod: types.ModuleType) -> types.SimpleNamespace:
+    """Compiled loops that call one piece of the generated module ``mod`` (NL = 1) per
+    logged state of a run, so that nothing is loop-invariant; each returns a checksum."""
 
+    @njit(cache=False)
+    def plant_steps(plant, act, Q, DQ, TAU, h):
+        N, n = Q.shape
+        sws = mod.make_step_workspace()
+        q, dq, tau = np.empty((n, 1)), np.empty((n, 1)), np.empty((n, 1))
+        qn, dqn = np.empty((n, 1)), np.empty((n, 1))
+        hh = np.full(1, h)
+        ok = np.ones(1, dtype=np.bool_)
+        runs = np.zeros(1, dtype=np.int64)
+        acc = 0.0
+        for k in range(N):
+            for i in range(n):
+                q[i, 0] = Q[k, i]
+                dq[i, 0] = DQ[k, i]
+                tau[i, 0] = TAU[k, i]
+            ok[0] = True
+            mod.rosenbrock_step(plant, runs, q, dq, tau, act, hh, qn, dqn, ok, sws)
+            acc += qn[0, 0]
+        return acc
 
-@njit(cache=False)
-def _time_mass_bias(plant, Q, DQ):
-    n = Q.shape[1]
-    ws = _dynamics.make_workspace(n)
-    M, h = np.empty((n, n)), np.empty(n)
-    acc = 0.0
-    for k in range(Q.shape[0]):
-        dh, mass, com, inertia, armature, gvec = plant
-        _dynamics.mass_and_bias_ws(dh, mass, com, inertia, armature, gvec, Q[k], DQ[k], M, h, ws)
-        acc += M[0, 0] + h[0]
-    return acc
+    @njit(cache=False)
+    def dynamics(plant, Q, DQ):
+        N, n = Q.shape
+        dws = mod.make_dynamics_workspace()
+        q, dq = np.empty((n, 1)), np.empty((n, 1))
+        M, h = np.empty((n, n, 1)), np.empty((n, 1))
+        runs = np.zeros(1, dtype=np.int64)
+        acc = 0.0
+        for k in range(N):
+            for i in range(n):
+                q[i, 0] = Q[k, i]
+                dq[i, 0] = DQ[k, i]
+            mod.plant_dynamics(plant.arm, runs, q, dq, M, h, dws)
+            acc += M[0, 0, 0] + h[0, 0]
+        return acc
 
+    @njit(cache=False)
+    def terms(nom, Q, DQ):
+        N, n = Q.shape
+        nws = mod.make_nominal_workspace()
+        M, C, G = np.empty((n, n)), np.empty((n, n)), np.empty(n)
+        acc = 0.0
+        for k in range(N):
+            mod.nominal_terms(nom, Q[k], DQ[k], M, C, G, nws)
+            acc += C[0, 1] + G[0]
+        return acc
 
-@njit(cache=False)
-def _time_terms(nom, Q, DQ):
-    n = Q.shape[1]
-    ws = _dynamics.make_workspace(n)
-    M, C, G = np.empty((n, n)), np.empty((n, n)), np.empty(n)
-    acc = 0.0
-    for k in range(Q.shape[0]):
-        dh, mass, com, inertia, armature, gvec = nom
-        _dynamics.controller_terms_ws(dh, mass, com, inertia, armature, gvec, Q[k], DQ[k], M, C,
-                                      G, ws)  # fmt: skip
-        acc += C[0, 1]
-    return acc
+    @njit(cache=False)
+    def controller(nom, params, x0, S, ts, Q, DQ, QD, DQD, DDQD):
+        N, n = Q.shape
+        X = x0.shape[0]
+        nws = mod.make_nominal_workspace()
+        cw = np.empty(mod.CONTROLLER_WORKSPACE(n, params, X))
+        M, C, G = np.empty((n, n)), np.empty((n, n)), np.empty(n)
+        x, xn = x0.copy(), np.empty(X)
+        tau, sig = np.empty(n), np.empty((S, n))
+        acc = 0.0
+        for k in range(N):
+            mod.nominal_terms(nom, Q[k], DQ[k], M, C, G, nws)
+            mod.controller_step(params, x, ts, k * ts, Q[k], DQ[k], QD[k], DQD[k], DDQD[k],
+                                M, C, G, tau, xn, sig, cw)  # fmt: skip
+            for j in range(X):
+                x[j] = xn[j]
+            acc += tau[0]
+        return acc
 
-
-@njit(cache=False)
-def _time_controller(nom, lam, kg, eta, mu1, mu2, width, gain, leak, sign, ts, Q, DQ, QD, DQD,
-                     DDQD):  # fmt: skip
-    n = Q.shape[1]
-    m = mu1.shape[1]
-    cws = _loop.make_controller_workspace(n, m)
-    W, Wn = np.zeros((m, n)), np.zeros((m, n))
-    tau, dh, s = np.empty(n), np.empty(n), np.empty(n)
-    acc = 0.0
-    for k in range(Q.shape[0]):
-        _loop.smc_rbf_step_ws(nom, lam, kg, eta, mu1, mu2, width, gain, leak, sign, ts, Q[k],
-                              DQ[k], QD[k], DQD[k], DDQD[k], W, tau, dh, s, Wn, cws)  # fmt: skip
-        W[:, :] = Wn
-        acc += tau[0]
-    return acc
+    return types.SimpleNamespace(plant_steps=plant_steps, dynamics=dynamics, terms=terms,
+                                 controller=controller)  # fmt: skip
 
 
 def part_costs(sc: Scenario, logs: Any) -> dict[str, float]:
     """µs per call of each compiled part, inside compiled loops over a run's logged states."""
-    from ftcarm.controllers import arm_tuple, controller_arrays
-    from ftcarm.faults import fault_arrays
-
-    n = sc.arm.n
     Q, DQ, TAU = (np.ascontiguousarray(logs[k]) for k in ("q", "dq", "tau"))
     QD, DQD = np.ascontiguousarray(logs["q_ref"]), np.ascontiguousarray(logs["dq_ref"])
     DDQD = np.zeros_like(QD)
-    fa = fault_arrays(sc.faults, n)
-    plant, nom = arm_tuple(sc.plant_arm), arm_tuple(sc.arm)
-    tab = _loop.TABLEAUS["ros2"]
     N = Q.shape[0]
+    ts = sc.simulation.sample_time
+    h = ts / sc.simulation.substeps
     out = {}
 
     def us(fn: Callable[[], object]) -> float:
         fn()
         return best_of(fn, 15) / N * 1e6
 
+    inp = simulator._inputs(sc, "smc_rbf")
+    timers = _part_timers(_codegen.kernels(inp.parts(1)))
+    fric = [g for g, name in enumerate(inp.fault_names) if name.startswith("friction.")]
     for on in (True, False):
+        act = np.zeros((1, len(inp.fault_names)), dtype=np.bool_)
+        act[0, fric] = on
         out[f"ros2_step_friction_{'on' if on else 'off'}"] = us(
-            lambda on=on: _time_plant(plant, Q, DQ, TAU, fa.b, fa.c, fa.psi, on, 1e-3, *tab)
+            lambda act=act: timers.plant_steps(inp.plant, act, Q, DQ, TAU, h)
         )
-    out["mass_and_bias_ws"] = us(lambda: _time_mass_bias(plant, Q, DQ))
-    out["controller_terms_ws"] = us(lambda: _time_terms(nom, Q, DQ))
+    out["plant_dynamics"] = us(lambda: timers.dynamics(inp.plant, Q, DQ))
+    nom = tuple(a[0] for a in inp.ctrl.nom)
+    out["nominal_terms"] = us(lambda: timers.terms(nom, Q, DQ))
     for kind in CONTROLLERS:
-        ca = controller_arrays(sc.controllers[kind], n)
-        mu1, mu2 = (np.ascontiguousarray(c.T) for c in (ca.mu1, ca.mu2))  # (n, m)
-        args = (ca.lam, ca.k, ca.eta, mu1, mu2, ca.width, ca.gain, ca.leak, ca.law_sign)
+        inp_k = simulator._inputs(sc, kind)
+        tk = timers if kind == "smc_rbf" else _part_timers(_codegen.kernels(inp_k.parts(1)))
+        args = (inp_k.ctrl.params[0], inp_k.ctrl.state0[0], len(inp_k.component.SIGNALS), ts)
         out[f"controller_{kind}"] = us(
-            lambda args=args: _time_controller(nom, *args, 0.01, Q, DQ, QD, DQD, DDQD)
+            lambda tk=tk, args=args: tk.controller(nom, *args, Q, DQ, QD, DQD, DDQD)
         )
     return out
 
 
-def run_loop_only(sc: Scenario, controller: str, repeat: int) -> float:
-    """Best time (s) of the compiled ``run_loop`` alone (inputs and buffers prepared)."""
-    sim_mod = importlib.import_module("ftcarm.simulator")
-    inp = sim_mod._inputs(sc, controller)
+def kernel_only(sc: Scenario, controller: str, repeat: int) -> float:
+    """Best time (s) of the compiled ``run_chunk`` alone for one run, its inputs and output
+    buffers prepared as ``simulator._run_group`` prepares them."""
+    inp = simulator._inputs(sc, controller)
+    plant, ctrl, sim = simulator._stack_models([inp])
+    ref = simulator._references([inp])
     n = inp.ref.q.shape[1]
-    logs = [np.empty((inp.n_samples, n)) for _ in sim_mod.LOGS]
-    *ctrl, W0 = inp.ctrl
+    instances = sum(f.onset.shape[1] for f in plant.faults)
+    out = _model.outputs(1, inp.n_samples, n, len(inp.component.SIGNALS), instances,
+                         ctrl.state0.shape[1])  # fmt: skip
+    mod = _codegen.kernels(inp.parts(1))
+    stop, done = np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64)
 
     def call() -> object:
-        return _loop.run_loop(
-            inp.plant, inp.nom, inp.ts, inp.n_samples, inp.substeps,
-            inp.ref.q, inp.ref.dq, inp.ref.ddq, inp.ref.q[0].copy(), np.zeros(n),
-            *inp.faults, *ctrl, *inp.limits, *_loop.TABLEAUS[inp.integrator], *logs, W0.copy(),
-            np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64),  # stop, done
-        )  # fmt: skip
+        return mod.run_chunk(plant, ctrl, sim, ref, out, stop, done, 0, 1)
 
     call()
+    assert int(out.status[0]) == 0, f"run_chunk alone: status {int(out.status[0])}"
     return best_of(call, repeat)
 
 
+def friction_share(sc: Scenario) -> float:
+    """The fraction of the run with friction acting (the Friction fault's onset to end)."""
+    T = sc.simulation.duration
+    fr = [f for f in sc.faults if isinstance(f, Friction)]
+    if not fr:
+        return 0.0
+    return max(0.0, min(fr[0].end, T) - min(fr[0].onset, T)) / T
+
+
 # ---------------------------------------------------------------- the report
+
+
+def batch_rates(scen: list[Scenario], lanes: int) -> dict[str, Any]:
+    """``simulate_batch`` of ``scen`` with ``lanes``: wall time, then the first few runs on
+    one thread (whole groups of lanes), for the parallel efficiency."""
+    B = len(scen)
+    t0 = time.perf_counter()
+    res = simulate_batch(scen, "smc_rbf", lanes=lanes)
+    wall = time.perf_counter() - t0
+    ok = int(sum(bool(r.success) for r in res))
+    del res
+    threads = numba.get_num_threads()
+    sub = scen[: min(B, max(50, 2 * lanes))]
+    numba.set_num_threads(1)
+    try:
+        one_thread = best_of(lambda: simulate_batch(sub, "smc_rbf", lanes=lanes), 2)
+    finally:
+        numba.set_num_threads(threads)
+    rate1 = len(sub) / one_thread
+    return {
+        "lanes": lanes, "runs": B, "wall_s": wall, "runs_per_s": B / wall, "succeeded": ok,
+        "numba_threads": threads, "runs_per_s_one_thread": rate1, "one_thread_runs": len(sub),
+        "parallel_efficiency": (B / wall) / (threads * rate1),
+    }  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="short runs: a smoke test")
     parser.add_argument("--batch", type=int, default=None, help="scenarios in (c) (default 1000)")
+    parser.add_argument(
+        "--lanes",
+        type=int,
+        default=simulator.DEFAULT_LANES,
+        help=f"runs per SIMD group in (c) (default {simulator.DEFAULT_LANES}; lanes=0 is "
+        "timed too)",
+    )
     parser.add_argument("--repeat", type=int, default=None, help="rounds for (b) (best kept)")
     parser.add_argument(
         "--substeps",
@@ -630,6 +779,9 @@ def main(argv: list[str] | None = None) -> int:
     quick = args.quick
     B = args.batch if args.batch is not None else (40 if quick else 1000)
     repeat = args.repeat if args.repeat is not None else (3 if quick else 10)
+    lanes = args.lanes
+    if lanes <= 0:
+        parser.error("--lanes must be > 0 (lanes=0 is timed besides it)")
     base_duration = 3.0 if quick else 30.0
     report: dict[str, Any] = {"quick": quick}
     # (c) builds its scenarios from `sc`, so --substeps applies to the batch too.
@@ -639,7 +791,6 @@ def main(argv: list[str] | None = None) -> int:
     sc = load_scenario("paper")
     if args.substeps is not None:
         sc = sc.replace(simulation=dataclasses.replace(sc.simulation, substeps=args.substeps))
-    kernels = use_kernels_of(sc)
     T = sc.simulation.duration
     ts = sc.simulation.sample_time
     n_samples = round(T / ts) + 1
@@ -652,8 +803,11 @@ def main(argv: list[str] | None = None) -> int:
         f"(other processes share these cores: times are best-of)"
     )
     report["substeps"] = sc.simulation.substeps
-    report["kernels"] = kernels.__name__
-    print(f"# kernels: {kernels.__name__} ({getattr(kernels, '__file__', 'ftcarm._loop')})")
+    mods = {name: kernels_of(sc, name) for name in CONTROLLERS}
+    mods[f"smc_rbf, {lanes} lanes"] = kernels_of(sc, "smc_rbf", lanes)
+    report["kernels"] = {k: m.__name__ for k, m in mods.items()}
+    for label, m in mods.items():
+        print(f"# kernels, {label}: {m.__name__} ({m.__file__})")
     print(
         f"# paper scenario: {T:g} s, Ts = {ts:g} s ({n_samples} samples), "
         f"{sc.simulation.substeps} {sc.simulation.integrator} plant steps per sample "
@@ -668,7 +822,9 @@ def main(argv: list[str] | None = None) -> int:
     # warm up: compile or load every kernel once
     t0 = time.perf_counter()
     ftc = {name: simulate(sc, name) for name in CONTROLLERS}
-    simulate_batch(robustness_scenarios(sc, 2, seed=99), "smc_rbf")
+    warm = robustness_scenarios(sc, 2, seed=99)
+    for la in (lanes, 0):
+        simulate_batch(warm, "smc_rbf", lanes=la)
     print(f"# warm-up (cache load or compile + first runs): {time.perf_counter() - t0:.2f} s")
 
     # ---- (a)
@@ -704,18 +860,18 @@ def main(argv: list[str] | None = None) -> int:
     for name in CONTROLLERS:
         one[name] = best_of(lambda name=name: simulate(sc, name), repeat)
         try:
-            kernel[name] = run_loop_only(sc, name, repeat)
+            kernel[name] = kernel_only(sc, name, repeat)
         except (AttributeError, TypeError) as exc:  # private API changed under us
             kernel[name] = math.nan
-            print(f"  (run_loop alone not timed: {exc})")
+            print(f"  (run_chunk alone not timed: {exc})")
         print(
-            f"  {name:8s} simulate {one[name] * 1e3:8.2f} ms   run_loop alone "
+            f"  {name:8s} simulate {one[name] * 1e3:8.2f} ms   run_chunk alone "
             f"{kernel[name] * 1e3:8.2f} ms   ratio vs (a): {base_30[name] / one[name]:7.1f}x   "
             f"{1.0 / one[name]:6.1f} runs/s on one core   "
             f"{one[name] / plant_steps * 1e6:.2f} µs per plant step incl. controller"
         )
     report["simulate"] = {
-        k: {"s": one[k], "run_loop_s": kernel[k], "ratio_vs_baseline": base_30[k] / one[k]}
+        k: {"s": one[k], "run_chunk_s": kernel[k], "ratio_vs_baseline": base_30[k] / one[k]}
         for k in CONTROLLERS
     }
 
@@ -726,7 +882,7 @@ def main(argv: list[str] | None = None) -> int:
     }  # fmt: skip
     parts = part_costs(sc, logs)
     report["parts_us"] = parts
-    fric_on_share = (T - 10.0) / T
+    fric_on_share = friction_share(sc)
     ros2_mean = (
         fric_on_share * parts["ros2_step_friction_on"]
         + (1 - fric_on_share) * parts["ros2_step_friction_off"]
@@ -739,9 +895,9 @@ def main(argv: list[str] | None = None) -> int:
         ctrl_ms = n_samples * parts[f"controller_{name}"] * 1e-3
         print(
             f"    predicted {name:8s}: plant {plant_ms:6.1f} ms + controller {ctrl_ms:5.1f} ms = "
-            f"{plant_ms + ctrl_ms:6.1f} ms (run_loop measured {kernel[name] * 1e3:.1f} ms; "
+            f"{plant_ms + ctrl_ms:6.1f} ms (run_chunk measured {kernel[name] * 1e3:.1f} ms; "
             f"plant share {plant_ms / (plant_ms + ctrl_ms):.0%}; of a ROS2 step, "
-            f"2 x mass_and_bias = {2 * parts['mass_and_bias_ws'] / ros2_mean:.0%})"
+            f"2 x plant_dynamics = {2 * parts['plant_dynamics'] / ros2_mean:.0%})"
         )
 
     # ---- floor
@@ -795,43 +951,34 @@ def main(argv: list[str] | None = None) -> int:
     print(f"## (c) simulate_batch: {B} paper-like scenarios, smc_rbf")
     scen = robustness_scenarios(sc, B, seed=0)
     t0 = time.perf_counter()
-    res = simulate_batch(scen, "smc_rbf")
-    wall = time.perf_counter() - t0
-    ok = int(sum(bool(r.success) for r in res))
-    sim_mod = importlib.import_module("ftcarm.simulator")
-    t0 = time.perf_counter()
     for s_ in scen:
-        sim_mod._inputs(s_, "smc_rbf")
+        simulator._inputs(s_, "smc_rbf")
     prep = time.perf_counter() - t0
-    per_run = wall / B
-    print(
-        f"  {B} runs in {wall:.2f} s: {B / wall:.1f} runs/s on {numba.get_num_threads()} numba "
-        f"threads ({ok}/{B} succeeded); {per_run * 1e3:.2f} ms wall per run, "
-        f"{base_30['smc_rbf'] / per_run:.0f}x one (a) run; Python-side input preparation alone "
-        f"{prep:.2f} s ({prep / wall:.0%})"
-    )
-    threads = numba.get_num_threads()
-    sub = scen[: min(B, 50)]
-    numba.set_num_threads(1)
-    try:
-        one_thread = best_of(lambda: simulate_batch(sub, "smc_rbf"), 2)
-    finally:
-        numba.set_num_threads(threads)
-    rate1 = len(sub) / one_thread
-    par_eff = (B / wall) / (threads * rate1)
-    print(
-        f"  the first {len(sub)} on 1 thread: {rate1:.1f} runs/s per core, so {threads} idle "
-        f"cores would give ~{threads * rate1:.0f} runs/s; the {threads}-thread batch reached "
-        f"{par_eff:.0%} of that (load average now {os.getloadavg()[0]:.2f}: other processes "
-        f"take cores, and a static prange split waits for its slowest thread)"
-    )
-    report["batch"] = {
-        "runs": B, "wall_s": wall, "runs_per_s": B / wall, "succeeded": ok,
-        "numba_threads": numba.get_num_threads(), "prep_s": prep,
-        "ratio_vs_baseline": base_30["smc_rbf"] / per_run, "parallel_efficiency": par_eff,
-        "runs_per_s_one_thread": rate1,
-    }  # fmt: skip
-    del res
+    batches = {}
+    for la in (lanes, 0):
+        r = batch_rates(scen, la)
+        batches[la] = r
+        per_run = r["wall_s"] / B
+        what = f"lanes={la} ({la} runs per SIMD group)" if la else "lanes=0 (one run per chunk)"
+        print(
+            f"  {what}: {B} runs in {r['wall_s']:.2f} s: {r['runs_per_s']:.1f} runs/s on "
+            f"{r['numba_threads']} numba threads ({r['succeeded']}/{B} succeeded); "
+            f"{per_run * 1e3:.2f} ms wall per run, {base_30['smc_rbf'] / per_run:.0f}x one (a) "
+            f"run; Python-side input preparation alone {prep:.2f} s ({prep / r['wall_s']:.0%})"
+        )
+        threads = r["numba_threads"]
+        print(
+            f"    the first {r['one_thread_runs']} on 1 thread: {r['runs_per_s_one_thread']:.1f} "
+            f"runs/s per core, so {threads} idle cores would give "
+            f"~{threads * r['runs_per_s_one_thread']:.0f} runs/s; the {threads}-thread batch "
+            f"reached {r['parallel_efficiency']:.0%} of that (load average now "
+            f"{os.getloadavg()[0]:.2f}: other processes take cores, and the last chunk of "
+            f"runs finishes alone)"
+        )
+        r["prep_s"] = prep
+        r["ratio_vs_baseline"] = base_30["smc_rbf"] / per_run
+    report["batch"] = batches[lanes]
+    report["batch_lanes0"] = batches[0]
 
     # ---- (d)
     print()
@@ -852,7 +999,6 @@ def main(argv: list[str] | None = None) -> int:
             f"(compiled part {parts[f'controller_{kind}']:.2f} µs; the rest is Python and "
             f"dispatch); baseline NumPy + Pinocchio step {b_us:7.2f} µs"
         )
-
     # ---- RMSE check
     print()
     print("## RMSE (deg) per joint: baseline (a) vs ftcarm, same scenario")
@@ -898,10 +1044,11 @@ def main(argv: list[str] | None = None) -> int:
             f"(target >= 50x: {'met' if ratio >= 50 else 'NOT met'}); floor "
             f"{floors[f'run_{name}'] * 1e3:.1f} ms"
         )
-    rps = B / wall
+    rps = report["batch"]["runs_per_s"]
     print(
-        f"  batch: {rps:.1f} runs/s on {numba.get_num_threads()} threads (target >= 100: "
-        f"{'met' if rps >= 100 else 'NOT met'})"
+        f"  batch: {rps:.1f} runs/s on {numba.get_num_threads()} threads with lanes={lanes} "
+        f"(target >= 100: {'met' if rps >= 100 else 'NOT met'}); lanes=0: "
+        f"{report['batch_lanes0']['runs_per_s']:.1f} runs/s"
     )
     if args.json:
         with open(args.json, "w") as fh:

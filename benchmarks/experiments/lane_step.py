@@ -1,10 +1,12 @@
 """Experiment: one plant step and one dynamics evaluation per lane in the lane kernels.
 
-Times ``_step`` (one ROS2 step for 32 lanes, friction on) and the generated
-``lane_mass_and_bias`` of the paper arm's kernels (:mod:`ftcarm._codegen`) on
-changing states, one thread, and reports ns per lane. ``--asm`` compiles them
-afresh (a temporary Numba cache) and counts scalar and packed multiplies in
-their assembly: packed ones (``mulpd``) mean the lane loop vectorized.
+Times the loop template's ``rosenbrock_step`` (one ROS2 step for 32 lanes, friction on)
+and the generated ``plant_dynamics`` of the paper scenario's 32-lane kernel module
+(:mod:`ftcarm._codegen`, what ``simulate_batch`` runs) on changing states, one thread,
+and reports ns per lane. Each lane is its own run of a stacked model (as in a batch).
+``--asm`` compiles them afresh (a temporary Numba cache and kernel folder) and counts
+scalar and packed multiplies in the assembly of the two timing loops, into which the
+pieces are inlined: packed ones (``mulpd``) mean the lane loops vectorized.
 
 Run: NUMBA_NUM_THREADS=1 python benchmarks/experiments/lane_step.py [--asm]
 """
@@ -23,13 +25,14 @@ if "--asm" in sys.argv:  # before Numba is imported: compile, do not load from a
 import numpy as np
 from numba import njit
 
-import ftcarm
-from ftcarm import _codegen
-from ftcarm.controllers import arm_tuple
+from ftcarm import _codegen, simulator
+from ftcarm.scenario import load_scenario
 
 LANES = 32
-ARM = arm_tuple(ftcarm.load_arm("paper"))
-K = _codegen.kernels(_codegen.structure_of(ARM[0], ARM[1], ARM[2], ARM[3], ARM[5]))
+_INP = simulator._inputs(load_scenario("paper"), "smc_rbf")
+K = _codegen.kernels(_INP.parts(LANES))
+PLANT = simulator._stack_models([_INP] * LANES)[0]  # one run per lane
+FRICTION = [g for g, name in enumerate(_INP.fault_names) if name.startswith("friction.")]
 
 
 @njit
@@ -43,15 +46,15 @@ def _states(L):
 
 
 @njit
-def steps(plant, nsteps, ta, tc, tm, g):
-    L = plant[1].shape[1]
-    ws = K.make_lane_workspace(4, 2, L)
+def steps(plant, act, nsteps):
+    L = K.NL
+    sws = K.make_step_workspace()
     q, dq = _states(L)
     qo, dqo, tau = np.empty((4, L)), np.empty((4, L)), np.ones((4, L))
-    b, c, psi = np.full((4, L), 5.0), np.full((4, L), 50.0), np.full((4, L), 0.05)
-    fric, ok, h = np.ones(L, dtype=np.bool_), np.ones(L, dtype=np.bool_), np.full(L, 1e-3)
+    ok, h = np.ones(L, dtype=np.bool_), np.full(L, 1e-3)
+    runs = np.arange(L)
     for _ in range(nsteps):
-        K._step(plant, q, dq, tau, b, c, psi, fric, h, qo, dqo, ws, ta, tc, tm, g, ok)
+        K.rosenbrock_step(plant, runs, q, dq, tau, act, h, qo, dqo, ok, sws)
         q[:, :] = qo
         dq[:, :] = dqo
     return q
@@ -59,36 +62,38 @@ def steps(plant, nsteps, ta, tc, tm, g):
 
 @njit
 def dynamics(plant, nsteps):
-    L = plant[1].shape[1]
-    ws = K.make_lane_workspace(4, 2, L)
+    L = K.NL
+    dws = K.make_dynamics_workspace()
     q, dq = _states(L)
     M, h = np.empty((4, 4, L)), np.empty((4, L))
+    runs = np.arange(L)
     for _ in range(nsteps):
-        K.lane_mass_and_bias(plant, q, dq, M, h, ws)
+        K.plant_dynamics(plant.arm, runs, q, dq, M, h, dws)
         q[0, 0] += 1e-9 * h[0, 0]
     return q
 
 
-def best_ns_per_lane(fn, *args, n=20000, repeat=5) -> float:
-    fn(*args[:-1], 2)
+def best_ns_per_lane(fn, n=20000, repeat=5) -> float:
+    fn(2)
     best = 1e9
     for _ in range(repeat):
         t = time.process_time()
-        fn(*args[:-1], n)
+        fn(n)
         best = min(best, time.process_time() - t)
     return best / n / LANES * 1e9
 
 
 def main() -> None:
-    plant = tuple(np.ascontiguousarray(np.moveaxis(np.stack([x] * LANES), 0, -1)) for x in ARM)
-    ta, tc, tm, g = K.TABLEAUS["ros2"]
-    print(f"kernels {K.__name__}, {LANES} lanes")
-    step = best_ns_per_lane(lambda p, n: steps(p, n, ta, tc, tm, g), plant, None)
-    dyn = best_ns_per_lane(dynamics, plant, None)
+    act = np.zeros((LANES, len(_INP.fault_names)), dtype=np.bool_)
+    act[:, FRICTION] = True
+    print(f"kernels {K.__name__}, {K.NL} lanes")
+    step = best_ns_per_lane(lambda n: steps(PLANT, act, n))
+    dyn = best_ns_per_lane(lambda n: dynamics(PLANT, n))
     print(f"one ROS2 step: {step:.1f} ns per lane; one M, C dq + G: {dyn:.1f} ns per lane")
     if "--asm" in sys.argv:
-        for name in ("lane_mass_and_bias", "_step"):
-            for asm in getattr(K, name).inspect_asm().values():
+        for name, fn in (("plant_dynamics (in its loop)", dynamics),
+                         ("rosenbrock_step (in its loop)", steps)):  # fmt: skip
+            for asm in fn.inspect_asm().values():
                 counts = {k: asm.count(k) for k in ("mulsd", "mulpd")}
                 print(f"{name}: scalar multiplies {counts['mulsd']}, packed {counts['mulpd']}")
 

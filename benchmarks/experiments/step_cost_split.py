@@ -1,17 +1,19 @@
 """Experiment: how much of one ROS2 plant step is the arm's dynamics?
 
 Copies the installed ``ftcarm`` package to a temporary folder, replaces the
-plant-force evaluation inside ``rosenbrock_step_ws`` by a trivial stand-in
-(same shapes, no dynamics), and times one step both ways on varying states
-(so the compiler cannot hoist work out of the timing loop), one thread. The
-step runs in the paper arm's kernels of :mod:`ftcarm._codegen` (generated
-dynamics); with ``FTCARM_CODEGEN=0`` in the generic ones.
+``plant_dynamics`` call inside the loop template's ``rosenbrock_step``
+(:mod:`ftcarm._loop`) by a trivial stand-in (same outputs, no dynamics), and times
+one step both ways on varying states (so the compiler cannot hoist work out of the
+timing loop), one thread. The step runs in the paper scenario's one-lane kernel module
+(:mod:`ftcarm._codegen`, generated dynamics, friction on), written afresh into a
+temporary kernel folder for each variant; with ``FTCARM_CODEGEN=0`` in the generic ones.
 
 Run: NUMBA_NUM_THREADS=1 python benchmarks/experiments/step_cost_split.py
 """
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import sys
@@ -21,12 +23,12 @@ from pathlib import Path
 
 import ftcarm
 
-CALL = "        plant_force(plant, qi, dqi, tau_eff, fb, fc, fpsi, friction_on, Mi, F, D, ws)\n"
-STUB = """        for r in range(n):  # stand-in: same outputs, no dynamics
-            F[r] = tau_eff[r] - qi[r]
-            D[r] = 1.0
-            for c in range(n):
-                Mi[r, c] = 1.0 if r == c else 0.1
+CALL = "        plant_dynamics(plant.arm, runs, qi, dqi, Mi, F, dws)\n"
+STUB = """        for ln in range(NL):  # stand-in: same outputs, no dynamics
+            for r in range(NJ):
+                F[r, ln] = qi[r, ln]
+                for c in range(NJ):
+                    Mi[r, c, ln] = 1.0 if r == c else 0.1
 """
 
 TIMER = textwrap.dedent(
@@ -36,29 +38,31 @@ TIMER = textwrap.dedent(
     from numba import njit
     sys.path.insert(0, sys.argv[1])
     import ftcarm
-    from ftcarm import _codegen
-    from ftcarm.controllers import arm_tuple
+    from ftcarm import _codegen, simulator
+    from ftcarm.scenario import load_scenario
     assert ftcarm.__file__.startswith(sys.argv[1]), ftcarm.__file__
-    a = arm_tuple(ftcarm.load_arm("paper"))
-    # the paper arm's kernels (generated dynamics; FTCARM_CODEGEN=0: the generic ones)
-    L = _codegen.kernels(_codegen.structure_of(a[0], a[1], a[2], a[3], a[5]))
-    ta, tc, tm, g = L.TABLEAUS["ros2"]
+    inp = simulator._inputs(load_scenario("paper"), "smc_rbf")
+    # the paper scenario's one-lane kernels (generated dynamics; FTCARM_CODEGEN=0: generic)
+    L = _codegen.kernels(inp.parts(1))
+    act = np.zeros((1, len(inp.fault_names)), dtype=np.bool_)
+    act[0, [g for g, nm in enumerate(inp.fault_names) if nm.startswith("friction.")]] = True
 
     @njit
-    def steps(a, n, ta, tc, tm, g):
-        rws = L.make_rosenbrock_workspace(4, 2)
-        q = np.array([0.1, 0.5, -0.7, 0.2]); dq = np.array([0.3, -0.2, 0.5, 1.0])
-        qo = np.empty(4); dqo = np.empty(4); tau = np.array([1.0, -2.0, 3.0, -1.0])
-        b = np.full(4, 5.0); c = np.full(4, 50.0); psi = np.array([0.05, 0.05, 0.025, 0.35])
+    def steps(plant, act, n):
+        sws = L.make_step_workspace()
+        q = np.array([[0.1], [0.5], [-0.7], [0.2]]); dq = np.array([[0.3], [-0.2], [0.5], [1.0]])
+        qo = np.empty((4, 1)); dqo = np.empty((4, 1))
+        tau = np.array([[1.0], [-2.0], [3.0], [-1.0]])
+        h = np.full(1, 1e-4); ok = np.ones(1, dtype=np.bool_); runs = np.zeros(1, dtype=np.int64)
         for i in range(n):
-            L.rosenbrock_step_ws(a, q, dq, tau, b, c, psi, True, 1e-4, qo, dqo, rws, ta, tc, tm, g)
-            q[:] = qo; dq[:] = dqo
+            L.rosenbrock_step(plant, runs, q, dq, tau, act, h, qo, dqo, ok, sws)
+            q[:, :] = qo; dq[:, :] = dqo
         return q
 
-    steps(a, 10, ta, tc, tm, g)
+    steps(inp.plant, act, 10)
     best = 1e9
     for _ in range(5):
-        t = time.process_time(); steps(a, 100000, ta, tc, tm, g)
+        t = time.process_time(); steps(inp.plant, act, 100000)
         best = min(best, (time.process_time() - t) / 1e5 * 1e6)
     print(f"{best:.3f}")
     """
@@ -75,17 +79,21 @@ def main() -> None:
             shutil.copytree(src, pkg, ignore=shutil.ignore_patterns("__pycache__"))
             loop = pkg / "_loop.py"
             text = loop.read_text()
-            assert CALL in text, "rosenbrock_step_ws changed: update this experiment"
+            assert text.count(CALL) == 1, "rosenbrock_step changed: update this experiment"
             if variant == "no dynamics":
-                text = text.replace(CALL, STUB)
-            loop.write_text(text.replace("_CACHE = True", "_CACHE = False"))
+                loop.write_text(text.replace(CALL, STUB))
+            env = dict(os.environ, FTCARM_CACHE_DIR=str(root / "cache"))
             out = subprocess.run(
-                [sys.executable, "-c", TIMER, str(root)], capture_output=True, text=True, check=True
+                [sys.executable, "-c", TIMER, str(root)],
+                capture_output=True,
+                text=True,
+                check=True,
+                env=env,
             )
             times[variant] = float(out.stdout.strip().splitlines()[-1])
     full, rest = times["full"], times["no dynamics"]
     print(f"one ROS2 step (friction on), µs: full {full:.3f}, without the dynamics {rest:.3f}")
-    print(f"two plant-force evaluations inside the step: {full - rest:.3f} µs "
+    print(f"two plant_dynamics evaluations inside the step: {full - rest:.3f} µs "
           f"({(full - rest) / full:.0%} of the step)")  # fmt: skip
 
 
