@@ -425,24 +425,32 @@ def ns_torque_ws(parents, R, p, axes, mass, com, inertia, armature, gravity, q, 
         tau[i] += armature[i] * a[i]
 
 
-@njit(cache=_CACHE)
-def coriolis_matrix_ws(parents, R, p, axes, mass, com, inertia, q, dq, C, ws):
-    """Christoffel-consistent C(q, dq) (n, n): column j is the NS torque at v = e_j, a = 0."""
-    E, Io, h, V, W, dW, F, _cI, _ch, _cm, e, t = ws
-    n = q.shape[0]
-    _local_rotations(R, axes, q, E)
-    _body_inertias(mass, com, inertia, Io, h)
-    _velocities(parents, p, axes, E, dq, V)
-    e[:] = 0.0
+@njit(cache=_CACHE, inline=_INLINE)
+def _coriolis_columns(parents, p, axes, E, mass, Io, h, V, W, dW, F, e, t, C):
+    """C's column j as the NS torque at v = e_j, a = 0, no gravity, for the velocities V.
+
+    ``e`` is zero on entry and on return; ``t`` is a = 0 in the forward pass, then the
+    column in the backward pass (which starts after the last read of a).
+    """
+    n = C.shape[0]
     for j in range(n):
         e[j] = 1.0
-        # t is zero on entry: it is a = 0 in the forward pass, then the column in the
-        # backward pass (which starts after the last read of a).
         t[:] = 0.0
         _ns_pass(parents, p, axes, E, mass, Io, h, 0.0, 0.0, 0.0, V, e, t, W, dW, F, t)
         for i in range(n):
             C[i, j] = t[i]
         e[j] = 0.0
+
+
+@njit(cache=_CACHE)
+def coriolis_matrix_ws(parents, R, p, axes, mass, com, inertia, q, dq, C, ws):
+    """Christoffel-consistent C(q, dq) (n, n): column j is the NS torque at v = e_j, a = 0."""
+    E, Io, h, V, W, dW, F, _cI, _ch, _cm, e, t = ws
+    _local_rotations(R, axes, q, E)
+    _body_inertias(mass, com, inertia, Io, h)
+    _velocities(parents, p, axes, E, dq, V)
+    e[:] = 0.0
+    _coriolis_columns(parents, p, axes, E, mass, Io, h, V, W, dW, F, e, t, C)
 
 
 @njit(cache=_CACHE)
@@ -455,23 +463,16 @@ def controller_terms_ws(
     _local_rotations(R, axes, q, E)
     _body_inertias(mass, com, inertia, Io, h)
     _crba(parents, p, axes, E, mass, Io, h, armature, cI, ch, cm, M)
-    _velocities(parents, p, axes, E, dq, V)
     e[:] = 0.0
     t[:] = 0.0
     for i in range(n):
         V[i, :] = 0.0
-    # gravity: NS at dq = v = a = 0 (V = 0 here; velocities come next)
+    # gravity: NS at dq = v = a = 0
     _ns_pass(
         parents, p, axes, E, mass, Io, h, gravity[0], gravity[1], gravity[2], V, e, t, W, dW, F, G
     )
     _velocities(parents, p, axes, E, dq, V)
-    for j in range(n):
-        e[j] = 1.0
-        t[:] = 0.0
-        _ns_pass(parents, p, axes, E, mass, Io, h, 0.0, 0.0, 0.0, V, e, t, W, dW, F, t)
-        for i in range(n):
-            C[i, j] = t[i]
-        e[j] = 0.0
+    _coriolis_columns(parents, p, axes, E, mass, Io, h, V, W, dW, F, e, t, C)
 
 
 # ---------------------------------------------------------------- one state, allocating
