@@ -95,6 +95,34 @@ def structure_of(dh: Any, mass: Any, com: Any, inertia: Any, gvec: Any) -> Struc
     )
 
 
+@dataclasses.dataclass(frozen=True)
+class TreeStructure:
+    """What a tree arm's kernel module depends on: the joint count and each joint's parent.
+
+    Nothing is generated for tree arms: :mod:`ftcarm._rnea`'s recursive kernels (CRBA,
+    RNEA, Niemeyer–Slotine) take every value, the parents included, at run time. The
+    parents stay in the key so that a module names the tree it was written for.
+    """
+
+    parents: tuple[int, ...]
+
+    @property
+    def n(self) -> int:
+        return len(self.parents)
+
+
+def tree_structure_of(parents: Any) -> TreeStructure:
+    """The :class:`TreeStructure` of one tree arm's kernel arrays."""
+    return TreeStructure(tuple(int(k) for k in np.asarray(parents)))
+
+
+def arm_structure(arm: Any) -> Structure | TreeStructure:
+    """The structure of one run's arm arrays (``ArmArrays`` or ``TreeArmArrays`` slice 0)."""
+    if hasattr(arm, "parents"):
+        return tree_structure_of(arm.parents[0])
+    return structure_of(arm.dh[0], arm.mass[0], arm.com[0], arm.inertia[0], arm.gvec[0])
+
+
 # ---------------------------------------------------------------- symbolic dynamics
 
 
@@ -374,6 +402,80 @@ def make_dynamics_workspace():
     return (np.empty(NJ), np.empty(NJ), np.empty((NJ, NJ)), np.empty(NJ), make_workspace(NJ))
 """
 
+_NOMINAL_ARM = """
+
+@njit(cache=True, inline='always')
+def nominal_arm(nom, b):
+    \"\"\"Run b's nominal DH arm as the tuple nominal_terms takes.\"\"\"
+    return (nom.dh[b], nom.mass[b], nom.com[b], nom.inertia[b], nom.armature[b], nom.gvec[b])
+"""
+
+_TREE_DYNAMICS = """
+
+@njit(cache=True, inline='always')
+def plant_dynamics(arm, runs, q, dq, M, h, ws):
+    \"\"\"M(q) by CRBA and h = C(q, dq) dq + G(q) by RNEA of every lane (ftcarm._rnea), lane
+    by lane.\"\"\"
+    qs, dqs, Ms, hs, tws = ws
+    for ln in range(NL):
+        b = runs[ln]
+        for i in range(NJ):
+            qs[i] = q[i, ln]
+            dqs[i] = dq[i, ln]
+        tree_mass_and_bias_ws(arm.parents[b], arm.R[b], arm.p[b], arm.axes[b], arm.mass[b],
+                              arm.com[b], arm.inertia[b], arm.armature[b], arm.gravity[b],
+                              qs, dqs, Ms, hs, tws)
+        for i in range(NJ):
+            h[i, ln] = hs[i]
+            for j in range(NJ):
+                M[i, j, ln] = Ms[i, j]
+
+
+@njit(cache=True, inline='always')
+def make_dynamics_workspace():
+    return (np.empty(NJ), np.empty(NJ), np.empty((NJ, NJ)), np.empty(NJ),
+            tree_make_workspace(NJ))
+
+
+@njit(cache=True, inline='always')
+def nominal_arm(nom, b):
+    \"\"\"Run b's nominal tree arm as the tuple nominal_terms takes.\"\"\"
+    return (nom.parents[b], nom.R[b], nom.p[b], nom.axes[b], nom.mass[b], nom.com[b],
+            nom.inertia[b], nom.armature[b], nom.gravity[b])
+"""
+
+_TREE_NOMINAL_TERMS = {
+    "MCG": """
+
+@njit(cache=True, inline='always')
+def nominal_terms(nom, q, dq, M, C, G, ws):
+    \"\"\"M(q) (CRBA), the Christoffel-consistent C(q, dq) (Niemeyer–Slotine) and G(q) of the
+    nominal tree arm.\"\"\"
+    parents, R, p, axes, mass, com, inertia, armature, gravity = nom
+    tree_controller_terms_ws(parents, R, p, axes, mass, com, inertia, armature, gravity,
+                             q, dq, M, C, G, ws[0])
+
+
+@njit(cache=True, inline='always')
+def make_nominal_workspace():
+    return (tree_make_workspace(NJ), np.zeros(NJ))
+""",
+    "G": """
+
+@njit(cache=True, inline='always')
+def nominal_terms(nom, q, dq, M, C, G, ws):
+    \"\"\"G(q) of the nominal tree arm (RNEA at zero velocity and acceleration).\"\"\"
+    parents, R, p, axes, mass, com, inertia, armature, gravity = nom
+    zero = ws[1]
+    tree_rnea_ws(parents, R, p, axes, mass, com, inertia, gravity, q, zero, zero, G, ws[0])
+
+
+@njit(cache=True, inline='always')
+def make_nominal_workspace():
+    return (tree_make_workspace(NJ), np.zeros(NJ))
+""",
+}
+
 _NOMINAL_TERMS = {
     "MCG": """
 
@@ -476,18 +578,31 @@ def faults_source(kinds: tuple[str, ...]) -> str:
 
 @dataclasses.dataclass(frozen=True)
 class Parts:
-    """Everything a generated kernel module is written from."""
+    """Everything a generated kernel module is written from.
 
-    plant: Structure
-    nominal: Structure
+    The plant and the nominal arm are both DH arms (:class:`Structure`) or both tree arms
+    (:class:`TreeStructure`); :attr:`kind` says which.
+    """
+
+    plant: Structure | TreeStructure
+    nominal: Structure | TreeStructure
     controller: str  # the controller component's module
     faults: tuple[str, ...]  # fault kinds present, registry order
     integrator: str
     lanes: int  # NL
 
+    def __post_init__(self) -> None:
+        if type(self.plant) is not type(self.nominal) or self.plant.n != self.nominal.n:
+            raise ValueError("the plant and the nominal arm must be of one kind and size")
+
+    @property
+    def kind(self) -> str:
+        """``"dh"`` (generated or generic DH kernels) or ``"tree"`` (:mod:`ftcarm._rnea`)."""
+        return "tree" if isinstance(self.plant, TreeStructure) else "dh"
+
     @property
     def generated(self) -> bool:
-        return enabled(self.plant) and enabled(self.nominal)
+        return self.kind == "dh" and enabled(self.plant) and enabled(self.nominal)
 
 
 def _pieces() -> str:
@@ -527,6 +642,10 @@ def module_source(parts: Parts) -> str:
         "from ftcarm._dynamics import (controller_terms_ws, gravity, make_workspace,",
         "                              mass_and_bias_ws)",
         "from ftcarm._loop import DIVERGED, INTERRUPTED, NONFINITE, OK, PROGRESS_EVERY",
+        "from ftcarm._rnea import controller_terms_ws as tree_controller_terms_ws",
+        "from ftcarm._rnea import make_workspace as tree_make_workspace",
+        "from ftcarm._rnea import mass_and_bias_ws as tree_mass_and_bias_ws",
+        "from ftcarm._rnea import rnea_ws as tree_rnea_ws",
         f"from {step_mod} import {ctrl.STEP.__name__} as controller_step",
         f"from {ws_mod} import {ctrl.WORKSPACE.__name__} as CONTROLLER_WORKSPACE",
     ]
@@ -545,13 +664,20 @@ def module_source(parts: Parts) -> str:
         f"GAMMA = {float(gamma)!r}",
     ]
     src = "\n".join(head) + "\n"
-    if parts.generated:
-        src += "\n\n# ---- generated plant dynamics" + dynamics_source(parts.plant)
+    if parts.kind == "tree":
+        src += "\n\n# ---- tree arm dynamics: ftcarm._rnea's recursive kernels" + _TREE_DYNAMICS
+        src += "\n\n# ---- what the controller needs of its arm" + _TREE_NOMINAL_TERMS[ctrl.TERMS]
     else:
-        src += "\n\n# ---- plant dynamics: ftcarm._dynamics' generic kernels" + _GENERIC_DYNAMICS
-    if ctrl.TERMS == "MCG" and parts.generated and plant_ops(parts.nominal) <= CONTROLLER_MAX_OPS:
-        src += "\n\n# ---- generated controller terms" + controller_source(parts.nominal)
-    src += "\n\n# ---- what the controller needs of its arm" + _NOMINAL_TERMS[ctrl.TERMS]
+        if parts.generated:
+            src += "\n\n# ---- generated plant dynamics" + dynamics_source(parts.plant)
+        else:
+            src += "\n\n# ---- plant dynamics: ftcarm._dynamics' generic kernels"
+            src += _GENERIC_DYNAMICS
+        if (ctrl.TERMS == "MCG" and parts.generated
+                and plant_ops(parts.nominal) <= CONTROLLER_MAX_OPS):  # fmt: skip
+            src += "\n\n# ---- generated controller terms" + controller_source(parts.nominal)
+        src += "\n\n# ---- what the controller needs of its arm" + _NOMINAL_TERMS[ctrl.TERMS]
+        src += _NOMINAL_ARM
     src += "\n\n# ---- faults" + faults_source(parts.faults)
     src += "\n\n# ---- the loop (ftcarm._loop)\n\n\n" + _pieces()
     return src
@@ -626,7 +752,10 @@ def clear_cache() -> int:
     return count
 
 
-def enabled(st: Structure) -> bool:
+def enabled(st: Structure | TreeStructure) -> bool:
+    """Whether straight-line code is generated for ``st`` (DH arms of up to MAX_JOINTS)."""
+    if isinstance(st, TreeStructure):
+        return False
     return os.environ.get("FTCARM_CODEGEN", "1") != "0" and 1 <= st.n <= MAX_JOINTS
 
 
@@ -647,9 +776,17 @@ def kernels(parts: Parts) -> types.ModuleType:
     return mod
 
 
+def model_structure(arm: Any) -> Structure | TreeStructure:
+    """The structure of an arm object: a DH :class:`~ftcarm.arm.Arm` or a tree
+    :class:`~ftcarm.tree.ArmModel`."""
+    if hasattr(arm, "arrays"):
+        return tree_structure_of(arm.arrays().parents)
+    return structure_of(arm.dh, arm.masses, arm.coms, arm.inertias, arm.gvec)
+
+
 def controller_kernels(arm: Any, component: types.ModuleType) -> types.ModuleType:
     """The module whose ``controller_sample`` runs ``component`` on ``arm`` from Python."""
-    st = structure_of(arm.dh, arm.masses, arm.coms, arm.inertias, arm.gvec)
+    st = model_structure(arm)
     return kernels(Parts(st, st, component.__name__, (), "ros2", 1))
 
 
@@ -680,9 +817,9 @@ def _key(parts: Parts) -> str:
     """
     from importlib.metadata import version
 
-    from . import _dynamics, _loop, _model, components
+    from . import _dynamics, _loop, _model, _rnea, components
 
-    mods = [sys.modules[__name__], _loop, _dynamics, _model,
+    mods = [sys.modules[__name__], _loop, _dynamics, _rnea, _model,
             importlib.import_module(parts.controller)]  # fmt: skip
     ctrl = mods[-1]
     mods += [sys.modules[ctrl.STEP.__module__], sys.modules[ctrl.WORKSPACE.__module__]]

@@ -42,6 +42,21 @@ class ArmArrays(NamedTuple):
     gvec: Array  # (B, 3)
 
 
+class TreeArmArrays(NamedTuple):
+    """A tree arm's values per run (:class:`ftcarm.tree.TreeArrays` with a run axis; the
+    kernels of :mod:`ftcarm._rnea` take one run's slice)."""
+
+    parents: NDArray[np.int64]  # (B, n): parent joint, -1 for the base
+    R: Array  # (B, n, 3, 3): placement of joint frame i in its parent's at q = 0
+    p: Array  # (B, n, 3)
+    axes: Array  # (B, n, 3)
+    mass: Array  # (B, n)
+    com: Array  # (B, n, 3)
+    inertia: Array  # (B, n, 3, 3)
+    armature: Array  # (B, n)
+    gravity: Array  # (B, 3)
+
+
 class FaultArrays(NamedTuple):
     """The instances of one fault kind, per run: I instances, K levels per joint."""
 
@@ -52,13 +67,13 @@ class FaultArrays(NamedTuple):
 
 
 class PlantModel(NamedTuple):
-    arm: ArmArrays
+    arm: ArmArrays | TreeArmArrays
     faults: tuple[FaultArrays, ...]  # one per kind present, in the generated module's order
     events: Array  # (B, E): every finite onset and end, inf-padded
 
 
 class ControllerModel(NamedTuple):
-    nom: ArmArrays
+    nom: ArmArrays | TreeArmArrays
     params: Array  # (B, P): the component's packed parameters
     state0: Array  # (B, X): its initial state
 
@@ -91,9 +106,13 @@ class Outputs(NamedTuple):
     fail_joint: NDArray[np.int64]
 
 
-def stack_arms(arms: list[tuple[Array, ...]]) -> ArmArrays:
-    """Stack per-run ``(dh, mass, com, inertia, armature, gvec)`` tuples along a run axis."""
-    return ArmArrays(*(np.ascontiguousarray(np.stack([a[k] for a in arms])) for k in range(6)))
+def stack_arms(arms: list[tuple[Array, ...]]) -> ArmArrays | TreeArmArrays:
+    """Stack per-run arm tuples along a run axis: DH ``(dh, mass, com, inertia, armature,
+    gvec)`` into :class:`ArmArrays`, tree ``(parents, R, p, axes, mass, com, inertia,
+    armature, gravity)`` into :class:`TreeArmArrays`."""
+    cls = ArmArrays if len(arms[0]) == len(ArmArrays._fields) else TreeArmArrays
+    k = len(cls._fields)
+    return cls(*(np.ascontiguousarray(np.stack([a[i] for a in arms])) for i in range(k)))
 
 
 def outputs(B: int, N: int, n: int, signals: int, instances: int, state: int) -> Outputs:

@@ -182,10 +182,12 @@ def _scenario_list(args: argparse.Namespace) -> int:
 
 
 def _scenario_show(args: argparse.Namespace) -> int:
+    from .resolved import derived_gains_text
     from .scenario import load_scenario, scenario_text
 
-    load_scenario(args.name)  # validate before printing
+    sc = load_scenario(args.name)  # validate before printing
     print(scenario_text(args.name), end="")
+    print(derived_gains_text(sc), end="")
     return 0
 
 

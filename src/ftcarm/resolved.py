@@ -31,9 +31,11 @@ from . import components
 from ._toml import builtin_names, parse, toml_string
 from .arm import Arm, load_arm
 from .faults import Fault
-from .reference import CosineLine
+from .reference import CosineLine, JointSine, Waypoints
 from .scenario import Scenario
 from .sweep import Distribution, Fixed, Grid, LogUniform, SweepSpec, Uniform
+from .tree import ArmModel, builtin_arm_model
+from .tree import builtin_names as tree_builtin_names
 
 SCENARIO_FILE = "scenario.toml"
 ARM_FILE = "arm.toml"
@@ -83,21 +85,53 @@ def _header(what: str, command: str) -> str:
     )
 
 
-def _builtin_name(arm: Arm) -> str | None:
+def _builtin_name(arm: Arm | ArmModel) -> str | None:
     """The built-in name of ``arm`` if its data is exactly that built-in arm's, else None.
 
     ``Arm.source`` alone is not enough: the plant arm of a scaled scenario keeps
-    its nominal arm's source (``"paper (built-in)"``) under another name.
+    its nominal arm's source (``"paper (built-in)"``) under another name. A tree arm
+    (:class:`~ftcarm.tree.ArmModel`) is compared with the built-in tree of its name.
     """
+    if isinstance(arm, ArmModel):
+        names = [n for n in tree_builtin_names() if n != "paper"]
+        if arm.name in names and arm.to_toml() == builtin_arm_model(arm.name).to_toml():
+            return arm.name
+        return None
     if arm.name in builtin_names("arms") and arm.to_toml() == load_arm(arm.name).to_toml():
         return arm.name
     return None
 
 
+def _reference(ref: Any) -> list[str]:
+    """The ``[reference]`` table of any reference kind."""
+    if isinstance(ref, CosineLine):
+        return [
+            'kind = "cosine_line"',
+            f"center = {_vec(ref.center)}",
+            f"amplitude = {_vec(ref.amplitude)}",
+            f"frequency = {_num(ref.frequency)}",
+            f"phase = {_num(ref.phase)}",
+            f"pitch = {_num(ref.pitch)}",
+        ]
+    if isinstance(ref, JointSine):
+        return [
+            'kind = "joint_sine"',
+            f"center = {_vec(ref.center)}",
+            f"amplitude = {_vec(ref.amplitude)}",
+            f"frequency = {_vec(ref.frequency)}",
+            f"phase = {_vec(ref.phase)}",
+        ]
+    if isinstance(ref, Waypoints):
+        return [
+            'kind = "waypoints"',
+            f"times = {_vec(ref.times)}",
+            "q = [" + ", ".join(_vec(row) for row in ref.q) + "]",
+        ]
+    raise TypeError(f"cannot write a {type(ref).__name__} reference")
+
+
 def _scenario(sc: Scenario, arm: str) -> str:
-    sim, ref = sc.simulation, sc.reference
-    if not isinstance(ref, CosineLine):
-        raise TypeError(f"cannot write a {type(ref).__name__} reference")
+    sim = sc.simulation
     lines = [
         f"name = {toml_string(sc.name)}",
         f"description = {toml_string(sc.description)}",
@@ -116,19 +150,33 @@ def _scenario(sc: Scenario, arm: str) -> str:
         f"mass_scale = {_num(sc.mass_scale)}",
         "",
         "[reference]",
-        'kind = "cosine_line"',
-        f"center = {_vec(ref.center)}",
-        f"amplitude = {_vec(ref.amplitude)}",
-        f"frequency = {_num(ref.frequency)}",
-        f"phase = {_num(ref.phase)}",
-        f"pitch = {_num(ref.pitch)}",
+        *_reference(sc.reference),
     ]
     for fault in sc.faults:
         lines += ["", "[[faults]]", *_fault(fault)]
     if sc.phase_bounds is not None:
         lines += ["", "[metrics]", f"phases = {_vec(sc.phase_bounds)}"]
     for name, params in sc.controllers.items():
-        lines += ["", f"[controllers.{_key(name)}]", *_controller(name, params)]
+        lines.append("")
+        if name in sc.derived_gains:
+            lines += [f"# {', '.join(sc.derived_gains[name])}: derived by the default-gain rule",
+                      f"# (ftcarm.controllers.rules; {sc.gain_rule})"]  # fmt: skip
+        lines += [f"[controllers.{_key(name)}]", *_controller(name, params)]
+    return "\n".join(lines) + "\n"
+
+
+def derived_gains_text(sc: Scenario) -> str:
+    """The gains of ``sc`` that the default-gain rule derived, as TOML comment lines (empty
+    when none was)."""
+    if not sc.derived_gains:
+        return ""
+    lines = [f"# Derived gains (ftcarm.controllers.rules; {sc.gain_rule}):"]
+    for name, keys in sc.derived_gains.items():
+        p = sc.controllers[name]
+        for key in keys:
+            obj, attr = (p.rbf, key[4:]) if key.startswith("rbf.") else (p, key)
+            value = getattr(obj, {"lambda": "lam"}.get(attr, attr))
+            lines.append(f"#   controllers.{_key(name)}.{key} = {toml_value(value)}")
     return "\n".join(lines) + "\n"
 
 

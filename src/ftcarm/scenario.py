@@ -8,6 +8,7 @@ scenario ships built in (``ftcarm/scenarios/paper.toml``, printed by
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,12 +20,14 @@ from . import components, limits
 from ._loop import TABLEAUS
 from ._toml import Reader, builtin_names, expect_kind, is_file, parse, resolve
 from .arm import Arm, load_arm
-from .controllers import RBFParams
+from .controllers import RBFParams, rules
 from .errors import ConfigError
 from .faults import Fault
 from .metrics import Phase
-from .reference import CosineLine, joint_reference
+from .reference import JOINT_KINDS, CosineLine, JointSine, Waypoints, check_limits, joint_reference
 from .simulator import sample_count
+from .tree import ArmModel, load_arm_model
+from .tree import builtin_names as tree_builtin_names
 
 
 @dataclass(frozen=True)
@@ -40,8 +43,8 @@ class Simulation:
 @dataclass(frozen=True)
 class Scenario:
     name: str
-    arm: Arm  # the controller's nominal model
-    reference: CosineLine
+    arm: Arm | ArmModel  # the controller's nominal model: a DH arm or a kinematic tree
+    reference: CosineLine | JointSine | Waypoints
     faults: tuple[Fault, ...]
     controllers: dict[str, Any]  # name -> a controller component's parameters
     simulation: Simulation = Simulation()
@@ -50,7 +53,11 @@ class Scenario:
     mass_scale: float = 1.0  # plant masses and inertias relative to the nominal arm
     phase_bounds: tuple[float, ...] | None = None  # None: at the fault onsets
     source: str = "<memory>"
-    plant_arm: Arm = field(init=False, repr=False)
+    # controller name -> the gain keys derived by ftcarm.controllers.rules, and the rule's
+    # numbers (bandwidth, effective inertias) in words
+    derived_gains: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    gain_rule: str = ""
+    plant_arm: Arm | ArmModel = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "plant_arm", _scaled_arm(self.arm, self.mass_scale))
@@ -72,9 +79,17 @@ class Scenario:
         return dataclasses.replace(self, **changes)
 
 
-def _scaled_arm(arm: Arm, scale: float) -> Arm:
+def _scaled_arm(arm: Arm | ArmModel, scale: float) -> Arm | ArmModel:
+    """The arm with every link's mass and inertia times ``scale`` (the plant of
+    ``mass_scale``); centres of mass, geometry and armatures unchanged."""
     if scale == 1.0:
         return arm
+    if isinstance(arm, ArmModel):
+        tjoints = tuple(
+            dataclasses.replace(j, mass=j.mass * scale, inertia=tuple(x * scale for x in j.inertia))
+            for j in arm.joints
+        )
+        return dataclasses.replace(arm, name=arm.name + f"*{scale:g}", joints=tjoints)
     joints = [
         dataclasses.replace(j, mass=j.mass * scale, inertia=tuple(x * scale for x in j.inertia))
         for j in arm.joints
@@ -114,7 +129,7 @@ def scenario_from_dict(data: dict[str, Any], source: str, base: Path | None = No
     mass_scale = plant.number("mass_scale", 1.0, positive=True)
     _check_plant(plant, arm, mass_scale)
     plant.done()
-    reference = _reference(top.sub("reference"))
+    reference = _reference(top.sub("reference"), arm)
     faults = tuple(_fault(r, arm.n, sim.duration) for r in top.table_list("faults", []))
     metrics = top.sub("metrics")
     bounds = None
@@ -130,8 +145,20 @@ def scenario_from_dict(data: dict[str, Any], source: str, base: Path | None = No
     metrics.done()
     ctrl_table = top.sub("controllers", required=True)
     controllers = {}
+    derived: dict[str, tuple[str, ...]] = {}
+    scale: list[rules.ArmScale] = []  # computed once, when a rule is needed
+
+    def arm_scale() -> rules.ArmScale:
+        if not scale:
+            t = np.arange(sample_count(sim.duration, sim.sample_time)) * sim.sample_time
+            jref = _feasible_reference(source, arm, reference, t)
+            scale.append(rules.arm_scale(arm, jref.q, sim.sample_time))
+        return scale[0]
+
     for cname in ctrl_table.table:
-        controllers[cname] = _controller(ctrl_table.sub(cname), cname, arm.n)
+        controllers[cname], keys = _controller(ctrl_table.sub(cname), cname, arm, arm_scale)
+        if keys:
+            derived[cname] = keys
     ctrl_table.done()
     if not controllers:
         raise top.error("controllers", "at least one controller is needed")
@@ -140,7 +167,8 @@ def scenario_from_dict(data: dict[str, Any], source: str, base: Path | None = No
     sc = Scenario(
         name=name, arm=arm, reference=reference, faults=faults, controllers=controllers,
         simulation=sim, description=description, seed=seed, mass_scale=mass_scale,
-        phase_bounds=bounds, source=source,
+        phase_bounds=bounds, source=source, derived_gains=derived,
+        gain_rule=scale[0].describe() if derived else "",
     )  # fmt: skip
     check_size(sc)
     _check_reachable(sc)
@@ -184,18 +212,39 @@ def check_size(sc: Scenario) -> None:
         limits.check_run(sc.source, ckey, cvalue, limits.RunSize(samples, n, sim.substeps, m), held)
 
 
-def _load_arm_for(arm_name: str, base: Path | None, top: Reader) -> Arm:
+def _load_arm_for(arm_name: str, base: Path | None, top: Reader) -> Arm | ArmModel:
+    """``arm = NAME | PATH``: the DH paper arm or a DH TOML file stay :class:`Arm` (their
+    generated kernels); ``ur5``, ``panda``, a URDF file or a tree TOML file
+    (``format = "tree"``) are :class:`~ftcarm.tree.ArmModel`."""
     try:
+        target: str | Path = arm_name
         if base is not None and not Path(arm_name).is_absolute() and is_file(base / arm_name):
-            return load_arm(base / arm_name)
-        return load_arm(arm_name)
+            target = base / arm_name
+        if _is_tree_arm(target):
+            return load_arm_model(target)
+        return load_arm(target)
     except ConfigError as exc:
         if exc.key:  # an error inside the arm file names that file
             raise
         raise top.error("arm", exc.message) from None
 
 
-def _check_plant(r: Reader, arm: Arm, mass_scale: float) -> None:
+def _is_tree_arm(target: str | Path) -> bool:
+    if isinstance(target, str) and target in tree_builtin_names():
+        return target != "paper"
+    path = Path(target)
+    if path.suffix.lower() == ".urdf":
+        return True
+    if not is_file(path):
+        return False
+    try:
+        data = parse(str(path), path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ConfigError):
+        return False  # load_arm says what is wrong with it
+    return "format" in data
+
+
+def _check_plant(r: Reader, arm: Arm | ArmModel, mass_scale: float) -> None:
     """The scaled plant arm must be valid; the error names ``mass_scale``, not the arm file."""
     try:
         _scaled_arm(arm, mass_scale)
@@ -230,9 +279,46 @@ def _simulation(r: Reader) -> Simulation:
     return sim
 
 
-def _reference(r: Reader) -> CosineLine:
+def _reference(r: Reader, arm: Arm | ArmModel) -> CosineLine | JointSine | Waypoints:
+    """``[reference]``: ``kind = "cosine_line"`` (eq. 29, default for the paper arm),
+    ``"joint_sine"`` or ``"waypoints"`` (default for a tree arm); see
+    :mod:`ftcarm.reference`."""
+    default_kind = "cosine_line" if isinstance(arm, Arm) else "joint_sine"
+    kind = r.string("kind", default_kind, choices=["cosine_line", *JOINT_KINDS])
+    n = arm.n
+    if kind == "joint_sine":
+        sine = JointSine(
+            center=tuple(r.vector("center", n, 0.0)),
+            amplitude=tuple(r.vector("amplitude", n)),
+            frequency=tuple(r.vector("frequency", n, min=0.0)),
+            phase=tuple(r.vector("phase", n, 0.0)),
+        )
+        r.done()
+        return sine
+    if kind == "waypoints":
+        times = r.vector("times", min=0.0)
+        if not r.has("q"):
+            raise r.error("q", "missing required key")
+        rows = r.raw("q")
+        if not isinstance(rows, list) or len(rows) != len(times) or not times:
+            raise r.error("q", f"must be a list of {len(times)} joint vectors, one per time")
+        q = []
+        for k, row in enumerate(rows):
+            if (not isinstance(row, list) or len(row) != n
+                    or not all(isinstance(x, int | float) and not isinstance(x, bool)
+                               and math.isfinite(x) for x in row)):  # fmt: skip
+                raise r.error(f"q[{k}]", f"must be {n} finite numbers (rad), one per joint")
+            q.append(tuple(float(x) for x in row))
+        for k in range(1, len(times)):
+            if not times[k] > times[k - 1]:
+                raise r.error(f"times[{k}]", "waypoint times must increase")
+        way = Waypoints(times=tuple(times), q=tuple(q))
+        r.done()
+        return way
+    if not isinstance(arm, Arm):
+        raise r.error("kind", f"cosine_line needs the paper arm's closed-form inverse "
+                      f"kinematics; for {arm.name!r} use joint_sine or waypoints")  # fmt: skip
     d = CosineLine()
-    r.string("kind", "cosine_line", choices=["cosine_line"])  # the one kind so far
     ref = CosineLine(
         center=tuple(r.vector("center", 3, list(d.center))),
         amplitude=tuple(r.vector("amplitude", 3, list(d.amplitude))),
@@ -267,27 +353,48 @@ def _fault_defaults(cls: type) -> Any:
     return obj
 
 
-def _controller(r: Reader, name: str, n: int) -> Any:
+def _controller(
+    r: Reader, name: str, arm: Arm | ArmModel, arm_scale: Any
+) -> tuple[Any, tuple[str, ...]]:
     """One ``[controllers.NAME]`` table: ``type`` (default: NAME) picks the component,
-    which reads and checks the rest."""
+    which reads and checks the rest; also the gain keys derived by the default-gain rule
+    (:mod:`ftcarm.controllers.rules`: a tree arm, or any arm without default gains), for
+    the keys the table leaves out."""
+    n = arm.n
     kind = r.string("type", name if name in components.CONTROLLERS else None,
                     choices=list(components.CONTROLLERS))  # fmt: skip
     comp = components.controller(kind)
+    keys: tuple[str, ...] = ()
     try:
         default = comp.default_params(n)
-    except ValueError as exc:  # no default gains for this arm: every gain must be given
+        use_rule = isinstance(arm, ArmModel)
+    except ValueError as exc:  # no default gains for this arm: the rule, where it has one
         default = _fault_defaults(comp.Params)
-        if not r.table:
+        use_rule = True
+        if kind not in rules.DERIVED_KEYS and not r.table:
             raise r.error("type", str(exc)) from None
-    return components.read_params(comp.Params, r, n, default)
+    if use_rule and kind in rules.DERIVED_KEYS:
+        default = rules.derived_params(kind, arm_scale())
+        rbf_table = r.table.get("rbf", {})
+        keys = tuple(k for k in rules.DERIVED_KEYS[kind]
+                     if not (k in r.table or (k.startswith("rbf.") and isinstance(rbf_table, dict)
+                                              and k[4:] in rbf_table)))  # fmt: skip
+    return components.read_params(comp.Params, r, n, default), keys
 
 
 def _check_reachable(sc: Scenario) -> None:
-    """The reference must be reachable and away from singularities at every sample."""
+    """The reference must be reachable, away from singularities and inside the arm's joint
+    limits at every sample."""
     ts = sc.simulation.sample_time
     t = np.arange(sample_count(sc.simulation.duration, ts)) * ts
+    _feasible_reference(sc.source, sc.arm, sc.reference, t)
+
+
+def _feasible_reference(source: str, arm: Any, reference: Any, t: Any) -> Any:
     try:
-        joint_reference(sc.arm, sc.reference, t)
+        jref = joint_reference(arm, reference, t)
+        check_limits(arm, jref)
     except (ValueError, ConfigError) as exc:
         msg = exc.message if isinstance(exc, ConfigError) else str(exc)
-        raise ConfigError(sc.source, "reference", f"trajectory not feasible: {msg}") from None
+        raise ConfigError(source, "reference", f"trajectory not feasible: {msg}") from None
+    return jref

@@ -19,7 +19,6 @@ from numpy.typing import NDArray
 
 from . import _codegen, _loop, components, faults, limits
 from ._model import (
-    ArmArrays,
     ControllerModel,
     FaultArrays,
     Outputs,
@@ -34,6 +33,7 @@ from .controllers import arm_tuple
 from .feedback import Progress
 from .metrics import Phase, rmse, rmse_table
 from .reference import JointReference, joint_reference
+from .tree import ArmModel
 
 Array = NDArray[np.float64]
 
@@ -170,12 +170,9 @@ class _Inputs:
         return limits.RunSize(self.n_samples, n, self.substeps, neurons)
 
     @property
-    def structure(self) -> tuple[_codegen.Structure, _codegen.Structure]:
+    def structure(self) -> tuple[Any, Any]:
         """The plant's and the nominal arm's structures: which generated kernels run this."""
-        return tuple(  # type: ignore[return-value]
-            _codegen.structure_of(a.dh[0], a.mass[0], a.com[0], a.inertia[0], a.gvec[0])
-            for a in (self.plant.arm, self.ctrl.nom)
-        )
+        return (_codegen.arm_structure(self.plant.arm), _codegen.arm_structure(self.ctrl.nom))
 
     def parts(self, lanes: int = 1) -> _codegen.Parts:
         """What the kernel module for this run is written from."""
@@ -202,7 +199,7 @@ def _inputs(scenario: Any, controller: str) -> _Inputs:
     sim = sc.simulation
     ts = sim.sample_time
     n_samples = sample_count(sim.duration, ts)
-    nominal: Arm = sc.arm
+    nominal: Arm | ArmModel = sc.arm
     ref, q_range = _reference_cached(nominal, sc.reference, ts, n_samples)
     n = nominal.n
     kinds = faults.kinds_present(sc.faults)
@@ -396,8 +393,9 @@ def _references(batch: list[_Inputs]) -> Reference:
 def _stack_models(batch: list[_Inputs]) -> tuple[PlantModel, ControllerModel, Settings]:
     """The one-run models of ``batch`` (same group) stacked along the run axis."""
     first = batch[0]
-    arm = ArmArrays(*(_cat([b.plant.arm[k] for b in batch]) for k in range(6)))
-    nom = ArmArrays(*(_cat([b.ctrl.nom[k] for b in batch]) for k in range(6)))
+    cls = type(first.plant.arm)  # ArmArrays or TreeArmArrays: one kind per group
+    arm = cls(*(_cat([b.plant.arm[k] for b in batch]) for k in range(len(cls._fields))))
+    nom = cls(*(_cat([b.ctrl.nom[k] for b in batch]) for k in range(len(cls._fields))))
     fa = tuple(
         FaultArrays(*(_cat([b.plant.faults[c][k] for b in batch]) for k in range(4)))
         for c in range(len(first.plant.faults))
@@ -464,14 +462,14 @@ def run_chunks(kernel: Any, nl: int, *args: Any) -> None:
             f.result()
 
 
-def plant_stepper(arm: Arm, fault_list: Any = (), integrator: str = "ros2") -> Callable:
+def plant_stepper(arm: Arm | ArmModel, fault_list: Any = (), integrator: str = "ros2") -> Callable:
     """One plant step from Python, as the loop takes it (tests, benchmarks):
     ``step(q, dq, tau, t, h) -> (q_next, dq_next, ok)`` with the faults acting at ``t``
     on ``tau``, held over one Rosenbrock-W step of length ``h``."""
     kinds = faults.kinds_present(fault_list)
     fa, events = faults.pack(fault_list, arm.n, 1.0, kinds)
     plant = PlantModel(stack_arms([arm_tuple(arm)]), fa, events)
-    st = _codegen.structure_of(arm.dh, arm.masses, arm.coms, arm.inertias, arm.gvec)
+    st = _codegen.model_structure(arm)
     parts = _codegen.Parts(st, st, "ftcarm.controllers.smc", kinds, integrator, 1)
     kernel = _codegen.kernels(parts).plant_sample
 

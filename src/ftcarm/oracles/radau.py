@@ -13,8 +13,10 @@ one ``solve_ivp(method="Radau")`` call at tight tolerances instead of
 ``substeps`` ROS2 steps. The controller is the same compiled law
 (:class:`ftcarm.controllers.Controller`); the plant's right-hand side is written here
 from the dynamics kernels of :mod:`ftcarm._dynamics` (``mass_matrix``,
-``bias_forces``, tested against Pinocchio), the fault components' laws and NumPy,
-sharing no code with the loop template of :mod:`ftcarm._loop`.
+``bias_forces``, tested against Pinocchio) for a DH arm, or a tree arm's own
+:class:`~ftcarm.tree.ArmModel` methods (``mass_matrix``, ``bias_forces``,
+``coriolis_matrix``: :mod:`ftcarm._rnea`, tested against Pinocchio), the fault
+components' laws and NumPy, sharing no code with the loop template of :mod:`ftcarm._loop`.
 
 The Jacobian given to Radau is exact in its velocity block,
 ``d(ddq)/d(dq) = -M⁻¹ (2 C + D)`` with ``D`` the fault forces' slope (for friction
@@ -39,6 +41,7 @@ from ..controllers import Controller
 from ..faults import snap_to_samples
 from ..reference import joint_reference
 from ..simulator import STATUS_TEXT, SimResult, sample_count
+from ..tree import ArmModel
 
 Array = np.ndarray
 
@@ -91,24 +94,44 @@ class PlantODE:
     Set ``tau_eff`` (the applied torque) and the faults' active set before each segment.
     """
 
-    def __init__(self, arm: Arm, faults: Faults) -> None:
+    def __init__(self, arm: Arm | ArmModel, faults: Faults) -> None:
         self.n = n = arm.n
-        self.arm_arrays = (arm.dh, arm.masses, arm.coms, arm.inertias, arm.armatures, arm.gvec)
         self.faults = faults
         self.tau_eff = np.zeros(n)
-        self._M = np.empty((n, n))
-        self._C = np.empty((n, n))
+        if isinstance(arm, ArmModel):  # the model's own (Pinocchio-tested) methods
+            self.mass_matrix = arm.mass_matrix
+            self.bias_forces = arm.bias_forces
+            self.coriolis_matrix = arm.coriolis_matrix
+        else:
+            dh, mass, com, inertia, armature, gvec = (
+                arm.dh, arm.masses, arm.coms, arm.inertias, arm.armatures, arm.gvec)  # fmt: skip
+
+            def mass_matrix_(q: Array) -> Array:
+                M = np.empty((n, n))
+                mass_matrix(dh, mass, com, inertia, armature, q, M)
+                return M
+
+            def bias_forces_(q: Array, dq: Array) -> Array:
+                h = np.empty(n)
+                bias_forces(dh, mass, com, inertia, gvec, q, dq, h)
+                return h
+
+            def coriolis_matrix_(q: Array, dq: Array) -> Array:
+                C = np.empty((n, n))
+                coriolis_matrix(dh, mass, com, inertia, q, dq, C)
+                return C
+
+            self.mass_matrix = mass_matrix_
+            self.bias_forces = bias_forces_
+            self.coriolis_matrix = coriolis_matrix_
 
     def __call__(self, t: float, y: Array) -> Array:
         """``y' = (dq, M(q)⁻¹ (tau_eff - C(q, dq) dq - G(q) - fault forces))``, ``y = (q, dq)``."""
         n = self.n
-        dh, mass, com, inertia, armature, gvec = self.arm_arrays
         q = np.ascontiguousarray(y[:n])
         dq = np.ascontiguousarray(y[n:])
-        M = np.empty((n, n))
-        h = np.empty(n)
-        mass_matrix(dh, mass, com, inertia, armature, q, M)
-        bias_forces(dh, mass, com, inertia, gvec, q, dq, h)
+        M = self.mass_matrix(q)
+        h = self.bias_forces(q, dq)
         f, _ = self.faults.force(q, dq)
         out = np.empty(2 * n)
         out[:n] = dq
@@ -126,13 +149,11 @@ class PlantODE:
             ym[j] -= step
             J[n:, j] = (self(t, yp)[n:] - self(t, ym)[n:]) / (2.0 * step)
         # d(ddq)/d(dq) = -M⁻¹ (2 C + D), exact
-        dh, mass, com, inertia, armature, _ = self.arm_arrays
         q = np.ascontiguousarray(y[:n])
         dq = np.ascontiguousarray(y[n:])
-        mass_matrix(dh, mass, com, inertia, armature, q, self._M)
-        coriolis_matrix(dh, mass, com, inertia, q, dq, self._C)
         _, slope = self.faults.force(q, dq)
-        J[n:, n:] = -np.linalg.solve(self._M, 2.0 * self._C + np.diag(slope))
+        C = self.coriolis_matrix(q, dq)
+        J[n:, n:] = -np.linalg.solve(self.mass_matrix(q), 2.0 * C + np.diag(slope))
         return J
 
 
