@@ -13,6 +13,7 @@ import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -26,8 +27,14 @@ EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE: stdout was closed early (`ftcarm run | 
 
 def _arm_show(args: argparse.Namespace) -> int:
     from .arm import load_arm
+    from .tree import builtin_names, load_arm_model
 
-    arm = load_arm(args.name)
+    if (args.name in builtin_names() and args.name != "paper") or args.name.endswith(".urdf"):
+        return _tree_arm_show(load_arm_model(args.name))
+    try:
+        arm = load_arm(args.name)
+    except ConfigError:
+        return _tree_arm_show(load_arm_model(args.name))  # a tree TOML file
     print(f"# arm {arm.name!r} from {arm.source}")
     print(f"# {arm.description}")
     print(f"# joints: {arm.n}   total mass: {arm.total_mass:.4g} kg   reach: {arm.reach:.4g} m")
@@ -40,11 +47,31 @@ def _arm_show(args: argparse.Namespace) -> int:
     return 0
 
 
-def _arm_list(args: argparse.Namespace) -> int:
-    from ._toml import builtin_names
+def _tree_arm_show(model: Any) -> int:
+    """A tree arm: its facts, a joint table with limits, then its tree TOML."""
+    print(f"# arm {model.name!r} from {model.source}")
+    print(f"# {model.description}")
+    print(f"# joints: {model.n}   total mass: {model.total_mass:.4g} kg")
+    q0 = np.zeros(model.n)
+    print(f"# tool at q = 0: {np.round(model.tool_position(q0), 6).tolist()} m")
+    print(f"# M(0) diagonal: {np.round(np.diag(model.mass_matrix(q0)), 6).tolist()} kg·m²")
+    print(f"# G(0): {np.round(model.gravity_torques(q0), 6).tolist()} N·m")
+    lim = model.limits()
+    print("#  i  joint                 lower (rad)  upper (rad)  velocity (rad/s)  effort (N·m)")
+    for i, name in enumerate(model.names):
+        row = [lim[k][i] for k in ("lower", "upper", "velocity", "effort")]
+        print(f"# {i + 1:2d}  {name:20s}" + "".join(f"  {x:11.4g}" for x in row))
+    print()
+    print(model.to_toml(), end="")
+    return 0
 
-    for name in builtin_names("arms"):
-        print(name)
+
+def _arm_list(args: argparse.Namespace) -> int:
+    from .tree import builtin_arm_model, builtin_description, builtin_names
+
+    for name in builtin_names():
+        n = builtin_arm_model(name).n
+        print(f"{name:8s} {n} joints  {builtin_description(name)}")
     return 0
 
 
