@@ -154,8 +154,8 @@ def test_everything_departs_from_every_default(tmp_path: Path) -> None:
     checked = 0
     for cls in SCENARIO_CLASSES + ARM_CLASSES:
         for f in dataclasses.fields(cls):
-            if f.name in ("source", "kind") or f.default is dataclasses.MISSING:
-                continue  # kind: the class's own tag
+            if f.name in ("source", "kind", "gain_rule") or f.default is dataclasses.MISSING:
+                continue  # kind: the class's own tag; gain_rule: provenance, written as a comment
             seen = {repr(v) for v in values[(cls.__name__, f.name)]}
             assert seen - {repr(f.default)}, f"{cls.__name__}.{f.name} is only its default"
             checked += 1
