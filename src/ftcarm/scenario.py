@@ -371,12 +371,12 @@ def _controller(
     except ValueError as exc:  # no default gains for this arm: the rule, where it has one
         default = _fault_defaults(comp.Params)
         use_rule = True
-        if kind not in rules.DERIVED_KEYS and not r.table:
+        if not rules.rule_keys(kind) and not r.table:
             raise r.error("type", str(exc)) from None
-    if use_rule and kind in rules.DERIVED_KEYS:
+    if use_rule and rules.rule_keys(kind):
         default = rules.derived_params(kind, arm_scale())
         rbf_table = r.table.get("rbf", {})
-        keys = tuple(k for k in rules.DERIVED_KEYS[kind]
+        keys = tuple(k for k in rules.rule_keys(kind)
                      if not (k in r.table or (k.startswith("rbf.") and isinstance(rbf_table, dict)
                                               and k[4:] in rbf_table)))  # fmt: skip
     return components.read_params(comp.Params, r, n, default), keys

@@ -17,6 +17,7 @@ sample from the measured state and held over Ts; no state.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -60,6 +61,16 @@ def default_params(n: int) -> PDGParams:
         raise ValueError(f"pd_g has default gains for the 4-joint paper arm only; give kp and "
                          f"kd for this {n}-joint arm")  # fmt: skip
     return PDGParams()
+
+
+RULE_KEYS = ("kp", "kd")
+
+
+def gain_rule(scale: Any) -> PDGParams:
+    """Gains for any arm (:mod:`ftcarm.controllers.rules`): ``Kp = ω² m_i``, ``Kd = 2 ω m_i``,
+    critically damped at ω."""
+    w, m = scale.omega, scale.m
+    return PDGParams(kp=tuple(w * w * m), kd=tuple(2.0 * w * m))
 
 
 def pack(params: PDGParams, ctx: Context) -> np.ndarray:

@@ -11,7 +11,8 @@ from the nominal arm's M(θd) at the reference samples (at most :data:`SAMPLES` 
   (spectral radius, ≤ n), which keeps every damping loop sampled at Ts with a margin of
   2: ``2 ω Ts ρ(M⁻¹ diag(m)) ≤ 1`` where instability starts at 2.
 
-Then, per joint i (Ts the sample time):
+Each controller component with a rule defines ``gain_rule(scale: ArmScale) -> Params``
+and ``RULE_KEYS`` (the keys it sets) in its own module; per joint i (Ts the sample time):
 
 ==========  =====================================================================
 ``pd_g``    ``Kp = ω² m_i``, ``Kd = 2 ω m_i`` (critically damped at ω)
@@ -28,27 +29,16 @@ A scenario says which gains were derived (``ftcarm scenario show``, the written
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .smc import RBFParams, SMCParams
-
 Array = NDArray[np.float64]
 
 OMEGA_MAX = 20.0  # rad/s: the paper arm's PD bandwidth
 SAMPLES = 301  # reference samples at which M is evaluated
-SWITCH_STEP = 0.5  # rad/s: largest change of s per sample from the switching term
-
-DERIVED_KEYS = {
-    "pd_g": ("kp", "kd"),
-    "smc": ("lambda", "eta", "k"),
-    "smc_rbf": ("lambda", "eta", "k", "rbf.gain"),
-}
-"""The keys each rule sets, as a scenario's ``[controllers.NAME]`` names them."""
 
 
 @dataclass(frozen=True)
@@ -77,17 +67,17 @@ def arm_scale(arm: Any, q_ref: Array, ts: float) -> ArmScale:
 
 
 def derived_params(kind: str, scale: ArmScale) -> Any:
-    """Controller ``kind``'s parameters by its rule (module docstring)."""
-    w, m, ts = scale.omega, scale.m, scale.ts
-    if kind == "pd_g":
-        from .pd_g import PDGParams
+    """Controller ``kind``'s parameters by its own rule (its component's ``gain_rule``)."""
+    from .. import components
 
-        return PDGParams(kp=tuple(w * w * m), kd=tuple(2.0 * w * m))
-    smc = SMCParams(lam=(w,) * len(m), eta=tuple(SWITCH_STEP * m / ts), k=tuple(2.0 * w * m))
-    if kind == "smc":
-        return smc
-    if kind == "smc_rbf":
-        rbf = RBFParams()
-        gain = min(rbf.gain, w * w * float(m.min()) / rbf.neurons)
-        return dataclasses.replace(smc, rbf=dataclasses.replace(rbf, gain=gain))
-    raise ValueError(f"no default-gain rule for controller {kind!r}")
+    rule = getattr(components.controller(kind), "gain_rule", None)
+    if rule is None:
+        raise ValueError(f"no default-gain rule for controller {kind!r}")
+    return rule(scale)
+
+
+def rule_keys(kind: str) -> tuple[str, ...]:
+    """The keys controller ``kind``'s rule sets (its ``RULE_KEYS``; none without a rule)."""
+    from .. import components
+
+    return getattr(components.controller(kind), "RULE_KEYS", ())

@@ -14,6 +14,7 @@ neurons). Discrete: τ is computed at each sample from the measured state and he
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -78,6 +79,18 @@ def default_params(n: int) -> SMCParams:
             f"for this {n}-joint arm"
         )
     return SMCParams()
+
+
+RULE_KEYS = ("lambda", "eta", "k")
+SWITCH_STEP = 0.5  # rad/s: the largest change of s per sample from the switching term
+
+
+def gain_rule(scale: Any) -> SMCParams:
+    """Gains for any arm (:mod:`ftcarm.controllers.rules`): ``λ = ω``, ``k = 2 ω m_i``,
+    ``η = 0.5 rad/s · m_i / Ts``."""
+    w, m = scale.omega, scale.m
+    return SMCParams(lam=(w,) * len(m), eta=tuple(SWITCH_STEP * m / scale.ts),
+                     k=tuple(2.0 * w * m))  # fmt: skip
 
 
 def rbf_centers(rbf: RBFParams, n: int, q_range: tuple | None, seed: int) -> np.ndarray:

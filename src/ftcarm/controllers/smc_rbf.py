@@ -14,6 +14,8 @@ which is plain SMC at m = 0), so both run in one generated module.
 
 from __future__ import annotations
 
+from typing import Any
+
 from .smc import (  # noqa: F401 - the component's parts
     SIGNALS,
     STEP,
@@ -26,6 +28,7 @@ from .smc import (  # noqa: F401 - the component's parts
     state_view,
 )
 from .smc import default_params as _smc_defaults
+from .smc import gain_rule as _smc_rule
 
 NAME = "smc_rbf"
 SUMMARY = "SMC plus an adaptive RBF estimate of the lumped uncertainty (the paper's AFTC)"
@@ -38,3 +41,17 @@ def default_params(n: int) -> SMCParams:
     from dataclasses import replace
 
     return replace(_smc_defaults(n), rbf=RBFParams())
+
+
+RULE_KEYS = ("lambda", "eta", "k", "rbf.gain")
+
+
+def gain_rule(scale: Any) -> SMCParams:
+    """smc's rule (:func:`ftcarm.controllers.smc.gain_rule`) and Table 1's network with
+    ``Δ = min(0.4, ω² min_i m_i / neurons)``, which keeps the estimate's integral loop
+    (``D̂' ≈ -Δ m h² s``, ``h ≤ 1``) below ω on the lightest joint."""
+    from dataclasses import replace
+
+    rbf = RBFParams()
+    gain = min(rbf.gain, scale.omega**2 * float(scale.m.min()) / rbf.neurons)
+    return replace(_smc_rule(scale), rbf=replace(rbf, gain=gain))
