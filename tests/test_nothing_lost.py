@@ -250,6 +250,21 @@ def _long_scenario(tmp_path: Path) -> Path:
     return path
 
 
+def _default_sigint() -> None:
+    """In a child: Ctrl-C as a terminal gives it, even when the tests run where SIGINT is
+    ignored (a background job of a non-interactive shell), which children inherit and in
+    which Python installs no KeyboardInterrupt handler."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+@pytest.fixture
+def sigint_raises():
+    """KeyboardInterrupt on SIGINT in this process for the test, whatever it inherited."""
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, old)
+
+
 def _interrupt_after(proc: subprocess.Popen, ready: str, stream: str = "stdout") -> float:
     """Wait for a line containing ``ready``, then a second, then SIGINT; the seconds to exit."""
     pipe = getattr(proc, stream)
@@ -266,7 +281,7 @@ def test_ctrl_c_stops_a_compiled_run_within_a_second(tmp_path):
     out = tmp_path / "out"
     proc = subprocess.Popen(
         [sys.executable, "-m", "ftcarm", "run", str(_long_scenario(tmp_path)), "--out", str(out)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint,
     )  # fmt: skip
     with proc:
         seconds = _interrupt_after(proc, "# scenario")
@@ -276,9 +291,10 @@ def test_ctrl_c_stops_a_compiled_run_within_a_second(tmp_path):
     assert not out.exists()
 
 
-def test_ctrl_c_stops_a_batch_within_a_second(paper):
+def test_ctrl_c_stops_a_batch_within_a_second(paper, sigint_raises):
     sc = paper.replace(simulation=replace(paper.simulation, duration=300.0, substeps=50))
-    simulate_batch([sc.replace(simulation=replace(sc.simulation, duration=0.1))], "smc")  # warm
+    short = sc.replace(simulation=replace(sc.simulation, duration=0.1))
+    simulate_batch([short] * 2, "smc")  # warm: the kernel a batch of several runs uses
     timer = threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT))
     timer.start()
     t0 = time.monotonic()
@@ -296,7 +312,8 @@ def test_ctrl_c_stops_a_sweep_and_keeps_its_finished_parts(tmp_path):
     spec.write_text(f'scenario = "{scenario.name}"\nruns = 400\nchunk = 1\n')
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "ftcarm", "sweep", str(spec), "--out", str(out), "--workers", "1"]
-    with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as proc:
+    with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                          preexec_fn=_default_sigint) as proc:  # fmt: skip
         deadline = time.monotonic() + 120
         while len(list(out.glob("part-*.parquet"))) < 2:
             assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
