@@ -24,7 +24,15 @@ from .controllers import RBFParams, rules
 from .errors import ConfigError
 from .faults import Fault
 from .metrics import Phase
-from .reference import JOINT_KINDS, CosineLine, JointSine, Waypoints, check_limits, joint_reference
+from .reference import (
+    JOINT_KINDS,
+    CosineLine,
+    JointSine,
+    Waypoints,
+    check_limits,
+    has_closed_form,
+    joint_reference,
+)
 from .simulator import sample_count
 from .tree import ArmModel, load_arm_model
 from .tree import builtin_names as tree_builtin_names
@@ -280,8 +288,9 @@ def _simulation(r: Reader) -> Simulation:
 
 
 def _reference(r: Reader, arm: Arm | ArmModel) -> CosineLine | JointSine | Waypoints:
-    """``[reference]``: ``kind = "cosine_line"`` (eq. 29, default for the paper arm),
-    ``"joint_sine"`` or ``"waypoints"`` (default for a tree arm); see
+    """``[reference]``: ``kind = "cosine_line"`` (eq. 29, default for a DH arm; the paper
+    arm holds ``pitch``, any other arm of 3 or more joints reads ``posture``, ``q0`` and
+    ``posture_gain``), ``"joint_sine"`` or ``"waypoints"`` (default for a tree arm); see
     :mod:`ftcarm.reference`."""
     default_kind = "cosine_line" if isinstance(arm, Arm) else "joint_sine"
     kind = r.string("kind", default_kind, choices=["cosine_line", *JOINT_KINDS])
@@ -315,16 +324,27 @@ def _reference(r: Reader, arm: Arm | ArmModel) -> CosineLine | JointSine | Waypo
         way = Waypoints(times=tuple(times), q=tuple(q))
         r.done()
         return way
-    if not isinstance(arm, Arm):
-        raise r.error("kind", f"cosine_line needs the paper arm's closed-form inverse "
-                      f"kinematics; for {arm.name!r} use joint_sine or waypoints")  # fmt: skip
     d = CosineLine()
+    closed = has_closed_form(arm)
+    if not closed and n < 3:
+        raise r.error("kind", f"cosine_line needs at least 3 joints; {arm.name!r} has {n}")
+    fields: dict[str, Any] = {}
+    if closed:  # the paper arm: the tool pitch held, closed form
+        fields["pitch"] = r.number("pitch", d.pitch)
+    else:  # resolved rates with a null-space posture
+        if r.number("pitch", 0.0) != 0.0:  # 0 is accepted: a resolved scenario writes it
+            raise r.error("pitch", f"the tool pitch is held only by the paper arm's closed "
+                          f"form; {arm.name!r} tracks the tool position alone")  # fmt: skip
+        for key in ("posture", "q0"):
+            if r.has(key):
+                fields[key] = tuple(r.vector(key, n))
+        fields["posture_gain"] = r.number("posture_gain", d.posture_gain, min=0.0)
     ref = CosineLine(
         center=tuple(r.vector("center", 3, list(d.center))),
         amplitude=tuple(r.vector("amplitude", 3, list(d.amplitude))),
         frequency=r.number("frequency", d.frequency, min=0.0),
         phase=r.number("phase", d.phase),
-        pitch=r.number("pitch", d.pitch),
+        **fields,
     )
     r.done()
     return ref
