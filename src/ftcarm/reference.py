@@ -45,7 +45,8 @@ kernels of :mod:`ftcarm._rnea`), not by differencing.
   (0 when the line starts at rest). Steps are capped at 0.5 rad (a trust region).
 - Sample to sample: classical RK4 of the ODE (steps ≤ 2.5 ms; a sample interval is split
   into equal steps), warm-started from the previous sample, then Newton steps
-  ``Δθ = J⁺_λ (x_d - x(θ))`` (at least one, until |x_d - x(θ)| < 1e-10 m): the projection
+  ``Δθ = J⁺_λ (x_d - x(θ))`` (until |x_d - x(θ)| < 1e-10 m after at least one, then one
+  more, which takes it to rounding): the projection
   method for an ODE whose solutions stay on ``x(θ) = x_d(t)`` (Hairer, Lubich and
   Wanner, *Geometric Numerical Integration*, IV.4). The projection moves θ by the RK4
   error, O(h⁵), so θ̇d agrees with central differences of θd to O(h²) (the differencing
@@ -249,7 +250,7 @@ def default_posture(arm: Any) -> Array:
 
 
 def _point(x: Array) -> str:
-    return "(" + ", ".join(f"{v:.4g}" for v in x) + ")"
+    return "(" + ", ".join(f"{round(v, 6) + 0.0:.4g}" for v in x) + ")"  # no -0, no 1e-17
 
 
 def _task_reference(arm: Any, ref: CosineLine, t: Array) -> JointReference:
@@ -391,9 +392,11 @@ def _cosine(c, a, w, phase, t):
 
 @njit(cache=True)
 def _newton(parents, R, p, axes, frame, point, q, xd, qp, posture, max_iter):
-    """Damped Newton onto ``x(θ) = xd`` from ``q`` (in place), at least one step; with
-    ``posture`` also the null-space step toward ``qp`` (converged when both are below the
-    tolerance). Returns (iterations used, the last residual norm)."""
+    """Damped Newton onto ``x(θ) = xd`` from ``q`` (in place); with ``posture`` also the
+    null-space step toward ``qp``. Converged when the residual (and with ``posture`` the
+    step) is below the tolerance after at least one step; then it takes one step more.
+    Returns (iterations used, the residual before the last step); ``max_iter`` used means
+    it did not converge."""
     n = q.shape[0]
     pos, J, dJ = np.empty(3), np.empty((3, n)), np.empty((3, n))
     zero = np.zeros(n)
@@ -410,6 +413,7 @@ def _newton(parents, R, p, axes, frame, point, q, xd, qp, posture, max_iter):
             step += d - J.T @ np.linalg.solve(J @ J.T, J @ d)
         size = np.sqrt(step @ step)
         if it > 0 and res < IK_TOLERANCE and (not posture or size < IK_TOLERANCE):
+            q += step  # one more: quadratic convergence takes the residual to rounding
             return it, res
         if not np.isfinite(size):
             return max_iter, np.inf
