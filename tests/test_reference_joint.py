@@ -92,6 +92,7 @@ def test_waypoints_read_and_checked(tmp_path):
         load_scenario(_write(tmp_path, fast))
 
 
-def test_cosine_line_refused_for_a_tree_arm(tmp_path):
-    with pytest.raises(ConfigError, match="cosine_line needs the paper arm"):
-        load_scenario(_write(tmp_path, 'kind = "cosine_line"'))
+def test_cosine_line_accepted_for_a_tree_arm(tmp_path):
+    # resolved rates since the ik branch: tests/test_reference_task.py
+    sc = load_scenario(_write(tmp_path, 'kind = "cosine_line"'))
+    assert sc.reference.center == (0.38, 0.0, 0.4)
