@@ -135,6 +135,24 @@ def everything(tmp_path: Path) -> Scenario:
     )
 
 
+def panda_line(tmp_path: Path) -> Scenario:
+    """A cosine_line on a tree arm, its resolved-rate options away from their defaults."""
+    path = tmp_path / "panda-line.toml"
+    path.write_text(
+        'name = "panda-line"\narm = "panda"\n[simulation]\nduration = 1.0\n'
+        '[reference]\nkind = "cosine_line"\ncenter = [0.5, 0.0, 0.4]\n'
+        "amplitude = [0.0, 0.15, 0.1]\nposture = [0, 0.2, 0, -1.8, 0, 1.8, 0.8]\n"
+        "q0 = [0, 0.1, 0, -1.8, 0, 1.8, 0.8]\nposture_gain = 2.0\n[controllers.pd_g]\n",
+        encoding="utf-8",
+    )
+    return load_scenario(path)
+
+
+def test_panda_line_round_trip(tmp_path: Path) -> None:
+    sc = panda_line(tmp_path)
+    assert_same(reload(sc, tmp_path / "resolved").reference, sc.reference, (CosineLine,))
+
+
 def test_everything_departs_from_every_default(tmp_path: Path) -> None:
     """Each field with a default has, in some object of :func:`everything`, another value."""
     sc = everything(tmp_path)
@@ -151,6 +169,7 @@ def test_everything_departs_from_every_default(tmp_path: Path) -> None:
                 walk(v)
 
     walk(sc)
+    walk(panda_line(tmp_path))
     checked = 0
     for cls in SCENARIO_CLASSES + ARM_CLASSES:
         for f in dataclasses.fields(cls):

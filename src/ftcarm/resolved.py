@@ -102,6 +102,15 @@ def _builtin_name(arm: Arm | ArmModel) -> str | None:
     return None
 
 
+def _posture(ref: CosineLine) -> list[str]:
+    """The resolved-rate keys of a cosine_line (any arm but the paper's closed form), where
+    set: the paper arm's reader refuses them."""
+    lines = [f"{k} = {_vec(getattr(ref, k))}" for k in ("posture", "q0") if getattr(ref, k)]
+    if ref.posture_gain != CosineLine.posture_gain:
+        lines.append(f"posture_gain = {_num(ref.posture_gain)}")
+    return lines
+
+
 def _reference(ref: Any) -> list[str]:
     """The ``[reference]`` table of any reference kind."""
     if isinstance(ref, CosineLine):
@@ -112,6 +121,7 @@ def _reference(ref: Any) -> list[str]:
             f"frequency = {_num(ref.frequency)}",
             f"phase = {_num(ref.phase)}",
             f"pitch = {_num(ref.pitch)}",
+            *_posture(ref),
         ]
     if isinstance(ref, JointSine):
         return [
