@@ -131,6 +131,7 @@ def everything(tmp_path: Path) -> Scenario:
         description="quotes \" ' and \\ and\na new line, §4",
         seed=7,
         mass_scale=1.25,
+        engine="mujoco",
         phase_bounds=(0.5, 1.5, 2.5),
     )
 

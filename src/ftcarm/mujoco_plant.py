@@ -68,12 +68,13 @@ DEFAULT_TIMESTEP = 1e-4
 """MuJoCo's step (s) when none is given (docs/mujoco.md: accuracy against cost)."""
 
 
-def import_mujoco() -> Any:
-    """The ``mujoco`` module, or a one-line :class:`~ftcarm.errors.ConfigError` (exit 2)."""
+def import_mujoco(source: str = "ftcarm.mujoco_plant") -> Any:
+    """The ``mujoco`` module, or a one-line :class:`~ftcarm.errors.ConfigError` naming
+    ``source`` and ``plant.engine`` (the CLI prints it and exits 2)."""
     try:
         import mujoco
     except ImportError:
-        raise ConfigError("[plant] engine", "mujoco", INSTALL_HINT) from None
+        raise ConfigError(source, "plant.engine", INSTALL_HINT) from None
     return mujoco
 
 
@@ -243,8 +244,8 @@ def simulate_mujoco(
     """
     from .feedback import Progress
 
-    mujoco = import_mujoco()
     sc = scenario
+    mujoco = import_mujoco(sc.source)
     if duration is not None:
         sc = sc.replace(simulation=dataclasses.replace(sc.simulation, duration=duration))
     if controller not in sc.controllers:

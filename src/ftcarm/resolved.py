@@ -148,6 +148,7 @@ def _scenario(sc: Scenario, arm: str) -> str:
         "",
         "[plant]",
         f"mass_scale = {_num(sc.mass_scale)}",
+        *([f"engine = {toml_string(sc.engine)}"] if sc.engine != "builtin" else []),
         "",
         "[reference]",
         *_reference(sc.reference),

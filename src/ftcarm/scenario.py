@@ -29,6 +29,8 @@ from .simulator import sample_count
 from .tree import ArmModel, load_arm_model
 from .tree import builtin_names as tree_builtin_names
 
+ENGINES = ("builtin", "mujoco")  # [plant] engine: ftcarm.simulator.simulate dispatches on it
+
 
 @dataclass(frozen=True)
 class Simulation:
@@ -51,6 +53,7 @@ class Scenario:
     description: str = ""
     seed: int = 0
     mass_scale: float = 1.0  # plant masses and inertias relative to the nominal arm
+    engine: str = "builtin"  # the plant: "builtin" (ftcarm._loop) or "mujoco" (docs/mujoco.md)
     phase_bounds: tuple[float, ...] | None = None  # None: at the fault onsets
     source: str = "<memory>"
     # controller name -> the gain keys derived by ftcarm.controllers.rules, and the rule's
@@ -128,6 +131,7 @@ def scenario_from_dict(data: dict[str, Any], source: str, base: Path | None = No
     plant = top.sub("plant")
     mass_scale = plant.number("mass_scale", 1.0, positive=True)
     _check_plant(plant, arm, mass_scale)
+    engine = plant.string("engine", "builtin", choices=list(ENGINES))
     plant.done()
     reference = _reference(top.sub("reference"), arm)
     faults = tuple(_fault(r, arm.n, sim.duration) for r in top.table_list("faults", []))
@@ -167,7 +171,7 @@ def scenario_from_dict(data: dict[str, Any], source: str, base: Path | None = No
     sc = Scenario(
         name=name, arm=arm, reference=reference, faults=faults, controllers=controllers,
         simulation=sim, description=description, seed=seed, mass_scale=mass_scale,
-        phase_bounds=bounds, source=source, derived_gains=derived,
+        engine=engine, phase_bounds=bounds, source=source, derived_gains=derived,
         gain_rule=scale[0].describe() if derived else "",
     )  # fmt: skip
     check_size(sc)

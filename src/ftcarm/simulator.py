@@ -296,8 +296,13 @@ def simulate(scenario: Any, controller: str = "smc_rbf", progress: bool = False)
     """Run ``scenario`` (a :class:`~ftcarm.scenario.Scenario`) under one of its controllers.
 
     ``progress``: show progress on stderr (:mod:`ftcarm.feedback`). Ctrl-C stops
-    the compiled run within a sample and raises KeyboardInterrupt.
+    the compiled run within a sample and raises KeyboardInterrupt. A scenario with
+    ``[plant] engine = "mujoco"`` runs on MuJoCo (:func:`ftcarm.mujoco_plant.simulate_mujoco`).
     """
+    if getattr(scenario, "engine", "builtin") == "mujoco":
+        from .mujoco_plant import simulate_mujoco
+
+        return simulate_mujoco(scenario, controller, progress=progress)
     return _run([_inputs(scenario, controller)], [scenario], controller, 0, progress,
                 f"{scenario.name} {controller}")[0]  # fmt: skip
 
@@ -319,6 +324,8 @@ def simulate_batch(
     if lanes < 0:
         raise ValueError(f"lanes must be >= 0, got {lanes}")
     scenarios = list(scenarios)
+    if any(getattr(sc, "engine", "builtin") == "mujoco" for sc in scenarios):
+        return [simulate(sc, controller, progress) for sc in scenarios]  # one by one
     inputs = [_inputs(sc, controller) for sc in scenarios]
     return _run(inputs, scenarios, controller, lanes, progress,
                 f"batch of {len(inputs)} {controller}")  # fmt: skip
