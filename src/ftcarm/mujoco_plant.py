@@ -177,8 +177,8 @@ def dynamics(m: Any, d: Any, q: Array, dq: Array) -> tuple[Array, Array]:
 
 
 def full_mass_matrix(m: Any, d: Any) -> Array:
-    """The dense mass matrix of the last ``mj_forward`` (``mj_fullM``: ``(m, d, dst)`` from
-    MuJoCo 3.3.3 on, ``(m, dst, qM)`` before)."""
+    """The dense mass matrix of the last ``mj_forward`` (``mj_fullM``: ``(m, d, dst)`` in
+    MuJoCo 4, ``(m, dst, qM)`` in older releases)."""
     mujoco = import_mujoco()
     M = np.zeros((m.nv, m.nv))
     try:
@@ -281,10 +281,13 @@ def simulate_mujoco(
     dq = d.qvel.copy()
     status, failure = _loop.OK, ""
 
+    calls = [0, 0]  # passive-callback calls with a force fault active; steps that needed one
+
     def passive(m_: Any, d_: Any) -> None:  # every stage of every step, forces into qfrc_passive
         if faults.active_force and d_ is d:
             f, _ = faults.force(d_.qpos, d_.qvel)
             d_.qfrc_passive -= f
+            calls[0] += 1
 
     previous = mujoco.get_mjcb_passive()
     if method == "rk4":
@@ -318,12 +321,15 @@ def simulate_mujoco(
                 cuts = sorted({t, t_end} | {e for e in faults.events if t < e < t_end})
                 for a, b in itertools.pairwise(cuts):
                     faults.at(a)
+                    calls[1] += faults.active_force
                     _hold(mujoco, m, d, faults, faults.actuator(tau), b - a, h_max, method)
                 q = d.qpos.copy()
                 dq = d.qvel.copy()
             bar.set(N)
     finally:
         mujoco.set_mjcb_passive(previous)
+    if method == "rk4" and calls[1] and not calls[0]:  # never silently without the friction
+        raise RuntimeError("MuJoCo's passive callback never applied the fault forces")
 
     ok = status == _loop.OK
     message = (f"completed {N} samples (MuJoCo {mujoco.__version__}, step <= {h_max:g} s)" if ok
