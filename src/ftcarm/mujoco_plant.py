@@ -14,17 +14,12 @@ each component's law (:class:`ftcarm.oracles.radau.Faults`). MuJoCo computes M, 
 G itself, from an MJCF model generated from the arm (:func:`mjcf`); nothing of the
 built-in plant (:mod:`ftcarm._loop`, :mod:`ftcarm._rnea`, :mod:`ftcarm._dynamics`) runs.
 
-How the torque and the faults enter MuJoCo (docs/mujoco.md):
-
-- the applied torque ``actuators(t, tau_k)`` (efficiency, bias) goes into ``qfrc_applied``
-  directly; the model has no actuators;
-- a fault force ``f(q, dq)`` with slope ``D = ∂f/∂dq`` (friction: ``b + c/ψ sech²(dq/ψ)``,
-  up to 2000 N·m·s/rad on the paper arm) is linearised at the start of every MuJoCo step:
-  ``D(dq_n)`` into ``dof_damping``, which MuJoCo's ``implicitfast`` integrator treats
-  implicitly, and the remainder ``D dq_n - f(dq_n)`` into ``qfrc_applied``. The step then
-  sees ``f(dq_n) + D (dq_{n+1} - dq_n)``: linearly implicit Euler in the friction, so its
-  stiffness sets no step limit (an explicit ``qfrc_applied`` friction would need steps
-  below ``2 M_ii / D``, about 0.05 ms on the paper arm).
+How the torque and the faults enter MuJoCo (docs/mujoco.md): the applied torque
+``actuators(t, tau_k)`` (efficiency, bias) goes into ``qfrc_applied`` directly (the model
+has no actuators); a fault force ``f(q, dq)`` (friction, slope up to 2000 N·m·s/rad on the
+paper arm) is added to ``qfrc_passive`` in MuJoCo's passive callback at every stage of
+its RK4 step (``method="rk4"``, the default, step 1e-4 s), so the 4th-order method
+integrates the scenario's ODE; :data:`METHODS` lists the alternatives measured.
 
 ``mujoco`` is an optional dependency (``pip install 'ftcarm[mujoco]'``).
 """
