@@ -122,4 +122,6 @@ def test_scenario_show_round_trips(tmp_path):
     sc = load_scenario(path)
     assert sc.name == "paper" and set(sc.controllers) == {"smc", "smc_rbf"}
     listed = _cli("scenario", "list")
-    assert listed.returncode == 0 and listed.stdout.startswith("paper")
+    assert listed.returncode == 0
+    names = [line.split()[0] for line in listed.stdout.splitlines()]
+    assert names == ["panda-faults", "paper", "ur5-faults"]
