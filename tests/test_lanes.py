@@ -29,13 +29,16 @@ def _variants(paper):
     ]
 
 
-@pytest.mark.parametrize("lanes", [3, 32])
-def test_lanes_equal_simulate_bit_for_bit(paper, lanes):
-    scs = _variants(paper)
-    batch = simulate_batch(scs, "smc_rbf", lanes=lanes)
-    assert not batch[-1].success and batch[-1].status == "diverged"
-    for sc, got in zip(scs, batch, strict=True):
-        ref = simulate(sc, "smc_rbf")
+def test_lanes_equal_simulate_bit_for_bit(paper):
+    """40 runs in 32 lanes: one full chunk and one of 8 (24 lanes copy a run, unwritten).
+    One module (32 lanes) serves both, so the test compiles once."""
+    variants = _variants(paper)
+    scs = [sc.replace(name=f"{sc.name}-{i}") for i in range(5) for sc in variants]
+    batch = simulate_batch(scs, "smc_rbf", lanes=32)
+    assert not batch[7].success and batch[7].status == "diverged"
+    singles = [simulate(sc, "smc_rbf") for sc in variants]  # the name is not in the logs
+    for j, got in enumerate(batch):
+        ref = singles[j % len(variants)]
         assert got.status == ref.status and got.message == ref.message
         for name in LOGS:
             np.testing.assert_array_equal(getattr(got, name), getattr(ref, name), err_msg=name)
@@ -45,7 +48,7 @@ def test_lanes_equal_simulate_bit_for_bit(paper, lanes):
 def test_lanes_group_by_sample_time(paper):
     base = short_scenario(paper, duration=0.5)
     fast = base.replace(simulation=dataclasses.replace(base.simulation, sample_time=0.005))
-    out = simulate_batch([base, fast, base], "smc", lanes=8)
+    out = simulate_batch([base, fast, base], "smc", lanes=32)
     assert [len(r.t) for r in out] == [51, 101, 51]
     np.testing.assert_array_equal(out[1].q, simulate(fast, "smc").q)
 

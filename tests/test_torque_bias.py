@@ -12,7 +12,7 @@ from ftcarm.errors import ConfigError
 from ftcarm.faults.torque_bias import TorqueBias
 from ftcarm.oracles.radau import simulate_radau
 from ftcarm.scenario import load_scenario
-from ftcarm.simulator import simulate
+from ftcarm.simulator import _inputs, simulate
 from tests.conftest import short_scenario_file
 
 
@@ -55,8 +55,8 @@ def test_toml(tmp_path):
     table = '[[faults]]\nkind = "torque_bias"\nonset = 1.5\nend = 2.5\nbias = 10.0\njoints = [2]\n'
     sc = load_scenario(short_scenario_file(tmp_path, {"[metrics]": table + "\n[metrics]"}))
     assert sc.faults[-1] == TorqueBias(bias=(10.0,) * 4, joints=(2,), onset=1.5, end=2.5)
-    res = simulate(sc, "smc")
-    assert res.fault_names == ("friction.1", "efficiency.1", "torque_bias.1")
+    # What a run of it logs per fault instance (without compiling one more module here).
+    assert _inputs(sc, "smc").fault_names == ("friction.1", "efficiency.1", "torque_bias.1")
     bad = table.replace("end = 2.5", "end = 1.0")
     with pytest.raises(ConfigError) as info:
         load_scenario(short_scenario_file(tmp_path, {"[metrics]": bad + "\n[metrics]"}))
