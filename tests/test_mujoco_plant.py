@@ -107,6 +107,22 @@ def test_engines_agree(mujoco, name: str, controller: str) -> None:
     assert mujoco.get_mjcb_passive() is None  # the callback is taken back
 
 
+@pytest.mark.parametrize("name", ["paper", "ur5-faults"])
+def test_full_scenarios_agree(mujoco, name: str) -> None:
+    """The whole 30 s scenario, SMC-RBFNN: per-joint RMSE within 2 % overall and per phase,
+    with the built-in plant converged (640 substeps; at the default 10 its own step error,
+    amplified by the loop, is up to 6.8 % on paper and 31 % on ur5-faults per phase,
+    docs/mujoco.md §3)."""
+    from ftcarm.mujoco_plant import simulate_mujoco
+
+    sc = load_scenario(name)
+    sc = sc.replace(simulation=dataclasses.replace(sc.simulation, substeps=640))
+    builtin, mj = simulate(sc, "smc_rbf"), simulate_mujoco(sc, "smc_rbf")
+    assert builtin.success and mj.success, mj.message
+    assert len(mj.phases) == 3
+    assert rel_dev(mj, builtin).max() < 0.02
+
+
 def test_engine_key_dispatches(mujoco, tmp_path: Path) -> None:
     text = scenario_text("paper").replace("mass_scale = 1.0", 'mass_scale = 1.0\nengine = "mujoco"')
     (tmp_path / "mj.toml").write_text(text)
