@@ -576,6 +576,19 @@ def faults_source(kinds: tuple[str, ...]) -> str:
 # ---------------------------------------------------------------- the module
 
 
+def law_module(component: types.ModuleType) -> str:
+    """The module whose ``STEP``, ``WORKSPACE`` and ``TERMS`` a controller component runs:
+    the component itself, or the one it takes its compiled law from (``smc_rbf`` runs
+    ``smc``'s, at m > 0 neurons). Kernels are keyed by it, so controllers sharing a law
+    share one generated module and one compile."""
+    name = component.STEP.__module__
+    law = sys.modules[name]
+    if (law.STEP, law.WORKSPACE, law.TERMS) != (component.STEP, component.WORKSPACE,
+                                                 component.TERMS):  # fmt: skip
+        return component.__name__  # the same STEP with other terms: a module of its own
+    return name
+
+
 @dataclasses.dataclass(frozen=True)
 class Parts:
     """Everything a generated kernel module is written from.
@@ -586,7 +599,7 @@ class Parts:
 
     plant: Structure | TreeStructure
     nominal: Structure | TreeStructure
-    controller: str  # the controller component's module
+    controller: str  # the module defining the controller's compiled STEP (law_module)
     faults: tuple[str, ...]  # fault kinds present, registry order
     integrator: str
     lanes: int  # NL
@@ -787,7 +800,7 @@ def model_structure(arm: Any) -> Structure | TreeStructure:
 def controller_kernels(arm: Any, component: types.ModuleType) -> types.ModuleType:
     """The module whose ``controller_sample`` runs ``component`` on ``arm`` from Python."""
     st = model_structure(arm)
-    return kernels(Parts(st, st, component.__name__, (), "ros2", 1))
+    return kernels(Parts(st, st, law_module(component), (), "ros2", 1))
 
 
 _ANNOUNCED: set[int] = set()

@@ -177,7 +177,7 @@ class _Inputs:
     def parts(self, lanes: int = 1) -> _codegen.Parts:
         """What the kernel module for this run is written from."""
         plant, nominal = self.structure
-        return _codegen.Parts(plant, nominal, self.component.__name__, self.fault_kinds,
+        return _codegen.Parts(plant, nominal, _codegen.law_module(self.component), self.fault_kinds,
                               self.integrator, lanes)  # fmt: skip
 
     def group_key(self) -> tuple:
