@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import operator
 import re
 import shlex
 import sys
@@ -115,6 +116,20 @@ def toml_string(text: str) -> str:
         else:
             out.append(ch)
     return '"' + "".join(out) + '"'
+
+
+def toml_value(v: Any) -> str:
+    """A parameter value as TOML: a float that reads back exactly (its repr; inf and nan
+    included), an integer, a string, or a list of them."""
+    if isinstance(v, str):
+        return toml_string(v)
+    if isinstance(v, bool):
+        raise TypeError("no boolean parameters")
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    if isinstance(v, int) or type(v).__name__.startswith(("int", "uint")):
+        return str(operator.index(v))
+    return repr(float(v))
 
 
 class Reader:

@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from ._toml import Reader
+from ._toml import Reader, toml_value
 
 CONTROLLERS: dict[str, str] = {
     "smc": "ftcarm.controllers.smc",
@@ -191,8 +191,6 @@ def _joint_list(r: Reader, key: str, n: int, default: Any) -> tuple[int, ...]:
 def params_toml(params: Any, table: str) -> list[str]:
     """TOML lines of ``params`` under ``[table]`` (sub-tables after it), every field
     written, defaults included; reads back with :func:`read_params` to the same value."""
-    from .resolved import toml_value
-
     lines: list[str] = []
     subs: list[str] = []
     for f in dataclasses.fields(params):
@@ -315,8 +313,6 @@ def _field_lines(cls: type, default: Any, prefix: str) -> list[str]:
         elif isinstance(value, float) and math.isinf(value):
             shown = "never"
         else:
-            from .resolved import toml_value
-
             shown = toml_value(value)
         out.append(f"{prefix}{toml_key(f)} = {shown}    # {field_doc(f)}")
     return out

@@ -25,10 +25,8 @@ import re
 from collections.abc import Iterable
 from typing import Any
 
-import numpy as np
-
 from . import components
-from ._toml import builtin_names, parse, toml_string
+from ._toml import builtin_names, parse, toml_string, toml_value
 from .arm import Arm, load_arm
 from .faults import Fault
 from .reference import CosineLine, JointSine, Waypoints
@@ -202,20 +200,6 @@ def _controller(name: str, p: Any) -> list[str]:
         f"type = {toml_string(p.kind)}",
         *components.params_toml(p, f"controllers.{_key(name)}"),
     ]
-
-
-def toml_value(v: Any) -> str:
-    """A parameter value as TOML: a float that reads back exactly, an integer, a string, or
-    a list of them."""
-    if isinstance(v, str):
-        return toml_string(v)
-    if isinstance(v, bool):
-        raise TypeError("no boolean parameters")
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(toml_value(x) for x in v) + "]"
-    if isinstance(v, (int, np.integer)):
-        return _int(v)
-    return _num(v)
 
 
 def _distribution(d: Distribution) -> str:
