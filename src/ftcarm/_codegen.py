@@ -377,20 +377,19 @@ def dynamics_source(st: Structure) -> str:
     )
 
 
-_GENERIC_DYNAMICS = """
+_PER_LANE_DYNAMICS = """
 
 @njit(cache=True, inline='always')
 def plant_dynamics(arm, runs, q, dq, M, h, ws):
-    \"\"\"M(q) and h = C(q, dq) dq + G(q) of every lane: ftcarm._dynamics' generic kernels,
-    lane by lane.\"\"\"
+    \"\"\"M(q) and h = C(q, dq) dq + G(q) of every lane: {what}, lane by lane.\"\"\"
     qs, dqs, Ms, hs, dws = ws
     for ln in range(NL):
         b = runs[ln]
         for i in range(NJ):
             qs[i] = q[i, ln]
             dqs[i] = dq[i, ln]
-        mass_and_bias_ws(arm.dh[b], arm.mass[b], arm.com[b], arm.inertia[b], arm.armature[b],
-                         arm.gvec[b], qs, dqs, Ms, hs, dws)
+        a = arm_values(arm, b)
+        {kernel}({values}, qs, dqs, Ms, hs, dws)
         for i in range(NJ):
             h[i, ln] = hs[i]
             for j in range(NJ):
@@ -399,50 +398,37 @@ def plant_dynamics(arm, runs, q, dq, M, h, ws):
 
 @njit(cache=True, inline='always')
 def make_dynamics_workspace():
-    return (np.empty(NJ), np.empty(NJ), np.empty((NJ, NJ)), np.empty(NJ), make_workspace(NJ))
+    return (np.empty(NJ), np.empty(NJ), np.empty((NJ, NJ)), np.empty(NJ), {workspace}(NJ))
 """
+"""The plant's dynamics by one arm kernel per lane (generic DH kernels or the tree's
+recursive ones: ``kernel`` takes the arm's arrays as :data:`_ARM_VALUES` gives them)."""
 
-_NOMINAL_ARM = """
 
-@njit(cache=True, inline='always')
-def nominal_arm(nom, b):
-    \"\"\"Run b's nominal DH arm as the tuple nominal_terms takes.\"\"\"
-    return (nom.dh[b], nom.mass[b], nom.com[b], nom.inertia[b], nom.armature[b], nom.gvec[b])
-"""
+def _per_lane_dynamics(what: str, kernel: str, workspace: str, n_values: int) -> str:
+    """:data:`_PER_LANE_DYNAMICS` for ``kernel`` taking the ``n_values`` arrays of
+    :data:`_ARM_VALUES` (spelled out: Numba does not inline a call with ``*args``)."""
+    values = ", ".join(f"a[{i}]" for i in range(n_values))
+    return _PER_LANE_DYNAMICS.format(what=what, kernel=kernel, workspace=workspace, values=values)
 
-_TREE_DYNAMICS = """
 
-@njit(cache=True, inline='always')
-def plant_dynamics(arm, runs, q, dq, M, h, ws):
-    \"\"\"M(q) by CRBA and h = C(q, dq) dq + G(q) by RNEA of every lane (ftcarm._rnea), lane
-    by lane.\"\"\"
-    qs, dqs, Ms, hs, tws = ws
-    for ln in range(NL):
-        b = runs[ln]
-        for i in range(NJ):
-            qs[i] = q[i, ln]
-            dqs[i] = dq[i, ln]
-        tree_mass_and_bias_ws(arm.parents[b], arm.R[b], arm.p[b], arm.axes[b], arm.mass[b],
-                              arm.com[b], arm.inertia[b], arm.armature[b], arm.gravity[b],
-                              qs, dqs, Ms, hs, tws)
-        for i in range(NJ):
-            h[i, ln] = hs[i]
-            for j in range(NJ):
-                M[i, j, ln] = Ms[i, j]
-
+_ARM_VALUES = {
+    "dh": """
 
 @njit(cache=True, inline='always')
-def make_dynamics_workspace():
-    return (np.empty(NJ), np.empty(NJ), np.empty((NJ, NJ)), np.empty(NJ),
-            tree_make_workspace(NJ))
-
+def arm_values(arms, b):
+    \"\"\"Run b's DH arm as the tuple the arm kernels take.\"\"\"
+    return (arms.dh[b], arms.mass[b], arms.com[b], arms.inertia[b], arms.armature[b],
+            arms.gvec[b])
+""",
+    "tree": """
 
 @njit(cache=True, inline='always')
-def nominal_arm(nom, b):
-    \"\"\"Run b's nominal tree arm as the tuple nominal_terms takes.\"\"\"
-    return (nom.parents[b], nom.R[b], nom.p[b], nom.axes[b], nom.mass[b], nom.com[b],
-            nom.inertia[b], nom.armature[b], nom.gravity[b])
-"""
+def arm_values(arms, b):
+    \"\"\"Run b's tree arm as the tuple the arm kernels take.\"\"\"
+    return (arms.parents[b], arms.R[b], arms.p[b], arms.axes[b], arms.mass[b], arms.com[b],
+            arms.inertia[b], arms.armature[b], arms.gravity[b])
+""",
+}
 
 _TREE_NOMINAL_TERMS = {
     "MCG": """
@@ -677,20 +663,23 @@ def module_source(parts: Parts) -> str:
         f"GAMMA = {float(gamma)!r}",
     ]
     src = "\n".join(head) + "\n"
+    src += "\n\n# ---- the arm's values of a run" + _ARM_VALUES[parts.kind]
     if parts.kind == "tree":
-        src += "\n\n# ---- tree arm dynamics: ftcarm._rnea's recursive kernels" + _TREE_DYNAMICS
+        src += "\n\n# ---- tree arm dynamics: ftcarm._rnea's recursive kernels"
+        src += _per_lane_dynamics("CRBA and RNEA (ftcarm._rnea)", "tree_mass_and_bias_ws",
+                                  "tree_make_workspace", 9)  # fmt: skip
         src += "\n\n# ---- what the controller needs of its arm" + _TREE_NOMINAL_TERMS[ctrl.TERMS]
     else:
         if parts.generated:
             src += "\n\n# ---- generated plant dynamics" + dynamics_source(parts.plant)
         else:
             src += "\n\n# ---- plant dynamics: ftcarm._dynamics' generic kernels"
-            src += _GENERIC_DYNAMICS
+            src += _per_lane_dynamics("ftcarm._dynamics' generic kernels", "mass_and_bias_ws",
+                                      "make_workspace", 6)  # fmt: skip
         if (ctrl.TERMS == "MCG" and parts.generated
                 and plant_ops(parts.nominal) <= CONTROLLER_MAX_OPS):  # fmt: skip
             src += "\n\n# ---- generated controller terms" + controller_source(parts.nominal)
         src += "\n\n# ---- what the controller needs of its arm" + _NOMINAL_TERMS[ctrl.TERMS]
-        src += _NOMINAL_ARM
     src += "\n\n# ---- faults" + faults_source(parts.faults)
     src += "\n\n# ---- the loop (ftcarm._loop)\n\n\n" + _pieces()
     return src

@@ -29,7 +29,7 @@ use, which it writes from the run's parts (docs/performance.md):
   (generated straight-line code, or the generic kernels of :mod:`ftcarm._dynamics` lane by
   lane for a DH arm; :mod:`ftcarm._rnea`'s CRBA and RNEA lane by lane for a tree arm);
 - ``nominal_terms(nom, q, dq, M, C, G, ws)``: what the controller needs of its arm, and
-  ``nominal_arm(arms, b)``: run b's nominal arm as the tuple ``nominal_terms`` takes;
+  ``arm_values(arms, b)``: run b's arm as the tuple ``nominal_terms`` takes;
 - ``controller_step`` and ``controller_signals``: the controller component's compiled law
   (:mod:`ftcarm.controllers`);
 - ``fault_activity``, ``fault_force`` and ``fault_actuator``: the fault components present
@@ -115,7 +115,7 @@ TABLEAUS = {
 # ---------------------------------------------------------------- template pieces
 #
 # Names used here and defined by the generated module: NJ, NL, NS, TA, TC, TM, GAMMA,
-# plant_dynamics, make_dynamics_workspace, nominal_arm, nominal_terms, make_nominal_workspace,
+# plant_dynamics, make_dynamics_workspace, arm_values, nominal_terms, make_nominal_workspace,
 # controller_step, CONTROLLER_WORKSPACE, fault_activity, fault_instances, fault_force,
 # fault_actuator, and Numba's njit. Every piece is decorated there (see _codegen.PIECES).
 
@@ -338,7 +338,7 @@ def run_chunk(plant, ctrl, sim, ref, out, stop, done, b0, nl):
                 out.fail_k[b] = k
                 alive[ln] = False
                 continue
-            nominal_terms(nominal_arm(ctrl.nom, b), qs, dqs, M, C, G, nws)
+            nominal_terms(arm_values(ctrl.nom, b), qs, dqs, M, C, G, nws)
             controller_step(ctrl.params[b], x[ln], ts, t, qs, dqs, ref.q[r, k], ref.dq[r, k],
                             ref.ddq[r, k], M, C, G, tau, x_next, out.signals[b, k], cw)
             for j in range(X):
