@@ -105,6 +105,7 @@ def param(
     integer: bool = False,
     choices: tuple[str, ...] | None = None,
     sweep: bool = True,
+    joint_list: bool = False,
 ) -> Any:
     """A parameter field: ``default``, a one-line ``doc``, and what the TOML reader checks.
 
@@ -112,9 +113,11 @@ def param(
     a tuple with one value per joint (a scalar in TOML is broadcast). A field whose
     default is a dataclass instance is a sub-table; ``None`` there means "absent".
     ``sweep=False``: not a sweep parameter (e.g. a count that changes array sizes).
+    ``joint_list``: a list of joint numbers from 1 (``None``: every joint).
     """
     meta = dict(doc=doc, unit=unit, key=key, per_joint=per_joint, min=min, max=max,
-                positive=positive, integer=integer, choices=choices, sweep=sweep)  # fmt: skip
+                positive=positive, integer=integer, choices=choices, sweep=sweep,
+                joint_list=joint_list)  # fmt: skip
     if default is dataclasses.MISSING:
         return field(metadata=meta)
     if isinstance(default, (list, dict)) or dataclasses.is_dataclass(default):
@@ -162,7 +165,7 @@ def read_params(cls: type, r: Reader, n: int, default: Any) -> Any:
         elif m["per_joint"]:
             vec = r.vector(key, n, None if cur is None else list(cur), **bounds)
             values[f.name] = tuple(vec)
-        elif f.name == "joints":
+        elif m["joint_list"]:
             values[f.name] = _joint_list(r, key, n, cur)
         else:
             values[f.name] = r.number(key, cur, integer=m["integer"], **bounds)
@@ -247,7 +250,7 @@ class FaultParams:
     onset: float = param(0.0, "time the fault starts acting", unit="s", min=0.0)
     end: float = param(NEVER, "time it stops acting (default: never)", unit="s", min=0.0)
     joints: tuple[int, ...] | None = param(
-        None, "joints it acts on, numbered from 1 (default: all)", sweep=False
+        None, "joints it acts on, numbered from 1 (default: all)", sweep=False, joint_list=True
     )
 
     def mask(self, n: int) -> np.ndarray:
@@ -309,7 +312,7 @@ def _field_lines(cls: type, default: Any, prefix: str) -> list[str]:
         if value is dataclasses.MISSING:
             shown = "required"
         elif value is None:
-            shown = "all" if f.name == "joints" else "-"
+            shown = "all" if f.metadata["joint_list"] else "-"
         elif isinstance(value, float) and math.isinf(value):
             shown = "never"
         else:
