@@ -37,7 +37,7 @@ from . import _loop
 from .arm import Arm
 from .controllers import Controller
 from .errors import ConfigError
-from .faults import kinds_present
+from .faults import instance_names, kinds_present
 from .oracles.radau import Faults
 from .reference import joint_reference
 from .simulator import STATUS_TEXT, SimResult, sample_count
@@ -265,8 +265,7 @@ def simulate_mujoco(
     logs = {k: np.full((N, n), np.nan) for k in ("q", "dq", "tau", "d", *names)}
     kinds = kinds_present(sc.faults)
     order = [i for k in kinds for i, f in enumerate(sc.faults) if f.kind == k]
-    fault_names = tuple(f"{k}.{j + 1}" for k in kinds
-                        for j in range(sum(f.kind == k for f in sc.faults)))  # fmt: skip
+    fault_names = instance_names(sc.faults)
     fault_active = np.zeros((N, len(order)), dtype=np.int8)
     x = ctrl.initial_state()
     d.qpos[:] = ref.q[0]

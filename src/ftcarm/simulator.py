@@ -207,8 +207,7 @@ def _inputs(scenario: Any, controller: str) -> _Inputs:
     params = sc.controllers[controller]
     comp = components.controller_of(params)
     ctx = components.Context(n, q_range, sc.seed, ts)
-    names = tuple(f"{k}.{j + 1}" for k in kinds
-                  for j in range(sum(f.kind == k for f in sc.faults)))  # fmt: skip
+    names = faults.instance_names(sc.faults)
     return _Inputs(
         plant=PlantModel(stack_arms([arm_tuple(sc.plant_arm)]), fault_arrays, events),
         ctrl=ControllerModel(stack_arms([arm_tuple(nominal)]), comp.pack(params, ctx)[None, :],

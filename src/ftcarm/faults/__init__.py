@@ -26,13 +26,23 @@ from .friction import Friction
 
 Fault = FaultParams  # any fault component's parameters
 
-__all__ = ["NEVER", "Efficiency", "Fault", "FaultParams", "Friction", "kinds_present", "pack"]
+__all__ = [
+    "NEVER", "Efficiency", "Fault", "FaultParams", "Friction", "instance_names", "kinds_present",
+    "pack",
+]  # fmt: skip
 
 
 def kinds_present(faults: Sequence[Any]) -> tuple[str, ...]:
     """The fault kinds of ``faults``, in registry order (the generated module's order)."""
     present = {f.kind for f in faults}
     return tuple(k for k in components.FAULTS if k in present)
+
+
+def instance_names(faults: Sequence[Any]) -> tuple[str, ...]:
+    """``kind.i`` of every instance, in the order the loop packs and logs them (kinds in
+    registry order, instances of a kind in file order, counted from 1)."""
+    kinds = kinds_present(faults)
+    return tuple(f"{k}.{j + 1}" for k in kinds for j in range(sum(f.kind == k for f in faults)))
 
 
 def snap_to_samples(t: float, ts: float) -> float:
