@@ -77,7 +77,7 @@ def test_successful_run_replaces_its_own_results_and_no_others(tmp_path):
     proc = _run(str(longer), *args)
     assert proc.returncode == 0, proc.stderr
     assert sorted(p.name for p in out.iterdir()) == [
-        "manifest.json", "notes.txt", "scenario.toml", "smc.csv", "summary.json"
+        "manifest.json", "metrics.csv", "notes.txt", "scenario.toml", "smc.csv", "summary.json"
     ]  # fmt: skip
     assert (out / "notes.txt").read_text() == "mine"
     assert len((out / "smc.csv").read_text()) > len(first)  # the new run's, 401 samples

@@ -45,3 +45,53 @@ def test_correlation_by_hand():
     a = np.array([[1.0, 1.0], [2.0, 2.0], [3.0, 3.0]])
     b = np.array([[2.0, 3.0], [4.0, 2.0], [6.0, 1.0]])
     np.testing.assert_allclose(correlation(a, b), [1.0, -1.0])
+
+
+def test_window_metrics_by_hand():
+    from ftcarm.metrics import window_metrics
+
+    t = np.array([0.0, 0.5, 1.0, 1.5])
+    e = np.radians([[1.0], [-2.0], [0.0], [3.0]])  # degrees, one joint
+    tau = np.array([[2.0], [-2.0], [4.0], [0.0]])
+    m = window_metrics(t, e, tau, tau_max=np.array([3.0]))
+    np.testing.assert_allclose(m["rmse_deg"], [np.sqrt((1 + 4 + 0 + 9) / 4)])
+    np.testing.assert_allclose(m["max_error_deg"], [3.0])
+    np.testing.assert_allclose(m["iae_deg_s"], [0.5 * (1 + 2 + 0 + 3)])
+    np.testing.assert_allclose(m["tau_rms"], [np.sqrt((4 + 4 + 16 + 0) / 4)])
+    np.testing.assert_allclose(m["tau_peak"], [4.0])
+    np.testing.assert_allclose(m["energy"], [0.5 * (4 + 4 + 16 + 0)])
+    np.testing.assert_allclose(m["tv_rate"], [(4 + 6 + 4) / 1.5])
+    np.testing.assert_allclose(m["saturated"], [0.25])
+    assert "saturated" not in window_metrics(t, e, tau)
+
+
+def test_high_frequency_share_separates_smooth_from_switching():
+    from ftcarm.metrics import high_frequency_share
+
+    ts = 0.01
+    t = np.arange(3000) * ts
+    smooth = 50 * np.sin(2 * np.pi * 0.1 * t)
+    switching = 40 * np.where(np.arange(3000) % 2 == 0, 1.0, -1.0)  # 50 Hz
+    x = np.column_stack([smooth, switching, smooth + switching, np.ones(3000)])
+    share = high_frequency_share(x, ts, 5.0)
+    assert share[0] < 1e-6 and share[1] > 1 - 1e-9 and share[3] == 0.0
+    # the powers of the two add (orthogonal): 40² against 50² / 2
+    np.testing.assert_allclose(share[2], 1600 / (1600 + 1250), rtol=1e-3)
+
+
+def test_onsets_and_recovery_by_hand():
+    from ftcarm.metrics import after_onsets, onsets_of
+
+    t = np.arange(10) * 1.0
+    active = np.zeros((10, 2), dtype=bool)
+    active[3:, 0] = True  # on at 3 s, stays
+    active[6:8, 1] = True  # on at 6 s, off at 8 s
+    assert onsets_of(t, active) == [3.0, 6.0]
+    e = np.radians(np.array([[0, 0, 0, 2, 1, 0.1, 0, 0, 0, 0],
+                             [0, 0, 0, 0, 0, 0, 3, 0.2, 0, 1]], dtype=float).T)  # fmt: skip
+    a, b = after_onsets(t, e, [3.0, 6.0], band_deg=0.5)
+    # joint 1 leaves the band at 3 and 4, is back at 5 s: 2 s; joint 2 never leaves in [3, 6)
+    assert a == {"onset": 3.0, "peak_error_deg": [2.0, 0.0], "recovery_s": [2.0, 0.0]}
+    # from 6 s to the end: joint 1 stays inside; joint 2 is outside at the last sample
+    assert b["recovery_s"] == [0.0, None]
+    np.testing.assert_allclose(b["peak_error_deg"], [0.0, 3.0])

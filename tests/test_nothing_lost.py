@@ -76,7 +76,8 @@ def test_run_into_a_folder_of_the_users_keeps_every_file_of_theirs(tmp_path):
     assert (thesis / "data" / "raw.csv").read_text() == "1,2"
     manifest = json.loads((thesis / "manifest.json").read_text())
     assert manifest["ftcarm"]["kind"] == "run"
-    assert set(manifest["files"]) == {"summary.json", "smc.csv", "smc_rbf.csv", "scenario.toml"}
+    assert set(manifest["files"]) == {"summary.json", "metrics.csv", "smc.csv", "smc_rbf.csv",
+                                      "scenario.toml"}  # fmt: skip
     assert sorted(p.name for p in thesis.iterdir()) == sorted(
         ["chapter1.tex", "data", "manifest.json", *manifest["files"]]
     )

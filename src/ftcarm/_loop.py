@@ -6,7 +6,11 @@ Sampled-data semantics (docs/paper.md §3.6, docs/integrator.md §2), with ``t_k
     tau_k         = controller(t_k, q(t_k), dq(t_k), ref_k, state_k)
     state_{k+1}   = the controller's state update
     tau(t)        = tau_k            for t in [t_k, t_{k+1})   (zero-order hold)
-    plant         M q'' + C q' + G + sum of fault forces(q, q') = actuator faults(tau(t))
+    plant         M q'' + C q' + G + sum of fault forces(q, q') = actuator faults(sat(tau(t)))
+
+``sat`` clips each joint's commanded torque to its actuator limit (``PlantModel.tau_max``,
+inf where there is none): the drive limits the command, and an actuator fault acts on
+what the drive delivers.
 
 A fault instance acts for ``onset <= t < end``; a hold interval that contains an onset
 or an end is split there, so they need not fall on samples.
@@ -350,10 +354,12 @@ def run_chunk(plant, ctrl, sim, ref, out, stop, done, b0, nl):
                 out.q[b, k, i] = qs[i]
                 out.dq[b, k, i] = dqs[i]
                 out.tau[b, k, i] = tau[i]
-                tau_l[i, ln] = tau[i]
+                lim = plant.tau_max[b, i]
+                u = min(max(tau[i], -lim), lim)  # the drive's limit (tau itself if inf)
+                tau_l[i, ln] = u
                 # lumped uncertainty, eq. (2): M q'' + C q' + G = tau - d, at t_k+
                 f, _slope = fault_force(plant.faults, b, act, ln, i, qs[i], dqs[i])
-                out.d[b, k, i] = f - (fault_actuator(plant.faults, b, act, ln, i, tau[i]) - tau[i])
+                out.d[b, k, i] = f - (fault_actuator(plant.faults, b, act, ln, i, u) - tau[i])
         if k == n_samples - 1:
             break
         # --- hold tau over [t, t + ts), split at the fault onsets and ends inside it
@@ -434,7 +440,8 @@ def controller_sample(nom, params, x, ts, t, q, dq, qd, dqd, ddqd, tau, x_next, 
 
 def plant_sample(plant, q, dq, tau, t, h, q_out, dq_out):
     """One plant step of one run from Python (tests, benchmarks): the faults active at
-    ``t`` act on ``tau`` held over ``h``; False where a matrix was not positive definite."""
+    ``t`` act on ``tau`` (clipped to the limits) held over ``h``; False where a matrix was
+    not positive definite."""
     act = np.zeros((NL, fault_instances(plant.faults)), dtype=np.bool_)
     fault_activity(plant, 0, t, act, 0)
     qq = np.empty((NJ, NL))
@@ -444,7 +451,8 @@ def plant_sample(plant, q, dq, tau, t, h, q_out, dq_out):
         for ln in range(NL):
             qq[i, ln] = q[i]
             dd[i, ln] = dq[i]
-            ta[i, ln] = fault_actuator(plant.faults, 0, act, 0, i, tau[i])
+            lim = plant.tau_max[0, i]
+            ta[i, ln] = fault_actuator(plant.faults, 0, act, 0, i, min(max(tau[i], -lim), lim))
     hh = np.full(NL, h)
     ok = np.ones(NL, dtype=np.bool_)
     qn = np.empty((NJ, NL))

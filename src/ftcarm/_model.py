@@ -70,6 +70,7 @@ class PlantModel(NamedTuple):
     arm: ArmArrays | TreeArmArrays
     faults: tuple[FaultArrays, ...]  # one per kind present, in the generated module's order
     events: Array  # (B, E): every finite onset and end, inf-padded
+    tau_max: Array  # (B, n): actuator torque limits, |applied| <= tau_max (inf: none)
 
 
 class ControllerModel(NamedTuple):

@@ -1,6 +1,30 @@
-"""Metrics on logged runs: RMSE per joint (eq. 31), overall and per phase.
+"""Metrics on logged runs: RMSE per joint (eq. 31) and the metrics engineers compare
+controllers on, overall, per phase and after each fault onset.
 
-Pure NumPy on arrays with time on axis 0; hand-checked in tests/test_metrics.py.
+Pure NumPy on arrays with time on axis 0, at the controller samples ``t_k = k Ts``;
+hand-checked in tests/test_metrics.py. The definitions (docs/metrics.md), per joint, over
+a window of samples ``k`` with ``e = q - q_ref`` and the commanded torque ``τ`` (held over
+``[t_k, t_k + Ts)``):
+
+==================  ======================================================================
+``rmse_deg``        ``sqrt(mean e_k²)``, eq. (31)
+``max_error_deg``   ``max |e_k|``
+``iae_deg_s``       ``Ts Σ |e_k|``, the integral of |e| with e held like τ
+``tau_rms``         ``sqrt(mean τ_k²)``, N·m
+``tau_peak``        ``max |τ_k|``, N·m
+``energy``          ``∫ τ² dt = Ts Σ τ_k²`` (exact for the held τ), N²·m²·s
+``tv_rate``         total variation of τ per second, ``Σ |τ_k+1 - τ_k| / (t_last - t_first)``,
+                    N·m/s: the chattering index; a smooth τ tracking the 0.1 Hz reference
+                    has a few N·m/s, a switching one thousands
+``hf_share``        share of τ's power (mean removed) above :data:`CHATTER_CUTOFF_HZ`, from
+                    the periodogram of the window: 0 for a smooth τ, near 1 for chattering
+``saturated``       share of samples whose command exceeds the actuator limit (if any)
+==================  ======================================================================
+
+After each fault onset ``t_f`` (a sample at which an instance turns on), over the samples
+up to the next onset or the end: ``peak_error_deg`` (max |e|) and ``recovery_s``, the time
+from ``t_f`` to the first sample from which on |e| stays inside :data:`RECOVERY_BAND_DEG`
+(0 if it never left; None if it is outside at the window's last sample).
 """
 
 from __future__ import annotations
@@ -68,6 +92,129 @@ def rmse_table(t: Array, error: Array, phases: tuple[Phase, ...]) -> dict[str, A
             }
         )
     return out
+
+
+CHATTER_CUTOFF_HZ = 5.0
+"""Cutoff of :func:`window_metrics`' ``hf_share``: 50 times the paper's 0.1 Hz reference and
+above the 20 rad/s (3.2 Hz) loops of the default gains; a tenth of the 50 Hz Nyquist
+frequency at Ts = 0.01 s, where a sign-switching τ puts its power."""
+
+RECOVERY_BAND_DEG = 0.5
+"""Error band of ``recovery_s``, degrees (docs/metrics.md)."""
+
+WINDOW_KEYS = ("rmse_deg", "max_error_deg", "iae_deg_s", "tau_rms", "tau_peak", "energy",
+               "tv_rate", "hf_share")  # fmt: skip
+"""The per-joint metrics of every window, in :func:`window_metrics`' order (``saturated``
+is added where the plant has torque limits)."""
+
+UNITS = {"rmse_deg": "deg", "max_error_deg": "deg", "iae_deg_s": "deg·s", "tau_rms": "N·m",
+         "tau_peak": "N·m", "energy": "N²·m²·s", "tv_rate": "N·m/s", "hf_share": "1",
+         "saturated": "1", "peak_error_deg": "deg", "recovery_s": "s", "t0": "s", "t1": "s",
+         "rmse_rad": "rad"}  # fmt: skip
+
+
+def window_metrics(
+    t: Array, error: Array, tau: Array, tau_max: Array | None = None,
+    cutoff_hz: float = CHATTER_CUTOFF_HZ,
+) -> dict[str, Array]:  # fmt: skip
+    """The metrics of :data:`WINDOW_KEYS` per joint over samples ``t`` (equally spaced),
+    and ``saturated`` when ``tau_max`` is given."""
+    t = np.asarray(t, dtype=float)
+    e = np.degrees(np.abs(np.asarray(error, dtype=float)))
+    tau = np.asarray(tau, dtype=float)
+    N = len(t)
+    if N == 0:
+        raise ValueError("no samples in the window")
+    ts = float(t[1] - t[0]) if N > 1 else 0.0
+    span = float(t[-1] - t[0])
+    tv = np.abs(np.diff(tau, axis=0)).sum(axis=0)
+    out = {
+        "rmse_deg": np.sqrt(np.mean(e**2, axis=0)),
+        "max_error_deg": e.max(axis=0),
+        "iae_deg_s": ts * e.sum(axis=0),
+        "tau_rms": np.sqrt(np.mean(tau**2, axis=0)),
+        "tau_peak": np.abs(tau).max(axis=0),
+        "energy": ts * (tau**2).sum(axis=0),
+        "tv_rate": tv / span if span > 0 else np.zeros(tau.shape[1]),
+        "hf_share": high_frequency_share(tau, ts, cutoff_hz),
+    }
+    if tau_max is not None:
+        out["saturated"] = np.mean(np.abs(tau) > np.asarray(tau_max), axis=0)
+    return out
+
+
+def high_frequency_share(x: Array, ts: float, cutoff_hz: float) -> Array:
+    """Per column, the share of the periodogram's power (mean removed) above ``cutoff_hz``;
+    0 for a constant column or fewer than 4 samples."""
+    x = np.asarray(x, dtype=float)
+    if len(x) < 4 or ts <= 0:
+        return np.zeros(x.shape[1])
+    N = len(x)
+    power = np.abs(np.fft.rfft(x - x.mean(axis=0), axis=0)) ** 2
+    power[1 : (N + 1) // 2] *= 2.0  # one-sided: every bin but 0 and Nyquist stands for two
+    f = np.fft.rfftfreq(N, ts)
+    total = power[1:].sum(axis=0)
+    high = power[f > cutoff_hz].sum(axis=0)
+    return np.divide(high, total, out=np.zeros_like(total), where=total > 0)
+
+
+def onsets_of(t: Array, fault_active: Array | None) -> list[float]:
+    """The samples at which some fault instance turns on (its first active sample)."""
+    if fault_active is None or fault_active.size == 0:
+        return []
+    a = np.asarray(fault_active, dtype=bool)
+    rising = a & ~np.vstack([np.zeros((1, a.shape[1]), dtype=bool), a[:-1]])
+    return sorted({float(t[k]) for k in np.flatnonzero(rising.any(axis=1))})
+
+
+def after_onsets(
+    t: Array, error: Array, onsets: list[float], band_deg: float = RECOVERY_BAND_DEG
+) -> list[dict[str, Any]]:
+    """Per onset: ``peak_error_deg`` and ``recovery_s`` per joint (module docstring)."""
+    t = np.asarray(t, dtype=float)
+    e = np.degrees(np.abs(np.asarray(error, dtype=float)))
+    out = []
+    for i, t0 in enumerate(onsets):
+        t1 = onsets[i + 1] if i + 1 < len(onsets) else np.inf
+        m = Phase(t0, t1, closed=not np.isfinite(t1)).mask(t)
+        tw, ew = t[m], e[m]
+        recovery: list[float | None] = []
+        for j in range(e.shape[1]):
+            outside = np.flatnonzero(ew[:, j] > band_deg)
+            if len(outside) == 0:
+                recovery.append(0.0)
+            elif outside[-1] == len(tw) - 1:
+                recovery.append(None)
+            else:
+                recovery.append(round(float(tw[outside[-1] + 1] - t0), 9))
+        out.append({"onset": t0, "peak_error_deg": ew.max(axis=0).tolist(),
+                    "recovery_s": recovery})  # fmt: skip
+    return out
+
+
+def run_metrics(
+    t: Array, error: Array, tau: Array, phases: tuple[Phase, ...], onsets: list[float],
+    tau_max: Array | None = None,
+) -> dict[str, Any]:  # fmt: skip
+    """Every metric of a run (module docstring): ``overall``, ``phases`` (one dict per
+    window, with ``t0`` and ``t1``) and ``faults`` (one per onset), lists per joint."""
+    t = np.asarray(t)
+
+    def lists(d: dict[str, Array]) -> dict[str, Any]:
+        return {k: np.asarray(v).tolist() for k, v in d.items()}
+
+    res: dict[str, Any] = {"overall": lists(window_metrics(t, error, tau, tau_max))}
+    res["phases"] = []
+    for ph in phases:
+        m = ph.mask(t)
+        entry: dict[str, Any] = {"t0": ph.t0, "t1": ph.t1}
+        if m.any():
+            entry.update(lists(window_metrics(t[m], error[m], tau[m], tau_max)))
+        res["phases"].append(entry)
+    res["faults"] = after_onsets(t, error, onsets)
+    res["definitions"] = {"hf_cutoff_hz": CHATTER_CUTOFF_HZ,
+                          "recovery_band_deg": RECOVERY_BAND_DEG}  # fmt: skip
+    return res
 
 
 def _rms(e: Array) -> Array:

@@ -40,7 +40,7 @@ from .errors import ConfigError
 from .faults import instance_names, kinds_present
 from .oracles.radau import Faults
 from .reference import joint_reference
-from .simulator import STATUS_TEXT, SimResult, sample_count
+from .simulator import STATUS_TEXT, SimResult, sample_count, torque_limits
 from .tree import ArmModel, from_dh
 
 Array = NDArray[np.float64]
@@ -188,8 +188,8 @@ class _Faults:
     Radau oracle), with the force laws evaluated over all joints at once where the law is
     written in NumPy ufuncs (friction's is), joint by joint otherwise."""
 
-    def __init__(self, faults: Any, n: int, ts: float) -> None:
-        self.inner = Faults(faults, n, ts)
+    def __init__(self, faults: Any, n: int, ts: float, tau_max: Any = None) -> None:
+        self.inner = Faults(faults, n, ts, tau_max)
         self.n = n
         self.events = self.inner.events
         self.onsets = np.array([it[5] for it in self.inner.items])
@@ -254,7 +254,7 @@ def simulate_mujoco(
     N = sample_count(sim.duration, ts)
     n = sc.arm.n
     ref = joint_reference(sc.arm, sc.reference, np.arange(N) * ts)
-    faults = _Faults(sc.faults, n, ts)
+    faults = _Faults(sc.faults, n, ts, torque_limits(sc))
     q_range = (ref.q.min(axis=0), ref.q.max(axis=0))
     ctrl = Controller(sc.arm, sc.controllers[controller], ts, q_range=q_range, seed=sc.seed)
     m, d = build(sc.plant_arm, h_max)
@@ -334,6 +334,7 @@ def simulate_mujoco(
         signals={k: logs[k] for k in names}, state_final=np.asarray(x).ravel(), success=ok,
         message=message, phases=sc.phases(), status=STATUS_TEXT[status],
         fault_active=fault_active, fault_names=fault_names,
+        torque_limit=None if sc.torque_limit is None else np.array(sc.torque_limit),
     )  # fmt: skip
 
 

@@ -4,7 +4,10 @@ Output contract (other tools read these):
 
 - ``summary.json``: ``{"scenario": name, "controllers": {name: {"rmse_deg": [n],
   "rmse_rad": [n], "phases": [{"t0", "t1", "rmse_deg", "rmse_rad"}, ...]}}}``
-  plus informational keys (``paper_table2``, ``estimate``, ``units``).
+  plus ``"metrics"`` per controller (:meth:`SimResult.metrics`: ``overall``, ``phases``,
+  ``faults``, each metric a list per joint; docs/metrics.md) and informational keys
+  (``paper_table2``, ``estimate``, ``units``).
+- ``metrics.csv``: the same metrics as one row per controller, window and joint.
 - ``<controller>.csv``: one row per controller sample; columns ``t, q1..qn,
   q_ref1..q_refn, dq1..dqn, tau1..taun, d1..dn, d_hat1..d_hatn``; SI units, radians.
 
@@ -27,6 +30,8 @@ import numpy as np
 
 from . import outdir
 from .errors import ConfigError
+from .metrics import UNITS as METRIC_UNITS
+from .metrics import WINDOW_KEYS as METRIC_KEYS
 from .metrics import correlation
 from .simulator import SimResult
 
@@ -168,7 +173,7 @@ def summary(
         "scenario": scenario.name,
         "source": scenario.source,
         "run": dict(meta or run_info()),
-        "units": {"rmse_deg": "deg", "rmse_rad": "rad", "t0": "s", "t1": "s"},
+        "units": dict(METRIC_UNITS),
         "controllers": {},
     }
     for name, res in results.items():
@@ -190,15 +195,47 @@ FIGURES = (
 """Every figure name :func:`ftcarm.plots.paper_figures` may write."""
 
 
-def output_names(controllers: Iterable[str], figures: bool, files: Iterable[str] = ()) -> list[str]:
+def metrics_csv(results: Mapping[str, SimResult]) -> str:
+    """Every controller's metrics (:meth:`SimResult.metrics`) as CSV: one row per
+    controller, window (``all``, ``phase1``..., ``fault1``...) and joint."""
+    keys = [*METRIC_KEYS, "saturated", "peak_error_deg", "recovery_s"]
+    lines = [",".join(["controller", "window", "t0", "t1", "joint", *keys])]
+
+    def cell(v: Any) -> str:
+        return "" if v is None else repr(float(v))
+
+    for name, res in results.items():
+        m = res.metrics()
+        t_end = float(res.t[-1])
+        windows = [("all", 0.0, t_end, m["overall"])]
+        windows += [(f"phase{i + 1}", p["t0"], p["t1"], p) for i, p in enumerate(m["phases"])]
+        for i, f in enumerate(m["faults"]):
+            t1 = m["faults"][i + 1]["onset"] if i + 1 < len(m["faults"]) else t_end
+            windows.append((f"fault{i + 1}", f["onset"], t1, f))
+        for label, t0, t1, d in windows:
+            for j in range(res.q.shape[1]):
+                vals = [cell(d[k][j]) if k in d else "" for k in keys]
+                lines.append(",".join([name, label, repr(float(t0)), repr(float(t1)),
+                                       str(j + 1), *vals]))  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def output_names(
+    controllers: Iterable[str], figures: bool, files: Iterable[str] = (),
+    figure_names: Iterable[str] = FIGURES,
+) -> list[str]:  # fmt: skip
     """The names a run writes into its folder (the figures that it may write)."""
-    return ["summary.json", *(f"{c}.csv" for c in controllers), *files,
-            *(FIGURES if figures else ())]  # fmt: skip
+    return ["summary.json", "metrics.csv", *(f"{c}.csv" for c in controllers), *files,
+            *(figure_names if figures else ())]  # fmt: skip
 
 
-def check_out(out_dir: Path, controllers: Iterable[str], figures: bool, files: Iterable[str] = ()):
+def check_out(
+    out_dir: Path, controllers: Iterable[str], figures: bool, files: Iterable[str] = (),
+    figure_names: Iterable[str] = FIGURES,
+) -> None:  # fmt: skip
     """Refuse, before any work, a results folder that :func:`write_results` would refuse."""
-    outdir.check_run_outputs(Path(out_dir), output_names(controllers, figures, files))
+    names = output_names(controllers, figures, files, figure_names)
+    outdir.check_run_outputs(Path(out_dir), names)
 
 
 def write_results(
@@ -208,9 +245,11 @@ def write_results(
     figures: Callable[[Path], list[Path]] | None = None,
     files: Mapping[str, str] | None = None,
     meta: Mapping[str, Any] | None = None,
+    figure_names: Iterable[str] = FIGURES,
 ) -> Path:
     """Write summary.json, a CSV per controller, the text ``files`` (name -> text) and the
-    figures into ``out_dir``, replacing only the files ftcarm owns there (:mod:`ftcarm.outdir`).
+    figures (``figure_names``: every name ``figures`` may write) into ``out_dir``,
+    replacing only the files ftcarm owns there (:mod:`ftcarm.outdir`).
 
     ``meta`` goes into summary.json's ``"run"`` entry (version, time, command line...).
     """
@@ -221,6 +260,7 @@ def write_results(
         with open(staging / "summary.json", "w", encoding="utf-8") as fh:
             json.dump(summary(scenario, results, meta), fh, indent=2)
             fh.write("\n")
+        (staging / "metrics.csv").write_text(metrics_csv(results), encoding="utf-8")
         for name, res in results.items():
             write_csv(staging / f"{name}.csv", res)
         for name, text in files.items():
@@ -228,7 +268,8 @@ def write_results(
         if figures is not None:
             figures(staging)
 
-    outdir.write_run_files(out_dir, output_names(results, figures is not None, files), write)
+    names = output_names(results, figures is not None, files, figure_names)
+    outdir.write_run_files(out_dir, names, write)
     return out_dir
 
 

@@ -157,6 +157,7 @@ def _scenario(sc: Scenario, arm: str) -> str:
         "[plant]",
         f"mass_scale = {_num(sc.mass_scale)}",
         *([f"engine = {toml_string(sc.engine)}"] if sc.engine != "builtin" else []),
+        *([f"torque_limit = {_vec(sc.torque_limit)}"] if sc.torque_limit is not None else []),
         "",
         "[reference]",
         *_reference(sc.reference),

@@ -62,6 +62,9 @@ class Scenario:
     seed: int = 0
     mass_scale: float = 1.0  # plant masses and inertias relative to the nominal arm
     engine: str = "builtin"  # the plant: "builtin" (ftcarm._loop) or "mujoco" (docs/mujoco.md)
+    # per-joint actuator torque limits, N·m: the plant applies the command clipped to them
+    # (None: no limit, as in the paper)
+    torque_limit: tuple[float, ...] | None = None
     phase_bounds: tuple[float, ...] | None = None  # None: at the fault onsets
     source: str = "<memory>"
     # controller name -> the gain keys derived by ftcarm.controllers.rules, and the rule's
@@ -140,6 +143,7 @@ def scenario_from_dict(data: dict[str, Any], source: str, base: Path | None = No
     mass_scale = plant.number("mass_scale", 1.0, positive=True)
     _check_plant(plant, arm, mass_scale)
     engine = plant.string("engine", "builtin", choices=list(ENGINES))
+    torque_limit = _torque_limit(plant, arm)
     plant.done()
     reference = _reference(top.sub("reference"), arm)
     faults = tuple(_fault(r, arm.n, sim.duration) for r in top.table_list("faults", []))
@@ -179,8 +183,8 @@ def scenario_from_dict(data: dict[str, Any], source: str, base: Path | None = No
     sc = Scenario(
         name=name, arm=arm, reference=reference, faults=faults, controllers=controllers,
         simulation=sim, description=description, seed=seed, mass_scale=mass_scale,
-        engine=engine, phase_bounds=bounds, source=source, derived_gains=derived,
-        gain_rule=scale[0].describe() if derived else "",
+        engine=engine, torque_limit=torque_limit, phase_bounds=bounds, source=source,
+        derived_gains=derived, gain_rule=scale[0].describe() if derived else "",
     )  # fmt: skip
     check_size(sc)
     _check_reachable(sc)
@@ -254,6 +258,34 @@ def _is_tree_arm(target: str | Path) -> bool:
     except (OSError, UnicodeDecodeError, ConfigError):
         return False  # load_arm says what is wrong with it
     return "format" in data
+
+
+TORQUE_LIMIT_HELP = (
+    'a number or one per joint (N·m, > 0), "arm" (the arm\'s own effort limits) or "none"'
+)
+
+
+def _torque_limit(r: Reader, arm: Arm | ArmModel) -> tuple[float, ...] | None:
+    """``[plant] torque_limit``: the actuators' torque limits, or None (the default: the
+    paper's plant has none)."""
+    if not r.has("torque_limit"):
+        return None
+    value = r.raw("torque_limit")
+    if isinstance(value, str):
+        if value == "none":
+            return None
+        if value != "arm":
+            raise r.error("torque_limit", f"expected {TORQUE_LIMIT_HELP}; got {value!r}")
+        effort = arm.limits()["effort"] if isinstance(arm, ArmModel) else np.full(arm.n, np.inf)
+        missing = [i + 1 for i in range(arm.n) if not np.isfinite(effort[i])]
+        if missing:
+            joints = ", ".join(map(str, missing))
+            raise r.error("torque_limit", f'"arm": the arm gives no effort limit for joint(s) '
+                          f"{joints}; give the limits as numbers")  # fmt: skip
+        return tuple(float(x) for x in effort)
+    if not isinstance(value, (int, float, list)) or isinstance(value, bool):
+        raise r.error("torque_limit", f"expected {TORQUE_LIMIT_HELP}; got {type(value).__name__}")
+    return tuple(r.vector("torque_limit", arm.n, positive=True))
 
 
 def _check_plant(r: Reader, arm: Arm | ArmModel, mass_scale: float) -> None:

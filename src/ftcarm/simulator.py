@@ -31,7 +31,7 @@ from ._model import (
 from .arm import Arm
 from .controllers import arm_tuple
 from .feedback import Progress
-from .metrics import Phase, rmse, rmse_table
+from .metrics import Phase, onsets_of, rmse, rmse_table, run_metrics
 from .reference import JointReference, joint_reference
 from .tree import ArmModel
 
@@ -76,6 +76,7 @@ class SimResult:
     status: str = "ok"  # "ok", "diverged" or "non-finite state"
     fault_active: Array | None = None
     fault_names: tuple[str, ...] = ()
+    torque_limit: Array | None = None  # (n,) the plant's actuator limits, N·m; None: none
 
     @property
     def d_hat(self) -> Array:
@@ -110,8 +111,21 @@ class SimResult:
         """
         return rmse(self.t, self.error, t0, t1, degrees=degrees)
 
+    @property
+    def onsets(self) -> list[float]:
+        """The samples at which a fault instance turns on."""
+        return onsets_of(self.t, self.fault_active)
+
+    def metrics(self) -> dict[str, Any]:
+        """Every metric of :mod:`ftcarm.metrics`, overall, per phase and after each fault
+        onset (lists per joint)."""
+        return run_metrics(self.t, self.error, self.tau, self.phases, self.onsets,
+                           self.torque_limit)  # fmt: skip
+
     def summary(self) -> dict[str, Any]:
-        return rmse_table(self.t, self.error, self.phases)
+        out = rmse_table(self.t, self.error, self.phases)
+        out["metrics"] = self.metrics()
+        return out
 
     def plot(self, **kw: Any) -> Any:
         """Figure of tracking, error, estimate and torques (see :mod:`ftcarm.plots`)."""
@@ -129,6 +143,12 @@ def _reference_cached(
     t = np.arange(n_samples) * ts
     ref = joint_reference(arm, reference, t)
     return ref, (ref.q.min(axis=0), ref.q.max(axis=0))
+
+
+def torque_limits(scenario: Any) -> Array:
+    """The scenario's actuator torque limits per joint, inf where there are none."""
+    lim = getattr(scenario, "torque_limit", None)
+    return np.full(scenario.arm.n, np.inf) if lim is None else np.asarray(lim, dtype=float)
 
 
 def sample_count(duration: float, ts: float) -> int:
@@ -209,7 +229,8 @@ def _inputs(scenario: Any, controller: str) -> _Inputs:
     ctx = components.Context(n, q_range, sc.seed, ts)
     names = faults.instance_names(sc.faults)
     return _Inputs(
-        plant=PlantModel(stack_arms([arm_tuple(sc.plant_arm)]), fault_arrays, events),
+        plant=PlantModel(stack_arms([arm_tuple(sc.plant_arm)]), fault_arrays, events,
+                         torque_limits(sc)[None, :]),
         ctrl=ControllerModel(stack_arms([arm_tuple(nominal)]), comp.pack(params, ctx)[None, :],
                              comp.initial_state(params, ctx)[None, :]),
         sim=Settings(np.array([ts]), np.array([n_samples]), np.array([sim.substeps]),
@@ -364,8 +385,12 @@ def _result(sc: Any, controller: str, inp: _Inputs, out: Outputs, j: int) -> Sim
         signals=signals, state_final=out.state[j], success=st == _loop.OK,
         message=_message(controller, st, int(out.fail_k[j]), int(out.fail_joint[j]), inp),
         phases=sc.phases(), status=STATUS_TEXT[st], fault_active=out.faults[j, :k],
-        fault_names=inp.fault_names,
+        fault_names=inp.fault_names, torque_limit=_limit_or_none(inp.plant.tau_max[0]),
     )  # fmt: skip
+
+
+def _limit_or_none(tau_max: Array) -> Array | None:
+    return None if np.all(np.isinf(tau_max)) else np.array(tau_max)
 
 
 def _cat(arrays: list[Array]) -> Array:
@@ -406,7 +431,9 @@ def _stack_models(batch: list[_Inputs]) -> tuple[PlantModel, ControllerModel, Se
         FaultArrays(*(_cat([b.plant.faults[c][k] for b in batch]) for k in range(4)))
         for c in range(len(first.plant.faults))
     )
-    plant = PlantModel(arm, fa, _cat([b.plant.events for b in batch]))
+    plant = PlantModel(
+        arm, fa, _cat([b.plant.events for b in batch]), _cat([b.plant.tau_max for b in batch])
+    )
     ctrl = ControllerModel(nom, _cat([b.ctrl.params for b in batch]),
                            _cat([b.ctrl.state0 for b in batch]))  # fmt: skip
     sim = Settings(*(_cat([b.sim[k] for b in batch]) for k in range(5)))
@@ -474,7 +501,7 @@ def plant_stepper(arm: Arm | ArmModel, fault_list: Any = (), integrator: str = "
     on ``tau``, held over one Rosenbrock-W step of length ``h``."""
     kinds = faults.kinds_present(fault_list)
     fa, events = faults.pack(fault_list, arm.n, 1.0, kinds)
-    plant = PlantModel(stack_arms([arm_tuple(arm)]), fa, events)
+    plant = PlantModel(stack_arms([arm_tuple(arm)]), fa, events, np.full((1, arm.n), np.inf))
     st = _codegen.model_structure(arm)
     parts = _codegen.Parts(st, st, "ftcarm.controllers.smc", kinds, integrator, 1)
     kernel = _codegen.kernels(parts).plant_sample

@@ -48,12 +48,12 @@ from ._toml import Reader, builtin_names, expect_kind, is_file, parse, resolve
 from .errors import ConfigError
 from .faults import kinds_present
 from .feedback import Progress
-from .metrics import Phase
+from .metrics import WINDOW_KEYS, Phase, after_onsets, window_metrics
 from .reference import joint_reference
 from .scenario import Scenario, check_name, load_scenario
 from .simulator import SimResult, sample_count, simulate_batch
 
-FORMAT = 1  # of the spec hash and the part files; bump when either changes meaning
+FORMAT = 2  # of the spec hash and the part files; bump when either changes meaning
 MANIFEST = "manifest.json"
 RESULTS = "results.parquet"
 PART_PREFIX = "part-"
@@ -406,6 +406,11 @@ def status_of(result: SimResult) -> str:
     return result.status
 
 
+SWEEP_METRICS = (*WINDOW_KEYS[1:], "saturated")
+"""The per-joint metrics of a whole run in a sweep's table, besides its RMSE
+(:mod:`ftcarm.metrics`; ``saturated`` is 0 without torque limits)."""
+
+
 def columns(spec: SweepSpec) -> list[tuple[str, str]]:
     """``(name, type)`` of every result column, in order (docs/sweeps.md)."""
     n, P = spec.n_joints, spec.n_phases
@@ -415,6 +420,9 @@ def columns(spec: SweepSpec) -> list[tuple[str, str]]:
     cols += [(f"rmse_deg_{j + 1}", "float64") for j in range(n)]
     cols += [(f"rmse_deg_phase{p + 1}_j{j + 1}", "float64") for p in range(P) for j in range(n)]
     cols += [(f"phase{p + 1}_t0", "float64") for p in range(P)]
+    cols += [(f"{key}_{j + 1}", "float64") for key in SWEEP_METRICS for j in range(n)]
+    cols += [(f"{key}_fault{p + 1}_j{j + 1}", "float64") for key in ("peak_error_deg", "recovery_s")
+             for p in range(P - 1) for j in range(n)]  # fmt: skip
     cols += [("message", "string")]
     return cols
 
@@ -467,8 +475,38 @@ def run_chunk(spec: SweepSpec, runs: Sequence[int], threads: int | None = 1) -> 
                     rows[f"rmse_deg_phase{p + 1}_j{j + 1}"].append(per_phase[p][j])
             for p in range(P):
                 rows[f"phase{p + 1}_t0"].append(edges[p])
+            for key, values in _run_metrics(res, edges, ok=status == "ok", n=n).items():
+                for j in range(n):
+                    rows[f"{key}{j + 1}"].append(values[j])
             rows["message"].append(res.message)
     return pa.table(rows, schema=schema(spec))
+
+
+def _run_metrics(res: SimResult, edges: list[float], ok: bool, n: int) -> dict[str, Any]:
+    """A run's :data:`SWEEP_METRICS` and, after each inner phase edge (a fault kind's
+    onset), its peak error and recovery time, by column prefix (the joint number follows);
+    NaN for a failed run or an empty window, and for a recovery that did not happen."""
+    P = len(edges) - 1
+    after_keys = ("peak_error_deg", "recovery_s")
+    stems = [f"{k}_" for k in SWEEP_METRICS]
+    stems += [f"{k}_fault{p + 1}_j" for k in after_keys for p in range(P - 1)]
+    if not ok:
+        return {s: [np.nan] * n for s in stems}
+    lim = res.torque_limit
+    w = window_metrics(res.t, res.error, res.tau, np.full(n, np.inf) if lim is None else lim)
+    out: dict[str, Any] = {f"{k}_": w[k] for k in SWEEP_METRICS}
+    inner = edges[1:-1]
+    for p, t0 in enumerate(inner):
+        t1 = inner[p + 1] if p + 1 < len(inner) else np.inf
+        m = Phase(t0, t1, closed=not np.isfinite(t1)).mask(res.t)
+        if not m.any() or (p + 1 < len(inner) and not t1 > t0):
+            out[f"peak_error_deg_fault{p + 1}_j"] = out[f"recovery_s_fault{p + 1}_j"] = [np.nan] * n
+            continue
+        (after,) = after_onsets(res.t[m], res.error[m], [float(res.t[m][0])])
+        out[f"peak_error_deg_fault{p + 1}_j"] = after["peak_error_deg"]
+        rec = after["recovery_s"]
+        out[f"recovery_s_fault{p + 1}_j"] = [np.nan if r is None else r for r in rec]
+    return out
 
 
 def _rmse(res: SimResult, phases: list[Phase], ok: bool, n: int) -> tuple[Any, list[Any]]:

@@ -40,7 +40,7 @@ from ..arm import Arm
 from ..controllers import Controller
 from ..faults import level_values, snap_to_samples
 from ..reference import joint_reference
-from ..simulator import STATUS_TEXT, SimResult, sample_count
+from ..simulator import STATUS_TEXT, SimResult, sample_count, torque_limits
 from ..tree import ArmModel
 
 Array = np.ndarray
@@ -50,8 +50,9 @@ class Faults:
     """The scenario's fault instances, evaluated here in NumPy from each component's law
     (its ``FORCE`` or ``ACTUATOR``, called as plain Python): what acts at time ``t``."""
 
-    def __init__(self, faults: Any, n: int, ts: float) -> None:
+    def __init__(self, faults: Any, n: int, ts: float, tau_max: Any = None) -> None:
         self.n = n
+        self.tau_max = np.full(n, np.inf) if tau_max is None else np.asarray(tau_max, float)
         self.items = []
         for f in faults:
             comp = components.fault(f.kind)
@@ -80,7 +81,9 @@ class Faults:
         return f, slope
 
     def actuator(self, tau: Array) -> Array:
-        u = np.array(tau, dtype=float)
+        """The applied torque: ``tau`` clipped to the actuator limits, then the active
+        actuator faults."""
+        u = np.minimum(np.maximum(np.asarray(tau, dtype=float), -self.tau_max), self.tau_max)
         for _, effect, fn, lv, mask, _on, _end in self.active:
             if effect == "actuator":
                 for i in np.flatnonzero(mask):
@@ -180,7 +183,7 @@ def simulate_radau(
     N = sample_count(sim.duration, ts)
     n = sc.arm.n
     ref = joint_reference(sc.arm, sc.reference, np.arange(N) * ts)
-    faults = Faults(sc.faults, n, ts)
+    faults = Faults(sc.faults, n, ts, torque_limits(sc))
     q_range = (ref.q.min(axis=0), ref.q.max(axis=0))
     ctrl = Controller(sc.arm, sc.controllers[controller], ts, q_range=q_range, seed=sc.seed)
     ode = PlantODE(sc.plant_arm, faults)
