@@ -144,6 +144,36 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _compare(args: argparse.Namespace) -> int:
+    from . import compare, report
+    from .simulator import simulate
+
+    names = None
+    if args.controllers is not None:
+        names = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    sc = compare.comparison_scenario(args.scenario, names)
+    out = Path(args.out) if args.out else Path("results") / f"compare-{sc.name}"
+    files = _resolved_files(sc)
+    report.check_out(out, sc.controllers, not args.no_figures, [*files, *compare.FILES],
+                     compare.FIGURES)  # fmt: skip
+    _say(f"# scenario {sc.name!r} ({sc.source}): {len(sc.controllers)} controllers, "
+         "the same plant, reference and faults")  # fmt: skip
+    results = {name: simulate(sc, name, progress=True) for name in sc.controllers}
+    data, texts = compare.files(sc, results)
+    files.update(texts)
+    figures = None
+    if not args.no_figures:
+
+        def figures(tmp: Path) -> list[Path]:
+            return compare.write_figures(sc, results, data, tmp)
+
+    report.write_results(out, sc, results, figures, files, figure_names=compare.FIGURES)
+    written = report.output_names(sc.controllers, not args.no_figures, files, compare.FIGURES)
+    _say(texts["comparison.md"].split("## RMSE per joint")[0].rstrip(),
+         "", f"# wrote {out}/ ({', '.join(written)})")  # fmt: skip
+    return 0
+
+
 def _write_report(folder: str | Path) -> str:
     """Write folder/report.html (ftcarm.webreport); the line that says where and how big."""
     from .webreport import write_report
@@ -292,6 +322,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--report", action="store_true", help="also write report.html (docs/report.md)")
     p.set_defaults(func=_run)
+
+    p = sub.add_parser(
+        "compare", parents=[quiet], help="every controller on one scenario, side by side",
+        description="Run controllers on one scenario under the same faults and write "
+        "comparison.md, comparison.json and overlay figures (docs/comparison.md).",
+    )  # fmt: skip
+    p.add_argument("scenario", nargs="?", default="paper", help="built-in name or TOML path")
+    p.add_argument(
+        "--controllers",
+        help="comma-separated: the scenario's own controllers or registered ones "
+        "(`ftcarm controller list`); default: every registered controller",
+    )  # fmt: skip
+    p.add_argument("--out", help="results folder (default results/compare-<scenario>/)")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.set_defaults(func=_compare)
 
     p = sub.add_parser(
         "animate", parents=[quiet], help="the arm in 3D over a run, as a GIF or MP4",

@@ -211,6 +211,23 @@ def params_toml(params: Any, table: str) -> list[str]:
     return lines + subs
 
 
+def params_dict(params: Any) -> dict[str, Any]:
+    """``params`` as plain data by TOML key (sub-tables as dicts), as :func:`params_toml`
+    writes them: for JSON reports."""
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(params):
+        if "doc" not in f.metadata or not f.init:
+            continue
+        v = getattr(params, f.name)
+        if dataclasses.is_dataclass(v):
+            out[toml_key(f)] = params_dict(v)
+        elif isinstance(v, tuple):
+            out[toml_key(f)] = list(v)
+        elif not (v is None or (isinstance(v, float) and math.isinf(v))):
+            out[toml_key(f)] = v
+    return out
+
+
 def numeric_fields(obj: Any, prefix: str = "") -> dict[str, dataclasses.Field]:
     """The sweepable numeric fields of a parameter dataclass (a class, or an instance:
     then its absent sub-tables, e.g. plain SMC's ``rbf``, are left out) by dotted TOML
