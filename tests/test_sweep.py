@@ -438,3 +438,41 @@ def test_unreachable_scheduler_is_one_line(tmp_path):
     assert proc.stderr.splitlines()[-1].startswith("ftcarm: error: --scheduler: tcp://127.0.0.1:9")
     assert "Traceback" not in proc.stderr
     assert not (tmp_path / "o").exists()  # the cluster is reached before the folder is made
+
+
+def test_any_registered_controller_joins_a_sweep(tmp_path):
+    """A spec (or --controllers) may name registered controllers the base scenario lacks;
+    they run with their defaults, and an unknown name is refused naming the key."""
+    from ftcarm.controllers.pd_g import PDGParams
+
+    path = _spec(tmp_path, runs=2, extra='controllers = ["smc", "pd_g"]')
+    path = _rewrite(path, "k_scale = 1.0", "")  # pd_g has no k
+    spec = load_sweep(path)
+    assert spec.controllers == ("smc", "pd_g")
+    assert spec.base.controllers["pd_g"] == PDGParams()
+    assert load_sweep(path, ["pd_g", "smc_rbf"]).controllers == ("pd_g", "smc_rbf")
+    with pytest.raises(ConfigError) as info:
+        load_sweep(path, ["smc", "lqr"])
+    assert info.value.source == "--controllers" and "'lqr' is neither" in info.value.message
+    bad = _rewrite(path, '"pd_g"]', '"lqr"]')
+    with pytest.raises(ConfigError) as info:
+        load_sweep(bad)
+    assert info.value.key == "controllers[1]" and "registered controller" in info.value.message
+    table = run_sweep(spec, tmp_path / "out", progress=False)
+    assert table["controller"].to_pylist() == ["smc", "pd_g"] * 2
+    assert set(table["status"].to_pylist()) == {"ok"}
+    # the chattering index separates them: SMC switches, PD + G does not
+    tv = dict(zip(table["controller"].to_pylist(), table["tv_rate_1"].to_pylist(), strict=True))
+    assert tv["smc"] > 100 * tv["pd_g"]
+
+
+def test_wilson_intervals_by_hand():
+    from ftcarm.sweep_report import wilson
+
+    lo, hi = wilson(0, 10)  # the textbook value: [0, 0.2775]
+    assert lo == 0.0 and abs(hi - 0.2775) < 1e-4
+    lo, hi = wilson(5, 10)
+    assert abs(lo - 0.2366) < 1e-4 and abs(hi - 0.7634) < 1e-4
+    lo, hi = wilson(990, 1000)
+    assert 0.98 < lo < 0.99 < hi < 1.0
+    assert all(np.isnan(wilson(0, 0)))

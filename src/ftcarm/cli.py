@@ -252,7 +252,10 @@ def _sweep(args: argparse.Namespace) -> int:
     from .sweep import load_sweep, run_sweep
     from .sweep_report import terminal_summary
 
-    spec = load_sweep(args.spec)
+    names = None
+    if args.controllers is not None:
+        names = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    spec = load_sweep(args.spec, names)
     out = Path(args.out) if args.out else Path("results") / "sweeps" / spec.name
     table = run_sweep(
         spec, out, runs=args.runs, workers=args.workers, scheduler=args.scheduler,
@@ -376,6 +379,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("spec", help="built-in sweep name (paper-robustness) or TOML path")
     p.add_argument("--runs", type=int, help="number of runs (default: the spec's runs)")
+    p.add_argument(
+        "--controllers",
+        help="comma-separated, replacing the spec's list (the first is the baseline): the "
+        "scenario's controllers or registered ones, e.g. smc,smc_bl,sta",
+    )  # fmt: skip
     p.add_argument("--out", help="results folder (default results/sweeps/<name>/)")
     p.add_argument("--workers", type=int, help="local worker processes (default: every core)")
     p.add_argument("--scheduler", help="run on a dask.distributed cluster: tcp://host:8786")

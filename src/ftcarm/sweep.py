@@ -43,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-from . import feedback, limits, outdir, paths
+from . import components, feedback, limits, outdir, paths
 from ._toml import Reader, builtin_names, expect_kind, is_file, parse, resolve
 from .errors import ConfigError
 from .faults import kinds_present
@@ -163,13 +163,25 @@ def list_sweeps() -> list[str]:
     return builtin_names("sweeps")
 
 
-def load_sweep(name_or_path: str | Path) -> SweepSpec:
-    """Load a sweep spec by built-in name or from a TOML path; validated."""
+def load_sweep(name_or_path: str | Path, controllers: Sequence[str] | None = None) -> SweepSpec:
+    """Load a sweep spec by built-in name or from a TOML path; validated. ``controllers``
+    replaces the spec's list (``ftcarm sweep --controllers``; errors name that option)."""
     source, text = resolve(name_or_path, "sweeps")
     builtin = source.endswith("(built-in)")
     base_dir = None if builtin else Path(name_or_path).parent
     stem = str(name_or_path) if builtin else Path(name_or_path).stem
-    return sweep_from_dict(parse(source, text), source, base_dir, default_name=stem)
+    data = parse(source, text)
+    if controllers is not None:
+        if not controllers:
+            raise ConfigError("--controllers", "", "names no controller")
+        data = {**data, "controllers": list(controllers)}
+        try:
+            return sweep_from_dict(data, source, base_dir, default_name=stem)
+        except ConfigError as exc:
+            if exc.key.startswith("controllers"):
+                raise ConfigError("--controllers", "", exc.message) from None
+            raise
+    return sweep_from_dict(data, source, base_dir, default_name=stem)
 
 
 def sweep_from_dict(
@@ -180,7 +192,11 @@ def sweep_from_dict(
     name = top.string("name", default_name)
     check_name(top, "name", name)
     description = top.string("description", "")
-    base = _load_base(top.string("scenario"), base_dir, top)
+    scenario = top.string("scenario")
+    base = _load_base(scenario, base_dir, top)
+    extra = _registered_extras(top, base)
+    if extra:  # registered controllers the scenario lacks: their defaults or rule's gains
+        base = _load_base(scenario, base_dir, top, [*base.controllers, *extra])
     controllers = _controllers(top, base)
     runs = top.number("runs", integer=True, min=1)
     seed = top.number("seed", 0, integer=True, min=0)
@@ -221,15 +237,35 @@ def _sample_times(spec: SweepSpec) -> list[float]:
     return []
 
 
-def _load_base(name: str, base_dir: Path | None, top: Reader) -> Scenario:
+def _load_base(
+    name: str, base_dir: Path | None, top: Reader, controllers: list[str] | None = None
+) -> Scenario:
+    """The base scenario; with ``controllers``, with exactly those (the scenario's own
+    tables, or registered controllers at their defaults: :func:`comparison_scenario`)."""
+    from .compare import comparison_scenario
+
+    def load(target: str | Path) -> Scenario:
+        return load_scenario(target) if controllers is None else comparison_scenario(
+            target, controllers)  # fmt: skip
+
     try:
         if base_dir is not None and not Path(name).is_absolute() and is_file(base_dir / name):
-            return load_scenario(base_dir / name)
-        return load_scenario(name)
+            return load(base_dir / name)
+        return load(name)
     except ConfigError as exc:
         if exc.key:  # an error inside the scenario file names that file and its key
             raise
         raise top.error("scenario", f"{name!r}: {exc.message}") from None
+
+
+def _registered_extras(top: Reader, base: Scenario) -> list[str]:
+    """The names of ``controllers`` that the base scenario lacks but the registry has."""
+    value = top.table.get("controllers")
+    if not isinstance(value, list):
+        return []
+    names = [v for v in value if isinstance(v, str)]
+    return [c for c in dict.fromkeys(names) if c not in base.controllers
+            and c in components.CONTROLLERS]  # fmt: skip
 
 
 def _controllers(top: Reader, base: Scenario) -> tuple[str, ...]:
@@ -239,7 +275,8 @@ def _controllers(top: Reader, base: Scenario) -> tuple[str, ...]:
     for i, c in enumerate(value):
         if c not in base.controllers:
             known = ", ".join(base.controllers)
-            msg = f"{c!r} is not in scenario {base.name!r} ({known})"
+            msg = (f"{c!r} is neither in scenario {base.name!r} ({known}) nor a registered "
+                   f"controller ({', '.join(components.CONTROLLERS)})")  # fmt: skip
             raise top.error(f"controllers[{i}]", msg)
     if len(set(value)) != len(value):
         raise top.error("controllers", "names a controller twice")

@@ -58,6 +58,23 @@ Without it, two controllers that are equal up to rounding (before any fault) wou
 "win" half the runs each by chance."""
 
 
+CONFIDENCE_Z = 1.959963984540054
+"""z of the 95 % two-sided intervals of the win shares (Wilson score intervals)."""
+
+
+def wilson(wins: int, n: int, z: float = CONFIDENCE_Z) -> tuple[float, float]:
+    """The Wilson score interval of a share ``wins / n`` (Wilson 1927; Agresti & Coull
+    1998): unlike the normal approximation it stays inside [0, 1] and keeps its coverage
+    at shares near 0 or 1, which win rates often are. NaNs for ``n = 0``."""
+    if n <= 0:
+        return (float("nan"), float("nan"))
+    p = wins / n
+    z2 = z * z
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = z * np.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
+    return (float(max(0.0, centre - half)), float(min(1.0, centre + half)))
+
+
 def win_rates(
     table: Any, challenger: str, baseline: str, columns: list[str], tol: float = WIN_TOLERANCE
 ) -> dict[str, Any]:
@@ -66,8 +83,9 @@ def win_rates(
 
     Per column, and for all columns at once (a win on every one). A run that
     did not finish counts as an infinite RMSE; runs where both failed are left
-    out. Returns ``{"n": pairs, "per_column": [share...], "ties_per_column":
-    [share...], "all": share, "tolerance": tol}``.
+    out. Returns ``{"n": pairs, "per_column": [share...], "ci_per_column": [(lo, hi)...]
+    (95 % Wilson intervals of the win shares), "ties_per_column": [share...], "all": share,
+    "ci_all": (lo, hi), "tolerance": tol}``.
     """
     runs_c, st_c = by_run(table, challenger, "status")
     runs_b, st_b = by_run(table, baseline, "status")
@@ -88,13 +106,25 @@ def win_rates(
     n = int(keep.sum())
     if n == 0 or not wins:
         nan = [np.nan] * len(columns)
-        return {"n": n, "per_column": nan, "ties_per_column": nan, "all": np.nan, "tolerance": tol}
+        return {"n": n, "per_column": nan, "ci_per_column": [(np.nan, np.nan)] * len(columns),
+                "ties_per_column": nan, "all": np.nan, "ci_all": (np.nan, np.nan),
+                "tolerance": tol}  # fmt: skip
     w = np.array(wins)
+    every = w.all(axis=0)
     return {
         "n": n, "per_column": w.mean(axis=1).tolist(),
+        "ci_per_column": [wilson(int(row.sum()), n) for row in w],
         "ties_per_column": np.array(ties).mean(axis=1).tolist(),
-        "all": float(w.all(axis=0).mean()), "tolerance": tol,
+        "all": float(every.mean()), "ci_all": wilson(int(every.sum()), n), "tolerance": tol,
     }  # fmt: skip
+
+
+def _ci(ci: tuple[float, float]) -> str:
+    """``[lo–hi]`` in per cent."""
+    lo, hi = ci
+    if not (np.isfinite(lo) and np.isfinite(hi)):
+        return ""
+    return f"[{100 * lo:.0f}–{100 * hi:.0f}]"
 
 
 def _md_table(head: list[str], rows: list[list[str]]) -> str:
@@ -186,8 +216,9 @@ def summary_markdown(spec: SweepSpec, table: Any, out_dir: Path | None = None) -
         out += [
             f"Share of runs in which {display(c)} has the lower RMSE than {display(baseline)} "
             f"by more than {WIN_TOLERANCE:.0%} of it, per joint (in brackets: the share within "
-            f"{WIN_TOLERANCE:.0%} of each other, ties), and on all joints at once. A run that "
-            "did not finish counts as an infinite RMSE; runs where both failed are left out.",
+            f"{WIN_TOLERANCE:.0%} of each other, ties), and on all joints at once; under each "
+            "share its 95 % Wilson confidence interval. A run that did not finish counts as "
+            "an infinite RMSE; runs where both failed are left out.",
             "",
         ]
         windows = [("whole run", [f"rmse_deg_{j + 1}" for j in range(n)])]
@@ -199,11 +230,9 @@ def summary_markdown(spec: SweepSpec, table: Any, out_dir: Path | None = None) -
         rows = []
         for label, cols in windows:
             w = win_rates(table, c, baseline, cols)
-            per = [
-                f"{_pct(x)} ({_pct(t)})"
-                for x, t in zip(w["per_column"], w["ties_per_column"], strict=True)
-            ]
-            rows.append([label, str(w["n"]), *per, _pct(w["all"])])
+            cols3 = zip(w["per_column"], w["ties_per_column"], w["ci_per_column"], strict=True)
+            per = [f"{_pct(x)} ({_pct(t)}) {_ci(ci)}" for x, t, ci in cols3]
+            rows.append([label, str(w["n"]), *per, f"{_pct(w['all'])} {_ci(w['ci_all'])}"])
         head = ["window", "runs", *(f"J{j + 1}" for j in range(n)), "all joints"]
         out += [_md_table(head, rows), ""]
 
@@ -301,7 +330,8 @@ def terminal_summary(spec: SweepSpec, table: Any, out_dir: Path) -> str:
     baseline = spec.controllers[0]
     for c in spec.controllers[1:]:
         w = win_rates(table, c, baseline, [f"rmse_deg_{j + 1}" for j in range(n)])
-        per = ", ".join(f"J{j + 1} {_pct(x)}" for j, x in enumerate(w["per_column"]))
+        pairs = enumerate(zip(w["per_column"], w["ci_per_column"], strict=True))
+        per = ", ".join(f"J{j + 1} {_pct(x)} {_ci(ci)}" for j, (x, ci) in pairs)
         lines.append(
             f"# {display(c)} beats {display(baseline)} (RMSE lower by > {WIN_TOLERANCE:.0%}, "
             "paired by run): "
