@@ -48,6 +48,7 @@ CONTROLLERS: dict[str, str] = {
     "smc_rbf": "ftcarm.controllers.smc_rbf",
     "pd_g": "ftcarm.controllers.pd_g",
     "ctc": "ftcarm.controllers.ctc",
+    "smc_bl": "ftcarm.controllers.smc_bl",
 }
 """Controller components by name: the module that defines each."""
 

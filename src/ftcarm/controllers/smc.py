@@ -8,7 +8,9 @@ Eqs. (10), (13)-(15) of the paper (docs/paper.md §3), with ``e = q - qd``::
 ``C`` is the Christoffel-form Coriolis matrix of the nominal arm; ``sign(0) = 0``. Plain
 SMC has ``D̂ = 0``; :mod:`ftcarm.controllers.smc_rbf` adds the RBF estimate
 ``D̂ = Ŵᵀ H(q, qd)`` with the same compiled law (this module's :func:`step` with m > 0
-neurons). Discrete: τ is computed at each sample from the measured state and held.
+neurons), and :mod:`ftcarm.controllers.smc_bl` replaces ``sign(s)`` by ``sat(s/φ)`` with
+it too (a packed boundary layer φ > 0; smc and smc_rbf pack φ = 0, which is ``sign(s)``
+exactly). Discrete: τ is computed at each sample from the measured state and held.
 """
 
 from __future__ import annotations
@@ -117,15 +119,23 @@ def rbf_centers(rbf: RBFParams, n: int, q_range: tuple | None, seed: int) -> np.
 
 
 def pack(params: SMCParams, ctx: Context) -> np.ndarray:
-    """``[λ, k, η (n each), b, Δ, ρ, law sign, μ1, μ2 ((n, m) each, one column per neuron)]``."""
-    n, rbf = ctx.n, params.rbf
+    """``[λ, k, η, φ (n each), b, Δ, ρ, law sign, μ1, μ2 ((n, m) each, one column per
+    neuron)]`` (:func:`pack_law`), with the boundary layer φ = 0: ``sign(s)``."""
+    return pack_law(params.lam, params.k, params.eta, np.zeros(ctx.n), params.rbf, ctx)
+
+
+def pack_law(lam: Any, k: Any, eta: Any, phi: Any, rbf: RBFParams | None,
+             ctx: Context) -> np.ndarray:  # fmt: skip
+    """The parameters :func:`step` reads: gains and boundary layer φ (n each; φ_i = 0 is
+    ``sign(s_i)``), then the network's (none for ``rbf=None``)."""
+    n = ctx.n
     if rbf is None:
         head = [1.0, 0.0, 0.0, 1.0]
         mu = np.zeros((0, 2 * n))
     else:
         head = [rbf.width, rbf.gain, rbf.leakage, LAWS[rbf.law]]
         mu = rbf_centers(rbf, n, ctx.q_range, ctx.seed)
-    return np.concatenate([params.lam, params.k, params.eta, head,
+    return np.concatenate([lam, k, eta, phi, head,
                            mu[:, :n].T.ravel(), mu[:, n:].T.ravel()]).astype(float)  # fmt: skip
 
 
@@ -174,9 +184,10 @@ def rbf_hidden(q, qd, mu1, mu2, width, H):
 def step(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, w):
     """One sample of SMC (eqs. 10, 13-15) plus the RBF estimate (eqs. 6-9, 21).
 
-    ``u = M(q)(ddqd - lam de) + C(q, dq)(dqd - lam e) - k s + G(q) - eta sign(s) + W^T H``
-    with ``e = q - qd``, ``s = de + lam e``. Plain SMC is this with zero
-    neurons, so ``D̂ = 0``. Adaptation, forward Euler over ``ts``:
+    ``u = M(q)(ddqd - lam de) + C(q, dq)(dqd - lam e) - k s + G(q) - eta sw(s) + W^T H``
+    with ``e = q - qd``, ``s = de + lam e``, ``sw(s_i) = sign(s_i)`` for a packed
+    ``phi_i = 0`` (smc, smc_rbf) and ``sat(s_i / phi_i)`` for ``phi_i > 0`` (smc_bl).
+    Plain SMC is this with zero neurons, so ``D̂ = 0``. Adaptation, forward Euler over ``ts``:
     ``W_next = W - ts gain (law_sign H s^T + leak |s| W)``; ``law_sign = +1`` is
     the Lyapunov-consistent law of docs/paper.md §3.4, ``-1`` the sign printed as eq. (9).
     Signals: ``signals[0]`` = D̂, ``signals[1]`` = s.
@@ -186,11 +197,12 @@ def step(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, w):
     lam = p[0:n]
     kgain = p[n : 2 * n]
     eta = p[2 * n : 3 * n]
-    width = p[3 * n]
-    gain = p[3 * n + 1]
-    leak = p[3 * n + 2]
-    law_sign = p[3 * n + 3]
-    o = 3 * n + 4
+    phi = p[3 * n : 4 * n]
+    width = p[4 * n]
+    gain = p[4 * n + 1]
+    leak = p[4 * n + 2]
+    law_sign = p[4 * n + 3]
+    o = 4 * n + 4
     mu1 = p[o : o + n * m].reshape((n, m))
     mu2 = p[o + n * m : o + 2 * n * m].reshape((n, m))
     W = x.reshape((m, n))
@@ -216,7 +228,13 @@ def step(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, w):
         for j in range(n):
             acc += M[i, j] * a[j] + C[i, j] * v[j]
         sg = 0.0
-        if s[i] > 0.0:
+        if phi[i] > 0.0:  # boundary layer: sat(s / phi)
+            sg = s[i] / phi[i]
+            if sg > 1.0:
+                sg = 1.0
+            elif sg < -1.0:
+                sg = -1.0
+        elif s[i] > 0.0:  # phi = 0: sign(s), sign(0) = 0
             sg = 1.0
         elif s[i] < 0.0:
             sg = -1.0
