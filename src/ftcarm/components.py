@@ -49,6 +49,7 @@ CONTROLLERS: dict[str, str] = {
     "pd_g": "ftcarm.controllers.pd_g",
     "ctc": "ftcarm.controllers.ctc",
     "smc_bl": "ftcarm.controllers.smc_bl",
+    "sta": "ftcarm.controllers.sta",
 }
 """Controller components by name: the module that defines each."""
 
