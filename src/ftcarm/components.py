@@ -47,6 +47,9 @@ CONTROLLERS: dict[str, str] = {
     "smc": "ftcarm.controllers.smc",
     "smc_rbf": "ftcarm.controllers.smc_rbf",
     "pd_g": "ftcarm.controllers.pd_g",
+    "ctc": "ftcarm.controllers.ctc",
+    "smc_bl": "ftcarm.controllers.smc_bl",
+    "sta": "ftcarm.controllers.sta",
 }
 """Controller components by name: the module that defines each."""
 
