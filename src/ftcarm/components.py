@@ -47,6 +47,7 @@ CONTROLLERS: dict[str, str] = {
     "smc": "ftcarm.controllers.smc",
     "smc_rbf": "ftcarm.controllers.smc_rbf",
     "pd_g": "ftcarm.controllers.pd_g",
+    "eso": "ftcarm.controllers.eso",
 }
 """Controller components by name: the module that defines each."""
 
