@@ -48,6 +48,7 @@ CONTROLLERS: dict[str, str] = {
     "smc_rbf": "ftcarm.controllers.smc_rbf",
     "pd_g": "ftcarm.controllers.pd_g",
     "eso": "ftcarm.controllers.eso",
+    "tde": "ftcarm.controllers.tde",
 }
 """Controller components by name: the module that defines each."""
 
