@@ -50,6 +50,8 @@ CONTROLLERS: dict[str, str] = {
     "ctc": "ftcarm.controllers.ctc",
     "smc_bl": "ftcarm.controllers.smc_bl",
     "sta": "ftcarm.controllers.sta",
+    "eso": "ftcarm.controllers.eso",
+    "tde": "ftcarm.controllers.tde",
 }
 """Controller components by name: the module that defines each."""
 
