@@ -174,6 +174,31 @@ def _compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _tune(args: argparse.Namespace) -> int:
+    from . import tune
+    from .compare import comparison_scenario
+
+    weights = tune.parse_objective(args.objective)
+    sc = comparison_scenario(args.scenario, [args.controller])
+    spec = args.sweep
+    if spec is None and sc.name == "paper":
+        spec = "paper-robustness"
+    elif spec == "none":
+        spec = None
+    out = Path(args.out) if args.out else Path("results") / f"tune-{sc.name}-{args.controller}"
+    res = tune.tune(sc, args.controller, out, trials=args.trials, draws=args.draws, spec=spec,
+                    weights=weights, seed=args.seed, fresh=args.fresh,
+                    progress=not args.quiet)  # fmt: skip
+    scales = ", ".join(f"{k} x{v:.3g}" for k, v in res.best_scales.items())
+    _say(
+        f"# tuned {args.controller} on {sc.name!r}: {res.trials} trials, objective "
+        f"{res.default_cost:.5g} untuned -> {res.best_cost:.5g} ({scales})",
+        (out / "tuned.toml").read_text().rstrip(),
+        f"# wrote {out}/ ({', '.join(tune.OUTPUTS)})",
+    )
+    return 0
+
+
 def _write_report(folder: str | Path) -> str:
     """Write folder/report.html (ftcarm.webreport); the line that says where and how big."""
     from .webreport import write_report
@@ -340,6 +365,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="results folder (default results/compare-<scenario>/)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.set_defaults(func=_compare)
+
+    p = sub.add_parser(
+        "tune", parents=[quiet], help="tune a controller's gains with Optuna",
+        description="Tune one controller's gains (one multiplier per gain field) with Optuna "
+        "against a stated objective over fault draws independent of the evaluation sweep's "
+        "(docs/comparison.md). Resumable: the study lives in the output folder.",
+    )  # fmt: skip
+    p.add_argument("scenario", nargs="?", default="paper", help="built-in name or TOML path")
+    p.add_argument("--controller", required=True, help="the scenario's or a registered one")
+    p.add_argument("--trials", type=int, default=40, help="trials in all (default 40)")
+    p.add_argument("--draws", type=int, default=8, help="fault draws per trial (default 8)")
+    p.add_argument(
+        "--sweep",
+        help="sweep spec whose distributions give the draws (default paper-robustness for "
+        "the paper scenario; 'none': the scenario itself)",
+    )  # fmt: skip
+    p.add_argument(
+        "--objective",
+        help="weights by metric, e.g. rmse_deg=1,tv_rate=1e-4 (the default); docs/metrics.md",
+    )  # fmt: skip
+    p.add_argument("--seed", type=int, default=0, help="the sampler's seed (default 0)")
+    p.add_argument("--out", help="folder (default results/tune-<scenario>-<controller>/)")
+    p.add_argument("--fresh", action="store_true", help="discard a study of other settings")
+    p.set_defaults(func=_tune)
 
     p = sub.add_parser(
         "animate", parents=[quiet], help="the arm in 3D over a run, as a GIF or MP4",

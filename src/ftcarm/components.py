@@ -111,6 +111,7 @@ def param(
     choices: tuple[str, ...] | None = None,
     sweep: bool = True,
     joint_list: bool = False,
+    tune: bool = True,
 ) -> Any:
     """A parameter field: ``default``, a one-line ``doc``, and what the TOML reader checks.
 
@@ -118,11 +119,12 @@ def param(
     a tuple with one value per joint (a scalar in TOML is broadcast). A field whose
     default is a dataclass instance is a sub-table; ``None`` there means "absent".
     ``sweep=False``: not a sweep parameter (e.g. a count that changes array sizes).
-    ``joint_list``: a list of joint numbers from 1 (``None``: every joint).
+    ``joint_list``: a list of joint numbers from 1 (``None``: every joint). ``tune=False``:
+    not a gain ``ftcarm tune`` scales (:func:`ftcarm.tune.tunable`).
     """
     meta = dict(doc=doc, unit=unit, key=key, per_joint=per_joint, min=min, max=max,
                 positive=positive, integer=integer, choices=choices, sweep=sweep,
-                joint_list=joint_list)  # fmt: skip
+                joint_list=joint_list, tune=tune)  # fmt: skip
     if default is dataclasses.MISSING:
         return field(metadata=meta)
     if isinstance(default, (list, dict)) or dataclasses.is_dataclass(default):

@@ -53,7 +53,7 @@ class RBFParams:
     center_value: float = param(0.5, "value of every centre component, centers = 'paper'",
                                 unit="rad")  # fmt: skip
     spread: float = param(0.3, "margin beyond the reference's joint range, 'grid' and 'lhs'",
-                          unit="rad", min=0.0)  # fmt: skip
+                          unit="rad", min=0.0, tune=False)  # fmt: skip
 
 
 @dataclass(frozen=True)
