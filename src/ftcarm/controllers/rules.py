@@ -21,6 +21,12 @@ and ``RULE_KEYS`` (the keys it sets) in its own module; per joint i (Ts the samp
 ``smc_rbf`` as ``smc``, and the network of Table 1 with the adaptation gain
             ``Δ = min(0.4, ω² min_i m_i / neurons)``, which keeps the estimate's
             integral loop (``D̂' ≈ -Δ m h² s``, ``h ≤ 1``) below ω on the lightest joint
+``ctc``     ``Kp = ω²``, ``Kd = 2 ω`` (acceleration units: the inertia is in M(q))
+``smc_bl``  as ``smc``, and the layer ``φ_i = ρ η_i Ts / m_i`` (= 0.5 rad/s · ρ)
+``sta``     ``λ = ω``, Levant's ``k1 = 1.5 √L``, ``k2 = 1.1 L`` for ``L = 0.5 rad/s · ω / Ts``
+``eso``     ``Kp = ω²``, ``Kd = 2 ω``, observer bandwidth ``ω_o = min(5 ω, 1 / Ts)``
+``tde``     ``Kp = ω²``, ``Kd = 2 ω``, ``M̄_i = m_i / ρ`` (diverges on the Panda: the lower
+            stability limit of M⁻¹M̄ is not checked; docs/controllers.md)
 ==========  =====================================================================
 
 A scenario says which gains were derived (``ftcarm scenario show``, the written
