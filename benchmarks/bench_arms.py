@@ -71,7 +71,7 @@ from bench_sim import baseline_control, baseline_faults, baseline_run, robustnes
 from bench_tree import cpu_name
 
 from ftcarm import simulator
-from ftcarm.controllers import LAWS, rbf_centers
+from ftcarm.controllers import LAWS, make_controller, rbf_centers
 from ftcarm.metrics import rmse
 from ftcarm.reference import joint_reference
 from ftcarm.scenario import Scenario, load_scenario
@@ -147,7 +147,16 @@ def lean_baseline(sc: Scenario, controller: str, duration: float, h: float = 1e-
     b, c, psi, alpha = fa.b[P], fa.c[P], fa.psi[P], fa.alpha[P]
     params = sc.controllers[controller]
     pdg = params.kind == "pd_g"
-    if pdg:
+    generic = params.kind not in ("smc", "smc_rbf", "pd_g")
+    lim = simulator.torque_limits(sc)[P]
+    if generic:  # no NumPy law here: ftcarm's compiled step (faster than NumPy: a lower bound)
+        assert np.array_equal(P, np.arange(n)), "the generic controller needs the model's order"
+        n_full = simulator.sample_count(sc.simulation.duration, ts)
+        q_range = simulator._reference_cached(sc.arm, sc.reference, ts, n_full)[1]
+        ctrl = make_controller(params.kind, sc.arm, params, ts, q_range=q_range, seed=sc.seed)
+        x = ctrl.initial_state()
+        gains, net, W = None, None, None
+    elif pdg:
         kp, kd = np.asarray(params.kp, dtype=float)[P], np.asarray(params.kd, dtype=float)[P]
         gains, net, W = None, None, None
     else:
@@ -178,11 +187,14 @@ def lean_baseline(sc: Scenario, controller: str, duration: float, h: float = 1e-
         if k == n_samples - 1:
             break
         # controller at t_k on the nominal arm's Pinocchio M, C, G; held over [t_k, t_k + Ts)
-        if pdg:
+        if generic:
+            tau, x, _ = ctrl.step(k * ts, q, v, (qr[k], dqr[k], ddqr[k]), x)
+        elif pdg:
             G = pin.computeGeneralizedGravity(nm, nd, q)
             tau = kp * (qr[k] - q) + kd * (dqr[k] - v) + G
         else:
             tau, W = baseline_control(pin, nm, nd, gains, net, ts, q, v, qr[k], dqr[k], ddqr[k], W)
+        tau = np.minimum(np.maximum(tau, -lim), lim)  # the drives' limits ([plant] torque_limit)
         tk = k * ts
         fric_on = fa.fric_onset <= tk < fa.fric_end
         tau_eff = alpha * tau if fa.eff_onset <= tk < fa.eff_end else tau
@@ -349,6 +361,11 @@ def main(argv: list[str] | None = None) -> int:
         "--no-fresh-install", action="store_true", help="skip the fresh-NUMBA_CACHE_DIR runs in (4)"
     )
     ap.add_argument("--json", help="also write every number to this JSON file")
+    ap.add_argument(
+        "--all-controllers", action="store_true",
+        help="every registered controller on each arm's scenario (ftcarm compare's set), "
+        "not only the scenario's own",
+    )  # fmt: skip
     args = ap.parse_args(argv)
     if args.lanes <= 0:
         ap.error("--lanes must be > 0")
@@ -385,7 +402,12 @@ def main(argv: list[str] | None = None) -> int:
         "processes share these cores: in-process times are best-of)"
     )
     print(f"# FTCARM_CACHE_DIR={os.environ.get('FTCARM_CACHE_DIR', '(default)')}")
-    scs = {arm: load_scenario(ARMS[arm]) for arm in args.arms}
+    if args.all_controllers:
+        from ftcarm.compare import comparison_scenario
+
+        scs = {arm: comparison_scenario(ARMS[arm], None) for arm in args.arms}
+    else:
+        scs = {arm: load_scenario(ARMS[arm]) for arm in args.arms}
 
     # ---- warm-up: every module this process runs (compiled, or loaded from the cache)
     t0 = time.perf_counter()
@@ -465,7 +487,7 @@ def main(argv: list[str] | None = None) -> int:
             )
         report["arms"][arm] = {"scenario": sc.name, "n": sc.arm.n, "runs": rows}
         if arm == "paper":  # the Newton baseline docs/performance.md's ratios are against
-            for c in sc.controllers:
+            for c in (c for c in sc.controllers if sc.controllers[c].kind in ("smc", "smc_rbf")):
                 nb = baseline_run(sc, c, base_duration)
                 n30 = nb.wall_s * T / base_duration
                 rows[c]["bench_sim_newton_baseline_s"] = n30
@@ -474,6 +496,30 @@ def main(argv: list[str] | None = None) -> int:
                     f"Newton on the implicit friction, {nb.newton_iterations:.2f} solves per "
                     f"step): {n30:.3f} s, {n30 / rows[c]['simulate_s']:.1f}x"
                 )
+
+    # ---- (2b) the controller step from Python
+    print()
+    print("## (2b) one controller step from Python (Controller.step: the compiled law and its "
+          "nominal terms, array checks included), best of 5 x 2000 calls, µs")  # fmt: skip
+    for arm, sc in scs.items():
+        ts = sc.simulation.sample_time
+        n_full = simulator.sample_count(sc.simulation.duration, ts)
+        q_range = simulator._reference_cached(sc.arm, sc.reference, ts, n_full)[1]
+        ref = joint_reference(sc.arm, sc.reference, np.array([1.0]))
+        cells = []
+        for c, params in sc.controllers.items():
+            ctrl = make_controller(params.kind, sc.arm, params, ts, q_range=q_range, seed=sc.seed)
+            x0 = ctrl.initial_state()
+            args3 = (ref.q[0] + 0.01, ref.dq[0], (ref.q[0], ref.dq[0], ref.ddq[0]))
+
+            def calls(ctrl=ctrl, x0=x0, a=args3) -> None:
+                for _ in range(2000):
+                    ctrl.step(1.0, a[0], a[1], a[2], x0)
+
+            us = best_of(calls, 5) / 2000 * 1e6
+            report["arms"][arm]["runs"].setdefault(c, {})["python_step_us"] = us
+            cells.append(f"{c} {us:.2f}")
+        print(f"  {arm:6s} " + ", ".join(cells))
 
     # ---- (3)
     print()

@@ -84,3 +84,22 @@ def test_bad_input_is_one_line_and_nothing_is_written(tmp_path, capsys):
     assert "comparison.md" in err and "not written by ftcarm" in err
     assert (out / "comparison.md").read_text() == "my notes"
     assert sorted(p.name for p in out.iterdir()) == ["comparison.md"]
+
+
+@pytest.mark.parametrize(
+    ("edit", "words"),
+    [
+        ({"[controllers.smc]": '[controllers.x]\ntype = "lqr"\n\n[controllers.smc]'},
+         "controllers.x.type: must be one of"),
+        ({"[controllers.smc]": '[controllers.x]\ntype = "ctc"\nkp = [1, 2]\n\n[controllers.smc]'},
+         "controllers.x.kp: expected 4 numbers"),
+        ({"[plant]\n": "[plant]\ntorque_limit = 0\n"}, "plant.torque_limit: must be > 0"),
+    ],
+)  # fmt: skip
+def test_bad_scenarios_are_one_line_exit_2(tmp_path, capsys, edit, words):
+    path = _short(tmp_path, edit)
+    for cmd in (["run", str(path)], ["compare", str(path), "--controllers", "smc"]):
+        assert main([*cmd, "--out", str(tmp_path / "o"), "-q"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and words in err[0] and str(path) in err[0], err
+    assert not (tmp_path / "o").exists()

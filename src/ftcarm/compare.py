@@ -53,6 +53,7 @@ def comparison_scenario(name_or_path: str | Path, controllers: Sequence[str] | N
     source, text = resolve(name_or_path, "scenarios")
     base = Path(name_or_path).parent if not source.endswith("(built-in)") else None
     data = parse(source, text)
+    scenario_from_dict(data, source, base)  # the file as written must be valid, every table
     own = data.get("controllers", {})
     own = own if isinstance(own, dict) else {}
     names = list(components.CONTROLLERS) if controllers is None else list(controllers)

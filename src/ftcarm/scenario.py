@@ -285,6 +285,8 @@ def _torque_limit(r: Reader, arm: Arm | ArmModel) -> tuple[float, ...] | None:
         return tuple(float(x) for x in effort)
     if not isinstance(value, (int, float, list)) or isinstance(value, bool):
         raise r.error("torque_limit", f"expected {TORQUE_LIMIT_HELP}; got {type(value).__name__}")
+    if not isinstance(value, list):
+        return (r.number("torque_limit", positive=True),) * arm.n
     return tuple(r.vector("torque_limit", arm.n, positive=True))
 
 
