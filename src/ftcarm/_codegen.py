@@ -492,70 +492,122 @@ def make_nominal_workspace():
 }
 
 
-def faults_source(kinds: tuple[str, ...]) -> str:
-    """The fault hooks for the kinds present, unrolled over the kinds: ``fault_instances``,
-    ``fault_activity``, ``fault_force`` (the sum of the force kinds and its q̇-slope) and
-    ``fault_actuator`` (the actuator kinds applied in order)."""
+LAW_NAMES = {"force": "FORCE", "actuator": "ACTUATOR", "command": "COMMAND", "sensor": "SENSOR"}
+"""The compiled law a fault component of each ``EFFECT`` defines."""
+
+
+def fault_law(comp: types.ModuleType) -> Any:
+    """A fault component's compiled law (its ``FORCE``, ``ACTUATOR``, ``COMMAND`` or
+    ``SENSOR``)."""
+    return getattr(comp, LAW_NAMES[comp.EFFECT])
+
+
+def fault_state_size(kinds: tuple[str, ...]) -> int:
+    """Floats of state per fault instance and joint: the largest ``STATE`` of the kinds
+    (at least 1, so that the state array is never empty)."""
     from . import components
 
-    effect = {k: components.fault(k).EFFECT for k in kinds}
+    return max([1, *(getattr(components.fault(k), "STATE", 0) for k in kinds)])
+
+
+def faults_source(kinds: tuple[str, ...]) -> str:
+    """The fault hooks for the kinds present, unrolled over the kinds (docs/components.md):
+
+    - ``fault_instances(faults)``, ``fault_activity(plant, b, t, act, ln)``;
+    - ``fault_force(faults, b, act, ln, r, q, dq) -> (f, slope)``: the sum of the force kinds;
+    - ``fault_actuator(faults, b, act, ln, r, tau, fst)``: the actuator kinds in order, on
+      what the drive delivers (called at every hold segment: a stateful one must be
+      idempotent within a sample);
+    - ``fault_command(faults, b, act, ln, r, tau, fst)``: the command kinds, once per
+      sample, on the controller's output before the drive;
+    - ``fault_sensor(faults, b, act, ln, r, q, dq, k, fst) -> (q, dq)``: the sensor kinds,
+      once per sample, on what the controller measures.
+
+    A stateless kind's law runs only while an instance is active; a stateful one
+    (``STATE > 0`` floats per joint in ``fst[ln, g, r]``) runs at every sample on its
+    joints, with ``active`` as an argument, so that it can keep its memory.
+    """
+    from . import components
+
+    comps = {k: components.fault(k) for k in kinds}
+    effect = {k: comps[k].EFFECT for k in kinds}
+    state = {k: getattr(comps[k], "STATE", 0) for k in kinds}
+    for k in kinds:
+        if effect[k] == "force" and state[k]:
+            raise ValueError(f"fault kind {k!r}: a force law has no state (STATE = 0)")
     ind = "\n    "
 
-    def over(kinds_: list[tuple[int, str]], body: list[str]) -> list[str]:
+    def over(which: str, stateless: list[str], stateful: list[str]) -> list[str]:
         out = ["g = 0"]
         for c, k in enumerate(kinds):
             out.append(f"fs = faults[{c}]")
-            if (c, k) in kinds_:
-                out += ["for j in range(fs.onset.shape[1]):"] + ["    " + b for b in body]
+            if effect[k] == which:
+                name = f"{k}_{which}"
+                body = stateful if state[k] else stateless
+                out += ["for j in range(fs.onset.shape[1]):"]
+                out += ["    " + b.replace("LAW", name) for b in body]
             out.append("g += fs.onset.shape[1]")
         return out
 
-    forces = [(c, k) for c, k in enumerate(kinds) if effect[k] == "force"]
-    acts = [(c, k) for c, k in enumerate(kinds) if effect[k] == "actuator"]
     count = " + ".join(f"faults[{c}].onset.shape[1]" for c in range(len(kinds))) or "0"
     act = ["g = 0"]
     for c in range(len(kinds)):
         act += [f"fs = plant.faults[{c}]", "for j in range(fs.onset.shape[1]):",
                 "    act[ln, g] = fs.onset[b, j] <= t < fs.end[b, j]", "    g += 1"]  # fmt: skip
-    force_body = over(forces, [
+    force_body = over("force", [
         "if act[ln, g + j] and fs.mask[b, j, r]:",
-        "    fj, sj = FORCE_FN(fs.levels[b, j, r], q, dq)",
+        "    fj, sj = LAW(fs.levels[b, j, r], q, dq)",
         "    f += fj",
         "    s += sj",
-    ])  # fmt: skip
-    act_body = over(acts, [
+    ], [])  # fmt: skip
+    act_body = over("actuator", [
         "if act[ln, g + j] and fs.mask[b, j, r]:",
-        "    u = ACT_FN(fs.levels[b, j, r], u)",
+        "    u = LAW(fs.levels[b, j, r], u)",
+    ], [
+        "if fs.mask[b, j, r]:",
+        "    u = LAW(fs.levels[b, j, r], u, act[ln, g + j], fst[ln, g + j, r])",
+    ])  # fmt: skip
+    cmd_body = over("command", [
+        "if act[ln, g + j] and fs.mask[b, j, r]:",
+        "    u = LAW(fs.levels[b, j, r], u)",
+    ], [
+        "if fs.mask[b, j, r]:",
+        "    u = LAW(fs.levels[b, j, r], u, act[ln, g + j], fst[ln, g + j, r])",
+    ])  # fmt: skip
+    sensor_body = over("sensor", [
+        "if act[ln, g + j] and fs.mask[b, j, r]:",
+        "    qm, dqm = LAW(fs.levels[b, j, r], qm, dqm, k)",
+    ], [
+        "if fs.mask[b, j, r]:",
+        "    qm, dqm = LAW(fs.levels[b, j, r], qm, dqm, k, act[ln, g + j], fst[ln, g + j, r])",
     ])  # fmt: skip
 
-    def named(lines: list[str], placeholder: str) -> list[str]:
-        out, c = [], -1
-        for line in lines:
-            if line.startswith("fs = faults["):
-                c = int(line[len("fs = faults[") : -1])
-            if placeholder in line:
-                line = line.replace(placeholder, f"{kinds[c]}_{effect[kinds[c]]}")
-            out.append(line)
-        return out
+    def fn(sig: str, doc: str, init: str, body: list[str], ret: str) -> str:
+        return ("\n\n@njit(cache=True, inline='always')\n"
+                f"def {sig}:\n    \"\"\"{doc}\"\"\"\n    {init}" + ind + ind.join(body)
+                + f"\n    return {ret}\n")  # fmt: skip
 
     return (
         "\n\n@njit(cache=True, inline='always')\n"
         "def fault_instances(faults):\n"
         f"    return {count}\n"
+        f"\n\nFAULT_STATE = {fault_state_size(kinds)}\n"
         "\n\n@njit(cache=True, inline='always')\n"
         "def fault_activity(plant, b, t, act, ln):\n"
         '    """act[ln, g] = onset_g <= t < end_g for every fault instance g of run b."""'
         + ind + ind.join(act) + "\n"
-        "\n\n@njit(cache=True, inline='always')\n"
-        "def fault_force(faults, b, act, ln, r, q, dq):\n"
-        '    """The active fault forces on joint r and their slope in dq."""\n'
-        "    f = 0.0\n    s = 0.0" + ind + ind.join(named(force_body, "FORCE_FN")) + "\n"
-        "    return f, s\n"
-        "\n\n@njit(cache=True, inline='always')\n"
-        "def fault_actuator(faults, b, act, ln, r, tau):\n"
-        '    """The torque joint r\'s actuator applies for the commanded tau."""\n'
-        "    u = tau" + ind + ind.join(named(act_body, "ACT_FN")) + "\n"
-        "    return u\n"
+        + fn("fault_force(faults, b, act, ln, r, q, dq)",
+             "The active fault forces on joint r and their slope in dq.",
+             "f = 0.0\n    s = 0.0", force_body, "f, s")
+        + fn("fault_actuator(faults, b, act, ln, r, tau, fst)",
+             "The torque joint r's actuator applies for the tau its drive delivers.",
+             "u = tau", act_body, "u")
+        + fn("fault_command(faults, b, act, ln, r, tau, fst)",
+             "The command joint r's drive receives for the controller's tau.",
+             "u = tau", cmd_body, "u")
+        + fn("fault_sensor(faults, b, act, ln, r, q, dq, k, fst)",
+             "What the controller measures of joint r at sample k for its true q, dq.",
+             "qm = q\n    dqm = dq", sensor_body, "qm, dqm")
     )  # fmt: skip
 
 
@@ -650,7 +702,7 @@ def module_source(parts: Parts) -> str:
     ]
     for k in parts.faults:
         comp = components.fault(k)
-        fn = comp.FORCE if comp.EFFECT == "force" else comp.ACTUATOR
+        fn = fault_law(comp)
         head.append(f"from {fn.__module__} import {fn.__name__} as {k}_{comp.EFFECT}")
     head += [
         "",

@@ -3,10 +3,11 @@
 Sampled-data semantics (docs/paper.md §3.6, docs/integrator.md §2), with ``t_k = k Ts``,
 ``k = 0..N``:
 
-    tau_k         = controller(t_k, q(t_k), dq(t_k), ref_k, state_k)
+    y_k           = sensor faults(q(t_k), dq(t_k))          (what the controller measures)
+    tau_k         = controller(t_k, y_k, ref_k, state_k)
     state_{k+1}   = the controller's state update
-    tau(t)        = tau_k            for t in [t_k, t_{k+1})   (zero-order hold)
-    plant         M q'' + C q' + G + sum of fault forces(q, q') = actuator faults(sat(tau(t)))
+    u(t)          = sat(command faults(tau_k))  for t in [t_k, t_{k+1})   (zero-order hold)
+    plant         M q'' + C q' + G + sum of fault forces(q, q') = actuator faults(u(t))
 
 ``sat`` clips each joint's commanded torque to its actuator limit (``PlantModel.tau_max``,
 inf where there is none): the drive limits the command, and an actuator fault acts on
@@ -36,8 +37,9 @@ use, which it writes from the run's parts (docs/performance.md):
   ``arm_values(arms, b)``: run b's arm as the tuple ``nominal_terms`` takes;
 - ``controller_step`` and ``controller_signals``: the controller component's compiled law
   (:mod:`ftcarm.controllers`);
-- ``fault_activity``, ``fault_force`` and ``fault_actuator``: the fault components present
-  (:mod:`ftcarm.faults`), dispatched at generation, not per step.
+- ``fault_activity``, ``fault_force``, ``fault_actuator``, ``fault_command`` and
+  ``fault_sensor``: the fault components present (:mod:`ftcarm.faults`), dispatched at
+  generation, not per step; ``FAULT_STATE`` floats of memory per instance and joint.
 
 Arrays are lane-major, the lane last: ``q[joint, lane]``. With ``NL = 1`` (a single run)
 the lane loops vanish at compile time and the code is the scalar loop; with ``NL = 32``
@@ -121,7 +123,8 @@ TABLEAUS = {
 # Names used here and defined by the generated module: NJ, NL, NS, TA, TC, TM, GAMMA,
 # plant_dynamics, make_dynamics_workspace, arm_values, nominal_terms, make_nominal_workspace,
 # controller_step, CONTROLLER_WORKSPACE, fault_activity, fault_instances, fault_force,
-# fault_actuator, and Numba's njit. Every piece is decorated there (see _codegen.PIECES).
+# fault_actuator, fault_command, fault_sensor, FAULT_STATE, and Numba's njit. Every piece is
+# decorated there (see _codegen.PIECES).
 
 # fmt: off
 # ruff: noqa: F821
@@ -286,8 +289,12 @@ def run_chunk(plant, ctrl, sim, ref, out, stop, done, b0, nl):
     alive = np.zeros(NL, dtype=np.bool_)
     seg_start = np.empty(NL)
     seg_end = np.empty(NL)
+    fst = np.zeros((NL, max(n_inst, 1), NJ, FAULT_STATE))  # the stateful faults' memory
+    sensed = out.q_meas.shape[1] > 0  # sensor faults present: log what the controller saw
     qs = np.empty(NJ)
     dqs = np.empty(NJ)
+    qm = np.empty(NJ)
+    dqm = np.empty(NJ)
     tau = np.empty(NJ)
     M = np.empty((NJ, NJ))
     C = np.empty((NJ, NJ))
@@ -342,24 +349,31 @@ def run_chunk(plant, ctrl, sim, ref, out, stop, done, b0, nl):
                 out.fail_k[b] = k
                 alive[ln] = False
                 continue
-            nominal_terms(arm_values(ctrl.nom, b), qs, dqs, M, C, G, nws)
-            controller_step(ctrl.params[b], x[ln], ts, t, qs, dqs, ref.q[r, k], ref.dq[r, k],
+            fault_activity(plant, b, t, act, ln)
+            for i in range(NJ):  # what the controller measures (the true state if no sensor fault)
+                qm[i], dqm[i] = fault_sensor(plant.faults, b, act, ln, i, qs[i], dqs[i], k, fst)
+            nominal_terms(arm_values(ctrl.nom, b), qm, dqm, M, C, G, nws)
+            controller_step(ctrl.params[b], x[ln], ts, t, qm, dqm, ref.q[r, k], ref.dq[r, k],
                             ref.ddq[r, k], M, C, G, tau, x_next, out.signals[b, k], cw)
             for j in range(X):
                 x[ln, j] = x_next[j]
-            fault_activity(plant, b, t, act, ln)
             for g in range(n_inst):
                 out.faults[b, k, g] = 1 if act[ln, g] else 0
             for i in range(NJ):
                 out.q[b, k, i] = qs[i]
                 out.dq[b, k, i] = dqs[i]
+                if sensed:
+                    out.q_meas[b, k, i] = qm[i]
+                    out.dq_meas[b, k, i] = dqm[i]
                 out.tau[b, k, i] = tau[i]
                 lim = plant.tau_max[b, i]
-                u = min(max(tau[i], -lim), lim)  # the drive's limit (tau itself if inf)
+                u = fault_command(plant.faults, b, act, ln, i, tau[i], fst)
+                u = min(max(u, -lim), lim)  # the drive's limit (u itself if inf)
                 tau_l[i, ln] = u
                 # lumped uncertainty, eq. (2): M q'' + C q' + G = tau - d, at t_k+
                 f, _slope = fault_force(plant.faults, b, act, ln, i, qs[i], dqs[i])
-                out.d[b, k, i] = f - (fault_actuator(plant.faults, b, act, ln, i, u) - tau[i])
+                applied = fault_actuator(plant.faults, b, act, ln, i, u, fst)
+                out.d[b, k, i] = f - (applied - tau[i])
         if k == n_samples - 1:
             break
         # --- hold tau over [t, t + ts), split at the fault onsets and ends inside it
@@ -384,7 +398,7 @@ def run_chunk(plant, ctrl, sim, ref, out, stop, done, b0, nl):
                 seg_end[ln] = e
                 fault_activity(plant, b, s0, act, ln)
                 for i in range(NJ):
-                    tau_app[i, ln] = fault_actuator(plant.faults, b, act, ln, i, tau_l[i, ln])
+                    tau_app[i, ln] = fault_actuator(plant.faults, b, act, ln, i, tau_l[i, ln], fst)
                 h[ln] = (e - s0) / substeps
             if not any_moving:
                 break
@@ -423,6 +437,10 @@ def run_chunk(plant, ctrl, sim, ref, out, stop, done, b0, nl):
                 for si in range(out.signals.shape[2]):
                     for i in range(NJ):
                         out.signals[b, kk, si, i] = np.nan
+                if sensed:
+                    for i in range(NJ):
+                        out.q_meas[b, kk, i] = np.nan
+                        out.dq_meas[b, kk, i] = np.nan
         else:
             done[b] = n_samples
 
@@ -442,8 +460,10 @@ def plant_sample(plant, q, dq, tau, t, h, q_out, dq_out):
     """One plant step of one run from Python (tests, benchmarks): the faults active at
     ``t`` act on ``tau`` (clipped to the limits) held over ``h``; False where a matrix was
     not positive definite."""
-    act = np.zeros((NL, fault_instances(plant.faults)), dtype=np.bool_)
+    n_inst = fault_instances(plant.faults)
+    act = np.zeros((NL, n_inst), dtype=np.bool_)
     fault_activity(plant, 0, t, act, 0)
+    fst = np.zeros((NL, max(n_inst, 1), NJ, FAULT_STATE))
     qq = np.empty((NJ, NL))
     dd = np.empty((NJ, NL))
     ta = np.empty((NJ, NL))
@@ -452,7 +472,8 @@ def plant_sample(plant, q, dq, tau, t, h, q_out, dq_out):
             qq[i, ln] = q[i]
             dd[i, ln] = dq[i]
             lim = plant.tau_max[0, i]
-            ta[i, ln] = fault_actuator(plant.faults, 0, act, 0, i, min(max(tau[i], -lim), lim))
+            u = min(max(tau[i], -lim), lim)
+            ta[i, ln] = fault_actuator(plant.faults, 0, act, 0, i, u, fst)
     hh = np.full(NL, h)
     ok = np.ones(NL, dtype=np.bool_)
     qn = np.empty((NJ, NL))

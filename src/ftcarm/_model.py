@@ -99,6 +99,8 @@ class Outputs(NamedTuple):
     dq: Array
     tau: Array  # commanded torque
     d: Array  # lumped uncertainty, eq. (2)
+    q_meas: Array  # (B, N, n) what the controller measured; (B, 0, n) without sensor faults
+    dq_meas: Array
     signals: Array  # (B, N, S, n): the controller's own signals (d_hat, s, ...)
     faults: NDArray[np.int8]  # (B, N, I): fault instance g active at t_k
     state: Array  # (B, X): final controller state
@@ -116,10 +118,16 @@ def stack_arms(arms: list[tuple[Array, ...]]) -> ArmArrays | TreeArmArrays:
     return cls(*(np.ascontiguousarray(np.stack([a[i] for a in arms])) for i in range(k)))
 
 
-def outputs(B: int, N: int, n: int, signals: int, instances: int, state: int) -> Outputs:
-    """Output buffers; not NaN-filled: the kernel writes every sample of a run."""
+def outputs(
+    B: int, N: int, n: int, signals: int, instances: int, state: int, sensed: bool = False
+) -> Outputs:
+    """Output buffers; not NaN-filled: the kernel writes every sample of a run. ``sensed``:
+    sensor faults are present, so the measured q and dq are logged too."""
+    Nm = N if sensed else 0
     return Outputs(
         *(np.empty((B, N, n)) for _ in range(4)),
+        np.empty((B, Nm, n)),
+        np.empty((B, Nm, n)),
         np.empty((B, N, signals, n)),
         np.zeros((B, N, instances), dtype=np.int8),
         np.empty((B, state)),

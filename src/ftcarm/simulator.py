@@ -55,7 +55,9 @@ class SimResult:
     signals by name, (N, n) each; ``d_hat`` (the RBF estimate D̂; zero for a controller
     without an estimate) and ``s`` (the sliding variable; NaN for one without) are two of
     them. ``fault_active`` (N, I) says which fault instance acted at each sample
-    (``fault_names``). ``state_final`` is the controller's final state (``W_final`` the
+    (``fault_names``). With sensor faults, ``q_meas`` and ``dq_meas`` are what the
+    controller measured (None otherwise: it measured q, dq); the metrics use the true
+    state. ``state_final`` is the controller's final state (``W_final`` the
     RBF weights as (m, n)). SI units, radians.
     """
 
@@ -77,6 +79,9 @@ class SimResult:
     fault_active: Array | None = None
     fault_names: tuple[str, ...] = ()
     torque_limit: Array | None = None  # (n,) the plant's actuator limits, N·m; None: none
+    # what the controller measured, where sensor faults made it differ from q, dq (N, n)
+    q_meas: Array | None = None
+    dq_meas: Array | None = None
 
     @property
     def d_hat(self) -> Array:
@@ -386,6 +391,8 @@ def _result(sc: Any, controller: str, inp: _Inputs, out: Outputs, j: int) -> Sim
         message=_message(controller, st, int(out.fail_k[j]), int(out.fail_joint[j]), inp),
         phases=sc.phases(), status=STATUS_TEXT[st], fault_active=out.faults[j, :k],
         fault_names=inp.fault_names, torque_limit=_limit_or_none(inp.plant.tau_max[0]),
+        q_meas=out.q_meas[j, :k] if out.q_meas.shape[1] else None,
+        dq_meas=out.dq_meas[j, :k] if out.dq_meas.shape[1] else None,
     )  # fmt: skip
 
 
@@ -452,7 +459,9 @@ def _run_group(batch: list[_Inputs], lanes: int = 0, progress: Progress | None =
     plant, ctrl, sim = _stack_models(batch)
     ref = _references(batch)
     instances = sum(f.onset.shape[1] for f in plant.faults)
-    out = outputs(B, N, n, len(first.component.SIGNALS), instances, ctrl.state0.shape[1])
+    sensed = any(components.fault(k).EFFECT == "sensor" for k in first.fault_kinds)
+    out = outputs(B, N, n, len(first.component.SIGNALS), instances, ctrl.state0.shape[1],
+                  sensed)  # fmt: skip
     nl = 1 if B == 1 or lanes == 0 else lanes
     mod = _codegen.kernels(first.parts(nl))
     _codegen.announce_compile(mod, "run_chunk")
