@@ -19,9 +19,20 @@ vector, possibly empty), and the compiled ``STEP`` and ``WORKSPACE``::
 
 A **fault** module defines ``NAME``, ``SUMMARY``, ``EQUATIONS``, ``Params`` (a
 :class:`FaultParams`: every fault has ``onset``, ``end`` and ``joints``), ``EFFECT``
-(``"force"``: a generalized force in the plant, ``FORCE(levels, q, dq) -> (f, df/dq̇)``
-per joint; ``"actuator"``: a change of the applied torque, ``ACTUATOR(levels, tau) ->
-tau``), ``LEVELS`` (the per-joint level fields, in the order the compiled law reads
+and its compiled law, per joint, where it acts:
+
+- ``"force"``: a generalized force in the plant, ``FORCE(levels, q, dq) -> (f, df/dq̇)``;
+- ``"actuator"``: what the actuator delivers for the drive's torque, ``ACTUATOR(levels,
+  tau) -> tau`` (plant side);
+- ``"command"``: what the drive receives for the controller's command, once per sample,
+  ``COMMAND(levels, tau) -> tau``;
+- ``"sensor"``: what the controller measures, once per sample, ``SENSOR(levels, q, dq,
+  k) -> (q, dq)`` (``k`` the sample index); the plant and the metrics keep the true state.
+
+A kind with memory sets ``STATE`` (floats per instance and joint); its law then takes
+``active`` and ``st`` (its memory) last, and runs at every sample (``actuator``: every
+hold segment, so it must give the same within a sample) whether active or not. The
+module also defines ``LEVELS`` (the per-joint level fields, in the order the compiled law reads
 them as ``levels[0], levels[1], ...``), and ``SCALED`` (the fields that
 ``faults.<kind>.scale`` multiplies in a sweep).
 
@@ -59,6 +70,13 @@ FAULTS: dict[str, str] = {
     "friction": "ftcarm.faults.friction",
     "efficiency": "ftcarm.faults.efficiency",
     "torque_bias": "ftcarm.faults.torque_bias",
+    "dead_actuator": "ftcarm.faults.dead_actuator",
+    "torque_limit_drop": "ftcarm.faults.torque_limit_drop",
+    "stuck_actuator": "ftcarm.faults.stuck_actuator",
+    "command_delay": "ftcarm.faults.command_delay",
+    "encoder_offset": "ftcarm.faults.encoder_offset",
+    "encoder_noise": "ftcarm.faults.encoder_noise",
+    "sensor_freeze": "ftcarm.faults.sensor_freeze",
 }
 """Fault components by kind; the generated loop applies them in this order."""
 

@@ -207,7 +207,7 @@ class _Faults:
         f = np.zeros(self.n)
         slope = np.zeros(self.n)
         try:
-            for _, effect, fn, lv, mask, _on, _end in self.inner.active:
+            for _, effect, fn, lv, mask, *_rest in self.inner.active:
                 if effect == "force":
                     fi, si = fn(lv.T, q, dq)
                     f += np.where(mask, fi, 0.0)
@@ -219,6 +219,12 @@ class _Faults:
 
     def actuator(self, tau: Array) -> Array:
         return self.inner.actuator(tau)
+
+    def command(self, tau: Array) -> Array:
+        return self.inner.command(tau)
+
+    def sensor(self, q: Array, dq: Array, k: int) -> tuple[Array, Array]:
+        return self.inner.sensor(q, dq, k)
 
 
 def simulate_mujoco(
@@ -300,11 +306,13 @@ def simulate_mujoco(
                     failure = (f"at t = {t:.4g} s (|dq| > {sim.max_speed:g} rad/s or "
                                f"|q - q_ref| > {sim.max_error:g} rad)")  # fmt: skip
                     break
-                tau, x, info = ctrl.step(t, q, dq, (ref.q[k], ref.dq[k], ref.ddq[k]), x)
                 faults.at(t)
+                qm, dqm = faults.sensor(q, dq, k)
+                tau, x, info = ctrl.step(t, qm, dqm, (ref.q[k], ref.dq[k], ref.ddq[k]), x)
+                u = faults.command(tau)
                 fault_active[k] = (faults.onsets[order] <= t) & (t < faults.ends[order])
                 f, _ = faults.force(q, dq)
-                dist = f - (faults.actuator(tau) - tau)
+                dist = f - (faults.actuator(u) - tau)
                 for key, val in (("q", q), ("dq", dq), ("tau", tau), ("d", dist), *info.items()):
                     logs[key][k] = val
                 if k % 100 == 0:
@@ -316,7 +324,7 @@ def simulate_mujoco(
                 for a, b in itertools.pairwise(cuts):
                     faults.at(a)
                     calls[1] += faults.active_force
-                    _hold(mujoco, m, d, faults, faults.actuator(tau), b - a, h_max, method)
+                    _hold(mujoco, m, d, faults, faults.actuator(u), b - a, h_max, method)
                 q = d.qpos.copy()
                 dq = d.qvel.copy()
             bar.set(N)

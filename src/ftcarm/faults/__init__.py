@@ -1,11 +1,16 @@
-"""Faults: components found by kind (:data:`ftcarm.components.FAULTS`).
+"""Faults: components found by kind (:data:`ftcarm.components.FAULTS`); docs/faults.md.
 
-A fault acts on the plant only, for ``onset <= t < end``, on the joints it names
-(all by default); any number of instances of any kind may be combined (forces add,
-actuator faults apply in list order). The controller never sees them: it works on the
-nominal arm. The lumped uncertainty of eq. (2), ``d`` with ``M q̈ + C q̇ + G = τ - d``,
-is what the faults do: ``d = Σ forces - (τ_applied - τ)``; the simulator logs it with
-each instance's activity. ``ftcarm fault list`` prints every kind.
+A fault acts for ``onset <= t < end``, on the joints it names (all by default), on one
+side of the loop: a force in the plant (friction), what an actuator delivers
+(efficiency, bias, dead, stuck, torque-limit drop), what a drive receives (command
+delay) or what the controller measures (encoder offset, noise, freeze). Any number of
+instances of any kind may be combined (forces add; the others apply in registry order
+of their kinds, instances of a kind in file order). The controller never sees the true
+fault state: it works on the nominal arm and on what it measures. The lumped
+uncertainty of eq. (2), ``d`` with ``M q̈ + C q̇ + G = τ - d``, is what the plant-side
+faults do: ``d = Σ forces - (τ_applied - τ)``; the simulator logs it with each
+instance's activity and, with sensor faults, the measured state. ``ftcarm fault list``
+prints every kind.
 
 - :class:`Friction`, eq. (5): ``tau_fric = b dq + c tanh(dq / psi)`` per joint.
 - :class:`Efficiency`, eq. (30): the actuators deliver ``alpha tau``, ``0 <= alpha <= 1``.
@@ -53,8 +58,10 @@ def snap_to_samples(t: float, ts: float) -> float:
     return k * ts if abs(t / ts - k) < 1e-9 else t
 
 
-def level_values(comp: Any, f: Any) -> np.ndarray:
+def level_values(comp: Any, f: Any, n: int) -> np.ndarray:
     """(n, K): the fault's per-joint level fields (its kind's ``LEVELS``) side by side."""
+    if not comp.LEVELS:
+        return np.zeros((n, 0))
     return np.stack([np.asarray(getattr(f, name), dtype=float) for name in comp.LEVELS], axis=1)
 
 
@@ -78,7 +85,7 @@ def pack(
             mask[0, j] = f.mask(n)
             onset[0, j] = snap_to_samples(f.onset, ts)
             end[0, j] = snap_to_samples(f.end, ts)
-            levels[0, j] = level_values(comp, f)
+            levels[0, j] = level_values(comp, f, n)
             events += [t for t in (onset[0, j], end[0, j]) if np.isfinite(t)]
         out.append(FaultArrays(mask, onset, end, levels))
     ev = np.array(sorted(set(events)), dtype=float)[None, :]

@@ -48,30 +48,41 @@ Array = np.ndarray
 
 class Faults:
     """The scenario's fault instances, evaluated here in NumPy from each component's law
-    (its ``FORCE`` or ``ACTUATOR``, called as plain Python): what acts at time ``t``."""
+    (called as plain Python), in the compiled loop's order (kinds in registry order,
+    instances of a kind in file order) and with its semantics: ``at(t)`` selects what
+    acts, ``sensor`` (once per sample) is what the controller measures, ``command`` (once
+    per sample) what the drive receives, ``actuator`` what the plant gets (the drive's
+    limit first), ``force`` the fault forces."""
 
     def __init__(self, faults: Any, n: int, ts: float, tau_max: Any = None) -> None:
+        from .._codegen import fault_law
+
         self.n = n
         self.tau_max = np.full(n, np.inf) if tau_max is None else np.asarray(tau_max, float)
+        rank = {k: r for r, k in enumerate(components.FAULTS)}
         self.items = []
-        for f in faults:
+        for f in sorted(faults, key=lambda f: rank[f.kind]):  # stable: file order in a kind
             comp = components.fault(f.kind)
-            fn = comp.FORCE if comp.EFFECT == "force" else comp.ACTUATOR
-            self.items.append((f, comp.EFFECT, getattr(fn, "py_func", fn), level_values(comp, f),
+            fn = fault_law(comp)
+            self.items.append((f, comp.EFFECT, getattr(fn, "py_func", fn), level_values(comp, f, n),
                                f.mask(n), snap_to_samples(f.onset, ts),
-                               snap_to_samples(f.end, ts)))  # fmt: skip
+                               snap_to_samples(f.end, ts),
+                               np.zeros((n, max(1, getattr(comp, "STATE", 0)))),
+                               getattr(comp, "STATE", 0) > 0))  # fmt: skip
         self.events = sorted({t for it in self.items for t in it[5:7] if np.isfinite(t)})
         self.active: list[Any] = []
+        self.on: list[bool] = [False] * len(self.items)
 
     def at(self, t: float) -> None:
         """Select the instances acting at ``t`` (onset <= t < end)."""
-        self.active = [it for it in self.items if it[5] <= t < it[6]]
+        self.on = [it[5] <= t < it[6] for it in self.items]
+        self.active = [it for it, on in zip(self.items, self.on, strict=True) if on]
 
     def force(self, q: Array, dq: Array) -> tuple[Array, Array]:
         """The active fault forces and their slope in dq, per joint."""
         f = np.zeros(self.n)
         slope = np.zeros(self.n)
-        for _, effect, fn, lv, mask, _on, _end in self.active:
+        for _, effect, fn, lv, mask, *_rest in self.active:
             if effect != "force":
                 continue
             for i in np.flatnonzero(mask):
@@ -80,15 +91,41 @@ class Faults:
                 slope[i] += si
         return f, slope
 
-    def actuator(self, tau: Array) -> Array:
-        """The applied torque: ``tau`` clipped to the actuator limits, then the active
-        actuator faults."""
-        u = np.minimum(np.maximum(np.asarray(tau, dtype=float), -self.tau_max), self.tau_max)
-        for _, effect, fn, lv, mask, _on, _end in self.active:
-            if effect == "actuator":
-                for i in np.flatnonzero(mask):
+    def _apply(self, which: str, u: Array) -> Array:
+        for it, on in zip(self.items, self.on, strict=True):
+            _, effect, fn, lv, mask, _on, _end, st, stateful = it
+            if effect != which:
+                continue
+            for i in np.flatnonzero(mask):
+                if stateful:
+                    u[i] = fn(lv[i], u[i], on, st[i])
+                elif on:
                     u[i] = fn(lv[i], u[i])
         return u
+
+    def actuator(self, tau: Array) -> Array:
+        """The applied torque for the drive's command: clipped to the actuator limits, then
+        the actuator faults."""
+        u = np.minimum(np.maximum(np.asarray(tau, dtype=float), -self.tau_max), self.tau_max)
+        return self._apply("actuator", u)
+
+    def command(self, tau: Array) -> Array:
+        """What the drive receives for the controller's ``tau`` (once per sample)."""
+        return self._apply("command", np.array(tau, dtype=float))
+
+    def sensor(self, q: Array, dq: Array, k: int) -> tuple[Array, Array]:
+        """What the controller measures at sample ``k`` (once per sample)."""
+        qm, dqm = np.array(q, dtype=float), np.array(dq, dtype=float)
+        for it, on in zip(self.items, self.on, strict=True):
+            _, effect, fn, lv, mask, _on, _end, st, stateful = it
+            if effect != "sensor":
+                continue
+            for i in np.flatnonzero(mask):
+                if stateful:
+                    qm[i], dqm[i] = fn(lv[i], qm[i], dqm[i], k, on, st[i])
+                elif on:
+                    qm[i], dqm[i] = fn(lv[i], qm[i], dqm[i], k)
+        return qm, dqm
 
 
 class PlantODE:
@@ -203,11 +240,13 @@ def simulate_radau(
         ):
             failure = f"{STATUS_TEXT[_loop.DIVERGED]} at t = {t:.4g} s"
             break
-        tau, x, info = ctrl.step(t, q, dq, (ref.q[k], ref.dq[k], ref.ddq[k]), x)
-        # Lumped uncertainty, eq. (2), at t_k+: d = fault forces - (applied - commanded).
         faults.at(t)
+        qm, dqm = faults.sensor(q, dq, k)
+        tau, x, info = ctrl.step(t, qm, dqm, (ref.q[k], ref.dq[k], ref.ddq[k]), x)
+        u = faults.command(tau)
+        # Lumped uncertainty, eq. (2), at t_k+: d = fault forces - (applied - commanded).
         f, _ = faults.force(q, dq)
-        d = f - (faults.actuator(tau) - tau)
+        d = f - (faults.actuator(u) - tau)
         for key, val in (("q", q), ("dq", dq), ("tau", tau), ("d", d), *info.items()):
             logs[key][k] = val
         if k == N - 1:
@@ -218,7 +257,7 @@ def simulate_radau(
         y = np.concatenate([q, dq])
         for a, b in itertools.pairwise(cuts):
             faults.at(a)
-            ode.tau_eff = faults.actuator(tau)
+            ode.tau_eff = faults.actuator(u)
             sol = solve_ivp(ode, (a, b), y, method="Radau", rtol=rtol, atol=atol, jac=ode.jacobian)
             if not sol.success:
                 failure = f"Radau failed on [{a:.6g}, {b:.6g}] s: {sol.message}"

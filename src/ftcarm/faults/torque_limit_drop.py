@@ -1,0 +1,42 @@
+"""``torque_limit_drop``: the actuator's torque limit falls (an overheated motor, a drive
+in a derated mode).
+
+An actuator fault: from ``onset`` to ``end`` the joints it names deliver the command
+clipped to ``±limit`` (after the drive's own limit, ``[plant] torque_limit``, if any).
+Lumped uncertainty (eq. 2): ``d = τ - clip(τ, -limit, limit)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from numba import njit
+
+from ..components import FaultParams, param
+
+NAME = "torque_limit_drop"
+SUMMARY = "the actuator's torque limit drops: the joint delivers clip(tau, -limit, limit)"
+EQUATIONS = "docs/faults.md (torque_limit_drop)"
+EFFECT = "actuator"
+LEVELS = ("limit",)
+SCALED = ("limit",)
+
+
+@dataclass(frozen=True, kw_only=True)
+class TorqueLimitDrop(FaultParams):
+    """The chosen joints deliver at most ``limit`` in magnitude from ``onset`` to ``end``."""
+
+    limit: tuple[float, ...] = param(doc="torque limit while the fault acts", unit="N·m",
+                                     per_joint=True, min=0.0)  # fmt: skip
+    kind = "torque_limit_drop"
+
+
+Params = TorqueLimitDrop
+
+
+@njit(cache=True, inline="always")
+def actuator(lv, tau):
+    return min(max(tau, -lv[0]), lv[0])
+
+
+ACTUATOR = actuator

@@ -1,0 +1,187 @@
+"""Every fault kind does what its docs say: on the plant's torque, on the drive's command, or
+on what the controller measures; the controller never sees the true fault state."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from ftcarm.controllers.pd_g import PDGParams
+from ftcarm.errors import ConfigError
+from ftcarm.faults.command_delay import CommandDelay
+from ftcarm.faults.dead_actuator import DeadActuator
+from ftcarm.faults.encoder_noise import EncoderNoise
+from ftcarm.faults.encoder_offset import EncoderOffset
+from ftcarm.faults.sensor_freeze import SensorFreeze
+from ftcarm.faults.stuck_actuator import StuckActuator
+from ftcarm.faults.torque_limit_drop import TorqueLimitDrop
+from ftcarm.scenario import load_scenario
+from ftcarm.simulator import plant_stepper, simulate, simulate_batch
+from tests.conftest import short_scenario_file
+
+ONSET = 0.5  # s, sample 50
+K0 = 50
+
+
+@pytest.fixture(scope="module")
+def base(paper):
+    """The paper arm and reference, 1 s, PD + G (stateless: its law is checked by hand)."""
+    sim = dataclasses.replace(paper.simulation, duration=1.0)
+    return paper.replace(simulation=sim, faults=(), controllers={"pd": PDGParams()})
+
+
+def run(base, *faults):
+    res = simulate(base.replace(faults=tuple(faults)), "pd")
+    assert res.success, res.message
+    return res
+
+
+def pd_law(base, q, dq, res, k):
+    p = PDGParams()
+    return (np.asarray(p.kp) * (res.q_ref[k] - q) + np.asarray(p.kd) * (res.dq_ref[k] - dq)
+            + base.arm.gravity(q))  # fmt: skip
+
+
+def replay_plant(base, res, applied):
+    """Each hold interval replayed from the logged true state with the torque ``applied``."""
+    step = plant_stepper(base.plant_arm)
+    ts, sub = base.simulation.sample_time, base.simulation.substeps
+    for k in range(len(res.t) - 1):
+        q, dq = res.q[k], res.dq[k]
+        for _ in range(sub):
+            q, dq, _ok = step(q, dq, applied[k], res.t[k], ts / sub)
+        np.testing.assert_allclose(q, res.q[k + 1], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("fault", "expected"),
+    [
+        (DeadActuator(onset=ONSET, joints=(2,)), lambda tau, k: 0.0),
+        (TorqueLimitDrop(onset=ONSET, joints=(2,), limit=(1.0,) * 4),
+         lambda tau, k: np.clip(tau[k, 1], -1.0, 1.0)),
+        (StuckActuator(onset=ONSET, joints=(2,)), lambda tau, k: tau[K0, 1]),
+        (CommandDelay(onset=ONSET, joints=(2,), samples=(3.0,) * 4), lambda tau, k: tau[k - 3, 1]),
+    ],
+    ids=["dead_actuator", "torque_limit_drop", "stuck_actuator", "command_delay"],
+)  # fmt: skip
+def test_torque_side_faults(base, fault, expected):
+    """Joint 2 gets the documented torque from the onset, the others their command; the
+    lumped uncertainty says the same, and the plant integrates exactly that torque."""
+    res = run(base, fault)
+    applied = res.tau - res.d  # no fault force: d = tau - applied
+    np.testing.assert_array_equal(applied[:K0], res.tau[:K0])
+    np.testing.assert_array_equal(applied[:, [0, 2, 3]], res.tau[:, [0, 2, 3]])
+    want = np.array([expected(res.tau, k) for k in range(K0, len(res.t))])
+    np.testing.assert_allclose(applied[K0:, 1], want, rtol=0, atol=1e-12)
+    assert np.max(np.abs(applied[K0:, 1] - res.tau[K0:, 1])) > 1e-3  # the fault matters
+    replay_plant(base, res, applied)
+    assert res.q_meas is None  # not a sensor fault: the controller measured the true state
+
+
+def test_stuck_actuator_releases_at_the_end_and_holds_anew(base):
+    res = run(base, StuckActuator(onset=0.3, end=0.6, joints=(1,)))
+    applied = res.tau - res.d
+    np.testing.assert_array_equal(applied[30:60, 0], res.tau[30, 0])
+    np.testing.assert_array_equal(applied[60:, 0], res.tau[60:, 0])
+
+
+@pytest.mark.parametrize("kind", ["encoder_offset", "sensor_freeze", "encoder_noise"])
+def test_sensor_faults_change_only_what_the_controller_sees(base, kind):
+    fault = {"encoder_offset": EncoderOffset(onset=ONSET, joints=(3,), offset=(0.02,) * 4),
+             "sensor_freeze": SensorFreeze(onset=ONSET, joints=(3,)),
+             "encoder_noise": EncoderNoise(onset=ONSET, joints=(3,), sigma=(0.001,) * 4,
+                                           sigma_rate=(0.01,) * 4, seed=3)}[kind]  # fmt: skip
+    res = run(base, fault)
+    qm, dqm = res.q_meas, res.dq_meas
+    np.testing.assert_array_equal(qm[:K0], res.q[:K0])  # before the onset: the truth
+    np.testing.assert_array_equal(qm[:, [0, 1, 3]], res.q[:, [0, 1, 3]])
+    np.testing.assert_array_equal(dqm[:, [0, 1, 3]], res.dq[:, [0, 1, 3]])
+    if kind == "encoder_offset":
+        np.testing.assert_allclose(qm[K0:, 2], res.q[K0:, 2] + 0.02, rtol=0, atol=1e-15)
+        np.testing.assert_array_equal(dqm[:, 2], res.dq[:, 2])
+    elif kind == "sensor_freeze":
+        np.testing.assert_array_equal(qm[K0:, 2], res.q[K0 - 1, 2])
+        np.testing.assert_array_equal(dqm[K0:, 2], res.dq[K0 - 1, 2])
+    else:
+        z = (qm[K0:, 2] - res.q[K0:, 2]) / 0.001
+        zr = (dqm[K0:, 2] - res.dq[K0:, 2]) / 0.01
+        assert abs(z.mean()) < 0.35 and 0.7 < z.std() < 1.3  # 51 draws of N(0, 1)
+        assert abs(zr.mean()) < 0.35 and 0.7 < zr.std() < 1.3
+        assert abs(np.corrcoef(z, zr)[0, 1]) < 0.35
+    # the controller acted on the measurement, never on the true state
+    for k in range(len(res.t)):
+        np.testing.assert_allclose(res.tau[k], pd_law(base, qm[k], dqm[k], res, k), rtol=1e-12,
+                                   atol=1e-9)  # fmt: skip
+    # the plant and the metrics stay on the true state
+    replay_plant(base, res, res.tau)
+    np.testing.assert_array_equal(res.error, res.q - res.q_ref)
+    np.testing.assert_array_equal(res.d, 0.0)  # no plant-side fault: no lumped uncertainty
+
+
+def test_encoder_noise_is_seeded_and_equal_in_lanes(base):
+    def noise(seed):
+        f = EncoderNoise(onset=0.0, sigma=(0.001,) * 4, seed=seed)
+        return base.replace(faults=(f,))
+
+    a, b = simulate(noise(1), "pd"), simulate(noise(1), "pd")
+    np.testing.assert_array_equal(a.q_meas, b.q_meas)
+    other = simulate(noise(2), "pd")
+    assert not np.allclose(a.q_meas - a.q, other.q_meas - other.q)
+    z = (a.q_meas - a.q) / 0.001
+    assert np.max(np.abs(np.corrcoef(z.T) - np.eye(4))) < 0.35  # 101 draws: SE 0.1
+    lanes = simulate_batch([noise(2), noise(1)], "pd")
+    np.testing.assert_array_equal(lanes[1].q_meas, a.q_meas)
+    np.testing.assert_array_equal(lanes[1].tau, a.tau)
+
+
+def test_the_oracle_plants_apply_the_same_faults(base):
+    """The Radau oracle's NumPy fault evaluation (shared with the MuJoCo plant) follows the
+    compiled loop's semantics: sensor, command, stateful actuator and their order."""
+    from ftcarm.oracles.radau import simulate_radau
+
+    faults = (EncoderOffset(onset=0.2, joints=(1,), offset=(0.01,) * 4),
+              CommandDelay(onset=0.3, joints=(2,), samples=(2.0,) * 4),
+              StuckActuator(onset=0.6, joints=(4,)),
+              SensorFreeze(onset=0.4, end=0.45, joints=(3,)))  # fmt: skip
+    sc = base.replace(faults=faults, simulation=dataclasses.replace(base.simulation, duration=0.8))
+    fast, slow = simulate(sc, "pd"), simulate_radau(sc, "pd")
+    assert fast.success and slow.success
+    np.testing.assert_allclose(slow.q, fast.q, rtol=0, atol=2e-6)
+    np.testing.assert_allclose(slow.tau, fast.tau, rtol=0, atol=2e-3)
+
+
+def _faults(tmp_path, table: str):
+    return short_scenario_file(tmp_path, {"[controllers.smc]": f"{table}\n\n[controllers.smc]"})
+
+
+@pytest.mark.parametrize(
+    ("table", "key", "words"),
+    [
+        ('[[faults]]\nkind = "dead_actuator"\njoints = [5]', "faults[2].joints[0]", "1..4"),
+        ('[[faults]]\nkind = "sensor_freeze"\nonset = 2.0\nend = 1.0', "faults[2].end",
+         "must be after the onset"),
+        ('[[faults]]\nkind = "encoder_noise"\nsigma = -0.1', "faults[2].sigma[0]", ">= 0"),
+        ('[[faults]]\nkind = "bit_flip"', "faults[2].kind", "must be one of"),
+        ('[[faults]]\nkind = "command_delay"\nsamples = 2.5', "faults[2].samples[0]",
+         "whole number"),
+        ('[[faults]]\nkind = "command_delay"\nsamples = 101', "faults[2].samples[0]", "<= 100"),
+    ],
+)  # fmt: skip
+def test_bad_fault_input(tmp_path, table, key, words):
+    with pytest.raises(ConfigError) as info:
+        load_scenario(_faults(tmp_path, table))
+    assert info.value.key == key and words in info.value.message, str(info.value)
+
+
+def test_the_noise_generator_is_standard_normal_and_independent():
+    from ftcarm.faults.encoder_noise import normal_pair
+
+    draws = np.array([[normal_pair(s, k) for k in range(5000)] for s in (0, 1, 64)])  # (3, N, 2)
+    z = draws.reshape(3, -1)
+    assert np.all(np.abs(z.mean(axis=1)) < 0.05) and np.all(np.abs(z.std(axis=1) - 1) < 0.03)
+    flat = draws.transpose(0, 2, 1).reshape(6, -1)  # every stream and both draws
+    assert np.max(np.abs(np.corrcoef(flat) - np.eye(6))) < 0.05  # SE 0.014
+    tail = np.mean(np.abs(z) > 1.96)
+    assert abs(tail - 0.05) < 0.01
