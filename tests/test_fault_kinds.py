@@ -32,8 +32,22 @@ def base(paper):
     return paper.replace(simulation=sim, faults=(), controllers={"pd": PDGParams()})
 
 
+LATER = 99.0  # an onset after the run: present (one kernel module for every test), never active
+IDLE = (DeadActuator(onset=LATER), TorqueLimitDrop(onset=LATER, limit=(1.0,) * 4),
+        StuckActuator(onset=LATER), CommandDelay(onset=LATER, samples=(1.0,) * 4),
+        EncoderOffset(onset=LATER, offset=(1.0,) * 4), SensorFreeze(onset=LATER),
+        EncoderNoise(onset=LATER, sigma=(1.0,) * 4))  # fmt: skip
+
+
+def with_faults(base, *faults):
+    """``base`` with ``faults`` and an idle instance of every other new kind: every test of
+    this file runs the same generated module, compiled once."""
+    kinds = {f.kind for f in faults}
+    return base.replace(faults=(*faults, *(f for f in IDLE if f.kind not in kinds)))
+
+
 def run(base, *faults):
-    res = simulate(base.replace(faults=tuple(faults)), "pd")
+    res = simulate(with_faults(base, *faults), "pd")
     assert res.success, res.message
     return res
 
@@ -55,29 +69,28 @@ def replay_plant(base, res, applied):
         np.testing.assert_allclose(q, res.q[k + 1], rtol=0, atol=1e-12)
 
 
-@pytest.mark.parametrize(
-    ("fault", "expected"),
-    [
-        (DeadActuator(onset=ONSET, joints=(2,)), lambda tau, k: 0.0),
-        (TorqueLimitDrop(onset=ONSET, joints=(2,), limit=(1.0,) * 4),
-         lambda tau, k: np.clip(tau[k, 1], -1.0, 1.0)),
-        (StuckActuator(onset=ONSET, joints=(2,)), lambda tau, k: tau[K0, 1]),
-        (CommandDelay(onset=ONSET, joints=(2,), samples=(3.0,) * 4), lambda tau, k: tau[k - 3, 1]),
-    ],
-    ids=["dead_actuator", "torque_limit_drop", "stuck_actuator", "command_delay"],
-)  # fmt: skip
-def test_torque_side_faults(base, fault, expected):
-    """Joint 2 gets the documented torque from the onset, the others their command; the
-    lumped uncertainty says the same, and the plant integrates exactly that torque."""
-    res = run(base, fault)
-    applied = res.tau - res.d  # no fault force: d = tau - applied
-    np.testing.assert_array_equal(applied[:K0], res.tau[:K0])
-    np.testing.assert_array_equal(applied[:, [0, 2, 3]], res.tau[:, [0, 2, 3]])
-    want = np.array([expected(res.tau, k) for k in range(K0, len(res.t))])
-    np.testing.assert_allclose(applied[K0:, 1], want, rtol=0, atol=1e-12)
-    assert np.max(np.abs(applied[K0:, 1] - res.tau[K0:, 1])) > 1e-3  # the fault matters
+def test_torque_side_faults(base):
+    """From the onset each joint gets its fault's documented torque (dead on joint 1, a
+    limit drop on 2, stuck on 3, a 3-sample command delay on 4); the lumped uncertainty
+    says the same, and the plant integrates exactly that torque."""
+    res = run(base, DeadActuator(onset=ONSET, joints=(1,)),
+              TorqueLimitDrop(onset=ONSET, joints=(2,), limit=(1.0,) * 4),
+              StuckActuator(onset=ONSET, joints=(3,)),
+              CommandDelay(onset=ONSET, joints=(4,), samples=(3.0,) * 4))  # fmt: skip
+    tau = res.tau
+    applied = tau - res.d  # no fault force: d = tau - applied
+    np.testing.assert_array_equal(applied[:K0], tau[:K0])
+    after = slice(K0, len(res.t))
+    expected = np.column_stack([
+        np.zeros(len(res.t) - K0),
+        np.clip(tau[after, 1], -1.0, 1.0),
+        np.full(len(res.t) - K0, tau[K0, 2]),
+        tau[K0 - 3 : len(res.t) - 3, 3],
+    ])  # fmt: skip
+    np.testing.assert_allclose(applied[after], expected, rtol=0, atol=1e-12)
+    assert np.all(np.max(np.abs(applied[after] - tau[after]), axis=0) > 1e-3)  # each matters
     replay_plant(base, res, applied)
-    assert res.q_meas is None  # not a sensor fault: the controller measured the true state
+    np.testing.assert_array_equal(res.q_meas, res.q)  # no sensor fault acts: it saw the truth
 
 
 def test_stuck_actuator_releases_at_the_end_and_holds_anew(base):
@@ -87,33 +100,31 @@ def test_stuck_actuator_releases_at_the_end_and_holds_anew(base):
     np.testing.assert_array_equal(applied[60:, 0], res.tau[60:, 0])
 
 
-@pytest.mark.parametrize("kind", ["encoder_offset", "sensor_freeze", "encoder_noise"])
-def test_sensor_faults_change_only_what_the_controller_sees(base, kind):
-    fault = {"encoder_offset": EncoderOffset(onset=ONSET, joints=(3,), offset=(0.02,) * 4),
-             "sensor_freeze": SensorFreeze(onset=ONSET, joints=(3,)),
-             "encoder_noise": EncoderNoise(onset=ONSET, joints=(3,), sigma=(0.001,) * 4,
-                                           sigma_rate=(0.01,) * 4, seed=3)}[kind]  # fmt: skip
-    res = run(base, fault)
+def test_sensor_faults_change_only_what_the_controller_sees(base):
+    """An offset on joint 1, a freeze on joint 2, noise on joint 3; joint 4 is healthy."""
+    res = run(base, EncoderOffset(onset=ONSET, joints=(1,), offset=(0.02,) * 4),
+              SensorFreeze(onset=ONSET, joints=(2,)),
+              EncoderNoise(onset=ONSET, joints=(3,), sigma=(0.001,) * 4,
+                           sigma_rate=(0.01,) * 4, seed=3))  # fmt: skip
     qm, dqm = res.q_meas, res.dq_meas
     np.testing.assert_array_equal(qm[:K0], res.q[:K0])  # before the onset: the truth
-    np.testing.assert_array_equal(qm[:, [0, 1, 3]], res.q[:, [0, 1, 3]])
-    np.testing.assert_array_equal(dqm[:, [0, 1, 3]], res.dq[:, [0, 1, 3]])
-    if kind == "encoder_offset":
-        np.testing.assert_allclose(qm[K0:, 2], res.q[K0:, 2] + 0.02, rtol=0, atol=1e-15)
-        np.testing.assert_array_equal(dqm[:, 2], res.dq[:, 2])
-    elif kind == "sensor_freeze":
-        np.testing.assert_array_equal(qm[K0:, 2], res.q[K0 - 1, 2])
-        np.testing.assert_array_equal(dqm[K0:, 2], res.dq[K0 - 1, 2])
-    else:
-        z = (qm[K0:, 2] - res.q[K0:, 2]) / 0.001
-        zr = (dqm[K0:, 2] - res.dq[K0:, 2]) / 0.01
-        assert abs(z.mean()) < 0.35 and 0.7 < z.std() < 1.3  # 51 draws of N(0, 1)
-        assert abs(zr.mean()) < 0.35 and 0.7 < zr.std() < 1.3
-        assert abs(np.corrcoef(z, zr)[0, 1]) < 0.35
+    np.testing.assert_array_equal(dqm[:K0], res.dq[:K0])
+    np.testing.assert_array_equal(qm[:, 3], res.q[:, 3])
+    np.testing.assert_allclose(qm[K0:, 0], res.q[K0:, 0] + 0.02, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(dqm[:, 0], res.dq[:, 0])
+    np.testing.assert_array_equal(qm[K0:, 1], res.q[K0 - 1, 1])
+    np.testing.assert_array_equal(dqm[K0:, 1], res.dq[K0 - 1, 1])
+    z = (qm[K0:, 2] - res.q[K0:, 2]) / 0.001
+    zr = (dqm[K0:, 2] - res.dq[K0:, 2]) / 0.01
+    assert abs(z.mean()) < 0.35 and 0.7 < z.std() < 1.3  # 51 draws of N(0, 1)
+    assert abs(zr.mean()) < 0.35 and 0.7 < zr.std() < 1.3
+    assert abs(np.corrcoef(z, zr)[0, 1]) < 0.35
     # the controller acted on the measurement, never on the true state
     for k in range(len(res.t)):
         np.testing.assert_allclose(res.tau[k], pd_law(base, qm[k], dqm[k], res, k), rtol=1e-12,
                                    atol=1e-9)  # fmt: skip
+    assert np.max(np.abs(res.tau - np.array([pd_law(base, res.q[k], res.dq[k], res, k)
+                                             for k in range(len(res.t))]))) > 1.0  # fmt: skip
     # the plant and the metrics stay on the true state
     replay_plant(base, res, res.tau)
     np.testing.assert_array_equal(res.error, res.q - res.q_ref)
@@ -122,8 +133,7 @@ def test_sensor_faults_change_only_what_the_controller_sees(base, kind):
 
 def test_encoder_noise_is_seeded_and_equal_in_lanes(base):
     def noise(seed):
-        f = EncoderNoise(onset=0.0, sigma=(0.001,) * 4, seed=seed)
-        return base.replace(faults=(f,))
+        return with_faults(base, EncoderNoise(onset=0.0, sigma=(0.001,) * 4, seed=seed))
 
     a, b = simulate(noise(1), "pd"), simulate(noise(1), "pd")
     np.testing.assert_array_equal(a.q_meas, b.q_meas)
@@ -145,7 +155,8 @@ def test_the_oracle_plants_apply_the_same_faults(base):
               CommandDelay(onset=0.3, joints=(2,), samples=(2.0,) * 4),
               StuckActuator(onset=0.6, joints=(4,)),
               SensorFreeze(onset=0.4, end=0.45, joints=(3,)))  # fmt: skip
-    sc = base.replace(faults=faults, simulation=dataclasses.replace(base.simulation, duration=0.8))
+    sc = with_faults(base, *faults)
+    sc = sc.replace(simulation=dataclasses.replace(base.simulation, duration=0.8))
     fast, slow = simulate(sc, "pd"), simulate_radau(sc, "pd")
     assert fast.success and slow.success
     np.testing.assert_allclose(slow.q, fast.q, rtol=0, atol=2e-6)
