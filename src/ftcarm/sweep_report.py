@@ -164,6 +164,46 @@ def phase_labels(spec: SweepSpec) -> list[str]:
     return [f"[{names[p]}, {names[p + 1]}{']' if p == P - 1 else ')'}" for p in range(P)]
 
 
+METRIC_TABLE = (
+    ("rmse_deg", "RMSE (deg)"), ("max_error_deg", "max error (deg)"), ("tau_rms", "τ RMS (N·m)"),
+    ("energy", "∫τ² dt (N²·m²·s)"), ("tv_rate", "TV(τ) (N·m/s)"), ("hf_share", "τ power > 5 Hz"),
+    ("saturated", "saturated"),
+)  # fmt: skip
+"""The whole-run metrics of summary.md's per-controller table (docs/metrics.md)."""
+
+
+def joint_mean(table: Any, controller: str, key: str, n: int) -> np.ndarray:
+    """Per finished run (status ok) of ``controller``, the mean over the joints of metric
+    ``key`` (columns ``key_1 .. key_n``; ``rmse_deg_j``)."""
+    _, status = by_run(table, controller, "status")
+    cols = [by_run(table, controller, f"{key}_{j + 1}")[1].astype(float) for j in range(n)]
+    v = np.mean(cols, axis=0)[status == "ok"]
+    return v[np.isfinite(v)]
+
+
+def metrics_section(spec: SweepSpec, table: Any) -> list[str]:
+    """summary.md's table of every controller's whole-run metrics: the median over the
+    finished runs of the joints' mean, with the 5-95 % range."""
+    n = spec.n_joints
+    have = set(table.column_names)
+    keys = [(k, h) for k, h in METRIC_TABLE if f"{k}_1" in have]
+    rows = []
+    for c in spec.controllers:
+        cells = [display(c)]
+        for k, _ in keys:
+            v = joint_mean(table, c, k, n)
+            if v.size == 0:
+                cells.append("–")
+                continue
+            lo, med, hi = np.percentile(v, [5, 50, 95])
+            cells.append(f"{med:.3g} [{lo:.3g}–{hi:.3g}]")
+        rows.append(cells)
+    return ["## Whole-run metrics per controller", "",
+            "Median over the finished runs of the mean over the joints, and in brackets its "
+            "5–95 % range (docs/metrics.md).", "",
+            _md_table(["controller", *(h for _, h in keys)], rows), ""]  # fmt: skip
+
+
 def summary_markdown(spec: SweepSpec, table: Any, out_dir: Path | None = None) -> str:
     n, P = spec.n_joints, spec.n_phases
     base = spec.base
@@ -236,6 +276,7 @@ def summary_markdown(spec: SweepSpec, table: Any, out_dir: Path | None = None) -
         head = ["window", "runs", *(f"J{j + 1}" for j in range(n)), "all joints"]
         out += [_md_table(head, rows), ""]
 
+    out += metrics_section(spec, table)
     out += ["## Box plots", "", f"![RMSE per joint]({BOXPLOT})", ""]
     if P > 1:
         out += [f"![RMSE per phase and joint]({PHASE_BOXPLOT})", ""]
