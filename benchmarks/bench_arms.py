@@ -155,6 +155,7 @@ def lean_baseline(sc: Scenario, controller: str, duration: float, h: float = 1e-
         q_range = simulator._reference_cached(sc.arm, sc.reference, ts, n_full)[1]
         ctrl = make_controller(params.kind, sc.arm, params, ts, q_range=q_range, seed=sc.seed)
         x = ctrl.initial_state()
+        ctrl.step(0.0, qr[0], np.zeros(n), (qr[0], dqr[0], ddqr[0]), x)  # compiled before timing
         gains, net, W = None, None, None
     elif pdg:
         kp, kd = np.asarray(params.kp, dtype=float)[P], np.asarray(params.kd, dtype=float)[P]
