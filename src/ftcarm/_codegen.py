@@ -117,10 +117,27 @@ def tree_structure_of(parents: Any) -> TreeStructure:
 
 
 def arm_structure(arm: Any) -> Structure | TreeStructure:
-    """The structure of one run's arm arrays (``ArmArrays`` or ``TreeArmArrays`` slice 0)."""
+    """The structure of a run's arm arrays (``ArmArrays`` or ``TreeArmArrays``): of every
+    row at once (a plant with a payload has two arms, empty and loaded), a parameter
+    being non-zero where it is in any row, so that the generated code covers them all."""
     if hasattr(arm, "parents"):
         return tree_structure_of(arm.parents[0])
-    return structure_of(arm.dh[0], arm.mass[0], arm.com[0], arm.inertia[0], arm.gvec[0])
+    rows = [structure_of(arm.dh[r], arm.mass[r], arm.com[r], arm.inertia[r], arm.gvec[r])
+            for r in range(arm.dh.shape[0])]  # fmt: skip
+    if any(st.dh != rows[0].dh for st in rows):
+        raise ValueError("the rows of one run's arm must share its geometry")
+
+    def either(a: Any, b: Any) -> Any:
+        if isinstance(a, tuple):
+            return tuple(either(x, y) for x, y in zip(a, b, strict=True))
+        return a or b
+
+    out = rows[0]
+    for st in rows[1:]:
+        out = Structure(out.dh, either(out.mass, st.mass), either(out.com, st.com),
+                        either(out.inertia, st.inertia),
+                        either(out.gravity, st.gravity))  # fmt: skip
+    return out
 
 
 # ---------------------------------------------------------------- symbolic dynamics
@@ -492,14 +509,16 @@ def make_nominal_workspace():
 }
 
 
-LAW_NAMES = {"force": "FORCE", "actuator": "ACTUATOR", "command": "COMMAND", "sensor": "SENSOR"}
+LAW_NAMES = {"force": "FORCE", "actuator": "ACTUATOR", "command": "COMMAND", "sensor": "SENSOR",
+             "plant": None}  # fmt: skip
 """The compiled law a fault component of each ``EFFECT`` defines."""
 
 
 def fault_law(comp: types.ModuleType) -> Any:
     """A fault component's compiled law (its ``FORCE``, ``ACTUATOR``, ``COMMAND`` or
-    ``SENSOR``)."""
-    return getattr(comp, LAW_NAMES[comp.EFFECT])
+    ``SENSOR``); None for a ``"plant"`` fault, which switches the plant's arm instead."""
+    name = LAW_NAMES[comp.EFFECT]
+    return None if name is None else getattr(comp, name)
 
 
 def fault_state_size(kinds: tuple[str, ...]) -> int:
@@ -521,7 +540,9 @@ def faults_source(kinds: tuple[str, ...]) -> str:
     - ``fault_command(faults, b, act, ln, r, tau, fst)``: the command kinds, once per
       sample, on the controller's output before the drive;
     - ``fault_sensor(faults, b, act, ln, r, q, dq, k, fst) -> (q, dq)``: the sensor kinds,
-      once per sample, on what the controller measures.
+      once per sample, on what the controller measures;
+    - ``fault_loaded(faults, act, ln)``: whether a plant kind (a payload) acts, so that
+      the plant integrates its loaded arm (``PlantModel.arm`` rows ``B ..``).
 
     A stateless kind's law runs only while an instance is active; a stateful one
     (``STATE > 0`` floats per joint in ``fst[ln, g, r]``) runs at every sample on its
@@ -587,8 +608,18 @@ def faults_source(kinds: tuple[str, ...]) -> str:
                 f"def {sig}:\n    \"\"\"{doc}\"\"\"\n    {init}" + ind + ind.join(body)
                 + f"\n    return {ret}\n")  # fmt: skip
 
+    loaded = ["g = 0"]
+    for c, k in enumerate(kinds):
+        loaded.append(f"fs = faults[{c}]")
+        if effect[k] == "plant":
+            loaded += ["for j in range(fs.onset.shape[1]):", "    if act[ln, g + j]:",
+                       "        return True"]  # fmt: skip
+        loaded.append("g += fs.onset.shape[1]")
     return (
-        "\n\n@njit(cache=True, inline='always')\n"
+        fn("fault_loaded(faults, act, ln)",
+           "Whether a plant fault (a payload) acts: the plant runs its loaded arm.",
+           "", loaded, "False")
+        + "\n\n@njit(cache=True, inline='always')\n"
         "def fault_instances(faults):\n"
         f"    return {count}\n"
         f"\n\nFAULT_STATE = {fault_state_size(kinds)}\n"
@@ -703,7 +734,8 @@ def module_source(parts: Parts) -> str:
     for k in parts.faults:
         comp = components.fault(k)
         fn = fault_law(comp)
-        head.append(f"from {fn.__module__} import {fn.__name__} as {k}_{comp.EFFECT}")
+        if fn is not None:
+            head.append(f"from {fn.__module__} import {fn.__name__} as {k}_{comp.EFFECT}")
     head += [
         "",
         f"NJ = {n}",

@@ -123,8 +123,8 @@ TABLEAUS = {
 # Names used here and defined by the generated module: NJ, NL, NS, TA, TC, TM, GAMMA,
 # plant_dynamics, make_dynamics_workspace, arm_values, nominal_terms, make_nominal_workspace,
 # controller_step, CONTROLLER_WORKSPACE, fault_activity, fault_instances, fault_force,
-# fault_actuator, fault_command, fault_sensor, FAULT_STATE, and Numba's njit. Every piece is
-# decorated there (see _codegen.PIECES).
+# fault_actuator, fault_command, fault_sensor, fault_loaded, FAULT_STATE, and Numba's njit.
+# Every piece is decorated there (see _codegen.PIECES).
 
 # fmt: off
 # ruff: noqa: F821
@@ -180,9 +180,10 @@ def make_step_workspace():
             make_dynamics_workspace())
 
 
-def rosenbrock_step(plant, runs, q, dq, tau_app, act, h, q_out, dq_out, ok, sws):
+def rosenbrock_step(plant, runs, arm_runs, q, dq, tau_app, act, h, q_out, dq_out, ok, sws):
     """One Rosenbrock-W step per lane, each lane with its own ``h``; ``ok[ln]`` cleared
-    where a matrix was not positive definite. Lane ``ln`` is run ``runs[ln]``."""
+    where a matrix was not positive definite. Lane ``ln`` is run ``runs[ln]``, its plant
+    arm row ``arm_runs[ln]`` (``runs[ln]``, or ``+ B`` with a payload acting)."""
     M0, Wf, Mi, U, vec, inv_h, dws = sws
     F = vec[0]
     D = vec[1]
@@ -206,7 +207,7 @@ def rosenbrock_step(plant, runs, q, dq, tau_app, act, h, q_out, dq_out, ok, sws)
                 qi[r, ln] = acc_q
                 dqi[r, ln] = acc_v
         # F = faulty actuators' torque - C dq - G - fault forces; D = the forces' slope
-        plant_dynamics(plant.arm, runs, qi, dqi, Mi, F, dws)
+        plant_dynamics(plant.arm, arm_runs, qi, dqi, Mi, F, dws)
         for r in range(NJ):
             for ln in range(NL):
                 f, slope = fault_force(plant.faults, runs[ln], act, ln, r, qi[r, ln], dqi[r, ln])
@@ -302,9 +303,12 @@ def run_chunk(plant, ctrl, sim, ref, out, stop, done, b0, nl):
     x = np.empty((NL, X))
     x_next = np.empty(X)
     runs = np.empty(NL, dtype=np.int64)
+    arm_runs = np.empty(NL, dtype=np.int64)  # the plant arm's row: + B while a payload acts
+    B = plant.tau_max.shape[0]
     for ln in range(NL):
         b = b0 + min(ln, nl - 1)
         runs[ln] = b
+        arm_runs[ln] = b
         for i in range(NJ):
             q[i, ln] = ref.q[ref.index[b], 0, i]
         for j in range(X):
@@ -397,6 +401,7 @@ def run_chunk(plant, ctrl, sim, ref, out, stop, done, b0, nl):
                         e = ev
                 seg_end[ln] = e
                 fault_activity(plant, b, s0, act, ln)
+                arm_runs[ln] = b + B if fault_loaded(plant.faults, act, ln) else b
                 for i in range(NJ):
                     tau_app[i, ln] = fault_actuator(plant.faults, b, act, ln, i, tau_l[i, ln], fst)
                 h[ln] = (e - s0) / substeps
@@ -405,7 +410,7 @@ def run_chunk(plant, ctrl, sim, ref, out, stop, done, b0, nl):
             for _ in range(substeps):
                 for ln in range(NL):
                     ok[ln] = True
-                rosenbrock_step(plant, runs, q, dq, tau_app, act, h, qn, dqn, ok, sws)
+                rosenbrock_step(plant, runs, arm_runs, q, dq, tau_app, act, h, qn, dqn, ok, sws)
                 for ln in range(NL):
                     if not moving[ln]:
                         continue
@@ -479,7 +484,9 @@ def plant_sample(plant, q, dq, tau, t, h, q_out, dq_out):
     qn = np.empty((NJ, NL))
     dqn = np.empty((NJ, NL))
     runs = np.zeros(NL, dtype=np.int64)
-    rosenbrock_step(plant, runs, qq, dd, ta, act, hh, qn, dqn, ok, make_step_workspace())
+    arm_runs = np.full(NL, 1 if fault_loaded(plant.faults, act, 0) else 0, dtype=np.int64)
+    rosenbrock_step(plant, runs, arm_runs, qq, dd, ta, act, hh, qn, dqn, ok,
+                    make_step_workspace())
     for i in range(NJ):
         q_out[i] = qn[i, 0]
         dq_out[i] = dqn[i, 0]

@@ -29,6 +29,9 @@ and its compiled law, per joint, where it acts:
 - ``"sensor"``: what the controller measures, once per sample, ``SENSOR(levels, q, dq,
   k) -> (q, dq)`` (``k`` the sample index); the plant and the metrics keep the true state.
 
+A ``"plant"`` kind (a payload) has no compiled law: while it acts, the plant integrates
+a second arm the simulator builds for it (:func:`ftcarm.simulator.plant_arms`).
+
 A kind with memory sets ``STATE`` (floats per instance and joint); its law then takes
 ``active`` and ``st`` (its memory) last, and runs at every sample (``actuator``: every
 hold segment, so it must give the same within a sample) whether active or not. The
@@ -77,6 +80,7 @@ FAULTS: dict[str, str] = {
     "encoder_offset": "ftcarm.faults.encoder_offset",
     "encoder_noise": "ftcarm.faults.encoder_noise",
     "sensor_freeze": "ftcarm.faults.sensor_freeze",
+    "payload": "ftcarm.faults.payload",
 }
 """Fault components by kind; the generated loop applies them in this order."""
 

@@ -252,6 +252,10 @@ def simulate_mujoco(
     if controller not in sc.controllers:
         known = ", ".join(sc.controllers)
         raise KeyError(f"scenario {sc.name!r} has no controller {controller!r} (it has {known})")
+    if any(f.kind == "payload" for f in sc.faults):
+        msg = ("the MuJoCo plant does not take a payload fault yet (it would switch models at "
+               "the onset); use the built-in plant")  # fmt: skip
+        raise ConfigError(sc.source, "faults", msg)
     h_max = DEFAULT_TIMESTEP if timestep is None else float(timestep)
     if not h_max > 0.0:
         raise ValueError(f"timestep must be > 0, got {timestep}")

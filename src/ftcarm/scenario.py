@@ -146,7 +146,11 @@ def scenario_from_dict(data: dict[str, Any], source: str, base: Path | None = No
     torque_limit = _torque_limit(plant, arm)
     plant.done()
     reference = _reference(top.sub("reference"), arm)
-    faults = tuple(_fault(r, arm.n, sim.duration) for r in top.table_list("faults", []))
+    fault_tables = top.table_list("faults", [])
+    faults = tuple(_fault(r, arm.n, sim.duration) for r in fault_tables)
+    loads = [i for i, f in enumerate(faults) if f.kind == "payload"]
+    if len(loads) > 1:
+        raise top.error(f"faults[{loads[1]}]", "at most one payload fault per scenario")
     metrics = top.sub("metrics")
     bounds = None
     if metrics.has("phases"):

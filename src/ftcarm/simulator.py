@@ -150,6 +150,20 @@ def _reference_cached(
     return ref, (ref.q.min(axis=0), ref.q.max(axis=0))
 
 
+def plant_arms(arm: Arm | ArmModel, fault_list: Any) -> list[tuple[Array, ...]]:
+    """The plant's arm as the kernels take it, and with a payload fault also the loaded arm
+    (:func:`ftcarm.faults.payload.with_payload`): the loop switches to it while it acts."""
+    loads = [f for f in fault_list if f.kind == "payload"]
+    if len(loads) > 1:
+        raise ValueError("at most one payload fault per scenario")
+    arms = [arm_tuple(arm)]
+    if loads:
+        from .faults.payload import with_payload
+
+        arms.append(arm_tuple(with_payload(arm, loads[0].mass)))
+    return arms
+
+
 def torque_limits(scenario: Any) -> Array:
     """The scenario's actuator torque limits per joint, inf where there are none."""
     lim = getattr(scenario, "torque_limit", None)
@@ -234,7 +248,7 @@ def _inputs(scenario: Any, controller: str) -> _Inputs:
     ctx = components.Context(n, q_range, sc.seed, ts)
     names = faults.instance_names(sc.faults)
     return _Inputs(
-        plant=PlantModel(stack_arms([arm_tuple(sc.plant_arm)]), fault_arrays, events,
+        plant=PlantModel(stack_arms(plant_arms(sc.plant_arm, sc.faults)), fault_arrays, events,
                          torque_limits(sc)[None, :]),
         ctrl=ControllerModel(stack_arms([arm_tuple(nominal)]), comp.pack(params, ctx)[None, :],
                              comp.initial_state(params, ctx)[None, :]),
@@ -432,7 +446,9 @@ def _stack_models(batch: list[_Inputs]) -> tuple[PlantModel, ControllerModel, Se
     """The one-run models of ``batch`` (same group) stacked along the run axis."""
     first = batch[0]
     cls = type(first.plant.arm)  # ArmArrays or TreeArmArrays: one kind per group
-    arm = cls(*(_cat([b.plant.arm[k] for b in batch]) for k in range(len(cls._fields))))
+    rows = first.plant.arm[0].shape[0]  # 2 with a payload: row b empty, row B + b loaded
+    arm = cls(*(_cat([b.plant.arm[k][r : r + 1] for r in range(rows) for b in batch])
+                for k in range(len(cls._fields))))  # fmt: skip
     nom = cls(*(_cat([b.ctrl.nom[k] for b in batch]) for k in range(len(cls._fields))))
     fa = tuple(
         FaultArrays(*(_cat([b.plant.faults[c][k] for b in batch]) for k in range(4)))
@@ -510,7 +526,8 @@ def plant_stepper(arm: Arm | ArmModel, fault_list: Any = (), integrator: str = "
     on ``tau``, held over one Rosenbrock-W step of length ``h``."""
     kinds = faults.kinds_present(fault_list)
     fa, events = faults.pack(fault_list, arm.n, 1.0, kinds)
-    plant = PlantModel(stack_arms([arm_tuple(arm)]), fa, events, np.full((1, arm.n), np.inf))
+    plant = PlantModel(stack_arms(plant_arms(arm, fault_list)), fa, events,
+                       np.full((1, arm.n), np.inf))  # fmt: skip
     st = _codegen.model_structure(arm)
     parts = _codegen.Parts(st, st, "ftcarm.controllers.smc", kinds, integrator, 1)
     kernel = _codegen.kernels(parts).plant_sample

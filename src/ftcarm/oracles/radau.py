@@ -39,6 +39,7 @@ from .._dynamics import bias_forces, coriolis_matrix, mass_matrix
 from ..arm import Arm
 from ..controllers import Controller
 from ..faults import level_values, snap_to_samples
+from ..faults.payload import with_payload
 from ..reference import joint_reference
 from ..simulator import STATUS_TEXT, SimResult, sample_count, torque_limits
 from ..tree import ArmModel
@@ -77,6 +78,11 @@ class Faults:
         """Select the instances acting at ``t`` (onset <= t < end)."""
         self.on = [it[5] <= t < it[6] for it in self.items]
         self.active = [it for it, on in zip(self.items, self.on, strict=True) if on]
+
+    @property
+    def loaded(self) -> bool:
+        """Whether a plant fault (a payload) acts: the plant is its loaded arm."""
+        return any(it[1] == "plant" for it in self.active)
 
     def force(self, q: Array, dq: Array) -> tuple[Array, Array]:
         """The active fault forces and their slope in dq, per joint."""
@@ -224,6 +230,8 @@ def simulate_radau(
     q_range = (ref.q.min(axis=0), ref.q.max(axis=0))
     ctrl = Controller(sc.arm, sc.controllers[controller], ts, q_range=q_range, seed=sc.seed)
     ode = PlantODE(sc.plant_arm, faults)
+    loads = [f for f in sc.faults if f.kind == "payload"]
+    loaded = PlantODE(with_payload(sc.plant_arm, loads[0].mass), faults) if loads else ode
     names = ctrl.component.SIGNALS
     logs = {k: np.full((N, n), np.nan) for k in ("q", "dq", "tau", "d", *names)}
     x = ctrl.initial_state()
@@ -257,8 +265,10 @@ def simulate_radau(
         y = np.concatenate([q, dq])
         for a, b in itertools.pairwise(cuts):
             faults.at(a)
-            ode.tau_eff = faults.actuator(u)
-            sol = solve_ivp(ode, (a, b), y, method="Radau", rtol=rtol, atol=atol, jac=ode.jacobian)
+            plant = loaded if faults.loaded else ode
+            plant.tau_eff = faults.actuator(u)
+            sol = solve_ivp(plant, (a, b), y, method="Radau", rtol=rtol, atol=atol,
+                            jac=plant.jacobian)  # fmt: skip
             if not sol.success:
                 failure = f"Radau failed on [{a:.6g}, {b:.6g}] s: {sol.message}"
                 break
