@@ -208,7 +208,8 @@ def cusum(
         g⁺_k = max(0, g⁺_{k-1} + z_k - κ),   g⁻_k = max(0, g⁻_{k-1} - z_k - κ)
 
     alarm at k when ``g⁺_k > h`` or ``g⁻_k > h``; ``reset``: both restart from 0 after an
-    alarm (for counting alarms). Returns ``(g⁺, g⁻, alarm)``.
+    alarm (for counting alarms; the logged ``g_k`` is the value that crossed, the next one
+    starts from 0). Returns ``(g⁺, g⁻, alarm)``.
     """
     z = np.ascontiguousarray(z, dtype=float)
     if z.ndim == 1:
@@ -227,6 +228,16 @@ def first_alarms(alarm: NDArray[np.bool_]) -> NDArray[np.int64]:
     idx = np.argmax(alarm, axis=0).astype(np.int64)
     idx[~alarm.any(axis=0)] = -1
     return idx
+
+
+def isolate(first: NDArray[np.int64], window: int) -> tuple[int, ...]:
+    """The isolated joints (0-based): those whose first alarm (``first``, -1: none) comes
+    at most ``window`` samples after the earliest one; () if none alarms."""
+    first = np.asarray(first)
+    if not np.any(first >= 0):
+        return ()
+    k = int(first[first >= 0].min())
+    return tuple(int(j) for j in np.flatnonzero((first >= 0) & (first <= k + window)))
 
 
 def episodes(alarm: NDArray[np.bool_]) -> NDArray[np.int64]:
@@ -621,8 +632,7 @@ def _stage(
     if not np.any(first >= 0):
         return Detection(stage, armed, thresholds=_floats(thresholds))
     k = int(first[first >= 0].min())
-    iso = round(s.isolation_window / ts)
-    joints = tuple(int(j) for j in range(n) if 0 <= first[j] <= k + iso)
+    joints = isolate(first, round(s.isolation_window / ts))
     times = tuple(float(t[first[j]]) if first[j] >= 0 else None for j in range(n))
     k_end = min(N, k + round(s.fit_window / ts))
     window = slice(k, k_end)
