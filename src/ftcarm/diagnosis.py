@@ -591,7 +591,9 @@ class Detection:
     ``joints``: the isolated joints (0-based), those alarming within
     ``isolation_window`` of it; ``joint_times``: each joint's first alarm in the stage (None:
     none); ``fits``: the signature fits on the isolated joints over ``fit_window``
-    (seconds), which starts at the detection; ``fault_class``: their majority guess.
+    (seconds), which starts at the detection; ``fault_class``: their majority guess;
+    ``thresholds``: the stage's per joint (N·m for the threshold detector, σ units for the
+    CUSUM; inf: not armed); ``armed_joints``: stage 2's re-armed joints (None: all).
     """
 
     stage: int
@@ -604,6 +606,7 @@ class Detection:
     fault_class: str | None = None
     fit_window: tuple[float, float] | None = None
     thresholds: tuple[float, ...] = ()  # this stage's thresholds per joint (N·m or σ)
+    armed_joints: tuple[int, ...] | None = None  # stage 2: the joints re-armed (None: all)
 
     @property
     def detected(self) -> bool:
@@ -615,7 +618,9 @@ class Detection:
                 "joint_times": list(self.joint_times), "class": self.fault_class,
                 "fit_window": None if self.fit_window is None else list(self.fit_window),
                 "fits": [f.as_dict() for f in self.fits],
-                "thresholds": list(self.thresholds)}  # fmt: skip
+                "thresholds": [None if math.isinf(h) else h for h in self.thresholds],
+                "armed_joints": None if self.armed_joints is None else
+                [j + 1 for j in self.armed_joints]}  # fmt: skip
 
 
 def _stage(
@@ -658,11 +663,14 @@ def _rearmed(
     pole: float | None, s: Settings,
 ) -> Detection | None:  # fmt: skip
     """Stage 2: from the end of stage 1's fit window, the detector on the deviation ``e`` of
-    the residual from the signature fitted over that window (per joint, every joint: the
-    best class where its R² reaches ``class_min_r2``, else the window's mean). Thresholds
-    from ``e`` over the window by the zero-alarm × margin rule, and at least
-    ``model_tolerance`` × the residual's RMS over the window (the threshold h; σ of the
-    CUSUM likewise): a deviation that small is the fit's error, not a change."""
+    the residual from the signature fitted over that window, per joint, on the joints whose
+    fit explains the window (best R² at least ``class_min_r2``; the others are not
+    re-armed: their deviation would be the residual's own unexplained motion).
+
+    Thresholds from ``e`` over the window by the zero-alarm × margin rule, and at least the
+    tolerance ``ε = model_tolerance`` × the residual's RMS over the window: the threshold
+    ``h ≥ ε``; for the CUSUM ``σ ≥ ε / κ``, so that a deviation within ε never accumulates.
+    """
     N, n = x.shape
     ts = _sample_time(t)
     k_fit = min(N, first.k + round(s.fit_window / ts))
@@ -670,22 +678,26 @@ def _rearmed(
         return None
     window = slice(first.k, k_fit)
     e = np.empty_like(x)
+    armed = np.zeros(n, dtype=bool)
     for j in range(n):
         fit = fit_signatures(x[:, j], dq[:, j], tau[:, j], window, pole, s, j)
-        explained = max(fit.r2.values()) >= s.class_min_r2
-        cls = None if explained else "bias"
-        e[:, j] = x[:, j] - predict(fit, dq[:, j], tau[:, j], pole, cls)
+        armed[j] = max(fit.r2.values()) >= s.class_min_r2
+        e[:, j] = x[:, j] - predict(fit, dq[:, j], tau[:, j], pole)
     ew = e[window]
     level = s.model_tolerance * np.sqrt(np.mean(x[window] ** 2, axis=0))
-    sigma = np.maximum(np.maximum(np.sqrt(np.mean(ew**2, axis=0)), level), s.sigma_floor)
     if kind == "threshold":
+        sigma = np.ones(n)
         h0 = np.array([_runmin(ew[:, j], s.dwell).max() for j in range(n)])
         h = np.maximum(np.maximum(s.margin * h0, level), s.threshold_floor)
     else:
+        rms = np.sqrt(np.mean(ew**2, axis=0))
+        sigma = np.maximum(np.maximum(rms, level / s.cusum_drift), s.sigma_floor)
         gp, gn, _ = cusum(ew / sigma, s.cusum_drift)
         h = np.maximum(s.margin * np.maximum(gp.max(axis=0), gn.max(axis=0)), s.cusum_floor)
+    h = np.where(armed, h, np.inf)
     alarm = _detector_alarm(kind, e, h, sigma, s, k_fit)
-    return _stage(alarm, k_fit, t, e, dq, tau, pole, s, 2, h)
+    det = _stage(alarm, k_fit, t, e, dq, tau, pole, s, 2, h)
+    return dataclasses.replace(det, armed_joints=tuple(int(j) for j in np.flatnonzero(armed)))
 
 
 def monitor(
