@@ -48,8 +48,19 @@ def test_run_writes_the_contract(short_run):
         e = data["q1"] - data["q_ref1"]
         assert np.degrees(np.sqrt(np.mean(e**2))) == pytest.approx(entry["rmse_deg"][0], rel=1e-8)
     for fig in ("fig4_tracking", "fig5_error", "fig6_estimate", "fig7_estimation_error",
-                "fig8_torque"):  # fmt: skip
+                "fig8_torque", "diagnosis"):  # fmt: skip
         assert (out / f"{fig}.png").stat().st_size > 10_000
+    # The diagnosis of each controller, thresholds from its fault-free run (docs/diagnosis.md)
+    diag = summary["diagnosis"]
+    assert "fault-free" in diag["calibration"]
+    for name in ("smc", "smc_rbf"):
+        entry = diag["controllers"][name]
+        assert entry["true_onsets"] == [1.0, 2.0] and entry["false_alarms_per_hour"] == 1.0
+        first = entry["residuals"]["momentum"]["threshold"][0]
+        assert first["detected"] and 1.0 < first["time"] < 1.2 and first["joints"] == [1, 2, 3, 4]
+        assert first["evaluation"]["faults"] == ["friction.1"]
+    assert set(diag["controllers"]["smc_rbf"]["residuals"]) == {"momentum", "d_hat"}
+    assert "Fault diagnosis" in proc.stdout
 
 
 def test_failed_run_leaves_existing_results_as_they_were(tmp_path):

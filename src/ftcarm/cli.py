@@ -89,8 +89,12 @@ def _components(args: argparse.Namespace) -> int:
     return 0
 
 
+DIAGNOSIS_FALSE_ALARMS_PER_HOUR = 1.0  # ftcarm run's target rate (docs/diagnosis.md)
+
+
 def _run(args: argparse.Namespace) -> int:
     from . import report, webreport
+    from .diagnosis import diagnose_run
     from .scenario import load_scenario
     from .simulator import simulate
 
@@ -120,15 +124,16 @@ def _run(args: argparse.Namespace) -> int:
         if not res.success:
             raise SimulationError(f"{sc.source}: {res.message}; nothing written")
         results[name] = res
+    diagnoses = diagnose_run(sc, results, DIAGNOSIS_FALSE_ALARMS_PER_HOUR)
 
     figures = None
     if not args.no_figures:
         from .plots import paper_figures
 
         def figures(tmp: Path) -> list[Path]:
-            return paper_figures(results, tmp, faults=sc.faults)
+            return paper_figures(results, tmp, faults=sc.faults, diagnoses=diagnoses)
 
-    report.write_results(out, sc, results, figures, files)
+    report.write_results(out, sc, results, figures, files, diagnoses=diagnoses)
     written = report.output_names(names, False, files)
     _say(
         f"# RMSE per joint over t = 0 .. {sc.simulation.duration:g} s, eq. (31)",
@@ -137,7 +142,11 @@ def _run(args: argparse.Namespace) -> int:
         "# RMSE (deg) per phase",
         report.phase_table(results),
         "",
-        f"# wrote {out}/ ({', '.join(written)}{', fig4..fig8' if figures else ''})",
+        f"# Fault diagnosis (docs/diagnosis.md): first detection and re-armed stage; "
+        f"thresholds from a fault-free run, {DIAGNOSIS_FALSE_ALARMS_PER_HOUR:g} false alarm/h",
+        report.diagnosis_table(diagnoses),
+        "",
+        f"# wrote {out}/ ({', '.join(written)}{', fig4..fig8, diagnosis.png' if figures else ''})",
     )
     if args.report:
         _say(_write_report(out))

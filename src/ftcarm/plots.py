@@ -474,6 +474,7 @@ def paper_figures(
     *,
     fault_labels: Sequence[str] | None = None,
     faults: Sequence[Fault] | None = None,
+    diagnoses: Mapping[str, Any] | None = None,
 ) -> list[Path]:
     """Write the paper's Figures 4-8 for ``results`` (controller name -> run) into ``out_dir``.
 
@@ -486,11 +487,17 @@ def paper_figures(
 
     Fault onsets (s) are dashed vertical lines labelled with ``fault_labels``
     (one per onset; "fault" if not given); ``faults=scenario.faults`` gives both.
+    ``diagnoses`` (controller -> :class:`ftcarm.diagnosis.Diagnosis`, or a message where
+    there is none) adds ``diagnosis.png``, :func:`diagnosis_overview`.
     Returns the paths written, in the order above.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     figs = paper_figure_set(results, fault_onsets, fault_labels, faults=faults, dpi=dpi)
+    if diagnoses and any(not isinstance(d, str) for d in diagnoses.values()):
+        figs["diagnosis.png"] = diagnosis_overview(
+            {c: results[c] for c in diagnoses}, diagnoses, faults=faults, dpi=dpi
+        )
     paths = []
     for name, fig in figs.items():
         path = out / name

@@ -5,8 +5,9 @@ Output contract (other tools read these):
 - ``summary.json``: ``{"scenario": name, "controllers": {name: {"rmse_deg": [n],
   "rmse_rad": [n], "phases": [{"t0", "t1", "rmse_deg", "rmse_rad"}, ...]}}}``
   plus ``"metrics"`` per controller (:meth:`SimResult.metrics`: ``overall``, ``phases``,
-  ``faults``, each metric a list per joint; docs/metrics.md) and informational keys
-  (``paper_table2``, ``estimate``, ``units``).
+  ``faults``, each metric a list per joint; docs/metrics.md), ``"diagnosis"`` (``ftcarm
+  run``: ``{"calibration": how, "controllers": {name: Diagnosis.as_dict()}}``,
+  docs/diagnosis.md) and informational keys (``paper_table2``, ``estimate``, ``units``).
 - ``metrics.csv``: the same metrics as one row per controller, window and joint.
 - ``<controller>.csv``: one row per controller sample; columns ``t, q1..qn,
   q_ref1..q_refn, dq1..dqn, tau1..taun, d1..dn, d_hat1..d_hatn``; SI units, radians.
@@ -165,9 +166,26 @@ def estimate_quality(result: SimResult, t0: float) -> dict[str, Any] | None:
     }
 
 
+DIAGNOSIS_CALIBRATION = (
+    "thresholds per controller from one run of the scenario's fault-free copy (every fault's "
+    "onset past the end: the plant of faults = (), bit for bit), at the target false-alarm "
+    "rate; where that run is too short to show the rate (e.g. 30 s at 1 per hour) they are "
+    "margin x the smallest thresholds with no alarm on it (docs/diagnosis.md)"
+)
+
+
+def diagnosis_summary(diagnoses: Mapping[str, Any]) -> dict[str, Any]:
+    """summary.json's ``"diagnosis"``: how the thresholds were set and, per controller, its
+    :meth:`~ftcarm.diagnosis.Diagnosis.as_dict` (or ``{"skipped": why}``)."""
+    ctrl = {name: ({"skipped": d} if isinstance(d, str) else d.as_dict())
+            for name, d in diagnoses.items()}  # fmt: skip
+    return {"calibration": DIAGNOSIS_CALIBRATION, "controllers": ctrl}
+
+
 def summary(
-    scenario: Any, results: Mapping[str, SimResult], meta: Mapping[str, Any] | None = None
-) -> dict[str, Any]:
+    scenario: Any, results: Mapping[str, SimResult], meta: Mapping[str, Any] | None = None,
+    diagnoses: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:  # fmt: skip
     first_fault = min((f.onset for f in scenario.faults), default=0.0)
     out: dict[str, Any] = {
         "scenario": scenario.name,
@@ -183,6 +201,8 @@ def summary(
         if est is not None:
             entry["estimate"] = est
         out["controllers"][name] = entry
+    if diagnoses is not None:
+        out["diagnosis"] = diagnosis_summary(diagnoses)
     if scenario.name == "paper":
         out["paper_table2"] = {"rmse_deg": PAPER_TABLE2, "note": "the paper's arm, not ours"}
     return out
@@ -190,7 +210,7 @@ def summary(
 
 FIGURES = (
     "fig4_tracking.png", "fig5_error.png", "fig6_estimate.png", "fig7_estimation_error.png",
-    "fig8_torque.png",
+    "fig8_torque.png", "diagnosis.png",
 )  # fmt: skip
 """Every figure name :func:`ftcarm.plots.paper_figures` may write."""
 
@@ -246,19 +266,22 @@ def write_results(
     files: Mapping[str, str] | None = None,
     meta: Mapping[str, Any] | None = None,
     figure_names: Iterable[str] = FIGURES,
+    diagnoses: Mapping[str, Any] | None = None,
 ) -> Path:
     """Write summary.json, a CSV per controller, the text ``files`` (name -> text) and the
     figures (``figure_names``: every name ``figures`` may write) into ``out_dir``,
     replacing only the files ftcarm owns there (:mod:`ftcarm.outdir`).
 
-    ``meta`` goes into summary.json's ``"run"`` entry (version, time, command line...).
+    ``meta`` goes into summary.json's ``"run"`` entry (version, time, command line...);
+    ``diagnoses`` (controller -> :class:`~ftcarm.diagnosis.Diagnosis` or a message) into
+    its ``"diagnosis"``.
     """
     out_dir = Path(out_dir)
     files = dict(files or {})
 
     def write(staging: Path) -> None:
         with open(staging / "summary.json", "w", encoding="utf-8") as fh:
-            json.dump(summary(scenario, results, meta), fh, indent=2)
+            json.dump(summary(scenario, results, meta, diagnoses), fh, indent=2)
             fh.write("\n")
         (staging / "metrics.csv").write_text(metrics_csv(results), encoding="utf-8")
         for name, res in results.items():
@@ -314,6 +337,38 @@ def phase_table(results: Mapping[str, SimResult]) -> str:
             val = results[c].rmse(t0=ph.t0, t1=None if ph.closed else ph.t1)
             rows.append([label, display_name(c)] + [f"{v:.4f}" for v in val])
     return _format(head, rows)
+
+
+def diagnosis_table(diagnoses: Mapping[str, Any]) -> str:
+    """Per controller, residual and detector: the first detection and the re-armed one
+    (time, isolated joints, class guess), and the delay against the true onset."""
+    head = ["Controller", "Residual", "Detector", "Detected (s)", "Delay (s)", "Joints",
+            "Class", "Re-armed (s)", "Delay (s)", "Joints", "Class"]  # fmt: skip
+    rows = []
+    for name, diag in diagnoses.items():
+        if isinstance(diag, str):
+            rows.append([display_name(name), diag] + [""] * (len(head) - 2))
+            continue
+        for res, per in diag.detections.items():
+            for kind, stages in per.items():
+                row = [display_name(name), res, kind]
+                for i in range(2):
+                    d = stages[i] if i < len(stages) else None
+                    ev = diag.evaluation[res][kind][i] if d is not None else None
+                    row += _detection_cells(d, ev)
+                rows.append(row)
+    return _format(head, rows)
+
+
+def _detection_cells(d: Any, ev: dict[str, Any] | None) -> list[str]:
+    if d is None or not d.detected:
+        return ["-", "", "", ""]
+    if ev is None or ev.get("false_alarm"):
+        delay = "false alarm" if ev is not None else ""
+    else:
+        delay = f"{ev['delay']:.2f}"
+    joints = ",".join(str(j + 1) for j in d.joints)
+    return [f"{d.time:.2f}", delay, joints, str(d.fault_class)]
 
 
 def _format(head: list[str], rows: list[list[str]]) -> str:
