@@ -37,8 +37,6 @@ from typing import Any
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
-from scipy.optimize import nnls
-from scipy.signal import lfilter
 
 Array = NDArray[np.float64]
 
@@ -88,10 +86,17 @@ def lowpass(u: Array, pole: float) -> Array:
     interval (``a = exp(-K_O Ts)``); ``y_{k+1}`` uses ``u_0 .. u_k`` only.
     """
     u = np.asarray(u, dtype=float)
-    y = np.zeros((u.shape[0] + 1, *u.shape[1:]))
-    if u.shape[0]:
-        y[1:] = lfilter([1.0 - pole], [1.0, -pole], u, axis=0)
-    return y
+    flat = np.ascontiguousarray(u.reshape(u.shape[0], -1))
+    y = np.zeros((u.shape[0] + 1, flat.shape[1]))
+    _lowpass_kernel(flat, float(pole), y)
+    return y.reshape((u.shape[0] + 1, *u.shape[1:]))
+
+
+@njit(cache=True)
+def _lowpass_kernel(u, a, y):  # pragma: no cover - compiled
+    for k in range(u.shape[0]):
+        for j in range(u.shape[1]):
+            y[k + 1, j] = a * y[k, j] + (1.0 - a) * u[k, j]
 
 
 def _gravity(arm: Any, q: Array) -> Array:
@@ -495,6 +500,29 @@ def _regressor(x: Array, pole: float | None, held: bool) -> Array:
     return lowpass(u, pole)
 
 
+def _nnls2(X: Array, y: Array) -> tuple[Array, float]:
+    """min |X θ - y|² over θ ≥ 0 for two columns, by the KKT cases: the unconstrained
+    solution if it is ≥ 0, else the better of the one-column fits (each clipped at 0).
+    Returns (θ, the residual sum of squares)."""
+    G = X.T @ X
+    g = X.T @ y
+    yy = float(y @ y)
+    best = (np.zeros(2), yy)
+    det = G[0, 0] * G[1, 1] - G[0, 1] * G[1, 0]
+    if det > 1e-12 * max(G[0, 0] * G[1, 1], 1e-300):
+        th = np.array([G[1, 1] * g[0] - G[0, 1] * g[1], G[0, 0] * g[1] - G[1, 0] * g[0]]) / det
+        if np.all(th >= 0):
+            return th, max(0.0, yy - float(th @ g))
+    for i in range(2):
+        if G[i, i] > 0 and g[i] > 0:
+            th = np.zeros(2)
+            th[i] = g[i] / G[i, i]
+            sse = max(0.0, yy - th[i] * g[i])
+            if sse < best[1]:
+                best = (th, sse)
+    return best
+
+
 def _friction_columns(dq: Array, psi: float, pole: float | None) -> Array:
     return _regressor(np.column_stack([dq, np.tanh(dq / psi)]), pole, held=False)
 
@@ -525,8 +553,8 @@ def fit_signatures(
     best = (-np.inf, 0.0, 0.0, 0.0)
     for psi in s.psi_grid:
         X = _friction_columns(dq, psi, pole)[window]
-        th, rnorm = nnls(X, y)
-        v = 1.0 - rnorm**2 / yy
+        th, sse = _nnls2(X, y)
+        v = 1.0 - sse / yy
         if v > best[0]:
             best = (v, float(th[0]), float(th[1]), float(psi))
     r2["friction"] = float(best[0])
