@@ -43,6 +43,20 @@ def test_observer_at_rest_with_a_constant_disturbance_is_one_minus_exp(paper):
     assert np.all(r[: k0 + 1] == pytest.approx(0.0, abs=1e-12))
 
 
+def test_two_column_nnls_against_scipy():
+    from scipy.optimize import nnls
+
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        X = rng.standard_normal((40, 2))
+        X[:, 1] = rng.uniform(0.01, 3) * X[:, 1] + rng.uniform(-1, 1) * X[:, 0]
+        y = X @ rng.uniform(-2, 2, 2) + rng.standard_normal(40)
+        want, rnorm = nnls(X, y)
+        got, sse = D._nnls2(X, y)
+        np.testing.assert_allclose(got, want, atol=1e-8)
+        assert sse == pytest.approx(rnorm**2, rel=1e-8, abs=1e-10)
+
+
 def test_lowpass_is_the_exact_hold_discretisation():
     u = np.ones(50)
     y = D.lowpass(u, D.observer_pole(K_O, TS))
@@ -78,14 +92,15 @@ def paper_pd_g(paper):
 def test_momentum_residual_tracks_d_on_the_paper_scenario(paper, paper_runs, paper_pd_g,
                                                           controller):  # fmt: skip
     """After the friction onset (t >= 10 s) the residual follows the true d with a
-    correlation above 0.9 on every joint; before any fault it stays below 0.5 N·m (1 % of
-    the friction's 50 N·m; measured: 0.36 N·m under smc's chattering torque, 0 under pd_g)."""
+    correlation above 0.9 on every joint; before any fault, past the observer's first
+    0.25 s, it stays below 0.05 N·m (0.1 % of the friction's 50 N·m; measured 0.032 N·m
+    under smc's switching torque, below 0.001 under pd_g)."""
     res = paper_pd_g if controller == "pd_g" else paper_runs[controller]
     r = D.momentum_residual(paper.arm, res.q, res.dq, res.tau, TS, K_O)
     after = res.t >= 10.0
     for j in range(4):
         assert np.corrcoef(r[after, j], res.d[after, j])[0, 1] > 0.9, j
-    assert np.abs(r[res.t < 10.0]).max() < 0.5
+    assert np.abs(r[(res.t < 10.0) & (res.t >= 0.25)]).max() < 0.05
     # The observer's own job: d low-passed at K_O (its lag) is followed within 25 % RMS.
     d_lagged = D.lowpass(res.d[:-1], D.observer_pole(K_O, TS))
     rms = np.sqrt(np.mean((r[after] - d_lagged[after]) ** 2, axis=0))
