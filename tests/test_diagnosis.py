@@ -25,16 +25,20 @@ K_O = D.Settings().observer_gain
 # ----------------------------------------------------------------------------- observer
 
 
-def test_observer_at_rest_with_a_constant_disturbance_is_one_minus_exp(paper):
+@pytest.mark.parametrize("kind", ["dh", "tree"])
+def test_observer_at_rest_with_a_constant_disturbance_is_one_minus_exp(paper, kind):
     """At rest, τ = G(q0) + d0 from sample k0 is exactly a constant d0 (M q̈ = τ - d - G = 0):
-    r(t_k) = d0 (1 - exp(-K_O (t_k - t_k0))) at the samples, 0 before."""
-    arm = paper.arm
+    r(t_k) = d0 (1 - exp(-K_O (t_k - t_k0))) at the samples, 0 before. For the DH arm and
+    the same arm as a kinematic tree (``gravity_torques`` there)."""
+    from ftcarm.tree import from_dh
+
+    arm = paper.arm if kind == "dh" else from_dh(paper.arm)
     N, k0 = 200, 37
     q0 = np.array([0.3, 0.4, -0.7, 0.2])
     q = np.tile(q0, (N, 1))
     dq = np.zeros((N, 4))
     d0 = np.array([0.0, 8.0, -3.0, 1.5])
-    tau = np.tile(arm.gravity(q0), (N, 1))
+    tau = np.tile(paper.arm.gravity(q0), (N, 1))
     tau[k0:] += d0
     r = D.momentum_residual(arm, q, dq, tau, TS, K_O)
     t = np.arange(N) * TS
