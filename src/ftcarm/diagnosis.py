@@ -552,7 +552,12 @@ def fit_signatures(
     - bias: ``e ≈ constant``.
     """
     s = settings or Settings()
-    y = np.asarray(e, dtype=float)[window]
+    stop = window.indices(len(e))[
+        1
+    ]  # the regressors are causal: the samples up to the window's end
+    dq = np.asarray(dq, dtype=float)[:stop]
+    tau = np.asarray(tau, dtype=float)[:stop]
+    y = np.asarray(e, dtype=float)[:stop][window]
     yy = float(y @ y)
     r2: dict[str, float] = {}
     params: dict[str, float] = {}
