@@ -105,7 +105,7 @@ def run_with_figures(tmp_path_factory):
 def test_no_figures_keeps_the_figures_of_an_earlier_run(run_with_figures):
     tmp, out = run_with_figures
     figs = {p.name: p.read_bytes() for p in out.glob("*.png")}
-    assert len(figs) == 5
+    assert len(figs) == 6  # fig4..fig8 and diagnosis.png
     before = json.loads((out / "manifest.json").read_text())["files"]
     proc = ftcarm("run", str(_short(tmp)), "--out", str(out), "--no-figures", "-q")
     assert proc.returncode == 0, proc.stderr
