@@ -132,6 +132,10 @@ class SweepSpec:
     chunk: int | None = None  # runs per task; None: chosen from the work and the workers
     description: str = ""
     source: str = "<memory>"
+    draw: Any = None  # ftcarm.fault_draw.FaultDraw: one fault drawn per run ([draw])
+    # per controller, the diagnosis thresholds calibrated before the runs (not hashed:
+    # derived from the rest; ftcarm.fault_draw)
+    thresholds: Any = None
 
     @property
     def param_names(self) -> tuple[str, ...]:
@@ -147,7 +151,18 @@ class SweepSpec:
 
     @property
     def n_phases(self) -> int:
-        return len(phase_edges(self.base)) - 1
+        return len(phase_edges(self._with_templates())) - 1
+
+    def _with_templates(self) -> Scenario:
+        """The base scenario with a ``[draw]``'s templates (idle): the fault kinds every run
+        has."""
+        if self.draw is None:
+            return self.base
+        from .fault_draw import Drawn, faults_of
+
+        idle = faults_of(self.draw, Drawn(-1, 0, math.nan, math.nan),
+                         self.base.simulation.duration)  # fmt: skip
+        return self.base.replace(faults=idle)
 
     @functools.cached_property
     def hash(self) -> str:
@@ -204,10 +219,22 @@ def sweep_from_dict(
     params = top.sub("parameters")
     parameters = tuple((key, _parameter(params, key, base, controllers)) for key in params.table)
     params.done()
+    fault_draw = None
+    if top.has("draw"):
+        from .fault_draw import read_draw
+
+        fault_draw = read_draw(top.sub("draw"), base.arm.n, base.simulation.duration)
+        for key, _ in parameters:
+            if paths.resolve(source, key, base, controllers).section == "faults":
+                msg = (
+                    "a sweep with [draw] draws its faults: the base scenario's are replaced, "
+                    "so their parameters cannot vary"
+                )
+                raise params.error(key, msg)
     top.done()
     spec = SweepSpec(
         name=name, base=base, controllers=controllers, parameters=parameters, runs=runs,
-        seed=seed, chunk=chunk, description=description, source=source,
+        seed=seed, chunk=chunk, description=description, source=source, draw=fault_draw,
     )  # fmt: skip
     limits.check_rows(source, "runs", runs, len(controllers))
     if chunk is not None:
@@ -414,6 +441,11 @@ def run_scenario(spec: SweepSpec, index: int, params: dict[str, float] | None = 
     sc = spec.base.replace(controllers={c: spec.base.controllers[c] for c in spec.controllers})
     for key, value in p.items():
         sc = paths.apply(sc, target(spec, key), value, spec.controllers)
+    if spec.draw is not None:
+        from .fault_draw import draw, faults_of
+
+        drawn = draw(spec.draw, spec.seed, index, sc.arm.n)
+        sc = sc.replace(faults=faults_of(spec.draw, drawn, sc.simulation.duration))
     return sc.replace(name=f"{spec.name}#{index}")
 
 
@@ -451,8 +483,12 @@ SWEEP_METRICS = (*WINDOW_KEYS[1:], "saturated")
 def columns(spec: SweepSpec) -> list[tuple[str, str]]:
     """``(name, type)`` of every result column, in order (docs/sweeps.md)."""
     n, P = spec.n_joints, spec.n_phases
+    from .fault_draw import diagnosis_columns, draw_columns
+
     cols = [("run", "int64"), ("controller", "string")]
     cols += [(name, "float64") for name in spec.param_names]
+    if spec.draw is not None:
+        cols += draw_columns()
     cols += [("status", "string")]
     cols += [(f"rmse_deg_{j + 1}", "float64") for j in range(n)]
     cols += [(f"rmse_deg_phase{p + 1}_j{j + 1}", "float64") for p in range(P) for j in range(n)]
@@ -460,6 +496,8 @@ def columns(spec: SweepSpec) -> list[tuple[str, str]]:
     cols += [(f"{key}_{j + 1}", "float64") for key in SWEEP_METRICS for j in range(n)]
     cols += [(f"{key}_fault{p + 1}_j{j + 1}", "float64") for key in ("peak_error_deg", "recovery_s")
              for p in range(P - 1) for j in range(n)]  # fmt: skip
+    if spec.draw is not None and spec.draw.diagnose:
+        cols += diagnosis_columns()
     cols += [("message", "string")]
     return cols
 
@@ -494,8 +532,11 @@ def run_chunk(spec: SweepSpec, runs: Sequence[int], threads: int | None = 1) -> 
         results = {c: simulate_batch(scenarios, c) for c in spec.controllers}
     rows: dict[str, list[Any]] = {name: [] for name, _ in columns(spec)}
     n, P = spec.n_joints, spec.n_phases
+    if spec.draw is not None:
+        from .fault_draw import diagnosis_row, draw, true_kind
     for k, (index, sc) in enumerate(zip(runs, scenarios, strict=True)):
         edges = phase_edges(sc)
+        drawn = None if spec.draw is None else draw(spec.draw, spec.seed, index, n)
         phases = [Phase(edges[i], edges[i + 1], closed=i == P - 1) for i in range(P)]
         for c in spec.controllers:
             res = results[c][k]
@@ -503,6 +544,11 @@ def run_chunk(spec: SweepSpec, runs: Sequence[int], threads: int | None = 1) -> 
             rows["controller"].append(c)
             for name in spec.param_names:
                 rows[name].append(params[k][name])
+            if drawn is not None:
+                rows["fault_kind"].append(true_kind(spec.draw, drawn))
+                rows["fault_joint"].append(drawn.joint)
+                rows["fault_onset"].append(drawn.onset)
+                rows["fault_scale"].append(drawn.scale)
             status = status_of(res)
             rows["status"].append(status)
             overall, per_phase = _rmse(res, phases, ok=status == "ok", n=n)
@@ -515,6 +561,14 @@ def run_chunk(spec: SweepSpec, runs: Sequence[int], threads: int | None = 1) -> 
             for key, values in _run_metrics(res, edges, ok=status == "ok", n=n).items():
                 for j in range(n):
                     rows[f"{key}{j + 1}"].append(values[j])
+            if spec.draw is not None and spec.draw.diagnose:
+                diag = None
+                if status == "ok":
+                    from .diagnosis import diagnose
+
+                    diag = diagnose(res, sc, spec.thresholds[c])
+                for key, value in diagnosis_row(diag, status == "ok").items():
+                    rows[key].append(value)
             rows["message"].append(res.message)
     return pa.table(rows, schema=schema(spec))
 
@@ -573,6 +627,7 @@ def spec_identity(spec: SweepSpec) -> dict[str, Any]:
         "controllers": list(spec.controllers),
         "seed": spec.seed,
         "parameters": [[name, type(d).__name__, _canonical(d)] for name, d in spec.parameters],
+        **({"draw": _canonical(spec.draw)} if spec.draw is not None else {}),
     }
 
 
@@ -931,6 +986,31 @@ def run_sweep(
             client.close()
 
 
+def calibrated(spec: SweepSpec, progress: bool = False) -> SweepSpec:
+    """``spec`` with the diagnosis thresholds of each controller, calibrated on the
+    ``[draw]``'s fault-free calibration runs (:mod:`ftcarm.fault_draw`)."""
+    from .diagnosis import calibrate
+    from .fault_draw import CALIBRATION_OFFSET
+
+    d = spec.draw
+    cal = spec.replace(seed=spec.seed + CALIBRATION_OFFSET,
+                       draw=dataclasses.replace(d, fault_free=1.0))  # fmt: skip
+    scenarios = [run_scenario(cal, i) for i in range(d.calibration_runs)]
+    if progress:
+        feedback.note(f"sweep {spec.name!r}: calibrating the diagnosis on {len(scenarios)} "
+                      f"fault-free runs at {d.false_alarms_per_hour:g} false alarm/h")  # fmt: skip
+    thresholds = {}
+    with _KERNEL_LOCK:
+        for c in spec.controllers:
+            results = simulate_batch(scenarios, c)
+            bad = [r for r in results if not r.success]
+            if bad:
+                raise ConfigError(spec.source, "draw", f"a fault-free calibration run of {c!r} "
+                                  f"failed: {bad[0].message}")  # fmt: skip
+            thresholds[c] = calibrate(results, spec.base.arm, d.false_alarms_per_hour)
+    return spec.replace(thresholds=thresholds)
+
+
 def _sweep_into(
     spec: SweepSpec, out_dir: Path, n_runs: int, parallel: int, client: Any,
     scheduler: str | None, progress: bool, fresh: bool, summary: bool,
@@ -938,6 +1018,8 @@ def _sweep_into(
     """:func:`run_sweep` once its arguments are checked (and the cluster reached)."""
     store = Store(spec, out_dir)
     store.open(fresh)
+    if spec.draw is not None and spec.draw.diagnose and spec.thresholds is None:
+        spec = calibrated(spec, progress)
     from .resolved import sweep_files
 
     try:

@@ -277,6 +277,9 @@ def summary_markdown(spec: SweepSpec, table: Any, out_dir: Path | None = None) -
         out += [_md_table(head, rows), ""]
 
     out += metrics_section(spec, table)
+    from .fault_draw import diagnosis_summary
+
+    out += diagnosis_summary(spec, table)
     out += ["## Box plots", "", f"![RMSE per joint]({BOXPLOT})", ""]
     if P > 1:
         out += [f"![RMSE per phase and joint]({PHASE_BOXPLOT})", ""]
