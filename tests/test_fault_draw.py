@@ -1,0 +1,111 @@
+"""Sweeps with [draw]: one drawn fault per run, and every run diagnosed (paper-diagnosis)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ftcarm.errors import ConfigError
+from ftcarm.fault_draw import Drawn, draw, faults_of
+from ftcarm.sweep import load_sweep, run_scenario, run_sweep
+from tests.test_sweep import _short_scenario
+
+SPEC = """
+name = "tiny-diagnosis"
+scenario = "short.toml"
+controllers = ["smc_rbf"]
+runs = 8
+seed = 3
+{extra}
+[draw]
+fault_free = 0.25
+onset = [0.6, 1.2]
+scale = [0.5, 1.0]
+calibration_runs = 2
+
+[[draw.faults]]
+kind = "friction"
+viscous = 5.0
+coulomb = 50.0
+psi = 0.05
+
+[[draw.faults]]
+kind = "torque_bias"
+bias = 10.0
+"""
+
+
+def _spec(tmp_path, extra: str = "", edit: tuple[str, str] | None = None):
+    _short_scenario(tmp_path)
+    text = SPEC.format(extra=extra)
+    if edit is not None:
+        assert edit[0] in text
+        text = text.replace(*edit)
+    path = tmp_path / "tiny.toml"
+    path.write_text(text)
+    return path
+
+
+def test_the_draw_replaces_the_faults_and_keeps_one_kernel(tmp_path):
+    spec = load_sweep(_spec(tmp_path))
+    kinds = set()
+    for i in range(40):
+        d = draw(spec.draw, spec.seed, i, 4)
+        assert d == draw(spec.draw, spec.seed, i, 4)  # a pure function of (seed, index)
+        sc = run_scenario(spec, i)
+        assert [f.kind for f in sc.faults] == ["friction", "torque_bias"]  # always both
+        acting = [f for f in sc.faults if f.onset <= sc.simulation.duration]
+        if d.template < 0:
+            assert not acting
+            kinds.add("none")
+            continue
+        (f,) = acting
+        kinds.add(f.kind)
+        assert f.joints == (d.joint,) and f.onset == d.onset and 0.6 <= d.onset <= 1.2
+        level = f.coulomb if f.kind == "friction" else f.bias
+        base = 50.0 if f.kind == "friction" else 10.0
+        assert np.allclose(level, base * d.scale) and 0.5 <= d.scale <= 1.0
+    assert kinds == {"none", "friction", "torque_bias"}
+    assert faults_of(spec.draw, Drawn(-1, 0, np.nan, np.nan), 2.0)[0].onset == 3.0
+
+
+def test_a_diagnosis_sweep(tmp_path):
+    spec = load_sweep(_spec(tmp_path))
+    table = run_sweep(spec, tmp_path / "out", progress=False)
+    rows = table.to_pylist()
+    assert len(rows) == 8 and all(r["status"] == "ok" for r in rows)
+    for r in rows:
+        d = draw(spec.draw, spec.seed, r["run"], 4)
+        assert r["fault_kind"] == ("none" if d.template < 0 else spec.draw.kinds()[d.template])
+        if r["fault_kind"] == "none":  # the plant is the calibration's: no alarm
+            assert r["momentum_threshold_detected"] == 0.0 and np.isnan(
+                r["momentum_threshold_delay"]
+            )
+        elif r["momentum_threshold_detected"] == 1.0:
+            assert 0.0 <= r["momentum_threshold_delay"] < 0.5
+            assert r["momentum_threshold_joint"] == r["fault_joint"]
+    faulty = [r for r in rows if r["fault_kind"] != "none"]
+    assert faulty and np.mean([r["momentum_threshold_detected"] for r in faulty]) >= 0.5
+    text = (tmp_path / "out" / "summary.md").read_text()
+    assert "## Diagnosis" in text and "Confusion matrix, smc_rbf, momentum residual" in text
+
+
+@pytest.mark.parametrize(
+    ("edit", "key", "words"),
+    [
+        (("onset = [0.6, 1.2]", "onset = [1.2, 0.6]"), "draw.onset", "low <= high"),
+        (("fault_free = 0.25", "fault_free = 1.5"), "draw.fault_free", "<= 1"),
+        (('kind = "torque_bias"', 'kind = "torque_drift"'), "draw.faults[1].kind", "one of"),
+        (("calibration_runs = 2", "calibration_runs = 0"), "draw.calibration_runs", ">= 1"),
+    ],
+)  # fmt: skip
+def test_bad_draws(tmp_path, edit, key, words):
+    with pytest.raises(ConfigError) as info:
+        load_sweep(_spec(tmp_path, edit=edit))
+    assert info.value.key == key and words in info.value.message, str(info.value)
+
+
+def test_fault_parameters_cannot_vary_under_a_draw(tmp_path):
+    path = _spec(tmp_path, extra="[parameters]\nfriction_onset = 1.0\n")
+    with pytest.raises(ConfigError, match="draws its faults"):
+        load_sweep(path)
