@@ -6,7 +6,8 @@ A command-path fault (a congested field bus, a dropped-packet retransmission): f
 start of the run, so at the onset the drive gets the command of ``d`` samples before; a
 run younger than ``d`` samples gives zero torque (the buffer starts empty). It acts
 before the drive's limit and the actuator faults. Lumped uncertainty (eq. 2):
-``d = τ_k - τ_{k-d}`` (with no other fault).
+``d = τ_k - τ_{k-d}`` (with no other fault). ``samples`` is a whole number in a scenario
+file; a sweep's value of it is rounded to the nearest one.
 """
 
 from __future__ import annotations
@@ -57,7 +58,7 @@ def command(lv, tau, active, st):
     st[0] = (i + 1) % slots
     if not active:
         return tau
-    return st[1 + (i - int(lv[0])) % slots]
+    return st[1 + (i - int(lv[0] + 0.5)) % slots]  # samples >= 1: rounded to nearest
 
 
 COMMAND = command
