@@ -1,0 +1,173 @@
+"""Experiment: the one-lane ROS2 step with the template's arrays as local scalars.
+
+Generates, from the same tableau and in the same floating-point order, a one-lane step
+whose 4x4 Cholesky factors, solves and stage vectors are local variables instead of the
+template's workspace arrays (the plant dynamics and the fault law are the generated
+module's own), checks that it gives the template's step bit for bit over 3000 steps, and
+times both. It tests whether memory traffic (stores and reloads that possible aliasing
+might force) slows the one-lane step: on this project's 2-core Intel Xeon VM both take
+759 ns per step (two runs of this script: 738 and 759 ns), so it does not (docs/performance.md).
+
+Run: NUMBA_NUM_THREADS=1 python benchmarks/experiments/scalar_step.py
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from numba import njit
+
+from ftcarm import _codegen, simulator
+from ftcarm.scenario import load_scenario
+
+INP = simulator._inputs(load_scenario("paper"), "smc_rbf")
+K = _codegen.kernels(INP.parts(1))
+PLANT = simulator._stack_models([INP])[0]
+FRICTION = [g for g, n in enumerate(INP.fault_names) if n.startswith("friction.")]
+NJ = 4
+
+
+def _sum(head: str, terms: list[str], op: str) -> str:
+    """``((head op t1) op t2) ...``: the template's left-to-right accumulation."""
+    for t in terms:
+        head = f"({head} {op} {t})"
+    return head
+
+
+def _cholesky(w, A: str, L: str) -> None:
+    for a in range(NJ):
+        for b in range(a + 1):
+            e = _sum(f"{A}{a}{b}", [f"{L}{a}{k} * {L}{b}{k}" for k in range(b)], "-")
+            if a == b:
+                w(f"    acc = {e}")
+                w("    if not acc > 0.0:\n        ok[0] = False\n        acc = 1.0")
+                w(f"    d = np.sqrt(acc)\n    {L}{a}{a} = d\n    {L}i{a} = 1.0 / d")
+            else:
+                w(f"    {L}{a}{b} = {e} * {L}i{b}")
+
+
+def _solve(w, L: str, b: str, x: str) -> None:
+    for a in range(NJ):
+        w(f"    {x}{a} = {_sum(f'{b}{a}', [f'{L}{a}{k} * {x}{k}' for k in range(a)], '-')}"
+          f" * {L}i{a}")  # fmt: skip
+    for a in range(NJ - 1, -1, -1):
+        e = _sum(f"{x}{a}", [f"{L}{k}{a} * {x}{k}" for k in range(a + 1, NJ)], "-")
+        w(f"    {x}{a} = {e} * {L}i{a}")
+
+
+def source() -> str:
+    """The scalar step's source (``rosenbrock_step``'s operations, unrolled)."""
+    TA, TC, TM, NS = K.TA, K.TC, K.TM, K.NS
+    lines: list[str] = []
+    w = lines.append
+    w("def step_s(plant, runs, q, dq, tau_app, act, h, q_out, dq_out, ok, Mi, F, fst):")
+    w("    ih0 = 1.0 / (h[0] * GAMMA)\n    ih1 = 1.0 / h[0]")
+    w("    qi = np.empty((NJ, 1))\n    dqi = np.empty((NJ, 1))")
+    for r in range(NJ):
+        w(f"    q{r} = q[{r}, 0]\n    v{r} = dq[{r}, 0]")
+    for i in range(NS):
+        for r in range(NJ):
+            eq = _sum(f"q{r}", [f"{TA[i, j]!r} * uq{j}_{r}" for j in range(i)], "+")
+            ev = _sum(f"v{r}", [f"{TA[i, j]!r} * uv{j}_{r}" for j in range(i)], "+")
+            w(f"    qi{r} = {eq}\n    dqi{r} = {ev}")
+            w(f"    qi[{r}, 0] = qi{r}\n    dqi[{r}, 0] = dqi{r}")
+        w("    plant_dynamics(plant.arm, runs, qi, dqi, Mi, F, None)")
+        for r in range(NJ):
+            w(f"    f, D{r} = fault_force(plant.faults, runs[0], act, 0, {r}, qi{r}, dqi{r})")
+            w(f"    F{r} = (tau_app[{r}, 0] - F[{r}, 0]) - f")
+        if i == 0:
+            for r in range(NJ):
+                for c in range(NJ):
+                    w(f"    M0_{r}{c} = Mi[{r}, {c}, 0]\n    A{r}{c} = M0_{r}{c} * ih0")
+                w(f"    A{r}{r} += D{r}")
+            _cholesky(w, "A", "W")
+            for r in range(NJ):
+                w(f"    rhs{r} = F{r}")
+        else:
+            for r in range(NJ):
+                for c in range(r + 1):
+                    w(f"    B{r}{c} = Mi[{r}, {c}, 0]")
+            _cholesky(w, "B", "L")
+            _solve(w, "L", "F", "fv")
+            for r in range(NJ):
+                terms = [f"{TC[i, j]!r} * ih1 * uv{j}_{r}" for j in range(i)]
+                w(f"    fv{r} = {_sum(f'fv{r}', terms, '+')}")
+            for r in range(NJ):
+                w(f"    rhs{r} = {_sum('0.0', [f'M0_{r}{c} * fv{c}' for c in range(NJ)], '+')}")
+        _solve(w, "W", "rhs", "rhs")
+        for r in range(NJ):
+            rq = _sum(f"dqi{r}", [f"{TC[i, j]!r} * ih1 * uq{j}_{r}" for j in range(i)], "+")
+            w(f"    uv{i}_{r} = rhs{r}\n    uq{i}_{r} = (h[0] * GAMMA) * ({rq} + rhs{r})")
+    for r in range(NJ):
+        eq = _sum(f"q{r}", [f"{TM[i]!r} * uq{i}_{r}" for i in range(NS)], "+")
+        ev = _sum(f"v{r}", [f"{TM[i]!r} * uv{i}_{r}" for i in range(NS)], "+")
+        w(f"    q_out[{r}, 0] = {eq}\n    dq_out[{r}, 0] = {ev}")
+    return "\n".join(lines)
+
+
+_NS = {"np": np, "NJ": NJ, "GAMMA": K.GAMMA, "plant_dynamics": K.plant_dynamics,
+       "fault_force": K.fault_force}  # fmt: skip
+exec(compile(source(), "<scalar_step>", "exec"), _NS)
+step_s = njit(inline="always")(_NS["step_s"])
+
+
+@njit
+def _states():
+    q, dq = np.empty((4, 1)), np.empty((4, 1))
+    for i in range(4):
+        q[i, 0] = 0.1 * i
+        dq[i, 0] = 0.3 - 0.1 * i
+    return q, dq
+
+
+@njit
+def loop_scalar(plant, act, n):
+    q, dq = _states()
+    qo, dqo, tau = np.empty((4, 1)), np.empty((4, 1)), np.ones((4, 1))
+    ok, h = np.ones(1, dtype=np.bool_), np.full(1, 1e-3)
+    runs = np.zeros(1, dtype=np.int64)
+    Mi, F, fst = np.empty((4, 4, 1)), np.empty((4, 1)), np.zeros(1)
+    for _ in range(n):
+        step_s(plant, runs, q, dq, tau, act, h, qo, dqo, ok, Mi, F, fst)
+        q[:, :] = qo
+        dq[:, :] = dqo
+    return q, dq
+
+
+@njit
+def loop_template(plant, act, n):
+    sws = K.make_step_workspace()
+    q, dq = _states()
+    qo, dqo, tau = np.empty((4, 1)), np.empty((4, 1)), np.ones((4, 1))
+    ok, h = np.ones(1, dtype=np.bool_), np.full(1, 1e-3)
+    runs = np.zeros(1, dtype=np.int64)
+    for _ in range(n):
+        K.rosenbrock_step(plant, runs, runs, q, dq, tau, act, h, qo, dqo, ok, sws)
+        q[:, :] = qo
+        dq[:, :] = dqo
+    return q, dq
+
+
+def best_ns(fn, n: int = 30000) -> float:
+    best = 1e9
+    for _ in range(7):
+        t0 = time.perf_counter()
+        fn(n)
+        best = min(best, time.perf_counter() - t0)
+    return best / n * 1e9
+
+
+def main() -> None:
+    act = np.zeros((1, len(INP.fault_names)), dtype=np.bool_)
+    act[:, FRICTION] = True
+    a, b = loop_scalar(PLANT, act, 3000), loop_template(PLANT, act, 3000)
+    same = np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+    print(f"bit-identical over 3000 steps: {same}")
+    t_tpl = best_ns(lambda n: loop_template(PLANT, act, n))
+    t_sc = best_ns(lambda n: loop_scalar(PLANT, act, n))
+    print(f"one ROS2 step, friction on: template {t_tpl:.1f} ns, scalar {t_sc:.1f} ns")
+
+
+if __name__ == "__main__":
+    main()
