@@ -109,3 +109,27 @@ def test_fault_parameters_cannot_vary_under_a_draw(tmp_path):
     path = _spec(tmp_path, extra="[parameters]\nfriction_onset = 1.0\n")
     with pytest.raises(ConfigError, match="draws its faults"):
         load_sweep(path)
+
+
+def test_a_failed_run_is_diagnosed_on_its_samples_before_the_failure(paper):
+    import dataclasses
+
+    from ftcarm.diagnosis import calibrate
+    from ftcarm.fault_draw import diagnose_logged, finite_prefix
+    from ftcarm.faults.torque_bias import TorqueBias
+    from ftcarm.simulator import simulate
+    from tests.conftest import short_scenario
+
+    base = short_scenario(paper, 2.0)
+    free = simulate(base.replace(faults=()), "smc_rbf")
+    th = calibrate([free], base.arm)
+    sc = base.replace(faults=(TorqueBias(onset=0.6, joints=(2,), bias=(20.0,) * 4),))
+    res = simulate(sc, "smc_rbf")
+    cut = dataclasses.replace(res, q=res.q.copy())
+    cut.q[150:] = np.nan  # as a run that failed at 1.5 s
+    assert len(finite_prefix(cut).t) == 150 and finite_prefix(res) is res
+    full, part = diagnose_logged(res, sc, th), diagnose_logged(cut, sc, th)
+    a, b = full.first("momentum", "threshold"), part.first("momentum", "threshold")
+    assert b.detected and b.time == a.time and b.joints == a.joints == (1,)
+    cut.q[90:] = np.nan  # failed before 1 s: too short to say anything
+    assert diagnose_logged(cut, sc, th) is None

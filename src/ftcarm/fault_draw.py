@@ -151,7 +151,7 @@ def diagnosis_columns() -> list[tuple[str, str]]:
 
 def diagnosis_row(diag: Any, ok: bool) -> dict[str, Any]:
     """A run's diagnosis columns (stage 1 of each residual and detector); NaN (None for
-    the class) where the run failed or the residual does not exist (no D̂)."""
+    the class) where it was not diagnosed or the residual does not exist (no D̂)."""
     row: dict[str, Any] = {}
     for r in RESIDUALS:
         for det in DETECTORS:
@@ -177,6 +177,39 @@ def diagnosis_row(diag: Any, ok: bool) -> dict[str, Any]:
     return row
 
 
+MIN_DIAGNOSED = 1.0  # s: a failed run is diagnosed on its samples before the failure, if as long
+
+
+def finite_prefix(res: Any) -> Any:
+    """The result cut before its first non-finite state (a failed run's logs are NaN from
+    the failure on); the result itself if every sample is finite."""
+    bad = ~np.all(np.isfinite(res.q) & np.isfinite(res.dq), axis=1)
+    if not bad.any():
+        return res
+    k = int(np.argmax(bad))
+
+    def cut(a: Any) -> Any:
+        return None if a is None else a[:k]
+
+    return dataclasses.replace(
+        res, t=res.t[:k], q=res.q[:k], dq=res.dq[:k], q_ref=res.q_ref[:k], dq_ref=res.dq_ref[:k],
+        tau=res.tau[:k], d=res.d[:k], signals={n: v[:k] for n, v in res.signals.items()},
+        fault_active=cut(res.fault_active), q_meas=cut(res.q_meas), dq_meas=cut(res.dq_meas),
+    )  # fmt: skip
+
+
+def diagnose_logged(res: Any, scenario: Any, thresholds: Any) -> Any:
+    """:func:`ftcarm.diagnosis.diagnose` of a run, a failed one on its samples before the
+    failure (what a monitor saw until then); None if fewer than :data:`MIN_DIAGNOSED` s."""
+    from .diagnosis import diagnose
+
+    run = finite_prefix(res)
+    if len(run.t) < 2 or run.t[-1] < MIN_DIAGNOSED:
+        return None
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return diagnose(run, scenario, thresholds)
+
+
 # ----------------------------------------------------------------------------- summary
 
 
@@ -194,13 +227,15 @@ def diagnosis_summary(spec: Any, table: Any) -> list[str]:
     duration = spec.base.simulation.duration
     kind = _col(table, "fault_kind").astype(str)
     status = _col(table, "status").astype(str)
-    ok = status == "ok"
+    ok = np.isfinite(np.asarray(_col(table, "momentum_threshold_detected"), dtype=float))
+    failed = int(np.sum(ok & (status != "ok")))
     out = ["## Diagnosis", "",
            f"Thresholds from {d.calibration_runs} fault-free calibration runs (not runs of "
            f"this sweep) at {d.false_alarms_per_hour:g} false alarm per hour; "
            "docs/diagnosis.md. Faulty runs: detected (stage 1), delay from the true onset "
            "(median, 95th percentile), isolation right (the isolated joints are the faulty "
-           "ones); fault-free runs: false alarms per hour of run.", ""]  # fmt: skip
+           "ones); fault-free runs: false alarms per hour of run. A run that failed is "
+           f"diagnosed on its samples before the failure ({failed} here).", ""]  # fmt: skip
     head = ["controller", "residual", "detector", "faulty runs", "detected", "missed",
             "delay median (s)", "delay p95 (s)", "isolation right", "fault-free runs",
             "false alarms / h"]  # fmt: skip

@@ -562,12 +562,10 @@ def run_chunk(spec: SweepSpec, runs: Sequence[int], threads: int | None = 1) -> 
                 for j in range(n):
                     rows[f"{key}{j + 1}"].append(values[j])
             if spec.draw is not None and spec.draw.diagnose:
-                diag = None
-                if status == "ok":
-                    from .diagnosis import diagnose
+                from .fault_draw import diagnose_logged
 
-                    diag = diagnose(res, sc, spec.thresholds[c])
-                for key, value in diagnosis_row(diag, status == "ok").items():
+                diag = diagnose_logged(res, sc, spec.thresholds[c])
+                for key, value in diagnosis_row(diag, diag is not None).items():
                     rows[key].append(value)
             rows["message"].append(res.message)
     return pa.table(rows, schema=schema(spec))
