@@ -90,8 +90,17 @@ def test_payload_toml_and_bad_input(tmp_path):
         with pytest.raises(ConfigError) as info:
             load_scenario(_with(tmp_path, tables))
         assert info.value.key == key and words in info.value.message
+
+
+def test_the_mujoco_plant_takes_the_payload_too(base):
     pytest.importorskip("mujoco")
     from ftcarm.mujoco_plant import simulate_mujoco
 
-    with pytest.raises(ConfigError, match="payload"):
-        simulate_mujoco(sc.replace(engine="mujoco"), "smc")
+    sc = base.replace(faults=(Payload(onset=0.3, end=0.7, mass=3.0),))
+    ours, theirs = simulate(sc, "pd"), simulate_mujoco(sc, "pd")
+    assert theirs.success
+    np.testing.assert_allclose(theirs.q, ours.q, rtol=0, atol=1e-5)
+    free = simulate(base, "pd")
+    assert np.max(np.abs(theirs.q[60] - free.q[60])) > 100 * np.max(
+        np.abs(theirs.q[60] - ours.q[60])
+    )

@@ -38,6 +38,7 @@ from .arm import Arm
 from .controllers import Controller
 from .errors import ConfigError
 from .faults import instance_names, kinds_present
+from .faults.payload import with_payload
 from .oracles.radau import Faults
 from .reference import joint_reference
 from .simulator import STATUS_TEXT, SimResult, sample_count, torque_limits
@@ -252,10 +253,6 @@ def simulate_mujoco(
     if controller not in sc.controllers:
         known = ", ".join(sc.controllers)
         raise KeyError(f"scenario {sc.name!r} has no controller {controller!r} (it has {known})")
-    if any(f.kind == "payload" for f in sc.faults):
-        msg = ("the MuJoCo plant does not take a payload fault yet (it would switch models at "
-               "the onset); use the built-in plant")  # fmt: skip
-        raise ConfigError(sc.source, "faults", msg)
     h_max = DEFAULT_TIMESTEP if timestep is None else float(timestep)
     if not h_max > 0.0:
         raise ValueError(f"timestep must be > 0, got {timestep}")
@@ -268,9 +265,13 @@ def simulate_mujoco(
     q_range = (ref.q.min(axis=0), ref.q.max(axis=0))
     ctrl = Controller(sc.arm, sc.controllers[controller], ts, q_range=q_range, seed=sc.seed)
     m, d = build(sc.plant_arm, h_max)
+    loads = [f for f in sc.faults if f.kind == "payload"]
+    # a payload: a second model of the loaded arm, the state handed over at each switch
+    m_load, d_load = build(with_payload(sc.plant_arm, loads[0].mass), h_max) if loads else (m, d)
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     m.opt.integrator = getattr(mujoco.mjtIntegrator, METHODS[method])
+    m_load.opt.integrator = m.opt.integrator
     names = ctrl.component.SIGNALS
     logs = {k: np.full((N, n), np.nan) for k in ("q", "dq", "tau", "d", *names)}
     kinds = kinds_present(sc.faults)
@@ -283,12 +284,13 @@ def simulate_mujoco(
     d.time = 0.0
     q = d.qpos.copy()
     dq = d.qvel.copy()
+    cur = d  # the data of the model integrating now
     status, failure = _loop.OK, ""
 
     calls = [0, 0]  # passive-callback calls with a force fault active; steps that needed one
 
     def passive(m_: Any, d_: Any) -> None:  # every stage of every step, forces into qfrc_passive
-        if faults.active_force and d_ is d:
+        if faults.active_force and (d_ is d or d_ is d_load):
             f, _ = faults.force(d_.qpos, d_.qvel)
             d_.qfrc_passive -= f
             calls[0] += 1
@@ -328,9 +330,13 @@ def simulate_mujoco(
                 for a, b in itertools.pairwise(cuts):
                     faults.at(a)
                     calls[1] += faults.active_force
-                    _hold(mujoco, m, d, faults, faults.actuator(u), b - a, h_max, method)
-                q = d.qpos.copy()
-                dq = d.qvel.copy()
+                    mm, dd = (m_load, d_load) if faults.inner.loaded else (m, d)
+                    if dd is not cur:  # the payload comes or goes: hand the state over
+                        dd.qpos[:], dd.qvel[:], dd.time = cur.qpos, cur.qvel, cur.time
+                        cur = dd
+                    _hold(mujoco, mm, dd, faults, faults.actuator(u), b - a, h_max, method)
+                q = cur.qpos.copy()
+                dq = cur.qvel.copy()
             bar.set(N)
     finally:
         mujoco.set_mjcb_passive(previous)
