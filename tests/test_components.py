@@ -35,9 +35,16 @@ def test_every_component_has_its_parts():
     for kind in components.FAULTS:
         mod = components.fault(kind)
         assert mod.NAME == kind and mod.Params.kind == kind
-        assert mod.EFFECT in ("force", "actuator")
-        assert hasattr(mod, "FORCE" if mod.EFFECT == "force" else "ACTUATOR")
-        assert set(mod.SCALED) <= set(mod.LEVELS)
+        law = {"force": "FORCE", "actuator": "ACTUATOR", "command": "COMMAND",
+               "sensor": "SENSOR", "plant": None}[mod.EFFECT]  # fmt: skip
+        assert law is None or hasattr(mod, law), f"{kind}.{law}"
+        if mod.EFFECT == "plant":  # a payload scales its mass, a field of its own
+            assert set(mod.SCALED) <= {f.name for f in dataclasses.fields(mod.Params)}
+        else:
+            assert set(mod.SCALED) <= set(mod.LEVELS)
+        assert getattr(mod, "STATE", 0) >= 0 and not (
+            mod.EFFECT == "force" and getattr(mod, "STATE", 0)
+        )
 
 
 def test_cli_lists_and_shows(capsys):

@@ -114,22 +114,20 @@ def test_fault_parameters_cannot_vary_under_a_draw(tmp_path):
 def test_a_failed_run_is_diagnosed_on_its_samples_before_the_failure(paper):
     import dataclasses
 
-    from ftcarm.diagnosis import calibrate
+    from ftcarm.diagnosis import calibrate, fault_free
     from ftcarm.fault_draw import diagnose_logged, finite_prefix
-    from ftcarm.faults.torque_bias import TorqueBias
     from ftcarm.simulator import simulate
     from tests.conftest import short_scenario
 
-    base = short_scenario(paper, 2.0)
-    free = simulate(base.replace(faults=()), "smc_rbf")
-    th = calibrate([free], base.arm)
-    sc = base.replace(faults=(TorqueBias(onset=0.6, joints=(2,), bias=(20.0,) * 4),))
+    # friction from 0.6 s, the efficiency loss after the end: the kernel most tests compile
+    sc = short_scenario(paper, 2.0, friction=0.6, eff=5.0)
+    th = calibrate([simulate(fault_free(sc), "smc_rbf")], sc.arm)
     res = simulate(sc, "smc_rbf")
     cut = dataclasses.replace(res, q=res.q.copy())
     cut.q[150:] = np.nan  # as a run that failed at 1.5 s
     assert len(finite_prefix(cut).t) == 150 and finite_prefix(res) is res
     full, part = diagnose_logged(res, sc, th), diagnose_logged(cut, sc, th)
     a, b = full.first("momentum", "threshold"), part.first("momentum", "threshold")
-    assert b.detected and b.time == a.time and b.joints == a.joints == (1,)
+    assert b.detected and 0.6 < b.time < 0.7 and b.time == a.time and b.joints == a.joints
     cut.q[90:] = np.nan  # failed before 1 s: too short to say anything
     assert diagnose_logged(cut, sc, th) is None

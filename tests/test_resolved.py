@@ -132,6 +132,7 @@ def everything(tmp_path: Path) -> Scenario:
         seed=7,
         mass_scale=1.25,
         engine="mujoco",
+        torque_limit=(150.0, 140.0, 80.5, 40.25),
         phase_bounds=(0.5, 1.5, 2.5),
     )
 

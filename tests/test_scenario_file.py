@@ -124,4 +124,4 @@ def test_scenario_show_round_trips(tmp_path):
     listed = _cli("scenario", "list")
     assert listed.returncode == 0
     names = [line.split()[0] for line in listed.stdout.splitlines()]
-    assert names == ["panda-faults", "paper", "ur5-faults"]
+    assert names == ["panda-faults", "paper", "paper-tuned", "ur5-faults"]
