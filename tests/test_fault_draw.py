@@ -30,8 +30,8 @@ coulomb = 50.0
 psi = 0.05
 
 [[draw.faults]]
-kind = "torque_bias"
-bias = 10.0
+kind = "efficiency"
+alpha = 0.5
 """
 
 
@@ -53,7 +53,7 @@ def test_the_draw_replaces_the_faults_and_keeps_one_kernel(tmp_path):
         d = draw(spec.draw, spec.seed, i, 4)
         assert d == draw(spec.draw, spec.seed, i, 4)  # a pure function of (seed, index)
         sc = run_scenario(spec, i)
-        assert [f.kind for f in sc.faults] == ["friction", "torque_bias"]  # always both
+        assert [f.kind for f in sc.faults] == ["friction", "efficiency"]  # always both
         acting = [f for f in sc.faults if f.onset <= sc.simulation.duration]
         if d.template < 0:
             assert not acting
@@ -62,10 +62,10 @@ def test_the_draw_replaces_the_faults_and_keeps_one_kernel(tmp_path):
         (f,) = acting
         kinds.add(f.kind)
         assert f.joints == (d.joint,) and f.onset == d.onset and 0.6 <= d.onset <= 1.2
-        level = f.coulomb if f.kind == "friction" else f.bias
-        base = 50.0 if f.kind == "friction" else 10.0
+        level = f.coulomb if f.kind == "friction" else f.alpha
+        base = 50.0 if f.kind == "friction" else 0.5
         assert np.allclose(level, base * d.scale) and 0.5 <= d.scale <= 1.0
-    assert kinds == {"none", "friction", "torque_bias"}
+    assert kinds == {"none", "friction", "efficiency"}
     assert faults_of(spec.draw, Drawn(-1, 0, np.nan, np.nan), 2.0)[0].onset == 3.0
 
 
@@ -95,7 +95,7 @@ def test_a_diagnosis_sweep(tmp_path):
     [
         (("onset = [0.6, 1.2]", "onset = [1.2, 0.6]"), "draw.onset", "low <= high"),
         (("fault_free = 0.25", "fault_free = 1.5"), "draw.fault_free", "<= 1"),
-        (('kind = "torque_bias"', 'kind = "torque_drift"'), "draw.faults[1].kind", "one of"),
+        (('kind = "efficiency"', 'kind = "torque_drift"'), "draw.faults[1].kind", "one of"),
         (("calibration_runs = 2", "calibration_runs = 0"), "draw.calibration_runs", ">= 1"),
     ],
 )  # fmt: skip

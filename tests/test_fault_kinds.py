@@ -14,6 +14,7 @@ from ftcarm.faults.command_delay import CommandDelay
 from ftcarm.faults.dead_actuator import DeadActuator
 from ftcarm.faults.encoder_noise import EncoderNoise
 from ftcarm.faults.encoder_offset import EncoderOffset
+from ftcarm.faults.payload import Payload
 from ftcarm.faults.sensor_freeze import SensorFreeze
 from ftcarm.faults.stuck_actuator import StuckActuator
 from ftcarm.faults.torque_limit_drop import TorqueLimitDrop
@@ -36,7 +37,7 @@ LATER = 99.0  # an onset after the run: present (one kernel module for every tes
 IDLE = (DeadActuator(onset=LATER), TorqueLimitDrop(onset=LATER, limit=(1.0,) * 4),
         StuckActuator(onset=LATER), CommandDelay(onset=LATER, samples=(1.0,) * 4),
         EncoderOffset(onset=LATER, offset=(1.0,) * 4), SensorFreeze(onset=LATER),
-        EncoderNoise(onset=LATER, sigma=(1.0,) * 4))  # fmt: skip
+        EncoderNoise(onset=LATER, sigma=(1.0,) * 4), Payload(onset=LATER, mass=1.0))  # fmt: skip
 
 
 def with_faults(base, *faults):

@@ -14,6 +14,7 @@ from ftcarm.scenario import load_scenario
 from ftcarm.simulator import plant_stepper, simulate, simulate_batch
 from ftcarm.tree import builtin_arm_model
 from tests.conftest import short_scenario_file
+from tests.test_fault_kinds import with_faults
 
 MASS = 2.0  # kg
 
@@ -44,7 +45,8 @@ def base(paper):
 
 
 def test_the_plant_switches_to_the_loaded_arm_at_the_onset(base):
-    sc = base.replace(faults=(Payload(onset=0.5, end=0.8, mass=MASS),))
+    # every new fault kind present, idle but the payload: test_fault_kinds' kernel, compiled once
+    sc = with_faults(base, Payload(onset=0.5, end=0.8, mass=MASS))
     res = simulate(sc, "pd")
     assert res.success
     empty, full = plant_stepper(sc.plant_arm), plant_stepper(with_payload(sc.plant_arm, MASS))
@@ -55,7 +57,7 @@ def test_the_plant_switches_to_the_loaded_arm_at_the_onset(base):
         for _ in range(sub):
             q, dq, _ok = step(q, dq, res.tau[k], res.t[k], ts / sub)
         np.testing.assert_allclose(q, res.q[k + 1], rtol=0, atol=1e-12)
-    free = simulate(base, "pd")
+    free = simulate(with_faults(base), "pd")
     np.testing.assert_array_equal(res.q[:51], free.q[:51])  # the same until it acts
     assert np.max(np.abs(res.q[60] - free.q[60])) > 1e-4  # then 2 kg at the tool matter
     np.testing.assert_array_equal(res.d, 0.0)  # d does not carry the payload's share (docs)
@@ -64,8 +66,8 @@ def test_the_plant_switches_to_the_loaded_arm_at_the_onset(base):
 def test_payload_runs_in_lanes_and_the_oracle_agrees(base):
     from ftcarm.oracles.radau import simulate_radau
 
-    a = base.replace(faults=(Payload(onset=0.3, mass=MASS),))
-    b = base.replace(faults=(Payload(onset=0.6, mass=3 * MASS),))
+    a = with_faults(base, Payload(onset=0.3, mass=MASS))
+    b = with_faults(base, Payload(onset=0.6, mass=3 * MASS))
     single = [simulate(a, "pd"), simulate(b, "pd")]
     lanes = simulate_batch([a, b], "pd")
     for s, ln in zip(single, lanes, strict=True):
@@ -96,11 +98,11 @@ def test_the_mujoco_plant_takes_the_payload_too(base):
     pytest.importorskip("mujoco")
     from ftcarm.mujoco_plant import simulate_mujoco
 
-    sc = base.replace(faults=(Payload(onset=0.3, end=0.7, mass=3.0),))
+    sc = with_faults(base, Payload(onset=0.3, end=0.7, mass=3.0))
     ours, theirs = simulate(sc, "pd"), simulate_mujoco(sc, "pd")
     assert theirs.success
     np.testing.assert_allclose(theirs.q, ours.q, rtol=0, atol=1e-5)
-    free = simulate(base, "pd")
+    free = simulate(with_faults(base), "pd")
     assert np.max(np.abs(theirs.q[60] - free.q[60])) > 100 * np.max(
         np.abs(theirs.q[60] - ours.q[60])
     )

@@ -445,7 +445,7 @@ def test_any_registered_controller_joins_a_sweep(tmp_path):
     they run with their defaults, and an unknown name is refused naming the key."""
     from ftcarm.controllers.pd_g import PDGParams
 
-    path = _spec(tmp_path, runs=2, extra='controllers = ["smc", "pd_g"]')
+    path = _spec(tmp_path, runs=1, extra='controllers = ["smc", "pd_g"]')  # 1 run: 1-lane kernels
     path = _rewrite(path, "k_scale = 1.0", "")  # pd_g has no k
     spec = load_sweep(path)
     assert spec.controllers == ("smc", "pd_g")
@@ -459,7 +459,7 @@ def test_any_registered_controller_joins_a_sweep(tmp_path):
         load_sweep(bad)
     assert info.value.key == "controllers[1]" and "registered controller" in info.value.message
     table = run_sweep(spec, tmp_path / "out", progress=False)
-    assert table["controller"].to_pylist() == ["smc", "pd_g"] * 2
+    assert table["controller"].to_pylist() == ["smc", "pd_g"]
     assert set(table["status"].to_pylist()) == {"ok"}
     # the chattering index separates them: SMC switches, PD + G does not
     tv = dict(zip(table["controller"].to_pylist(), table["tv_rate_1"].to_pylist(), strict=True))
