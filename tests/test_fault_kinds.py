@@ -197,3 +197,17 @@ def test_the_noise_generator_is_standard_normal_and_independent():
     assert np.max(np.abs(np.corrcoef(flat) - np.eye(6))) < 0.05  # SE 0.014
     tail = np.mean(np.abs(z) > 1.96)
     assert abs(tail - 0.05) < 0.01
+
+
+def test_the_run_csv_has_the_measured_state_with_sensor_faults(base, tmp_path):
+    from ftcarm.report import csv_columns, read_csv, write_csv
+
+    sc = with_faults(base, EncoderOffset(onset=ONSET, joints=(1,), offset=(0.02,) * 4))
+    res = simulate(sc, "pd")
+    write_csv(tmp_path / "pd.csv", res)
+    header = (tmp_path / "pd.csv").read_text().splitlines()[0].split(",")
+    assert header == csv_columns(4, measured=True) and header[-8:-4] == [f"q_meas{i}" for i in
+                                                                          range(1, 5)]  # fmt: skip
+    back = read_csv(tmp_path / "pd.csv", sc, "pd")
+    np.testing.assert_allclose(back.q_meas, res.q_meas, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(back.q, res.q, rtol=1e-9, atol=1e-12)

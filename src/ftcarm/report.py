@@ -10,7 +10,8 @@ Output contract (other tools read these):
   docs/diagnosis.md) and informational keys (``paper_table2``, ``estimate``, ``units``).
 - ``metrics.csv``: the same metrics as one row per controller, window and joint.
 - ``<controller>.csv``: one row per controller sample; columns ``t, q1..qn,
-  q_ref1..q_refn, dq1..dqn, tau1..taun, d1..dn, d_hat1..d_hatn``; SI units, radians.
+  q_ref1..q_refn, dq1..dqn, tau1..taun, d1..dn, d_hat1..d_hatn`` and, with sensor faults,
+  ``q_meas1..n, dq_meas1..n`` (what the controller measured); SI units, radians.
 
 :func:`write_results` writes into a staging folder inside the target and
 renames each file into place only when everything is written, so a failed run
@@ -49,14 +50,24 @@ def display_name(controller: str) -> str:
     return DISPLAY.get(controller, controller)
 
 
-def csv_columns(n: int) -> list[str]:
-    return ["t"] + [f"{f}{i + 1}" for f in CSV_FIELDS for i in range(n)]
+MEASURED_FIELDS = ("q_meas", "dq_meas")
+"""CSV columns after :data:`CSV_FIELDS` when sensor faults made the measurement differ."""
+
+
+def csv_columns(n: int, measured: bool = False) -> list[str]:
+    fields = CSV_FIELDS + (MEASURED_FIELDS if measured else ())
+    return ["t"] + [f"{f}{i + 1}" for f in fields for i in range(n)]
 
 
 def write_csv(path: Path, result: SimResult) -> None:
+    """One row per controller sample: :data:`CSV_FIELDS`, and with sensor faults what the
+    controller measured (``q_meas``, ``dq_meas``) after them."""
     n = result.q.shape[1]
-    data = np.column_stack([result.t] + [getattr(result, f) for f in CSV_FIELDS])
-    np.savetxt(path, data, delimiter=",", header=",".join(csv_columns(n)), comments="", fmt="%.10g")
+    measured = result.q_meas is not None
+    fields = CSV_FIELDS + (MEASURED_FIELDS if measured else ())
+    data = np.column_stack([result.t] + [getattr(result, f) for f in fields])
+    header = ",".join(csv_columns(n, measured))
+    np.savetxt(path, data, delimiter=",", header=header, comments="", fmt="%.10g")
 
 
 @dataclass(frozen=True)
@@ -104,18 +115,18 @@ def read_csv(path: Path, scenario: Any, controller: str) -> SimResult:
         data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
     except (OSError, ValueError) as exc:
         raise ConfigError(path, "", f"cannot read: {exc}") from None
-    if data.shape[1] != 1 + n * len(CSV_FIELDS):
-        raise ConfigError(
-            path, "", f"expected {1 + n * len(CSV_FIELDS)} columns, got {data.shape[1]}"
-        )
-    cols = {f: data[:, 1 + i * n : 1 + (i + 1) * n] for i, f in enumerate(CSV_FIELDS)}
+    plain, measured = 1 + n * len(CSV_FIELDS), 1 + n * (len(CSV_FIELDS) + len(MEASURED_FIELDS))
+    if data.shape[1] not in (plain, measured):
+        raise ConfigError(path, "", f"expected {plain} or {measured} columns, got {data.shape[1]}")
+    fields = CSV_FIELDS + (MEASURED_FIELDS if data.shape[1] == measured else ())
+    cols = {f: data[:, 1 + i * n : 1 + (i + 1) * n] for i, f in enumerate(fields)}
     return SimResult(
         scenario=scenario.name, controller=controller, t=data[:, 0], q=cols["q"], dq=cols["dq"],
         q_ref=cols["q_ref"], dq_ref=np.full_like(cols["q"], np.nan), tau=cols["tau"],
         d=cols["d"], signals={"d_hat": cols["d_hat"], "s": np.zeros_like(cols["q"])},
         state_final=np.empty(0),
         success=bool(np.all(np.isfinite(cols["q"]))), message="read from " + path.name,
-        phases=scenario.phases(),
+        phases=scenario.phases(), q_meas=cols.get("q_meas"), dq_meas=cols.get("dq_meas"),
     )  # fmt: skip
 
 
