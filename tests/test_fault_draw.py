@@ -131,3 +131,11 @@ def test_a_failed_run_is_diagnosed_on_its_samples_before_the_failure(paper):
     assert b.detected and 0.6 < b.time < 0.7 and b.time == a.time and b.joints == a.joints
     cut.q[90:] = np.nan  # failed before 1 s: too short to say anything
     assert diagnose_logged(cut, sc, th) is None
+
+
+def test_the_calibration_batch_is_bounded(tmp_path, monkeypatch):
+    monkeypatch.setenv("FTCARM_MAX_MEMORY", "3000000")  # 3 MB: 2 short runs fit, 500 do not
+    path = _spec(tmp_path, edit=("calibration_runs = 2", "calibration_runs = 500"))
+    with pytest.raises(ConfigError) as info:
+        load_sweep(path)
+    assert info.value.key == "draw.calibration_runs" and "memory" in info.value.message

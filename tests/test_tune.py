@@ -127,3 +127,12 @@ def test_cli_bad_input_is_one_line(tmp_path, capsys):
     assert main(["tune", "paper", "--controller", "smc", "--trials", "1", "--out", str(out)]) == 2
     assert "not written by ftcarm" in capsys.readouterr().err
     assert (out / "tuned.toml").read_text() == "mine"
+
+
+def test_the_draws_are_bounded_before_any_work(paper, tmp_path, monkeypatch):
+    monkeypatch.setenv("FTCARM_MAX_MEMORY", "5000000")  # 5 MB: 2 paper runs fit, 8 do not
+    with pytest.raises(ConfigError) as info:
+        tune(paper, "smc", tmp_path / "t", trials=1, draws=8, spec="paper-robustness",
+             progress=False)  # fmt: skip
+    assert info.value.source == "--draws" and "memory" in info.value.message
+    assert not (tmp_path / "t").exists()

@@ -50,8 +50,9 @@ class FaultDraw:
         return tuple(t.kind for t in self.templates)
 
 
-def read_draw(r: Reader, n: int, duration: float) -> FaultDraw:
-    """``[draw]`` from a spec, every error naming the file and the key."""
+def read_draw(r: Reader, n: int, duration: float, size: Any = None) -> FaultDraw:
+    """``[draw]`` from a spec, every error naming the file and the key; ``size`` (a
+    :class:`ftcarm.limits.RunSize`) bounds the calibration batch's memory."""
     from .scenario import _fault
 
     tables = r.table_list("faults")
@@ -71,6 +72,10 @@ def read_draw(r: Reader, n: int, duration: float) -> FaultDraw:
         raise r.error("diagnose", "expected true or false")
     rate = r.number("false_alarms_per_hour", 1.0, positive=True)
     cal = r.number("calibration_runs", 20, integer=True, min=1, max=MAX_CALIBRATION_RUNS)
+    if size is not None:  # the calibration runs are simulated as one batch: held at once
+        from . import limits
+
+        limits.check_run(r.source, r.key("calibration_runs"), cal, size, runs_held=int(cal))
     r.done()
     for i, t in enumerate(templates):
         if t.kind == "payload" and joints == "one":

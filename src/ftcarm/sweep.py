@@ -223,7 +223,8 @@ def sweep_from_dict(
     if top.has("draw"):
         from .fault_draw import read_draw
 
-        fault_draw = read_draw(top.sub("draw"), base.arm.n, base.simulation.duration)
+        size = _run_size(base, base.simulation.sample_time)
+        fault_draw = read_draw(top.sub("draw"), base.arm.n, base.simulation.duration, size)
         for key, _ in parameters:
             if paths.resolve(source, key, base, controllers).section == "faults":
                 msg = (
