@@ -26,6 +26,7 @@ import numpy as np
 from . import components
 from ._toml import parse, resolve
 from .errors import ConfigError
+from .report import markdown_table
 from .scenario import Scenario, scenario_from_dict
 from .simulator import SimResult
 
@@ -114,8 +115,7 @@ def _fmt(x: float) -> str:
 
 
 def _md(head: list[str], rows: list[list[str]]) -> list[str]:
-    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    return out + ["| " + " | ".join(r) + " |" for r in rows]
+    return markdown_table(head, rows).splitlines()
 
 
 def markdown(data: dict[str, Any]) -> str:

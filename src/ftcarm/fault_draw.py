@@ -1,6 +1,7 @@
 """A sweep's ``[draw]``: one fault per run drawn from templates, and the diagnosis of every run.
 
-``[draw]`` in a sweep spec (docs/diagnosis.md) makes each run's fault a draw, in place of
+``[draw]`` in a sweep spec (docs/diagnosis.md; its summary.md section:
+:func:`ftcarm.sweep_report.diagnosis_section`) makes each run's fault a draw, in place of
 the base scenario's faults: with
 probability ``fault_free`` none, else one of the ``[[draw.faults]]`` templates (a fault
 table, validated as in a scenario), on one joint drawn uniformly (``joints = "one"``) or
@@ -213,102 +214,3 @@ def diagnose_logged(res: Any, scenario: Any, thresholds: Any) -> Any:
         return None
     with np.errstate(divide="ignore", invalid="ignore"):
         return diagnose(run, scenario, thresholds)
-
-
-# ----------------------------------------------------------------------------- summary
-
-
-def _col(table: Any, name: str) -> np.ndarray:
-    return np.asarray(table[name].to_pylist(), dtype=object)
-
-
-def diagnosis_summary(spec: Any, table: Any) -> list[str]:
-    """summary.md's diagnosis section: per residual and detector, detection delays, false
-    alarms per hour on the fault-free runs, missed detections, isolation accuracy; and the
-    confusion matrix of true kind against class guess."""
-    if "momentum_threshold_detected" not in table.column_names:
-        return []
-    d = spec.draw
-    duration = spec.base.simulation.duration
-    kind = _col(table, "fault_kind").astype(str)
-    status = _col(table, "status").astype(str)
-    ok = np.isfinite(np.asarray(_col(table, "momentum_threshold_detected"), dtype=float))
-    failed = int(np.sum(ok & (status != "ok")))
-    out = ["## Diagnosis", "",
-           f"Thresholds from {d.calibration_runs} fault-free calibration runs (not runs of "
-           f"this sweep) at {d.false_alarms_per_hour:g} false alarm per hour; "
-           "docs/diagnosis.md. Faulty runs: detected (stage 1), delay from the true onset "
-           "(median, 95th percentile), isolation right (the isolated joints are the faulty "
-           "ones); fault-free runs: false alarms per hour of run. A run that failed is "
-           f"diagnosed on its samples before the failure ({failed} here).", ""]  # fmt: skip
-    head = ["controller", "residual", "detector", "faulty runs", "detected", "missed",
-            "delay median (s)", "delay p95 (s)", "isolation right", "fault-free runs",
-            "false alarms / h"]  # fmt: skip
-    rows = []
-    controllers = _col(table, "controller").astype(str)
-    for c in spec.controllers:
-        for r in RESIDUALS:
-            for det in DETECTORS:
-                p = f"{r}_{det}"
-                m = (controllers == c) & ok
-                detected = np.asarray(_col(table, f"{p}_detected"), dtype=float)
-                if not np.isfinite(detected[m]).any():
-                    continue
-                faulty, free = m & (kind != "none"), m & (kind == "none")
-                delay = np.asarray(_col(table, f"{p}_delay"), dtype=float)[faulty]
-                delay = delay[np.isfinite(delay)]
-                iso = np.asarray(_col(table, f"{p}_isolation_ok"), dtype=float)[faulty]
-                iso = iso[np.isfinite(iso)]
-                hours = free.sum() * duration / 3600.0
-                fa = np.nansum(detected[free]) / hours if hours else math.nan
-                n_f = int(faulty.sum())
-                det_share = np.nanmean(detected[faulty]) if n_f else math.nan
-                rows.append([c, r, det, str(n_f), _pct(det_share), _pct(1 - det_share),
-                             _num(np.median(delay)) if delay.size else "–",
-                             _num(np.percentile(delay, 95)) if delay.size else "–",
-                             _pct(iso.mean()) if iso.size else "–", str(int(free.sum())),
-                             _num(fa)])  # fmt: skip
-    out += [_md(head, rows), ""]
-    for c in spec.controllers:
-        for r in RESIDUALS:
-            p = f"{r}_cusum"
-            m = (controllers == c) & ok
-            detected = np.asarray(_col(table, f"{p}_detected"), dtype=float)
-            if not np.isfinite(detected[m]).any():
-                continue
-            guess = np.array(
-                ["unknown" if g is None else str(g) for g in _col(table, f"{p}_class")]
-            )
-            classes = ["friction", "efficiency", "bias", "ambiguous", "unknown", "not detected"]
-            kinds = [*dict.fromkeys(t.kind for t in d.templates), "none"]
-            rows = []
-            for k in kinds:
-                sel = m & (kind == k)
-                cells = [k, str(int(sel.sum()))]
-                for cl in classes:
-                    if cl == "not detected":
-                        hit = sel & (detected == 0)
-                    elif cl == "ambiguous":  # a tie between classes, e.g. "friction|bias"
-                        hit = sel & (detected == 1) & (np.char.find(guess, "|") >= 0)
-                    else:
-                        hit = sel & (detected == 1) & (guess == cl)
-                    cells.append(str(int(hit.sum())))
-                rows.append(cells)
-            out += [f"Confusion matrix, {c}, {r} residual, CUSUM: true kind (rows) against "
-                    "the class guess (columns; ambiguous: a tie such as friction|bias; unknown: "
-                    "no signature fits with R² >= 0.8)", "",
-                    _md(["true kind", "runs", *classes], rows), ""]  # fmt: skip
-    return out
-
-
-def _pct(x: float) -> str:
-    return "–" if not np.isfinite(x) else f"{100 * x:.1f} %"
-
-
-def _num(x: float) -> str:
-    return "–" if not np.isfinite(x) else f"{x:.3g}"
-
-
-def _md(head: list[str], rows: list[list[str]]) -> str:
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])

@@ -310,6 +310,13 @@ def write_results(
 # ---------------------------------------------------------------- terminal tables
 
 
+def markdown_table(head: list[str], rows: list[list[str]]) -> str:
+    """A GitHub-flavoured Markdown table (summary.md, comparison.md)."""
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
 def table2(results: Mapping[str, SimResult], with_paper: bool) -> str:
     """RMSE per joint (deg) for each controller, the paper's Table 2 beside."""
     names = list(results)

@@ -9,6 +9,7 @@ through pyplot (as :mod:`ftcarm.plots`).
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -16,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .plots import COLORS, DISPLAY_NAMES
+from .report import markdown_table
 
 if TYPE_CHECKING:
     from .sweep import SweepSpec
@@ -127,12 +129,6 @@ def _ci(ci: tuple[float, float]) -> str:
     return f"[{100 * lo:.0f}–{100 * hi:.0f}]"
 
 
-def _md_table(head: list[str], rows: list[list[str]]) -> str:
-    lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
-    lines += ["| " + " | ".join(r) + " |" for r in rows]
-    return "\n".join(lines)
-
-
 def _fmt(x: float, digits: int = 3) -> str:
     return "–" if not np.isfinite(x) else f"{x:.{digits}f}"
 
@@ -201,7 +197,7 @@ def metrics_section(spec: SweepSpec, table: Any) -> list[str]:
     return ["## Whole-run metrics per controller", "",
             "Median over the finished runs of the mean over the joints, and in brackets its "
             "5–95 % range (docs/metrics.md).", "",
-            _md_table(["controller", *(h for _, h in keys)], rows), ""]  # fmt: skip
+            markdown_table(["controller", *(h for _, h in keys)], rows), ""]  # fmt: skip
 
 
 def summary_markdown(spec: SweepSpec, table: Any, out_dir: Path | None = None) -> str:
@@ -230,7 +226,7 @@ def summary_markdown(spec: SweepSpec, table: Any, out_dir: Path | None = None) -
         _, st = by_run(table, c, "status")
         other = int(np.sum(~np.isin(st, STATUSES)))
         rows.append([display(c), *(str(int(np.sum(st == s))) for s in STATUSES), str(other)])
-    out += [_md_table(["controller", *STATUSES, "other"], rows), ""]
+    out += [markdown_table(["controller", *STATUSES, "other"], rows), ""]
 
     qhead = ["n", "mean", *(f"{q} %" for q in QUANTILES)]
     out += ["## RMSE per joint (deg), eq. (31), over the whole run", ""]
@@ -238,7 +234,7 @@ def summary_markdown(spec: SweepSpec, table: Any, out_dir: Path | None = None) -
     rows = []
     for j in range(n):
         rows += quantile_rows(spec, table, f"rmse_deg_{j + 1}", [f"J{j + 1}"])
-    out += [_md_table(["joint", "controller", *qhead], rows), ""]
+    out += [markdown_table(["joint", "controller", *qhead], rows), ""]
 
     if P > 1:
         out += ["## RMSE per phase and joint (deg)", ""]
@@ -248,7 +244,7 @@ def summary_markdown(spec: SweepSpec, table: Any, out_dir: Path | None = None) -
             for j in range(n):
                 col = f"rmse_deg_phase{p + 1}_j{j + 1}"
                 rows += quantile_rows(spec, table, col, [f"phase{p + 1} {labels[p]}", f"J{j + 1}"])
-        out += [_md_table(["phase", "joint", "controller", *qhead], rows), ""]
+        out += [markdown_table(["phase", "joint", "controller", *qhead], rows), ""]
 
     baseline = spec.controllers[0]
     for c in spec.controllers[1:]:
@@ -274,12 +270,10 @@ def summary_markdown(spec: SweepSpec, table: Any, out_dir: Path | None = None) -
             per = [f"{_pct(x)} ({_pct(t)}) {_ci(ci)}" for x, t, ci in cols3]
             rows.append([label, str(w["n"]), *per, f"{_pct(w['all'])} {_ci(w['ci_all'])}"])
         head = ["window", "runs", *(f"J{j + 1}" for j in range(n)), "all joints"]
-        out += [_md_table(head, rows), ""]
+        out += [markdown_table(head, rows), ""]
 
     out += metrics_section(spec, table)
-    from .fault_draw import diagnosis_summary
-
-    out += diagnosis_summary(spec, table)
+    out += diagnosis_section(spec, table)
     out += ["## Box plots", "", f"![RMSE per joint]({BOXPLOT})", ""]
     if P > 1:
         out += [f"![RMSE per phase and joint]({PHASE_BOXPLOT})", ""]
@@ -353,6 +347,104 @@ def write_summary(spec: SweepSpec, table: Any, out_dir: Path) -> list[Path]:
     os.replace(tmp, path)
     written.append(path)
     return written
+
+
+# ---------------------------------------------------------------- diagnosis (a [draw])
+
+
+def _col(table: Any, name: str) -> np.ndarray:
+    return np.asarray(table[name].to_pylist(), dtype=object)
+
+
+def _sig(x: float) -> str:
+    return "–" if not np.isfinite(x) else f"{x:.3g}"
+
+
+def _diagnosed(table: Any, prefix: str, rows: np.ndarray) -> tuple[Any, np.ndarray]:
+    """``(rows, detected)`` for the detector columns ``prefix_*``: ``rows`` as given, or
+    None where none of them has the residual (a controller without D̂)."""
+    detected = np.asarray(_col(table, f"{prefix}_detected"), dtype=float)
+    return (rows if np.isfinite(detected[rows]).any() else None), detected
+
+
+def diagnosis_section(spec: SweepSpec, table: Any) -> list[str]:
+    """summary.md's diagnosis section (a spec with ``[draw]``, :mod:`ftcarm.fault_draw`):
+    per residual and detector, detection delays, false alarms per hour on the fault-free
+    runs, missed detections, isolation accuracy; and the confusion matrix of true kind
+    against class guess."""
+    if "momentum_threshold_detected" not in table.column_names:
+        return []
+    from .fault_draw import DETECTORS, RESIDUALS
+
+    d = spec.draw
+    duration = spec.base.simulation.duration
+    kind = _col(table, "fault_kind").astype(str)
+    status = _col(table, "status").astype(str)
+    ok = np.isfinite(np.asarray(_col(table, "momentum_threshold_detected"), dtype=float))
+    failed = int(np.sum(ok & (status != "ok")))
+    out = ["## Diagnosis", "",
+           f"Thresholds from {d.calibration_runs} fault-free calibration runs (not runs of "
+           f"this sweep) at {d.false_alarms_per_hour:g} false alarm per hour; "
+           "docs/diagnosis.md. Faulty runs: detected (stage 1), delay from the true onset "
+           "(median, 95th percentile), isolation right (the isolated joints are the faulty "
+           "ones); fault-free runs: false alarms per hour of run. A run that failed is "
+           f"diagnosed on its samples before the failure ({failed} here).", ""]  # fmt: skip
+    head = ["controller", "residual", "detector", "faulty runs", "detected", "missed",
+            "delay median (s)", "delay p95 (s)", "isolation right", "fault-free runs",
+            "false alarms / h"]  # fmt: skip
+    rows = []
+    controllers = _col(table, "controller").astype(str)
+    for c in spec.controllers:
+        for r in RESIDUALS:
+            for det in DETECTORS:
+                p = f"{r}_{det}"
+                m, detected = _diagnosed(table, p, (controllers == c) & ok)
+                if m is None:
+                    continue
+                faulty, free = m & (kind != "none"), m & (kind == "none")
+                delay = np.asarray(_col(table, f"{p}_delay"), dtype=float)[faulty]
+                delay = delay[np.isfinite(delay)]
+                iso = np.asarray(_col(table, f"{p}_isolation_ok"), dtype=float)[faulty]
+                iso = iso[np.isfinite(iso)]
+                hours = free.sum() * duration / 3600.0
+                fa = np.nansum(detected[free]) / hours if hours else math.nan
+                n_f = int(faulty.sum())
+                det_share = np.nanmean(detected[faulty]) if n_f else math.nan
+                rows.append([c, r, det, str(n_f), _pct(det_share), _pct(1 - det_share),
+                             _sig(np.median(delay)) if delay.size else "–",
+                             _sig(np.percentile(delay, 95)) if delay.size else "–",
+                             _pct(iso.mean()) if iso.size else "–", str(int(free.sum())),
+                             _sig(fa)])  # fmt: skip
+    out += [markdown_table(head, rows), ""]
+    for c in spec.controllers:
+        for r in RESIDUALS:
+            p = f"{r}_cusum"
+            m, detected = _diagnosed(table, p, (controllers == c) & ok)
+            if m is None:
+                continue
+            guess = np.array(
+                ["unknown" if g is None else str(g) for g in _col(table, f"{p}_class")]
+            )
+            classes = ["friction", "efficiency", "bias", "ambiguous", "unknown", "not detected"]
+            kinds = [*dict.fromkeys(t.kind for t in d.templates), "none"]
+            rows = []
+            for k in kinds:
+                sel = m & (kind == k)
+                cells = [k, str(int(sel.sum()))]
+                for cl in classes:
+                    if cl == "not detected":
+                        hit = sel & (detected == 0)
+                    elif cl == "ambiguous":  # a tie between classes, e.g. "friction|bias"
+                        hit = sel & (detected == 1) & (np.char.find(guess, "|") >= 0)
+                    else:
+                        hit = sel & (detected == 1) & (guess == cl)
+                    cells.append(str(int(hit.sum())))
+                rows.append(cells)
+            out += [f"Confusion matrix, {c}, {r} residual, CUSUM: true kind (rows) against "
+                    "the class guess (columns; ambiguous: a tie such as friction|bias; unknown: "
+                    "no signature fits with R² >= 0.8)", "",
+                    markdown_table(["true kind", "runs", *classes], rows), ""]  # fmt: skip
+    return out
 
 
 def terminal_summary(spec: SweepSpec, table: Any, out_dir: Path) -> str:
