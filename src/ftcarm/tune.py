@@ -39,6 +39,7 @@ from . import components, outdir
 from .errors import ConfigError
 from .metrics import WINDOW_KEYS
 from .scenario import Scenario
+from .sweep import _atomic_text  # the sweep's writer: a process-marked temporary, renamed
 
 SCALE_RANGE = (0.1, 10.0)
 DEFAULT_OBJECTIVE = {"rmse_deg": 1.0, "tv_rate": 1e-4}
@@ -178,13 +179,7 @@ def _check_folder(folder: Path, identity: dict[str, Any], fresh: bool) -> None:
             (folder / name).unlink(missing_ok=True)
     text = json.dumps({"ftcarm": {"kind": "tune"}, "identity": identity,
                        "files": list(OUTPUTS)}, indent=2)  # fmt: skip
-    _atomic(folder / outdir.MANIFEST, text + "\n")
-
-
-def _atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(path)
+    _atomic_text(text + "\n", folder / outdir.MANIFEST)
 
 
 def tune(scenario: Scenario, controller: str, folder: Path, trials: int = 40, draws: int = 8,
@@ -268,11 +263,11 @@ def _write(result: TuneResult, scenario: Scenario, identity: dict[str, Any], com
     if result.best_params.kind != name:
         head.append("type = " + json.dumps(result.best_params.kind))
     lines = head + components.params_toml(result.best_params, f"controllers.{name}")
-    _atomic(result.folder / "tuned.toml", "\n".join(lines) + "\n")
+    _atomic_text("\n".join(lines) + "\n", result.folder / "tuned.toml")
     data = {"settings": identity, "untuned_cost": result.default_cost,
             "best_cost": result.best_cost, "best_scales": result.best_scales,
             "best_params": components.params_dict(result.best_params),
             "trials": [{"number": t.number, "cost": t.value, "scales": t.params}
                        for t in complete],
             "seconds_this_call": round(seconds, 3)}  # fmt: skip
-    _atomic(result.folder / "tune.json", json.dumps(data, indent=2) + "\n")
+    _atomic_text(json.dumps(data, indent=2) + "\n", result.folder / "tune.json")
