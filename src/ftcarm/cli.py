@@ -89,6 +89,11 @@ def _components(args: argparse.Namespace) -> int:
     return 0
 
 
+def _names(value: str | None) -> list[str] | None:
+    """A ``--controllers a,b,...`` value as a list of names (None if not given)."""
+    return None if value is None else [c.strip() for c in value.split(",") if c.strip()]
+
+
 DIAGNOSIS_FALSE_ALARMS_PER_HOUR = 1.0  # ftcarm run's target rate (docs/diagnosis.md)
 
 
@@ -101,7 +106,7 @@ def _run(args: argparse.Namespace) -> int:
     sc = load_scenario(args.scenario)
     names = list(sc.controllers)
     if args.controllers is not None:
-        names = [c.strip() for c in args.controllers.split(",") if c.strip()]
+        names = _names(args.controllers)
         if not names:
             raise ConfigError(
                 "--controllers", "", f"names no controller ({', '.join(sc.controllers)})"
@@ -157,10 +162,7 @@ def _compare(args: argparse.Namespace) -> int:
     from . import compare, report
     from .simulator import simulate
 
-    names = None
-    if args.controllers is not None:
-        names = [c.strip() for c in args.controllers.split(",") if c.strip()]
-    sc = compare.comparison_scenario(args.scenario, names)
+    sc = compare.comparison_scenario(args.scenario, _names(args.controllers))
     out = Path(args.out) if args.out else Path("results") / f"compare-{sc.name}"
     files = _resolved_files(sc)
     report.check_out(out, sc.controllers, not args.no_figures, [*files, *compare.FILES],
@@ -286,10 +288,7 @@ def _sweep(args: argparse.Namespace) -> int:
     from .sweep import load_sweep, run_sweep
     from .sweep_report import terminal_summary
 
-    names = None
-    if args.controllers is not None:
-        names = [c.strip() for c in args.controllers.split(",") if c.strip()]
-    spec = load_sweep(args.spec, names)
+    spec = load_sweep(args.spec, _names(args.controllers))
     out = Path(args.out) if args.out else Path("results") / "sweeps" / spec.name
     table = run_sweep(
         spec, out, runs=args.runs, workers=args.workers, scheduler=args.scheduler,
