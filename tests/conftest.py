@@ -45,6 +45,18 @@ def short_scenario_file(tmp_path: Path, extra: dict[str, str] | None = None) -> 
     return path
 
 
+def short_scenario_with(tmp_path: Path, tables: str) -> Path:
+    """:func:`short_scenario_file` with ``tables`` (TOML) inserted before its
+    ``[controllers.smc]``: a controller table, more ``[[faults]]``."""
+    return short_scenario_file(tmp_path, {"[controllers.smc]": f"{tables}\n\n[controllers.smc]"})
+
+
+def short_scenario_with_controller(tmp_path: Path, name: str, kind: str, table: str) -> Path:
+    """:func:`short_scenario_file` with a ``[controllers.NAME]`` of ``type = KIND`` (its
+    keys ``table``) before its smc."""
+    return short_scenario_with(tmp_path, f'[controllers.{name}]\ntype = "{kind}"\n{table}')
+
+
 def short_scenario(
     sc: Scenario,
     duration: float = 2.0,

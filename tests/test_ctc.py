@@ -11,7 +11,7 @@ from ftcarm.errors import ConfigError
 from ftcarm.reference import joint_reference
 from ftcarm.scenario import load_scenario
 from ftcarm.simulator import simulate
-from tests.conftest import short_scenario, short_scenario_file
+from tests.conftest import short_scenario, short_scenario_with_controller
 
 
 def by_hand(arm, p: CTCParams, q, dq, qd, dqd, ddqd):
@@ -65,8 +65,7 @@ def test_closed_loop_replays_in_numpy(paper):
 
 def _with_ctc(tmp_path, table: str):
     """The short paper scenario with ``[controllers.ct]`` (``table``) before its smc."""
-    edit = {"[controllers.smc]": f'[controllers.ct]\ntype = "ctc"\n{table}\n[controllers.smc]'}
-    return short_scenario_file(tmp_path, edit)
+    return short_scenario_with_controller(tmp_path, "ct", "ctc", table)
 
 
 def test_toml(tmp_path):

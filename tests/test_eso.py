@@ -12,7 +12,7 @@ from ftcarm.errors import ConfigError
 from ftcarm.reference import joint_reference
 from ftcarm.scenario import load_scenario
 from ftcarm.simulator import simulate
-from tests.conftest import short_scenario, short_scenario_file
+from tests.conftest import short_scenario, short_scenario_with_controller
 
 TS = 0.01
 
@@ -149,8 +149,7 @@ def test_estimate_tracks_d(faulty_run):
 
 def _with_eso(tmp_path, table: str):
     """The short paper scenario with ``[controllers.x]`` (``table``) before its smc."""
-    edit = {"[controllers.smc]": f'[controllers.x]\ntype = "eso"\n{table}\n[controllers.smc]'}
-    return short_scenario_file(tmp_path, edit)
+    return short_scenario_with_controller(tmp_path, "x", "eso", table)
 
 
 def test_toml(tmp_path):

@@ -20,7 +20,7 @@ from ftcarm.faults.stuck_actuator import StuckActuator
 from ftcarm.faults.torque_limit_drop import TorqueLimitDrop
 from ftcarm.scenario import load_scenario
 from ftcarm.simulator import plant_stepper, simulate, simulate_batch
-from tests.conftest import short_scenario_file
+from tests.conftest import short_scenario_with
 
 ONSET = 0.5  # s, sample 50
 K0 = 50
@@ -165,7 +165,7 @@ def test_the_oracle_plants_apply_the_same_faults(base):
 
 
 def _faults(tmp_path, table: str):
-    return short_scenario_file(tmp_path, {"[controllers.smc]": f"{table}\n\n[controllers.smc]"})
+    return short_scenario_with(tmp_path, table)
 
 
 @pytest.mark.parametrize(

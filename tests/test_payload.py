@@ -13,7 +13,7 @@ from ftcarm.faults.payload import Payload, with_payload
 from ftcarm.scenario import load_scenario
 from ftcarm.simulator import plant_stepper, simulate, simulate_batch
 from ftcarm.tree import builtin_arm_model
-from tests.conftest import short_scenario_file
+from tests.conftest import short_scenario_with
 from tests.test_fault_kinds import with_faults
 
 MASS = 2.0  # kg
@@ -78,7 +78,7 @@ def test_payload_runs_in_lanes_and_the_oracle_agrees(base):
 
 
 def _with(tmp_path, tables: str):
-    return short_scenario_file(tmp_path, {"[controllers.smc]": f"{tables}\n\n[controllers.smc]"})
+    return short_scenario_with(tmp_path, tables)
 
 
 def test_payload_toml_and_bad_input(tmp_path):

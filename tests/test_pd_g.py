@@ -10,7 +10,7 @@ from ftcarm.controllers.pd_g import PDGParams
 from ftcarm.errors import ConfigError
 from ftcarm.scenario import load_scenario
 from ftcarm.simulator import simulate
-from tests.conftest import short_scenario, short_scenario_file
+from tests.conftest import short_scenario, short_scenario_with_controller
 
 
 def by_hand(arm, p: PDGParams, q, dq, qd, dqd):
@@ -48,8 +48,7 @@ def test_closed_loop_replays_in_numpy(paper):
 
 def _with_pd(tmp_path, table: str):
     """The short paper scenario with ``[controllers.pd]`` (``table``) before its smc."""
-    edit = {"[controllers.smc]": f'[controllers.pd]\ntype = "pd_g"\n{table}\n[controllers.smc]'}
-    return short_scenario_file(tmp_path, edit)
+    return short_scenario_with_controller(tmp_path, "pd", "pd_g", table)
 
 
 def test_toml(tmp_path):

@@ -15,7 +15,7 @@ from ftcarm.errors import ConfigError
 from ftcarm.reference import joint_reference
 from ftcarm.scenario import load_scenario, scenario_text
 from ftcarm.simulator import simulate
-from tests.conftest import short_scenario, short_scenario_file
+from tests.conftest import short_scenario, short_scenario_with_controller
 
 
 def by_hand(arm, p: SMCBLParams, q, dq, qd, dqd, ddqd):
@@ -89,8 +89,7 @@ def test_closed_loop_replays_in_numpy(paper):
 
 def _with_bl(tmp_path, table: str):
     """The short paper scenario with ``[controllers.bl]`` (``table``) before its smc."""
-    edit = {"[controllers.smc]": f'[controllers.bl]\ntype = "smc_bl"\n{table}\n[controllers.smc]'}
-    return short_scenario_file(tmp_path, edit)
+    return short_scenario_with_controller(tmp_path, "bl", "smc_bl", table)
 
 
 def test_toml(tmp_path):

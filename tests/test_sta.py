@@ -12,7 +12,7 @@ from ftcarm.errors import ConfigError
 from ftcarm.reference import joint_reference
 from ftcarm.scenario import load_scenario
 from ftcarm.simulator import simulate
-from tests.conftest import short_scenario, short_scenario_file
+from tests.conftest import short_scenario, short_scenario_with_controller
 
 
 def by_hand(arm, p: STAParams, v, q, dq, qd, dqd, ddqd, ts):
@@ -107,8 +107,7 @@ def test_gains():
 
 def _with_sta(tmp_path, table: str):
     """The short paper scenario with ``[controllers.st]`` (``table``) before its smc."""
-    edit = {"[controllers.smc]": f'[controllers.st]\ntype = "sta"\n{table}\n[controllers.smc]'}
-    return short_scenario_file(tmp_path, edit)
+    return short_scenario_with_controller(tmp_path, "st", "sta", table)
 
 
 def test_toml(tmp_path):
