@@ -38,7 +38,7 @@ from .arm import Arm
 from .controllers import Controller
 from .errors import ConfigError
 from .faults import instance_names, kinds_present
-from .faults.payload import with_payload
+from .faults.payload import loaded_arm
 from .oracles.radau import Faults
 from .reference import joint_reference
 from .simulator import STATUS_TEXT, SimResult, sample_count, torque_limits
@@ -265,9 +265,9 @@ def simulate_mujoco(
     q_range = (ref.q.min(axis=0), ref.q.max(axis=0))
     ctrl = Controller(sc.arm, sc.controllers[controller], ts, q_range=q_range, seed=sc.seed)
     m, d = build(sc.plant_arm, h_max)
-    loads = [f for f in sc.faults if f.kind == "payload"]
     # a payload: a second model of the loaded arm, the state handed over at each switch
-    m_load, d_load = build(with_payload(sc.plant_arm, loads[0].mass), h_max) if loads else (m, d)
+    heavy = loaded_arm(sc.plant_arm, sc.faults)
+    m_load, d_load = (m, d) if heavy is None else build(heavy, h_max)
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     m.opt.integrator = getattr(mujoco.mjtIntegrator, METHODS[method])

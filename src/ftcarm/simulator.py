@@ -153,15 +153,10 @@ def _reference_cached(
 def plant_arms(arm: Arm | ArmModel, fault_list: Any) -> list[tuple[Array, ...]]:
     """The plant's arm as the kernels take it, and with a payload fault also the loaded arm
     (:func:`ftcarm.faults.payload.with_payload`): the loop switches to it while it acts."""
-    loads = [f for f in fault_list if f.kind == "payload"]
-    if len(loads) > 1:
-        raise ValueError("at most one payload fault per scenario")
-    arms = [arm_tuple(arm)]
-    if loads:
-        from .faults.payload import with_payload
+    from .faults.payload import loaded_arm
 
-        arms.append(arm_tuple(with_payload(arm, loads[0].mass)))
-    return arms
+    loaded = loaded_arm(arm, fault_list)
+    return [arm_tuple(arm)] + ([] if loaded is None else [arm_tuple(loaded)])
 
 
 def torque_limits(scenario: Any) -> Array:

@@ -81,3 +81,12 @@ def with_payload(arm: Any, mass: float, point: Any = None) -> Any:
         return dataclasses.replace(arm, name=name, joints=joints)
     return Arm.from_joints(name, list(joints), arm.gravity_vector, arm.tool, arm.description,
                            arm.source)  # fmt: skip
+
+
+def loaded_arm(arm: Any, faults: Any) -> Any:
+    """The plant ``arm`` as the scenario's payload fault loads it, or None without one (at
+    most one per scenario: the loop has two arms to switch between, empty and loaded)."""
+    loads = [f for f in faults if f.kind == NAME]
+    if len(loads) > 1:
+        raise ValueError("at most one payload fault per scenario")
+    return with_payload(arm, loads[0].mass) if loads else None

@@ -39,7 +39,7 @@ from .._dynamics import bias_forces, coriolis_matrix, mass_matrix
 from ..arm import Arm
 from ..controllers import Controller
 from ..faults import level_values, snap_to_samples
-from ..faults.payload import with_payload
+from ..faults.payload import loaded_arm
 from ..reference import joint_reference
 from ..simulator import STATUS_TEXT, SimResult, sample_count, torque_limits
 from ..tree import ArmModel
@@ -230,8 +230,8 @@ def simulate_radau(
     q_range = (ref.q.min(axis=0), ref.q.max(axis=0))
     ctrl = Controller(sc.arm, sc.controllers[controller], ts, q_range=q_range, seed=sc.seed)
     ode = PlantODE(sc.plant_arm, faults)
-    loads = [f for f in sc.faults if f.kind == "payload"]
-    loaded = PlantODE(with_payload(sc.plant_arm, loads[0].mass), faults) if loads else ode
+    heavy = loaded_arm(sc.plant_arm, sc.faults)
+    loaded = ode if heavy is None else PlantODE(heavy, faults)
     names = ctrl.component.SIGNALS
     logs = {k: np.full((N, n), np.nan) for k in ("q", "dq", "tau", "d", *names)}
     x = ctrl.initial_state()
