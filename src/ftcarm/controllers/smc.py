@@ -57,15 +57,27 @@ class RBFParams:
 
 
 @dataclass(frozen=True)
-class SMCParams:
-    """Sliding-mode gains (diagonals); defaults are Table 1. ``rbf=None`` is plain SMC."""
+class SlidingSurface:
+    """The sliding surface ``s = ė + λ e`` (smc, smc_rbf, smc_bl, sta: declared once)."""
 
     lam: tuple[float, ...] = param(TABLE1_LAMBDA, "sliding-surface slope λ", unit="1/s",
                                    key="lambda", per_joint=True, positive=True)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class SlidingGains(SlidingSurface):
+    """λ and the paper law's switching and reaching gains (smc, smc_rbf, smc_bl)."""
+
     eta: tuple[float, ...] = param(TABLE1_ETA, "switching gain η", unit="N·m",
                                    per_joint=True, min=0.0)  # fmt: skip
     k: tuple[float, ...] = param(TABLE1_K, "reaching gain k", unit="N·m·s/rad",
                                  per_joint=True, min=0.0)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class SMCParams(SlidingGains):
+    """Sliding-mode gains (diagonals); defaults are Table 1. ``rbf=None`` is plain SMC."""
+
     rbf: RBFParams | None = param(None, "RBF network (smc_rbf only)")
 
     @property

@@ -32,11 +32,9 @@ from ..components import Context, param
 from .smc import (  # noqa: F401 - the component's parts
     SIGNALS,
     STEP,
-    TABLE1_ETA,
-    TABLE1_K,
-    TABLE1_LAMBDA,
     TERMS,
     WORKSPACE,
+    SlidingGains,
     pack_law,
 )
 from .smc import gain_rule as _smc_rule
@@ -51,7 +49,7 @@ PAPER_PHI = (2.31, 1.74, 3.29, 5.64)
 
 
 @dataclass(frozen=True)
-class SMCBLParams:
+class SMCBLParams(SlidingGains):
     """Sliding-mode gains (diagonals) and the boundary layer; defaults Table 1 and φ for the
     paper arm.
 
@@ -61,12 +59,6 @@ class SMCBLParams:
     every joint (the limit cycle of plain SMC, nearly).
     """
 
-    lam: tuple[float, ...] = param(TABLE1_LAMBDA, "sliding-surface slope λ", unit="1/s",
-                                   key="lambda", per_joint=True, positive=True)  # fmt: skip
-    eta: tuple[float, ...] = param(TABLE1_ETA, "switching gain η", unit="N·m",
-                                   per_joint=True, min=0.0)  # fmt: skip
-    k: tuple[float, ...] = param(TABLE1_K, "reaching gain k", unit="N·m·s/rad",
-                                 per_joint=True, min=0.0)  # fmt: skip
     phi: tuple[float, ...] = param(PAPER_PHI, "boundary-layer width φ", unit="rad/s",
                                    per_joint=True, positive=True)  # fmt: skip
     kind = "smc_bl"

@@ -30,7 +30,7 @@ import numpy as np
 from numba import njit
 
 from ..components import Context, param
-from .smc import TABLE1_LAMBDA
+from .smc import SlidingSurface
 
 NAME = "sta"
 SUMMARY = "super-twisting SMC, w = -k1 |s|^1/2 sign(s) + v, v' = -k2 sign(s), scaled by M(q)"
@@ -57,7 +57,7 @@ PAPER_K2 = tuple(round(float(x), 3) for x in _K2)  # (1650, 1760, 6600, 825)
 
 
 @dataclass(frozen=True)
-class STAParams:
+class STAParams(SlidingSurface):
     """Sliding surface and super-twisting gains per joint; defaults for the paper arm.
 
     λ is Table 1's; k1, k2 are Levant's gains (:func:`levant_gains`, rounded to 0.001) for
@@ -65,8 +65,6 @@ class STAParams:
     disturbance in acceleration units (docs/controllers.md, sta).
     """
 
-    lam: tuple[float, ...] = param(TABLE1_LAMBDA, "sliding-surface slope λ", unit="1/s",
-                                   key="lambda", per_joint=True, positive=True)  # fmt: skip
     k1: tuple[float, ...] = param(PAPER_K1, "gain of the |s|^1/2 term", unit="rad^½/s^(3/2)",
                                   per_joint=True, min=0.0)  # fmt: skip
     k2: tuple[float, ...] = param(PAPER_K2, "gain of the integral term v", unit="rad/s³",
