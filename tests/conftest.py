@@ -73,3 +73,37 @@ def short_scenario(
     if substeps is not None:
         sim = dataclasses.replace(sim, substeps=substeps)
     return sc.replace(simulation=sim, faults=tuple(faults))
+
+
+def assert_chained_steps(ctrl: Any, slow: Any, rng: Any, steps: int = 5) -> None:
+    """``steps`` chained steps of ``ctrl`` (a :class:`~ftcarm.controllers.Controller`) at
+    random states from its initial state equal ``slow``'s, an independent NumPy law with
+    ``step(q, dq, qd, dqd, ddqd) -> (tau, d_hat)`` and ``state()``: τ, D̂ and the state."""
+    import numpy as np
+
+    state = ctrl.initial_state()
+    for _ in range(steps):
+        q, dq, qd, dqd, ddqd = (rng.uniform(-1.5, 1.5, ctrl.arm.n) for _ in range(5))
+        tau, state, info = ctrl.step(0.0, q, dq, (qd, dqd, ddqd), state)
+        tau_h, d_hat_h = slow.step(q, dq, qd, dqd, ddqd)
+        np.testing.assert_allclose(tau, tau_h, rtol=1e-11, atol=1e-9)
+        np.testing.assert_allclose(info["d_hat"], d_hat_h, rtol=1e-11, atol=1e-9)
+        np.testing.assert_allclose(state, slow.state(), rtol=1e-12, atol=1e-12)
+
+
+def assert_run_replays(sc: Scenario, res: SimResult, slow: Any) -> None:
+    """Every logged τ and D̂ of the closed-loop run ``res`` of ``sc`` is ``slow``'s law (as
+    in :func:`assert_chained_steps`) at the logged state, its state carried through the
+    samples, to 1e-9; the final states agree too."""
+    import numpy as np
+
+    from ftcarm.reference import joint_reference
+
+    assert res.success
+    ref = joint_reference(sc.arm, sc.reference, res.t)
+    np.testing.assert_array_equal(ref.q, res.q_ref)
+    for k in range(len(res.t)):
+        tau, d_hat = slow.step(res.q[k], res.dq[k], res.q_ref[k], res.dq_ref[k], ref.ddq[k])
+        np.testing.assert_allclose(res.tau[k], tau, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(res.d_hat[k], d_hat, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(res.state_final, slow.state(), rtol=1e-9, atol=1e-9)

@@ -12,7 +12,12 @@ from ftcarm.errors import ConfigError
 from ftcarm.reference import joint_reference
 from ftcarm.scenario import load_scenario
 from ftcarm.simulator import simulate
-from tests.conftest import short_scenario, short_scenario_with_controller
+from tests.conftest import (
+    assert_chained_steps,
+    assert_run_replays,
+    short_scenario,
+    short_scenario_with_controller,
+)
 
 TS = 0.01
 
@@ -62,14 +67,7 @@ def test_step_is_the_formula(paper):
     ctrl = make_controller("eso", paper.arm, p)
     state = ctrl.initial_state()
     assert state.shape == (13,) and np.all(state == 0.0)
-    slow = ByHand(paper.arm, p)
-    for _ in range(5):
-        q, dq, qd, dqd, ddqd = (rng.uniform(-1.5, 1.5, 4) for _ in range(5))
-        tau, state, info = ctrl.step(0.0, q, dq, (qd, dqd, ddqd), state)
-        tau_h, d_hat_h = slow.step(q, dq, qd, dqd, ddqd)
-        np.testing.assert_allclose(tau, tau_h, rtol=1e-11, atol=1e-9)
-        np.testing.assert_allclose(info["d_hat"], d_hat_h, rtol=1e-11, atol=1e-9)
-        np.testing.assert_allclose(state, slow.state(), rtol=1e-12, atol=1e-12)
+    assert_chained_steps(ctrl, ByHand(paper.arm, p), rng)
 
 
 def test_observer_error_poles():
@@ -122,15 +120,7 @@ def test_closed_loop_replays_in_numpy(faulty_run):
     """Every logged torque and D̂ of a faulty closed-loop run is the law at the logged state,
     the observer carried through the samples in NumPy."""
     sc, res = faulty_run
-    assert res.success
-    ref = joint_reference(sc.arm, sc.reference, res.t)
-    np.testing.assert_array_equal(ref.q, res.q_ref)
-    slow = ByHand(sc.arm, ESOParams(), sc.simulation.sample_time)
-    for k in range(len(res.t)):
-        tau, d_hat = slow.step(res.q[k], res.dq[k], res.q_ref[k], res.dq_ref[k], ref.ddq[k])
-        np.testing.assert_allclose(res.tau[k], tau, rtol=1e-9, atol=1e-9)
-        np.testing.assert_allclose(res.d_hat[k], d_hat, rtol=1e-9, atol=1e-9)
-    np.testing.assert_allclose(res.state_final, slow.state(), rtol=1e-9, atol=1e-9)
+    assert_run_replays(sc, res, ByHand(sc.arm, ESOParams(), sc.simulation.sample_time))
 
 
 def test_estimate_tracks_d(faulty_run):
