@@ -692,7 +692,9 @@ def _pieces() -> str:
     from . import _loop
 
     deco = {"inline": "@njit(cache=True, inline='always')",
-            "nogil": "@njit(cache=True, nogil=True)", "": "@njit(cache=True)"}  # fmt: skip
+            "nogil": "@njit(cache=True, nogil=True)",
+            "nonrt": "@njit(cache=True, nogil=True, _nrt=False)",
+            "": "@njit(cache=True)"}  # fmt: skip
     out = []
     for name, how in _loop.PIECES:
         out.append(deco[how] + "\n" + inspect.getsource(getattr(_loop, name)))

@@ -269,41 +269,41 @@ def run_chunk(plant, ctrl, sim, ref, out, stop, done, b0, nl):
     :data:`INTERRUPTED`; ``done[b]`` counts run b's finished samples (every
     :data:`PROGRESS_EVERY`).
     """
+    n_inst = out.faults.shape[2]
+    X = ctrl.state0.shape[1]
+    ws = (make_step_workspace(), make_nominal_workspace(),
+          np.empty(CONTROLLER_WORKSPACE(NJ, ctrl.params[b0], X)),
+          np.empty((NJ, NL)), np.zeros((NJ, NL)), np.empty((NJ, NL)), np.empty((NJ, NL)),
+          np.empty((NJ, NL)), np.empty((NJ, NL)), np.ones(NL),
+          np.zeros((NL, n_inst), dtype=np.bool_), np.zeros(NL, dtype=np.bool_),
+          np.ones(NL, dtype=np.bool_), np.zeros(NL, dtype=np.bool_), np.empty(NL), np.empty(NL),
+          np.zeros((NL, max(n_inst, 1), NJ, FAULT_STATE)),
+          np.empty(NJ), np.empty(NJ), np.empty(NJ), np.empty(NJ), np.empty(NJ),
+          np.empty((NJ, NJ)), np.empty((NJ, NJ)), np.empty(NJ), np.empty((NL, X)), np.empty(X),
+          np.empty(NL, dtype=np.int64), np.empty(NL, dtype=np.int64))
+    run_lanes(plant, ctrl, sim, ref, out, stop, done, b0, nl, ws)
+
+
+def run_lanes(plant, ctrl, sim, ref, out, stop, done, b0, nl, ws):
+    """:func:`run_chunk`'s loop, on the workspaces ``ws`` it allocated.
+
+    Compiled without Numba's reference counting (``_nrt=False``): every array here is
+    owned by the caller for the whole call, and nothing is allocated, so the counts
+    would only add atomic increments and decrements around each view and tuple the
+    inlined pieces bind, dozens per plant step; they took ~40 % of a paper run
+    (perf: ``NRT_incref`` / ``NRT_decref``), and each is a full memory barrier that
+    also stalls the arithmetic around it.
+    """
     ts = sim.ts[b0]
     n_samples = sim.n_samples[b0]
     substeps = sim.substeps[b0]
     n_inst = out.faults.shape[2]
     X = ctrl.state0.shape[1]
-    sws = make_step_workspace()
-    nws = make_nominal_workspace()
-    cw = np.empty(CONTROLLER_WORKSPACE(NJ, ctrl.params[b0], X))
-    q = np.empty((NJ, NL))
-    dq = np.zeros((NJ, NL))
-    qn = np.empty((NJ, NL))
-    dqn = np.empty((NJ, NL))
-    tau_l = np.empty((NJ, NL))
-    tau_app = np.empty((NJ, NL))
-    h = np.ones(NL)
-    act = np.zeros((NL, n_inst), dtype=np.bool_)
-    moving = np.zeros(NL, dtype=np.bool_)  # lanes integrating the current segment
-    ok = np.ones(NL, dtype=np.bool_)
-    alive = np.zeros(NL, dtype=np.bool_)
-    seg_start = np.empty(NL)
-    seg_end = np.empty(NL)
-    fst = np.zeros((NL, max(n_inst, 1), NJ, FAULT_STATE))  # the stateful faults' memory
+    (sws, nws, cw, q, dq, qn, dqn, tau_l, tau_app, h, act, moving, ok, alive, seg_start,
+     seg_end, fst, qs, dqs, qm, dqm, tau, M, C, G, x, x_next, runs, arm_runs) = ws
+    # moving: lanes integrating the current segment; fst: the stateful faults' memory;
+    # arm_runs: the plant arm's row (+ B while a payload acts)
     sensed = out.q_meas.shape[1] > 0  # sensor faults present: log what the controller saw
-    qs = np.empty(NJ)
-    dqs = np.empty(NJ)
-    qm = np.empty(NJ)
-    dqm = np.empty(NJ)
-    tau = np.empty(NJ)
-    M = np.empty((NJ, NJ))
-    C = np.empty((NJ, NJ))
-    G = np.empty(NJ)
-    x = np.empty((NL, X))
-    x_next = np.empty(X)
-    runs = np.empty(NL, dtype=np.int64)
-    arm_runs = np.empty(NL, dtype=np.int64)  # the plant arm's row: + B while a payload acts
     B = plant.tau_max.shape[0]
     for ln in range(NL):
         b = b0 + min(ln, nl - 1)
@@ -501,9 +501,11 @@ PIECES = (
     ("make_step_workspace", "inline"),
     ("rosenbrock_step", "inline"),
     ("run_chunk", "nogil"),
+    ("run_lanes", "nonrt"),
     ("controller_sample", ""),
     ("plant_sample", ""),
 )
 """The template's pieces in the order the generated module defines them, each with how it
-is compiled: ``inline`` (Numba-level, into its one caller) or ``nogil`` (the entry point,
-run in threads of the caller's: :func:`ftcarm.simulator.run_chunks`)."""
+is compiled: ``inline`` (Numba-level, into its one caller), ``nogil`` (the entry point,
+run in threads of the caller's: :func:`ftcarm.simulator.run_chunks`) or ``nonrt`` (also
+without Numba's reference counting: it must not allocate)."""
