@@ -281,7 +281,7 @@ def mass_and_bias_ws(dh, mass, com, inertia, armature, gvec, q, dq, M, h, ws):
     _bias_from_state(R, o, c, Iw, mass, gvec, dq, h, f, tw)
 
 
-@njit(cache=_CACHE)
+@njit(cache=_CACHE, _nrt=False)  # allocates nothing: no reference counts
 def controller_terms_ws(dh, mass, com, inertia, armature, gvec, q, dq, M, C, G, ws):
     """M(q), the Christoffel C(q, dq) and G(q) from one kinematics pass; no allocation."""
     R, o, c, Iw, Jv, f, tw, dJ, dM = ws
@@ -309,8 +309,18 @@ def mass_matrix(dh, mass, com, inertia, armature, q, M):
 def gravity(dh, mass, com, gvec, q, G):
     """Gravity torque G(q) (n,): the generalized force needed to hold the arm still."""
     n = dh.shape[0]
-    R = np.empty((n + 1, 3, 3))
-    o = np.empty((n + 1, 3))
+    _gravity_into(dh, mass, com, gvec, q, G, np.empty((n + 1, 3, 3)), np.empty((n + 1, 3)))
+
+
+@njit(cache=_CACHE, _nrt=False)  # allocates nothing: no reference counts
+def gravity_ws(dh, mass, com, gvec, q, G, ws):
+    """:func:`gravity` on the frames of a :func:`make_workspace`; no allocation."""
+    _gravity_into(dh, mass, com, gvec, q, G, ws[0], ws[1])
+
+
+@njit(cache=_CACHE, inline=_INLINE)
+def _gravity_into(dh, mass, com, gvec, q, G, R, o):
+    n = dh.shape[0]
     frames(dh, q, R, o)
     G[:] = 0.0
     for i in range(n):

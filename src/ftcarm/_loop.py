@@ -292,7 +292,10 @@ def run_lanes(plant, ctrl, sim, ref, out, stop, done, b0, nl, ws):
     would only add atomic increments and decrements around each view and tuple the
     inlined pieces bind, dozens per plant step; they took ~40 % of a paper run
     (perf: ``NRT_incref`` / ``NRT_decref``), and each is a full memory barrier that
-    also stalls the arithmetic around it.
+    also stalls the arithmetic around it. A function called from here and not inlined
+    inherits the flag when first compiled here, so none may allocate or return an array:
+    the dynamics' ``*_ws`` kernels, ``gravity_ws`` and the controllers' steps, each
+    compiled with ``_nrt=False`` itself.
     """
     ts = sim.ts[b0]
     n_samples = sim.n_samples[b0]

@@ -380,9 +380,12 @@ def _crba(parents, p, axes, E, mass, Io, h, armature, cI, ch, cm, M):
 
 
 # ---------------------------------------------------------------- dynamics, no allocation
+# _nrt=False: these allocate nothing and their callers own every array, so Numba's
+# reference counts (atomic, around each workspace view) are left out; they were a large
+# part of a plant step (docs/performance.md). Nothing compiled so may return an array.
 
 
-@njit(cache=_CACHE)
+@njit(cache=_CACHE, _nrt=False)
 def mass_matrix_ws(parents, R, p, axes, mass, com, inertia, armature, q, M, ws):
     """Joint-space inertia M(q) (n, n) by CRBA, armature on the diagonal; no allocation."""
     E, Io, h, _V, _W, _dW, _F, cI, ch, cm, _e, _t = ws
@@ -391,7 +394,7 @@ def mass_matrix_ws(parents, R, p, axes, mass, com, inertia, armature, q, M, ws):
     _crba(parents, p, axes, E, mass, Io, h, armature, cI, ch, cm, M)
 
 
-@njit(cache=_CACHE)
+@njit(cache=_CACHE, _nrt=False)
 def rnea_ws(parents, R, p, axes, mass, com, inertia, gravity, q, dq, ddq, tau, ws):
     """Inverse dynamics ``tau = M(q) ddq + C(q, dq) dq + G(q)`` by RNEA (no armature term)."""
     E, Io, h, V, A, _dW, F, _cI, _ch, _cm, _e, _t = ws
@@ -400,7 +403,7 @@ def rnea_ws(parents, R, p, axes, mass, com, inertia, gravity, q, dq, ddq, tau, w
     _rnea_pass(parents, p, axes, E, mass, Io, h, gravity, dq, ddq, V, A, F, tau)
 
 
-@njit(cache=_CACHE)
+@njit(cache=_CACHE, _nrt=False)
 def mass_and_bias_ws(parents, R, p, axes, mass, com, inertia, armature, gravity, q, dq, M, b, ws):
     """M(q) by CRBA and ``b = C(q, dq) dq + G(q)`` by RNEA from one kinematics pass."""
     E, Io, h, V, A, _dW, F, cI, ch, cm, e, _t = ws
@@ -411,7 +414,7 @@ def mass_and_bias_ws(parents, R, p, axes, mass, com, inertia, armature, gravity,
     _rnea_pass(parents, p, axes, E, mass, Io, h, gravity, dq, e, V, A, F, b)
 
 
-@njit(cache=_CACHE)
+@njit(cache=_CACHE, _nrt=False)
 def ns_torque_ws(parents, R, p, axes, mass, com, inertia, armature, gravity, q, dq, v, a, tau, ws):
     """Niemeyer–Slotine ``tau = M(q) a + C(q, dq) v + G(q)`` (armature included in M)."""
     E, Io, h, V, W, dW, F, _cI, _ch, _cm, _e, _t = ws
@@ -442,7 +445,7 @@ def _coriolis_columns(parents, p, axes, E, mass, Io, h, V, W, dW, F, e, t, C):
         e[j] = 0.0
 
 
-@njit(cache=_CACHE)
+@njit(cache=_CACHE, _nrt=False)
 def coriolis_matrix_ws(parents, R, p, axes, mass, com, inertia, q, dq, C, ws):
     """Christoffel-consistent C(q, dq) (n, n): column j is the NS torque at v = e_j, a = 0."""
     E, Io, h, V, W, dW, F, _cI, _ch, _cm, e, t = ws
@@ -453,7 +456,7 @@ def coriolis_matrix_ws(parents, R, p, axes, mass, com, inertia, q, dq, C, ws):
     _coriolis_columns(parents, p, axes, E, mass, Io, h, V, W, dW, F, e, t, C)
 
 
-@njit(cache=_CACHE)
+@njit(cache=_CACHE, _nrt=False)
 def controller_terms_ws(
     parents, R, p, axes, mass, com, inertia, armature, gravity, q, dq, M, C, G, ws
 ):

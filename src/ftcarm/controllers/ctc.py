@@ -89,7 +89,7 @@ def workspace(n, p, state_size):
     return n
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)  # allocates nothing: no reference counts
 def step(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, w):
     """``τ = M(q) a + C(q, q̇) q̇ + G(q)``, ``a = q̈d + Kd (q̇d - q̇) + Kp (qd - q)``."""
     n = q.shape[0]

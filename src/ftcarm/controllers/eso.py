@@ -126,7 +126,7 @@ def workspace(n, p, state_size):
     return 2 * n
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)  # allocates nothing: no reference counts
 def step(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, w):
     """One sample: correct the prediction with q_k, the law, predict the next sample.
 

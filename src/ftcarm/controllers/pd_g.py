@@ -87,7 +87,7 @@ def workspace(n, p, state_size):
     return 0
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)  # allocates nothing: no reference counts
 def step(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, w):
     """``τ = Kp (qd - q) + Kd (q̇d - q̇) + G(q)``."""
     n = q.shape[0]

@@ -192,7 +192,7 @@ def rbf_hidden(q, qd, mu1, mu2, width, H):
         H[j] = np.exp(-H[j] * inv_b2)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)  # allocates nothing: no reference counts
 def step(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, w):
     """One sample of SMC (eqs. 10, 13-15) plus the RBF estimate (eqs. 6-9, 21).
 

@@ -123,7 +123,7 @@ def workspace(n, p, state_size):
     return n
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)  # allocates nothing: no reference counts
 def step(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, w):
     """``τ = M̄ (q̈d + Kd (q̇d - q̇) + Kp (qd - q)) + Ĥ``, ``Ĥ = τ_{k-1} - M̄ (q̇ - q̇_{k-1}) / Ts``
     (``C q̇ + G`` at the first sample); ``signals[0]`` = the residual ``d̂`` (module docstring).
