@@ -1,12 +1,19 @@
-"""Experiment: the one-lane ROS2 step with the template's arrays as local scalars.
+"""Experiment: the one-lane ROS2 step with the template's arrays as local scalars, with and
+without Numba's reference counting.
 
 Generates, from the same tableau and in the same floating-point order, a one-lane step
 whose 4x4 Cholesky factors, solves and stage vectors are local variables instead of the
 template's workspace arrays (the plant dynamics and the fault law are the generated
 module's own), checks that it gives the template's step bit for bit over 3000 steps, and
-times both. It tests whether memory traffic (stores and reloads that possible aliasing
-might force) slows the one-lane step: on this project's 2-core Intel Xeon VM both take
-759 ns per step (two runs of this script: 738 and 759 ns), so it does not (docs/performance.md).
+times both, each in a loop compiled as usual and in one compiled with ``_nrt=False`` (the
+workspaces allocated outside it), as the loop template's ``run_lanes`` is.
+
+What it showed: with reference counting both forms took the same time (738 / 738 ns,
+759 / 759 ns in two runs), which an earlier version of this page read as "the step is
+bound by its chain of dependent operations". It was bound by the atomic reference-count
+updates both forms share (the views and tuples the inlined pieces bind: the plant's fault
+arrays, the workspace tuple); without them the step takes a fraction of that
+(docs/performance.md has this machine's numbers).
 
 Run: NUMBA_NUM_THREADS=1 python benchmarks/experiments/scalar_step.py
 """
@@ -149,6 +156,44 @@ def loop_template(plant, act, n):
     return q, dq
 
 
+@njit(_nrt=False)
+def _scalar_steps(plant, act, n, q, dq, qo, dqo, tau, ok, h, runs, Mi, F, fst):
+    for _ in range(n):
+        step_s(plant, runs, q, dq, tau, act, h, qo, dqo, ok, Mi, F, fst)
+        q[:, :] = qo
+        dq[:, :] = dqo
+
+
+@njit
+def loop_scalar_nonrt(plant, act, n):
+    q, dq = _states()
+    qo, dqo, tau = np.empty((4, 1)), np.empty((4, 1)), np.ones((4, 1))
+    ok, h = np.ones(1, dtype=np.bool_), np.full(1, 1e-3)
+    runs = np.zeros(1, dtype=np.int64)
+    Mi, F, fst = np.empty((4, 4, 1)), np.empty((4, 1)), np.zeros(1)
+    _scalar_steps(plant, act, n, q, dq, qo, dqo, tau, ok, h, runs, Mi, F, fst)
+    return q, dq
+
+
+@njit(_nrt=False)
+def _template_steps(plant, act, n, sws, q, dq, qo, dqo, tau, ok, h, runs):
+    for _ in range(n):
+        K.rosenbrock_step(plant, runs, runs, q, dq, tau, act, h, qo, dqo, ok, sws)
+        q[:, :] = qo
+        dq[:, :] = dqo
+
+
+@njit
+def loop_template_nonrt(plant, act, n):
+    sws = K.make_step_workspace()
+    q, dq = _states()
+    qo, dqo, tau = np.empty((4, 1)), np.empty((4, 1)), np.ones((4, 1))
+    ok, h = np.ones(1, dtype=np.bool_), np.full(1, 1e-3)
+    runs = np.zeros(1, dtype=np.int64)
+    _template_steps(plant, act, n, sws, q, dq, qo, dqo, tau, ok, h, runs)
+    return q, dq
+
+
 def best_ns(fn, n: int = 30000) -> float:
     best = 1e9
     for _ in range(7):
@@ -161,12 +206,20 @@ def best_ns(fn, n: int = 30000) -> float:
 def main() -> None:
     act = np.zeros((1, len(INP.fault_names)), dtype=np.bool_)
     act[:, FRICTION] = True
-    a, b = loop_scalar(PLANT, act, 3000), loop_template(PLANT, act, 3000)
-    same = np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
-    print(f"bit-identical over 3000 steps: {same}")
-    t_tpl = best_ns(lambda n: loop_template(PLANT, act, n))
-    t_sc = best_ns(lambda n: loop_scalar(PLANT, act, n))
-    print(f"one ROS2 step, friction on: template {t_tpl:.1f} ns, scalar {t_sc:.1f} ns")
+    loops = {
+        "template": loop_template,
+        "scalar": loop_scalar,
+        "template, _nrt=False": loop_template_nonrt,
+        "scalar, _nrt=False": loop_scalar_nonrt,
+    }
+    ref = loop_template(PLANT, act, 3000)
+    for name, loop in loops.items():
+        a = loop(PLANT, act, 3000)
+        same = np.array_equal(a[0], ref[0]) and np.array_equal(a[1], ref[1])
+        print(f"{name}: bit-identical to the template over 3000 steps: {same}")
+    print("one ROS2 step, friction on:")
+    for name, loop in loops.items():
+        print(f"  {name:22s} {best_ns(lambda n, loop=loop: loop(PLANT, act, n)):7.1f} ns")
 
 
 if __name__ == "__main__":
