@@ -97,23 +97,86 @@ def structure_of(dh: Any, mass: Any, com: Any, inertia: Any, gvec: Any) -> Struc
 
 @dataclasses.dataclass(frozen=True)
 class TreeStructure:
-    """What a tree arm's kernel module depends on: the joint count and each joint's parent.
+    """What a tree arm's generated plant dynamics bake in (:func:`tree_dynamics_source`):
+    the joint count and each joint's parent, and which values are exactly constant.
 
-    Nothing is generated for tree arms: :mod:`ftcarm._rnea`'s recursive kernels (CRBA,
-    RNEA, Niemeyer–Slotine) take every value, the parents included, at run time. The
-    parents stay in the key so that a module names the tree it was written for.
+    ``axes`` and ``R`` hold, per entry, its value where it is exactly 0, 1 or -1 (in every
+    row of the run's arm) and None where it is read at run time; ``p``, ``mass``, ``com``,
+    ``inertia`` (xx, yy, zz, xy, xz, yz) and ``gravity`` are non-zero flags, as in
+    :class:`Structure`. Nothing is snapped: a value is baked in only where it *is* that
+    number, so generated code computes what :mod:`ftcarm._rnea` computes up to rounding.
+    The flags left None (a structure of ``parents`` alone) mean "anything": every value
+    is read at run time.
     """
 
     parents: tuple[int, ...]
+    axes: tuple[tuple[float | None, ...], ...] | None = None
+    R: tuple[tuple[float | None, ...], ...] | None = None  # row-major 3 x 3 per joint
+    p: tuple[tuple[bool, ...], ...] | None = None
+    mass: tuple[bool, ...] | None = None
+    com: tuple[tuple[bool, ...], ...] | None = None
+    inertia: tuple[tuple[bool, ...], ...] | None = None
+    gravity: tuple[bool, ...] | None = None
 
     @property
     def n(self) -> int:
         return len(self.parents)
 
 
-def tree_structure_of(parents: Any) -> TreeStructure:
-    """The :class:`TreeStructure` of one tree arm's kernel arrays."""
-    return TreeStructure(tuple(int(k) for k in np.asarray(parents)))
+def _exact_units(x: Any) -> tuple[tuple[float | None, ...], ...]:
+    """Per joint (axis 1 of ``x``, rows on axis 0), each entry's value where it is exactly
+    0, 1 or -1 in every row, else None."""
+    x = np.asarray(x, dtype=float)
+    flat = x.reshape(x.shape[0], x.shape[1], -1)
+    out = []
+    for i in range(flat.shape[1]):
+        row = []
+        for k in range(flat.shape[2]):
+            v = flat[:, i, k]
+            same = bool(np.all(v == v[0])) and float(v[0]) in (0.0, 1.0, -1.0)
+            row.append(float(v[0]) + 0.0 if same else None)  # + 0.0: -0.0 as 0.0
+        out.append(tuple(row))
+    return tuple(out)
+
+
+def _nonzero(x: Any) -> Any:
+    """Non-zero flags of ``x`` over its leading (row) axis: True where any row is non-zero."""
+    return _tuples(np.any(np.asarray(x, dtype=float) != 0.0, axis=0).tolist())
+
+
+def _tuples(x: Any) -> Any:
+    return tuple(_tuples(v) for v in x) if isinstance(x, list) else bool(x)
+
+
+def tree_structure_of(parents: Any, R: Any = None, p: Any = None, axes: Any = None,
+                      mass: Any = None, com: Any = None, inertia: Any = None,
+                      gravity: Any = None, rows: bool = False) -> TreeStructure:  # fmt: skip
+    """The :class:`TreeStructure` of one tree arm's kernel arrays (``TreeArrays`` order);
+    ``rows``: the arrays have a leading axis of rows (a run's empty and loaded arm),
+    and the structure covers them all. With ``parents`` alone: the topology only."""
+    parents = np.asarray(parents)
+    if rows:
+        if any(not np.array_equal(r, parents[0]) for r in parents):
+            raise ValueError("the rows of one run's arm must share its tree")
+        parents = parents[0]
+    topo = tuple(int(k) for k in parents)
+    if R is None:
+        return TreeStructure(topo)
+    arrays = [np.asarray(a, dtype=float) for a in (R, p, axes, mass, com, inertia, gravity)]
+    if not rows:
+        arrays = [a[None] for a in arrays]
+    R_, p_, axes_, mass_, com_, inertia_, gravity_ = arrays
+    i6 = np.stack([inertia_[:, :, a, b] for a, b in _INERTIA_IDX], axis=-1)
+    return TreeStructure(
+        topo,
+        axes=_exact_units(axes_),
+        R=_exact_units(R_),
+        p=_nonzero(p_),
+        mass=_nonzero(mass_),
+        com=_nonzero(com_),
+        inertia=_nonzero(i6),
+        gravity=_nonzero(gravity_),
+    )
 
 
 def arm_structure(arm: Any) -> Structure | TreeStructure:
@@ -121,7 +184,8 @@ def arm_structure(arm: Any) -> Structure | TreeStructure:
     row at once (a plant with a payload has two arms, empty and loaded), a parameter
     being non-zero where it is in any row, so that the generated code covers them all."""
     if hasattr(arm, "parents"):
-        return tree_structure_of(arm.parents[0])
+        return tree_structure_of(arm.parents, arm.R, arm.p, arm.axes, arm.mass, arm.com,
+                                 arm.inertia, arm.gravity, rows=True)  # fmt: skip
     rows = [structure_of(arm.dh[r], arm.mass[r], arm.com[r], arm.inertia[r], arm.gvec[r])
             for r in range(arm.dh.shape[0])]  # fmt: skip
     if any(st.dh != rows[0].dh for st in rows):
@@ -392,6 +456,384 @@ def dynamics_source(st: Structure) -> str:
         "def make_dynamics_workspace():\n"
         "    return np.empty(0)\n"
     )
+
+
+# ---------------------------------------------------------------- tree arms: an emitter
+
+_Val = Any  # a float constant or the name of a node of an _Emitter
+
+
+class _Emitter:
+    """Straight-line scalar code, built one operation at a time (no SymPy).
+
+    A value is a Python float (a constant: the exact 0s and ±1s of a
+    :class:`TreeStructure`, and numbers such as 2.0) or the name of a node. Operations
+    on constants fold, ``0 x``, ``1 x``, ``x + 0`` and double negations drop out, and
+    equal operations on equal arguments are one node (common subexpressions), so
+    running an algorithm on these values writes it specialised to the structure. Each
+    operation is kept as written: ``(a + b) + c`` stays in that order, so the code
+    rounds as the algorithm does where no constant dropped out.
+    """
+
+    def __init__(self) -> None:
+        self.nodes: dict[str, tuple[str, tuple[Any, ...]]] = {}  # name -> (op, args)
+        self._memo: dict[tuple[Any, ...], str] = {}
+
+    def _node(self, op: str, *args: Any) -> str:
+        key = (op, *((type(a), a) for a in args))
+        name = self._memo.get(key)
+        if name is None:
+            name = f"x{len(self.nodes)}"
+            self.nodes[name] = (op, args)
+            self._memo[key] = name
+        return name
+
+    def load(self, code: str) -> str:
+        return self._node("load", code)
+
+    def call(self, fn: str, a: _Val) -> _Val:
+        return self._node("call", fn, a)
+
+    def neg(self, a: _Val) -> _Val:
+        if isinstance(a, float):
+            return -a + 0.0
+        op, args = self.nodes[a]
+        if op == "neg":
+            return args[0]
+        return self._node("neg", a)
+
+    def _negated(self, a: _Val) -> _Val | None:
+        if isinstance(a, str) and self.nodes[a][0] == "neg":
+            return self.nodes[a][1][0]
+        return None
+
+    def add(self, a: _Val, b: _Val) -> _Val:
+        if isinstance(a, float) and isinstance(b, float):
+            return a + b
+        if a == 0.0 and isinstance(a, float):
+            return b
+        if b == 0.0 and isinstance(b, float):
+            return a
+        nb = self._negated(b)
+        if nb is not None:
+            return self.sub(a, nb)
+        na = self._negated(a)
+        if na is not None:
+            return self.sub(b, na)
+        return self._node("+", a, b)
+
+    def sub(self, a: _Val, b: _Val) -> _Val:
+        if isinstance(a, float) and isinstance(b, float):
+            return a - b
+        if isinstance(b, float) and b == 0.0:
+            return a
+        if isinstance(a, float) and a == 0.0:
+            return self.neg(b)
+        nb = self._negated(b)
+        if nb is not None:
+            return self.add(a, nb)
+        return self._node("-", a, b)
+
+    def mul(self, a: _Val, b: _Val) -> _Val:
+        if isinstance(a, float) and isinstance(b, float):
+            return a * b + 0.0
+        if isinstance(b, float):
+            a, b = b, a
+        if isinstance(a, float):
+            if a == 0.0:
+                return 0.0
+            if a == 1.0:
+                return b
+            if a == -1.0:
+                return self.neg(b)
+        na, nb = self._negated(a), self._negated(b)
+        if na is not None or nb is not None:
+            out = self.mul(a if na is None else na, b if nb is None else nb)
+            return out if na is not None and nb is not None else self.neg(out)
+        return self._node("*", a, b)
+
+    def sum(self, *terms: _Val) -> _Val:
+        """``((t0 + t1) + t2) + ...``, left to right."""
+        out: _Val = 0.0
+        for t in terms:
+            out = self.add(out, t)
+        return out
+
+    def dot(self, a: Any, b: Any) -> _Val:
+        return self.sum(*(self.mul(x, y) for x, y in zip(a, b, strict=True)))
+
+    def cross(self, a: Any, b: Any) -> tuple[_Val, _Val, _Val]:
+        return (self.sub(self.mul(a[1], b[2]), self.mul(a[2], b[1])),
+                self.sub(self.mul(a[2], b[0]), self.mul(a[0], b[2])),
+                self.sub(self.mul(a[0], b[1]), self.mul(a[1], b[0])))  # fmt: skip
+
+    def render(self, outputs: list[tuple[str, _Val]]) -> tuple[list[str], int]:
+        """Lines computing ``target = value`` for each output: a node used more than once
+        (outputs included), a load or a call gets a local of its own, the rest is written
+        into its one use.
+        Returns the lines and the number of arithmetic operations."""
+        uses: dict[str, int] = {}
+        stack = [v for _, v in outputs if isinstance(v, str)]
+        seen: set[str] = set()
+        while stack:
+            v = stack.pop()
+            uses[v] = uses.get(v, 0) + 1
+            if v in seen:
+                continue
+            seen.add(v)
+            op, args = self.nodes[v]
+            if op != "load":
+                stack += [a for a in args[1 if op == "call" else 0 :] if isinstance(a, str)]
+        local = {v for v in seen if uses[v] > 1 or self.nodes[v][0] in ("load", "call")}
+        text: dict[str, str] = {}
+
+        def expr(a: _Val) -> str:
+            if isinstance(a, float):
+                return f"({a!r})" if a < 0 else repr(a)
+            return a if a in local else text[a]
+
+        lines = []
+        ops = 0
+        for v in self.nodes:  # creation order: arguments come first
+            if v not in seen:
+                continue
+            op, args = self.nodes[v]
+            if op == "load":
+                t = args[0]
+            elif op == "call":
+                t = f"{args[0]}({expr(args[1])})"
+            elif op == "neg":
+                t = f"(-{expr(args[0])})"
+                ops += 1
+            else:
+                t = f"({expr(args[0])} {op} {expr(args[1])})"
+                ops += 1
+            if v in local:
+                lines.append(f"{v} = {t}")
+            else:
+                text[v] = t
+        for target, v in outputs:
+            e = expr(v)
+            lines.append(f"{target} = {e[1:-1] if e.startswith('(') and v not in local else e}")
+        return lines, ops
+
+
+def _tree_plant(st: TreeStructure) -> tuple[list[str], int]:
+    """M(q) (CRBA) and ``h = C(q, dq) dq + G(q)`` (RNEA at ddq = 0) of one lane as the
+    lines of straight-line code: :mod:`ftcarm._rnea`'s ``mass_and_bias_ws``, unrolled over
+    the bodies of ``st``'s tree with every spatial quantity a scalar local."""
+    n = st.n
+    par = st.parents
+    e = _Emitter()
+
+    def none(k: int) -> tuple[None, ...]:
+        return (None,) * k
+
+    axes_p = st.axes or (none(3),) * n
+    R_p = st.R or (none(9),) * n
+    p_nz = st.p or ((True,) * 3,) * n
+    m_nz = st.mass or (True,) * n
+    c_nz = st.com or ((True,) * 3,) * n
+    i_nz = st.inertia or ((True,) * 6,) * n
+    g_nz = st.gravity or (True,) * 3
+
+    def value(known: float | None, code: str) -> _Val:
+        return e.load(code) if known is None else known
+
+    def flagged(flag: bool, code: str) -> _Val:
+        return e.load(code) if flag else 0.0
+
+    axis = [[value(axes_p[i][k], f"axes[b, {i}, {k}]") for k in range(3)] for i in range(n)]
+    p = [[flagged(p_nz[i][k], f"p[b, {i}, {k}]") for k in range(3)] for i in range(n)]
+    mass = [flagged(m_nz[i], f"mass[b, {i}]") for i in range(n)]
+    com = [[flagged(c_nz[i][k], f"com[b, {i}, {k}]") for k in range(3)] for i in range(n)]
+    grav = [flagged(g_nz[k], f"gravity[b, {k}]") for k in range(3)]
+    inertia = []
+    for i in range(n):
+        I = [[0.0] * 3 for _ in range(3)]
+        for flag, (a, c) in zip(i_nz[i], _INERTIA_IDX, strict=True):
+            if flag:  # the upper triangle, mirrored (inertias are symmetric)
+                I[a][c] = I[c][a] = e.load(f"inertia[b, {i}, {a}, {c}]")
+        inertia.append(I)
+    dq = [e.load(f"dq[{i}, ln]") for i in range(n)]
+
+    # E_i = R_i Rot(axis_i, q_i) (_local_rotations: Rodrigues' formula; a unit basis
+    # vector's rotation exactly, with its 1 on the axis instead of c + (1 - c))
+    E = []
+    for i in range(n):
+        c = e.call("np.cos", e.load(f"q[{i}, ln]"))
+        s = e.call("np.sin", e.load(f"q[{i}, ln]"))
+        x, y, z = axis[i]
+        basis = all(isinstance(v, float) for v in axis[i]) and sorted(map(abs, axis[i])) == [
+            0.0, 0.0, 1.0]  # fmt: skip
+        if basis:
+            k = [abs(v) for v in axis[i]].index(1.0)
+            sk = e.mul(axis[i][k], s)
+            rot: list[list[_Val]] = [[0.0] * 3 for _ in range(3)]
+            k1, k2 = (k + 1) % 3, (k + 2) % 3
+            rot[k][k] = 1.0
+            rot[k1][k1] = rot[k2][k2] = c
+            rot[k2][k1] = sk
+            rot[k1][k2] = e.neg(sk)
+        else:
+            u = e.sub(1.0, c)
+            ux, uy, uz = e.mul(u, x), e.mul(u, y), e.mul(u, z)
+            rot = [[e.add(c, e.mul(ux, x)), e.sub(e.mul(ux, y), e.mul(s, z)),
+                    e.add(e.mul(ux, z), e.mul(s, y))],
+                   [e.add(e.mul(ux, y), e.mul(s, z)), e.add(c, e.mul(uy, y)),
+                    e.sub(e.mul(uy, z), e.mul(s, x))],
+                   [e.sub(e.mul(ux, z), e.mul(s, y)), e.add(e.mul(uy, z), e.mul(s, x)),
+                    e.add(c, e.mul(uz, z))]]  # fmt: skip
+        Rm = [[value(R_p[i][3 * a + k], f"R[b, {i}, {a}, {k}]") for k in range(3)]
+              for a in range(3)]  # fmt: skip
+        E.append([[e.dot(Rm[a], [rot[0][k], rot[1][k], rot[2][k]]) for k in range(3)]
+                  for a in range(3)])  # fmt: skip
+
+    # body inertias about the frame origins (_body_inertias)
+    hb, Io = [], []
+    for i in range(n):
+        m = mass[i]
+        hb.append([e.mul(m, com[i][k]) for k in range(3)])
+        cc = e.dot(com[i], com[i])
+        Ii = [[e.sub(inertia[i][a][k], e.mul(hb[i][a], com[i][k])) for k in range(3)]
+              for a in range(3)]  # fmt: skip
+        for a in range(3):
+            Ii[a][a] = e.add(Ii[a][a], e.mul(m, cc))
+        Io.append(Ii)
+
+    def to_child(i: int, w: Any, u: Any) -> tuple[list[_Val], list[_Val]]:
+        x = e.cross(w, p[i])
+        u = [e.add(u[k], x[k]) for k in range(3)]
+        Ei = E[i]
+        return ([e.dot([Ei[0][k], Ei[1][k], Ei[2][k]], w) for k in range(3)],
+                [e.dot([Ei[0][k], Ei[1][k], Ei[2][k]], u) for k in range(3)])  # fmt: skip
+
+    def to_parent(i: int, nv: Any, f: Any) -> tuple[list[_Val], list[_Val]]:
+        Ei = E[i]
+        g = [e.dot(Ei[a], f) for a in range(3)]
+        x = e.cross(p[i], g)
+        return [e.add(e.dot(Ei[a], nv), x[a]) for a in range(3)], g
+
+    def inertia_times(i: int, w: Any, u: Any) -> tuple[list[_Val], list[_Val]]:
+        a = e.cross(hb[i], u)
+        b = e.cross(hb[i], w)
+        return ([e.add(e.dot(Io[i][k], w), a[k]) for k in range(3)],
+                [e.sub(e.mul(mass[i], u[k]), b[k]) for k in range(3)])  # fmt: skip
+
+    # CRBA (_crba): composite inertias leaves to base, M along each path to the base
+    cI = [[row[:] for row in Io[i]] for i in range(n)]
+    ch = [hb[i][:] for i in range(n)]
+    cm = mass[:]
+    M: dict[tuple[int, int], _Val] = {}
+    for i in range(n - 1, -1, -1):
+        ax = axis[i]
+        nv = [e.dot(cI[i][a], ax) for a in range(3)]
+        f = list(e.cross(ax, ch[i]))
+        M[i, i] = e.dot(ax, nv)
+        j = i
+        while par[j] >= 0:
+            nv, f = to_parent(j, nv, f)
+            j = par[j]
+            M[i, j] = e.dot(axis[j], nv)
+        k = par[i]
+        if k >= 0:
+            Ei = E[i]
+            m = cm[i]
+            r = p[i]
+            hh = [e.dot(Ei[a], ch[i]) for a in range(3)]
+            d = e.add(e.mul(2.0, e.dot(hh, r)), e.mul(m, e.dot(r, r)))
+            for a in range(3):
+                t = [e.dot(Ei[a], [cI[i][0][c], cI[i][1][c], cI[i][2][c]]) for c in range(3)]
+                for c in range(a, 3):
+                    val = e.dot(t, Ei[c])
+                    val = e.sub(val, e.add(e.add(e.mul(hh[a], r[c]), e.mul(r[a], hh[c])),
+                                           e.mul(e.mul(m, r[a]), r[c])))  # fmt: skip
+                    cI[k][a][c] = e.add(cI[k][a][c], val)
+                    if c != a:
+                        cI[k][c][a] = cI[k][a][c]
+                cI[k][a][a] = e.add(cI[k][a][a], d)
+            ch[k] = [e.add(ch[k][a], e.add(hh[a], e.mul(m, r[a]))) for a in range(3)]
+            cm[k] = e.add(cm[k], m)
+
+    # RNEA at ddq = 0 (_rnea_pass)
+    V: list[Any] = [None] * n
+    A: list[Any] = [None] * n
+    F: list[Any] = [None] * n
+    for i in range(n):
+        k = par[i]
+        if k < 0:
+            w, u, bb, cc_ = [0.0] * 3, [0.0] * 3, [0.0] * 3, [e.neg(g) for g in grav]
+        else:
+            (w, u), (bb, cc_) = V[k], A[k]
+        w, u = to_child(i, w, u)
+        bb, cc_ = to_child(i, bb, cc_)
+        sv = [e.mul(axis[i][a], dq[i]) for a in range(3)]
+        x = e.cross(w, sv)
+        y = e.cross(u, sv)
+        w = [e.add(w[a], sv[a]) for a in range(3)]
+        bb = [e.add(bb[a], x[a]) for a in range(3)]
+        cc_ = [e.add(cc_[a], y[a]) for a in range(3)]
+        V[i], A[i] = (w, u), (bb, cc_)
+        n1, f1 = inertia_times(i, bb, cc_)
+        m2, g2 = inertia_times(i, w, u)
+        za, zb = e.cross(w, m2), e.cross(u, g2)
+        zc = e.cross(w, g2)
+        F[i] = ([e.add(n1[a], e.add(za[a], zb[a])) for a in range(3)],
+                [e.add(f1[a], zc[a]) for a in range(3)])  # fmt: skip
+    tau: list[_Val] = [0.0] * n
+    for i in range(n - 1, -1, -1):
+        nv, f = F[i]
+        tau[i] = e.dot(axis[i], nv)
+        k = par[i]
+        if k >= 0:
+            n2, f2 = to_parent(i, nv, f)
+            F[k] = ([e.add(F[k][0][a], n2[a]) for a in range(3)],
+                    [e.add(F[k][1][a], f2[a]) for a in range(3)])  # fmt: skip
+
+    outputs = []
+    for i in range(n):
+        for j in range(i + 1):
+            outputs.append((f"M[{i}, {j}, ln]", M.get((i, j), 0.0)))
+    outputs += [(f"h[{i}, ln]", tau[i]) for i in range(n)]
+    lines, ops = e.render(outputs)
+    out = []
+    for line in lines:  # the armature on the diagonal; the upper triangle mirrored
+        out.append(line)
+        target = line.split(" = ", 1)[0]
+        mo = re.fullmatch(r"M\[(\d+), (\d+), ln\]", target)
+        if mo and mo[1] == mo[2]:
+            out[-1] = f"{line} + armature[b, {mo[1]}]"
+        elif mo:
+            out.append(f"M[{mo[2]}, {mo[1]}, ln] = {target}")
+    return out, ops
+
+
+def tree_dynamics_source(st: TreeStructure) -> str:
+    """Python source of the generated ``plant_dynamics`` of a tree arm: the contract of
+    :func:`dynamics_source`, from :func:`_tree_plant`'s straight-line code. Topology and
+    the exact constants of ``st`` are baked in; every other value is read from the arm's
+    arrays at run b's row."""
+    lines, ops = _tree_plant(st)
+    doc = f"Generated by ftcarm._codegen (version {CODEGEN_VERSION}), {ops} operations."
+    ind = "\n        "
+    return (
+        "\n\n@njit(cache=True, inline='always')\n"
+        "def plant_dynamics(arm, runs, q, dq, M, h, ws):\n"
+        f'    """M(q) and h = C(q, dq) dq + G(q) of every lane (CRBA and RNEA unrolled over\n'
+        f'    the tree). {doc}"""\n'
+        "    R, p, axes, mass, com, inertia, armature, gravity = (arm.R, arm.p, arm.axes,\n"
+        "        arm.mass, arm.com, arm.inertia, arm.armature, arm.gravity)\n"
+        "    for ln in range(NL):\n"
+        "        b = runs[ln]" + ind + ind.join(lines) + "\n"
+        "\n\n@njit(cache=True, inline='always')\n"
+        "def make_dynamics_workspace():\n"
+        "    return np.empty(0)\n"
+    )
+
+
+def tree_plant_ops(st: TreeStructure) -> int:
+    """Arithmetic operations of a tree arm's generated plant dynamics."""
+    return _tree_plant(st)[1]
 
 
 _PER_LANE_DYNAMICS = """
@@ -684,7 +1126,11 @@ class Parts:
 
     @property
     def generated(self) -> bool:
-        return self.kind == "dh" and enabled(self.plant) and enabled(self.nominal)
+        """Whether the plant's dynamics are generated (and, for a DH arm, the nominal arm
+        has its generated controller terms available; a tree arm's stay generic)."""
+        if self.kind == "tree":
+            return enabled(self.plant)
+        return enabled(self.plant) and enabled(self.nominal)
 
 
 def _pieces() -> str:
@@ -751,9 +1197,12 @@ def module_source(parts: Parts) -> str:
     src = "\n".join(head) + "\n"
     src += "\n\n# ---- the arm's values of a run" + _ARM_VALUES[parts.kind]
     if parts.kind == "tree":
-        src += "\n\n# ---- tree arm dynamics: ftcarm._rnea's recursive kernels"
-        src += _per_lane_dynamics("CRBA and RNEA (ftcarm._rnea)", "tree_mass_and_bias_ws",
-                                  "tree_make_workspace", 9)  # fmt: skip
+        if parts.generated:
+            src += "\n\n# ---- generated plant dynamics" + tree_dynamics_source(parts.plant)
+        else:
+            src += "\n\n# ---- tree arm dynamics: ftcarm._rnea's recursive kernels"
+            src += _per_lane_dynamics("CRBA and RNEA (ftcarm._rnea)", "tree_mass_and_bias_ws",
+                                      "tree_make_workspace", 9)  # fmt: skip
         src += "\n\n# ---- what the controller needs of its arm" + _TREE_NOMINAL_TERMS[ctrl.TERMS]
     else:
         if parts.generated:
@@ -841,8 +1290,9 @@ def clear_cache() -> int:
 
 
 def enabled(st: Structure | TreeStructure) -> bool:
-    """Whether straight-line code is generated for ``st`` (DH arms of up to MAX_JOINTS)."""
-    if isinstance(st, TreeStructure):
+    """Whether straight-line code is generated for ``st``: arms of up to MAX_JOINTS joints
+    (DH or tree; a tree's structure must carry its constants, not its topology alone)."""
+    if isinstance(st, TreeStructure) and st.R is None:
         return False
     return os.environ.get("FTCARM_CODEGEN", "1") != "0" and 1 <= st.n <= MAX_JOINTS
 
@@ -868,7 +1318,9 @@ def model_structure(arm: Any) -> Structure | TreeStructure:
     """The structure of an arm object: a DH :class:`~ftcarm.arm.Arm` or a tree
     :class:`~ftcarm.tree.ArmModel`."""
     if hasattr(arm, "arrays"):
-        return tree_structure_of(arm.arrays().parents)
+        a = arm.arrays()
+        return tree_structure_of(a.parents, a.R, a.p, a.axes, a.mass, a.com, a.inertia,
+                                 a.gravity)  # fmt: skip
     return structure_of(arm.dh, arm.masses, arm.coms, arm.inertias, arm.gvec)
 
 
