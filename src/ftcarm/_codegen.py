@@ -33,6 +33,12 @@ named by a hash of its own text, lives in the folder ``kernels`` of the user's
 cache directory (``$FTCARM_CACHE_DIR``, else ``$XDG_CACHE_HOME/ftcarm`` or
 ``~/.cache/ftcarm``; :func:`kernels_dir`) and Numba caches it there like any module.
 ``FTCARM_CODEGEN=0`` selects the generic kernels instead (tests compare the two).
+
+Tree arms (:class:`TreeStructure`) get generated plant dynamics too, without SymPy:
+:class:`_Emitter` runs :mod:`ftcarm._rnea`'s CRBA and RNEA once on scalar values
+that fold the structure's exact constants, unrolled over the tree, and prints the
+straight-line result (:func:`tree_dynamics_source`). Their controllers' nominal
+terms stay :mod:`ftcarm._rnea`'s recursive kernels.
 """
 
 from __future__ import annotations
@@ -1121,7 +1127,8 @@ class Parts:
 
     @property
     def kind(self) -> str:
-        """``"dh"`` (generated or generic DH kernels) or ``"tree"`` (:mod:`ftcarm._rnea`)."""
+        """``"dh"`` (generated or generic DH kernels) or ``"tree"`` (generated plant
+        dynamics or :mod:`ftcarm._rnea`'s; the nominal terms by :mod:`ftcarm._rnea`)."""
         return "tree" if isinstance(self.plant, TreeStructure) else "dh"
 
     @property
