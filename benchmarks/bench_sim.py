@@ -542,7 +542,7 @@ def op_counts(sc: Scenario) -> dict[str, dict[str, int]]:
             act[0, fric] = on
             Counted.counts.clear()
             K["rosenbrock_step"](
-                plant, runs, _obj(_lane(q)), _obj(_lane(dq)), _obj(_lane(tau)), act,
+                plant, runs, runs, _obj(_lane(q)), _obj(_lane(dq)), _obj(_lane(tau)), act,
                 _obj(np.full(1, 1e-3)), _obj(np.zeros((n, 1))), _obj(np.zeros((n, 1))),
                 np.ones(1, dtype=np.bool_), K["make_step_workspace"](),
             )  # fmt: skip
@@ -588,17 +588,14 @@ def floor_seconds(counts: dict[str, int], rates: dict[str, float]) -> float:
 
 def _part_timers(mod: types.ModuleType) -> types.SimpleNamespace:
     """Compiled loops that call one piece of the generated module ``mod`` (NL = 1) per
-    logged state of a run, so that nothing is loop-invariant; each returns a checksum."""
+    logged state of a run, so that nothing is loop-invariant; each returns a checksum.
+    Each loop is compiled with ``_nrt=False``, its scratch allocated by a wrapper, as the
+    loop template's ``run_lanes`` is: with reference counts the pieces time up to twice
+    what they cost in a run (docs/performance.md)."""
 
-    @njit(cache=False)
-    def plant_steps(plant, act, Q, DQ, TAU, h):
+    @njit(cache=False, _nrt=False)
+    def _plant_steps(plant, act, Q, DQ, TAU, sws, q, dq, tau, qn, dqn, hh, ok, runs):
         N, n = Q.shape
-        sws = mod.make_step_workspace()
-        q, dq, tau = np.empty((n, 1)), np.empty((n, 1)), np.empty((n, 1))
-        qn, dqn = np.empty((n, 1)), np.empty((n, 1))
-        hh = np.full(1, h)
-        ok = np.ones(1, dtype=np.bool_)
-        runs = np.zeros(1, dtype=np.int64)
         acc = 0.0
         for k in range(N):
             for i in range(n):
@@ -606,17 +603,21 @@ def _part_timers(mod: types.ModuleType) -> types.SimpleNamespace:
                 dq[i, 0] = DQ[k, i]
                 tau[i, 0] = TAU[k, i]
             ok[0] = True
-            mod.rosenbrock_step(plant, runs, q, dq, tau, act, hh, qn, dqn, ok, sws)
+            mod.rosenbrock_step(plant, runs, runs, q, dq, tau, act, hh, qn, dqn, ok, sws)
             acc += qn[0, 0]
         return acc
 
     @njit(cache=False)
-    def dynamics(plant, Q, DQ):
+    def plant_steps(plant, act, Q, DQ, TAU, h):
+        n = Q.shape[1]
+        return _plant_steps(plant, act, Q, DQ, TAU, mod.make_step_workspace(), np.empty((n, 1)),
+                            np.empty((n, 1)), np.empty((n, 1)), np.empty((n, 1)),
+                            np.empty((n, 1)), np.full(1, h), np.ones(1, dtype=np.bool_),
+                            np.zeros(1, dtype=np.int64))  # fmt: skip
+
+    @njit(cache=False, _nrt=False)
+    def _dynamics(plant, Q, DQ, dws, q, dq, M, h, runs):
         N, n = Q.shape
-        dws = mod.make_dynamics_workspace()
-        q, dq = np.empty((n, 1)), np.empty((n, 1))
-        M, h = np.empty((n, n, 1)), np.empty((n, 1))
-        runs = np.zeros(1, dtype=np.int64)
         acc = 0.0
         for k in range(N):
             for i in range(n):
@@ -627,10 +628,15 @@ def _part_timers(mod: types.ModuleType) -> types.SimpleNamespace:
         return acc
 
     @njit(cache=False)
-    def terms(nom, Q, DQ):
-        N, n = Q.shape
-        nws = mod.make_nominal_workspace()
-        M, C, G = np.empty((n, n)), np.empty((n, n)), np.empty(n)
+    def dynamics(plant, Q, DQ):
+        n = Q.shape[1]
+        return _dynamics(plant, Q, DQ, mod.make_dynamics_workspace(), np.empty((n, 1)),
+                         np.empty((n, 1)), np.empty((n, n, 1)), np.empty((n, 1)),
+                         np.zeros(1, dtype=np.int64))  # fmt: skip
+
+    @njit(cache=False, _nrt=False)
+    def _terms(nom, Q, DQ, nws, M, C, G):
+        N = Q.shape[0]
         acc = 0.0
         for k in range(N):
             mod.nominal_terms(nom, Q[k], DQ[k], M, C, G, nws)
@@ -638,14 +644,15 @@ def _part_timers(mod: types.ModuleType) -> types.SimpleNamespace:
         return acc
 
     @njit(cache=False)
-    def controller(nom, params, x0, S, ts, Q, DQ, QD, DQD, DDQD):
-        N, n = Q.shape
-        X = x0.shape[0]
-        nws = mod.make_nominal_workspace()
-        cw = np.empty(mod.CONTROLLER_WORKSPACE(n, params, X))
-        M, C, G = np.empty((n, n)), np.empty((n, n)), np.empty(n)
-        x, xn = x0.copy(), np.empty(X)
-        tau, sig = np.empty(n), np.empty((S, n))
+    def terms(nom, Q, DQ):
+        n = Q.shape[1]
+        return _terms(nom, Q, DQ, mod.make_nominal_workspace(), np.empty((n, n)),
+                      np.empty((n, n)), np.empty(n))  # fmt: skip
+
+    @njit(cache=False, _nrt=False)
+    def _controller(nom, params, ts, Q, DQ, QD, DQD, DDQD, nws, cw, M, C, G, x, xn, tau, sig):
+        N = Q.shape[0]
+        X = x.shape[0]
         acc = 0.0
         for k in range(N):
             mod.nominal_terms(nom, Q[k], DQ[k], M, C, G, nws)
@@ -655,6 +662,15 @@ def _part_timers(mod: types.ModuleType) -> types.SimpleNamespace:
                 x[j] = xn[j]
             acc += tau[0]
         return acc
+
+    @njit(cache=False)
+    def controller(nom, params, x0, S, ts, Q, DQ, QD, DQD, DDQD):
+        n = Q.shape[1]
+        X = x0.shape[0]
+        cw = np.empty(mod.CONTROLLER_WORKSPACE(n, params, X))
+        return _controller(nom, params, ts, Q, DQ, QD, DQD, DDQD, mod.make_nominal_workspace(),
+                           cw, np.empty((n, n)), np.empty((n, n)), np.empty(n), x0.copy(),
+                           np.empty(X), np.empty(n), np.empty((S, n)))  # fmt: skip
 
     return types.SimpleNamespace(plant_steps=plant_steps, dynamics=dynamics, terms=terms,
                                  controller=controller)  # fmt: skip

@@ -54,7 +54,7 @@ def steps(plant, act, nsteps):
     ok, h = np.ones(L, dtype=np.bool_), np.full(L, 1e-3)
     runs = np.arange(L)
     for _ in range(nsteps):
-        K.rosenbrock_step(plant, runs, q, dq, tau, act, h, qo, dqo, ok, sws)
+        K.rosenbrock_step(plant, runs, runs, q, dq, tau, act, h, qo, dqo, ok, sws)
         q[:, :] = qo
         dq[:, :] = dqo
     return q

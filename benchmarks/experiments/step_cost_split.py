@@ -23,7 +23,7 @@ from pathlib import Path
 
 import ftcarm
 
-CALL = "        plant_dynamics(plant.arm, runs, qi, dqi, Mi, F, dws)\n"
+CALL = "        plant_dynamics(plant.arm, arm_runs, qi, dqi, Mi, F, dws)\n"
 STUB = """        for ln in range(NL):  # stand-in: same outputs, no dynamics
             for r in range(NJ):
                 F[r, ln] = qi[r, ln]
@@ -55,7 +55,7 @@ TIMER = textwrap.dedent(
         tau = np.array([[1.0], [-2.0], [3.0], [-1.0]])
         h = np.full(1, 1e-4); ok = np.ones(1, dtype=np.bool_); runs = np.zeros(1, dtype=np.int64)
         for i in range(n):
-            L.rosenbrock_step(plant, runs, q, dq, tau, act, h, qo, dqo, ok, sws)
+            L.rosenbrock_step(plant, runs, runs, q, dq, tau, act, h, qo, dqo, ok, sws)
             q[:, :] = qo; dq[:, :] = dqo
         return q
 
