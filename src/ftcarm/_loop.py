@@ -31,8 +31,9 @@ use, which it writes from the run's parts (docs/performance.md):
 - ``NJ`` joints, ``NL`` lanes, ``NS`` stages and the tableau ``TA, TC, TM, GAMMA``, as
   constants, so that every joint, lane and stage loop has a compile-time trip count;
 - ``plant_dynamics(arm, runs, q, dq, M, h, ws)``: M and ``C dq + G`` of every lane
-  (generated straight-line code, or the generic kernels of :mod:`ftcarm._dynamics` lane by
-  lane for a DH arm; :mod:`ftcarm._rnea`'s CRBA and RNEA lane by lane for a tree arm);
+  (generated straight-line code, for a tree arm in a module of its own called lane by
+  lane; without it the generic kernels of :mod:`ftcarm._dynamics` or
+  :mod:`ftcarm._rnea`'s CRBA and RNEA, lane by lane);
 - ``nominal_terms(nom, q, dq, M, C, G, ws)``: what the controller needs of its arm, and
   ``arm_values(arms, b)``: run b's arm as the tuple ``nominal_terms`` takes;
 - ``controller_step`` and ``controller_signals``: the controller component's compiled law
