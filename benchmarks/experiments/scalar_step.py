@@ -5,15 +5,16 @@ Generates, from the same tableau and in the same floating-point order, a one-lan
 whose 4x4 Cholesky factors, solves and stage vectors are local variables instead of the
 template's workspace arrays (the plant dynamics and the fault law are the generated
 module's own), checks that it gives the template's step bit for bit over 3000 steps, and
-times both, each in a loop compiled as usual and in one compiled with ``_nrt=False`` (the
-workspaces allocated outside it), as the loop template's ``run_lanes`` is.
+times both in loops compiled as usual, and the template's also in one compiled with
+``_nrt=False`` (the workspaces allocated outside it), as the loop template's ``run_lanes``
+is.
 
 What it showed: with reference counting both forms took the same time (738 / 738 ns,
 759 / 759 ns in two runs), which an earlier version of this page read as "the step is
 bound by its chain of dependent operations". It was bound by the atomic reference-count
 updates both forms share (the views and tuples the inlined pieces bind: the plant's fault
-arrays, the workspace tuple); without them the step takes a fraction of that
-(docs/performance.md has this machine's numbers).
+arrays, the workspace tuple). With a test suite on the other core (load 3): template
+989.9 ns, scalar 1027.7 ns, template without reference counts 473.5 ns.
 
 Run: NUMBA_NUM_THREADS=1 python benchmarks/experiments/scalar_step.py
 """
@@ -129,69 +130,48 @@ def _states():
 
 
 @njit
-def loop_scalar(plant, act, n):
+def _scratch():
+    """The loops' arrays: state, outputs, torque, flags, step, runs, and the scalar step's
+    M(q_i), F and fault memory (the template's step brings its own workspace)."""
     q, dq = _states()
-    qo, dqo, tau = np.empty((4, 1)), np.empty((4, 1)), np.ones((4, 1))
-    ok, h = np.ones(1, dtype=np.bool_), np.full(1, 1e-3)
-    runs = np.zeros(1, dtype=np.int64)
-    Mi, F, fst = np.empty((4, 4, 1)), np.empty((4, 1)), np.zeros(1)
+    return (q, dq, np.empty((4, 1)), np.empty((4, 1)), np.ones((4, 1)),
+            np.ones(1, dtype=np.bool_), np.full(1, 1e-3), np.zeros(1, dtype=np.int64),
+            np.empty((4, 4, 1)), np.empty((4, 1)), np.zeros(1))  # fmt: skip
+
+
+def _scalar_steps(plant, act, n, q, dq, qo, dqo, tau, ok, h, runs, Mi, F, fst, sws):
     for _ in range(n):
         step_s(plant, runs, q, dq, tau, act, h, qo, dqo, ok, Mi, F, fst)
-        q[:, :] = qo
-        dq[:, :] = dqo
-    return q, dq
+        for i in range(4):  # not q[:, :] = qo, which may copy (allocate) first
+            q[i, 0] = qo[i, 0]
+            dq[i, 0] = dqo[i, 0]
 
 
-@njit
-def loop_template(plant, act, n):
-    sws = K.make_step_workspace()
-    q, dq = _states()
-    qo, dqo, tau = np.empty((4, 1)), np.empty((4, 1)), np.ones((4, 1))
-    ok, h = np.ones(1, dtype=np.bool_), np.full(1, 1e-3)
-    runs = np.zeros(1, dtype=np.int64)
+def _template_steps(plant, act, n, q, dq, qo, dqo, tau, ok, h, runs, Mi, F, fst, sws):
     for _ in range(n):
         K.rosenbrock_step(plant, runs, runs, q, dq, tau, act, h, qo, dqo, ok, sws)
-        q[:, :] = qo
-        dq[:, :] = dqo
-    return q, dq
+        for i in range(4):  # not q[:, :] = qo, which may copy (allocate) first
+            q[i, 0] = qo[i, 0]
+            dq[i, 0] = dqo[i, 0]
 
 
-@njit(_nrt=False)
-def _scalar_steps(plant, act, n, q, dq, qo, dqo, tau, ok, h, runs, Mi, F, fst):
-    for _ in range(n):
-        step_s(plant, runs, q, dq, tau, act, h, qo, dqo, ok, Mi, F, fst)
-        q[:, :] = qo
-        dq[:, :] = dqo
+def _loop(steps):
+    """A compiled loop of ``steps`` over fresh scratch, which returns the final state."""
+
+    @njit
+    def loop(plant, act, n):
+        a = _scratch()
+        steps(plant, act, n, *a, K.make_step_workspace())
+        return a[0], a[1]
+
+    return loop
 
 
-@njit
-def loop_scalar_nonrt(plant, act, n):
-    q, dq = _states()
-    qo, dqo, tau = np.empty((4, 1)), np.empty((4, 1)), np.ones((4, 1))
-    ok, h = np.ones(1, dtype=np.bool_), np.full(1, 1e-3)
-    runs = np.zeros(1, dtype=np.int64)
-    Mi, F, fst = np.empty((4, 4, 1)), np.empty((4, 1)), np.zeros(1)
-    _scalar_steps(plant, act, n, q, dq, qo, dqo, tau, ok, h, runs, Mi, F, fst)
-    return q, dq
-
-
-@njit(_nrt=False)
-def _template_steps(plant, act, n, sws, q, dq, qo, dqo, tau, ok, h, runs):
-    for _ in range(n):
-        K.rosenbrock_step(plant, runs, runs, q, dq, tau, act, h, qo, dqo, ok, sws)
-        q[:, :] = qo
-        dq[:, :] = dqo
-
-
-@njit
-def loop_template_nonrt(plant, act, n):
-    sws = K.make_step_workspace()
-    q, dq = _states()
-    qo, dqo, tau = np.empty((4, 1)), np.empty((4, 1)), np.ones((4, 1))
-    ok, h = np.ones(1, dtype=np.bool_), np.full(1, 1e-3)
-    runs = np.zeros(1, dtype=np.int64)
-    _template_steps(plant, act, n, sws, q, dq, qo, dqo, tau, ok, h, runs)
-    return q, dq
+# each step form in a loop compiled as usual; the template's also in one without
+# reference counts (the scalar form allocates its locals' arrays, which needs them)
+loop_scalar = _loop(njit(_scalar_steps))
+loop_template = _loop(njit(_template_steps))
+loop_template_nonrt = _loop(njit(_nrt=False)(_template_steps))
 
 
 def best_ns(fn, n: int = 30000) -> float:
@@ -210,7 +190,6 @@ def main() -> None:
         "template": loop_template,
         "scalar": loop_scalar,
         "template, _nrt=False": loop_template_nonrt,
-        "scalar, _nrt=False": loop_scalar_nonrt,
     }
     ref = loop_template(PLANT, act, 3000)
     for name, loop in loops.items():
