@@ -7,6 +7,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from ftcarm._toml import parse
@@ -79,7 +80,6 @@ def assert_chained_steps(ctrl: Any, slow: Any, rng: Any, steps: int = 5) -> None
     """``steps`` chained steps of ``ctrl`` (a :class:`~ftcarm.controllers.Controller`) at
     random states from its initial state equal ``slow``'s, an independent NumPy law with
     ``step(q, dq, qd, dqd, ddqd) -> (tau, d_hat)`` and ``state()``: τ, D̂ and the state."""
-    import numpy as np
 
     state = ctrl.initial_state()
     for _ in range(steps):
@@ -95,7 +95,6 @@ def assert_run_replays(sc: Scenario, res: SimResult, slow: Any) -> None:
     """Every logged τ and D̂ of the closed-loop run ``res`` of ``sc`` is ``slow``'s law (as
     in :func:`assert_chained_steps`) at the logged state, its state carried through the
     samples, to 1e-9; the final states agree too."""
-    import numpy as np
 
     from ftcarm.reference import joint_reference
 
@@ -107,3 +106,16 @@ def assert_run_replays(sc: Scenario, res: SimResult, slow: Any) -> None:
         np.testing.assert_allclose(res.tau[k], tau, rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(res.d_hat[k], d_hat, rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(res.state_final, slow.state(), rtol=1e-9, atol=1e-9)
+
+
+def assert_batch_matches_single(variants: list[Scenario], controller: str, lanes: int) -> None:
+    """``simulate_batch`` of ``variants`` in ``lanes`` lanes equals ``simulate`` of each,
+    bit for bit, in every log and the status."""
+    from ftcarm.simulator import LOGS, simulate_batch
+
+    batch = simulate_batch(variants, controller, lanes=lanes)
+    for sc, got in zip(variants, batch, strict=True):
+        ref = simulate(sc, controller)
+        assert got.status == ref.status
+        for log in LOGS:
+            np.testing.assert_array_equal(getattr(got, log), getattr(ref, log), err_msg=log)

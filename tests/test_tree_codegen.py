@@ -21,8 +21,9 @@ from ftcarm import _codegen, _rnea
 from ftcarm._model import stack_arms
 from ftcarm.controllers import arm_tuple
 from ftcarm.scenario import load_scenario
-from ftcarm.simulator import LOGS, simulate, simulate_batch
+from ftcarm.simulator import simulate
 from ftcarm.tree import ArmModel, builtin_arm_model
+from tests.conftest import assert_batch_matches_single
 from tests.test_tree import random_tree, states
 
 pytest.importorskip("pinocchio")
@@ -187,9 +188,4 @@ def test_ur5_closed_loop_agrees_with_the_generic_kernels(monkeypatch: pytest.Mon
 def test_ur5_lanes_equal_single_runs_bit_for_bit() -> None:
     sc = _short("ur5-faults", 1.2)
     variants = [sc, sc.replace(mass_scale=1.3), sc.replace(faults=())]
-    batch = simulate_batch(variants, "pd_g", lanes=3)
-    for v, got in zip(variants, batch, strict=True):
-        ref = simulate(v, "pd_g")
-        assert got.status == ref.status
-        for log in LOGS:
-            np.testing.assert_array_equal(getattr(got, log), getattr(ref, log), err_msg=log)
+    assert_batch_matches_single(variants, "pd_g", lanes=3)

@@ -14,8 +14,9 @@ from ftcarm.faults.friction import Friction
 from ftcarm.oracles.radau import simulate_radau
 from ftcarm.reference import JointSine
 from ftcarm.scenario import Scenario, Simulation, load_scenario
-from ftcarm.simulator import LOGS, simulate, simulate_batch
+from ftcarm.simulator import simulate
 from ftcarm.tree import builtin_arm_model
+from tests.conftest import assert_batch_matches_single
 
 CENTERS = {
     "ur5": (0.0, -1.2, 1.2, -1.5, -1.5, 0.0),
@@ -67,12 +68,7 @@ def test_tree_lanes_equal_single_runs_bit_for_bit():
         base.replace(faults=(dataclasses.replace(fric, onset=0.2049), eff)),
         base.replace(faults=()),
     ]
-    batch = simulate_batch(variants, "pd_g", lanes=3)
-    for sc, got in zip(variants, batch, strict=True):
-        ref = simulate(sc, "pd_g")
-        assert got.status == ref.status
-        for log in LOGS:
-            np.testing.assert_array_equal(getattr(got, log), getattr(ref, log), err_msg=log)
+    assert_batch_matches_single(variants, "pd_g", lanes=3)
 
 
 def test_tree_mass_scale_scales_masses_and_inertias():
