@@ -103,28 +103,43 @@ def test_a_time_in_the_url_moves_the_3d_view(page, report):
     assert _status(page.stdout)["frame"] == str(int(np.argmin(np.abs(times - 2.5))))
 
 
+def _blank_regions(img: np.ndarray, rects: list) -> list:
+    """The plot areas of a screenshot that look blank: (name, std, ink, coloured) each."""
+    bad = []
+    for name, x, y, w, h in rects:
+        region = img[y : y + h, x : x + w]
+        ink = np.mean(np.any(region < 200, axis=2))  # share of pixels that are not near-white
+        coloured = np.mean((region.max(axis=2) - region.min(axis=2)) > 80)  # the traces
+        if not (region.size and region.std() > 15 and ink > 0.01 and coloured > 0.002):
+            bad.append((name, region.std() if region.size else 0.0, ink, coloured))
+    # The 3D scene's middle (WebGL) holds the arm, not an empty canvas.
+    name, x, y, w, h = rects[2]
+    middle = img[y + h // 4 : y + 3 * h // 4, x + w // 4 : x + 3 * w // 4]
+    if not np.mean((middle.max(axis=2) - middle.min(axis=2)) > 80) > 0.001:
+        bad.append(("plot-3d middle", 0.0, 0.0, 0.0))
+    return bad
+
+
 def test_the_screenshot_shows_every_plot(page, report, tmp_path):
+    """Every plot area of a screenshot is drawn. Chromium takes it when the virtual-time
+    budget runs out; SwiftShader draws the WebGL frame in real time, and with the cores
+    busy (a test suite beside it) one screenshot in a run of many came back with the 3D
+    view half drawn, so up to three are taken: a blank area in all three fails."""
     from PIL import Image
 
     rects = json.loads(_status(page.stdout)["rects"])
     assert [r[0] for r in rects] == ["plot-time", "plot-task", "plot-3d"]
     height = max(y + h for _, _, y, _, h in rects) + 20
-    shot = tmp_path / "report.png"
-    proc = _chromium(
-        report.as_uri(), tmp_path / "profile", f"--screenshot={shot}",
-        f"--window-size={WIDTH},{height}",
-    )  # fmt: skip
-    assert proc.returncode == 0 and shot.exists(), proc.stderr[-3000:]
-    img = np.asarray(Image.open(shot).convert("RGB"), dtype=float)
-    assert img.shape[:2] == (height, WIDTH)
-    for name, x, y, w, h in rects:
-        region = img[y : y + h, x : x + w]
-        assert region.size, name
-        ink = np.mean(np.any(region < 200, axis=2))  # share of pixels that are not near-white
-        assert region.std() > 15 and ink > 0.01, (name, region.std(), ink)
-        coloured = np.mean((region.max(axis=2) - region.min(axis=2)) > 80)  # the traces
-        assert coloured > 0.002, (name, coloured)
-    # The 3D scene's middle (WebGL) holds the arm, not an empty canvas.
-    name, x, y, w, h = rects[2]
-    middle = img[y + h // 4 : y + 3 * h // 4, x + w // 4 : x + 3 * w // 4]
-    assert np.mean((middle.max(axis=2) - middle.min(axis=2)) > 80) > 0.001
+    for attempt in range(3):
+        shot = tmp_path / f"report{attempt}.png"
+        proc = _chromium(
+            report.as_uri(), tmp_path / f"profile{attempt}", f"--screenshot={shot}",
+            f"--window-size={WIDTH},{height}",
+        )  # fmt: skip
+        assert proc.returncode == 0 and shot.exists(), proc.stderr[-3000:]
+        img = np.asarray(Image.open(shot).convert("RGB"), dtype=float)
+        assert img.shape[:2] == (height, WIDTH)
+        bad = _blank_regions(img, rects)
+        if not bad:
+            break
+    assert not bad, bad
