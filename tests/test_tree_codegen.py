@@ -78,8 +78,11 @@ def basis_tree(n: int, seed: int) -> ArmModel:
 MODELS = {
     "ur5": lambda: builtin_arm_model("ur5"),
     "panda": lambda: builtin_arm_model("panda"),
+    # n = 1, 2, 3, 5, 8 (chains at 3): each structure is a compile of its own (5-11 s at
+    # n >= 6 with every inertia entry non-zero); ftcarm._rnea itself is held to Pinocchio
+    # for every n = 1..8 in tests/test_tree.py
     **{f"random{n}": (lambda n=n: random_tree(n, seed=100 + n, chain=n % 3 == 0))
-       for n in range(1, 9)},
+       for n in (1, 2, 3, 5, 8)},
     **{f"basis{n}": (lambda n=n: basis_tree(n, seed=200 + n)) for n in (1, 3, 6)},
 }  # fmt: skip
 
@@ -174,9 +177,10 @@ def _short(name: str, duration: float):
 
 def test_ur5_closed_loop_agrees_with_the_generic_kernels(monkeypatch: pytest.MonkeyPatch) -> None:
     """ur5-faults over 2.5 s (faults from 1 s and 2 s): the generated and the generic tree
-    dynamics agree to rounding."""
+    dynamics agree to rounding. One controller: the plant dynamics do not depend on it, and
+    each is two more kernel modules to compile (~17 s each)."""
     sc = _short("ur5-faults", 2.5)
-    runs = {c: simulate(sc, c) for c in ("pd_g", "smc")}
+    runs = {c: simulate(sc, c) for c in ("pd_g",)}
     monkeypatch.setenv("FTCARM_CODEGEN", "0")
     for c, run in runs.items():
         generic = simulate(sc, c)
