@@ -1208,6 +1208,7 @@ def module_source(parts: Parts) -> str:
         "from ftcarm._dynamics import (controller_terms_ws, gravity_ws, make_workspace,",
         "                              mass_and_bias_ws)",
         "from ftcarm._loop import DIVERGED, INTERRUPTED, NONFINITE, OK, PROGRESS_EVERY",
+        "from ftcarm._model import LoopData",
         "from ftcarm._rnea import controller_terms_ws as tree_controller_terms_ws",
         "from ftcarm._rnea import make_workspace as tree_make_workspace",
         "from ftcarm._rnea import mass_and_bias_ws as tree_mass_and_bias_ws",

@@ -121,7 +121,7 @@ TABLEAUS = {
 
 # ---------------------------------------------------------------- template pieces
 #
-# Names used here and defined by the generated module: NJ, NL, NS, TA, TC, TM, GAMMA,
+# Names used here and defined by the generated module: NJ, NL, NS, TA, TC, TM, GAMMA, LoopData,
 # plant_dynamics, make_dynamics_workspace, arm_values, nominal_terms, make_nominal_workspace,
 # controller_step, CONTROLLER_WORKSPACE, fault_activity, fault_instances, fault_force,
 # fault_actuator, fault_command, fault_sensor, fault_loaded, FAULT_STATE, and Numba's njit.
@@ -272,21 +272,25 @@ def run_chunk(plant, ctrl, sim, ref, out, stop, done, b0, nl):
     """
     n_inst = out.faults.shape[2]
     X = ctrl.state0.shape[1]
-    ws = (make_step_workspace(), make_nominal_workspace(),
-          np.empty(CONTROLLER_WORKSPACE(NJ, ctrl.params[b0], X)),
-          np.empty((NJ, NL)), np.zeros((NJ, NL)), np.empty((NJ, NL)), np.empty((NJ, NL)),
-          np.empty((NJ, NL)), np.empty((NJ, NL)), np.ones(NL),
-          np.zeros((NL, n_inst), dtype=np.bool_), np.zeros(NL, dtype=np.bool_),
-          np.ones(NL, dtype=np.bool_), np.zeros(NL, dtype=np.bool_), np.empty(NL), np.empty(NL),
-          np.zeros((NL, max(n_inst, 1), NJ, FAULT_STATE)),
-          np.empty(NJ), np.empty(NJ), np.empty(NJ), np.empty(NJ), np.empty(NJ),
-          np.empty((NJ, NJ)), np.empty((NJ, NJ)), np.empty(NJ), np.empty((NL, X)), np.empty(X),
-          np.empty(NL, dtype=np.int64), np.empty(NL, dtype=np.int64))
+    ws = LoopData(
+        sws=make_step_workspace(), nws=make_nominal_workspace(),
+        cw=np.empty(CONTROLLER_WORKSPACE(NJ, ctrl.params[b0], X)),
+        q=np.empty((NJ, NL)), dq=np.zeros((NJ, NL)), qn=np.empty((NJ, NL)),
+        dqn=np.empty((NJ, NL)), tau_l=np.empty((NJ, NL)), tau_app=np.empty((NJ, NL)),
+        h=np.ones(NL), act=np.zeros((NL, n_inst), dtype=np.bool_),
+        moving=np.zeros(NL, dtype=np.bool_), ok=np.ones(NL, dtype=np.bool_),
+        alive=np.zeros(NL, dtype=np.bool_), seg_start=np.empty(NL), seg_end=np.empty(NL),
+        fst=np.zeros((NL, max(n_inst, 1), NJ, FAULT_STATE)),
+        qs=np.empty(NJ), dqs=np.empty(NJ), qm=np.empty(NJ), dqm=np.empty(NJ), tau=np.empty(NJ),
+        M=np.empty((NJ, NJ)), C=np.empty((NJ, NJ)), G=np.empty(NJ),
+        x=np.empty((NL, X)), x_next=np.empty(X),
+        runs=np.empty(NL, dtype=np.int64), arm_runs=np.empty(NL, dtype=np.int64),
+    )
     run_lanes(plant, ctrl, sim, ref, out, stop, done, b0, nl, ws)
 
 
 def run_lanes(plant, ctrl, sim, ref, out, stop, done, b0, nl, ws):
-    """:func:`run_chunk`'s loop, on the workspaces ``ws`` it allocated.
+    """:func:`run_chunk`'s loop, on the :class:`~ftcarm._model.LoopData` ``ws`` it allocated.
 
     Compiled without Numba's reference counting (``_nrt=False``): every array here is
     owned by the caller for the whole call, and nothing is allocated, so the counts
@@ -303,10 +307,12 @@ def run_lanes(plant, ctrl, sim, ref, out, stop, done, b0, nl, ws):
     substeps = sim.substeps[b0]
     n_inst = out.faults.shape[2]
     X = ctrl.state0.shape[1]
-    (sws, nws, cw, q, dq, qn, dqn, tau_l, tau_app, h, act, moving, ok, alive, seg_start,
-     seg_end, fst, qs, dqs, qm, dqm, tau, M, C, G, x, x_next, runs, arm_runs) = ws
-    # moving: lanes integrating the current segment; fst: the stateful faults' memory;
-    # arm_runs: the plant arm's row (+ B while a payload acts)
+    sws, nws, cw = ws.sws, ws.nws, ws.cw  # what each array holds: ftcarm._model.LoopData
+    q, dq, qn, dqn, tau_l, tau_app = ws.q, ws.dq, ws.qn, ws.dqn, ws.tau_l, ws.tau_app
+    h, act, moving, ok, alive = ws.h, ws.act, ws.moving, ws.ok, ws.alive
+    seg_start, seg_end, fst = ws.seg_start, ws.seg_end, ws.fst
+    qs, dqs, qm, dqm, tau, M, C, G = ws.qs, ws.dqs, ws.qm, ws.dqm, ws.tau, ws.M, ws.C, ws.G
+    x, x_next, runs, arm_runs = ws.x, ws.x_next, ws.runs, ws.arm_runs
     sensed = out.q_meas.shape[1] > 0  # sensor faults present: log what the controller saw
     B = plant.tau_max.shape[0]
     for ln in range(NL):

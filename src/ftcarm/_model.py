@@ -15,7 +15,7 @@ tuple              holds                                                  change
 ``Outputs``        logs, fault activity, final state, status              every sample
 =================  =====================================================  ===============
 
-The state of a run (q, q̇, the controller state, workspaces) lives inside the kernel,
+The state of a run (q, q̇, the controller state, workspaces: ``LoopData``) lives inside the kernel,
 allocated once per chunk of runs. Every array has a leading run axis ``B``, so one
 single run and a batch are the same call. Numba takes named tuples as arguments and
 caches kernels over them (they are module-level classes).
@@ -23,7 +23,7 @@ caches kernels over them (they are module-level classes).
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -107,6 +107,42 @@ class Outputs(NamedTuple):
     status: NDArray[np.int64]  # (B,)
     fail_k: NDArray[np.int64]
     fail_joint: NDArray[np.int64]
+
+
+class LoopData(NamedTuple):
+    """The loop's state and scratch for one chunk of ``L`` lanes (``n`` joints, ``I`` fault
+    instances, ``X`` controller states): allocated by the template's ``run_chunk``, used by
+    its ``run_lanes``, which allocates nothing (:mod:`ftcarm._loop`)."""
+
+    sws: Any  # the ROS2 step's workspace (make_step_workspace)
+    nws: Any  # the nominal terms' workspace (make_nominal_workspace)
+    cw: Array  # the controller step's scratch floats
+    q: Array  # (n, L) joint angles of each lane
+    dq: Array  # (n, L) joint rates (start at rest)
+    qn: Array  # (n, L) the step's results
+    dqn: Array
+    tau_l: Array  # (n, L) the drive's torque after the command faults and the limit
+    tau_app: Array  # (n, L) the torque the actuators apply over the hold segment
+    h: Array  # (L,) step size per lane
+    act: NDArray[np.bool_]  # (L, I) which fault instances act
+    moving: NDArray[np.bool_]  # (L,) lanes integrating the current segment
+    ok: NDArray[np.bool_]  # (L,) the step's factorizations succeeded
+    alive: NDArray[np.bool_]  # (L,) lanes still running
+    seg_start: Array  # (L,) the current hold segment
+    seg_end: Array
+    fst: Array  # (L, max(I, 1), n, FAULT_STATE) the stateful faults' memory
+    qs: Array  # (n,) one lane's true state at a sample
+    dqs: Array
+    qm: Array  # (n,) what the controller measured
+    dqm: Array
+    tau: Array  # (n,) the controller's command
+    M: Array  # (n, n) the nominal M, C, G
+    C: Array
+    G: Array  # (n,)
+    x: Array  # (L, X) controller state of each lane
+    x_next: Array  # (X,)
+    runs: NDArray[np.int64]  # (L,) the run of each lane
+    arm_runs: NDArray[np.int64]  # (L,) the plant arm's row: + B while a payload acts
 
 
 def stack_arms(arms: list[tuple[Array, ...]]) -> ArmArrays | TreeArmArrays:
