@@ -1,4 +1,4 @@
-"""Convergence of the plant integrator on the paper scenario, against scipy's Radau.
+"""Convergence of the plant integrator on a scenario (default: paper), against scipy's Radau.
 
 For each controller, the sampled loop is run once with the plant integrated by
 Radau (:func:`ftcarm.oracles.radau.simulate_radau`, the reference) and with the
@@ -14,6 +14,7 @@ the fault-free first phase.
 
     python benchmarks/check_convergence.py                  # full 30 s, a few minutes
     python benchmarks/check_convergence.py --duration 2 --json out.json
+    python benchmarks/check_convergence.py --scenario ur5-faults --substeps 5 10 20
 """
 
 from __future__ import annotations
@@ -60,6 +61,7 @@ def verdict(rel: dict[str, float]) -> bool:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="paper", help="built-in name or TOML path")
     ap.add_argument("--duration", type=float, default=None, help="s (default: the scenario's)")
     ap.add_argument("--rtol", type=float, default=1e-10, help="reference Radau rtol")
     ap.add_argument("--atol", type=float, default=1e-12, help="reference Radau atol")
@@ -70,7 +72,7 @@ def main() -> None:
     ap.add_argument("--json", default=None, help="save the numbers here")
     args = ap.parse_args()
 
-    sc = load_scenario("paper")
+    sc = load_scenario(args.scenario)
     if args.duration is not None:
         sc = sc.replace(simulation=dataclasses.replace(sc.simulation, duration=args.duration))
     wins = windows(sc)

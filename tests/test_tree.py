@@ -245,6 +245,34 @@ def test_ws_kernels_equal_the_allocating_ones() -> None:
     np.testing.assert_allclose(G, model.gravity_torques(q), rtol=0, atol=1e-13)
 
 
+def test_coriolis_columns_equal_full_ns_passes() -> None:
+    """C's column j skips the bodies outside j's subtree and shares I V between columns:
+    the same arithmetic on every non-zero value as an NS pass at v = e_j, a = 0, g = 0
+    (and the controller's G as an NS pass at rest), bit for bit, on branching trees."""
+    from ftcarm import _rnea as K
+
+    for n, seed in ((6, 3), (8, 17), (7, 5)):
+        model = random_tree(n, seed)
+        assert any(model.arrays().parents[i] != i - 1 for i in range(n))  # branching
+        A = model.arrays()
+        body = (A.parents, A.R, A.p, A.axes, A.mass, A.com, A.inertia)
+        rng = np.random.default_rng(seed)
+        ws = K.make_workspace(n)
+        for _ in range(5):
+            q, dq = rng.normal(size=n), rng.normal(size=n)
+            M, C, G = np.empty((n, n)), np.empty((n, n)), np.empty(n)
+            K.controller_terms_ws(*body, A.armature, A.gravity, q, dq, M, C, G, ws)
+            z = np.zeros(n)
+            ns = np.empty((n, n))
+            for j in range(n):
+                K.ns_torque(*body, A.armature, np.zeros(3), q, dq, np.eye(n)[j], z, ns[:, j])
+            g_ns = np.empty(n)
+            K.ns_torque(*body, A.armature, A.gravity, q, z, z, z, g_ns)
+            np.testing.assert_array_equal(C, ns)
+            np.testing.assert_array_equal(model.coriolis_matrix(q, dq), ns)
+            np.testing.assert_array_equal(G, g_ns)
+
+
 # ---------------------------------------------------------------- the model
 
 

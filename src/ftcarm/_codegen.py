@@ -134,15 +134,13 @@ def _exact_units(x: Any) -> tuple[tuple[float | None, ...], ...]:
     0, 1 or -1 in every row, else None."""
     x = np.asarray(x, dtype=float)
     flat = x.reshape(x.shape[0], x.shape[1], -1)
-    out = []
-    for i in range(flat.shape[1]):
-        row = []
-        for k in range(flat.shape[2]):
-            v = flat[:, i, k]
-            same = bool(np.all(v == v[0])) and float(v[0]) in (0.0, 1.0, -1.0)
-            row.append(float(v[0]) + 0.0 if same else None)  # + 0.0: -0.0 as 0.0
-        out.append(tuple(row))
-    return tuple(out)
+    first = flat[0]
+    exact = np.all(flat == first, axis=0) & ((first == 0.0) | (np.abs(first) == 1.0))
+    values = (first + 0.0).tolist()  # + 0.0: -0.0 as 0.0
+    return tuple(
+        tuple(v if e else None for v, e in zip(vs, es, strict=True))
+        for vs, es in zip(values, exact.tolist(), strict=True)
+    )
 
 
 def _nonzero(x: Any) -> Any:

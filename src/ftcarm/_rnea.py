@@ -59,7 +59,9 @@ Algorithms (Featherstone 2008 tables 5.1 and 6.2; Niemeyer and Slotine,
   in world frame). With v = dq it is RNEA (B(V) V = V x* I V). dM/dt - 2C is
   skew because ``dI/dt - 2B(V) = -(I V)x̄*`` is (``W -> W x* (I V)``).
 - ``coriolis_matrix``: C's column j is the Niemeyer–Slotine torque at v = e_j,
-  a = 0, g = 0: n passes, O(n²) in all.
+  a = 0, g = 0, whose forward pass touches j's subtree alone (W and dW are zero
+  elsewhere) and shares ``I_i V_i`` with the other columns: O(n²) in all, n(n+1)/2
+  body passes on a chain.
 - ``tool_jacobian``: the tool point ``o_k + oR_k t`` of frame k, its linear
   Jacobian ``J_j = z_j x (p - o_j)`` for the joints j on the path from the base
   to k (0 elsewhere) and ``dJ/dt``, column by column
@@ -91,6 +93,7 @@ def make_workspace(n):
         np.empty(n),  # cm: composite mass (CRBA)
         np.empty(n),  # e: unit vector / zero vector for C's columns
         np.empty(n),  # t: one column of C
+        np.empty((n, 6)),  # IV: I_i V_i, shared by C's columns
     )
 
 
@@ -388,7 +391,7 @@ def _crba(parents, p, axes, E, mass, Io, h, armature, cI, ch, cm, M):
 @njit(cache=_CACHE, _nrt=False)
 def mass_matrix_ws(parents, R, p, axes, mass, com, inertia, armature, q, M, ws):
     """Joint-space inertia M(q) (n, n) by CRBA, armature on the diagonal; no allocation."""
-    E, Io, h, _V, _W, _dW, _F, cI, ch, cm, _e, _t = ws
+    E, Io, h, _V, _W, _dW, _F, cI, ch, cm, _e, _t, _IV = ws
     _local_rotations(R, axes, q, E)
     _body_inertias(mass, com, inertia, Io, h)
     _crba(parents, p, axes, E, mass, Io, h, armature, cI, ch, cm, M)
@@ -397,7 +400,7 @@ def mass_matrix_ws(parents, R, p, axes, mass, com, inertia, armature, q, M, ws):
 @njit(cache=_CACHE, _nrt=False)
 def rnea_ws(parents, R, p, axes, mass, com, inertia, gravity, q, dq, ddq, tau, ws):
     """Inverse dynamics ``tau = M(q) ddq + C(q, dq) dq + G(q)`` by RNEA (no armature term)."""
-    E, Io, h, V, A, _dW, F, _cI, _ch, _cm, _e, _t = ws
+    E, Io, h, V, A, _dW, F, _cI, _ch, _cm, _e, _t, _IV = ws
     _local_rotations(R, axes, q, E)
     _body_inertias(mass, com, inertia, Io, h)
     _rnea_pass(parents, p, axes, E, mass, Io, h, gravity, dq, ddq, V, A, F, tau)
@@ -406,7 +409,7 @@ def rnea_ws(parents, R, p, axes, mass, com, inertia, gravity, q, dq, ddq, tau, w
 @njit(cache=_CACHE, _nrt=False)
 def mass_and_bias_ws(parents, R, p, axes, mass, com, inertia, armature, gravity, q, dq, M, b, ws):
     """M(q) by CRBA and ``b = C(q, dq) dq + G(q)`` by RNEA from one kinematics pass."""
-    E, Io, h, V, A, _dW, F, cI, ch, cm, e, _t = ws
+    E, Io, h, V, A, _dW, F, cI, ch, cm, e, _t, _IV = ws
     _local_rotations(R, axes, q, E)
     _body_inertias(mass, com, inertia, Io, h)
     _crba(parents, p, axes, E, mass, Io, h, armature, cI, ch, cm, M)
@@ -417,7 +420,7 @@ def mass_and_bias_ws(parents, R, p, axes, mass, com, inertia, armature, gravity,
 @njit(cache=_CACHE, _nrt=False)
 def ns_torque_ws(parents, R, p, axes, mass, com, inertia, armature, gravity, q, dq, v, a, tau, ws):
     """Niemeyer–Slotine ``tau = M(q) a + C(q, dq) v + G(q)`` (armature included in M)."""
-    E, Io, h, V, W, dW, F, _cI, _ch, _cm, _e, _t = ws
+    E, Io, h, V, W, dW, F, _cI, _ch, _cm, _e, _t, _IV = ws
     _local_rotations(R, axes, q, E)
     _body_inertias(mass, com, inertia, Io, h)
     _velocities(parents, p, axes, E, dq, V)
@@ -429,31 +432,85 @@ def ns_torque_ws(parents, R, p, axes, mass, com, inertia, armature, gravity, q, 
 
 
 @njit(cache=_CACHE, inline=_INLINE)
-def _coriolis_columns(parents, p, axes, E, mass, Io, h, V, W, dW, F, e, t, C):
+def _coriolis_columns(parents, p, axes, E, mass, Io, h, V, W, dW, F, IV, t, C):
     """C's column j as the NS torque at v = e_j, a = 0, no gravity, for the velocities V.
 
-    ``e`` is zero on entry and on return; ``t`` is a = 0 in the forward pass, then the
-    column in the backward pass (which starts after the last read of a).
+    With v = e_j, W and dW are zero outside j's subtree (a body's are its parent's,
+    transformed, plus ``S_i v_i`` terms that vanish for i != j), and so is its force:
+    the forward pass runs over the subtree alone (bodies j.. in topological order; ``t``
+    flags them with 1.0, then holds the column), and ``I_i V_i``, the same for every
+    column, is computed once into ``IV``. The arithmetic on the non-zero values is
+    :func:`_ns_pass`'s, so the columns equal its results; a chain does n(n + 1)/2 body
+    passes instead of n².
     """
     n = C.shape[0]
+    for i in range(n):
+        IV[i, 0], IV[i, 1], IV[i, 2], IV[i, 3], IV[i, 4], IV[i, 5] = _inertia_times(
+            Io, h, mass, i, V[i, 0], V[i, 1], V[i, 2], V[i, 3], V[i, 4], V[i, 5]
+        )
     for j in range(n):
-        e[j] = 1.0
-        t[:] = 0.0
-        _ns_pass(parents, p, axes, E, mass, Io, h, 0.0, 0.0, 0.0, V, e, t, W, dW, F, t)
+        for i in range(j):
+            t[i] = 0.0
+            F[i, :] = 0.0
+        for i in range(j, n):
+            k = parents[i]
+            Vw0, Vw1, Vw2 = V[i, 0], V[i, 1], V[i, 2]
+            Vu0, Vu1, Vu2 = V[i, 3], V[i, 4], V[i, 5]
+            if i == j:  # W_j = S_j, dW_j = V_j x S_j
+                t[i] = 1.0
+                w0, w1, w2 = axes[i, 0], axes[i, 1], axes[i, 2]
+                u0 = u1 = u2 = 0.0
+                b0, b1, b2 = _cross(Vw0, Vw1, Vw2, w0, w1, w2)
+                c0, c1, c2 = _cross(Vu0, Vu1, Vu2, w0, w1, w2)
+            elif k >= j and t[k] == 1.0:  # in the subtree: the parent's, transformed
+                t[i] = 1.0
+                w0, w1, w2, u0, u1, u2 = _motion_to_child(
+                    E, p, i, W[k, 0], W[k, 1], W[k, 2], W[k, 3], W[k, 4], W[k, 5]
+                )
+                b0, b1, b2, c0, c1, c2 = _motion_to_child(
+                    E, p, i, dW[k, 0], dW[k, 1], dW[k, 2], dW[k, 3], dW[k, 4], dW[k, 5]
+                )
+            else:
+                t[i] = 0.0
+                F[i, :] = 0.0
+                continue
+            W[i, 0], W[i, 1], W[i, 2], W[i, 3], W[i, 4], W[i, 5] = w0, w1, w2, u0, u1, u2
+            dW[i, 0], dW[i, 1], dW[i, 2], dW[i, 3], dW[i, 4], dW[i, 5] = b0, b1, b2, c0, c1, c2
+            # f = I dW + 1/2 [V x* (I W) - I (V x W) + W x* (I V)]
+            n0, n1, n2, f0, f1, f2 = _inertia_times(Io, h, mass, i, b0, b1, b2, c0, c1, c2)
+            m0, m1, m2, g0, g1, g2 = _inertia_times(Io, h, mass, i, w0, w1, w2, u0, u1, u2)
+            z0, z1, z2, z3, z4, z5 = _cross_force(
+                Vw0, Vw1, Vw2, Vu0, Vu1, Vu2, m0, m1, m2, g0, g1, g2
+            )
+            r0, r1, r2 = _cross(Vw0, Vw1, Vw2, w0, w1, w2)
+            s0, s1, s2 = _cross(Vw0, Vw1, Vw2, u0, u1, u2)
+            q0, q1, q2 = _cross(Vu0, Vu1, Vu2, w0, w1, w2)
+            m0, m1, m2, g0, g1, g2 = _inertia_times(
+                Io, h, mass, i, r0, r1, r2, s0 + q0, s1 + q1, s2 + q2
+            )
+            z0, z1, z2, z3, z4, z5 = z0 - m0, z1 - m1, z2 - m2, z3 - g0, z4 - g1, z5 - g2
+            y0, y1, y2, y3, y4, y5 = _cross_force(
+                w0, w1, w2, u0, u1, u2, IV[i, 0], IV[i, 1], IV[i, 2], IV[i, 3], IV[i, 4], IV[i, 5]
+            )
+            F[i, 0] = n0 + 0.5 * (z0 + y0)
+            F[i, 1] = n1 + 0.5 * (z1 + y1)
+            F[i, 2] = n2 + 0.5 * (z2 + y2)
+            F[i, 3] = f0 + 0.5 * (z3 + y3)
+            F[i, 4] = f1 + 0.5 * (z4 + y4)
+            F[i, 5] = f2 + 0.5 * (z5 + y5)
+        _backward(parents, p, axes, E, F, t)
         for i in range(n):
             C[i, j] = t[i]
-        e[j] = 0.0
 
 
 @njit(cache=_CACHE, _nrt=False)
 def coriolis_matrix_ws(parents, R, p, axes, mass, com, inertia, q, dq, C, ws):
     """Christoffel-consistent C(q, dq) (n, n): column j is the NS torque at v = e_j, a = 0."""
-    E, Io, h, V, W, dW, F, _cI, _ch, _cm, e, t = ws
+    E, Io, h, V, W, dW, F, _cI, _ch, _cm, _e, t, IV = ws
     _local_rotations(R, axes, q, E)
     _body_inertias(mass, com, inertia, Io, h)
     _velocities(parents, p, axes, E, dq, V)
-    e[:] = 0.0
-    _coriolis_columns(parents, p, axes, E, mass, Io, h, V, W, dW, F, e, t, C)
+    _coriolis_columns(parents, p, axes, E, mass, Io, h, V, W, dW, F, IV, t, C)
 
 
 @njit(cache=_CACHE, _nrt=False)
@@ -461,21 +518,16 @@ def controller_terms_ws(
     parents, R, p, axes, mass, com, inertia, armature, gravity, q, dq, M, C, G, ws
 ):
     """M(q), the Christoffel-consistent C(q, dq) and G(q) from one kinematics pass."""
-    E, Io, h, V, W, dW, F, cI, ch, cm, e, t = ws
-    n = q.shape[0]
+    E, Io, h, V, W, dW, F, cI, ch, cm, e, t, IV = ws
     _local_rotations(R, axes, q, E)
     _body_inertias(mass, com, inertia, Io, h)
     _crba(parents, p, axes, E, mass, Io, h, armature, cI, ch, cm, M)
     e[:] = 0.0
-    t[:] = 0.0
-    for i in range(n):
-        V[i, :] = 0.0
-    # gravity: NS at dq = v = a = 0
-    _ns_pass(
-        parents, p, axes, E, mass, Io, h, gravity[0], gravity[1], gravity[2], V, e, t, W, dW, F, G
-    )
+    # gravity: RNEA at dq = ddq = 0 (NS at dq = v = a = 0 is the same arithmetic on
+    # non-zero values, with twice the inertia products); V and W are its scratch
+    _rnea_pass(parents, p, axes, E, mass, Io, h, gravity, e, e, V, W, F, G)
     _velocities(parents, p, axes, E, dq, V)
-    _coriolis_columns(parents, p, axes, E, mass, Io, h, V, W, dW, F, e, t, C)
+    _coriolis_columns(parents, p, axes, E, mass, Io, h, V, W, dW, F, IV, t, C)
 
 
 # ---------------------------------------------------------------- one state, allocating

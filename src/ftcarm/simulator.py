@@ -203,7 +203,7 @@ class _Inputs:
         neurons = self.ctrl.state0.shape[1] // n
         return limits.RunSize(self.n_samples, n, self.substeps, neurons)
 
-    @property
+    @functools.cached_property
     def structure(self) -> tuple[Any, Any]:
         """The plant's and the nominal arm's structures: which generated kernels run this."""
         return (_codegen.arm_structure(self.plant.arm), _codegen.arm_structure(self.ctrl.nom))
