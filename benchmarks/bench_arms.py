@@ -2,7 +2,7 @@
 
     python benchmarks/bench_arms.py [--quick] [--repeat R] [--lanes L] [--threads T]
         [--batch-paper N] [--batch-ur5 N] [--batch-panda N] [--batch-repeat K]
-        [--arms paper ur5 panda] [--no-cold] [--no-fresh-install] [--json PATH]
+        [--arms paper ur5 panda] [--substeps N] [--no-cold] [--no-fresh-install] [--json PATH]
 
 What the issue "Any arm" asks under "Must show" -> Speed, measured in one process (the
 cold-start parts in subprocesses it starts) and printed as one report. Arms and their
@@ -52,6 +52,7 @@ scenarios: paper (``paper``, 4-joint DH arm), ur5 (``ur5-faults``, 6-joint tree)
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -363,6 +364,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--json", help="also write every number to this JSON file")
     ap.add_argument(
+        "--substeps", type=int, default=None,
+        help="plant steps per sample for every scenario (default: each scenario's own, "
+        "paper 10, ur5 and panda 40; 10 is the baseline's 1 ms step)",
+    )  # fmt: skip
+    ap.add_argument(
         "--all-controllers", action="store_true",
         help="every registered controller on each arm's scenario (ftcarm compare's set), "
         "not only the scenario's own",
@@ -409,6 +415,10 @@ def main(argv: list[str] | None = None) -> int:
         scs = {arm: comparison_scenario(ARMS[arm], None) for arm in args.arms}
     else:
         scs = {arm: load_scenario(ARMS[arm]) for arm in args.arms}
+    if args.substeps is not None:
+        for arm, sc in scs.items():
+            sim = dataclasses.replace(sc.simulation, substeps=args.substeps)
+            scs[arm] = sc.replace(simulation=sim)
 
     # ---- warm-up: every module this process runs (compiled, or loaded from the cache)
     t0 = time.perf_counter()

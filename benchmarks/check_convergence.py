@@ -14,7 +14,8 @@ the fault-free first phase.
 
     python benchmarks/check_convergence.py                  # full 30 s, a few minutes
     python benchmarks/check_convergence.py --duration 2 --json out.json
-    python benchmarks/check_convergence.py --scenario ur5-faults --substeps 5 10 20
+    python benchmarks/check_convergence.py --scenario ur5-faults --reference-substeps 320 \
+        --substeps 10 20 30 40                 # tree arms: a fine ROS2 run as the reference
 """
 
 from __future__ import annotations
@@ -69,6 +70,14 @@ def main() -> None:
     ap.add_argument("--substeps", type=int, nargs="+", default=list(SUBSTEPS))
     ap.add_argument("--controllers", nargs="+", default=list(CONTROLLERS))
     ap.add_argument("--integrator", default="ros2", help="fast-path plant integrator")
+    ap.add_argument(
+        "--reference-substeps",
+        type=int,
+        default=None,
+        metavar="N",
+        help="reference: the fast path at N substeps instead of Radau (checked "
+        "against N/2); for 30 s tree-arm runs, where Radau takes an hour",
+    )
     ap.add_argument("--json", default=None, help="save the numbers here")
     args = ap.parse_args()
 
@@ -78,8 +87,11 @@ def main() -> None:
     wins = windows(sc)
     labels = [w[0] for w in wins]
     print(f"scenario {sc.name}, {sc.simulation.duration:g} s, Ts = {sc.simulation.sample_time} s")
-    print(f"reference: Radau rtol={args.rtol:g} atol={args.atol:g}")
-    print("rel = max over joints |RMSE/RMSE_radau - 1|; max|Δq| = max |q - q_radau| (rad)\n")
+    if args.reference_substeps:
+        print(f"reference: {args.integrator} at {args.reference_substeps} substeps")
+    else:
+        print(f"reference: Radau rtol={args.rtol:g} atol={args.atol:g}")
+    print("rel = max over joints |RMSE/RMSE_ref - 1|; max|Δq| = max |q - q_ref| (rad)\n")
 
     # Warm the compiled loop so the timings below are run time, not compile time.
     simulate(sc.replace(simulation=dataclasses.replace(sc.simulation, duration=0.1)), "smc")
@@ -88,13 +100,23 @@ def main() -> None:
         "scenario": sc.name,
         "duration": sc.simulation.duration,
         "radau": {"rtol": args.rtol, "atol": args.atol, "check_rtol": args.check_rtol},
+        "reference_substeps": args.reference_substeps,
         "integrator": args.integrator,
         "controllers": {},
     }
     head = f"{'run':>18} {'wall s':>8} " + " ".join(f"{lab:>10}" for lab in labels)
+    fine = args.reference_substeps
+
+    def fast(name: str, n: int) -> SimResult:
+        sim = dataclasses.replace(sc.simulation, substeps=n, integrator=args.integrator)
+        return simulate(sc.replace(simulation=sim), name)
+
     for name in args.controllers:
         t_start = time.perf_counter()
-        ref = simulate_radau(sc, name, rtol=args.rtol, atol=args.atol)
+        if fine:
+            ref = fast(name, fine)
+        else:
+            ref = simulate_radau(sc, name, rtol=args.rtol, atol=args.atol)
         radau_wall = time.perf_counter() - t_start
         if not ref.success:
             raise SystemExit(f"reference run failed: {ref.message}")
@@ -103,7 +125,8 @@ def main() -> None:
             "radau_rmse_deg": {lab: ref.rmse(t0=t0, t1=t1).tolist() for lab, t0, t1 in wins},
             "runs": [],
         }
-        print(f"== {name}: Radau wall {radau_wall:.1f} s; Radau RMSE (deg) per joint:")
+        what = f"{args.integrator} x{fine}" if fine else "Radau"
+        print(f"== {name}: {what} wall {radau_wall:.1f} s; its RMSE (deg) per joint:")
         for lab in labels:
             print(f"   {lab:>10}: " + " ".join(f"{x:8.4f}" for x in entry["radau_rmse_deg"][lab]))
         print(head + f" {'max|Δq|':>10}  ok")
@@ -115,16 +138,18 @@ def main() -> None:
             print(f"{label:>18} {wall:8.2f} {cells} {res['max_q_diff']:10.2e}  {ok}")
 
         t_start = time.perf_counter()
-        chk = simulate_radau(sc, name, rtol=args.check_rtol, atol=args.check_rtol * 1e-2)
+        if fine:
+            chk = fast(name, fine // 2)
+        else:
+            chk = simulate_radau(sc, name, rtol=args.check_rtol, atol=args.check_rtol * 1e-2)
         wall = time.perf_counter() - t_start
         res = compare(chk, ref, wins)
         entry["radau_check"] = {"rtol": args.check_rtol, "wall_s": wall, **res}
-        row(f"radau {args.check_rtol:g}", wall, res)
+        row(f"{args.integrator} x{fine // 2}" if fine else f"radau {args.check_rtol:g}", wall, res)
 
         for n in args.substeps:
-            sim = dataclasses.replace(sc.simulation, substeps=n, integrator=args.integrator)
             t_start = time.perf_counter()
-            run = simulate(sc.replace(simulation=sim), name)
+            run = fast(name, n)
             wall = time.perf_counter() - t_start
             if not run.success:
                 print(f"{args.integrator + ' x' + str(n):>18} failed: {run.message}")

@@ -22,7 +22,7 @@ gamma = 1 + 1/√2; or ROS34PW2) whose W matrix carries only the stiff Jacobian 
 fault forces in q' (for friction ``D = diag(b + c/psi · sech²(dq/psi))``). ROS2 is
 second order for any W and L-stable for the exact one, so the stiff tanh friction
 (slope up to 2000 N·m·s/rad) costs no step-size limit. docs/integrator.md has the
-convergence study that picked the default (10 substeps, 1 ms).
+convergence study that picked the default (10 substeps, 1 ms; 40 for the tree scenarios).
 
 **One source.** The kernels below are template pieces, not compiled here:
 :mod:`ftcarm._codegen` writes them into a generated module after the definitions they
