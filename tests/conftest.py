@@ -3,12 +3,17 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+
+# No compile-ahead helper processes beside pytest-xdist's workers (tests/test_ahead.py
+# turns it on where it is tested).
+os.environ.setdefault("FTCARM_COMPILE_AHEAD", "0")
 
 from ftcarm._toml import parse
 from ftcarm.scenario import Scenario, load_scenario, scenario_text

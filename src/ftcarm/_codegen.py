@@ -1373,6 +1373,17 @@ def controller_kernels(arm: Any, component: types.ModuleType) -> types.ModuleTyp
 _ANNOUNCED: set[int] = set()
 
 
+def is_cached(fn: Any) -> bool:
+    """Whether the compiled function ``fn`` has code: compiled in this process, or in
+    Numba's on-disk cache (its index file: a private attribute, hence the guard)."""
+    if fn.signatures:
+        return True
+    try:
+        return os.path.exists(fn._cache._cache_file._index_path)
+    except AttributeError:  # pragma: no cover - another Numba version
+        return False
+
+
 def announce_compile(mod: types.ModuleType, name: str) -> None:
     """Say on stderr that ``mod.name`` is about to be compiled, when Numba has no cache of
     it: the first run for an arm is otherwise silent for ~15 s."""
@@ -1380,11 +1391,8 @@ def announce_compile(mod: types.ModuleType, name: str) -> None:
     if id(fn) in _ANNOUNCED or fn.signatures:
         return
     _ANNOUNCED.add(id(fn))
-    try:  # Numba's on-disk cache index of the function (a private attribute, hence the guard)
-        if os.path.exists(fn._cache._cache_file._index_path):
-            return
-    except AttributeError:  # pragma: no cover - another Numba version
-        pass
+    if is_cached(fn):
+        return
     feedback.note(f"compiling {name} for this arm (first run; ~15 s, cached afterwards)")
 
 

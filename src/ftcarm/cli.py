@@ -99,6 +99,7 @@ DIAGNOSIS_FALSE_ALARMS_PER_HOUR = 1.0  # ftcarm run's target rate (docs/diagnosi
 
 def _run(args: argparse.Namespace) -> int:
     from . import report, webreport
+    from .ahead import compiled_ahead
     from .diagnosis import diagnose_run
     from .scenario import load_scenario
     from .simulator import simulate
@@ -124,11 +125,13 @@ def _run(args: argparse.Namespace) -> int:
     report.check_out(out, names, not args.no_figures, [*files, *extra])  # before the work
     _say(f"# scenario {sc.name!r} ({sc.source}): {sc.description}")
     results = {}
-    for name in names:
-        res = simulate(sc, name, progress=True)
-        if not res.success:
-            raise SimulationError(f"{sc.source}: {res.message}; nothing written")
-        results[name] = res
+    with compiled_ahead(sc, names) as ready:
+        for name in names:
+            ready(name)
+            res = simulate(sc, name, progress=True)
+            if not res.success:
+                raise SimulationError(f"{sc.source}: {res.message}; nothing written")
+            results[name] = res
     diagnoses = diagnose_run(sc, results, DIAGNOSIS_FALSE_ALARMS_PER_HOUR)
 
     figures = None
@@ -160,6 +163,7 @@ def _run(args: argparse.Namespace) -> int:
 
 def _compare(args: argparse.Namespace) -> int:
     from . import compare, report
+    from .ahead import compiled_ahead
     from .simulator import simulate
 
     sc = compare.comparison_scenario(args.scenario, _names(args.controllers))
@@ -169,7 +173,11 @@ def _compare(args: argparse.Namespace) -> int:
                      compare.FIGURES)  # fmt: skip
     _say(f"# scenario {sc.name!r} ({sc.source}): {len(sc.controllers)} controllers, "
          "the same plant, reference and faults")  # fmt: skip
-    results = {name: simulate(sc, name, progress=True) for name in sc.controllers}
+    results = {}
+    with compiled_ahead(sc, list(sc.controllers)) as ready:
+        for name in sc.controllers:
+            ready(name)
+            results[name] = simulate(sc, name, progress=True)
     data, texts = compare.files(sc, results)
     files.update(texts)
     figures = None

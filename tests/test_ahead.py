@@ -1,0 +1,77 @@
+"""Compile ahead (ftcarm.ahead): the later kernel modules of a run compile in a helper
+process while the first compiles in the caller; same results, nothing when warm or
+disabled, and the helper stops when the caller stops."""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from ftcarm import ahead
+from ftcarm.compare import comparison_scenario
+from ftcarm.scenario import load_scenario
+from ftcarm.simulator import simulate
+from tests.conftest import short_scenario_with_controller
+
+
+def test_controllers_are_grouped_by_kernel_module() -> None:
+    sc = comparison_scenario("paper", ["smc", "smc_rbf", "pd_g", "smc_bl"])
+    assert ahead.modules(sc, ["smc", "pd_g", "smc_rbf"]) == [["smc", "smc_rbf"], ["pd_g"]]
+
+
+def test_disabled_starts_no_helper(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("FTCARM_COMPILE_AHEAD", "0")
+    monkeypatch.setattr(ahead, "_is_compiled", lambda sc, name: False)
+    sc = comparison_scenario("paper", ["smc", "pd_g"])
+    with ahead.compiled_ahead(sc, ["smc", "pd_g"]) as ready:
+        ready("smc")
+        ready("pd_g")
+        assert multiprocessing.active_children() == []
+
+
+def test_warm_modules_start_no_helper(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("FTCARM_COMPILE_AHEAD", "1")
+    monkeypatch.setattr(ahead, "_is_compiled", lambda sc, name: True)
+    sc = comparison_scenario("paper", ["smc", "pd_g"])
+    with ahead.compiled_ahead(sc, ["smc", "pd_g"]) as ready:
+        ready("pd_g")
+        assert multiprocessing.active_children() == []
+
+
+def test_an_interrupt_stops_the_helper_within_a_second(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("FTCARM_COMPILE_AHEAD", "1")
+    monkeypatch.setattr(ahead, "_is_compiled", lambda sc, name: False)
+    sc = comparison_scenario("paper", ["smc", "pd_g"])
+    with pytest.raises(KeyboardInterrupt), ahead.compiled_ahead(sc, ["smc", "pd_g"]) as ready:
+        ready("smc")  # the caller's: returns at once
+        assert [p.name for p in multiprocessing.active_children()] == ["ftcarm-compile-ahead"]
+        t0 = time.perf_counter()
+        raise KeyboardInterrupt
+    assert multiprocessing.active_children() == []
+    assert time.perf_counter() - t0 < 1.0
+
+
+def test_cold_run_compiles_in_two_processes_with_the_same_results(tmp_path: Path) -> None:
+    """`ftcarm run` on a fresh kernel cache, a scenario of two kernel modules (SMC and
+    PD + G): the helper compiles one, the results equal this process's runs bit for bit."""
+    path = short_scenario_with_controller(tmp_path, "pd", "pd_g", "")
+    env = dict(os.environ, FTCARM_CACHE_DIR=str(tmp_path / "cache"), FTCARM_COMPILE_AHEAD="1")
+    out = tmp_path / "out"
+    res = subprocess.run(
+        [sys.executable, "-m", "ftcarm", "run", str(path), "--out", str(out), "--no-figures",
+         "--controllers", "smc,pd"],
+        capture_output=True, text=True, env=env, timeout=600,
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert "compiling the kernels of 2 controller laws in two processes" in res.stderr
+    summary = json.loads((out / "summary.json").read_text())["controllers"]
+    sc = load_scenario(path)
+    for name in ("smc", "pd"):
+        assert summary[name]["rmse_deg"] == simulate(sc, name).rmse().tolist()
