@@ -275,6 +275,34 @@ def _rnea_pass(parents, p, axes, E, mass, Io, h, gvec, dq, ddq, V, A, F, tau):
 
 
 @njit(cache=_CACHE, inline=_INLINE)
+def _ns_body(Io, h, mass, i, V, w0, w1, w2, u0, u1, u2, b0, b1, b2, c0, c1, c2, IV, W, dW, F):
+    """Body i of a Niemeyer–Slotine pass: stores ``W_i = (w, u)``, ``dW_i = (b, c)`` and
+    ``f_i = I dW + 1/2 [V x* (I W) - I (V x W) + W x* (I V)]`` for the body velocity
+    ``V_i``, given ``IV = I_i V_i`` (six values)."""
+    Vw0, Vw1, Vw2 = V[i, 0], V[i, 1], V[i, 2]
+    Vu0, Vu1, Vu2 = V[i, 3], V[i, 4], V[i, 5]
+    W[i, 0], W[i, 1], W[i, 2], W[i, 3], W[i, 4], W[i, 5] = w0, w1, w2, u0, u1, u2
+    dW[i, 0], dW[i, 1], dW[i, 2], dW[i, 3], dW[i, 4], dW[i, 5] = b0, b1, b2, c0, c1, c2
+    n0, n1, n2, f0, f1, f2 = _inertia_times(Io, h, mass, i, b0, b1, b2, c0, c1, c2)
+    m0, m1, m2, g0, g1, g2 = _inertia_times(Io, h, mass, i, w0, w1, w2, u0, u1, u2)
+    z0, z1, z2, z3, z4, z5 = _cross_force(Vw0, Vw1, Vw2, Vu0, Vu1, Vu2, m0, m1, m2, g0, g1, g2)
+    # V x W (motion cross)
+    r0, r1, r2 = _cross(Vw0, Vw1, Vw2, w0, w1, w2)
+    t0, t1, t2 = _cross(Vw0, Vw1, Vw2, u0, u1, u2)
+    q0, q1, q2 = _cross(Vu0, Vu1, Vu2, w0, w1, w2)
+    m0, m1, m2, g0, g1, g2 = _inertia_times(Io, h, mass, i, r0, r1, r2, t0 + q0, t1 + q1, t2 + q2)
+    z0, z1, z2, z3, z4, z5 = z0 - m0, z1 - m1, z2 - m2, z3 - g0, z4 - g1, z5 - g2
+    p0, p1, p2, p3, p4, p5 = IV
+    y0, y1, y2, y3, y4, y5 = _cross_force(w0, w1, w2, u0, u1, u2, p0, p1, p2, p3, p4, p5)
+    F[i, 0] = n0 + 0.5 * (z0 + y0)
+    F[i, 1] = n1 + 0.5 * (z1 + y1)
+    F[i, 2] = n2 + 0.5 * (z2 + y2)
+    F[i, 3] = f0 + 0.5 * (z3 + y3)
+    F[i, 4] = f1 + 0.5 * (z4 + y4)
+    F[i, 5] = f2 + 0.5 * (z5 + y5)
+
+
+@njit(cache=_CACHE, inline=_INLINE)
 def _ns_pass(parents, p, axes, E, mass, Io, h, g0_, g1_, g2_, V, v, a, W, dW, F, tau):
     """Niemeyer–Slotine: ``tau = M a + C(q, dq) v + G`` given ``E``, the inertias and the
     body velocities ``V``; the base accelerates at ``(-g0_, -g1_, -g2_)``."""
@@ -302,28 +330,8 @@ def _ns_pass(parents, p, axes, E, mass, Io, h, g0_, g1_, g2_, V, v, a, W, dW, F,
         b2 += x2 + axes[i, 2] * a[i]
         c0, c1, c2 = c0 + y0, c1 + y1, c2 + y2
         w0, w1, w2 = w0 + s0, w1 + s1, w2 + s2
-        W[i, 0], W[i, 1], W[i, 2], W[i, 3], W[i, 4], W[i, 5] = w0, w1, w2, u0, u1, u2
-        dW[i, 0], dW[i, 1], dW[i, 2], dW[i, 3], dW[i, 4], dW[i, 5] = b0, b1, b2, c0, c1, c2
-        # f = I dW + 1/2 [V x* (I W) - I (V x W) + W x* (I V)]
-        n0, n1, n2, f0, f1, f2 = _inertia_times(Io, h, mass, i, b0, b1, b2, c0, c1, c2)
-        m0, m1, m2, g0, g1, g2 = _inertia_times(Io, h, mass, i, w0, w1, w2, u0, u1, u2)
-        z0, z1, z2, z3, z4, z5 = _cross_force(Vw0, Vw1, Vw2, Vu0, Vu1, Vu2, m0, m1, m2, g0, g1, g2)
-        # V x W (motion cross)
-        r0, r1, r2 = _cross(Vw0, Vw1, Vw2, w0, w1, w2)
-        t0, t1, t2 = _cross(Vw0, Vw1, Vw2, u0, u1, u2)
-        q0, q1, q2 = _cross(Vu0, Vu1, Vu2, w0, w1, w2)
-        m0, m1, m2, g0, g1, g2 = _inertia_times(
-            Io, h, mass, i, r0, r1, r2, t0 + q0, t1 + q1, t2 + q2
-        )
-        z0, z1, z2, z3, z4, z5 = z0 - m0, z1 - m1, z2 - m2, z3 - g0, z4 - g1, z5 - g2
-        m0, m1, m2, g0, g1, g2 = _inertia_times(Io, h, mass, i, Vw0, Vw1, Vw2, Vu0, Vu1, Vu2)
-        y0, y1, y2, y3, y4, y5 = _cross_force(w0, w1, w2, u0, u1, u2, m0, m1, m2, g0, g1, g2)
-        F[i, 0] = n0 + 0.5 * (z0 + y0)
-        F[i, 1] = n1 + 0.5 * (z1 + y1)
-        F[i, 2] = n2 + 0.5 * (z2 + y2)
-        F[i, 3] = f0 + 0.5 * (z3 + y3)
-        F[i, 4] = f1 + 0.5 * (z4 + y4)
-        F[i, 5] = f2 + 0.5 * (z5 + y5)
+        IV = _inertia_times(Io, h, mass, i, Vw0, Vw1, Vw2, Vu0, Vu1, Vu2)
+        _ns_body(Io, h, mass, i, V, w0, w1, w2, u0, u1, u2, b0, b1, b2, c0, c1, c2, IV, W, dW, F)
     _backward(parents, p, axes, E, F, tau)
 
 
@@ -474,30 +482,10 @@ def _coriolis_columns(parents, p, axes, E, mass, Io, h, V, W, dW, F, IV, t, C):
                 t[i] = 0.0
                 F[i, :] = 0.0
                 continue
-            W[i, 0], W[i, 1], W[i, 2], W[i, 3], W[i, 4], W[i, 5] = w0, w1, w2, u0, u1, u2
-            dW[i, 0], dW[i, 1], dW[i, 2], dW[i, 3], dW[i, 4], dW[i, 5] = b0, b1, b2, c0, c1, c2
-            # f = I dW + 1/2 [V x* (I W) - I (V x W) + W x* (I V)]
-            n0, n1, n2, f0, f1, f2 = _inertia_times(Io, h, mass, i, b0, b1, b2, c0, c1, c2)
-            m0, m1, m2, g0, g1, g2 = _inertia_times(Io, h, mass, i, w0, w1, w2, u0, u1, u2)
-            z0, z1, z2, z3, z4, z5 = _cross_force(
-                Vw0, Vw1, Vw2, Vu0, Vu1, Vu2, m0, m1, m2, g0, g1, g2
+            iv = (IV[i, 0], IV[i, 1], IV[i, 2], IV[i, 3], IV[i, 4], IV[i, 5])
+            _ns_body(
+                Io, h, mass, i, V, w0, w1, w2, u0, u1, u2, b0, b1, b2, c0, c1, c2, iv, W, dW, F
             )
-            r0, r1, r2 = _cross(Vw0, Vw1, Vw2, w0, w1, w2)
-            s0, s1, s2 = _cross(Vw0, Vw1, Vw2, u0, u1, u2)
-            q0, q1, q2 = _cross(Vu0, Vu1, Vu2, w0, w1, w2)
-            m0, m1, m2, g0, g1, g2 = _inertia_times(
-                Io, h, mass, i, r0, r1, r2, s0 + q0, s1 + q1, s2 + q2
-            )
-            z0, z1, z2, z3, z4, z5 = z0 - m0, z1 - m1, z2 - m2, z3 - g0, z4 - g1, z5 - g2
-            y0, y1, y2, y3, y4, y5 = _cross_force(
-                w0, w1, w2, u0, u1, u2, IV[i, 0], IV[i, 1], IV[i, 2], IV[i, 3], IV[i, 4], IV[i, 5]
-            )
-            F[i, 0] = n0 + 0.5 * (z0 + y0)
-            F[i, 1] = n1 + 0.5 * (z1 + y1)
-            F[i, 2] = n2 + 0.5 * (z2 + y2)
-            F[i, 3] = f0 + 0.5 * (z3 + y3)
-            F[i, 4] = f1 + 0.5 * (z4 + y4)
-            F[i, 5] = f2 + 0.5 * (z5 + y5)
         _backward(parents, p, axes, E, F, t)
         for i in range(n):
             C[i, j] = t[i]
