@@ -26,9 +26,13 @@ def test_controllers_are_grouped_by_kernel_module() -> None:
     assert ahead.modules(sc, ["smc", "pd_g", "smc_rbf"]) == [["smc", "smc_rbf"], ["pd_g"]]
 
 
-def test_disabled_starts_no_helper(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv("FTCARM_COMPILE_AHEAD", "0")
-    monkeypatch.setattr(ahead, "_is_compiled", lambda sc, name: False)
+@pytest.mark.parametrize(("setting", "cached"), [("0", False), ("1", True)])
+def test_disabled_or_warm_starts_no_helper(
+    monkeypatch: pytest.MonkeyPatch, setting: str, cached: bool
+) -> None:
+    """``FTCARM_COMPILE_AHEAD=0``, or every module already compiled: no helper."""
+    monkeypatch.setenv("FTCARM_COMPILE_AHEAD", setting)
+    monkeypatch.setattr(ahead, "_is_compiled", lambda parts: cached)
     sc = comparison_scenario("paper", ["smc", "pd_g"])
     with ahead.compiled_ahead(sc, ["smc", "pd_g"]) as ready:
         ready("smc")
@@ -36,18 +40,9 @@ def test_disabled_starts_no_helper(monkeypatch: pytest.MonkeyPatch) -> None:
         assert multiprocessing.active_children() == []
 
 
-def test_warm_modules_start_no_helper(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv("FTCARM_COMPILE_AHEAD", "1")
-    monkeypatch.setattr(ahead, "_is_compiled", lambda sc, name: True)
-    sc = comparison_scenario("paper", ["smc", "pd_g"])
-    with ahead.compiled_ahead(sc, ["smc", "pd_g"]) as ready:
-        ready("pd_g")
-        assert multiprocessing.active_children() == []
-
-
 def test_an_interrupt_stops_the_helper_within_a_second(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("FTCARM_COMPILE_AHEAD", "1")
-    monkeypatch.setattr(ahead, "_is_compiled", lambda sc, name: False)
+    monkeypatch.setattr(ahead, "_is_compiled", lambda parts: False)
     sc = comparison_scenario("paper", ["smc", "pd_g"])
     with pytest.raises(KeyboardInterrupt), ahead.compiled_ahead(sc, ["smc", "pd_g"]) as ready:
         ready("smc")  # the caller's: returns at once

@@ -43,22 +43,24 @@ def enabled() -> bool:
     return os.environ.get("FTCARM_COMPILE_AHEAD", "1") != "0" and (os.cpu_count() or 1) > 1
 
 
-def modules(scenario: Any, controllers: list[str]) -> list[list[str]]:
-    """The controllers grouped by the kernel module they run on, in first-use order."""
+def _groups(scenario: Any, controllers: list[str]) -> dict[Any, list[str]]:
+    """The controllers by the parts of the kernel module they run on, in first-use order."""
     from .simulator import _inputs
 
     groups: dict[Any, list[str]] = {}
     for name in controllers:
         groups.setdefault(_inputs(scenario, name).parts(1), []).append(name)
-    return list(groups.values())
+    return groups
 
 
-def _is_compiled(scenario: Any, controller: str) -> bool:
-    """Whether the controller's kernel module is already compiled and cached."""
-    from .simulator import _inputs
+def modules(scenario: Any, controllers: list[str]) -> list[list[str]]:
+    """The controllers grouped by the kernel module they run on, in first-use order."""
+    return list(_groups(scenario, controllers).values())
 
-    kern = _codegen.kernels(_inputs(scenario, controller).parts(1))
-    return _codegen.is_cached(kern.run_chunk)
+
+def _is_compiled(parts: Any) -> bool:
+    """Whether the kernel module of ``parts`` is already compiled and cached."""
+    return _codegen.is_cached(_codegen.kernels(parts).run_chunk)
 
 
 def _helper(scenario: Any, groups: list[list[str]], state: Any, lock: Any) -> None:
@@ -93,8 +95,9 @@ def _helper(scenario: Any, groups: list[list[str]], state: Any, lock: Any) -> No
 def compiled_ahead(scenario: Any, controllers: list[str]) -> Iterator[Callable[[str], None]]:
     """``with compiled_ahead(sc, names) as ready:`` then ``ready(name)`` before simulating
     each controller (module docstring)."""
-    groups = modules(scenario, controllers) if enabled() else []
-    todo = [g for g, names in enumerate(groups) if not _is_compiled(scenario, names[0])]
+    by_parts = _groups(scenario, controllers) if enabled() else {}
+    groups = list(by_parts.values())
+    todo = [g for g, parts in enumerate(by_parts) if not _is_compiled(parts)]
     if len(todo) < 2:
         yield lambda name: None
         return
