@@ -144,7 +144,8 @@ def main() -> None:
             chk = simulate_radau(sc, name, rtol=args.check_rtol, atol=args.check_rtol * 1e-2)
         wall = time.perf_counter() - t_start
         res = compare(chk, ref, wins)
-        entry["radau_check"] = {"rtol": args.check_rtol, "wall_s": wall, **res}
+        check = {"substeps": fine // 2} if fine else {"rtol": args.check_rtol}
+        entry["radau_check"] = {**check, "wall_s": wall, **res}
         row(f"{args.integrator} x{fine // 2}" if fine else f"radau {args.check_rtol:g}", wall, res)
 
         for n in args.substeps:

@@ -23,6 +23,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from bench_arms import lean_baseline
+from check_convergence import windows
 
 from ftcarm.metrics import rmse
 from ftcarm.scenario import load_scenario
@@ -46,9 +47,8 @@ def main() -> None:
     args = ap.parse_args()
     for name in args.scenarios:
         sc = load_scenario(name)
-        phases = sc.phases()
-        wins = [(None, None)] + [(p.t0, None if p.closed else p.t1) for p in phases]
-        labels = ["overall"] + [f"[{p.t0:g},{p.t1:g}{']' if p.closed else ')'}" for p in phases]
+        labels = [label for label, _, _ in windows(sc)]
+        wins = [(t0, t1) for _, t0, t1 in windows(sc)]
         print(f"{name}: max_j |RMSE_j / RMSE_ref,j - 1| per window ({', '.join(labels)}), "
               f"reference ftcarm x{REFERENCE_SUBSTEPS}")  # fmt: skip
         for ctl in args.controllers:

@@ -13,8 +13,13 @@ the share of samples before the first fault whose joint-2 command exceeds the dr
 from __future__ import annotations
 
 import dataclasses
+import sys
+from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from check_convergence import windows
 
 from ftcarm.scenario import load_scenario
 from ftcarm.simulator import simulate
@@ -22,7 +27,7 @@ from ftcarm.simulator import simulate
 
 def main() -> None:
     base = load_scenario("panda-faults")
-    wins = [(None, None)] + [(p.t0, None if p.closed else p.t1) for p in base.phases()]
+    wins = [(t0, t1) for _, t0, t1 in windows(base)]
     limit = float(base.plant_arm.limits()["effort"][1])
     for scale in (1.0, 0.5, 0.25):
         p = base.controllers["smc"]
