@@ -1388,10 +1388,10 @@ def announce_compile(mod: types.ModuleType, name: str) -> None:
     """Say on stderr that ``mod.name`` is about to be compiled, when Numba has no cache of
     it: the first run for an arm is otherwise silent for ~15 s."""
     fn = getattr(mod, name)
-    if id(fn) in _ANNOUNCED or fn.signatures:
+    if id(fn) in _ANNOUNCED:
         return
     _ANNOUNCED.add(id(fn))
-    if is_cached(fn):
+    if is_cached(fn):  # compiled in this process or on disk
         return
     feedback.note(f"compiling {name} for this arm (first run; ~15 s, cached afterwards)")
 
