@@ -110,47 +110,47 @@ def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
 
 # (id, edit, dotted key, fragment of the message)
 BAD_FILES = [
-    ("negative-mass", joint_set(1, "mass", -2.0), "joints[1].mass", "must be > 0"),
-    ("zero-mass", joint_set(0, "mass", 0.0), "joints[0].mass", "must be > 0"),
-    ("nan-mass", joint_set(2, "mass", math.nan), "joints[2].mass", "must be finite"),
-    ("negative-armature", joint_set(2, "armature", -0.1), "joints[2].armature", "must be >= 0"),
-    ("missing-joint-key", joint_del(2, "a"), "joints[2].a", "missing required key"),
-    ("missing-inertia", joint_del(3, "inertia"), "joints[3].inertia", "missing required key"),
+    ("negative-mass", joint_set(1, "mass", -2.0), "joints[2].mass", "must be > 0"),
+    ("zero-mass", joint_set(0, "mass", 0.0), "joints[1].mass", "must be > 0"),
+    ("nan-mass", joint_set(2, "mass", math.nan), "joints[3].mass", "must be finite"),
+    ("negative-armature", joint_set(2, "armature", -0.1), "joints[3].armature", "must be >= 0"),
+    ("missing-joint-key", joint_del(2, "a"), "joints[3].a", "missing required key"),
+    ("missing-inertia", joint_del(3, "inertia"), "joints[4].inertia", "missing required key"),
     ("missing-name", top_del("name"), "name", "missing required key"),
     ("missing-joints", top_del("joints"), "joints", "missing required key"),
     ("no-joints", top_set("joints", []), "joints", "at least one joint"),
     ("joints-not-tables", top_set("joints", [1, 2]), "joints", "array of tables"),
-    ("unknown-joint-key", joint_set(0, "colour", "red"), "joints[0].colour", "unknown key"),
+    ("unknown-joint-key", joint_set(0, "colour", "red"), "joints[1].colour", "unknown key"),
     ("unknown-top-key", top_set("gravty", [0.0, 0.0, -9.81]), "gravty", "unknown key"),
     (
         "inertia-not-pd",
         joint_set(3, "inertia", [-0.001, 0.00105, 0.00105, 0.0, 0.0, 0.0]),
-        "joints[3].inertia",
+        "joints[4].inertia",
         "not positive definite",
     ),
-    ("inertia-zero", joint_set(1, "inertia", [0.0] * 6), "joints[1].inertia", "positive definite"),
+    ("inertia-zero", joint_set(1, "inertia", [0.0] * 6), "joints[2].inertia", "positive definite"),
     (
         "inertia-off-diagonal-not-pd",
         joint_set(1, "inertia", [0.01, 0.01, 0.01, 0.02, 0.0, 0.0]),
-        "joints[1].inertia",
+        "joints[2].inertia",
         "not positive definite",
     ),
     (
         "inertia-triangle",
         joint_set(2, "inertia", [0.001, 0.001, 0.01, 0.0, 0.0, 0.0]),
-        "joints[2].inertia",
+        "joints[3].inertia",
         "triangle inequality",
     ),
-    ("mass-string", joint_set(1, "mass", "heavy"), "joints[1].mass", "expected a number, got str"),
-    ("d-bool", joint_set(0, "d", True), "joints[0].d", "expected a number, got bool"),
-    ("com-length", joint_set(1, "com", [0.1, 0.0]), "joints[1].com", "expected 3 numbers"),
+    ("mass-string", joint_set(1, "mass", "heavy"), "joints[2].mass", "expected a number, got str"),
+    ("d-bool", joint_set(0, "d", True), "joints[1].d", "expected a number, got bool"),
+    ("com-length", joint_set(1, "com", [0.1, 0.0]), "joints[2].com", "expected 3 numbers"),
     (
         "inertia-element",
         joint_set(1, "inertia", [0.0009, 0.01545, "x", 0.0, 0.0, 0.0]),
-        "joints[1].inertia[2]",
+        "joints[2].inertia[3]",
         "expected a number",
     ),
-    ("inertia-length", joint_set(1, "inertia", [0.1, 0.1, 0.1]), "joints[1].inertia", "6 numbers"),
+    ("inertia-length", joint_set(1, "inertia", [0.1, 0.1, 0.1]), "joints[2].inertia", "6 numbers"),
     ("gravity-length", top_set("gravity", [0.0, -9.81]), "gravity", "expected 3 numbers"),
     ("name-type", top_set("name", 3), "name", "expected a string"),
 ]
@@ -261,7 +261,7 @@ def test_config_error_is_a_value_error(tmp_path: Path) -> None:
 def test_from_joints_validates() -> None:
     good = load_arm("paper").joints[1]
     bad = dataclasses.replace(good, inertia=(1.0, 1.0, 3.0, 0.0, 0.0, 0.0))
-    with pytest.raises(ConfigError, match=r"joints\[0\]\.inertia: .*triangle"):
+    with pytest.raises(ConfigError, match=r"joints\[1\]\.inertia: .*triangle"):
         Arm.from_joints("bad", [bad])
 
 

@@ -74,7 +74,7 @@ def test_toml(tmp_path):
     assert load_scenario(_with_ctc(tmp_path, "")).controllers["ct"] == CTCParams()
     with pytest.raises(ConfigError) as info:
         load_scenario(_with_ctc(tmp_path, "kd = -1\n"))
-    assert info.value.key == "controllers.ct.kd[0]" and ">= 0" in info.value.message
+    assert info.value.key == "controllers.ct.kd[1]" and ">= 0" in info.value.message
     with pytest.raises(ConfigError, match="expected 4 numbers") as info:
         load_scenario(_with_ctc(tmp_path, "kp = [1, 2]\n"))
     assert info.value.key == "controllers.ct.kp"

@@ -152,7 +152,7 @@ def test_toml(tmp_path):
         assert info.value.key.startswith("controllers.x.omega_o[") and "> 0" in info.value.message
     with pytest.raises(ConfigError) as info:
         load_scenario(_with_eso(tmp_path, "kd = -1\n"))
-    assert info.value.key == "controllers.x.kd[0]" and ">= 0" in info.value.message
+    assert info.value.key == "controllers.x.kd[1]" and ">= 0" in info.value.message
     with pytest.raises(ConfigError, match="expected 4 numbers") as info:
         load_scenario(_with_eso(tmp_path, "kp = [1, 2]\n"))
     assert info.value.key == "controllers.x.kp"

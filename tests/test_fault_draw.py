@@ -95,7 +95,7 @@ def test_a_diagnosis_sweep(tmp_path):
     [
         (("onset = [0.6, 1.2]", "onset = [1.2, 0.6]"), "draw.onset", "low <= high"),
         (("fault_free = 0.25", "fault_free = 1.5"), "draw.fault_free", "<= 1"),
-        (('kind = "efficiency"', 'kind = "torque_drift"'), "draw.faults[1].kind", "one of"),
+        (('kind = "efficiency"', 'kind = "torque_drift"'), "draw.faults[2].kind", "one of"),
         (("calibration_runs = 2", "calibration_runs = 0"), "draw.calibration_runs", ">= 1"),
     ],
 )  # fmt: skip

@@ -85,9 +85,9 @@ def test_payload_toml_and_bad_input(tmp_path):
     sc = load_scenario(_with(tmp_path, '[[faults]]\nkind = "payload"\nonset = 1.5\nmass = 2.5'))
     assert sc.faults[-1] == Payload(onset=1.5, mass=2.5)
     for tables, key, words in (
-        ('[[faults]]\nkind = "payload"\nmass = 0', "faults[2].mass", "> 0"),
+        ('[[faults]]\nkind = "payload"\nmass = 0', "faults[3].mass", "> 0"),
         ('[[faults]]\nkind = "payload"\nmass = 1\n[[faults]]\nkind = "payload"\nmass = 2',
-         "faults[3]", "at most one payload"),
+         "faults[4]", "at most one payload"),
     ):  # fmt: skip
         with pytest.raises(ConfigError) as info:
             load_scenario(_with(tmp_path, tables))

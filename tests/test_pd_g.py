@@ -56,6 +56,6 @@ def test_toml(tmp_path):
     assert sc.controllers["pd"] == PDGParams(kp=(300.0,) * 4, kd=(10.0, 20.0, 30.0, 40.0))
     with pytest.raises(ConfigError) as info:
         load_scenario(_with_pd(tmp_path, "kd = -1\n"))
-    assert info.value.key == "controllers.pd.kd[0]" and ">= 0" in info.value.message
+    assert info.value.key == "controllers.pd.kd[1]" and ">= 0" in info.value.message
     with pytest.raises(ConfigError, match="expected 4 numbers"):
         load_scenario(_with_pd(tmp_path, "kp = [1, 2]\n"))

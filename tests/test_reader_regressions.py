@@ -51,7 +51,7 @@ def _refused(data: dict[str, Any], key: str, reader=scenario_from_dict, **kw: An
 @pytest.mark.parametrize(
     ("dotted", "key"),
     [("seed", "seed"), ("simulation__max_speed", "simulation.max_speed"),
-     ("reference__center", "reference.center[0]")],
+     ("reference__center", "reference.center[1]")],
 )  # fmt: skip
 def test_integer_beyond_64_bits_is_refused_not_overflow(dotted, key):
     # was: OverflowError (int too large to convert to float) from math.isfinite
@@ -99,7 +99,7 @@ def test_too_long_file_name_is_no_such_file(tmp_path, name):
     [((), "", '""'),  # was: key "" (no key at all) and the line "bad.toml: unknown key"
      (("simulation",), "a\nb", 'simulation."a\\nb"'),  # was: a line break in the message
      (("simulation",), "a.b", 'simulation."a.b"'),
-     (("faults", 0), "\u2028", 'faults[0]."\\u2028"'),
+     (("faults", 0), "\u2028", 'faults[1]."\\u2028"'),
      (("controllers",), "my ctrl", 'controllers."my ctrl".type')],
 )  # fmt: skip
 def test_odd_key_names_are_quoted_on_one_line(where, name, key):
@@ -146,7 +146,7 @@ def _arm_with(**joint0: Any) -> dict[str, Any]:
 def test_huge_negative_inertia_is_reported_as_it_is():
     # was: RuntimeWarning (overflow) from np.round in the message
     err = _refused(
-        _arm_with(inertia=[-1e308, 1.0, 1.0, 0, 0, 0]), "joints[0].inertia", arm_from_dict
+        _arm_with(inertia=[-1e308, 1.0, 1.0, 0, 0, 0]), "joints[1].inertia", arm_from_dict
     )
     assert "not positive definite" in err.message and "-1e+308" in err.message
 
@@ -166,7 +166,7 @@ def test_arm_with_infinite_values_is_refused(field):
     joints = [dataclasses.replace(j, **{field: value}), *paper.joints[1:]]
     with pytest.raises(ConfigError) as info:
         Arm.from_joints("inf", joints)
-    assert info.value.key == f"joints[0].{field}" and info.value.message == "must be finite"
+    assert info.value.key == f"joints[1].{field}" and info.value.message == "must be finite"
 
 
 # --------------------------------------------------------------------------- plant mass_scale
@@ -210,7 +210,7 @@ def test_sweep_chunk_absent_is_automatic_and_one_is_kept():
 @pytest.mark.parametrize(("i", "onset"), [(0, 30.5), (1, 1e300)])
 def test_fault_onset_after_the_run_is_refused(i, onset):
     # was: accepted; the fault never acted
-    err = _refused(_scenario(**{f"faults__{i}__onset": onset}), f"faults[{i}].onset")
+    err = _refused(_scenario(**{f"faults__{i}__onset": onset}), f"faults[{i + 1}].onset")
     assert "would never act" in err.message
 
 
@@ -226,7 +226,7 @@ def test_fault_onset_at_the_end_of_the_run_is_kept():
      ([10.0, 10.0], 1), ([20.0, 10.0], 1)],  # an empty window; decreasing
 )  # fmt: skip
 def test_phase_boundaries_outside_the_run_or_not_increasing_are_refused(phases, i):
-    _refused(_scenario(metrics={"phases": phases}), f"metrics.phases[{i}]")
+    _refused(_scenario(metrics={"phases": phases}), f"metrics.phases[{i + 1}]")
 
 
 def test_phase_boundaries_inside_the_run_are_used():

@@ -82,10 +82,10 @@ def test_waypoints_read_and_checked(tmp_path):
     sc = load_scenario(_write(tmp_path, good))
     assert sc.reference.times == (0.0, 2.0, 4.0) and sc.reference.q[1][0] == 0.3
     bad = good.replace("[0.3, 0.2, 0, -1.6, 0, 1.9, 0.8]", "[0.3, 0.2]")
-    with pytest.raises(ConfigError, match=r"reference\.q\[1\]: must be 7 finite numbers"):
+    with pytest.raises(ConfigError, match=r"reference\.q\[2\]: must be 7 finite numbers"):
         load_scenario(_write(tmp_path, bad))
     back = good.replace("[0.0, 2.0, 4.0]", "[0.0, 2.0, 1.0]")
-    with pytest.raises(ConfigError, match=r"times\[2\]: waypoint times must increase"):
+    with pytest.raises(ConfigError, match=r"times\[3\]: waypoint times must increase"):
         load_scenario(_write(tmp_path, back))
     fast = good.replace("[0.0, 2.0, 4.0]", "[0.0, 0.1, 4.0]")
     with pytest.raises(ConfigError, match="faster than its velocity limit"):

@@ -98,10 +98,10 @@ def test_toml(tmp_path):
     assert load_scenario(_with_bl(tmp_path, "")).controllers["bl"] == SMCBLParams()
     with pytest.raises(ConfigError) as info:
         load_scenario(_with_bl(tmp_path, "phi = [1, 1, 0, 1]\n"))
-    assert info.value.key == "controllers.bl.phi[2]" and "> 0" in info.value.message
+    assert info.value.key == "controllers.bl.phi[3]" and "> 0" in info.value.message
     with pytest.raises(ConfigError) as info:
         load_scenario(_with_bl(tmp_path, "eta = -1\n"))
-    assert info.value.key == "controllers.bl.eta[0]" and ">= 0" in info.value.message
+    assert info.value.key == "controllers.bl.eta[1]" and ">= 0" in info.value.message
     with pytest.raises(ConfigError, match="expected 4 numbers") as info:
         load_scenario(_with_bl(tmp_path, "phi = [1, 2]\n"))
     assert info.value.key == "controllers.bl.phi"

@@ -116,10 +116,10 @@ def test_toml(tmp_path):
     assert load_scenario(_with_sta(tmp_path, "")).controllers["st"] == STAParams()
     with pytest.raises(ConfigError) as info:
         load_scenario(_with_sta(tmp_path, "k2 = [1, 1, -1, 1]\n"))
-    assert info.value.key == "controllers.st.k2[2]" and ">= 0" in info.value.message
+    assert info.value.key == "controllers.st.k2[3]" and ">= 0" in info.value.message
     with pytest.raises(ConfigError) as info:
         load_scenario(_with_sta(tmp_path, "lambda = 0\n"))
-    assert info.value.key == "controllers.st.lambda[0]" and "> 0" in info.value.message
+    assert info.value.key == "controllers.st.lambda[1]" and "> 0" in info.value.message
     with pytest.raises(ConfigError, match="expected 4 numbers") as info:
         load_scenario(_with_sta(tmp_path, "k1 = [1, 2, 3]\n"))
     assert info.value.key == "controllers.st.k1"

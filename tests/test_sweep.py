@@ -356,10 +356,10 @@ BAD = [
     ("missing scenario", 'scenario = "short.toml"', 'scenario = "nope.toml"', "scenario"),
     ("no scenario key", 'scenario = "short.toml"', "", "scenario"),
     ("unknown controller", "seed = 7", 'seed = 7\ncontrollers = ["smc", "pid"]',
-     "controllers[1]"),
+     "controllers[2]"),
     ("empty grid", "values = [1.0, 1.25]", "values = []", "parameters.mass_scale.values"),
     ("bad grid value", "values = [1.0, 1.25]", "values = [1.0, -1]",
-     "parameters.mass_scale.values[1]"),
+     "parameters.mass_scale.values[2]"),
     ("extra key in a distribution", "high = 1.0 }", "high = 1.0, step = 2 }",
      "parameters.alpha.step"),
     ("sample time not dividing", "k_scale = 1.0", "sample_time = 0.03",
@@ -457,7 +457,7 @@ def test_any_registered_controller_joins_a_sweep(tmp_path):
     bad = _rewrite(path, '"pd_g"]', '"lqr"]')
     with pytest.raises(ConfigError) as info:
         load_sweep(bad)
-    assert info.value.key == "controllers[1]" and "registered controller" in info.value.message
+    assert info.value.key == "controllers[2]" and "registered controller" in info.value.message
     table = run_sweep(spec, tmp_path / "out", progress=False)
     assert table["controller"].to_pylist() == ["smc", "pd_g"]
     assert set(table["status"].to_pylist()) == {"ok"}

@@ -144,13 +144,13 @@ def _with_tde(tmp_path, table: str):
 def test_toml(tmp_path):
     sc = load_scenario(_with_tde(tmp_path, "kd = 30.0\nmbar = [0.2, 0.2, 0.1, 0.1]\n"))
     assert sc.controllers["x"] == TDEParams(kd=(30.0,) * 4, mbar=(0.2, 0.2, 0.1, 0.1))
-    for bad, key in (("mbar = 0.0", "mbar[0]"), ("mbar = [0.2, 0.2, -0.1, 0.1]", "mbar[2]")):
+    for bad, key in (("mbar = 0.0", "mbar[1]"), ("mbar = [0.2, 0.2, -0.1, 0.1]", "mbar[3]")):
         with pytest.raises(ConfigError) as info:
             load_scenario(_with_tde(tmp_path, bad + "\n"))
         assert info.value.key == f"controllers.x.{key}" and "> 0" in info.value.message
     with pytest.raises(ConfigError) as info:
         load_scenario(_with_tde(tmp_path, "kp = -1\n"))
-    assert info.value.key == "controllers.x.kp[0]" and ">= 0" in info.value.message
+    assert info.value.key == "controllers.x.kp[1]" and ">= 0" in info.value.message
     with pytest.raises(ConfigError, match="expected 4 numbers") as info:
         load_scenario(_with_tde(tmp_path, "mbar = [0.1, 0.2, 0.3]\n"))
     assert info.value.key == "controllers.x.mbar"

@@ -60,8 +60,8 @@ def test_toml(tmp_path):
     bad = table.replace("end = 2.5", "end = 1.0")
     with pytest.raises(ConfigError) as info:
         load_scenario(short_scenario_file(tmp_path, {"[metrics]": bad + "\n[metrics]"}))
-    assert info.value.key == "faults[2].end" and "after the onset" in info.value.message
+    assert info.value.key == "faults[3].end" and "after the onset" in info.value.message
     bad = table.replace("joints = [2]", "joints = [5]")
     with pytest.raises(ConfigError) as info:
         load_scenario(short_scenario_file(tmp_path, {"[metrics]": bad + "\n[metrics]"}))
-    assert info.value.key == "faults[2].joints[0]" and "1..4" in info.value.message
+    assert info.value.key == "faults[3].joints[1]" and "1..4" in info.value.message

@@ -304,7 +304,7 @@ def _joint(**kw: object) -> TreeJoint:
         ({"parent": 0}, "joints[0].parent: joint 'a': parent index 0 is not a joint before it"),
         ({"rotation": ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, -1.0))}, "not a rotation"),
         ({"com": (0.0, math.nan, 0.0)}, "joints[0].com: joint 'a': must be finite"),
-        ({"armature": -1.0}, "joints[0].armature"),
+        ({"armature": -1.0}, "joints[1].armature"),
         ({"lower": 1.0, "upper": -1.0}, "lower limit 1.0 above upper -1.0"),
     ],
 )

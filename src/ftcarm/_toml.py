@@ -216,7 +216,7 @@ class Reader:
         if length is not None and len(value) != length:
             raise self.error(name, f"expected {length} numbers, got {len(value)}")
         return [
-            self._check_number(f"{name}[{i}]", v, min, max, positive, False)
+            self._check_number(f"{name}[{i + 1}]", v, min, max, positive, False)
             for i, v in enumerate(value)
         ]
 
@@ -234,7 +234,7 @@ class Reader:
         value = self._get(name, _REQUIRED if default is None else default)
         if not isinstance(value, list) or not all(isinstance(v, Mapping) for v in value):
             raise self.error(name, "expected an array of tables ([[...]])")
-        return [Reader(self.source, v, self.key(f"{name}[{i}]")) for i, v in enumerate(value)]
+        return [Reader(self.source, v, self.key(f"{name}[{i + 1}]")) for i, v in enumerate(value)]
 
     def sub(self, name: str, required: bool = False) -> Reader:
         value = self._get(name, _REQUIRED if required else {})

@@ -313,7 +313,7 @@ class Arm:
 def _validate_physics(arm: Arm) -> None:
     """Checks that catch silently wrong dynamics: masses, inertias, armature."""
     for i, j in enumerate(arm.joints):
-        key = f"joints[{i}]"
+        key = f"joints[{i + 1}]"
         for name in ("a", "alpha", "d", "offset", "armature", "mass", "com", "inertia"):
             if not np.all(np.isfinite(getattr(j, name))):  # a scaled arm can overflow
                 raise ConfigError(arm.source, f"{key}.{name}", "must be finite")

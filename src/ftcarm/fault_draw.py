@@ -80,7 +80,7 @@ def read_draw(r: Reader, n: int, duration: float, size: Any = None) -> FaultDraw
     r.done()
     for i, t in enumerate(templates):
         if t.kind == "payload" and joints == "one":
-            raise r.error(f"faults[{i}]", 'a payload has no joint: use joints = "template"')
+            raise r.error(f"faults[{i + 1}]", 'a payload has no joint: use joints = "template"')
     return FaultDraw(templates, free, onset, scale, joints, diagnose, rate, cal)  # type: ignore[arg-type]
 
 

@@ -316,7 +316,7 @@ def _validate(model: ArmModel) -> None:
         raise ConfigError(src, "joints", "an arm needs at least one joint")
     seen: dict[str, int] = {}
     for i, j in enumerate(model.joints):
-        key = f"joints[{i}]"
+        key = f"joints[{i + 1}]"
         who = f"joint {j.name!r}"
         if not j.name:
             raise ConfigError(src, f"{key}.name", "must not be empty")

@@ -42,7 +42,7 @@ class CommandDelay(FaultParams):
         super().check(r)
         for i, s in enumerate(self.samples):
             if s != int(s):
-                raise r.error(f"samples[{i}]", f"must be a whole number of samples, got {s!r}")
+                raise r.error(f"samples[{i + 1}]", f"must be a whole number of samples, got {s!r}")
 
 
 Params = CommandDelay
