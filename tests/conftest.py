@@ -78,7 +78,9 @@ def short_scenario(
     sim = dataclasses.replace(sc.simulation, duration=duration)
     if substeps is not None:
         sim = dataclasses.replace(sim, substeps=substeps)
-    return sc.replace(simulation=sim, faults=tuple(faults))
+    # an onset after the shortened run (a fault that never acts, same kernel) is no file's:
+    # not Scenario.replace, which refuses it
+    return dataclasses.replace(sc, simulation=sim, faults=tuple(faults))
 
 
 def assert_chained_steps(ctrl: Any, slow: Any, rng: Any, steps: int = 5) -> None:

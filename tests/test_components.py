@@ -55,9 +55,10 @@ def test_cli_lists_and_shows(capsys):
     assert "eq. (5)" in capsys.readouterr().out
     assert main(["controller", "show", "smc_rbf"]) == 0
     out = capsys.readouterr().out
-    assert "lambda = [42.25, 42.25, 39.0, 39.0]" in out and "rbf.gain = 0.4" in out
+    assert "lambda = [42.25, 42.25, 39.0, 39.0]" in out and "[controllers.smc_rbf.rbf]" in out
+    assert "\ngain = 0.4  # adaptation gain" in out
     assert main(["fault", "show", "efficiency"]) == 0
-    assert "alpha = required" in capsys.readouterr().out
+    assert "# alpha (required): efficiency α" in capsys.readouterr().out
     assert main(["fault", "show", "nope"]) == 2
     assert "unknown fault kind 'nope'" in capsys.readouterr().err
 
@@ -90,7 +91,7 @@ def test_unknown_key_names_the_component_table(tmp_path):
     edit = {'kind = "friction"': 'kind = "backlash"'}
     with pytest.raises(ConfigError) as info:
         load_scenario(short_scenario_file(tmp_path, edit))
-    assert info.value.key == "faults[0].kind" and "torque_bias" in info.value.message
+    assert info.value.key == "faults[1].kind" and "torque_bias" in info.value.message
 
 
 def test_two_frictions_and_an_ending_efficiency_loss_match_radau(paper):

@@ -44,7 +44,8 @@ def with_faults(base, *faults):
     """``base`` with ``faults`` and an idle instance of every other new kind: every test of
     this file runs the same generated module, compiled once."""
     kinds = {f.kind for f in faults}
-    return base.replace(faults=(*faults, *(f for f in IDLE if f.kind not in kinds)))
+    # idle faults (onset after the run) are no file's: not Scenario.replace, which refuses them
+    return dataclasses.replace(base, faults=(*faults, *(f for f in IDLE if f.kind not in kinds)))
 
 
 def run(base, *faults):
@@ -157,7 +158,7 @@ def test_the_oracle_plants_apply_the_same_faults(base):
               StuckActuator(onset=0.6, joints=(4,)),
               SensorFreeze(onset=0.4, end=0.45, joints=(3,)))  # fmt: skip
     sc = with_faults(base, *faults)
-    sc = sc.replace(simulation=dataclasses.replace(base.simulation, duration=0.8))
+    sc = dataclasses.replace(sc, simulation=dataclasses.replace(base.simulation, duration=0.8))
     fast, slow = simulate(sc, "pd"), simulate_radau(sc, "pd")
     assert fast.success and slow.success
     np.testing.assert_allclose(slow.q, fast.q, rtol=0, atol=2e-6)
@@ -171,14 +172,14 @@ def _faults(tmp_path, table: str):
 @pytest.mark.parametrize(
     ("table", "key", "words"),
     [
-        ('[[faults]]\nkind = "dead_actuator"\njoints = [5]', "faults[2].joints[0]", "1..4"),
-        ('[[faults]]\nkind = "sensor_freeze"\nonset = 2.0\nend = 1.0', "faults[2].end",
+        ('[[faults]]\nkind = "dead_actuator"\njoints = [5]', "faults[3].joints[1]", "1..4"),
+        ('[[faults]]\nkind = "sensor_freeze"\nonset = 2.0\nend = 1.0', "faults[3].end",
          "must be after the onset"),
-        ('[[faults]]\nkind = "encoder_noise"\nsigma = -0.1', "faults[2].sigma[0]", ">= 0"),
-        ('[[faults]]\nkind = "bit_flip"', "faults[2].kind", "must be one of"),
-        ('[[faults]]\nkind = "command_delay"\nsamples = 2.5', "faults[2].samples[0]",
+        ('[[faults]]\nkind = "encoder_noise"\nsigma = -0.1', "faults[3].sigma[1]", ">= 0"),
+        ('[[faults]]\nkind = "bit_flip"', "faults[3].kind", "must be one of"),
+        ('[[faults]]\nkind = "command_delay"\nsamples = 2.5', "faults[3].samples[1]",
          "whole number"),
-        ('[[faults]]\nkind = "command_delay"\nsamples = 101', "faults[2].samples[0]", "<= 100"),
+        ('[[faults]]\nkind = "command_delay"\nsamples = 101', "faults[3].samples[1]", "<= 100"),
     ],
 )  # fmt: skip
 def test_bad_fault_input(tmp_path, table, key, words):
@@ -206,8 +207,8 @@ def test_the_run_csv_has_the_measured_state_with_sensor_faults(base, tmp_path):
     res = simulate(sc, "pd")
     write_csv(tmp_path / "pd.csv", res)
     header = (tmp_path / "pd.csv").read_text().splitlines()[0].split(",")
-    assert header == csv_columns(4, measured=True) and header[-8:-4] == [f"q_meas{i}" for i in
-                                                                          range(1, 5)]  # fmt: skip
+    assert header == csv_columns(4, measured=True) and header[-8:-4] == [
+        f"q_meas_rad_j{i}" for i in range(1, 5)]  # fmt: skip
     back = read_csv(tmp_path / "pd.csv", sc, "pd")
     np.testing.assert_allclose(back.q_meas, res.q_meas, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(back.q, res.q, rtol=1e-9, atol=1e-12)

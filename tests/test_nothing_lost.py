@@ -238,7 +238,7 @@ def test_sweep_runs_and_chunk_in_the_spec_are_bounded(tmp_path):
     )
     with pytest.raises(ConfigError) as info:
         load_sweep(spec)
-    assert info.value.key == "parameters.sample_time.values[1]"
+    assert info.value.key == "parameters.sample_time.values[2]"
 
 
 # ------------------------------------------------------------------ 3. Ctrl-C
@@ -334,16 +334,23 @@ def test_ctrl_c_stops_a_sweep_and_keeps_its_finished_parts(tmp_path):
 # ------------------------------------------------------------------ 4. pipes, OS errors
 
 
+@pytest.mark.parametrize("unbuffered", [False, True], ids=["buffered", "unbuffered"])
 @pytest.mark.parametrize("args", [["run", "--no-figures", "-q"], ["arm", "show", "paper"]])
-def test_closed_stdout_is_quiet(tmp_path, args):
+def test_closed_stdout_is_quiet(tmp_path, args, unbuffered):
     """`ftcarm run | head -1`: the reader is gone before ftcarm writes (made certain here by
-    closing the pipe's read end first): no BrokenPipeError traceback, exit 141."""
+    closing the pipe's read end first): no BrokenPipeError traceback, exit 141. Both with a
+    buffered stdout (a user's shell) and with PYTHONUNBUFFERED set (these machines' CI): with
+    a buffered stdout the text is written when it is flushed, which must happen inside the
+    CLI's handler, not at interpreter exit."""
     if args[0] == "run":
         args = [*args, str(_short(tmp_path)), "--out", str(tmp_path / "out")]
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
+    if unbuffered:
+        env["PYTHONUNBUFFERED"] = "1"
     r, w = os.pipe()
     os.close(r)
     try:
-        proc = subprocess.run([sys.executable, "-m", "ftcarm", *args], stdout=w,
+        proc = subprocess.run([sys.executable, "-m", "ftcarm", *args], stdout=w, env=env,
                               stderr=subprocess.PIPE, text=True, cwd=tmp_path)  # fmt: skip
     finally:
         os.close(w)

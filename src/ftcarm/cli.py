@@ -17,10 +17,14 @@ from typing import Any
 
 import numpy as np
 
+from . import outdir
 from .errors import ConfigError, SimulationError
 
 EXIT_BAD_INPUT = 2
 EXIT_ALL_FAILED = 1  # a sweep whose every run failed
+# `ftcarm run` with several controllers of which some did not complete (diverged): the
+# others' results are written, each controller's status is in summary.json and the tables
+EXIT_RUN_FAILED = 3
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports it
 EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE: stdout was closed early (`ftcarm run | head -1`)
 
@@ -120,45 +124,58 @@ def _run(args: argparse.Namespace) -> int:
                 f"not in scenario {sc.name!r} ({', '.join(sc.controllers)})",
             )
     out = Path(args.out) if args.out else Path("results") / sc.name
-    files = _resolved_files(sc)
-    extra = [webreport.REPORT] if args.report else []
-    report.check_out(out, names, not args.no_figures, [*files, *extra])  # before the work
-    _say(f"# scenario {sc.name!r} ({sc.source}): {sc.description}")
-    results = {}
-    with compiled_ahead(sc, names) as ready:
-        for name in names:
-            ready(name)
-            res = simulate(sc, name, progress=True)
-            if not res.success:
-                raise SimulationError(f"{sc.source}: {res.message}; nothing written")
-            results[name] = res
-    diagnoses = diagnose_run(sc, results, DIAGNOSIS_FALSE_ALARMS_PER_HOUR)
+    with outdir.claim(out):  # no other command writes into out meanwhile
+        files = _resolved_files(sc)
+        extra = [webreport.REPORT] if args.report else []
+        report.check_out(out, names, not args.no_figures, [*files, *extra])  # before the work
+        _say(f"# scenario {sc.name!r} ({sc.source}): {sc.description}")
+        results = {}
+        with compiled_ahead(sc, names) as ready:
+            for name in names:
+                ready(name)
+                results[name] = simulate(sc, name, progress=True)
+        failed = [name for name, res in results.items() if not res.success]
+        if len(failed) == len(names):  # nothing worth writing: the last results stay as they were
+            messages = "; ".join(results[name].message for name in failed)
+            raise SimulationError(f"{sc.source}: {messages}; nothing written")
+        finished = {name: res for name, res in results.items() if res.success}
+        diagnoses = diagnose_run(sc, finished, DIAGNOSIS_FALSE_ALARMS_PER_HOUR)
+        diagnoses.update({name: "no diagnosis: the run did not complete" for name in failed})
+        diagnoses = {name: diagnoses[name] for name in names}
 
-    figures = None
-    if not args.no_figures:
-        from .plots import paper_figures
+        figures = None
+        if not args.no_figures:
+            from .plots import paper_figures
 
-        def figures(tmp: Path) -> list[Path]:
-            return paper_figures(results, tmp, faults=sc.faults, diagnoses=diagnoses)
+            def figures(tmp: Path) -> list[Path]:
+                return paper_figures(results, tmp, faults=sc.faults, diagnoses=diagnoses)
 
-    report.write_results(out, sc, results, figures, files, diagnoses=diagnoses)
-    written = report.output_names(names, False, files)
-    _say(
-        f"# RMSE per joint over t = 0 .. {sc.simulation.duration:g} s, eq. (31)",
-        report.table2(results, with_paper=sc.name == "paper"),
-        "",
-        "# RMSE (deg) per phase",
-        report.phase_table(results),
-        "",
-        f"# Fault diagnosis (docs/diagnosis.md): first detection and re-armed stage; "
-        f"thresholds from a fault-free run, {DIAGNOSIS_FALSE_ALARMS_PER_HOUR:g} false alarm/h",
-        report.diagnosis_table(diagnoses),
-        "",
-        f"# wrote {out}/ ({', '.join(written)}{', fig4..fig8, diagnosis.png' if figures else ''})",
-    )
-    if args.report:
-        _say(_write_report(out))
-    return 0
+        report.write_results(out, sc, results, figures, files, diagnoses=diagnoses)
+        written = report.output_names(names, False, files)
+        _say(
+            f"# RMSE per joint over t = 0 .. {sc.simulation.duration:g} s, eq. (31)",
+            report.table2(results, with_paper=sc.name == "paper"),
+            "",
+            "# RMSE (deg) per phase",
+            report.phase_table(results),
+            "",
+            f"# Fault diagnosis (docs/diagnosis.md): first detection and re-armed stage; "
+            f"thresholds from a fault-free run, {DIAGNOSIS_FALSE_ALARMS_PER_HOUR:g} false alarm/h",
+            report.diagnosis_table(diagnoses),
+            "",
+            f"# wrote {out}/ ({', '.join(written)}"
+            f"{', fig4..fig8, diagnosis.png' if figures else ''})",
+        )
+        if args.report:
+            _say(_write_report(out))
+        if failed:  # the others' results are written; the status says that not all completed
+            for name in failed:
+                message = results[name].message.removeprefix(f"{name}: ")
+                print(f"ftcarm: error: {sc.source}: controllers.{name}: {message}; its log up "
+                      f"to there is in {out}/{name}.csv, the others completed",
+                      file=sys.stderr)  # fmt: skip
+            return EXIT_RUN_FAILED
+        return 0
 
 
 def _compare(args: argparse.Namespace) -> int:
@@ -168,29 +185,30 @@ def _compare(args: argparse.Namespace) -> int:
 
     sc = compare.comparison_scenario(args.scenario, _names(args.controllers))
     out = Path(args.out) if args.out else Path("results") / f"compare-{sc.name}"
-    files = _resolved_files(sc)
-    report.check_out(out, sc.controllers, not args.no_figures, [*files, *compare.FILES],
-                     compare.FIGURES)  # fmt: skip
-    _say(f"# scenario {sc.name!r} ({sc.source}): {len(sc.controllers)} controllers, "
-         "the same plant, reference and faults")  # fmt: skip
-    results = {}
-    with compiled_ahead(sc, list(sc.controllers)) as ready:
-        for name in sc.controllers:
-            ready(name)
-            results[name] = simulate(sc, name, progress=True)
-    data, texts = compare.files(sc, results)
-    files.update(texts)
-    figures = None
-    if not args.no_figures:
+    with outdir.claim(out):  # no other command writes into out meanwhile
+        files = _resolved_files(sc)
+        report.check_out(out, sc.controllers, not args.no_figures, [*files, *compare.FILES],
+                         compare.FIGURES)  # fmt: skip
+        _say(f"# scenario {sc.name!r} ({sc.source}): {len(sc.controllers)} controllers, "
+             "the same plant, reference and faults")  # fmt: skip
+        results = {}
+        with compiled_ahead(sc, list(sc.controllers)) as ready:
+            for name in sc.controllers:
+                ready(name)
+                results[name] = simulate(sc, name, progress=True)
+        data, texts = compare.files(sc, results)
+        files.update(texts)
+        figures = None
+        if not args.no_figures:
 
-        def figures(tmp: Path) -> list[Path]:
-            return compare.write_figures(sc, results, data, tmp)
+            def figures(tmp: Path) -> list[Path]:
+                return compare.write_figures(sc, results, data, tmp)
 
-    report.write_results(out, sc, results, figures, files, figure_names=compare.FIGURES)
-    written = report.output_names(sc.controllers, not args.no_figures, files, compare.FIGURES)
-    _say(texts["comparison.md"].split("## RMSE per joint")[0].rstrip(),
-         "", f"# wrote {out}/ ({', '.join(written)})")  # fmt: skip
-    return 0
+        report.write_results(out, sc, results, figures, files, figure_names=compare.FIGURES)
+        written = report.output_names(sc.controllers, not args.no_figures, files, compare.FIGURES)
+        _say(texts["comparison.md"].split("## RMSE per joint")[0].rstrip(),
+             "", f"# wrote {out}/ ({', '.join(written)})")  # fmt: skip
+        return 0
 
 
 def _tune(args: argparse.Namespace) -> int:
@@ -198,7 +216,7 @@ def _tune(args: argparse.Namespace) -> int:
     from .compare import comparison_scenario
 
     weights = tune.parse_objective(args.objective)
-    sc = comparison_scenario(args.scenario, [args.controller])
+    sc = comparison_scenario(args.scenario, [args.controller], flag="--controller")
     spec = args.sweep
     if spec is None and sc.name == "paper":
         spec = "paper-robustness"
@@ -493,6 +511,9 @@ def _dispatch(args: argparse.Namespace) -> int:
     """Run the command; every error a user can cause ends as one line and an exit status."""
     try:
         status = int(args.func(args) or 0)
+        # Flush here, not at interpreter exit: a reader that went away (`| head -1`) must be
+        # a BrokenPipeError inside this handler, whether stdout is buffered or not.
+        sys.stdout.flush()
         return EXIT_BROKEN_PIPE if _stdout_closed and status == 0 else status
     except (ConfigError, SimulationError) as exc:
         print(f"ftcarm: error: {exc}", file=sys.stderr)

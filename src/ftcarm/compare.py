@@ -47,10 +47,13 @@ TABLE = (
 _COMBINE = {"mean": np.mean, "max": np.max, "sum": np.sum}
 
 
-def comparison_scenario(name_or_path: str | Path, controllers: Sequence[str] | None) -> Scenario:
+def comparison_scenario(
+    name_or_path: str | Path, controllers: Sequence[str] | None, flag: str = "--controllers"
+) -> Scenario:
     """The scenario with its controllers replaced by ``controllers`` (default: every
     registered controller): a name the scenario has keeps its table; any other must be a
-    registered controller, with its default gains or its rule's."""
+    registered controller, with its default gains or its rule's. ``flag``: the command-line
+    option that named them, for errors."""
     source, text = resolve(name_or_path, "scenarios")
     base = Path(name_or_path).parent if not source.endswith("(built-in)") else None
     data = parse(source, text)
@@ -59,13 +62,13 @@ def comparison_scenario(name_or_path: str | Path, controllers: Sequence[str] | N
     own = own if isinstance(own, dict) else {}
     names = list(components.CONTROLLERS) if controllers is None else list(controllers)
     if not names:
-        raise ConfigError("--controllers", "", "names no controller")
+        raise ConfigError(flag, "", "names no controller")
     for name in names:
         if name not in own and name not in components.CONTROLLERS:
             known = ", ".join([*own, *(c for c in components.CONTROLLERS if c not in own)])
-            raise ConfigError("--controllers", name, f"unknown controller; known: {known}")
+            raise ConfigError(flag, name, f"unknown controller; known: {known}")
     if len(set(names)) != len(names):
-        raise ConfigError("--controllers", "", "names a controller twice")
+        raise ConfigError(flag, "", "names a controller twice")
     data = {**data, "controllers": {name: own.get(name, {}) for name in names}}
     return scenario_from_dict(data, source, base)
 

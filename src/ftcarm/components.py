@@ -46,6 +46,7 @@ generated module (:mod:`ftcarm._codegen`); nothing else in ftcarm names a compon
 from __future__ import annotations
 
 import dataclasses
+import functools
 import importlib
 import math
 import types
@@ -160,11 +161,19 @@ def toml_key(f: dataclasses.Field) -> str:
 
 def _sub_type(cls: type, f: dataclasses.Field) -> type | None:
     """The dataclass type of a sub-table field (``RBFParams | None`` -> RBFParams)."""
-    hint = typing.get_type_hints(cls)[f.name]
-    for t in (hint, *typing.get_args(hint)):
-        if dataclasses.is_dataclass(t):
-            return t  # type: ignore[return-value]
-    return None
+    return _sub_types(cls)[f.name]
+
+
+@functools.cache
+def _sub_types(cls: type) -> dict[str, type | None]:
+    """Per field of ``cls``, its sub-table's dataclass type or None. Cached: evaluating
+    the type hints took ~4 ms per table read, a third of reading a scenario."""
+    out: dict[str, type | None] = {}
+    for name, hint in typing.get_type_hints(cls).items():
+        out[name] = next(
+            (t for t in (hint, *typing.get_args(hint)) if dataclasses.is_dataclass(t)), None
+        )  # type: ignore[misc]
+    return out
 
 
 def read_params(cls: type, r: Reader, n: int, default: Any) -> Any:
@@ -213,7 +222,7 @@ def _joint_list(r: Reader, key: str, n: int, default: Any) -> tuple[int, ...]:
     out = []
     for i, v in enumerate(raw):
         if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= n:
-            raise r.error(f"{key}[{i}]", f"expected a joint number 1..{n}, got {v!r}")
+            raise r.error(f"{key}[{i + 1}]", f"expected a joint number 1..{n}, got {v!r}")
         out.append(int(v))
     if len(set(out)) != len(out):
         raise r.error(key, "a joint is listed twice")
@@ -323,7 +332,10 @@ def listing(kind: str) -> list[str]:
 
 
 def describe(kind: str, name: str) -> list[str]:
-    """The parameters of controller or fault ``name``: TOML key, default, unit, meaning."""
+    """The parameters of controller or fault ``name`` as TOML to paste into a scenario: a
+    ``[controllers.NAME]`` table or a ``[[faults]]`` entry, every key with its default (the
+    paper arm's, for a controller), unit and meaning in a comment; a key with no default
+    (required, or optional: ``end``, ``joints``) is a comment line saying so."""
     mod = controller(name) if kind == "controller" else fault(name)
     lines = [f"# {name}: {mod.SUMMARY}", f"# equations: {mod.EQUATIONS}"]
     if kind == "controller":
@@ -333,35 +345,42 @@ def describe(kind: str, name: str) -> list[str]:
             default = None
         lines.append(f"# needs of the nominal arm: {mod.TERMS}; logs: "
                      f"{', '.join(mod.SIGNALS) or 'nothing of its own'}")  # fmt: skip
+        lines.append("# defaults of the paper arm; on other arms the default-gain rule derives "
+                     "the gains (docs/controllers.md)")  # fmt: skip
+        lines += ["", f"[controllers.{name}]"]
+        table = f"controllers.{name}"
     else:
         default = None
         lines.append(f"# effect: {mod.EFFECT}; faults.{name}.scale multiplies "
                      f"{', '.join(mod.SCALED)}")  # fmt: skip
-    lines.append("")
-    lines += _field_lines(mod.Params, default, "")
+        lines += ["", "[[faults]]", f"kind = {toml_value(name)}"]
+        table = "faults"
+    lines += _field_lines(mod.Params, default, table)
     return lines
 
 
-def _field_lines(cls: type, default: Any, prefix: str) -> list[str]:
-    out = []
+def _field_lines(cls: type, default: Any, table: str) -> list[str]:
+    out, subs = [], []
     for f in dataclasses.fields(cls):
         if "doc" not in f.metadata or not f.init:
             continue
         sub = _sub_type(cls, f)
         value = getattr(default, f.name) if default is not None else f.default
+        key = toml_key(f)
         if sub is not None:
-            table = f"{prefix}{toml_key(f)}"
-            out.append(f"[{table}]  {f.metadata['doc']}")
-            out += _field_lines(sub, value if dataclasses.is_dataclass(value) else None,
-                                f"{table}.")  # fmt: skip
+            if value is None:  # absent by default (plain SMC's rbf): nothing to paste
+                continue
+            subs += ["", f"[{table}.{key}]  # {f.metadata['doc']}"]
+            subs += _field_lines(sub, value if dataclasses.is_dataclass(value) else None,
+                                 f"{table}.{key}")  # fmt: skip
             continue
         if value is dataclasses.MISSING:
-            shown = "required"
+            out.append(f"# {key} (required): {field_doc(f)}")
         elif value is None:
-            shown = "all" if f.metadata["joint_list"] else "-"
+            out.append(f"# {key}: {field_doc(f)}"
+                       + ("" if f.metadata["joint_list"] else " (default: none)"))  # fmt: skip
         elif isinstance(value, float) and math.isinf(value):
-            shown = "never"
+            out.append(f"# {key}: {field_doc(f)}")  # "never", said by its doc
         else:
-            shown = toml_value(value)
-        out.append(f"{prefix}{toml_key(f)} = {shown}    # {field_doc(f)}")
-    return out
+            out.append(f"{key} = {toml_value(value)}  # {field_doc(f)}")
+    return out + subs

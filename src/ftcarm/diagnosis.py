@@ -915,8 +915,8 @@ def fault_free(scenario: Any) -> Any:
     the faulty scenario (``faults=()`` would generate and compile another one, ~10 s the
     first time per controller)."""
     late = scenario.simulation.duration + 1.0
-    return scenario.replace(faults=tuple(dataclasses.replace(f, onset=late, end=math.inf)
-                                         for f in scenario.faults))  # fmt: skip
+    idle = tuple(dataclasses.replace(f, onset=late, end=math.inf) for f in scenario.faults)
+    return dataclasses.replace(scenario, faults=idle)  # idle faults: valid, not a file's
 
 
 def diagnose_run(

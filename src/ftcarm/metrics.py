@@ -112,6 +112,18 @@ UNITS = {"rmse_deg": "deg", "max_error_deg": "deg", "iae_deg_s": "deg·s", "tau_
          "saturated": "1", "peak_error_deg": "deg", "recovery_s": "s", "t0": "s", "t1": "s",
          "rmse_rad": "rad"}  # fmt: skip
 
+_ASCII_UNITS = {"N·m": "Nm", "N²·m²·s": "N2m2s", "N·m/s": "Nm_s", "s": "s"}
+
+
+def column_name(key: str) -> str:
+    """A metric's name as a table column, its unit in it (ASCII, as :mod:`ftcarm.logs`'
+    columns): ``tau_rms_Nm``, ``tv_rate_Nm_s``; a key that already says its unit
+    (``rmse_deg``, ``recovery_s``) or has none (``hf_share``, a fraction) stays as it is."""
+    unit = UNITS.get(key, "1")
+    if unit in ("1", "deg", "deg·s", "rad") or key.endswith("_s"):
+        return key
+    return f"{key}_{_ASCII_UNITS[unit]}"
+
 
 def window_metrics(
     t: Array, error: Array, tau: Array, tau_max: Array | None = None,

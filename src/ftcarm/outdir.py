@@ -20,16 +20,22 @@ user's and is never replaced, deleted, moved or hidden:
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
 import tempfile
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
 from .errors import ConfigError
+
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - Windows: results folders are not locked
+    fcntl = None  # type: ignore[assignment]
 
 MANIFEST = "manifest.json"
 STAGING_PREFIX = ".ftcarm-staging-"
@@ -111,6 +117,63 @@ def prepare(
                 "(ftcarm never replaces files it does not own)",
             )
     clean_stale(folder)
+
+
+_CLAIMED: set[Path] = set()  # folders this process holds (claim is re-entrant)
+
+
+@contextlib.contextmanager
+def claim(folder: Path) -> Iterator[None]:
+    """Hold ``folder`` for this process while a command computes and writes its results:
+    a second ftcarm command writing into the same folder at the same time is refused with
+    one line at its start, instead of the last writer silently winning.
+
+    The lock is an advisory ``flock`` on the folder itself (no file is created; the kernel
+    drops it when the process ends, however it ends). A folder that does not exist yet is
+    created for the lock and removed again, with the parents created for it, if nothing
+    was written into it. Re-entrant within a process; a no-op where ``fcntl`` is missing
+    (Windows).
+    """
+    folder = Path(folder)
+    key = folder.absolute()
+    if key in _CLAIMED:
+        yield
+        return
+    if folder.exists() and not folder.is_dir():
+        raise OutputError(folder, "is a file, not a folder; choose another --out")
+    created = [p for p in [key, *key.parents] if not p.exists()]
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError as exc:
+        _remove_empty(created)
+        raise os_error(folder, exc) from None
+    try:
+        if fcntl is not None:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise OutputError(
+                    folder, "another ftcarm command is writing results into this folder now; "
+                    "wait for it to finish or choose another --out",
+                ) from None  # fmt: skip
+        _CLAIMED.add(key)
+        try:
+            yield
+        finally:
+            _CLAIMED.discard(key)
+    finally:
+        os.close(fd)  # releases the lock
+        _remove_empty(created)
+
+
+def _remove_empty(created: list[Path]) -> None:
+    """Remove the folders a claim created (deepest first) that are still empty."""
+    for p in created:
+        try:
+            p.rmdir()
+        except OSError:
+            return  # not empty (results were written), or gone: leave the rest
 
 
 def clean_stale(folder: Path) -> None:
@@ -200,13 +263,14 @@ def write_run_files(
 
     ``outputs``: every name ``write`` may write, checked against the user's files first.
     """
-    prev = read_manifest(folder)
-    prepare(folder, "run", outputs, owned_files(prev))
-    with Staging(folder) as st:
-        try:
-            write(st.path)
-        except OSError as exc:
-            raise os_error(folder, exc) from None
-        written = sorted(p.name for p in st.path.iterdir())
-        st.commit(written, run_manifest(prev, written))
+    with claim(folder):
+        prev = read_manifest(folder)
+        prepare(folder, "run", outputs, owned_files(prev))
+        with Staging(folder) as st:
+            try:
+                write(st.path)
+            except OSError as exc:
+                raise os_error(folder, exc) from None
+            written = sorted(p.name for p in st.path.iterdir())
+            st.commit(written, run_manifest(prev, written))
     return written

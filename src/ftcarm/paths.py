@@ -201,15 +201,15 @@ def _value_fn(mode: str, v: float) -> Any:
 def apply(sc: Any, t: Target, v: float, controllers: tuple[str, ...]) -> Any:
     """Scenario ``sc`` with target ``t`` at value ``v``."""
     if t.section == "simulation":
-        return sc.replace(simulation=dataclasses.replace(sc.simulation, sample_time=v))
+        return dataclasses.replace(sc, simulation=dataclasses.replace(sc.simulation, sample_time=v))
     if t.section == "plant":
-        return sc.replace(mass_scale=sc.mass_scale * v if t.mode == "scale" else v)
+        return dataclasses.replace(sc, mass_scale=sc.mass_scale * v if t.mode == "scale" else v)
     if t.section == "controllers":
         names = controllers if t.selector == "*" else (t.selector,)
         ctrl = dict(sc.controllers)
         for c in names:
             ctrl[c] = _with(ctrl[c], t.field, _value_fn(t.mode, v))
-        return sc.replace(controllers=ctrl)
+        return dataclasses.replace(sc, controllers=ctrl)
     out = []
     for i, f in enumerate(sc.faults):
         sel = t.selector
@@ -220,7 +220,7 @@ def apply(sc: Any, t: Target, v: float, controllers: tuple[str, ...]) -> Any:
                 for name in _scaled(f):
                     f = _with(f, name, _value_fn("scale", v))
         out.append(f)
-    return sc.replace(faults=tuple(out))
+    return dataclasses.replace(sc, faults=tuple(out))
 
 
 def bounds_text(t: Target) -> str:

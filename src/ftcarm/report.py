@@ -8,10 +8,13 @@ Output contract (other tools read these):
   ``faults``, each metric a list per joint; docs/metrics.md), ``"diagnosis"`` (``ftcarm
   run``: ``{"calibration": how, "controllers": {name: Diagnosis.as_dict()}}``,
   docs/diagnosis.md) and informational keys (``paper_table2``, ``estimate``, ``units``).
-- ``metrics.csv``: the same metrics as one row per controller, window and joint.
-- ``<controller>.csv``: one row per controller sample; columns ``t, q1..qn,
-  q_ref1..q_refn, dq1..dqn, tau1..taun, d1..dn, d_hat1..d_hatn`` and, with sensor faults,
-  ``q_meas1..n, dq_meas1..n`` (what the controller measured); SI units, radians.
+- ``metrics.csv``: the same metrics as one row per controller, window and joint (joints
+  from 1), the unit in each column's name (``t0_s``, ``tau_rms_Nm``; :func:`ftcarm.metrics.
+  column_name`).
+- ``<controller>.csv``: one row per controller sample; columns ``t_s``, then
+  ``q_rad_j1..jn``, ``q_ref_rad_j*``, ``dq_rad_s_j*``, ``tau_Nm_j*``, ``d_Nm_j*``,
+  ``d_hat_Nm_j*`` and, with sensor faults, ``q_meas_rad_j*``, ``dq_meas_rad_s_j*`` (what
+  the controller measured): the unit in each name (:mod:`ftcarm.logs`), SI, radians.
 
 :func:`write_results` writes into a staging folder inside the target and
 renames each file into place only when everything is written, so a failed run
@@ -32,8 +35,10 @@ import numpy as np
 
 from . import outdir
 from .errors import ConfigError
+from .logs import column
 from .metrics import UNITS as METRIC_UNITS
 from .metrics import WINDOW_KEYS as METRIC_KEYS
+from .metrics import column_name as metric_column
 from .metrics import correlation
 from .simulator import SimResult
 
@@ -55,8 +60,10 @@ MEASURED_FIELDS = ("q_meas", "dq_meas")
 
 
 def csv_columns(n: int, measured: bool = False) -> list[str]:
+    """The CSV's header: ``t_s``, then per field one column per joint with its unit
+    (``q_rad_j1``; :func:`ftcarm.logs.column`)."""
     fields = CSV_FIELDS + (MEASURED_FIELDS if measured else ())
-    return ["t"] + [f"{f}{i + 1}" for f in fields for i in range(n)]
+    return ["t_s"] + [column(f, i) for f in fields for i in range(n)]
 
 
 def write_csv(path: Path, result: SimResult) -> None:
@@ -207,6 +214,7 @@ def summary(
     }
     for name, res in results.items():
         entry = res.summary()
+        entry["status"] = res.status
         entry["message"] = res.message
         est = estimate_quality(res, first_fault)
         if est is not None:
@@ -230,7 +238,8 @@ def metrics_csv(results: Mapping[str, SimResult]) -> str:
     """Every controller's metrics (:meth:`SimResult.metrics`) as CSV: one row per
     controller, window (``all``, ``phase1``..., ``fault1``...) and joint."""
     keys = [*METRIC_KEYS, "saturated", "peak_error_deg", "recovery_s"]
-    lines = [",".join(["controller", "window", "t0", "t1", "joint", *keys])]
+    names = ["controller", "window", "t0_s", "t1_s", "joint", *map(metric_column, keys)]
+    lines = [",".join(names)]
 
     def cell(v: Any) -> str:
         return "" if v is None else repr(float(v))
@@ -339,7 +348,16 @@ def table2(results: Mapping[str, SimResult], with_paper: bool) -> str:
         val = results[c].rmse(degrees=False)
         for i in range(n):
             rows[i].append(f"{val[i]:.5f}")
-    return _format(head, rows)
+    return _format(head, rows) + _status_notes(results)
+
+
+def _status_notes(results: Mapping[str, SimResult]) -> str:
+    """A line under a table per controller whose run did not complete (its RMSE over the
+    whole run or a later phase is NaN: the run has no samples there)."""
+    return "".join(
+        f"\n{display_name(c)}: {res.status} ({res.message.removeprefix(c + ': ')})"
+        for c, res in results.items() if not res.success
+    )  # fmt: skip
 
 
 def phase_table(results: Mapping[str, SimResult]) -> str:

@@ -25,12 +25,9 @@ import re
 from collections.abc import Iterable
 from typing import Any
 
-from . import components
 from ._toml import builtin_names, parse, toml_string, toml_value
 from .arm import Arm, load_arm
-from .faults import Fault
-from .reference import CosineLine, JointSine, Waypoints
-from .scenario import Scenario
+from .scenario import Scenario, scenario_table
 from .sweep import Distribution, Fixed, Grid, LogUniform, SweepSpec, Uniform
 from .tree import ArmModel, builtin_arm_model
 from .tree import builtin_names as tree_builtin_names
@@ -100,79 +97,40 @@ def _builtin_name(arm: Arm | ArmModel) -> str | None:
     return None
 
 
-def _posture(ref: CosineLine) -> list[str]:
-    """The resolved-rate keys of a cosine_line (any arm but the paper's closed form), where
-    set: the paper arm's reader refuses them."""
-    lines = [f"{k} = {_vec(getattr(ref, k))}" for k in ("posture", "q0") if getattr(ref, k)]
-    if ref.posture_gain != CosineLine.posture_gain:
-        lines.append(f"posture_gain = {_num(ref.posture_gain)}")
-    return lines
-
-
-def _reference(ref: Any) -> list[str]:
-    """The ``[reference]`` table of any reference kind."""
-    if isinstance(ref, CosineLine):
-        return [
-            'kind = "cosine_line"',
-            f"center = {_vec(ref.center)}",
-            f"amplitude = {_vec(ref.amplitude)}",
-            f"frequency = {_num(ref.frequency)}",
-            f"phase = {_num(ref.phase)}",
-            f"pitch = {_num(ref.pitch)}",
-            *_posture(ref),
-        ]
-    if isinstance(ref, JointSine):
-        return [
-            'kind = "joint_sine"',
-            f"center = {_vec(ref.center)}",
-            f"amplitude = {_vec(ref.amplitude)}",
-            f"frequency = {_vec(ref.frequency)}",
-            f"phase = {_vec(ref.phase)}",
-        ]
-    if isinstance(ref, Waypoints):
-        return [
-            'kind = "waypoints"',
-            f"times = {_vec(ref.times)}",
-            "q = [" + ", ".join(_vec(row) for row in ref.q) + "]",
-        ]
-    raise TypeError(f"cannot write a {type(ref).__name__} reference")
-
-
 def _scenario(sc: Scenario, arm: str) -> str:
-    sim = sc.simulation
-    lines = [
-        f"name = {toml_string(sc.name)}",
-        f"description = {toml_string(sc.description)}",
-        f"seed = {_int(sc.seed)}",
-        f"arm = {toml_string(arm)}",
-        "",
-        "[simulation]",
-        f"duration = {_num(sim.duration)}",
-        f"sample_time = {_num(sim.sample_time)}",
-        f"substeps = {_int(sim.substeps)}",
-        f"integrator = {toml_string(sim.integrator)}",
-        f"max_speed = {_num(sim.max_speed)}",
-        f"max_error = {_num(sim.max_error)}",
-        "",
-        "[plant]",
-        f"mass_scale = {_num(sc.mass_scale)}",
-        *([f"engine = {toml_string(sc.engine)}"] if sc.engine != "builtin" else []),
-        *([f"torque_limit = {_vec(sc.torque_limit)}"] if sc.torque_limit is not None else []),
-        "",
-        "[reference]",
-        *_reference(sc.reference),
-    ]
-    for fault in sc.faults:
-        lines += ["", "[[faults]]", *_fault(fault)]
-    if sc.phase_bounds is not None:
-        lines += ["", "[metrics]", f"phases = {_vec(sc.phase_bounds)}"]
-    for name, params in sc.controllers.items():
-        lines.append("")
-        if name in sc.derived_gains:
-            lines += [f"# {', '.join(sc.derived_gains[name])}: derived by the default-gain rule",
-                      f"# (ftcarm.controllers.rules; {sc.gain_rule})"]  # fmt: skip
-        lines += [f"[controllers.{_key(name)}]", *_controller(name, params)]
+    """The scenario's file data (:func:`ftcarm.scenario.scenario_table`, beside its reader)
+    as TOML text; the gains the default-gain rule derived are said in a comment above
+    their controller's table."""
+    comments = {
+        f"controllers.{_key(name)}": [
+            f"# {', '.join(keys)}: derived by the default-gain rule",
+            f"# (ftcarm.controllers.rules; {sc.gain_rule})",
+        ]
+        for name, keys in sc.derived_gains.items()
+    }
+    lines: list[str] = []
+    _render(scenario_table(sc, arm), "", lines, comments)
     return "\n".join(lines) + "\n"
+
+
+def _render(table: dict[str, Any], path: str, lines: list[str],
+            comments: dict[str, list[str]]) -> None:  # fmt: skip
+    """``table`` as TOML lines: its values first, then its sub-tables and arrays of
+    tables in their order (a table of tables alone gets no header of its own)."""
+
+    def is_tables(v: Any) -> bool:
+        return isinstance(v, list) and bool(v) and all(isinstance(x, dict) for x in v)
+
+    nested = {k: v for k, v in table.items() if isinstance(v, dict) or is_tables(v)}
+    lines += [f"{_key(k)} = {toml_value(v)}" for k, v in table.items() if k not in nested]
+    for k, v in nested.items():
+        sub = f"{path}.{_key(k)}" if path else _key(k)
+        for item in v if isinstance(v, list) else [v]:
+            has_values = any(not isinstance(x, dict) for x in item.values())
+            if isinstance(v, list) or has_values or not item:
+                lines += ["", *comments.get(sub, []), f"[[{sub}]]" if isinstance(v, list)
+                          else f"[{sub}]"]  # fmt: skip
+            _render(item, sub, lines, comments)
 
 
 def derived_gains_text(sc: Scenario) -> str:
@@ -188,19 +146,6 @@ def derived_gains_text(sc: Scenario) -> str:
             value = getattr(obj, {"lambda": "lam"}.get(attr, attr))
             lines.append(f"#   controllers.{_key(name)}.{key} = {toml_value(value)}")
     return "\n".join(lines) + "\n"
-
-
-def _fault(f: Fault) -> list[str]:
-    """Every field of the fault (its component's declarations), its kind first."""
-    return [f"kind = {toml_string(f.kind)}", *components.params_toml(f, "faults")]
-
-
-def _controller(name: str, p: Any) -> list[str]:
-    """``type`` and every field of the controller's parameters, sub-tables after."""
-    return [
-        f"type = {toml_string(p.kind)}",
-        *components.params_toml(p, f"controllers.{_key(name)}"),
-    ]
 
 
 def _distribution(d: Distribution) -> str:

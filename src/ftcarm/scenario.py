@@ -8,6 +8,7 @@ scenario ships built in (``ftcarm/scenarios/paper.toml``, printed by
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import re
 from dataclasses import dataclass, field
@@ -77,20 +78,67 @@ class Scenario:
         object.__setattr__(self, "plant_arm", _scaled_arm(self.arm, self.mass_scale))
 
     def phases(self) -> tuple[Phase, ...]:
-        """Metric windows: ``[0, t1), [t1, t2), ..., [t_last, T]``."""
-        T = self.simulation.duration
+        """Metric windows: ``[0, t1), [t1, t2), ..., [t_last, T]``, at the fault onsets or
+        at ``[metrics] phases``. Every window holds at least one controller sample: of two
+        onsets with no sample between them (inside one sample interval) only the later one
+        starts a window, since the samples after it see both faults (the file's own
+        ``phases`` are refused at load in that case)."""
+        T, ts = self.simulation.duration, self.simulation.sample_time
         if self.phase_bounds is not None:
             inner = [b for b in self.phase_bounds if 0.0 < b < T]
         else:
             inner = sorted({f.onset for f in self.faults if 0.0 < f.onset < T})
-        edges = [0.0, *inner, T]
+        edges = [0.0]
+        for b in inner:
+            if len(edges) > 1 and not has_sample(edges[-1], b, ts):
+                edges[-1] = b
+            else:
+                edges.append(b)
+        edges.append(T)
         return tuple(
             Phase(edges[i], edges[i + 1], closed=(i == len(edges) - 2))
             for i in range(len(edges) - 1)
         )
 
     def replace(self, **changes: Any) -> Scenario:
-        return dataclasses.replace(self, **changes)
+        """A copy with ``changes`` (field name -> value), validated as a file would be.
+
+        ``sc.replace(mass_scale=1.2)``, ``sc.replace(simulation=dataclasses.replace(
+        sc.simulation, substeps=40))``, ``sc.replace(faults=(...))``: the new scenario is
+        checked by the scenario reader itself (its TOML form, :func:`scenario_table`, read
+        back), so a bad value is the :class:`~ftcarm.errors.ConfigError` a file with it
+        would give, naming the key (``plant.mass_scale: must be > 0, got -1.0``); the
+        reference is checked again for reachability when the arm, the reference or the
+        simulation settings change. An unknown field name is a ConfigError too.
+        """
+        source = f"Scenario.replace on {self.source}"
+        fields = {f.name for f in dataclasses.fields(self) if f.init}
+        for key in changes:
+            if key not in fields:
+                known = ", ".join(sorted(fields))
+                raise ConfigError(source, key, f"not a Scenario field (known: {known})")
+        try:
+            if "mass_scale" in changes:  # before the scaled plant arm is built
+                plant = Reader(source, {"mass_scale": changes["mass_scale"]}, "plant")
+                _check_plant(plant, changes.get("arm", self.arm),
+                             plant.number("mass_scale", positive=True))  # fmt: skip
+            new = dataclasses.replace(self, **changes)
+            table = scenario_table(new, arm="<in memory>")
+        except ConfigError:
+            raise
+        except (TypeError, ValueError, AttributeError) as exc:
+            raise ConfigError(source, next(iter(changes), ""), f"cannot be used: {exc}") from None
+        recheck = bool({"arm", "reference", "simulation"} & set(changes))
+        scenario_from_dict(table, source, arm=new.arm, check_reference=recheck)
+        return new
+
+
+def has_sample(t0: float, t1: float, ts: float) -> bool:
+    """Whether a controller sample ``k Ts`` lies in ``[t0, t1)`` (with the half-sample
+    tolerance of :meth:`ftcarm.metrics.Phase.mask`)."""
+    eps = 1e-9 * max(1.0, abs(t0), abs(t1))
+    first = math.ceil((t0 - eps) / ts) * ts  # the first sample at or after t0
+    return first < t1 - eps
 
 
 def _scaled_arm(arm: Arm | ArmModel, scale: float) -> Arm | ArmModel:
@@ -128,7 +176,14 @@ def load_scenario(name_or_path: str | Path = "paper") -> Scenario:
     return scenario_from_dict(parse(source, text), source, base)
 
 
-def scenario_from_dict(data: dict[str, Any], source: str, base: Path | None = None) -> Scenario:
+def scenario_from_dict(
+    data: dict[str, Any], source: str, base: Path | None = None, *,
+    arm: Arm | ArmModel | None = None, check_reference: bool = True,
+) -> Scenario:  # fmt: skip
+    """A scenario from a parsed TOML file (``base``: the folder its relative paths are
+    in). ``arm``: an arm already in memory instead of loading the file's ``arm`` key
+    (:meth:`Scenario.replace`); ``check_reference=False`` skips the reachability check of
+    the reference (one already checked)."""
     expect_kind(source, data, "scenario")
     top = Reader(source, data)
     name = top.string("name")
@@ -136,7 +191,8 @@ def scenario_from_dict(data: dict[str, Any], source: str, base: Path | None = No
     description = top.string("description", "")
     seed = top.number("seed", 0, integer=True, min=0)
     arm_name = top.string("arm", "paper")
-    arm = _load_arm_for(arm_name, base, top)
+    if arm is None:
+        arm = _load_arm_for(arm_name, base, top)
 
     sim = _simulation(top.sub("simulation"))
     plant = top.sub("plant")
@@ -150,7 +206,7 @@ def scenario_from_dict(data: dict[str, Any], source: str, base: Path | None = No
     faults = tuple(_fault(r, arm.n, sim.duration) for r in fault_tables)
     loads = [i for i, f in enumerate(faults) if f.kind == "payload"]
     if len(loads) > 1:
-        raise top.error(f"faults[{loads[1]}]", "at most one payload fault per scenario")
+        raise top.error(f"faults[{loads[1] + 1}]", "at most one payload fault per scenario")
     metrics = top.sub("metrics")
     bounds = None
     if metrics.has("phases"):
@@ -158,10 +214,14 @@ def scenario_from_dict(data: dict[str, Any], source: str, base: Path | None = No
         for i, b in enumerate(bounds):
             if not 0.0 < b < sim.duration:
                 msg = f"{b:g} s is not inside the run (0, {sim.duration:g}) s"
-                raise metrics.error(f"phases[{i}]", msg)
+                raise metrics.error(f"phases[{i + 1}]", msg)
             if i and not b > bounds[i - 1]:
                 msg = f"phase boundaries must increase, got {b:g} s after {bounds[i - 1]:g} s"
-                raise metrics.error(f"phases[{i}]", msg)
+                raise metrics.error(f"phases[{i + 1}]", msg)
+            if i and not has_sample(bounds[i - 1], b, sim.sample_time):
+                msg = (f"no controller sample in [{bounds[i - 1]:g}, {b:g}) s (Ts = "
+                       f"{sim.sample_time:g} s): a phase needs at least one sample")  # fmt: skip
+                raise metrics.error(f"phases[{i + 1}]", msg)
     metrics.done()
     ctrl_table = top.sub("controllers", required=True)
     controllers = {}
@@ -170,9 +230,7 @@ def scenario_from_dict(data: dict[str, Any], source: str, base: Path | None = No
 
     def arm_scale() -> rules.ArmScale:
         if not scale:
-            t = np.arange(sample_count(sim.duration, sim.sample_time)) * sim.sample_time
-            jref = _feasible_reference(source, arm, reference, t)
-            scale.append(rules.arm_scale(arm, jref.q, sim.sample_time))
+            scale.append(_arm_scale(source, arm, reference, sim.duration, sim.sample_time))
         return scale[0]
 
     for cname in ctrl_table.table:
@@ -191,8 +249,59 @@ def scenario_from_dict(data: dict[str, Any], source: str, base: Path | None = No
         derived_gains=derived, gain_rule=scale[0].describe() if derived else "",
     )  # fmt: skip
     check_size(sc)
-    _check_reachable(sc)
+    if check_reference:
+        _check_reachable(sc)
     return sc
+
+
+def scenario_table(sc: Scenario, arm: str) -> dict[str, Any]:
+    """``sc`` as the data of a scenario file (what :func:`scenario_from_dict` reads back
+    to an equal scenario), every setting spelled out, with ``arm`` as its ``arm`` key (a
+    built-in name or a file name; :mod:`ftcarm.resolved` writes it as TOML)."""
+    sim = sc.simulation
+    plant: dict[str, Any] = {"mass_scale": float(sc.mass_scale)}
+    if sc.engine != "builtin":
+        plant["engine"] = sc.engine
+    if sc.torque_limit is not None:
+        plant["torque_limit"] = [float(x) for x in sc.torque_limit]
+    table: dict[str, Any] = {
+        "name": sc.name,
+        "description": sc.description,
+        "seed": sc.seed,
+        "arm": arm,
+        "simulation": {f.name: getattr(sim, f.name) for f in dataclasses.fields(sim)},
+        "plant": plant,
+        "reference": reference_table(sc.reference),
+    }
+    if sc.faults:
+        table["faults"] = [{"kind": f.kind, **components.params_dict(f)} for f in sc.faults]
+    if sc.phase_bounds is not None:
+        table["metrics"] = {"phases": [float(b) for b in sc.phase_bounds]}
+    table["controllers"] = {
+        name: {"type": p.kind, **components.params_dict(p)} for name, p in sc.controllers.items()
+    }
+    return table
+
+
+def reference_table(ref: Any) -> dict[str, Any]:
+    """The ``[reference]`` table of any reference kind (the keys its reader takes)."""
+    if isinstance(ref, CosineLine):
+        out: dict[str, Any] = {"kind": "cosine_line", "center": list(ref.center),
+                               "amplitude": list(ref.amplitude), "frequency": ref.frequency,
+                               "phase": ref.phase, "pitch": ref.pitch}  # fmt: skip
+        # the resolved-rate keys (any arm but the paper's closed form), where set: the
+        # paper arm's reader refuses them
+        out.update({k: list(getattr(ref, k)) for k in ("posture", "q0") if getattr(ref, k)})
+        if ref.posture_gain != CosineLine.posture_gain:
+            out["posture_gain"] = ref.posture_gain
+        return out
+    if isinstance(ref, JointSine):
+        return {"kind": "joint_sine", "center": list(ref.center),
+                "amplitude": list(ref.amplitude), "frequency": list(ref.frequency),
+                "phase": list(ref.phase)}  # fmt: skip
+    if isinstance(ref, Waypoints):
+        return {"kind": "waypoints", "times": list(ref.times), "q": [list(r) for r in ref.q]}
+    raise TypeError(f"cannot write a {type(ref).__name__} reference")
 
 
 NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
@@ -272,9 +381,9 @@ TORQUE_LIMIT_HELP = (
 def _torque_limit(r: Reader, arm: Arm | ArmModel) -> tuple[float, ...] | None:
     """``[plant] torque_limit``: the actuators' torque limits, or None (the default: the
     paper's plant has none)."""
-    if not r.has("torque_limit"):
+    value = r.raw("torque_limit")  # read even when absent: a known key of [plant]
+    if value is None:
         return None
-    value = r.raw("torque_limit")
     if isinstance(value, str):
         if value == "none":
             return None
@@ -358,11 +467,11 @@ def _reference(r: Reader, arm: Arm | ArmModel) -> CosineLine | JointSine | Waypo
             if (not isinstance(row, list) or len(row) != n
                     or not all(isinstance(x, int | float) and not isinstance(x, bool)
                                and math.isfinite(x) for x in row)):  # fmt: skip
-                raise r.error(f"q[{k}]", f"must be {n} finite numbers (rad), one per joint")
+                raise r.error(f"q[{k + 1}]", f"must be {n} finite numbers (rad), one per joint")
             q.append(tuple(float(x) for x in row))
         for k in range(1, len(times)):
             if not times[k] > times[k - 1]:
-                raise r.error(f"times[{k}]", "waypoint times must increase")
+                raise r.error(f"times[{k + 1}]", "waypoint times must increase")
         way = Waypoints(times=tuple(times), q=tuple(q))
         r.done()
         return way
@@ -444,19 +553,40 @@ def _controller(
     return components.read_params(comp.Params, r, n, default), keys
 
 
+def _arm_scale(
+    source: str, arm: Arm | ArmModel, reference: Any, duration: float, ts: float
+) -> rules.ArmScale:
+    """The default-gain rule's scale of ``arm`` along the reference."""
+    _feasible_reference(source, arm, reference, duration, ts)
+    return _arm_scale_cached(arm, reference, duration, ts)
+
+
+# Both cached for the same arm object and settings (a scenario that Scenario.replace
+# changed is read again with its own arm): a tree arm's reference by resolved rates and its
+# M at every sample cost ~0.1 s each.
+@functools.lru_cache(maxsize=4)
+def _arm_scale_cached(arm: Any, reference: Any, duration: float, ts: float) -> rules.ArmScale:
+    return rules.arm_scale(arm, _joint_reference(arm, reference, duration, ts).q, ts)
+
+
+@functools.lru_cache(maxsize=4)
+def _joint_reference(arm: Any, reference: Any, duration: float, ts: float) -> Any:
+    t = np.arange(sample_count(duration, ts)) * ts
+    jref = joint_reference(arm, reference, t)
+    check_limits(arm, jref)
+    return jref
+
+
 def _check_reachable(sc: Scenario) -> None:
     """The reference must be reachable, away from singularities and inside the arm's joint
     limits at every sample."""
-    ts = sc.simulation.sample_time
-    t = np.arange(sample_count(sc.simulation.duration, ts)) * ts
-    _feasible_reference(sc.source, sc.arm, sc.reference, t)
+    _feasible_reference(sc.source, sc.arm, sc.reference, sc.simulation.duration,
+                        sc.simulation.sample_time)  # fmt: skip
 
 
-def _feasible_reference(source: str, arm: Any, reference: Any, t: Any) -> Any:
+def _feasible_reference(source: str, arm: Any, reference: Any, duration: float, ts: float) -> Any:
     try:
-        jref = joint_reference(arm, reference, t)
-        check_limits(arm, jref)
+        return _joint_reference(arm, reference, duration, ts)
     except (ValueError, ConfigError) as exc:
         msg = exc.message if isinstance(exc, ConfigError) else str(exc)
         raise ConfigError(source, "reference", f"trajectory not feasible: {msg}") from None
-    return jref

@@ -11,13 +11,14 @@ import functools
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _codegen, _loop, components, faults, limits
+from . import _codegen, _loop, components, faults, limits, logs
 from ._model import (
     ControllerModel,
     FaultArrays,
@@ -137,6 +138,18 @@ class SimResult:
         from .plots import plot_result
 
         return plot_result(self, **kw)
+
+    def to_frame(self) -> Any:
+        """The logs as a :class:`pandas.DataFrame`, one row per sample, units in the column
+        names (``t_s``, ``q_rad_j1``, ``tau_Nm_j2``, ``active_friction.1``; :mod:`ftcarm.logs`).
+        Needs pandas (``pip install 'ftcarm[pandas]'``)."""
+        return logs.frame(self)
+
+    def to_mat(self, path: str | Path, overwrite: bool = False) -> Path:
+        """Write the logs as a MATLAB ``.mat`` file (:func:`ftcarm.logs.save_mat`: ``t``,
+        ``q``, ``tau``... as N x n matrices, ``units``, ``fault_active``); an existing file
+        is replaced only with ``overwrite=True``."""
+        return logs.save_mat(self, path, overwrite)
 
 
 @functools.lru_cache(maxsize=64)

@@ -162,7 +162,7 @@ class SweepSpec:
 
         idle = faults_of(self.draw, Drawn(-1, 0, math.nan, math.nan),
                          self.base.simulation.duration)  # fmt: skip
-        return self.base.replace(faults=idle)
+        return dataclasses.replace(self.base, faults=idle)
 
     @functools.cached_property
     def hash(self) -> str:
@@ -305,7 +305,7 @@ def _controllers(top: Reader, base: Scenario) -> tuple[str, ...]:
             known = ", ".join(base.controllers)
             msg = (f"{c!r} is neither in scenario {base.name!r} ({known}) nor a registered "
                    f"controller ({', '.join(components.CONTROLLERS)})")  # fmt: skip
-            raise top.error(f"controllers[{i}]", msg)
+            raise top.error(f"controllers[{i + 1}]", msg)
     if len(set(value)) != len(value):
         raise top.error("controllers", "names a controller twice")
     return tuple(value)
@@ -346,7 +346,7 @@ def _parameter(
         values = r.raw("values")
         if not isinstance(values, list) or not values:
             raise r.error("values", "expected a non-empty list of numbers")
-        names = [f"values[{i}]" for i in range(len(values))]
+        names = [f"values[{i + 1}]" for i in range(len(values))]
         out = Grid(tuple(number(r, k, v) for k, v in zip(names, values, strict=True)))
         if info.section == "simulation":
             for k, v in zip(names, out.values, strict=True):
@@ -439,15 +439,17 @@ def run_scenario(spec: SweepSpec, index: int, params: dict[str, float] | None = 
     """The base scenario with run ``index``'s parameters applied (in file order), for the
     spec's controllers."""
     p = run_parameters(spec, index) if params is None else params
-    sc = spec.base.replace(controllers={c: spec.base.controllers[c] for c in spec.controllers})
+    sc = dataclasses.replace(
+        spec.base, controllers={c: spec.base.controllers[c] for c in spec.controllers}
+    )
     for key, value in p.items():
         sc = paths.apply(sc, target(spec, key), value, spec.controllers)
     if spec.draw is not None:
         from .fault_draw import draw, faults_of
 
         drawn = draw(spec.draw, spec.seed, index, sc.arm.n)
-        sc = sc.replace(faults=faults_of(spec.draw, drawn, sc.simulation.duration))
-    return sc.replace(name=f"{spec.name}#{index}")
+        sc = dataclasses.replace(sc, faults=faults_of(spec.draw, drawn, sc.simulation.duration))
+    return dataclasses.replace(sc, name=f"{spec.name}#{index}")
 
 
 def phase_edges(sc: Scenario) -> list[float]:

@@ -117,14 +117,17 @@ def tuning_draws(scenario: Scenario, controller: str, spec_name: str | None, dra
                  ) -> list[Scenario]:  # fmt: skip
     """The tuning scenarios: ``draws`` runs of the sweep spec's distributions at its seed
     plus :data:`TUNE_SEED_OFFSET`, applied to ``scenario`` (or the scenario itself)."""
-    only = scenario.replace(controllers={controller: scenario.controllers[controller]})
+    only = dataclasses.replace(scenario, controllers={controller: scenario.controllers[controller]})
     if spec_name is None:
         return [only]
     from .sweep import load_sweep, run_scenario
 
     spec = load_sweep(spec_name)
     spec = spec.replace(base=only, controllers=(controller,), seed=spec.seed + TUNE_SEED_OFFSET)
-    return [run_scenario(spec, i).replace(name=f"{scenario.name}-tune#{i}") for i in range(draws)]
+    return [
+        dataclasses.replace(run_scenario(spec, i), name=f"{scenario.name}-tune#{i}")
+        for i in range(draws)
+    ]
 
 
 def cost(results: list[Any], weights: dict[str, float]) -> float:
@@ -158,7 +161,7 @@ def _identity(scenario: Scenario, controller: str, spec: str | None, draws: int,
     from . import __version__
     from .sweep import _canonical
 
-    return {"scenario": _canonical(scenario.replace(controllers={
+    return {"scenario": _canonical(dataclasses.replace(scenario, controllers={
                 controller: scenario.controllers[controller]})),
             "controller": controller, "spec": spec, "draws": draws, "objective": weights,
             "seed": seed, "scale_range": list(SCALE_RANGE), "ftcarm": __version__}  # fmt: skip
@@ -216,7 +219,7 @@ def tune(scenario: Scenario, controller: str, folder: Path, trials: int = 40, dr
     _check_folder(folder, identity, fresh)
 
     def evaluate(params: Any) -> float:
-        batch = [s.replace(controllers={controller: params}) for s in scenarios]
+        batch = [dataclasses.replace(s, controllers={controller: params}) for s in scenarios]
         return cost(simulate_batch(batch, controller), weights)
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)

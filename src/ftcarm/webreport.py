@@ -68,6 +68,11 @@ def write_report(folder: str | Path) -> Path:
         return _write_sweep(folder)
     if not folder.exists():
         raise ConfigError(folder, "", "does not exist")
+    if kind is not None:  # another command's folder (ftcarm tune): no report of its own
+        raise ConfigError(
+            folder, "", f"is a results folder of `ftcarm {kind}`, which has no report; a report "
+            "is written for the folders of `ftcarm run`, `ftcarm compare` and `ftcarm sweep`",
+        )  # fmt: skip
     raise ConfigError(
         folder, "", "is not a results folder of `ftcarm run` or `ftcarm sweep` (no ftcarm manifest)"
     )

@@ -15,6 +15,7 @@ simulations ran. ``ftcarm controller list`` prints every controller with its equ
 
 from __future__ import annotations
 
+import math
 import types
 from dataclasses import dataclass, field
 from typing import Any
@@ -96,19 +97,62 @@ class Controller:
     def step(
         self, t: float, q: Any, dq: Any, ref: tuple[Any, Any, Any], state: Array
     ) -> tuple[Array, Array, dict[str, Array]]:
-        """``(t, q, dq, (qd, dqd, ddqd), state) -> (tau, state_next, signals)``; no mutation."""
+        """``(t, q, dq, (qd, dqd, ddqd), state) -> (tau, state_next, signals)``; no mutation.
+
+        ``q``, ``dq`` and the reference's three vectors have shape (n,); ``state`` is what
+        :meth:`initial_state` or the previous step returned. A wrong shape or a NaN or
+        infinite value is a ValueError naming the argument (the compiled law would turn it
+        into NaN torques without a word).
+        """
         n = self.arm.n
         signals = self.component.SIGNALS
+        try:
+            qd, dqd, ddqd = ref
+        except (TypeError, ValueError):
+            raise ValueError("ref: expected a tuple (qd, dqd, ddqd) of three vectors") from None
+        q, dq, qd, dqd, ddqd = (
+            _vector(name, v, (n,))
+            for name, v in (("q", q), ("dq", dq), ("qd", qd), ("dqd", dqd), ("ddqd", ddqd))
+        )
+        state = _vector("state", state, None)
+        if state.size != self._x0.size:
+            raise ValueError(f"state: expected {self._x0.size} values (initial_state()'s shape), "
+                             f"got shape {state.shape}")  # fmt: skip
+        try:
+            t = float(t)
+        except (TypeError, ValueError):
+            raise ValueError(f"t: expected a number, got {type(t).__name__}") from None
+        if not math.isfinite(t):
+            raise ValueError(f"t: must be finite, got {t}")
         tau = np.empty(n)
         sig = np.empty((len(signals), n))
-        state = np.ascontiguousarray(state, dtype=float)
         x = state.ravel()
         x_next = np.empty_like(x)
-        qd, dqd, ddqd = (np.ascontiguousarray(v, dtype=float) for v in ref)
-        self._step(self._nom, self.packed, x, float(self.sample_time), float(t),
-                   np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(dq, dtype=float),
-                   qd, dqd, ddqd, tau, x_next, sig)  # fmt: skip
+        self._step(self._nom, self.packed, x, float(self.sample_time), t, q, dq, qd, dqd, ddqd,
+                   tau, x_next, sig)  # fmt: skip
         return tau, x_next.reshape(state.shape), {s: sig[i] for i, s in enumerate(signals)}
+
+
+def _vector(name: str, value: Any, shape: tuple[int, ...] | None) -> Array:
+    """``value`` as a contiguous float array of ``shape`` (any shape for None), finite.
+
+    Cheap on the common path (a float64 array of the right shape: ~1 µs): finiteness is
+    read from the sum, which any NaN or inf makes non-finite, and only then checked element
+    by element (a finite ``a`` whose sum overflows passes that second check).
+    """
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.flags.c_contiguous:
+        a = value
+    else:
+        try:
+            a = np.ascontiguousarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name}: expected numbers, got {type(value).__name__}") from None
+    if shape is not None and a.shape != shape:
+        raise ValueError(f"{name}: expected shape {shape}, got {a.shape}")
+    flat = a.reshape(-1)
+    if not math.isfinite(flat.sum()) and not np.isfinite(flat).all():
+        raise ValueError(f"{name}: must be finite, got {flat[~np.isfinite(flat)][0]}")
+    return a
 
 
 def make_controller(

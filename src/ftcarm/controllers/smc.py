@@ -35,6 +35,7 @@ TABLE1_ETA = (42.25, 42.25, 39.0, 39.0)
 TABLE1_K = (10.5, 10.5, 10.5, 7.0)
 
 LAWS = {"consistent": 1.0, "printed": -1.0}
+MIN_WIDTH = 1e-6  # rad: the smallest Gaussian width b (RBFParams.width)
 CENTER_LAYOUTS = ("paper", "grid", "lhs")
 
 
@@ -43,7 +44,10 @@ class RBFParams:
     """RBF network of eqs. (6)-(9); defaults are Table 1."""
 
     neurons: int = param(100, "hidden neurons m", integer=True, min=1, sweep=False)
-    width: float = param(10.0, "Gaussian width b", positive=True)
+    # Bounded below so that 1 / b² stays finite in the compiled law (b = 1e-300 made b²
+    # underflow to 0 and the kernel raise ZeroDivisionError); at b = 1e-6 rad every neuron
+    # already reads 0 a micro-radian away from its centre.
+    width: float = param(10.0, "Gaussian width b", unit="rad", min=MIN_WIDTH)
     gain: float = param(0.4, "adaptation gain Δ", min=0.0)
     leakage: float = param(0.15, "leakage ρ", min=0.0)
     law: str = param("consistent", "adaptation law: 'consistent' (Lyapunov, docs/paper.md "
