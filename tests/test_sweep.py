@@ -476,3 +476,68 @@ def test_wilson_intervals_by_hand():
     lo, hi = wilson(990, 1000)
     assert 0.98 < lo < 0.99 < hi < 1.0
     assert all(np.isnan(wilson(0, 0)))
+
+
+# --------------------------------------------------------------- 5. workers and the folder
+
+UNGUARDED = """\
+from ftcarm.sweep import load_sweep, run_sweep
+
+spec = load_sweep({spec!r})
+table = run_sweep(spec, {out!r}, workers=2, progress=False, summary=False)  # no main guard
+print(table.num_rows, "rows")
+"""
+
+
+def test_a_script_without_main_guard_fails_at_once(tmp_path):
+    """With workers > 1, the spawned workers import the script again and reach its
+    run_sweep: the workers end quietly and the script's run_sweep raises one ConfigError
+    saying what to do, instead of restarting workers for ever (the pool's default)."""
+    spec = _spec(tmp_path / "spec", runs=2)  # 2 chunks: a pool of 2 workers
+    out = tmp_path / "out"
+    script = tmp_path / "unguarded.py"
+    script.write_text(UNGUARDED.format(spec=str(spec), out=str(out)))
+    proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          cwd=tmp_path, timeout=90)  # fmt: skip
+    assert proc.returncode == 1, proc.stderr
+    last = proc.stderr.splitlines()[-1]
+    assert last.startswith(f"ftcarm.errors.ConfigError: {script}: run_sweep with workers > 1")
+    assert 'put the call under `if __name__ == "__main__":`' in last
+    # one traceback, the script's own: none from the workers, no RuntimeError of theirs
+    assert proc.stderr.count("Traceback") == 1 and "RuntimeError" not in proc.stderr
+    assert not list(out.glob("part-*"))
+
+
+def test_a_worker_that_dies_ends_the_sweep(tmp_path):
+    """A worker killed with its chunk in hand (the OOM killer, say) ends the sweep with
+    one line, exit 2, instead of a pool waiting for ever for that chunk; the parts done stay."""
+    psutil = pytest.importorskip("psutil")
+    spec_path = _spec(tmp_path / "spec", runs=24, extra="chunk = 1", substeps=100)
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "ftcarm", "sweep", str(spec_path), "--out", str(out),
+         "--workers", "2", "-q"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + TIMEOUT
+        while not list(out.glob("part-*.parquet")):
+            assert proc.poll() is None, proc.stderr.read()
+            assert time.monotonic() < deadline, "no parts written"
+            time.sleep(0.01)
+        workers = [p for p in psutil.Process(proc.pid).children()
+                   if "--multiprocessing-fork" in p.cmdline()]  # fmt: skip
+        assert len(workers) == 2
+        workers[0].kill()
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 2, err
+    assert err.splitlines() == [
+        "ftcarm: error: a sweep worker process ended (killed by signal 9; out of memory?) "
+        "with a chunk of runs in hand; the finished parts are kept: the same command runs "
+        "the rest"
+    ]
+    assert list(out.glob("part-*.parquet")) and not (out / "results.parquet").exists()

@@ -45,7 +45,7 @@ import numpy as np
 
 from . import components, feedback, limits, outdir, paths
 from ._toml import Reader, builtin_names, expect_kind, is_file, parse, resolve
-from .errors import ConfigError
+from .errors import ConfigError, SimulationError
 from .faults import kinds_present
 from .feedback import Progress
 from .metrics import WINDOW_KEYS, Phase, after_onsets, window_metrics
@@ -859,9 +859,57 @@ def _init_worker() -> None:  # pragma: no cover - runs in the worker processes
 
 Done = Callable[[list[int], Any], None]
 
+REIMPORT_EXIT = 3
+"""Exit status of a worker process whose start-up import of the calling script reached
+:func:`run_sweep` (a script without ``if __name__ == "__main__":``): the parent, which
+watches its workers, turns it into one :class:`ConfigError`."""
+
+WATCH_S = 0.2
+"""s: how often the calling process checks that its worker processes are alive."""
+
+
+def _importing_main_in_child() -> bool:
+    """Whether this process is a ``spawn`` child still importing its parent's main script
+    as ``__mp_main__``: a :func:`run_sweep` reached then is the script's unguarded call,
+    run again. The flag is the one :mod:`multiprocessing` itself checks to refuse starting
+    processes in that state; were it gone, that refusal (a traceback in the child) and
+    :func:`_check_workers` in the parent would still end the sweep at once."""
+    import multiprocessing
+
+    return bool(getattr(multiprocessing.current_process(), "_inheriting", False))
+
+
+def _main_script() -> str:
+    main = sys.modules.get("__main__")
+    return str(getattr(main, "__file__", None) or "run_sweep")
+
+
+def _check_workers(workers: Sequence[Any]) -> None:
+    """Raise if one of the pool's first worker processes has ended: a pool worker does not
+    end while there is work, and :class:`multiprocessing.pool.Pool` would replace it and
+    wait for ever for the chunk it held (or, for a worker that could not start, start one
+    after another)."""
+    for p in workers:
+        code = p.exitcode
+        if code is None:
+            continue
+        if code == REIMPORT_EXIT:
+            raise ConfigError(
+                _main_script(), "",
+                "run_sweep with workers > 1 starts worker processes that import this script "
+                "again, and this script calls run_sweep when imported: put the call under "
+                '`if __name__ == "__main__":` (docs/sweeps.md), or pass workers=1',
+            )  # fmt: skip
+        how = f"killed by signal {-code}" if code < 0 else f"exit status {code}"
+        raise SimulationError(
+            f"a sweep worker process ended ({how}; out of memory?) with a chunk of runs in "
+            "hand; the finished parts are kept: the same command runs the rest"
+        )
+
 
 def _run_local(spec: SweepSpec, work: list[list[int]], workers: int, done: Done) -> None:
-    """Run the chunks in this process (1 worker) or in a pool of ``workers`` processes."""
+    """Run the chunks in this process (1 worker) or in a pool of ``workers`` processes,
+    checking every :data:`WATCH_S` that none of them has died."""
     if workers == 1:
         import numba
 
@@ -877,17 +925,32 @@ def _run_local(spec: SweepSpec, work: list[list[int]], workers: int, done: Done)
     # spawn, not fork: a forked child of a process whose OpenMP/TBB threads are running can hang.
     # A Pool, not a ProcessPoolExecutor: terminate() ends the workers at once on Ctrl-C.
     ctx = multiprocessing.get_context("spawn")
+    before = set(multiprocessing.active_children())
     pool = ctx.Pool(processes=workers, initializer=_init_worker)
     try:
+        started = [p for p in multiprocessing.active_children() if p not in before]
         tasks = pool.imap_unordered(_chunk_task, [(spec, runs) for runs in work])
-        for runs, table in tasks:
-            done(runs, table)
+        for _ in work:
+            while (got := _next_result(tasks)) is None:
+                _check_workers(started)
+            done(*got)
         pool.close()
     except BaseException:
         pool.terminate()  # SIGTERM: a worker inside a compiled kernel ends too
         raise
     finally:
         pool.join()
+
+
+def _next_result(tasks: Any) -> tuple[list[int], Any] | None:
+    """The next finished chunk of ``tasks`` (a pool's ``imap_unordered``), or None if none
+    finished within :data:`WATCH_S`."""
+    import multiprocessing
+
+    try:
+        return tasks.next(timeout=WATCH_S)
+    except multiprocessing.TimeoutError:
+        return None
 
 
 def _chunk_task(job: tuple[SweepSpec, list[int]]) -> tuple[list[int], Any]:
@@ -963,6 +1026,8 @@ def run_sweep(
     Returns a :class:`pyarrow.Table`, one row per (run, controller), sorted;
     also written to ``out_dir/results.parquet``.
     """
+    if _importing_main_in_child():  # the unguarded call of a script, in a starting worker
+        raise SystemExit(REIMPORT_EXIT)  # quietly: the parent reports it (_check_workers)
     n_runs = spec.runs if runs is None else runs
     if isinstance(n_runs, bool) or not isinstance(n_runs, int) or n_runs < 1:
         raise ConfigError("--runs", "", f"must be a whole number >= 1, got {n_runs!r}")
