@@ -541,3 +541,34 @@ def test_a_worker_that_dies_ends_the_sweep(tmp_path):
         "the rest"
     ]
     assert list(out.glob("part-*.parquet")) and not (out / "results.parquet").exists()
+
+
+def _bytes(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()}
+
+
+def test_only_its_own_files_are_deleted(tiny, tmp_path):
+    """A file that merely looks like a part file (or like a temporary one) is not the
+    sweep's: it does not block the folder, and neither a resume nor --fresh touches it."""
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "part-deadbeef-000000-000001.parquet").write_bytes(b"not ftcarm's \x00\x01")
+    (out / "part-0123456789abcdef-000000-000001.parquet").write_bytes(b"nor this")
+    pq.write_table(pa.table({"run": [0], "controller": ["smc"]}),  # Parquet, not ftcarm's
+                   out / "part-fedcba9876543210-000000-000000.parquet")  # fmt: skip
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    (out / f".notes.txt.tmp-{dead.pid}").write_text("mine")  # a dead pid, a foreign name
+    foreign = _bytes(out)
+    spec = load_sweep(tiny).replace(runs=2)
+    run_sweep(spec, out, workers=1, progress=False, summary=False)
+    ours = {p.name for p in out.glob(f"part-{spec.hash}-*")}
+    assert ours and (out / "manifest.json").exists()
+    run_sweep(spec, out, workers=1, progress=False, summary=False)  # a resume: all done
+    assert {k: v for k, v in _bytes(out).items() if k in foreign} == foreign
+    # --fresh (here for an edited spec) removes the parts a sweep wrote, and nothing else
+    edited = spec.replace(seed=8)
+    run_sweep(edited, out, workers=1, progress=False, summary=False, fresh=True)
+    after = _bytes(out)
+    assert {k: v for k, v in after.items() if k in foreign} == foreign
+    assert not ours & set(after) and list(out.glob(f"part-{edited.hash}-*"))

@@ -57,6 +57,8 @@ FORMAT = 2  # of the spec hash and the part files; bump when either changes mean
 MANIFEST = "manifest.json"
 RESULTS = "results.parquet"
 PART_PREFIX = "part-"
+PART_NAME = re.compile(r"part-(?P<hash>[0-9a-f]{16})-\d{6}-\d{6}\.parquet")
+"""A part file's name: ``part-<spec hash>-<first run>-<last run>.parquet``."""
 SPEC_FILES = ("sweep.toml", "scenario.toml", "arm.toml")  # the resolved spec, re-runnable
 REPORT = "report.html"  # `ftcarm report` / `--report` (ftcarm.webreport), when asked for
 _TMP_MARK = ".tmp-"
@@ -670,11 +672,15 @@ class Store:
         return f"{PART_PREFIX}{self.hash}-{min(runs):06d}-{max(runs):06d}.parquet"
 
     def parts(self) -> list[Path]:
-        return sorted(self.dir.glob(f"{PART_PREFIX}{self.hash}-*.parquet"))
+        """The part files of this spec hash, by name."""
+        return sorted(p for p in self.dir.glob(f"{PART_PREFIX}{self.hash}-*.parquet")
+                      if PART_NAME.fullmatch(p.name))  # fmt: skip
 
-    def foreign_parts(self) -> list[Path]:
-        ours = set(self.parts())
-        return [p for p in self.dir.glob(f"{PART_PREFIX}*.parquet") if p not in ours]
+    def other_parts(self) -> list[Path]:
+        """Part files that a sweep of another spec hash wrote here (:func:`written_part`)."""
+        ours = f"{PART_PREFIX}{self.hash}-"
+        return [p for p in sorted(self.dir.glob(f"{PART_PREFIX}*.parquet"))
+                if not p.name.startswith(ours) and written_part(p)]  # fmt: skip
 
     def write_part(self, table: Any, runs: Sequence[int]) -> Path:
         path = self.dir / self.part_name(runs)
@@ -734,14 +740,9 @@ class Store:
                 old = json.loads(path.read_text(encoding="utf-8")).get("spec_hash")
             except (OSError, ValueError, AttributeError):
                 old = "<unreadable>"
-        stale = (old is not None and old != self.hash) or bool(self.foreign_parts())
+        stale = (old is not None and old != self.hash) or bool(self.other_parts())
         if stale and not fresh:
-            raise ConfigError(
-                self.spec.source, "",
-                f"{self.dir} holds results of a different spec (hash {old or 'in part names'}, "
-                f"this spec {self.hash}); pass --fresh (fresh=True) to discard them, "
-                "or choose another --out",
-            )  # fmt: skip
+            raise ConfigError(self.spec.source, "", self._stale_message(old))
         if fresh:
             self.clear()
         self._clean_temporaries()
@@ -753,13 +754,25 @@ class Store:
             }  # fmt: skip
             _atomic_text(json.dumps(manifest, indent=2) + "\n", path)
 
+    def _stale_message(self, old: str | None) -> str:
+        """Why this folder's results are not this spec's: another spec, or an older ftcarm
+        whose files mean something else (:data:`FORMAT`)."""
+        fix = "pass --fresh (fresh=True) to discard them, or choose another --out"
+        manifest = outdir.read_manifest(self.dir) or {}
+        identity = manifest.get("identity")
+        found = identity.get("format") if isinstance(identity, dict) else None
+        if isinstance(found, int) and found != FORMAT:
+            return (f"{self.dir} holds sweep results of an older ftcarm (results format "
+                    f"{found}; this one writes format {FORMAT}, with other column names, "
+                    f"docs/sweeps.md); {fix}")  # fmt: skip
+        return (f"{self.dir} holds results of a different spec (hash {old or 'in part names'}, "
+                f"this spec {self.hash}); {fix}")  # fmt: skip
+
     def outputs(self) -> list[str]:
-        """Names a sweep writes here (the part files found here, since theirs vary)."""
+        """Names a sweep writes here (this spec's part files found here, since theirs vary)."""
         from .sweep_report import OUTPUTS
 
-        parts = (
-            [p.name for p in self.dir.glob(f"{PART_PREFIX}*.parquet")] if self.dir.is_dir() else []
-        )
+        parts = [p.name for p in self.parts()] if self.dir.is_dir() else []
         return [RESULTS, *OUTPUTS, REPORT, *SPEC_FILES, *parts]
 
     def owned(self) -> list[str]:
@@ -768,20 +781,52 @@ class Store:
         return self.outputs() if ours else []
 
     def clear(self) -> None:
-        """Remove what a sweep writes here (parts of any hash, results, summary, figures)."""
+        """Remove what sweeps wrote here: the part files of any spec hash that a sweep wrote
+        (:func:`written_part`: a file that merely has such a name stays), results, summary,
+        figures, report, resolved spec, manifest (:meth:`open` has checked that the folder
+        is a sweep's, or that none of these names is someone else's)."""
         from .sweep_report import OUTPUTS
 
-        for p in self.dir.glob(f"{PART_PREFIX}*.parquet"):
-            p.unlink()
+        for p in sorted(self.dir.glob(f"{PART_PREFIX}*.parquet")):
+            if written_part(p):
+                p.unlink()
         for name in (MANIFEST, RESULTS, *OUTPUTS, REPORT, *SPEC_FILES):
             (self.dir / name).unlink(missing_ok=True)
 
     def _clean_temporaries(self) -> None:
-        """Remove temporary files left by a killed process (whose pid is no longer alive)."""
+        """Remove temporary files of this folder's outputs (:func:`_tmp_path`, and
+        summary.md's and the figures' in :mod:`ftcarm.sweep_report`) left by a killed process
+        (whose pid is no longer alive); nothing else."""
+        from .sweep_report import OUTPUTS
+
+        names = {MANIFEST, RESULTS, *OUTPUTS, REPORT, *SPEC_FILES}
         for p in self.dir.glob(f".*{_TMP_MARK}*"):
-            pid = p.name.rsplit(_TMP_MARK, 1)[-1].split(".")[0]
-            if pid.isdigit() and not outdir.alive(int(pid)):
+            m = _TMP_NAME.fullmatch(p.name)
+            if m is None or not (m["name"] in names or PART_NAME.fullmatch(m["name"])):
+                continue
+            if not outdir.alive(int(m["pid"])):
                 p.unlink(missing_ok=True)
+
+
+def written_part(path: Path) -> bool:
+    """Whether ``path`` is a part file that a sweep wrote: its name is :data:`PART_NAME`'s
+    and its Parquet schema records the same spec hash (``ftcarm.spec_hash``, which
+    :func:`schema` writes). A file that only looks like one, or that cannot be read, is not."""
+    import pyarrow.parquet as pq
+
+    m = PART_NAME.fullmatch(path.name)
+    if m is None:
+        return False
+    try:
+        meta = pq.read_schema(path).metadata or {}
+    except Exception:  # not Parquet, unreadable: not one we can tell is ours
+        return False
+    return meta.get(b"ftcarm.spec_hash") == m["hash"].encode()
+
+
+_TMP_NAME = re.compile(r"\.(?P<name>.+)\.tmp-(?P<pid>\d+)(?:\.\d+|\.png)?")
+"""A temporary file of an output ``name``, by process ``pid`` (:func:`_tmp_path`;
+:func:`ftcarm.sweep_report.write_summary`'s ``.{name}.tmp-{pid}.png`` and ``…tmp-{pid}``)."""
 
 
 def _tmp_path(path: Path) -> Path:
