@@ -88,6 +88,37 @@ def test_a_diagnosis_sweep(tmp_path):
     assert faulty and np.mean([r["momentum_threshold_detected"] for r in faulty]) >= 0.5
     text = (tmp_path / "out" / "summary.md").read_text()
     assert "## Diagnosis" in text and "Confusion matrix, smc_rbf, momentum residual" in text
+    _check_before_and_after_the_fault(spec, rows, text)
+
+
+def _check_before_and_after_the_fault(spec, rows, text):
+    """A drawn run has one fault at most: two phases, before and after it, whatever the
+    number of templates; a fault-free run's phase 1 is the whole run and it has no phase 2."""
+    from ftcarm.simulator import simulate
+
+    assert spec.n_phases == 2
+    assert "rmse_deg_phase2_j4" in rows[0] and "rmse_deg_phase3_j1" not in rows[0]
+    j = range(1, 5)
+    for r in rows:
+        assert r["phase1_t0"] == 0.0
+        if r["fault_kind"] == "none":
+            assert r["phase2_t0"] == 2.0
+            assert [r[f"rmse_deg_phase1_j{k}"] for k in j] == [r[f"rmse_deg_j{k}"] for k in j]
+            assert all(np.isnan(r[f"{c}_j{k}"]) for c in ("rmse_deg_phase2",
+                       "peak_error_deg_fault1", "recovery_s_fault1") for k in j)  # fmt: skip
+        else:
+            assert r["phase2_t0"] == r["fault_onset"]
+            assert all(r[f"peak_error_deg_fault1_j{k}"] > 0 for k in j)
+    r = next(r for r in rows if r["fault_kind"] != "none")
+    res = simulate(run_scenario(spec, r["run"]), "smc_rbf")
+    onset = r["fault_onset"]
+    assert [r[f"rmse_deg_phase1_j{k}"] for k in j] == res.rmse(t1=onset).tolist()
+    assert [r[f"rmse_deg_phase2_j{k}"] for k in j] == res.rmse(t0=onset).tolist()  # to T, incl.
+    n_faulty = len({r["run"] for r in rows if r["fault_kind"] != "none"})
+    assert (f"phase1 = [0, onset) before the fault, phase2 = [onset, T] after the fault in "
+            f"{n_faulty} of 8 runs (a fault-free run has phase1 = [0, T] and no phase2)"
+            ) in text  # fmt: skip
+    assert "phase3" not in text
 
 
 @pytest.mark.parametrize(

@@ -3,6 +3,7 @@ diverging runs as rows, bad specs as one-line errors (docs/sweeps.md)."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -132,7 +133,7 @@ def test_builtin_paper_robustness_spec():
     ]
     names = [n for n, _ in columns(spec)]
     assert names[:2] == ["run", "controller"] and names[-1] == "message"
-    assert "rmse_deg_4" in names and "rmse_deg_phase3_j4" in names
+    assert "rmse_deg_j4" in names and "rmse_deg_phase3_j4" in names
 
 
 def test_runs_depend_only_on_seed_and_index(tiny, tmp_path):
@@ -183,7 +184,7 @@ def test_outputs_and_summary(reference, tiny):
     res = simulate(sc, "smc_rbf")
     row = table.filter(pa.compute.equal(table["run"], 3)).to_pylist()[1]
     assert row["controller"] == "smc_rbf"
-    assert [row[f"rmse_deg_{j}"] for j in range(1, 5)] == res.rmse().tolist()
+    assert [row[f"rmse_deg_j{j}"] for j in range(1, 5)] == res.rmse().tolist()
     t_f, t_e = row["friction_onset"], row["efficiency_onset"]
     assert [row[f"rmse_deg_phase2_j{j}"] for j in range(1, 5)] == res.rmse(t0=t_f, t1=t_e).tolist()
     assert [row[f"rmse_deg_phase3_j{j}"] for j in range(1, 5)] == res.rmse(t0=t_e).tolist()
@@ -331,10 +332,10 @@ def test_diverging_run_is_a_row_with_its_status(tmp_path):
     assert [r["status"] for r in rows] == ["ok", "ok", "diverged", "diverged"]
     for r in rows[2:]:
         assert r["k_scale"] == 5.0 and "diverged at t =" in r["message"]
-        assert all(math.isnan(r[f"rmse_deg_{j}"]) for j in range(1, 5))
+        assert all(math.isnan(r[f"rmse_deg_j{j}"]) for j in range(1, 5))
         assert math.isnan(r["rmse_deg_phase1_j1"])
     for r in rows[:2]:
-        assert all(np.isfinite(r[f"rmse_deg_{j}"]) for j in range(1, 5))
+        assert all(np.isfinite(r[f"rmse_deg_j{j}"]) for j in range(1, 5))
     summary = (tmp_path / "out" / "summary.md").read_text()
     assert "| SMC | 1 | 1 | 0 | 0 |" in summary
 
@@ -462,7 +463,7 @@ def test_any_registered_controller_joins_a_sweep(tmp_path):
     assert table["controller"].to_pylist() == ["smc", "pd_g"]
     assert set(table["status"].to_pylist()) == {"ok"}
     # the chattering index separates them: SMC switches, PD + G does not
-    tv = dict(zip(table["controller"].to_pylist(), table["tv_rate_1"].to_pylist(), strict=True))
+    tv = dict(zip(table["controller"].to_pylist(), table["tv_rate_j1"].to_pylist(), strict=True))
     assert tv["smc"] > 100 * tv["pd_g"]
 
 
@@ -572,3 +573,48 @@ def test_only_its_own_files_are_deleted(tiny, tmp_path):
     after = _bytes(out)
     assert {k: v for k, v in after.items() if k in foreign} == foreign
     assert not ours & set(after) and list(out.glob(f"part-{edited.hash}-*"))
+
+
+def test_results_of_an_older_format_are_one_clear_line(tiny, tmp_path):
+    """A folder written by an ftcarm with other column names (results format 2) is not
+    resumed into: one line says so, and nothing is written."""
+    out = tmp_path / "out"
+    out.mkdir()
+    old = {"sweep": "tiny", "spec_hash": "0123456789abcdef", "identity": {"format": 2}}
+    (out / "manifest.json").write_text(json.dumps(old))
+    before = _bytes(out)
+    with pytest.raises(ConfigError) as info:
+        run_sweep(load_sweep(tiny), out, workers=1, progress=False)
+    msg = str(info.value)
+    assert "\n" not in msg and "older ftcarm (results format 2; this one writes format 3" in msg
+    assert "--fresh" in msg and _bytes(out) == before
+
+
+def test_every_per_joint_column_ends_in_its_joint_number(tiny):
+    """One convention (docs/sweeps.md, Numbering): per-joint columns end in _j<k>, phases
+    and faults are phase<p>, fault<p>, all counted from 1."""
+    spec = load_sweep(tiny)
+    names = [n for n, _ in columns(spec)]
+    numbered = [n for n in names if re.search(r"\d$", n) and not re.fullmatch(r"phase\d_t0", n)]
+    assert numbered and all(re.search(r"_j[1-4]$", n) for n in numbered), numbered
+    stems = ("rmse_deg", "max_error_deg", "tau_rms", "tv_rate", "saturated", "rmse_deg_phase1",
+             "rmse_deg_phase3", "peak_error_deg_fault2", "recovery_s_fault1")  # fmt: skip
+    for stem in stems:
+        found = [n for n in names if n.startswith(f"{stem}_j")]
+        assert found == [f"{stem}_j{j}" for j in range(1, 5)], stem
+    assert "rmse_deg_phase4_j1" not in names and "peak_error_deg_fault3_j1" not in names
+
+
+def test_a_phase_that_ends_at_the_end_keeps_the_last_sample(tiny):
+    """An onset at T (or after it) gives an empty phase, not a one-sample phase that takes
+    the final sample from the phase before it."""
+    from ftcarm.metrics import Phase
+    from ftcarm.sweep import windows
+
+    sc = run_scenario(load_sweep(tiny), 0)
+    fric, eff = sc.faults
+    at_end = sc.replace(faults=(fric, dataclasses.replace(eff, onset=2.0)))
+    edges = phase_edges(at_end)
+    assert edges == [0.0, fric.onset, 2.0, 2.0]
+    assert windows(edges) == [Phase(0.0, fric.onset), Phase(fric.onset, 2.0, closed=True), None]
+    assert windows([0.0, 1.0]) == [Phase(0.0, 1.0, closed=True)]

@@ -28,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import hashlib
+import itertools
 import json
 import math
 import os
@@ -53,7 +54,8 @@ from .reference import joint_reference
 from .scenario import Scenario, check_name, load_scenario
 from .simulator import SimResult, sample_count, simulate_batch
 
-FORMAT = 2  # of the spec hash and the part files; bump when either changes meaning
+FORMAT = 3  # of the spec hash and the part files; bump when either changes meaning
+# (3: per-joint columns end in _j<k>, rmse_deg_j1 for rmse_deg_1; a [draw]'s two phases)
 MANIFEST = "manifest.json"
 RESULTS = "results.parquet"
 PART_PREFIX = "part-"
@@ -152,19 +154,16 @@ class SweepSpec:
         return self.base.arm.n
 
     @property
+    def one_fault(self) -> bool:
+        """Whether each run's phases are "before" and "after" its one fault (a ``[draw]``,
+        whose runs have one acting fault at most, unless the base scenario fixes its
+        ``[metrics] phases``): :func:`phase_edges`."""
+        return self.draw is not None and self.base.phase_bounds is None
+
+    @property
     def n_phases(self) -> int:
-        return len(phase_edges(self._with_templates())) - 1
-
-    def _with_templates(self) -> Scenario:
-        """The base scenario with a ``[draw]``'s templates (idle): the fault kinds every run
-        has."""
-        if self.draw is None:
-            return self.base
-        from .fault_draw import Drawn, faults_of
-
-        idle = faults_of(self.draw, Drawn(-1, 0, math.nan, math.nan),
-                         self.base.simulation.duration)  # fmt: skip
-        return self.base.replace(faults=idle)
+        """Metric phases in every run (:func:`phase_edges`): columns ``phase1`` .. ``phaseP``."""
+        return 2 if self.one_fault else len(phase_edges(self.base)) - 1
 
     @functools.cached_property
     def hash(self) -> str:
@@ -452,25 +451,39 @@ def run_scenario(spec: SweepSpec, index: int, params: dict[str, float] | None = 
     return sc.replace(name=f"{spec.name}#{index}")
 
 
-def phase_edges(sc: Scenario) -> list[float]:
-    """Edges of the metric phases ``[0, t1), [t1, t2), ..., [t_last, T]``.
+def phase_edges(sc: Scenario, one_fault: bool = False) -> list[float]:
+    """Edges of the metric phases ``[0, t1), [t1, t2), ..., [t_last, T]`` (:func:`windows`).
 
     Like :meth:`Scenario.phases` but with a fixed count, so that every run has
     the same columns: one inner edge per fault kind present (in registry order), at its
     first instance's onset clipped to ``[0, T]``, in time order. Where the
     onsets are distinct and inside ``(0, T)`` the phases are exactly
     ``sc.phases()``; otherwise a window can be empty (its RMSE is NaN).
+    ``one_fault`` (:attr:`SweepSpec.one_fault`, a ``[draw]``'s runs): one inner edge, at
+    the onset of the run's acting fault (T in a fault-free run: its templates all start
+    after the end), so phase 1 is before the fault and phase 2 after it.
     Fixed ``[metrics] phases`` in the base scenario are used as they are.
     """
     T = sc.simulation.duration
     if sc.phase_bounds is not None:
         return [0.0, *(b for b in sc.phase_bounds if 0.0 < b < T), T]
+    if one_fault:
+        return [0.0, min(max(min((f.onset for f in sc.faults), default=T), 0.0), T), T]
     inner = []
     for kind in kinds_present(sc.faults):
         onsets = [f.onset for f in sc.faults if f.kind == kind]
         if onsets:
             inner.append(min(max(onsets[0], 0.0), T))
     return [0.0, *sorted(inner), T]
+
+
+def windows(edges: Sequence[float]) -> list[Phase | None]:
+    """The phases between ``edges`` (:func:`phase_edges`, ending at T): ``[e_p, e_p+1)``, the
+    one that ends at T with its last sample, ``[e_p, T]``; None for an empty one
+    (``e_p = e_p+1``: onsets that coincide, an onset at 0 or at T, a fault that does not
+    act in the run)."""
+    T = edges[-1]
+    return [Phase(a, b, closed=b >= T) if b > a else None for a, b in itertools.pairwise(edges)]
 
 
 def status_of(result: SimResult) -> str:
@@ -493,10 +506,10 @@ def columns(spec: SweepSpec) -> list[tuple[str, str]]:
     if spec.draw is not None:
         cols += draw_columns()
     cols += [("status", "string")]
-    cols += [(f"rmse_deg_{j + 1}", "float64") for j in range(n)]
+    cols += [(f"rmse_deg_j{j + 1}", "float64") for j in range(n)]
     cols += [(f"rmse_deg_phase{p + 1}_j{j + 1}", "float64") for p in range(P) for j in range(n)]
     cols += [(f"phase{p + 1}_t0", "float64") for p in range(P)]
-    cols += [(f"{key}_{j + 1}", "float64") for key in SWEEP_METRICS for j in range(n)]
+    cols += [(f"{key}_j{j + 1}", "float64") for key in SWEEP_METRICS for j in range(n)]
     cols += [(f"{key}_fault{p + 1}_j{j + 1}", "float64") for key in ("peak_error_deg", "recovery_s")
              for p in range(P - 1) for j in range(n)]  # fmt: skip
     if spec.draw is not None and spec.draw.diagnose:
@@ -538,9 +551,9 @@ def run_chunk(spec: SweepSpec, runs: Sequence[int], threads: int | None = 1) -> 
     if spec.draw is not None:
         from .fault_draw import diagnosis_row, draw, true_kind
     for k, (index, sc) in enumerate(zip(runs, scenarios, strict=True)):
-        edges = phase_edges(sc)
+        edges = phase_edges(sc, spec.one_fault)
         drawn = None if spec.draw is None else draw(spec.draw, spec.seed, index, n)
-        phases = [Phase(edges[i], edges[i + 1], closed=i == P - 1) for i in range(P)]
+        phases = windows(edges)
         for c in spec.controllers:
             res = results[c][k]
             rows["run"].append(index)
@@ -556,12 +569,12 @@ def run_chunk(spec: SweepSpec, runs: Sequence[int], threads: int | None = 1) -> 
             rows["status"].append(status)
             overall, per_phase = _rmse(res, phases, ok=status == "ok", n=n)
             for j in range(n):
-                rows[f"rmse_deg_{j + 1}"].append(overall[j])
+                rows[f"rmse_deg_j{j + 1}"].append(overall[j])
                 for p in range(P):
                     rows[f"rmse_deg_phase{p + 1}_j{j + 1}"].append(per_phase[p][j])
             for p in range(P):
                 rows[f"phase{p + 1}_t0"].append(edges[p])
-            for key, values in _run_metrics(res, edges, ok=status == "ok", n=n).items():
+            for key, values in _run_metrics(res, phases, ok=status == "ok", n=n).items():
                 for j in range(n):
                     rows[f"{key}{j + 1}"].append(values[j])
             if spec.draw is not None and spec.draw.diagnose:
@@ -574,24 +587,22 @@ def run_chunk(spec: SweepSpec, runs: Sequence[int], threads: int | None = 1) -> 
     return pa.table(rows, schema=schema(spec))
 
 
-def _run_metrics(res: SimResult, edges: list[float], ok: bool, n: int) -> dict[str, Any]:
-    """A run's :data:`SWEEP_METRICS` and, after each inner phase edge (a fault kind's
-    onset), its peak error and recovery time, by column prefix (the joint number follows);
-    NaN for a failed run or an empty window, and for a recovery that did not happen."""
-    P = len(edges) - 1
+def _run_metrics(res: SimResult, phases: list[Phase | None], ok: bool, n: int) -> dict[str, Any]:
+    """A run's :data:`SWEEP_METRICS` and, in each phase after the first (from a fault kind's
+    onset to the next one's), its peak error and recovery time, by column prefix (the joint
+    number follows); NaN for a failed run or an empty window, and for a recovery that did
+    not happen."""
     after_keys = ("peak_error_deg", "recovery_s")
-    stems = [f"{k}_" for k in SWEEP_METRICS]
-    stems += [f"{k}_fault{p + 1}_j" for k in after_keys for p in range(P - 1)]
+    stems = [f"{k}_j" for k in SWEEP_METRICS]
+    stems += [f"{k}_fault{p + 1}_j" for k in after_keys for p in range(len(phases) - 1)]
     if not ok:
         return {s: [np.nan] * n for s in stems}
     lim = res.torque_limit
     w = window_metrics(res.t, res.error, res.tau, np.full(n, np.inf) if lim is None else lim)
-    out: dict[str, Any] = {f"{k}_": w[k] for k in SWEEP_METRICS}
-    inner = edges[1:-1]
-    for p, t0 in enumerate(inner):
-        t1 = inner[p + 1] if p + 1 < len(inner) else np.inf
-        m = Phase(t0, t1, closed=not np.isfinite(t1)).mask(res.t)
-        if not m.any() or (p + 1 < len(inner) and not t1 > t0):
+    out: dict[str, Any] = {f"{k}_j": w[k] for k in SWEEP_METRICS}
+    for p, ph in enumerate(phases[1:]):
+        m = None if ph is None else ph.mask(res.t)
+        if m is None or not m.any():
             out[f"peak_error_deg_fault{p + 1}_j"] = out[f"recovery_s_fault{p + 1}_j"] = [np.nan] * n
             continue
         (after,) = after_onsets(res.t[m], res.error[m], [float(res.t[m][0])])
@@ -601,15 +612,15 @@ def _run_metrics(res: SimResult, edges: list[float], ok: bool, n: int) -> dict[s
     return out
 
 
-def _rmse(res: SimResult, phases: list[Phase], ok: bool, n: int) -> tuple[Any, list[Any]]:
+def _rmse(res: SimResult, phases: list[Phase | None], ok: bool, n: int) -> tuple[Any, list[Any]]:
     nan = np.full(n, np.nan)
     if not ok:
         return nan, [nan] * len(phases)
     per_phase = []
     for ph in phases:
-        if ph.mask(res.t).any():
+        if ph is not None and ph.mask(res.t).any():
             per_phase.append(res.rmse(t0=ph.t0, t1=None if ph.closed else ph.t1))
-        else:  # an empty window: onsets that coincide or lie outside [0, T]
+        else:  # an empty window (:func:`windows`), or one between two samples
             per_phase.append(nan)
     return res.rmse(), per_phase
 
@@ -1190,4 +1201,5 @@ __all__ = [
     "run_parameters",
     "run_scenario",
     "run_sweep",
+    "windows",
 ]

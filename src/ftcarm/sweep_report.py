@@ -148,11 +148,14 @@ def quantile_rows(spec: SweepSpec, table: Any, column: str, label: list[str]) ->
 
 
 def phase_labels(spec: SweepSpec) -> list[str]:
-    """What each phase column means, for the base scenario's faults."""
+    """What each phase column means, for the base scenario's faults (a ``[draw]``'s: before
+    and after each run's one fault)."""
     P = spec.n_phases
     if spec.base.phase_bounds is not None:
         edges = [f"{e:g} s" for e in (0.0, *spec.base.phase_bounds, spec.base.simulation.duration)]
         return [f"[{edges[p]}, {edges[p + 1]}{']' if p == P - 1 else ')'}" for p in range(P)]
+    if spec.one_fault:
+        return ["[0, onset) before the fault", "[onset, T] after the fault"]
     if P == 1:
         return ["[0, T]"]
     ordinal = {1: "1st", 2: "2nd", 3: "3rd"}
@@ -168,11 +171,50 @@ METRIC_TABLE = (
 """The whole-run metrics of summary.md's per-controller table (docs/metrics.md)."""
 
 
+def phase_runs(spec: SweepSpec, table: Any, p: int) -> int:
+    """How many runs have phase ``p`` (0-based): a window of some length between its
+    start (column ``phase{p+1}_t0``) and the next phase's (or T)."""
+    t0 = table[f"phase{p + 1}_t0"].to_numpy()
+    if p + 1 < spec.n_phases:
+        t1 = table[f"phase{p + 2}_t0"].to_numpy()
+    else:
+        t1 = np.full(len(t0), spec.base.simulation.duration)
+    return len(set(table["run"].to_numpy()[t1 > t0].tolist()))
+
+
+def phases_present(spec: SweepSpec, table: Any) -> list[int]:
+    """The phases (0-based) that some run has (:func:`phase_runs`). The others (a phase
+    that is empty in every run, such as phase 2 of a ``[draw]`` whose runs are all
+    fault-free) are left out of summary.md's tables and the box plots."""
+    return [p for p in range(spec.n_phases) if phase_runs(spec, table, p)]
+
+
+def phases_line(spec: SweepSpec, table: Any) -> str:
+    """summary.md's line on the phases: what each means, and in how many runs it exists."""
+    runs = len(set(table["run"].to_pylist()))
+    parts = []
+    for p, lab in enumerate(phase_labels(spec)):
+        have = phase_runs(spec, table, p)
+        where = "" if have == runs else f" in {have} of {runs} runs"
+        parts.append(f"phase{p + 1} = {lab}{where}")
+    if spec.base.phase_bounds is not None:
+        at, note = "fixed by the base scenario's [metrics] phases", ""
+    elif spec.one_fault:
+        at = "at the onset of each run's drawn fault"
+        note = " (a fault-free run has phase1 = [0, T] and no phase2)"
+    else:
+        at, note = "at the onsets of each run's own faults, in time order", ""
+    missing = [f"phase{p + 1}" for p in range(spec.n_phases) if not phase_runs(spec, table, p)]
+    if missing:
+        note += "; " + ", ".join(missing) + " in no run: left out below"
+    return f"- phases, {at}: " + ", ".join(parts) + note
+
+
 def joint_mean(table: Any, controller: str, key: str, n: int) -> np.ndarray:
     """Per finished run (status ok) of ``controller``, the mean over the joints of metric
-    ``key`` (columns ``key_1 .. key_n``; ``rmse_deg_j``)."""
+    ``key`` (columns ``key_j1 .. key_jn``)."""
     _, status = by_run(table, controller, "status")
-    cols = [by_run(table, controller, f"{key}_{j + 1}")[1].astype(float) for j in range(n)]
+    cols = [by_run(table, controller, f"{key}_j{j + 1}")[1].astype(float) for j in range(n)]
     v = np.mean(cols, axis=0)[status == "ok"]
     return v[np.isfinite(v)]
 
@@ -182,7 +224,7 @@ def metrics_section(spec: SweepSpec, table: Any) -> list[str]:
     finished runs of the joints' mean, with the 5-95 % range."""
     n = spec.n_joints
     have = set(table.column_names)
-    keys = [(k, h) for k, h in METRIC_TABLE if f"{k}_1" in have]
+    keys = [(k, h) for k, h in METRIC_TABLE if f"{k}_j1" in have]
     rows = []
     for c in spec.controllers:
         cells = [display(c)]
@@ -214,9 +256,7 @@ def summary_markdown(spec: SweepSpec, table: Any, out_dir: Path | None = None) -
         f"Ts = {base.simulation.sample_time:g} s",
         f"- runs: {done}; controllers: " + ", ".join(display(c) for c in spec.controllers),
         f"- parameters: {params}",
-        "- phases: "
-        + ", ".join(f"phase{p + 1} = {lab}" for p, lab in enumerate(phase_labels(spec)))
-        + " (the onsets of each run's own faults, in time order)",
+        phases_line(spec, table),
         "",
         "## Status",
         "",
@@ -233,14 +273,15 @@ def summary_markdown(spec: SweepSpec, table: Any, out_dir: Path | None = None) -
     out += ["Quantiles over the runs that finished (status ok).", ""]
     rows = []
     for j in range(n):
-        rows += quantile_rows(spec, table, f"rmse_deg_{j + 1}", [f"J{j + 1}"])
+        rows += quantile_rows(spec, table, f"rmse_deg_j{j + 1}", [f"J{j + 1}"])
     out += [markdown_table(["joint", "controller", *qhead], rows), ""]
 
-    if P > 1:
+    present = phases_present(spec, table) if P > 1 else []
+    if present:
         out += ["## RMSE per phase and joint (deg)", ""]
         rows = []
         labels = phase_labels(spec)
-        for p in range(P):
+        for p in present:
             for j in range(n):
                 col = f"rmse_deg_phase{p + 1}_j{j + 1}"
                 rows += quantile_rows(spec, table, col, [f"phase{p + 1} {labels[p]}", f"J{j + 1}"])
@@ -257,12 +298,11 @@ def summary_markdown(spec: SweepSpec, table: Any, out_dir: Path | None = None) -
             "an infinite RMSE; runs where both failed are left out.",
             "",
         ]
-        windows = [("whole run", [f"rmse_deg_{j + 1}" for j in range(n)])]
-        if P > 1:
-            windows += [
-                (f"phase{p + 1}", [f"rmse_deg_phase{p + 1}_j{j + 1}" for j in range(n)])
-                for p in range(P)
-            ]
+        windows = [("whole run", [f"rmse_deg_j{j + 1}" for j in range(n)])]
+        windows += [
+            (f"phase{p + 1}", [f"rmse_deg_phase{p + 1}_j{j + 1}" for j in range(n)])
+            for p in present
+        ]
         rows = []
         for label, cols in windows:
             w = win_rates(table, c, baseline, cols)
@@ -275,7 +315,7 @@ def summary_markdown(spec: SweepSpec, table: Any, out_dir: Path | None = None) -
     out += metrics_section(spec, table)
     out += diagnosis_section(spec, table)
     out += ["## Box plots", "", f"![RMSE per joint]({BOXPLOT})", ""]
-    if P > 1:
+    if present:
         out += [f"![RMSE per phase and joint]({PHASE_BOXPLOT})", ""]
     return "\n".join(out)
 
@@ -290,16 +330,16 @@ def boxplot_figure(spec: SweepSpec, table: Any, phases: bool = False) -> Any:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    n, P = spec.n_joints, spec.n_phases
-    rows = P if phases else 1
-    fig = Figure(figsize=(3.0 * n, 2.9 * rows + 0.6), layout="constrained")
+    n = spec.n_joints
+    shown = phases_present(spec, table) if phases else [0]
+    fig = Figure(figsize=(3.0 * n, 2.9 * len(shown) + 0.6), layout="constrained")
     FigureCanvasAgg(fig)
-    axes = fig.subplots(rows, n, squeeze=False)
+    axes = fig.subplots(len(shown), n, squeeze=False)
     labels = phase_labels(spec)
-    for p in range(rows):
+    for row, p in enumerate(shown):
         for j in range(n):
-            ax = axes[p, j]
-            col = f"rmse_deg_phase{p + 1}_j{j + 1}" if phases else f"rmse_deg_{j + 1}"
+            ax = axes[row, j]
+            col = f"rmse_deg_phase{p + 1}_j{j + 1}" if phases else f"rmse_deg_j{j + 1}"
             data = [ok_values(table, c, col) for c in spec.controllers]
             names = [display(c) for c in spec.controllers]
             if not any(d.size for d in data):
@@ -334,7 +374,8 @@ def write_summary(spec: SweepSpec, table: Any, out_dir: Path) -> list[Path]:
     """Write summary.md and the box plots into ``out_dir`` (each file atomically)."""
     out_dir = Path(out_dir)
     written = []
-    figures = [(BOXPLOT, False)] + ([(PHASE_BOXPLOT, True)] if spec.n_phases > 1 else [])
+    with_phases = spec.n_phases > 1 and bool(phases_present(spec, table))
+    figures = [(BOXPLOT, False)] + ([(PHASE_BOXPLOT, True)] if with_phases else [])
     for name, phases in figures:
         path = out_dir / name
         tmp = path.with_name(f".{name}.tmp-{os.getpid()}.png")
@@ -457,7 +498,7 @@ def terminal_summary(spec: SweepSpec, table: Any, out_dir: Path) -> str:
     for c in spec.controllers:
         _, st = by_run(table, c, "status")
         med = [np.median(v) if v.size else np.nan for v in
-               (ok_values(table, c, f"rmse_deg_{j + 1}") for j in range(n))]  # fmt: skip
+               (ok_values(table, c, f"rmse_deg_j{j + 1}") for j in range(n))]  # fmt: skip
         rows.append([display(c), str(int(np.sum(st == "ok"))), str(int(np.sum(st != "ok")))]
                     + [_fmt(m) for m in med])  # fmt: skip
     widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
@@ -465,7 +506,7 @@ def terminal_summary(spec: SweepSpec, table: Any, out_dir: Path) -> str:
         lines.append("  ".join(x.rjust(w) for x, w in zip(r, widths, strict=True)))
     baseline = spec.controllers[0]
     for c in spec.controllers[1:]:
-        w = win_rates(table, c, baseline, [f"rmse_deg_{j + 1}" for j in range(n)])
+        w = win_rates(table, c, baseline, [f"rmse_deg_j{j + 1}" for j in range(n)])
         pairs = enumerate(zip(w["per_column"], w["ci_per_column"], strict=True))
         per = ", ".join(f"J{j + 1} {_pct(x)} {_ci(ci)}" for j, (x, ci) in pairs)
         lines.append(

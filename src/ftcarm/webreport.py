@@ -510,8 +510,12 @@ def sweep_report_html(folder: Path) -> str:
     if "controller" not in cols or "status" not in cols:
         raise ConfigError(folder / RESULTS, "", "is not a sweep's results table")
     params = cols[cols.index("controller") + 1 : cols.index("status")]
-    joints = sorted(int(c.rsplit("_", 1)[1]) for c in cols if c.startswith("rmse_deg_")
-                    and c[len("rmse_deg_"):].isdigit())  # fmt: skip
+    joints = sorted(int(c[len("rmse_deg_j"):]) for c in cols if c.startswith("rmse_deg_j")
+                    and c[len("rmse_deg_j"):].isdigit())  # fmt: skip
+    if not joints and "rmse_deg_1" in cols:  # results format 2 (ftcarm.sweep.FORMAT)
+        raise ConfigError(folder / RESULTS, "", "was written by an older ftcarm (columns "
+                          "rmse_deg_1 ..., now rmse_deg_j1 ...): run the sweep again with "
+                          "--fresh")  # fmt: skip
     ctrl_col = np.asarray(table["controller"].to_pylist(), dtype=object)
     status = np.asarray(table["status"].to_pylist(), dtype=object)
     run = table["run"].to_numpy()
@@ -577,7 +581,7 @@ def _box_figure(controllers: list[str], joints: list[int], values: Any) -> Any:
 
     fig = go.Figure()
     for k, c in enumerate(controllers):
-        xs, ys = _box_data(values, c, [(f"rmse_deg_{j}", f"joint {j}") for j in joints])
+        xs, ys = _box_data(values, c, [(f"rmse_deg_j{j}", f"joint {j}") for j in joints])
         fig.add_box(
             x=xs, y=ys, name=display(c),
             marker_color=color(c, k), boxpoints="outliers", offsetgroup=c,
@@ -630,7 +634,7 @@ def _scatter_figure(
             x = values(p, c)
             for i, j in enumerate(joints):
                 fig.add_scattergl(
-                    x=_f4(x), y=_f4(values(f"rmse_deg_{j}", c)), customdata=run_of[c],
+                    x=_f4(x), y=_f4(values(f"rmse_deg_j{j}", c)), customdata=run_of[c],
                     name=display(c), legendgroup=c, showlegend=r == 0 and i == 0,
                     mode="markers", marker={"color": color(c, k), "size": 5, "opacity": 0.6},
                     hovertemplate="run %{customdata}<br>" + p + " = %{x:.4g}<br>RMSE %{y:.3f}°"
