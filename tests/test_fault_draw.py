@@ -89,6 +89,11 @@ def test_a_diagnosis_sweep(tmp_path):
     text = (tmp_path / "out" / "summary.md").read_text()
     assert "## Diagnosis" in text and "Confusion matrix, smc_rbf, momentum residual" in text
     _check_before_and_after_the_fault(spec, rows, text)
+    # the report plots the draw's numbers against RMSE (fault_kind, a string, it leaves out)
+    from ftcarm.webreport import write_report
+
+    html = write_report(tmp_path / "out").read_text(encoding="utf-8")
+    assert '"title":{"text":"fault_onset"}' in html and "fault_kind" not in html
 
 
 def _check_before_and_after_the_fault(spec, rows, text):

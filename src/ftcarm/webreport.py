@@ -496,6 +496,7 @@ def _arm_figure(sc: Any, logs: dict[str, Any]) -> tuple[Any, list[float]]:
 
 def sweep_report_html(folder: Path) -> str:
     """The report of a sweep's folder: manifest.json, results.parquet, sweep.toml."""
+    import pyarrow as pa
     import pyarrow.parquet as pq
 
     from .sweep import MANIFEST, RESULTS
@@ -509,7 +510,10 @@ def sweep_report_html(folder: Path) -> str:
     cols = table.column_names
     if "controller" not in cols or "status" not in cols:
         raise ConfigError(folder / RESULTS, "", "is not a sweep's results table")
-    params = cols[cols.index("controller") + 1 : cols.index("status")]
+    # the parameters, and a [draw]'s numeric columns (fault_onset, ...; not fault_kind)
+    params = [c for c in cols[cols.index("controller") + 1 : cols.index("status")]
+              if pa.types.is_integer(table.schema.field(c).type)
+              or pa.types.is_floating(table.schema.field(c).type)]  # fmt: skip
     joints = sorted(int(c[len("rmse_deg_j"):]) for c in cols if c.startswith("rmse_deg_j")
                     and c[len("rmse_deg_j"):].isdigit())  # fmt: skip
     if not joints and "rmse_deg_1" in cols:  # results format 2 (ftcarm.sweep.FORMAT)
