@@ -618,3 +618,14 @@ def test_a_phase_that_ends_at_the_end_keeps_the_last_sample(tiny):
     assert edges == [0.0, fric.onset, 2.0, 2.0]
     assert windows(edges) == [Phase(0.0, fric.onset), Phase(fric.onset, 2.0, closed=True), None]
     assert windows([0.0, 1.0]) == [Phase(0.0, 1.0, closed=True)]
+
+
+def test_fault_paths_count_from_1(tmp_path):
+    """faults.1 is the base scenario's first [[faults]] table; faults.0 is refused, saying so."""
+    path = _rewrite(_spec(tmp_path), "k_scale = 1.0", '"faults.1.onset" = 0.4')
+    assert run_scenario(load_sweep(path), 0).faults[0].onset == 0.4  # the friction
+    _rewrite(path, '"faults.1.onset"', '"faults.0.onset"')
+    with pytest.raises(ConfigError) as info:
+        load_sweep(path)
+    assert info.value.key == 'parameters."faults.0.onset"'
+    assert "faults.1 .. faults.2 (counted from 1, in file order); got 0" in info.value.message

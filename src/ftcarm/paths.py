@@ -134,7 +134,9 @@ def _faults_of(base: Any, sel: str, fail: Any) -> list[Any]:
     if sel.isdigit():
         i = int(sel)
         if not 1 <= i <= len(base.faults):
-            raise fail(f"scenario {base.name!r} has {len(base.faults)} fault(s); got {sel}")
+            n = len(base.faults)
+            raise fail(f"scenario {base.name!r} has {n} fault(s), faults.1 .. faults.{n} "
+                       f"(counted from 1, in file order); got {sel}")  # fmt: skip
         return [base.faults[i - 1]]
     if sel == "*":
         chosen = list(base.faults)
