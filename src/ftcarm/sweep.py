@@ -1081,6 +1081,10 @@ def run_sweep(
     instead of refusing. ``summary``: write summary.md and the box plots.
     Returns a :class:`pyarrow.Table`, one row per (run, controller), sorted;
     also written to ``out_dir/results.parquet``.
+
+    In a script, call it under ``if __name__ == "__main__":``: with ``workers > 1`` the
+    worker processes import the script again, and a worker whose import reaches this
+    function ends at once while the caller's call raises :class:`ConfigError` saying so.
     """
     if _importing_main_in_child():  # the unguarded call of a script, in a starting worker
         raise SystemExit(REIMPORT_EXIT)  # quietly: the parent reports it (_check_workers)
