@@ -28,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import hashlib
+import itertools
 import json
 import math
 import os
@@ -45,7 +46,7 @@ import numpy as np
 
 from . import components, feedback, limits, outdir, paths
 from ._toml import Reader, builtin_names, expect_kind, is_file, parse, resolve
-from .errors import ConfigError
+from .errors import ConfigError, SimulationError
 from .faults import kinds_present
 from .feedback import Progress
 from .metrics import WINDOW_KEYS, Phase, after_onsets, window_metrics
@@ -53,10 +54,13 @@ from .reference import joint_reference
 from .scenario import Scenario, check_name, load_scenario
 from .simulator import SimResult, sample_count, simulate_batch
 
-FORMAT = 2  # of the spec hash and the part files; bump when either changes meaning
+FORMAT = 3  # of the spec hash and the part files; bump when either changes meaning
+# (3: per-joint columns end in _j<k>, rmse_deg_j1 for rmse_deg_1; a [draw]'s two phases)
 MANIFEST = "manifest.json"
 RESULTS = "results.parquet"
 PART_PREFIX = "part-"
+PART_NAME = re.compile(r"part-(?P<hash>[0-9a-f]{16})-\d{6}-\d{6}\.parquet")
+"""A part file's name: ``part-<spec hash>-<first run>-<last run>.parquet``."""
 SPEC_FILES = ("sweep.toml", "scenario.toml", "arm.toml")  # the resolved spec, re-runnable
 REPORT = "report.html"  # `ftcarm report` / `--report` (ftcarm.webreport), when asked for
 _TMP_MARK = ".tmp-"
@@ -150,19 +154,16 @@ class SweepSpec:
         return self.base.arm.n
 
     @property
+    def one_fault(self) -> bool:
+        """Whether each run's phases are "before" and "after" its one fault (a ``[draw]``,
+        whose runs have one acting fault at most, unless the base scenario fixes its
+        ``[metrics] phases``): :func:`phase_edges`."""
+        return self.draw is not None and self.base.phase_bounds is None
+
+    @property
     def n_phases(self) -> int:
-        return len(phase_edges(self._with_templates())) - 1
-
-    def _with_templates(self) -> Scenario:
-        """The base scenario with a ``[draw]``'s templates (idle): the fault kinds every run
-        has."""
-        if self.draw is None:
-            return self.base
-        from .fault_draw import Drawn, faults_of
-
-        idle = faults_of(self.draw, Drawn(-1, 0, math.nan, math.nan),
-                         self.base.simulation.duration)  # fmt: skip
-        return dataclasses.replace(self.base, faults=idle)
+        """Metric phases in every run (:func:`phase_edges`): columns ``phase1`` .. ``phaseP``."""
+        return 2 if self.one_fault else len(phase_edges(self.base)) - 1
 
     @functools.cached_property
     def hash(self) -> str:
@@ -452,25 +453,39 @@ def run_scenario(spec: SweepSpec, index: int, params: dict[str, float] | None = 
     return dataclasses.replace(sc, name=f"{spec.name}#{index}")
 
 
-def phase_edges(sc: Scenario) -> list[float]:
-    """Edges of the metric phases ``[0, t1), [t1, t2), ..., [t_last, T]``.
+def phase_edges(sc: Scenario, one_fault: bool = False) -> list[float]:
+    """Edges of the metric phases ``[0, t1), [t1, t2), ..., [t_last, T]`` (:func:`windows`).
 
     Like :meth:`Scenario.phases` but with a fixed count, so that every run has
     the same columns: one inner edge per fault kind present (in registry order), at its
     first instance's onset clipped to ``[0, T]``, in time order. Where the
     onsets are distinct and inside ``(0, T)`` the phases are exactly
     ``sc.phases()``; otherwise a window can be empty (its RMSE is NaN).
+    ``one_fault`` (:attr:`SweepSpec.one_fault`, a ``[draw]``'s runs): one inner edge, at
+    the onset of the run's acting fault (T in a fault-free run: its templates all start
+    after the end), so phase 1 is before the fault and phase 2 after it.
     Fixed ``[metrics] phases`` in the base scenario are used as they are.
     """
     T = sc.simulation.duration
     if sc.phase_bounds is not None:
         return [0.0, *(b for b in sc.phase_bounds if 0.0 < b < T), T]
+    if one_fault:
+        return [0.0, min(max(min((f.onset for f in sc.faults), default=T), 0.0), T), T]
     inner = []
     for kind in kinds_present(sc.faults):
         onsets = [f.onset for f in sc.faults if f.kind == kind]
         if onsets:
             inner.append(min(max(onsets[0], 0.0), T))
     return [0.0, *sorted(inner), T]
+
+
+def windows(edges: Sequence[float]) -> list[Phase | None]:
+    """The phases between ``edges`` (:func:`phase_edges`, ending at T): ``[e_p, e_p+1)``, the
+    one that ends at T with its last sample, ``[e_p, T]``; None for an empty one
+    (``e_p = e_p+1``: onsets that coincide, an onset at 0 or at T, a fault that does not
+    act in the run)."""
+    T = edges[-1]
+    return [Phase(a, b, closed=b >= T) if b > a else None for a, b in itertools.pairwise(edges)]
 
 
 def status_of(result: SimResult) -> str:
@@ -493,10 +508,10 @@ def columns(spec: SweepSpec) -> list[tuple[str, str]]:
     if spec.draw is not None:
         cols += draw_columns()
     cols += [("status", "string")]
-    cols += [(f"rmse_deg_{j + 1}", "float64") for j in range(n)]
+    cols += [(f"rmse_deg_j{j + 1}", "float64") for j in range(n)]
     cols += [(f"rmse_deg_phase{p + 1}_j{j + 1}", "float64") for p in range(P) for j in range(n)]
     cols += [(f"phase{p + 1}_t0", "float64") for p in range(P)]
-    cols += [(f"{key}_{j + 1}", "float64") for key in SWEEP_METRICS for j in range(n)]
+    cols += [(f"{key}_j{j + 1}", "float64") for key in SWEEP_METRICS for j in range(n)]
     cols += [(f"{key}_fault{p + 1}_j{j + 1}", "float64") for key in ("peak_error_deg", "recovery_s")
              for p in range(P - 1) for j in range(n)]  # fmt: skip
     if spec.draw is not None and spec.draw.diagnose:
@@ -538,9 +553,9 @@ def run_chunk(spec: SweepSpec, runs: Sequence[int], threads: int | None = 1) -> 
     if spec.draw is not None:
         from .fault_draw import diagnosis_row, draw, true_kind
     for k, (index, sc) in enumerate(zip(runs, scenarios, strict=True)):
-        edges = phase_edges(sc)
+        edges = phase_edges(sc, spec.one_fault)
         drawn = None if spec.draw is None else draw(spec.draw, spec.seed, index, n)
-        phases = [Phase(edges[i], edges[i + 1], closed=i == P - 1) for i in range(P)]
+        phases = windows(edges)
         for c in spec.controllers:
             res = results[c][k]
             rows["run"].append(index)
@@ -556,12 +571,12 @@ def run_chunk(spec: SweepSpec, runs: Sequence[int], threads: int | None = 1) -> 
             rows["status"].append(status)
             overall, per_phase = _rmse(res, phases, ok=status == "ok", n=n)
             for j in range(n):
-                rows[f"rmse_deg_{j + 1}"].append(overall[j])
+                rows[f"rmse_deg_j{j + 1}"].append(overall[j])
                 for p in range(P):
                     rows[f"rmse_deg_phase{p + 1}_j{j + 1}"].append(per_phase[p][j])
             for p in range(P):
                 rows[f"phase{p + 1}_t0"].append(edges[p])
-            for key, values in _run_metrics(res, edges, ok=status == "ok", n=n).items():
+            for key, values in _run_metrics(res, phases, ok=status == "ok", n=n).items():
                 for j in range(n):
                     rows[f"{key}{j + 1}"].append(values[j])
             if spec.draw is not None and spec.draw.diagnose:
@@ -574,24 +589,22 @@ def run_chunk(spec: SweepSpec, runs: Sequence[int], threads: int | None = 1) -> 
     return pa.table(rows, schema=schema(spec))
 
 
-def _run_metrics(res: SimResult, edges: list[float], ok: bool, n: int) -> dict[str, Any]:
-    """A run's :data:`SWEEP_METRICS` and, after each inner phase edge (a fault kind's
-    onset), its peak error and recovery time, by column prefix (the joint number follows);
-    NaN for a failed run or an empty window, and for a recovery that did not happen."""
-    P = len(edges) - 1
+def _run_metrics(res: SimResult, phases: list[Phase | None], ok: bool, n: int) -> dict[str, Any]:
+    """A run's :data:`SWEEP_METRICS` and, in each phase after the first (from a fault kind's
+    onset to the next one's), its peak error and recovery time, by column prefix (the joint
+    number follows); NaN for a failed run or an empty window, and for a recovery that did
+    not happen."""
     after_keys = ("peak_error_deg", "recovery_s")
-    stems = [f"{k}_" for k in SWEEP_METRICS]
-    stems += [f"{k}_fault{p + 1}_j" for k in after_keys for p in range(P - 1)]
+    stems = [f"{k}_j" for k in SWEEP_METRICS]
+    stems += [f"{k}_fault{p + 1}_j" for k in after_keys for p in range(len(phases) - 1)]
     if not ok:
         return {s: [np.nan] * n for s in stems}
     lim = res.torque_limit
     w = window_metrics(res.t, res.error, res.tau, np.full(n, np.inf) if lim is None else lim)
-    out: dict[str, Any] = {f"{k}_": w[k] for k in SWEEP_METRICS}
-    inner = edges[1:-1]
-    for p, t0 in enumerate(inner):
-        t1 = inner[p + 1] if p + 1 < len(inner) else np.inf
-        m = Phase(t0, t1, closed=not np.isfinite(t1)).mask(res.t)
-        if not m.any() or (p + 1 < len(inner) and not t1 > t0):
+    out: dict[str, Any] = {f"{k}_j": w[k] for k in SWEEP_METRICS}
+    for p, ph in enumerate(phases[1:]):
+        m = None if ph is None else ph.mask(res.t)
+        if m is None or not m.any():
             out[f"peak_error_deg_fault{p + 1}_j"] = out[f"recovery_s_fault{p + 1}_j"] = [np.nan] * n
             continue
         (after,) = after_onsets(res.t[m], res.error[m], [float(res.t[m][0])])
@@ -601,15 +614,15 @@ def _run_metrics(res: SimResult, edges: list[float], ok: bool, n: int) -> dict[s
     return out
 
 
-def _rmse(res: SimResult, phases: list[Phase], ok: bool, n: int) -> tuple[Any, list[Any]]:
+def _rmse(res: SimResult, phases: list[Phase | None], ok: bool, n: int) -> tuple[Any, list[Any]]:
     nan = np.full(n, np.nan)
     if not ok:
         return nan, [nan] * len(phases)
     per_phase = []
     for ph in phases:
-        if ph.mask(res.t).any():
+        if ph is not None and ph.mask(res.t).any():
             per_phase.append(res.rmse(t0=ph.t0, t1=None if ph.closed else ph.t1))
-        else:  # an empty window: onsets that coincide or lie outside [0, T]
+        else:  # an empty window (:func:`windows`), or one between two samples
             per_phase.append(nan)
     return res.rmse(), per_phase
 
@@ -672,11 +685,15 @@ class Store:
         return f"{PART_PREFIX}{self.hash}-{min(runs):06d}-{max(runs):06d}.parquet"
 
     def parts(self) -> list[Path]:
-        return sorted(self.dir.glob(f"{PART_PREFIX}{self.hash}-*.parquet"))
+        """The part files of this spec hash, by name."""
+        return sorted(p for p in self.dir.glob(f"{PART_PREFIX}{self.hash}-*.parquet")
+                      if PART_NAME.fullmatch(p.name))  # fmt: skip
 
-    def foreign_parts(self) -> list[Path]:
-        ours = set(self.parts())
-        return [p for p in self.dir.glob(f"{PART_PREFIX}*.parquet") if p not in ours]
+    def other_parts(self) -> list[Path]:
+        """Part files that a sweep of another spec hash wrote here (:func:`written_part`)."""
+        ours = f"{PART_PREFIX}{self.hash}-"
+        return [p for p in sorted(self.dir.glob(f"{PART_PREFIX}*.parquet"))
+                if not p.name.startswith(ours) and written_part(p)]  # fmt: skip
 
     def write_part(self, table: Any, runs: Sequence[int]) -> Path:
         path = self.dir / self.part_name(runs)
@@ -736,14 +753,9 @@ class Store:
                 old = json.loads(path.read_text(encoding="utf-8")).get("spec_hash")
             except (OSError, ValueError, AttributeError):
                 old = "<unreadable>"
-        stale = (old is not None and old != self.hash) or bool(self.foreign_parts())
+        stale = (old is not None and old != self.hash) or bool(self.other_parts())
         if stale and not fresh:
-            raise ConfigError(
-                self.spec.source, "",
-                f"{self.dir} holds results of a different spec (hash {old or 'in part names'}, "
-                f"this spec {self.hash}); pass --fresh (fresh=True) to discard them, "
-                "or choose another --out",
-            )  # fmt: skip
+            raise ConfigError(self.spec.source, "", self._stale_message(old))
         if fresh:
             self.clear()
         self._clean_temporaries()
@@ -755,13 +767,25 @@ class Store:
             }  # fmt: skip
             _atomic_text(json.dumps(manifest, indent=2) + "\n", path)
 
+    def _stale_message(self, old: str | None) -> str:
+        """Why this folder's results are not this spec's: another spec, or an older ftcarm
+        whose files mean something else (:data:`FORMAT`)."""
+        fix = "pass --fresh (fresh=True) to discard them, or choose another --out"
+        manifest = outdir.read_manifest(self.dir) or {}
+        identity = manifest.get("identity")
+        found = identity.get("format") if isinstance(identity, dict) else None
+        if isinstance(found, int) and found != FORMAT:
+            return (f"{self.dir} holds sweep results of an older ftcarm (results format "
+                    f"{found}; this one writes format {FORMAT}, with other column names, "
+                    f"docs/sweeps.md); {fix}")  # fmt: skip
+        return (f"{self.dir} holds results of a different spec (hash {old or 'in part names'}, "
+                f"this spec {self.hash}); {fix}")  # fmt: skip
+
     def outputs(self) -> list[str]:
-        """Names a sweep writes here (the part files found here, since theirs vary)."""
+        """Names a sweep writes here (this spec's part files found here, since theirs vary)."""
         from .sweep_report import OUTPUTS
 
-        parts = (
-            [p.name for p in self.dir.glob(f"{PART_PREFIX}*.parquet")] if self.dir.is_dir() else []
-        )
+        parts = [p.name for p in self.parts()] if self.dir.is_dir() else []
         return [RESULTS, *OUTPUTS, REPORT, *SPEC_FILES, *parts]
 
     def owned(self) -> list[str]:
@@ -770,20 +794,52 @@ class Store:
         return self.outputs() if ours else []
 
     def clear(self) -> None:
-        """Remove what a sweep writes here (parts of any hash, results, summary, figures)."""
+        """Remove what sweeps wrote here: the part files of any spec hash that a sweep wrote
+        (:func:`written_part`: a file that merely has such a name stays), results, summary,
+        figures, report, resolved spec, manifest (:meth:`open` has checked that the folder
+        is a sweep's, or that none of these names is someone else's)."""
         from .sweep_report import OUTPUTS
 
-        for p in self.dir.glob(f"{PART_PREFIX}*.parquet"):
-            p.unlink()
+        for p in sorted(self.dir.glob(f"{PART_PREFIX}*.parquet")):
+            if written_part(p):
+                p.unlink()
         for name in (MANIFEST, RESULTS, *OUTPUTS, REPORT, *SPEC_FILES):
             (self.dir / name).unlink(missing_ok=True)
 
     def _clean_temporaries(self) -> None:
-        """Remove temporary files left by a killed process (whose pid is no longer alive)."""
+        """Remove temporary files of this folder's outputs (:func:`_tmp_path`, and
+        summary.md's and the figures' in :mod:`ftcarm.sweep_report`) left by a killed process
+        (whose pid is no longer alive); nothing else."""
+        from .sweep_report import OUTPUTS
+
+        names = {MANIFEST, RESULTS, *OUTPUTS, REPORT, *SPEC_FILES}
         for p in self.dir.glob(f".*{_TMP_MARK}*"):
-            pid = p.name.rsplit(_TMP_MARK, 1)[-1].split(".")[0]
-            if pid.isdigit() and not outdir.alive(int(pid)):
+            m = _TMP_NAME.fullmatch(p.name)
+            if m is None or not (m["name"] in names or PART_NAME.fullmatch(m["name"])):
+                continue
+            if not outdir.alive(int(m["pid"])):
                 p.unlink(missing_ok=True)
+
+
+def written_part(path: Path) -> bool:
+    """Whether ``path`` is a part file that a sweep wrote: its name is :data:`PART_NAME`'s
+    and its Parquet schema records the same spec hash (``ftcarm.spec_hash``, which
+    :func:`schema` writes). A file that only looks like one, or that cannot be read, is not."""
+    import pyarrow.parquet as pq
+
+    m = PART_NAME.fullmatch(path.name)
+    if m is None:
+        return False
+    try:
+        meta = pq.read_schema(path).metadata or {}
+    except Exception:  # not Parquet, unreadable: not one we can tell is ours
+        return False
+    return meta.get(b"ftcarm.spec_hash") == m["hash"].encode()
+
+
+_TMP_NAME = re.compile(r"\.(?P<name>.+)\.tmp-(?P<pid>\d+)(?:\.\d+|\.png)?")
+"""A temporary file of an output ``name``, by process ``pid`` (:func:`_tmp_path`;
+:func:`ftcarm.sweep_report.write_summary`'s ``.{name}.tmp-{pid}.png`` and ``…tmp-{pid}``)."""
 
 
 def _tmp_path(path: Path) -> Path:
@@ -861,9 +917,57 @@ def _init_worker() -> None:  # pragma: no cover - runs in the worker processes
 
 Done = Callable[[list[int], Any], None]
 
+REIMPORT_EXIT = 3
+"""Exit status of a worker process whose start-up import of the calling script reached
+:func:`run_sweep` (a script without ``if __name__ == "__main__":``): the parent, which
+watches its workers, turns it into one :class:`ConfigError`."""
+
+WATCH_S = 0.2
+"""s: how often the calling process checks that its worker processes are alive."""
+
+
+def _importing_main_in_child() -> bool:
+    """Whether this process is a ``spawn`` child still importing its parent's main script
+    as ``__mp_main__``: a :func:`run_sweep` reached then is the script's unguarded call,
+    run again. The flag is the one :mod:`multiprocessing` itself checks to refuse starting
+    processes in that state; were it gone, that refusal (a traceback in the child) and
+    :func:`_check_workers` in the parent would still end the sweep at once."""
+    import multiprocessing
+
+    return bool(getattr(multiprocessing.current_process(), "_inheriting", False))
+
+
+def _main_script() -> str:
+    main = sys.modules.get("__main__")
+    return str(getattr(main, "__file__", None) or "run_sweep")
+
+
+def _check_workers(workers: Sequence[Any]) -> None:
+    """Raise if one of the pool's first worker processes has ended: a pool worker does not
+    end while there is work, and :class:`multiprocessing.pool.Pool` would replace it and
+    wait for ever for the chunk it held (or, for a worker that could not start, start one
+    after another)."""
+    for p in workers:
+        code = p.exitcode
+        if code is None:
+            continue
+        if code == REIMPORT_EXIT:
+            raise ConfigError(
+                _main_script(), "",
+                "run_sweep with workers > 1 starts worker processes that import this script "
+                "again, and this script calls run_sweep when imported: put the call under "
+                '`if __name__ == "__main__":` (docs/sweeps.md), or pass workers=1',
+            )  # fmt: skip
+        how = f"killed by signal {-code}" if code < 0 else f"exit status {code}"
+        raise SimulationError(
+            f"a sweep worker process ended ({how}; out of memory?) with a chunk of runs in "
+            "hand; the finished parts are kept: the same command runs the rest"
+        )
+
 
 def _run_local(spec: SweepSpec, work: list[list[int]], workers: int, done: Done) -> None:
-    """Run the chunks in this process (1 worker) or in a pool of ``workers`` processes."""
+    """Run the chunks in this process (1 worker) or in a pool of ``workers`` processes,
+    checking every :data:`WATCH_S` that none of them has died."""
     if workers == 1:
         import numba
 
@@ -879,17 +983,32 @@ def _run_local(spec: SweepSpec, work: list[list[int]], workers: int, done: Done)
     # spawn, not fork: a forked child of a process whose OpenMP/TBB threads are running can hang.
     # A Pool, not a ProcessPoolExecutor: terminate() ends the workers at once on Ctrl-C.
     ctx = multiprocessing.get_context("spawn")
+    before = set(multiprocessing.active_children())
     pool = ctx.Pool(processes=workers, initializer=_init_worker)
     try:
+        started = [p for p in multiprocessing.active_children() if p not in before]
         tasks = pool.imap_unordered(_chunk_task, [(spec, runs) for runs in work])
-        for runs, table in tasks:
-            done(runs, table)
+        for _ in work:
+            while (got := _next_result(tasks)) is None:
+                _check_workers(started)
+            done(*got)
         pool.close()
     except BaseException:
         pool.terminate()  # SIGTERM: a worker inside a compiled kernel ends too
         raise
     finally:
         pool.join()
+
+
+def _next_result(tasks: Any) -> tuple[list[int], Any] | None:
+    """The next finished chunk of ``tasks`` (a pool's ``imap_unordered``), or None if none
+    finished within :data:`WATCH_S`."""
+    import multiprocessing
+
+    try:
+        return tasks.next(timeout=WATCH_S)
+    except multiprocessing.TimeoutError:
+        return None
 
 
 def _chunk_task(job: tuple[SweepSpec, list[int]]) -> tuple[list[int], Any]:
@@ -964,7 +1083,13 @@ def run_sweep(
     instead of refusing. ``summary``: write summary.md and the box plots.
     Returns a :class:`pyarrow.Table`, one row per (run, controller), sorted;
     also written to ``out_dir/results.parquet``.
+
+    In a script, call it under ``if __name__ == "__main__":``: with ``workers > 1`` the
+    worker processes import the script again, and a worker whose import reaches this
+    function ends at once while the caller's call raises :class:`ConfigError` saying so.
     """
+    if _importing_main_in_child():  # the unguarded call of a script, in a starting worker
+        raise SystemExit(REIMPORT_EXIT)  # quietly: the parent reports it (_check_workers)
     n_runs = spec.runs if runs is None else runs
     if isinstance(n_runs, bool) or not isinstance(n_runs, int) or n_runs < 1:
         raise ConfigError("--runs", "", f"must be a whole number >= 1, got {n_runs!r}")
@@ -1082,4 +1207,5 @@ __all__ = [
     "run_parameters",
     "run_scenario",
     "run_sweep",
+    "windows",
 ]
