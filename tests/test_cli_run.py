@@ -43,9 +43,9 @@ def test_run_writes_the_contract(short_run):
         data = np.genfromtxt(out / f"{name}.csv", delimiter=",", names=True)
         assert list(data.dtype.names) == csv_columns(4)
         assert len(data) == 301
-        np.testing.assert_allclose(data["t"], np.arange(301) * 0.01, atol=1e-12)
+        np.testing.assert_allclose(data["t_s"], np.arange(301) * 0.01, atol=1e-12)
         # The CSV is the run: recompute RMSE of joint 1 from it (eq. 31).
-        e = data["q1"] - data["q_ref1"]
+        e = data["q_rad_j1"] - data["q_ref_rad_j1"]
         assert np.degrees(np.sqrt(np.mean(e**2))) == pytest.approx(entry["rmse_deg"][0], rel=1e-8)
     for fig in ("fig4_tracking", "fig5_error", "fig6_estimate", "fig7_estimation_error",
                 "fig8_torque", "diagnosis"):  # fmt: skip

@@ -47,7 +47,9 @@ def test_lanes_equal_simulate_bit_for_bit(paper):
 
 def test_lanes_group_by_sample_time(paper):
     base = short_scenario(paper, duration=0.5)
-    fast = base.replace(simulation=dataclasses.replace(base.simulation, sample_time=0.005))
+    fast = dataclasses.replace(
+        base, simulation=dataclasses.replace(base.simulation, sample_time=0.005)
+    )
     out = simulate_batch([base, fast, base], "smc", lanes=32)
     assert [len(r.t) for r in out] == [51, 101, 51]
     np.testing.assert_array_equal(out[1].q, simulate(fast, "smc").q)

@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from ftcarm import components
 from ftcarm._toml import parse
@@ -28,6 +30,7 @@ from ftcarm.report import write_results
 from ftcarm.scenario import load_scenario, scenario_from_dict, scenario_table
 from ftcarm.simulator import simulate
 from tests.conftest import short_scenario, short_scenario_file
+from tests.test_fuzz_readers import FUZZ, numbers, values
 
 # --------------------------------------------------------------------------- Scenario.replace
 
@@ -281,3 +284,50 @@ def test_to_frame_without_pandas_says_how(monkeypatch, paper_runs):
     monkeypatch.setitem(sys.modules, "pandas", None)
     with pytest.raises(ImportError, match=r"pip install 'ftcarm\[pandas\]'"):
         paper_runs["smc"].to_frame()
+
+
+# --------------------------------------------------------------------------- fuzzing replace
+
+_PAPER = load_scenario("paper")
+_SCALARS = ("name", "description", "seed", "mass_scale", "engine", "torque_limit",
+            "phase_bounds", "masscale")  # fmt: skip
+
+
+@st.composite
+def _changes(draw: st.DrawFn) -> dict:
+    """One field of the paper scenario changed: a top-level one, a [simulation] setting, a
+    fault's or a controller's parameter, to any value (numbers of every kind, strings,
+    lists, tables)."""
+    sc = _PAPER
+    what = draw(st.sampled_from(["top", "simulation", "fault", "controller"]))
+    value = draw(numbers | values)
+    if what == "top":
+        return {draw(st.sampled_from(_SCALARS)): value}
+    if what == "simulation":
+        name = draw(st.sampled_from([f.name for f in dataclasses.fields(sc.simulation)]))
+        return {"simulation": dataclasses.replace(sc.simulation, **{name: value})}
+    if what == "fault":
+        i = draw(st.integers(0, len(sc.faults) - 1))
+        f = sc.faults[i]
+        name = draw(st.sampled_from([x.name for x in dataclasses.fields(f) if x.init]))
+        faults = list(sc.faults)
+        faults[i] = dataclasses.replace(f, **{name: value})
+        return {"faults": tuple(faults)}
+    c = draw(st.sampled_from(sorted(sc.controllers)))
+    p = sc.controllers[c]
+    name = draw(st.sampled_from([x.name for x in dataclasses.fields(p) if x.init]))
+    return {"controllers": {**sc.controllers, c: dataclasses.replace(p, **{name: value})}}
+
+
+@FUZZ
+@given(_changes())
+def test_replace_fuzzed_gives_a_scenario_or_one_config_error(changes):
+    """Any change through Scenario.replace is a valid scenario or one ConfigError naming a
+    key, never another exception; a valid one reads back from its file form."""
+    try:
+        sc = _PAPER.replace(**changes)
+    except ConfigError as exc:
+        assert "\n" not in str(exc)
+        return
+    back = scenario_from_dict(scenario_table(sc, "paper"), "back")
+    assert back.simulation == sc.simulation and back.faults == sc.faults

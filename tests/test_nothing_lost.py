@@ -294,7 +294,7 @@ def test_ctrl_c_stops_a_compiled_run_within_a_second(tmp_path):
 
 def test_ctrl_c_stops_a_batch_within_a_second(paper, sigint_raises):
     sc = paper.replace(simulation=replace(paper.simulation, duration=300.0, substeps=50))
-    short = sc.replace(simulation=replace(sc.simulation, duration=0.1))
+    short = replace(sc, simulation=replace(sc.simulation, duration=0.1))  # faults never act
     simulate_batch([short] * 2, "smc")  # warm: the kernel a batch of several runs uses
     timer = threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT))
     timer.start()

@@ -27,8 +27,11 @@ def test_ok_run_status(paper):
 
 def test_batch_groups_by_shape_and_keeps_order(paper):
     base = short_scenario(paper, duration=0.5)
-    fast = base.replace(simulation=dataclasses.replace(base.simulation, sample_time=0.005))
-    heavy = base.replace(mass_scale=1.3)
+    # base's efficiency fault is after its end (short_scenario): no file's, so dataclasses.replace
+    fast = dataclasses.replace(
+        base, simulation=dataclasses.replace(base.simulation, sample_time=0.005)
+    )
+    heavy = dataclasses.replace(base, mass_scale=1.3)
     scs = [base, fast, heavy]
     out = simulate_batch(scs, "smc_rbf")
     assert [len(r.t) for r in out] == [51, 101, 51]

@@ -463,7 +463,9 @@ def test_any_registered_controller_joins_a_sweep(tmp_path):
     assert table["controller"].to_pylist() == ["smc", "pd_g"]
     assert set(table["status"].to_pylist()) == {"ok"}
     # the chattering index separates them: SMC switches, PD + G does not
-    tv = dict(zip(table["controller"].to_pylist(), table["tv_rate_j1"].to_pylist(), strict=True))
+    tv = dict(
+        zip(table["controller"].to_pylist(), table["tv_rate_Nm_s_j1"].to_pylist(), strict=True)
+    )
     assert tv["smc"] > 100 * tv["pd_g"]
 
 
@@ -597,7 +599,8 @@ def test_every_per_joint_column_ends_in_its_joint_number(tiny):
     names = [n for n, _ in columns(spec)]
     numbered = [n for n in names if re.search(r"\d$", n) and not re.fullmatch(r"phase\d_t0", n)]
     assert numbered and all(re.search(r"_j[1-4]$", n) for n in numbered), numbered
-    stems = ("rmse_deg", "max_error_deg", "tau_rms", "tv_rate", "saturated", "rmse_deg_phase1",
+    stems = ("rmse_deg", "max_error_deg", "tau_rms_Nm", "tv_rate_Nm_s", "saturated",
+             "rmse_deg_phase1",
              "rmse_deg_phase3", "peak_error_deg_fault2", "recovery_s_fault1")  # fmt: skip
     for stem in stems:
         found = [n for n in names if n.startswith(f"{stem}_j")]
@@ -613,7 +616,8 @@ def test_a_phase_that_ends_at_the_end_keeps_the_last_sample(tiny):
 
     sc = run_scenario(load_sweep(tiny), 0)
     fric, eff = sc.faults
-    at_end = sc.replace(faults=(fric, dataclasses.replace(eff, onset=2.0)))
+    # a run's scenario (named tiny#0, no file's name): dataclasses.replace, not Scenario.replace
+    at_end = dataclasses.replace(sc, faults=(fric, dataclasses.replace(eff, onset=2.0)))
     edges = phase_edges(at_end)
     assert edges == [0.0, fric.onset, 2.0, 2.0]
     assert windows(edges) == [Phase(0.0, fric.onset), Phase(fric.onset, 2.0, closed=True), None]

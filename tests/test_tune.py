@@ -79,7 +79,9 @@ def test_tuning_draws_differ_from_the_evaluation_draws(paper):
 @pytest.fixture
 def short(tmp_path):
     sc = load_scenario(short_scenario_file(tmp_path))
-    return sc.replace(simulation=dataclasses.replace(sc.simulation, duration=1.0))
+    # 1 s: the efficiency fault (at 2 s) never acts, which no file may say (Scenario.replace
+    # refuses it); the same kernel as the 3 s scenario
+    return dataclasses.replace(sc, simulation=dataclasses.replace(sc.simulation, duration=1.0))
 
 
 def test_study_is_seeded_resumable_and_writes_a_fragment(short, tmp_path):

@@ -74,7 +74,10 @@ def _helper(scenario: Any, groups: list[list[str]], state: Any, lock: Any) -> No
 
     feedback.set_quiet(True)
     sim = scenario.simulation
-    short = scenario.replace(simulation=dataclasses.replace(sim, duration=2 * sim.sample_time))
+    # two samples (faults after them never act: no file's, so not Scenario.replace)
+    short = dataclasses.replace(
+        scenario, simulation=dataclasses.replace(sim, duration=2 * sim.sample_time)
+    )
     parent = os.getppid()
     for g in range(len(groups) - 1, 0, -1):
         if os.getppid() != parent:  # the caller is gone

@@ -249,7 +249,9 @@ def simulate_mujoco(
     sc = scenario
     mujoco = import_mujoco(sc.source)
     if duration is not None:
-        sc = sc.replace(simulation=dataclasses.replace(sc.simulation, duration=duration))
+        # shortened: a fault after the new end never acts (no file's: not Scenario.replace)
+        sim = dataclasses.replace(sc.simulation, duration=duration)
+        sc = dataclasses.replace(sc, simulation=sim)
     if controller not in sc.controllers:
         known = ", ".join(sc.controllers)
         raise KeyError(f"scenario {sc.name!r} has no controller {controller!r} (it has {known})")

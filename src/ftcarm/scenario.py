@@ -101,7 +101,8 @@ class Scenario:
         )
 
     def replace(self, **changes: Any) -> Scenario:
-        """A copy with ``changes`` (field name -> value), validated as a file would be.
+        """A copy with ``changes`` (field name -> value), validated and normalized as a file
+        would be (a scalar given for a per-joint value is one per joint in the copy).
 
         ``sc.replace(mass_scale=1.2)``, ``sc.replace(simulation=dataclasses.replace(
         sc.simulation, substeps=40))``, ``sc.replace(faults=(...))``: the new scenario is
@@ -129,8 +130,14 @@ class Scenario:
         except (TypeError, ValueError, AttributeError) as exc:
             raise ConfigError(source, next(iter(changes), ""), f"cannot be used: {exc}") from None
         recheck = bool({"arm", "reference", "simulation"} & set(changes))
-        scenario_from_dict(table, source, arm=new.arm, check_reference=recheck)
-        return new
+        read = scenario_from_dict(table, source, arm=new.arm, check_reference=recheck)
+        # The values as the reader made them (a scalar for a per-joint gain broadcast, ints
+        # as floats), and what a file cannot say: the source, and which gains the rule
+        # derived, for the controllers left as they were.
+        kept = {c: keys for c, keys in new.derived_gains.items()
+                if read.controllers.get(c) == self.controllers.get(c)}  # fmt: skip
+        return dataclasses.replace(read, source=new.source, derived_gains=kept,
+                                   gain_rule=new.gain_rule if kept else "")  # fmt: skip
 
 
 def has_sample(t0: float, t1: float, ts: float) -> bool:

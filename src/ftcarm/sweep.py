@@ -50,6 +50,7 @@ from .errors import ConfigError, SimulationError
 from .faults import kinds_present
 from .feedback import Progress
 from .metrics import WINDOW_KEYS, Phase, after_onsets, window_metrics
+from .metrics import column_name as metric_column
 from .reference import joint_reference
 from .scenario import Scenario, check_name, load_scenario
 from .simulator import SimResult, sample_count, simulate_batch
@@ -511,7 +512,8 @@ def columns(spec: SweepSpec) -> list[tuple[str, str]]:
     cols += [(f"rmse_deg_j{j + 1}", "float64") for j in range(n)]
     cols += [(f"rmse_deg_phase{p + 1}_j{j + 1}", "float64") for p in range(P) for j in range(n)]
     cols += [(f"phase{p + 1}_t0", "float64") for p in range(P)]
-    cols += [(f"{key}_j{j + 1}", "float64") for key in SWEEP_METRICS for j in range(n)]
+    cols += [(f"{metric_column(key)}_j{j + 1}", "float64") for key in SWEEP_METRICS
+             for j in range(n)]  # fmt: skip
     cols += [(f"{key}_fault{p + 1}_j{j + 1}", "float64") for key in ("peak_error_deg", "recovery_s")
              for p in range(P - 1) for j in range(n)]  # fmt: skip
     if spec.draw is not None and spec.draw.diagnose:
@@ -595,13 +597,13 @@ def _run_metrics(res: SimResult, phases: list[Phase | None], ok: bool, n: int) -
     number follows); NaN for a failed run or an empty window, and for a recovery that did
     not happen."""
     after_keys = ("peak_error_deg", "recovery_s")
-    stems = [f"{k}_j" for k in SWEEP_METRICS]
+    stems = [f"{metric_column(k)}_j" for k in SWEEP_METRICS]
     stems += [f"{k}_fault{p + 1}_j" for k in after_keys for p in range(len(phases) - 1)]
     if not ok:
         return {s: [np.nan] * n for s in stems}
     lim = res.torque_limit
     w = window_metrics(res.t, res.error, res.tau, np.full(n, np.inf) if lim is None else lim)
-    out: dict[str, Any] = {f"{k}_j": w[k] for k in SWEEP_METRICS}
+    out: dict[str, Any] = {f"{metric_column(k)}_j": w[k] for k in SWEEP_METRICS}
     for p, ph in enumerate(phases[1:]):
         m = None if ph is None else ph.mask(res.t)
         if m is None or not m.any():

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .metrics import column_name as metric_column
 from .plots import COLORS, DISPLAY_NAMES
 from .report import markdown_table
 
@@ -212,9 +213,10 @@ def phases_line(spec: SweepSpec, table: Any) -> str:
 
 def joint_mean(table: Any, controller: str, key: str, n: int) -> np.ndarray:
     """Per finished run (status ok) of ``controller``, the mean over the joints of metric
-    ``key`` (columns ``key_j1 .. key_jn``)."""
+    ``key`` (columns ``<key with its unit>_j1 .. _jn``, :func:`ftcarm.metrics.column_name`)."""
     _, status = by_run(table, controller, "status")
-    cols = [by_run(table, controller, f"{key}_j{j + 1}")[1].astype(float) for j in range(n)]
+    name = metric_column(key)
+    cols = [by_run(table, controller, f"{name}_j{j + 1}")[1].astype(float) for j in range(n)]
     v = np.mean(cols, axis=0)[status == "ok"]
     return v[np.isfinite(v)]
 

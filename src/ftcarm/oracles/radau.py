@@ -218,7 +218,9 @@ def simulate_radau(
     """
     sc = scenario
     if duration is not None:
-        sc = sc.replace(simulation=dataclasses.replace(sc.simulation, duration=duration))
+        # shortened: a fault after the new end never acts (no file's: not Scenario.replace)
+        sim = dataclasses.replace(sc.simulation, duration=duration)
+        sc = dataclasses.replace(sc, simulation=sim)
     if controller not in sc.controllers:
         raise KeyError(f"scenario {sc.name!r} has no controller {controller!r}")
     sim = sc.simulation
