@@ -118,9 +118,7 @@ def model_check(sc: Scenario) -> float:
         M = np.triu(M) + np.triu(M, 1).T
         G = pin.computeGeneralizedGravity(model, data, qp).copy()
         M_ours = np.asarray(sc.arm.mass_matrix(q))[np.ix_(order, order)]
-        G_ours = np.asarray(
-            sc.arm.gravity_torques(q) if isinstance(sc.arm, ArmModel) else sc.arm.gravity(q)
-        )[order]
+        G_ours = np.asarray(sc.arm.gravity(q))[order]
         worst = max(
             worst,
             float(np.max(np.abs(M - M_ours)) / np.max(np.abs(M_ours))),

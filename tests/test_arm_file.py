@@ -11,6 +11,7 @@ import copy
 import dataclasses
 import json
 import math
+import re
 import subprocess
 import sys
 from collections.abc import Callable
@@ -125,20 +126,20 @@ BAD_FILES = [
     (
         "inertia-not-pd",
         joint_set(3, "inertia", [-0.001, 0.00105, 0.00105, 0.0, 0.0, 0.0]),
-        "joints[3].inertia",
+        "joints[4].inertia",
         "not positive definite",
     ),
-    ("inertia-zero", joint_set(1, "inertia", [0.0] * 6), "joints[1].inertia", "positive definite"),
+    ("inertia-zero", joint_set(1, "inertia", [0.0] * 6), "joints[2].inertia", "positive definite"),
     (
         "inertia-off-diagonal-not-pd",
         joint_set(1, "inertia", [0.01, 0.01, 0.01, 0.02, 0.0, 0.0]),
-        "joints[1].inertia",
+        "joints[2].inertia",
         "not positive definite",
     ),
     (
         "inertia-triangle",
         joint_set(2, "inertia", [0.001, 0.001, 0.01, 0.0, 0.0, 0.0]),
-        "joints[2].inertia",
+        "joints[3].inertia",
         "triangle inequality",
     ),
     ("mass-string", joint_set(1, "mass", "heavy"), "joints[1].mass", "expected a number, got str"),
@@ -261,7 +262,7 @@ def test_config_error_is_a_value_error(tmp_path: Path) -> None:
 def test_from_joints_validates() -> None:
     good = load_arm("paper").joints[1]
     bad = dataclasses.replace(good, inertia=(1.0, 1.0, 3.0, 0.0, 0.0, 0.0))
-    with pytest.raises(ConfigError, match=r"joints\[0\]\.inertia: .*triangle"):
+    with pytest.raises(ConfigError, match=r"joints\[1\]\.inertia: .*triangle"):
         Arm.from_joints("bad", [bad])
 
 
@@ -365,3 +366,98 @@ def test_to_toml_round_trip_numpy_scalars(tmp_path: Path) -> None:
     again = load_arm(path)
     assert again.joints == arm.joints  # exact: repr(float) round-trips every float
     assert_same_arm(again, arm)
+
+
+# ------------------------------------------------------------------ every arm, one loader
+README = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+SNIPPET = re.search(r"^arm = ftcarm\.load_arm\(.*?^M, C, G = .*?$", README, re.M | re.S)
+SHIPPED = Path(str(resources.files("ftcarm") / "arms"))
+EVERY_ARM = {  # what load_arm gets -> the class it returns
+    "paper": Arm,
+    "ur5": "ArmModel",
+    "panda": "ArmModel",
+    str(SHIPPED / "paper.toml"): Arm,  # a DH file
+    str(SHIPPED / "tree" / "ur5.toml"): "ArmModel",  # a tree file
+    str(SHIPPED / "ur5.urdf"): "ArmModel",  # a URDF file (the whole tree)
+}
+
+
+@pytest.mark.parametrize("target", list(EVERY_ARM))
+def test_readme_arm_snippet_on_every_arm(target: str) -> None:
+    """The README's three lines run on every arm ``ftcarm.load_arm`` reads, with the same
+    meaning of each call: G(q) is the torques (C dq + G = the bias forces), shapes (n, n),
+    (n, n), (n,). Was: ``load_arm("ur5")`` refused (a DH name only), and a tree arm's
+    ``gravity`` the gravity vector."""
+    import ftcarm
+    from ftcarm.tree import ArmModel
+
+    if target.endswith(".urdf"):
+        pytest.importorskip("yourdfpy")
+    assert SNIPPET is not None, "the README's arm lines moved"
+    code = SNIPPET.group(0).replace('load_arm("paper")', f"load_arm({target!r})", 1)
+    space: dict[str, Any] = {"np": np, "ftcarm": ftcarm}
+    exec(code, space)
+    arm, q, dq, M, C, G = (space[k] for k in ("arm", "q", "dq", "M", "C", "G"))
+    assert type(arm) is (ArmModel if EVERY_ARM[target] == "ArmModel" else Arm)
+    n = arm.n
+    assert (M.shape, C.shape, G.shape) == ((n, n), (n, n), (n,))
+    np.testing.assert_allclose(C @ dq + G, arm.bias_forces(q, dq), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(G, arm.bias_forces(q, np.zeros(n)), rtol=0, atol=1e-12)
+    assert len(arm.gravity_vector) == 3 and len(arm.names) == n
+    assert set(arm.limits()) == {"lower", "upper", "velocity", "effort", "damping", "friction"}
+
+
+NO_YOURDFPY = 'reading a URDF file needs yourdfpy: pip install "ftcarm[urdf]"'
+
+
+def block_yourdfpy(monkeypatch: pytest.MonkeyPatch) -> Path:
+    """``import yourdfpy`` fails from here on, as without the urdf extra; the shipped UR5."""
+    monkeypatch.setitem(sys.modules, "yourdfpy", None)
+    return SHIPPED / "ur5.urdf"
+
+
+def test_urdf_without_yourdfpy_is_one_line(monkeypatch: pytest.MonkeyPatch, tmp_path: Path):
+    """Was: an ImportError traceback."""
+    from ftcarm.scenario import load_scenario
+
+    path = block_yourdfpy(monkeypatch)
+    with pytest.raises(ConfigError) as err:
+        load_arm(path)
+    assert str(err.value) == f"{path}: {NO_YOURDFPY}"
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(f'name = "s"\narm = "{path}"\n[controllers.pd_g]\n')
+    with pytest.raises(ConfigError) as err:
+        load_scenario(scenario)
+    assert str(err.value).startswith(f"{path}: ") and 'pip install "ftcarm[urdf]"' in str(err.value)
+
+
+@pytest.mark.parametrize("command", [["arm", "show"], ["run", "--no-figures", "--out", "OUT"]])
+def test_cli_urdf_without_yourdfpy(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], tmp_path: Path, command
+) -> None:
+    path = block_yourdfpy(monkeypatch)
+    target = path
+    if command[0] == "run":
+        target = tmp_path / "s.toml"
+        target.write_text(f'name = "s"\n[arm]\nfile = "{path}"\n[controllers.pd_g]\n')
+    argv = [str(tmp_path / "out") if a == "OUT" else a for a in command]
+    assert main([*argv, str(target)]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and err.count("\n") == 1, err
+    assert err == f"ftcarm: error: {path}: {NO_YOURDFPY}\n"
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("name", ["paper", "ur5"])
+@pytest.mark.parametrize("scale", [-1.0, 0.0, math.nan, math.inf, 1e308])
+def test_an_invalid_scaled_arm_is_a_config_error_on_a_joint(name: str, scale: float) -> None:
+    """``arm.scaled(s)`` (both classes: the plant of ``mass_scale``) refuses what is no arm
+    with a ConfigError naming the first joint's field, from 1, which a caller re-labels
+    (``plant.mass_scale``, as ``ftcarm.scenario`` does); never another exception."""
+    arm = load_arm(name)
+    with pytest.raises(ConfigError) as err:
+        arm.scaled(scale)
+    assert err.value.key == "joints[1].mass", str(err.value)
+    assert err.value.source == arm.source and "\n" not in str(err.value)
+    bigger = arm.scaled(2.0)
+    assert bigger.name == f"{name}*2" and bigger.total_mass == pytest.approx(2 * arm.total_mass)

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ftcarm.arm import load_arm
+from ftcarm import load_arm
 from ftcarm.errors import ConfigError
 from ftcarm.scenario import load_scenario, scenario_text
 from ftcarm.simulator import simulate

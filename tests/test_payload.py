@@ -24,7 +24,7 @@ def test_loaded_arm_adds_a_point_mass_at_the_tool(paper, arm_name):
     """M' - M = m JᵀJ and (C q̇ + G)' - (C q̇ + G) = m Jᵀ (J̇ q̇ - g), J the tool Jacobian."""
     arm = paper.arm if arm_name == "paper" else builtin_arm_model("ur5")
     loaded = with_payload(arm, MASS)
-    g = np.asarray(arm.gravity_vector if arm_name == "paper" else arm.gravity, dtype=float)
+    g = np.asarray(arm.gravity_vector, dtype=float)
     rng = np.random.default_rng(4)
     for _ in range(5):
         q, dq = rng.uniform(-1.5, 1.5, arm.n), rng.uniform(-1.0, 1.0, arm.n)

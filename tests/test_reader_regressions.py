@@ -11,8 +11,9 @@ from typing import Any
 
 import pytest
 
+from ftcarm import load_arm
 from ftcarm._toml import parse, toml_string
-from ftcarm.arm import Arm, arm_from_dict, load_arm
+from ftcarm.arm import Arm, arm_from_dict
 from ftcarm.cli import main
 from ftcarm.errors import ConfigError
 from ftcarm.scenario import load_scenario, scenario_from_dict
@@ -146,7 +147,7 @@ def _arm_with(**joint0: Any) -> dict[str, Any]:
 def test_huge_negative_inertia_is_reported_as_it_is():
     # was: RuntimeWarning (overflow) from np.round in the message
     err = _refused(
-        _arm_with(inertia=[-1e308, 1.0, 1.0, 0, 0, 0]), "joints[0].inertia", arm_from_dict
+        _arm_with(inertia=[-1e308, 1.0, 1.0, 0, 0, 0]), "joints[1].inertia", arm_from_dict
     )
     assert "not positive definite" in err.message and "-1e+308" in err.message
 
@@ -166,7 +167,7 @@ def test_arm_with_infinite_values_is_refused(field):
     joints = [dataclasses.replace(j, **{field: value}), *paper.joints[1:]]
     with pytest.raises(ConfigError) as info:
         Arm.from_joints("inf", joints)
-    assert info.value.key == f"joints[0].{field}" and info.value.message == "must be finite"
+    assert info.value.key == f"joints[1].{field}" and info.value.message == "must be finite"
 
 
 # --------------------------------------------------------------------------- plant mass_scale
@@ -279,9 +280,13 @@ def test_cli_file_of_another_kind_is_one_line(tmp_path, capsys, given, argv):
 
 
 def test_a_scenario_named_as_the_arm_of_a_scenario(tmp_path):
+    # an error inside an existing arm file names that file (as a TOML syntax error there
+    # does, whose line is that file's), not the scenario's arm key
     path = _copy(tmp_path, "scenario")
-    err = _refused(_scenario(arm=str(path)), "arm")
-    assert err.message.startswith("this is a scenario file, not an arm file (ftcarm run ")
+    with pytest.raises(ConfigError) as info:
+        scenario_from_dict(_scenario(arm=str(path)), "bad.toml")
+    assert (info.value.source, info.value.key) == (str(path), "")
+    assert info.value.message.startswith("this is a scenario file, not an arm file (ftcarm run ")
 
 
 def test_files_of_unclear_kind_get_the_usual_errors():

@@ -13,7 +13,8 @@ import math
 import numpy as np
 import pytest
 
-from ftcarm.arm import Arm, Joint, load_arm
+from ftcarm import load_arm
+from ftcarm.arm import Arm, Joint
 from ftcarm.errors import ConfigError
 from ftcarm.reference import (
     CosineLine,

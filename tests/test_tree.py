@@ -70,7 +70,7 @@ def random_tree(n: int, seed: int, chain: bool = False) -> ArmModel:
     return ArmModel(
         name="random",
         joints=tuple(joints),
-        gravity=tuple(rng.normal(size=3) * 5.0),
+        gravity_vector=tuple(rng.normal(size=3) * 5.0),
         tool_frame=int(rng.integers(0, n)),
         tool_point=tuple(rng.uniform(-0.2, 0.2, 3)),
     )
@@ -86,7 +86,7 @@ def check_against_pinocchio(model: ArmModel, pin: PinocchioTree, seed: int) -> N
     for q, dq, v, a in states(model.n, seed):
         M = model.mass_matrix(q)
         C = model.coriolis_matrix(q, dq)
-        G = model.gravity_torques(q)
+        G = model.gravity(q)
         close(M, pin.mass_matrix(q))
         close(C, pin.coriolis_matrix(q, dq))
         close(C @ dq, pin.bias_forces(q, dq) - pin.gravity(q))
@@ -144,7 +144,7 @@ def test_paper_arm_equals_dh_kernels() -> None:
 
     assert rel(model.mass_matrix(q), arm.mass_matrix(q)) < 1e-12
     assert rel(model.coriolis_matrix(q, dq), arm.coriolis_matrix(q, dq)) < 1e-12
-    assert rel(model.gravity_torques(q), arm.gravity(q)) < 1e-12
+    assert rel(model.gravity(q), arm.gravity(q)) < 1e-12
     assert rel(model.bias_forces(q, dq), arm.bias_forces(q, dq)) < 1e-12
     p, J, dJ = model.jacobian_and_derivative(q, dq)
     p_ref, J_ref, dJ_ref = arm.jacobian_and_derivative(q, dq)
@@ -171,7 +171,7 @@ def test_dh_offsets_and_tool_convert_exactly() -> None:
     np.testing.assert_allclose(model.mass_matrix(q), arm.mass_matrix(q), rtol=0, atol=1e-12)
     np.testing.assert_allclose(model.coriolis_matrix(q, dq), arm.coriolis_matrix(q, dq),
                                rtol=0, atol=1e-12)  # fmt: skip
-    np.testing.assert_allclose(model.gravity_torques(q), arm.gravity(q), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(model.gravity(q), arm.gravity(q), rtol=0, atol=1e-12)
     np.testing.assert_allclose(model.tool_position(q), arm.tool_position(q), rtol=0, atol=1e-14)
     np.testing.assert_allclose(model.jacobian(q), arm.jacobian(q), rtol=0, atol=1e-14)
 
@@ -194,7 +194,7 @@ def test_properties_on_random_trees(n: int, seed: int) -> None:
         close(S + S.T, np.zeros_like(S), 1e-6 * max(1.0, np.abs(dM).max()))
         # NS at v = dq is RNEA; C dq is the velocity part of the bias
         close(model.ns_torque(q, dq, dq, a), M @ a + model.bias_forces(q, dq))
-        velocity_part = model.bias_forces(q, dq) - model.gravity_torques(q)
+        velocity_part = model.bias_forces(q, dq) - model.gravity(q)
         close(model.coriolis_matrix(q, dq) @ dq, velocity_part)
         # dJ/dt by central differences along dq
         _p, _J, dJ = model.jacobian_and_derivative(q, dq)
@@ -209,7 +209,7 @@ def test_batches_equal_single_states() -> None:
     for k in range(6):
         np.testing.assert_array_equal(model.mass_matrix(q)[k], model.mass_matrix(q[k]))
         np.testing.assert_array_equal(model.bias_forces(q, dq)[k], model.bias_forces(q[k], dq[k]))
-        np.testing.assert_array_equal(model.gravity_torques(q)[k], model.gravity_torques(q[k]))
+        np.testing.assert_array_equal(model.gravity(q)[k], model.gravity(q[k]))
         np.testing.assert_array_equal(
             model.coriolis_matrix(q, dq)[k], model.coriolis_matrix(q[k], dq[k])
         )
@@ -242,7 +242,7 @@ def test_ws_kernels_equal_the_allocating_ones() -> None:
     K.controller_terms_ws(*body, A.armature, A.gravity, q, dq, M2, C, G, ws)
     np.testing.assert_array_equal(M2, M)
     np.testing.assert_allclose(C, model.coriolis_matrix(q, dq), rtol=0, atol=1e-15)
-    np.testing.assert_allclose(G, model.gravity_torques(q), rtol=0, atol=1e-13)
+    np.testing.assert_allclose(G, model.gravity(q), rtol=0, atol=1e-13)
 
 
 def test_coriolis_columns_equal_full_ns_passes() -> None:
@@ -297,14 +297,14 @@ def _joint(**kw: object) -> TreeJoint:
 @pytest.mark.parametrize(
     ("change", "words"),
     [
-        ({"mass": 0.0}, "joints[0].mass: joint 'a': must be > 0"),
+        ({"mass": 0.0}, "joints[1].mass: joint 'a': must be > 0"),
         ({"inertia": (0.1, 0.1, -0.1, 0.0, 0.0, 0.0)}, "not positive definite"),
         ({"inertia": (0.1, 0.1, 0.3, 0.0, 0.0, 0.0)}, "triangle inequality"),
-        ({"axis": (0.0, 0.0, 2.0)}, "joints[0].axis: joint 'a': must be a unit vector"),
-        ({"parent": 0}, "joints[0].parent: joint 'a': parent index 0 is not a joint before it"),
+        ({"axis": (0.0, 0.0, 2.0)}, "joints[1].axis: joint 'a': must be a unit vector"),
+        ({"parent": 0}, "joints[1].parent: joint 'a': parent index 0 is not a joint before it"),
         ({"rotation": ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, -1.0))}, "not a rotation"),
-        ({"com": (0.0, math.nan, 0.0)}, "joints[0].com: joint 'a': must be finite"),
-        ({"armature": -1.0}, "joints[0].armature"),
+        ({"com": (0.0, math.nan, 0.0)}, "joints[1].com: joint 'a': must be finite"),
+        ({"armature": -1.0}, "joints[1].armature"),
         ({"lower": 1.0, "upper": -1.0}, "lower limit 1.0 above upper -1.0"),
     ],
 )
@@ -324,7 +324,7 @@ def test_duplicate_names_and_bad_tool_frame() -> None:
 
 
 def test_toml_round_trip_is_exact(tmp_path) -> None:
-    from ftcarm.tree import load_arm_model
+    from ftcarm.loader import load_arm_model
 
     for model in (random_tree(6, 3), builtin_arm_model("panda")):
         path = tmp_path / "m.toml"
@@ -336,7 +336,7 @@ def test_toml_round_trip_is_exact(tmp_path) -> None:
 
 
 def test_tree_toml_errors_name_file_and_key(tmp_path) -> None:
-    from ftcarm.tree import load_arm_model
+    from ftcarm.loader import load_arm_model
 
     text = builtin_arm_model("ur5").to_toml()
     cases = {
@@ -356,7 +356,7 @@ def test_tree_toml_errors_name_file_and_key(tmp_path) -> None:
 def test_dh_file_loads_as_tree() -> None:
     from importlib import resources
 
-    from ftcarm.tree import load_arm_model
+    from ftcarm.loader import load_arm_model
 
     path = resources.files("ftcarm") / "arms" / "paper.toml"
     assert load_arm_model(str(path)).to_toml() == builtin_arm_model("paper").to_toml()

@@ -72,7 +72,7 @@ def basis_tree(n: int, seed: int) -> ArmModel:
             j = dataclasses.replace(j, axis=tuple(axis), rotation=eye,
                                     com=(0.0, j.com[1], 0.0))  # fmt: skip
         joints.append(j)
-    return dataclasses.replace(model, joints=tuple(joints), gravity=(0.0, 0.0, -9.81))
+    return dataclasses.replace(model, joints=tuple(joints), gravity_vector=(0.0, 0.0, -9.81))
 
 
 MODELS = {

@@ -69,7 +69,7 @@ def compare(model: ArmModel, pm, tip: str | None, seed: int = 0, count: int = 5)
         np.testing.assert_allclose(model.coriolis_matrix(q, dq), C, rtol=0, atol=TOL * scale)
         G = pin.computeGeneralizedGravity(pm, pd, qp)[idx]
         g_scale = max(1.0, np.abs(G).max())
-        np.testing.assert_allclose(model.gravity_torques(q), G, rtol=0, atol=TOL * g_scale)
+        np.testing.assert_allclose(model.gravity(q), G, rtol=0, atol=TOL * g_scale)
         nle = pin.nonLinearEffects(pm, pd, qp, dqp)[idx]
         np.testing.assert_allclose(model.bias_forces(q, dq), nle, rtol=0, atol=TOL * g_scale)
         if tip is not None:
@@ -232,20 +232,24 @@ BAD = {
     "inertia without mass": (
         lambda: branching(mass="0"),
         None,
-        "link 'a' <inertia>: nonzero inertia with zero mass",
+        "link 'a' <inertial> <inertia>: nonzero inertia with zero mass",
     ),
-    "negative mass": (lambda: branching(mass="-1"), None, "link 'a' <mass>: must be >= 0"),
+    "negative mass": (
+        lambda: branching(mass="-1"),
+        None,
+        "link 'a' <inertial> <mass>: must be >= 0",
+    ),
     "non-SPD inertia": (
         lambda: branching(ixx="-0.01"),
         None,
-        "link 'a' <inertia>: link 'a': inertia not positive definite",
+        "link 'a' <inertial> <inertia>: inertia not positive definite",
     ),
     "triangle inequality": (
         lambda: branching(ixx="0.2"),
         None,
-        "link 'a' <inertia>: link 'a': principal moments",
+        "link 'a' <inertial> <inertia>: principal moments",
     ),
-    "unknown tip": (branching, "nope", "tip 'nope': no link of this name"),
+    "unknown tip": (branching, "nope", "tip: no link 'nope'"),
     "two parents": (
         lambda: branching() + JOINT.format("jx", "fixed", "base", "b", "0 0 1"),
         None,
@@ -277,7 +281,12 @@ BAD = {
     "bad number": (
         lambda: branching().replace('effort="10"', 'effort="lots"', 1),
         None,
-        "cannot read URDF",
+        "joint 'ja' <limit effort>: expected a number, got 'lots'",
+    ),
+    "two numbers for three": (
+        lambda: branching().replace('xyz="0.01 0.02 0.1"', 'xyz="0.01 0.02"', 1),
+        None,
+        "link 'base' <inertial> <origin xyz>: expected 3 numbers, got '0.01 0.02'",
     ),
 }
 
@@ -311,12 +320,242 @@ def test_lock_errors(tmp_path: Path) -> None:
     path = urdf(tmp_path, branching())
     with pytest.raises(ConfigError, match="lock 'nope': no joint of this name"):
         from_urdf(path, lock={"nope": 0.0})
-    with pytest.raises(ConfigError, match="joint 'jd': a fixed joint can't be locked"):
+    with pytest.raises(ConfigError, match="lock 'jd': a fixed joint can't be locked"):
         from_urdf(path, lock={"jd": 0.0})
 
 
 def test_load_arm_model_reads_urdf(tmp_path: Path) -> None:
-    from ftcarm.tree import load_arm_model
+    from ftcarm.loader import load_arm_model
 
     path = urdf(tmp_path, branching())
     assert load_arm_model(path).to_toml() == from_urdf(path).to_toml()
+
+
+# ---------------------------------------------------------------- errors name the file's words
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "key"),
+    [
+        ('velocity="2"', 'velocity="-1"', "joint 'ja' <limit velocity>"),
+        ('effort="10"', 'effort="-10"', "joint 'ja' <limit effort>"),
+        ('lower="-1" upper="1"', 'lower="1" upper="-1"', "joint 'ja' <limit lower>"),
+        ("</joint>", '<dynamics damping="-0.5"/></joint>', "joint 'ja' <dynamics damping>"),
+    ],
+)
+def test_joint_value_errors_name_the_urdf_element(
+    tmp_path: Path, old: str, new: str, key: str
+) -> None:
+    """Was: ``joints[0].velocity`` (the model's index), not what the file says."""
+    path = urdf(tmp_path, branching().replace(old, new, 1))
+    with pytest.raises(ConfigError) as err:
+        from_urdf(path)
+    assert err.value.source == str(path) and err.value.key == key, str(err.value)
+    assert "joints[" not in str(err.value) and "\n" not in str(err.value)
+
+
+# ---------------------------------------------------------------- what does not move
+
+
+BAD_BASE = (
+    '<link name="base"><inertial><mass value="2.0"/>'
+    '<inertia ixx="0" iyy="0" izz="3e-6" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+)
+WELDED = (  # a camera welded to the base: a triangle-inequality breach, and a negative mass
+    '<link name="cam"><inertial><mass value="0.1"/>'
+    '<inertia ixx="1e-5" iyy="1e-5" izz="1" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+    '<link name="hatch"><inertial><mass value="-1"/></inertial></link>'
+    + JOINT.format("jcam", "fixed", "base", "cam", "0 0 1")
+    + JOINT.format("jhatch", "fixed", "cam", "hatch", "0 0 1")
+)
+
+
+def test_fixed_base_inertials_are_not_checked(tmp_path: Path) -> None:
+    """The base link and links welded to it do not move: an invalid inertial there (anymal's
+    placeholder base) is named in the description, not a refusal of the whole file. Was:
+    ``link 'base' <inertia>: inertia not positive definite``."""
+    good = branching()
+    path = urdf(tmp_path, good.replace(LINK.format("base", 2.0, 0.01), BAD_BASE) + WELDED)
+    model = from_urdf(path)
+    assert model.names == ("ja", "jb", "jc")
+    assert "invalid inertials of the fixed base ignored: 'base', 'cam', 'hatch'" in (
+        model.description
+    )
+    assert "not positive definite" in model.description
+    reference = from_urdf(urdf(tmp_path, good, "good.urdf"))
+    for ours, theirs in zip(model.arrays(), reference.arrays(), strict=True):
+        np.testing.assert_array_equal(ours, theirs)
+    # what moves is still checked: the same camera welded to link a is refused
+    moved = good + WELDED.replace('<parent link="base"/>', '<parent link="a"/>')
+    with pytest.raises(ConfigError, match="link 'cam' <inertial> <inertia>: principal moments"):
+        from_urdf(urdf(tmp_path, moved, "moved.urdf"))
+
+
+def test_zero_limit_placeholders_are_no_limits(tmp_path: Path) -> None:
+    """SolidWorks' exporter writes ``lower="0" upper="0" effort="0" velocity="0"`` for limits
+    it does not know (example-robot-data's double pendulum): read as no limit, and said so.
+    Was: ``joints[0].velocity: joint 'ja': must be > 0``."""
+    body = branching().replace(
+        'lower="-1" upper="1" effort="10" velocity="2"',
+        'lower="0" upper="0" effort="0" velocity="0"',
+        1,
+    )
+    model = from_urdf(urdf(tmp_path, body))
+    lim = model.limits()
+    assert lim["lower"][0] == -np.inf and lim["upper"][0] == np.inf
+    assert lim["velocity"][0] == np.inf and lim["effort"][0] == np.inf
+    assert lim["velocity"][1] == 2.0  # jb keeps its own
+    assert "<limit> zeros read as no limit on ja" in model.description
+
+
+def erd_urdf(loader: str) -> Path:
+    """The URDF file of an example-robot-data loader (skips without the package)."""
+    erd = pytest.importorskip("example_robot_data")
+    spec = getattr(erd.robots_loader, loader)
+    sub = f"{spec.path}/{spec.urdf_subpath}/{spec.urdf_filename}"
+    return Path(erd.getModelPath(sub)) / sub
+
+
+@pytest.mark.parametrize("loader", ["ANYmalLoader", "DoublePendulumLoader"])
+def test_example_robot_data_anymal_and_double_pendulum_load(loader: str) -> None:
+    """anymal (an invalid placeholder inertia on its base) and the double pendulum (zero
+    limits), fixed at their root link: their dynamics against Pinocchio's parser."""
+    from ftcarm import load_arm
+
+    path = erd_urdf(loader)
+    model = load_arm(path)
+    assert isinstance(model, ArmModel) and model.n == {"ANYmalLoader": 12}.get(loader, 2)
+    compare(model, pin.buildModelFromUrdf(str(path)), None, seed=5, count=2)
+
+
+# ---------------------------------------------------------------- options: base, tip, lock
+
+
+def test_option_errors_are_option_errors(tmp_path: Path) -> None:
+    from ftcarm.urdf import OptionError
+
+    path = urdf(tmp_path, branching())
+    cases = [
+        ({"tip": "nope"}, "tip", ""),
+        ({"base": "nope"}, "base", ""),
+        ({"lock": {"nope": 0.0}}, "lock", "nope"),
+        ({"lock": {"jd": 0.0}}, "lock", "jd"),  # a fixed joint
+        ({"base": "c", "tip": "b"}, "tip", ""),  # b is not below c
+    ]
+    for kwargs, option, entry in cases:
+        with pytest.raises(OptionError) as err:
+            from_urdf(path, **kwargs)
+        assert (err.value.option, err.value.entry) == (option, entry), kwargs
+        assert err.value.source == str(path)
+
+
+def test_lock_advice_is_the_scenario_toml(tmp_path: Path) -> None:
+    """The refusal of a joint that must be locked shows the scenario form, which loads.
+    Was: ``lock it with lock={'jc': value}``, which only the Python API takes."""
+    import tomllib
+
+    path = urdf(tmp_path, branching())
+    with pytest.raises(ConfigError) as err:
+        from_urdf(path, tip="b")
+    message = err.value.message
+    assert "lock={" not in message
+    advice = message[message.index("arm = {") :]
+    assert tomllib.loads(advice)["arm"] == {"file": "r.urdf", "lock": {"jc": 0.0}}
+    advice = advice[: advice.rindex("}")].rstrip() + ', tip = "b" }'  # the arm's own tip
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(SCENARIO.format(arm=advice))
+    from ftcarm.scenario import load_scenario
+
+    assert load_scenario(scenario).arm.names == ("ja", "jb")
+
+
+SCENARIO = """name = "r"
+{arm}
+[simulation]
+duration = 1.0
+[reference]
+kind = "joint_sine"
+amplitude = 0.1
+frequency = 0.5
+[controllers.pd_g]
+"""
+
+
+def test_scenario_arm_table_reads_base_tip_lock_and_reproduces(tmp_path: Path) -> None:
+    """``[arm] file, tip, lock`` gives from_urdf's model; the resolved scenario writes it as
+    arm.toml, and that reloads to the same arm (every array bit for bit) and scenario."""
+    from ftcarm.resolved import scenario_files
+    from ftcarm.scenario import load_scenario
+
+    urdf(tmp_path, branching())
+    table = '[arm]\nfile = "r.urdf"\ntip = "b"\nlock = { jc = 0.4 }\n'
+    path = tmp_path / "s.toml"
+    path.write_text(SCENARIO.format(arm="").replace("[simulation]", table + "[simulation]"))
+    sc = load_scenario(path)
+    want = from_urdf(tmp_path / "r.urdf", tip="b", lock={"jc": 0.4})
+    assert sc.arm.to_toml() == want.to_toml()
+    files = scenario_files(sc)
+    assert '\narm = "arm.toml"\n' in files["scenario.toml"]
+    out = tmp_path / "out"
+    out.mkdir()
+    for name, text in files.items():
+        (out / name).write_text(text)
+    again = load_scenario(out / "scenario.toml")
+    assert again.arm.to_toml() == sc.arm.to_toml()
+    for ours, theirs in zip(again.arm.arrays(), sc.arm.arrays(), strict=True):
+        np.testing.assert_array_equal(ours, theirs)
+    assert again.controllers == sc.controllers and again.reference == sc.reference
+
+
+@pytest.mark.parametrize(
+    ("table", "key", "words"),
+    [
+        ('file = "r.urdf"\ncolour = "red"', "arm.colour", "unknown key"),
+        ('file = "r.urdf"\ntip = "b"\nlock = { nope = 0.0 }', "arm.lock.nope", "no joint"),
+        ('file = "r.urdf"\nlock = { "odd name" = 0.0 }', 'arm.lock."odd name"', "no joint"),
+        ('file = "r.urdf"\nlock = { jc = "up" }', "arm.lock.jc", "expected a number"),
+        ('file = "r.urdf"\ntip = "nope"', "arm.tip", "no link 'nope' (r.urdf)"),
+        ('file = "r.urdf"\nbase = "nope"', "arm.base", "no link 'nope'"),
+        ('file = "r.urdf"\ntip = 3', "arm.tip", "expected a string"),
+        ('file = "paper"\ntip = "b"', "arm.tip", "only a URDF file takes it"),
+        ('file = "missing.urdf"', "arm.file", "no such file"),
+        ('tip = "b"', "arm.file", "missing required key"),
+    ],
+)
+def test_scenario_arm_table_errors(tmp_path: Path, table: str, key: str, words: str) -> None:
+    from ftcarm.scenario import load_scenario
+
+    urdf(tmp_path, branching())
+    path = tmp_path / "s.toml"
+    path.write_text(
+        SCENARIO.format(arm="").replace("[simulation]", f"[arm]\n{table}\n[simulation]")
+    )
+    with pytest.raises(ConfigError) as err:
+        load_scenario(path)
+    assert err.value.source == str(path) and err.value.key == key, str(err.value)
+    assert words in err.value.message and "\n" not in str(err.value)
+
+
+HUGE = "1e308 1e308 1e308"
+
+
+@pytest.mark.parametrize(
+    ("edit", "words"),
+    [  # each found by tests/test_fuzz_readers.py; was a RuntimeWarning (an error here)
+        (lambda b: b.replace('axis xyz="0 0.6 0.8"', f'axis xyz="{HUGE}"'), None),
+        (lambda b: b.replace(LINK.format("b", 0.5, 0.01), LINK.format("b", 0.5, "1e308")),
+         "link 'b' <inertial> <inertia>: principal moments [0.015, 0.02, 1e+308] break"),
+        (lambda b: b.replace(LINK.format("d", 0.3, 0.01), LINK.format("d", "1e308", 0.01))
+         .replace(LINK.format("c", 0.7, 0.01), LINK.format("c", "1e308", 0.01)),
+         "link 'c' <inertial>: must be finite"),  # c and d merged: 2e308 kg
+    ],
+)  # fmt: skip
+def test_huge_numbers_give_a_model_or_one_line(tmp_path: Path, edit, words) -> None:
+    path = urdf(tmp_path, edit(branching()))
+    if words is None:
+        model = from_urdf(path)
+        np.testing.assert_allclose(model.joints[1].axis, np.full(3, 3**-0.5), rtol=0, atol=1e-15)
+        return
+    with pytest.raises(ConfigError) as err:
+        from_urdf(path)
+    assert words in str(err.value) and "\n" not in str(err.value)

@@ -1,7 +1,8 @@
 """ftcarm: fault-tolerant control of robot manipulators."""
 
-from .arm import Arm, Joint, load_arm
+from .arm import Arm, Joint
 from .errors import ConfigError, SimulationError
+from .loader import load_arm
 from .scenario import Scenario, load_scenario
 from .simulator import SimResult, simulate, simulate_batch
 

@@ -118,6 +118,11 @@ def toml_string(text: str) -> str:
     return '"' + "".join(out) + '"'
 
 
+def toml_key(name: str) -> str:
+    """``name`` as a TOML key: bare where TOML allows it, else quoted."""
+    return name if re.fullmatch(r"[A-Za-z0-9_-]+", name) else toml_string(name)
+
+
 def toml_value(v: Any) -> str:
     """A parameter value as TOML: a float that reads back exactly (its repr; inf and nan
     included), an integer, a string, or a list of them."""

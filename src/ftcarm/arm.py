@@ -1,8 +1,9 @@
-"""The arm: a frozen description of a serial chain of revolute joints.
+"""The DH arm: a frozen description of a serial chain of revolute joints.
 
-``load_arm("paper" | path)`` reads a TOML file (format in
+``load_dh_arm("paper" | path)`` reads a DH TOML file (format in
 ``ftcarm/arms/paper.toml`` and ``docs/arm.md``), validates it, and returns an
-:class:`Arm`. The arm never changes; algorithms take it and a state:
+:class:`Arm`; :func:`ftcarm.load_arm` reads every kind of arm (DH files among
+them). The arm never changes; algorithms take it and a state:
 
     M = arm.mass_matrix(q)          # (n, n) or (B, n, n)
     C = arm.coriolis_matrix(q, dq)  # Christoffel form
@@ -13,6 +14,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,6 +27,9 @@ from ._toml import Reader, expect_kind, parse, resolve, toml_string
 from .errors import ConfigError
 
 Array = NDArray[np.float64]
+
+LIMIT_KEYS = ("lower", "upper", "velocity", "effort", "damping", "friction")
+"""The keys of ``limits()``, on :class:`Arm` and :class:`ftcarm.tree.ArmModel` alike."""
 
 _INERTIA_KEYS = "[ixx, iyy, izz, ixy, ixz, iyz]"
 
@@ -50,7 +55,12 @@ class Joint:
 
 @dataclass(frozen=True, eq=False)
 class Arm:
-    """A validated serial arm. Build it with :func:`load_arm` or :meth:`Arm.from_joints`."""
+    """A validated serial arm. Build it with :func:`load_dh_arm` or :meth:`Arm.from_joints`.
+
+    Its public calls are those of :class:`ftcarm.tree.ArmModel` under the same names and
+    shapes (``gravity(q)`` the torques, ``gravity_vector`` the acceleration, ``limits()``
+    ...); what only a DH arm has (``dh``, ``reach``, ``inverse_kinematics``) is extra.
+    """
 
     name: str
     description: str
@@ -89,8 +99,32 @@ class Arm:
         return len(self.joints)
 
     @property
+    def names(self) -> tuple[str, ...]:
+        """The joints' names, base to tip."""
+        return tuple(j.name for j in self.joints)
+
+    @property
     def total_mass(self) -> float:
         return float(self.masses.sum())
+
+    def limits(self) -> dict[str, Array]:
+        """``lower``, ``upper``, ``velocity``, ``effort``, ``damping``, ``friction``: (n,)
+        each, as :meth:`ftcarm.tree.ArmModel.limits`. A DH file gives none: unlimited
+        (``-inf``/``inf``), no damping or friction (0)."""
+        bound = {"lower": -np.inf, "damping": 0.0, "friction": 0.0}
+        return {k: np.full(self.n, bound.get(k, np.inf)) for k in LIMIT_KEYS}
+
+    def scaled(self, scale: float) -> Arm:
+        """This arm with every link's mass and inertia times ``scale`` (geometry, centres of
+        mass, armatures unchanged), named ``NAME*SCALE``: a plant of ``mass_scale``. An
+        invalid result (a scale <= 0, NaN, an overflow) is a ``ConfigError`` naming the
+        joint and the field (``joints[1].mass``), for the caller to name its own key."""
+        joints = [
+            dataclasses.replace(j, mass=j.mass * scale, inertia=tuple(x * scale for x in j.inertia))
+            for j in self.joints
+        ]
+        return Arm.from_joints(f"{self.name}*{scale:g}", joints, self.gravity_vector, self.tool,
+                               self.description, self.source)  # fmt: skip
 
     @property
     def reach(self) -> float:
@@ -279,7 +313,7 @@ class Arm:
         return arm
 
     def to_toml(self) -> str:
-        """The arm as TOML, in the format :func:`load_arm` reads."""
+        """The arm as TOML, in the format :func:`load_dh_arm` reads."""
 
         def num(x: float) -> str:  # exact; float() so that a numpy scalar is a TOML float
             return repr(float(x))
@@ -313,7 +347,7 @@ class Arm:
 def _validate_physics(arm: Arm) -> None:
     """Checks that catch silently wrong dynamics: masses, inertias, armature."""
     for i, j in enumerate(arm.joints):
-        key = f"joints[{i}]"
+        key = f"joints[{i + 1}]"
         for name in ("a", "alpha", "d", "offset", "armature", "mass", "com", "inertia"):
             if not np.all(np.isfinite(getattr(j, name))):  # a scaled arm can overflow
                 raise ConfigError(arm.source, f"{key}.{name}", "must be finite")
@@ -351,8 +385,9 @@ def _moments(eig: Array) -> list[float]:
     return np.where(np.isfinite(rounded), rounded, eig).tolist()
 
 
-def load_arm(name_or_path: str | Path = "paper") -> Arm:
-    """Load an arm by built-in name (``"paper"``) or from a TOML file path."""
+def load_dh_arm(name_or_path: str | Path = "paper") -> Arm:
+    """A DH arm by built-in name (``"paper"``) or from a DH TOML file path (every other kind
+    of arm: :func:`ftcarm.load_arm`)."""
     source, text = resolve(name_or_path, "arms")
     return arm_from_dict(parse(source, text), source)
 

@@ -26,15 +26,12 @@ EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE: stdout was closed early (`ftcarm run | 
 
 
 def _arm_show(args: argparse.Namespace) -> int:
-    from .arm import load_arm
-    from .tree import builtin_names, load_arm_model
+    from .loader import load_arm
+    from .tree import ArmModel
 
-    if (args.name in builtin_names() and args.name != "paper") or args.name.endswith(".urdf"):
-        return _tree_arm_show(load_arm_model(args.name))
-    try:
-        arm = load_arm(args.name)
-    except ConfigError:
-        return _tree_arm_show(load_arm_model(args.name))  # a tree TOML file
+    arm = load_arm(args.name)
+    if isinstance(arm, ArmModel):
+        return _tree_arm_show(arm)
     print(f"# arm {arm.name!r} from {arm.source}")
     print(f"# {arm.description}")
     print(f"# joints: {arm.n}   total mass: {arm.total_mass:.4g} kg   reach: {arm.reach:.4g} m")
@@ -55,7 +52,7 @@ def _tree_arm_show(model: Any) -> int:
     q0 = np.zeros(model.n)
     print(f"# tool at q = 0: {np.round(model.tool_position(q0), 6).tolist()} m")
     print(f"# M(0) diagonal: {np.round(np.diag(model.mass_matrix(q0)), 6).tolist()} kg·m²")
-    print(f"# G(0): {np.round(model.gravity_torques(q0), 6).tolist()} N·m")
+    print(f"# G(0): {np.round(model.gravity(q0), 6).tolist()} N·m")
     lim = model.limits()
     print("#  i  joint                 lower (rad)  upper (rad)  velocity (rad/s)  effort (N·m)")
     for i, name in enumerate(model.names):

@@ -99,13 +99,6 @@ def _lowpass_kernel(u, a, y):  # pragma: no cover - compiled
             y[k + 1, j] = a * y[k, j] + (1.0 - a) * u[k, j]
 
 
-def _gravity(arm: Any, q: Array) -> Array:
-    """G(q) of a DH :class:`~ftcarm.arm.Arm` (``gravity``) or a tree ``ArmModel``
-    (``gravity_torques``), batched (B, n)."""
-    fn = getattr(arm, "gravity_torques", None) or arm.gravity
-    return fn(q)
-
-
 def interval_disturbance(arm: Any, q: Array, dq: Array, tau: Array, ts: float) -> Array:
     """``d̄_k``, the mean of d over ``[t_k, t_k+1)`` by the momentum balance, (N-1, n).
 
@@ -124,7 +117,7 @@ def interval_disturbance(arm: Any, q: Array, dq: Array, tau: Array, ts: float) -
     M = arm.mass_matrix(q)
     C = arm.coriolis_matrix(q, dq)
     p = np.einsum("kij,kj->ki", M, dq)
-    beta = np.einsum("kji,kj->ki", C, dq) - _gravity(arm, q)
+    beta = np.einsum("kji,kj->ki", C, dq) - arm.gravity(q)
     dv = np.ascontiguousarray(np.diff(dq, axis=0))
     qm = np.ascontiguousarray(0.5 * (q[:-1] + q[1:]))
     curvature = np.einsum("kji,kj->ki", arm.coriolis_matrix(qm, dv), dv) / 6.0

@@ -142,7 +142,7 @@ def mjcf(arm: Arm | ArmModel, timestep: float = DEFAULT_TIMESTEP) -> str:
         f'<mujoco model="{model.name}">',
         '  <compiler angle="radian" inertiafromgeom="false" balanceinertia="false" '
         'boundmass="0" boundinertia="0"/>',
-        f'  <option timestep="{_num(timestep)}" gravity="{_vec(model.gravity)}" '
+        f'  <option timestep="{_num(timestep)}" gravity="{_vec(model.gravity_vector)}" '
         'integrator="implicitfast">',
         '    <flag contact="disable" constraint="disable"/>',
         "  </option>",

@@ -9,9 +9,10 @@ and reproduces its numbers bit for bit:
 - floats are written as ``repr(float(x))``, which TOML reads back as the same
   double (``inf`` and ``nan`` are TOML too, though the loaders refuse them);
 - a built-in arm is named (``arm = "paper"``) only when its data is exactly
-  the built-in's; any other arm is written beside the scenario as
-  ``arm.toml`` (:meth:`ftcarm.arm.Arm.to_toml`), which the scenario loader
-  resolves relative to the scenario file.
+  the built-in's; any other arm (a URDF's with its ``tip``, ``base`` and ``lock``
+  applied among them) is written beside the scenario as ``arm.toml``
+  (:meth:`ftcarm.arm.Arm.to_toml`, :meth:`ftcarm.tree.ArmModel.to_toml`), which the
+  scenario loader resolves relative to the scenario file.
 
 TOML is written by hand, as :meth:`~ftcarm.arm.Arm.to_toml` does: no TOML
 writer library is a dependency (``tomllib`` only reads). Every file is parsed
@@ -21,19 +22,18 @@ back before it is returned, so a writer bug shows here and not at re-run time.
 from __future__ import annotations
 
 import operator
-import re
 from collections.abc import Iterable
 from typing import Any
 
 from . import components
-from ._toml import builtin_names, parse, toml_string, toml_value
-from .arm import Arm, load_arm
+from ._toml import parse, toml_key, toml_string, toml_value
+from .arm import Arm
 from .faults import Fault
+from .loader import load_arm
 from .reference import CosineLine, JointSine, Waypoints
 from .scenario import Scenario
 from .sweep import Distribution, Fixed, Grid, LogUniform, SweepSpec, Uniform
-from .tree import ArmModel, builtin_arm_model
-from .tree import builtin_names as tree_builtin_names
+from .tree import ArmModel, builtin_names
 
 SCENARIO_FILE = "scenario.toml"
 ARM_FILE = "arm.toml"
@@ -66,7 +66,7 @@ def sweep_files(spec: SweepSpec) -> dict[str, str]:
     if spec.chunk is not None:
         lines.append(f"chunk = {_int(spec.chunk)}")
     lines += ["", "[parameters]"]
-    lines += [f"{_key(name)} = {_distribution(d)}" for name, d in spec.parameters]
+    lines += [f"{toml_key(name)} = {_distribution(d)}" for name, d in spec.parameters]
     text = _header("sweep spec", "ftcarm sweep sweep.toml") + "\n".join(lines) + "\n"
     return {**_checked({SWEEP_FILE: text}), **scenario_files(spec.base)}
 
@@ -87,15 +87,11 @@ def _builtin_name(arm: Arm | ArmModel) -> str | None:
     """The built-in name of ``arm`` if its data is exactly that built-in arm's, else None.
 
     ``Arm.source`` alone is not enough: the plant arm of a scaled scenario keeps
-    its nominal arm's source (``"paper (built-in)"``) under another name. A tree arm
-    (:class:`~ftcarm.tree.ArmModel`) is compared with the built-in tree of its name.
+    its nominal arm's source (``"paper (built-in)"``) under another name. The
+    comparison is of the files the two would write (:meth:`to_toml`), so a tree arm
+    named ``paper`` is not the DH built-in.
     """
-    if isinstance(arm, ArmModel):
-        names = [n for n in tree_builtin_names() if n != "paper"]
-        if arm.name in names and arm.to_toml() == builtin_arm_model(arm.name).to_toml():
-            return arm.name
-        return None
-    if arm.name in builtin_names("arms") and arm.to_toml() == load_arm(arm.name).to_toml():
+    if arm.name in builtin_names() and arm.to_toml() == load_arm(arm.name).to_toml():
         return arm.name
     return None
 
@@ -171,7 +167,7 @@ def _scenario(sc: Scenario, arm: str) -> str:
         if name in sc.derived_gains:
             lines += [f"# {', '.join(sc.derived_gains[name])}: derived by the default-gain rule",
                       f"# (ftcarm.controllers.rules; {sc.gain_rule})"]  # fmt: skip
-        lines += [f"[controllers.{_key(name)}]", *_controller(name, params)]
+        lines += [f"[controllers.{toml_key(name)}]", *_controller(name, params)]
     return "\n".join(lines) + "\n"
 
 
@@ -186,7 +182,7 @@ def derived_gains_text(sc: Scenario) -> str:
         for key in keys:
             obj, attr = (p.rbf, key[4:]) if key.startswith("rbf.") else (p, key)
             value = getattr(obj, {"lambda": "lam"}.get(attr, attr))
-            lines.append(f"#   controllers.{_key(name)}.{key} = {toml_value(value)}")
+            lines.append(f"#   controllers.{toml_key(name)}.{key} = {toml_value(value)}")
     return "\n".join(lines) + "\n"
 
 
@@ -199,7 +195,7 @@ def _controller(name: str, p: Any) -> list[str]:
     """``type`` and every field of the controller's parameters, sub-tables after."""
     return [
         f"type = {toml_string(p.kind)}",
-        *components.params_toml(p, f"controllers.{_key(name)}"),
+        *components.params_toml(p, f"controllers.{toml_key(name)}"),
     ]
 
 
@@ -235,8 +231,3 @@ def _int(x: int) -> str:
 
 def _vec(values: Iterable[float]) -> str:
     return "[" + ", ".join(_num(x) for x in values) + "]"
-
-
-def _key(name: str) -> str:
-    """``name`` as a TOML key: bare where TOML allows it, else quoted."""
-    return name if re.fullmatch(r"[A-Za-z0-9_-]+", name) else toml_string(name)

@@ -19,10 +19,11 @@ import numpy as np
 from . import components, limits
 from ._loop import TABLEAUS
 from ._toml import Reader, builtin_names, expect_kind, is_file, parse, resolve
-from .arm import Arm, load_arm
+from .arm import Arm
 from .controllers import RBFParams, rules
 from .errors import ConfigError
 from .faults import Fault
+from .loader import OptionError, load_arm
 from .metrics import Phase
 from .reference import (
     JOINT_KINDS,
@@ -34,8 +35,7 @@ from .reference import (
     joint_reference,
 )
 from .simulator import sample_count
-from .tree import ArmModel, load_arm_model
-from .tree import builtin_names as tree_builtin_names
+from .tree import ArmModel
 
 ENGINES = ("builtin", "mujoco")  # [plant] engine: ftcarm.simulator.simulate dispatches on it
 
@@ -96,21 +96,7 @@ class Scenario:
 def _scaled_arm(arm: Arm | ArmModel, scale: float) -> Arm | ArmModel:
     """The arm with every link's mass and inertia times ``scale`` (the plant of
     ``mass_scale``); centres of mass, geometry and armatures unchanged."""
-    if scale == 1.0:
-        return arm
-    if isinstance(arm, ArmModel):
-        tjoints = tuple(
-            dataclasses.replace(j, mass=j.mass * scale, inertia=tuple(x * scale for x in j.inertia))
-            for j in arm.joints
-        )
-        return dataclasses.replace(arm, name=arm.name + f"*{scale:g}", joints=tjoints)
-    joints = [
-        dataclasses.replace(j, mass=j.mass * scale, inertia=tuple(x * scale for x in j.inertia))
-        for j in arm.joints
-    ]
-    return Arm.from_joints(
-        arm.name + f"*{scale:g}", joints, arm.gravity_vector, arm.tool, arm.description, arm.source
-    )
+    return arm if scale == 1.0 else arm.scaled(scale)
 
 
 def list_scenarios() -> list[str]:
@@ -135,8 +121,7 @@ def scenario_from_dict(data: dict[str, Any], source: str, base: Path | None = No
     check_name(top, "name", name)
     description = top.string("description", "")
     seed = top.number("seed", 0, integer=True, min=0)
-    arm_name = top.string("arm", "paper")
-    arm = _load_arm_for(arm_name, base, top)
+    arm = _load_arm_for(top, base)
 
     sim = _simulation(top.sub("simulation"))
     plant = top.sub("plant")
@@ -232,36 +217,39 @@ def check_size(sc: Scenario) -> None:
         limits.check_run(sc.source, ckey, cvalue, limits.RunSize(samples, n, sim.substeps, m), held)
 
 
-def _load_arm_for(arm_name: str, base: Path | None, top: Reader) -> Arm | ArmModel:
-    """``arm = NAME | PATH``: the DH paper arm or a DH TOML file stay :class:`Arm` (their
-    generated kernels); ``ur5``, ``panda``, a URDF file or a tree TOML file
-    (``format = "tree"``) are :class:`~ftcarm.tree.ArmModel`."""
+def _load_arm_for(top: Reader, base: Path | None) -> Arm | ArmModel:
+    """``arm = "NAME-or-PATH"``, or an ``[arm]`` table: ``file`` (the same), and for a URDF
+    file ``base``, ``tip`` (link names) and ``lock = { JOINT = position }``
+    (:func:`ftcarm.urdf.from_urdf`). A path is relative to the scenario file. What
+    :func:`ftcarm.load_arm` returns: the DH paper arm or a DH TOML file stay :class:`Arm`
+    (their generated kernels); ``ur5``, ``panda``, a tree TOML file or a URDF file are
+    :class:`~ftcarm.tree.ArmModel`."""
+    r = top.sub("arm") if isinstance(top.raw("arm"), dict) else None
+    options: dict[str, Any] = {}
+    if r is None:
+        file = top.string("arm", "paper")
+    else:
+        file = r.string("file")
+        options = {k: r.string(k) for k in ("base", "tip") if r.has(k)}
+        lock = r.sub("lock")
+        if r.has("lock"):
+            options["lock"] = {k: lock.number(k) for k in lock.table}
+        r.done()
+    target: str | Path = file
+    if base is not None and not Path(file).is_absolute() and is_file(base / file):
+        target = base / file
     try:
-        target: str | Path = arm_name
-        if base is not None and not Path(arm_name).is_absolute() and is_file(base / arm_name):
-            target = base / arm_name
-        if _is_tree_arm(target):
-            return load_arm_model(target)
-        return load_arm(target)
+        return load_arm(target, **options)
+    except OptionError as exc:  # a bad option: the scenario's key, the arm file in the message
+        assert r is not None  # only an [arm] table has options
+        at = r.sub("lock") if exc.option == "lock" else r
+        msg = f"{exc.message} ({Path(exc.source).name})"
+        raise at.error(exc.entry or exc.option, msg) from None
     except ConfigError as exc:
-        if exc.key:  # an error inside the arm file names that file
+        if exc.key or is_file(Path(target)):  # an error inside the arm file names that file
             raise
-        raise top.error("arm", exc.message) from None
-
-
-def _is_tree_arm(target: str | Path) -> bool:
-    if isinstance(target, str) and target in tree_builtin_names():
-        return target != "paper"
-    path = Path(target)
-    if path.suffix.lower() == ".urdf":
-        return True
-    if not is_file(path):
-        return False
-    try:
-        data = parse(str(path), path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ConfigError):
-        return False  # load_arm says what is wrong with it
-    return "format" in data
+        at, key = (top, "arm") if r is None else (r, "file")
+        raise at.error(key, exc.message) from None
 
 
 TORQUE_LIMIT_HELP = (

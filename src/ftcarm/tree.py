@@ -6,8 +6,10 @@ rotation axis, the inertial of the body it moves, armature, limits, damping and
 friction; plus the gravity vector and a tool point. Algorithms take the model
 and a state and change nothing::
 
-    model = builtin_arm_model("ur5")    # or from_dh(arm), from_urdf(path), load_arm_model(path)
+    model = builtin_arm_model("ur5")    # or from_dh(arm), from_urdf(path), ftcarm.load_arm(path)
     M = model.mass_matrix(q)            # (n, n) or (B, n, n)
+    C = model.coriolis_matrix(q, dq)    # Christoffel form
+    G = model.gravity(q)                # G(q), as ftcarm.arm.Arm.gravity
     b = model.bias_forces(q, dq)        # C(q, dq) dq + G(q)
     tau = model.ns_torque(q, dq, v, a)  # M a + C(q, dq) v + G (Niemeyer–Slotine)
 
@@ -22,12 +24,20 @@ them. SI units, radians.
 File formats: the tree TOML format (``format = "tree"``, see
 ``docs/arm-tree.md``; :meth:`ArmModel.to_toml` writes it), the DH format of
 :mod:`ftcarm.arm` (converted by :func:`from_dh`) and URDF
-(:func:`ftcarm.urdf.from_urdf`).
+(:func:`ftcarm.urdf.from_urdf`); :func:`ftcarm.loader.load_arm` reads any of them.
+
+:class:`ArmModel` answers the public calls of :class:`ftcarm.arm.Arm` under the same
+names and shapes (``n``, ``names``, ``total_mass``, ``gravity_vector``, ``mass_matrix``,
+``coriolis_matrix``, ``gravity``, ``bias_forces``, ``tool_position``, ``jacobian``,
+``jacobian_and_derivative``, ``limits``, ``scaled``, ``to_toml``), so that code taking an
+arm needs no branch on its class for them.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -37,14 +47,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _rnea as K
-from ._toml import Reader, expect_kind, is_file, parse, toml_string
-from .arm import Arm, arm_from_dict, load_arm
+from ._toml import Reader, expect_kind, parse, toml_string
+from .arm import LIMIT_KEYS, Arm, _moments, arm_from_dict, load_dh_arm
 from .errors import ConfigError
 
 Array = NDArray[np.float64]
 
 _INERTIA_KEYS = "[ixx, iyy, izz, ixy, ixz, iyz]"
-_LIMITS = ("lower", "upper", "velocity", "effort")
+_LIMITS = LIMIT_KEYS[:4]  # lower, upper, velocity, effort
 
 
 @dataclass(frozen=True)
@@ -100,13 +110,14 @@ class TreeArrays(NamedTuple):
 class ArmModel:
     """A validated kinematic tree of revolute joints (checked when built: no invalid one exists).
 
-    ``tool_frame`` is the index of the joint whose frame carries the tool point
-    ``tool_point`` (default: the last joint).
+    ``gravity_vector`` is the gravitational acceleration in the base frame (m/s²; the tree
+    TOML key ``gravity``). ``tool_frame`` is the index of the joint whose frame carries
+    the tool point ``tool_point`` (default: the last joint).
     """
 
     name: str
     joints: tuple[TreeJoint, ...]
-    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
+    gravity_vector: tuple[float, float, float] = (0.0, 0.0, -9.81)
     tool_frame: int = -1
     tool_point: tuple[float, float, float] = (0.0, 0.0, 0.0)
     description: str = ""
@@ -128,7 +139,7 @@ class ArmModel:
             com=np.array([j.com for j in js], dtype=float),
             inertia=np.array([j.inertia_matrix() for j in js], dtype=float),
             armature=np.array([j.armature for j in js], dtype=float),
-            gravity=np.array(self.gravity, dtype=float),
+            gravity=np.array(self.gravity_vector, dtype=float),
             tool_frame=int(self.tool_frame),
             tool_point=np.array(self.tool_point, dtype=float),
         )
@@ -157,8 +168,18 @@ class ArmModel:
 
     def limits(self) -> dict[str, Array]:
         """``lower``, ``upper``, ``velocity``, ``effort``, ``damping``, ``friction``: (n,) each."""
-        keys = (*_LIMITS, "damping", "friction")
-        return {k: np.array([getattr(j, k) for j in self.joints], dtype=float) for k in keys}
+        return {k: np.array([getattr(j, k) for j in self.joints], dtype=float) for k in LIMIT_KEYS}
+
+    def scaled(self, scale: float) -> ArmModel:
+        """This arm with every body's mass and inertia times ``scale`` (geometry, centres of
+        mass, armatures unchanged), named ``NAME*SCALE``: a plant of ``mass_scale``. An
+        invalid result (a scale <= 0, NaN, an overflow) is a ``ConfigError`` naming the
+        joint and the field (``joints[1].mass``), for the caller to name its own key."""
+        joints = tuple(
+            dataclasses.replace(j, mass=j.mass * scale, inertia=tuple(x * scale for x in j.inertia))
+            for j in self.joints
+        )
+        return dataclasses.replace(self, name=f"{self.name}*{scale:g}", joints=joints)
 
     def is_chain(self) -> bool:
         """True when every joint's parent is the joint before it (a serial arm)."""
@@ -206,8 +227,8 @@ class ArmModel:
         fn(*self._body(), self._arrays.gravity, q, dq, out)
         return out
 
-    def gravity_torques(self, q: ArrayLike) -> Array:
-        """G(q), the torques that hold the arm still: (n,) or (B, n)."""
+    def gravity(self, q: ArrayLike) -> Array:
+        """Gravity torques G(q), the torques that hold the arm still: (n,) or (B, n)."""
         q, batch = self._state(q)
         out = np.empty(q.shape)
         fn = K.gravity_batch if batch else K.gravity_torque
@@ -267,7 +288,7 @@ class ArmModel:
 
     # ------------------------------------------------------------- files
     def to_toml(self) -> str:
-        """The model in the tree TOML format that :func:`load_arm_model` reads (exact floats)."""
+        """The model in the tree TOML format that :func:`model_from_dict` reads (exact floats)."""
 
         def num(x: float) -> str:
             return repr(float(x))
@@ -279,7 +300,7 @@ class ArmModel:
             'format = "tree"',
             f"name = {toml_string(self.name)}",
             f"description = {toml_string(self.description)}",
-            f"gravity = {vec(self.gravity)}",
+            f"gravity = {vec(self.gravity_vector)}",
             f"tool_frame = {toml_string(self.joints[self.tool_frame].name)}",
             f"tool = {vec(self.tool_point)}",
         ]
@@ -316,13 +337,13 @@ def _validate(model: ArmModel) -> None:
         raise ConfigError(src, "joints", "an arm needs at least one joint")
     seen: dict[str, int] = {}
     for i, j in enumerate(model.joints):
-        key = f"joints[{i}]"
+        key = f"joints[{i + 1}]"
         who = f"joint {j.name!r}"
         if not j.name:
             raise ConfigError(src, f"{key}.name", "must not be empty")
         if j.name in seen:
             raise ConfigError(
-                src, f"{key}.name", f"{who} appears twice (also joints[{seen[j.name]}])"
+                src, f"{key}.name", f"{who} appears twice (also joints[{seen[j.name] + 1}])"
             )
         seen[j.name] = i
         if not -1 <= j.parent < i:
@@ -332,59 +353,73 @@ def _validate(model: ArmModel) -> None:
                 f"{who}: parent index {j.parent} is not a joint before it (-1 = base): "
                 "joints must come parents first",
             )
-        for name in ("rotation", "translation", "axis", "mass", "com", "inertia"):
-            value = np.asarray(getattr(j, name), dtype=float)
-            expect = {"rotation": (3, 3), "inertia": (6,), "mass": ()}.get(name, (3,))
-            if value.shape != expect:
-                raise ConfigError(src, f"{key}.{name}", f"{who}: expected shape {expect}")
-            if not np.all(np.isfinite(value)):
-                raise ConfigError(src, f"{key}.{name}", f"{who}: must be finite")
-        rot = np.array(j.rotation, dtype=float)
-        if np.abs(rot.T @ rot - np.eye(3)).max() > 1e-9 or np.linalg.det(rot) < 0:
-            raise ConfigError(src, f"{key}.rotation", f"{who}: not a rotation matrix")
-        if abs(np.linalg.norm(j.axis) - 1.0) > 1e-9:
-            raise ConfigError(
-                src, f"{key}.axis", f"{who}: must be a unit vector, got {list(j.axis)}"
-            )
-        if not j.mass > 0:
-            raise ConfigError(src, f"{key}.mass", f"{who}: must be > 0, got {j.mass!r}")
-        _check_inertia(src, f"{key}.inertia", who, j.inertia_matrix())
-        for name in ("armature", "damping", "friction"):
-            value = getattr(j, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ConfigError(src, f"{key}.{name}", f"{who}: must be >= 0, got {value!r}")
-        if math.isnan(j.lower) or math.isnan(j.upper) or not j.lower <= j.upper:
-            raise ConfigError(
-                src, f"{key}.lower", f"{who}: lower limit {j.lower!r} above upper {j.upper!r}"
-            )
-        for name in ("velocity", "effort"):
-            if not getattr(j, name) > 0:
-                raise ConfigError(src, f"{key}.{name}", f"{who}: must be > 0")
+        check_joint(src, j, lambda name, key=key: f"{key}.{name}", who)
     if not 0 <= model.tool_frame < len(model.joints):
         raise ConfigError(src, "tool_frame", f"no joint {model.tool_frame}")
-    for name in ("gravity", "tool_point"):
+    for key, name in (("gravity", "gravity_vector"), ("tool_point", "tool_point")):
         value = np.asarray(getattr(model, name), dtype=float)
         if value.shape != (3,) or not np.all(np.isfinite(value)):
-            raise ConfigError(src, name, "must be 3 finite numbers")
+            raise ConfigError(src, key, "must be 3 finite numbers")
 
 
-def _check_inertia(source: str, key: str, who: str, inertia: Array) -> None:
+JointKey = Callable[[str], str]
+"""A :class:`TreeJoint` field's name -> the key an error about it names."""
+
+
+def check_joint(source: str, j: TreeJoint, key: JointKey, who: str = "") -> None:
+    """The checks of one joint's own values (not of its place in the tree), each a one-line
+    ConfigError under ``key(field)``, its message after ``who``: a tree arm names
+    ``joints[2].mass`` and the joint, a URDF the element (``joint 'elbow' <limit velocity>``,
+    :mod:`ftcarm.urdf`)."""
+    pre = f"{who}: " if who else ""
+
+    def fail(name: str, message: str) -> ConfigError:
+        return ConfigError(source, key(name), pre + message)
+
+    for name in ("rotation", "translation", "axis", "mass", "com", "inertia"):
+        value = np.asarray(getattr(j, name), dtype=float)
+        expect = {"rotation": (3, 3), "inertia": (6,), "mass": ()}.get(name, (3,))
+        if value.shape != expect:
+            raise fail(name, f"expected shape {expect}")
+        if not np.all(np.isfinite(value)):
+            raise fail(name, "must be finite")
+    rot = np.array(j.rotation, dtype=float)
+    if np.abs(rot.T @ rot - np.eye(3)).max() > 1e-9 or np.linalg.det(rot) < 0:
+        raise fail("rotation", "not a rotation matrix")
+    if abs(np.linalg.norm(j.axis) - 1.0) > 1e-9:
+        raise fail("axis", f"must be a unit vector, got {list(j.axis)}")
+    if not j.mass > 0:
+        raise fail("mass", f"must be > 0, got {j.mass!r}")
+    _check_inertia(source, key("inertia"), j.inertia_matrix(), who)
+    for name in ("armature", "damping", "friction"):
+        value = getattr(j, name)
+        if not (math.isfinite(value) and value >= 0):
+            raise fail(name, f"must be >= 0, got {value!r}")
+    if math.isnan(j.lower) or math.isnan(j.upper) or not j.lower <= j.upper:
+        raise fail("lower", f"lower limit {j.lower!r} above upper {j.upper!r}")
+    for name in ("velocity", "effort"):
+        if not getattr(j, name) > 0:
+            raise fail(name, f"must be > 0, got {getattr(j, name)!r}")
+
+
+def _check_inertia(source: str, key: str, inertia: Array, who: str = "") -> None:
     """Positive definite, and principal moments that obey the triangle inequality."""
+    pre = f"{who}: " if who else ""
     with np.errstate(over="ignore", invalid="ignore"):
         eig = np.linalg.eigvalsh(inertia)
-    moments = np.round(eig, 12).tolist()
+    moments = _moments(eig)
     if not eig[0] > 0:
         raise ConfigError(
             source,
             key,
-            f"{who}: inertia not positive definite (principal moments {moments}); "
+            f"{pre}inertia not positive definite (principal moments {moments}); "
             f"order is {_INERTIA_KEYS}",
         )
     if eig[0] + eig[1] < eig[2] * (1 - 1e-9):
         raise ConfigError(
             source,
             key,
-            f"{who}: principal moments {moments} break the triangle inequality "
+            f"{pre}principal moments {moments} break the triangle inequality "
             "(I1 + I2 >= I3): no rigid body has them",
         )
 
@@ -447,7 +482,7 @@ def from_dh(arm: Arm) -> ArmModel:
     return ArmModel(
         name=arm.name,
         joints=tuple(joints),
-        gravity=tuple(float(g) for g in arm.gvec),
+        gravity_vector=tuple(float(g) for g in arm.gvec),
         tool_frame=len(joints) - 1,
         tool_point=tuple(float(x) for x in tool),
         description=arm.description,
@@ -511,7 +546,7 @@ def model_from_dict(data: dict, source: str) -> ArmModel:
     return ArmModel(
         name=name,
         joints=tuple(joints),
-        gravity=gravity,  # type: ignore[arg-type]
+        gravity_vector=gravity,  # type: ignore[arg-type]
         tool_frame=index.get(tool_name, -1),
         tool_point=tool,  # type: ignore[arg-type]
         description=description,
@@ -569,26 +604,7 @@ def builtin_arm_model(name: str) -> ArmModel:
     if name not in _BUILTINS:
         raise ConfigError(name, "", f"no built-in arm of this name ({', '.join(_BUILTINS)})")
     if name == "paper":
-        return from_dh(load_arm("paper"))
+        return from_dh(load_dh_arm("paper"))
     res = resources.files("ftcarm") / "arms" / "tree" / f"{name}.toml"
     source = f"{name} (built-in)"
     return model_from_dict(parse(source, res.read_text(encoding="utf-8")), source)
-
-
-def load_arm_model(name_or_path: str | Path) -> ArmModel:
-    """A built-in name, a tree or DH TOML file, or a URDF file (whole tree, default tip)."""
-    if isinstance(name_or_path, str) and name_or_path in _BUILTINS:
-        return builtin_arm_model(name_or_path)
-    path = Path(name_or_path)
-    if not is_file(path):
-        known = ", ".join(_BUILTINS)
-        raise ConfigError(path, "", f"no such file, and not a built-in name ({known})")
-    if path.suffix.lower() == ".urdf":
-        from .urdf import from_urdf
-
-        return from_urdf(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(path, "", f"cannot read: {exc}") from None
-    return model_from_dict(parse(str(path), text), str(path))

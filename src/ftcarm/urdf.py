@@ -1,13 +1,14 @@
 """URDF import: a URDF file to an :class:`~ftcarm.tree.ArmModel`.
 
-Parsing uses yourdfpy (``pip install 'ftcarm[urdf]'``): it is maintained, pure
+Parsing uses yourdfpy (``pip install "ftcarm[urdf]"``): it is maintained, pure
 Python over lxml, returns the URDF as plain dataclasses, and parses without
 resolving or loading any mesh (``load_meshes=False``, no scene graph), so a URDF
 whose ``package://`` meshes are not installed loads. Pinocchio's own parser
 (``pinocchio.buildModelFromUrdf``) is the test oracle, not the reader: it hides
 the merging of fixed joints and the link-level checks we want to report in one
 line, and it is a large binary dependency. Only :func:`from_urdf` needs
-yourdfpy; the built-in arms ship in the tree TOML format as well, so
+yourdfpy (without it: one ``ConfigError`` naming the file and the ``pip`` line);
+the built-in arms ship in the tree TOML format as well, so
 ``builtin_arm_model`` needs no URDF parser.
 
 Rules (``docs/arm-tree.md``):
@@ -32,10 +33,22 @@ Rules (``docs/arm-tree.md``):
   triangle inequality; a negative mass, or an inertia without mass, is an
   error; the body each joint moves (its child link and the links merged into
   it) must have mass > 0.
+- The base link and the links welded to it (by fixed or locked joints ahead of
+  the first moving joint) do not move: their inertials are not checked, and
+  one that is invalid (a floating-base robot's placeholder) is named in the
+  model's description instead of refusing the file.
 - Limits (``<limit lower upper velocity effort>``) and ``<dynamics damping
-  friction>`` are read; absent ones are unlimited / zero. Axes are normalised.
+  friction>`` are read; absent ones are unlimited / zero. The zeros some
+  exporters write for "not given" (SolidWorks to URDF: ``velocity="0"``,
+  ``effort="0"``, ``lower="0" upper="0"``) are read as no limit, and the
+  description names the joints. Axes are normalised.
 - A link with two parents, a cycle, several roots, an unknown link named by a
   joint, an unknown tip or base: one-line errors naming the file and element.
+  Errors name what the file says (``joint 'elbow' <limit velocity>``,
+  ``link 'upper_arm' <inertial> <mass>``); a bad ``base``, ``tip`` or ``lock``
+  option is an :class:`OptionError`, which a scenario reports under its own
+  ``arm.tip`` ... key. Where a joint must be locked, the message shows how, in a
+  scenario's TOML (``arm = { file = "...", lock = { NAME = 0.0 } }``).
 """
 
 from __future__ import annotations
@@ -47,24 +60,49 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ._toml import is_file, toml_key, toml_string
 from .errors import ConfigError
-from .tree import ArmModel, TreeJoint, _check_inertia, _inertia6, _tuple3x3
+from .tree import (
+    _BUILTINS,
+    ArmModel,
+    JointKey,
+    TreeJoint,
+    _check_inertia,
+    _inertia6,
+    _tuple3x3,
+    builtin_description,
+    builtin_urdf_spec,
+    check_joint,
+)
 
 Array = NDArray[np.float64]
 
 _MOVABLE = ("revolute", "continuous")
 _LOCKABLE = ("revolute", "continuous", "prismatic")
 _KNOWN = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
+INSTALL = 'pip install "ftcarm[urdf]"'
+
+
+class OptionError(ConfigError):
+    """A bad ``base``, ``tip`` or ``lock`` option of :func:`from_urdf` rather than a fault of
+    the file: ``option`` is the option's name, ``entry`` the joint a ``lock`` entry names
+    (empty for ``base`` and ``tip``), so that a scenario can name its own key
+    (``arm.lock.NAME``); ``source`` is the URDF file."""
+
+    def __init__(self, source: str | Path, option: str, entry: str, message: str) -> None:
+        super().__init__(source, f"{option} {entry!r}" if entry else option, message)
+        self.option = option
+        self.entry = entry
 
 
 def _load_robot(path: Path) -> Any:
+    if not is_file(path):
+        raise ConfigError(path, "", "no such file")
     try:
         import yourdfpy
         from lxml import etree
-    except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise ImportError("URDF import needs yourdfpy: pip install 'ftcarm[urdf]'") from exc
-    if not path.is_file():
-        raise ConfigError(path, "", "no such file")
+    except ImportError:
+        raise ConfigError(path, "", f"reading a URDF file needs yourdfpy: {INSTALL}") from None
     try:  # yourdfpy falls back to a recovering parser (and logs); refuse bad XML first
         root = etree.parse(str(path)).getroot()
     except (OSError, etree.XMLSyntaxError) as exc:
@@ -79,17 +117,71 @@ def _load_robot(path: Path) -> Any:
         for sub in ("parent", "child"):
             if el.find(sub) is None or not el.find(sub).get("link"):
                 raise ConfigError(path, f"joint {el.get('name')!r}", f"has no <{sub} link=...>")
-    try:
-        urdf = yourdfpy.URDF.load(
-            str(path),
-            build_scene_graph=False,
-            build_collision_scene_graph=False,
-            load_meshes=False,
-            load_collision_meshes=False,
-        )
+    _check_numbers(path, root)
+    try:  # non-finite numbers reach our checks, which name the element, without warnings
+        with np.errstate(all="ignore"):
+            urdf = yourdfpy.URDF.load(
+                str(path),
+                build_scene_graph=False,
+                build_collision_scene_graph=False,
+                load_meshes=False,
+                load_collision_meshes=False,
+            )
     except Exception as exc:  # yourdfpy raises ValueError, KeyError, ... on bad values
         raise ConfigError(path, "", f"cannot read URDF: {type(exc).__name__}: {exc}") from None
     return urdf.robot
+
+
+# element -> its numeric attributes and how many numbers each holds (the URDF specification;
+# yourdfpy converts every one of them, visual geometry included)
+_NUMBERS = {
+    "origin": {"xyz": 3, "rpy": 3},
+    "axis": {"xyz": 3},
+    "mass": {"value": 1},
+    "inertia": {k: 1 for k in ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")},
+    "limit": {"lower": 1, "upper": 1, "effort": 1, "velocity": 1},
+    "dynamics": {"damping": 1, "friction": 1},
+    "mimic": {"multiplier": 1, "offset": 1},
+    "safety_controller": {k: 1 for k in ("soft_lower_limit", "soft_upper_limit", "k_position",
+                                         "k_velocity")},
+    "calibration": {"rising": 1, "falling": 1},
+    "box": {"size": 3},
+    "cylinder": {"radius": 1, "length": 1},
+    "sphere": {"radius": 1},
+    "color": {"rgba": 4},
+}  # fmt: skip
+
+
+def _check_numbers(path: Path, root: Any) -> None:
+    """Every numeric attribute of a joint or link (what yourdfpy converts) holds its count of
+    numbers, else one line naming the element as the file has it (``joint 'elbow' <origin
+    xyz>: expected 3 numbers, got '1 2'``) rather than the parser's own exception."""
+    for owner in (*root.findall("joint"), *root.findall("link")):
+        for el in owner.iter(*_NUMBERS):
+            for attr, count in _NUMBERS[el.tag].items():
+                text = el.get(attr)
+                if text is None:
+                    continue
+                try:
+                    ok = len([float(x) for x in text.split()]) == count
+                except ValueError:
+                    ok = False
+                if not ok:
+                    where = " ".join([f"{owner.tag} {owner.get('name')!r}",
+                                      *(f"<{t}>" for t in _between(owner, el)),
+                                      f"<{el.tag} {attr}>"])  # fmt: skip
+                    want = "a number" if count == 1 else f"{count} numbers"
+                    raise ConfigError(path, where, f"expected {want}, got {text!r}")
+
+
+def _between(owner: Any, el: Any) -> list[str]:
+    """The tags of the elements between ``owner`` and its descendant ``el``, outermost first."""
+    tags = []
+    node = el.getparent()
+    while node is not None and node is not owner:
+        tags.append(node.tag)
+        node = node.getparent()
+    return tags[::-1]
 
 
 def _origin(T: Any) -> Array:
@@ -110,10 +202,11 @@ def _rot(axis: Array, angle: float) -> Array:
 
 def _unit_axis(source: str, joint: Any) -> Array:
     axis = np.asarray(joint.axis if joint.axis is not None else (1.0, 0.0, 0.0), dtype=float)
-    norm = float(np.linalg.norm(axis))
-    if axis.shape != (3,) or not np.all(np.isfinite(axis)) or norm < 1e-12:
-        raise ConfigError(source, f"joint {joint.name!r}", f"bad <axis> {axis.tolist()}")
-    return axis / norm
+    ok = axis.shape == (3,) and np.all(np.isfinite(axis)) and np.abs(axis).max() > 0
+    if not ok:
+        raise ConfigError(source, f"joint {joint.name!r} <axis>", f"bad axis {axis.tolist()}")
+    axis = axis / np.abs(axis).max()  # no overflow in the norm of a huge axis
+    return axis / np.linalg.norm(axis)
 
 
 def _float(source: str, where: str, value: Any, default: float) -> float:
@@ -130,7 +223,7 @@ def _float(source: str, where: str, value: Any, default: float) -> float:
 
 def _link_inertial(source: str, link: Any) -> tuple[float, Array, Array]:
     """``(mass, com, inertia about the com)`` in the link frame; zero without <inertial>."""
-    where = f"link {link.name!r}"
+    where = f"link {link.name!r} <inertial>"
     ine = link.inertial
     if ine is None:
         return 0.0, np.zeros(3), np.zeros((3, 3))
@@ -141,16 +234,62 @@ def _link_inertial(source: str, link: Any) -> tuple[float, Array, Array]:
         raise ConfigError(source, f"{where} <inertia>", "expected numbers") from None
     T = _origin(ine.origin)
     if not (np.all(np.isfinite(inertia)) and np.all(np.isfinite(T)) and math.isfinite(mass)):
-        raise ConfigError(source, f"{where} <inertial>", "must be finite")
+        raise ConfigError(source, where, "must be finite")
     if mass < 0:
         raise ConfigError(source, f"{where} <mass>", f"must be >= 0, got {mass!r}")
     if mass == 0:
         if np.any(inertia != 0):
             raise ConfigError(source, f"{where} <inertia>", "nonzero inertia with zero mass")
         return 0.0, np.zeros(3), np.zeros((3, 3))
-    _check_inertia(source, f"{where} <inertia>", where, inertia)
+    _check_inertia(source, f"{where} <inertia>", inertia)
     R = T[:3, :3]
     return mass, T[:3, 3].copy(), R @ inertia @ R.T
+
+
+def _lock_advice(path: Path, joint: str) -> str:
+    """How to lock ``joint``, in a scenario's TOML (the Python API takes ``lock={...}``)."""
+    return (
+        f"lock it at a position, in a scenario: arm = {{ file = {toml_string(path.name)}, "
+        f"lock = {{ {toml_key(joint)} = 0.0 }} }}"
+    )
+
+
+def _element_key(j: Any) -> JointKey:
+    """A joint's :class:`~ftcarm.tree.TreeJoint` fields -> the URDF element that gave them:
+    ``joint 'elbow' <limit velocity>``; the body's ``link 'forearm' <inertial>``."""
+    elements = {"lower": "<limit lower>", "upper": "<limit upper>",
+                "velocity": "<limit velocity>", "effort": "<limit effort>",
+                "damping": "<dynamics damping>", "friction": "<dynamics friction>",
+                "axis": "<axis>", "rotation": "<origin>", "translation": "<origin>"}  # fmt: skip
+
+    def key(field: str) -> str:
+        if field in ("mass", "com", "inertia"):
+            return f"link {j.child!r} <inertial>"
+        return f"joint {j.name!r} {elements[field]}" if field in elements else f"joint {j.name!r}"
+
+    return key
+
+
+def _limits(src: str, j: Any) -> tuple[dict[str, float], bool]:
+    """``lower``, ``upper``, ``velocity``, ``effort`` of a joint's ``<limit>`` (absent ones
+    unlimited), and whether exporter placeholders were read as no limit: velocity or
+    effort 0, or lower = upper = 0 on a revolute joint."""
+    limit = j.limit
+    where = f"joint {j.name!r} <limit"
+    ranged = limit is not None and j.type != "continuous"
+    out = {
+        "lower": _float(src, f"{where} lower>", limit.lower if ranged else None, -math.inf),
+        "upper": _float(src, f"{where} upper>", limit.upper if ranged else None, math.inf),
+        "velocity": _float(src, f"{where} velocity>", limit and limit.velocity, math.inf),
+        "effort": _float(src, f"{where} effort>", limit and limit.effort, math.inf),
+    }
+    placeholder = False
+    if out["lower"] == 0.0 and out["upper"] == 0.0:
+        out["lower"], out["upper"], placeholder = -math.inf, math.inf, True
+    for name in ("velocity", "effort"):
+        if out[name] == 0.0:
+            out[name], placeholder = math.inf, True
+    return out, placeholder
 
 
 def from_urdf(
@@ -206,18 +345,16 @@ def from_urdf(
         raise ConfigError(src, f"link {lost!r}", "is in a cycle of joints (not below the root)")
     for jname, value in lock.items():
         if jname not in joints:
-            raise ConfigError(src, f"lock {jname!r}", "no joint of this name")
+            raise OptionError(src, "lock", jname, "no joint of this name")
         if joints[jname].type not in _LOCKABLE:
-            raise ConfigError(
-                src, f"joint {jname!r}", f"a {joints[jname].type} joint can't be locked"
-            )
+            raise OptionError(src, "lock", jname, f"a {joints[jname].type} joint can't be locked")
         if not math.isfinite(value):
-            raise ConfigError(src, f"lock {jname!r}", "the position must be finite")
+            raise OptionError(src, "lock", jname, "the position must be finite")
     base = roots[0] if base is None else base
     if base not in links:
-        raise ConfigError(src, f"base {base!r}", "no link of this name")
+        raise OptionError(src, "base", "", f"no link {base!r}")
     if tip is not None and tip not in links:
-        raise ConfigError(src, f"tip {tip!r}", "no link of this name")
+        raise OptionError(src, "tip", "", f"no link {tip!r}")
 
     def movable(j: Any) -> bool:
         return j.type != "fixed" and j.name not in lock
@@ -229,7 +366,7 @@ def from_urdf(
         n = tip
         while n != base:
             if n not in parent_joint:
-                raise ConfigError(src, f"tip {tip!r}", f"is not below the base link {base!r}")
+                raise OptionError(src, "tip", "", f"link {tip!r} is not below the base {base!r}")
             path_joints.add(parent_joint[n].name)
             n = parent_joint[n].parent
 
@@ -249,18 +386,20 @@ def from_urdf(
                     src,
                     f"joint {j.name!r}",
                     f"{j.type} joints are not supported (only revolute and continuous); "
-                    f"lock it at a position with lock={{{j.name!r}: value}}",
+                    + _lock_advice(path, j.name),
                 )
             if path_joints is not None and j.name not in path_joints:
                 raise ConfigError(
                     src,
                     f"joint {j.name!r}",
                     f"is movable but not on the path from {base!r} to the tip {tip!r}; "
-                    f"lock it with lock={{{j.name!r}: value}}",
+                    + _lock_advice(path, j.name),
                 )
             if j.mimic is not None:
                 raise ConfigError(
-                    src, f"joint {j.name!r}", "mimic joints are not supported; lock it"
+                    src,
+                    f"joint {j.name!r}",
+                    "mimic joints are not supported; " + _lock_advice(path, j.name),
                 )
             order.append((j, body, T))
             pose[j.child] = (len(order) - 1, np.eye(4))
@@ -278,18 +417,24 @@ def from_urdf(
     if not order:
         raise ConfigError(src, "", f"no revolute or continuous joint below the base {base!r}")
 
-    # inertials, merged per body
+    # inertials, merged per body; the base body's do not move and are not checked
     parts: list[list[tuple[float, Array, Array]]] = [[] for _ in order]
     members: list[list[str]] = [[] for _ in order]
+    ignored: list[tuple[str, str]] = []  # the base body's invalid inertials: (link, why)
     for lname, (body, T) in pose.items():
-        m, c, inertia = _link_inertial(src, links[lname])
         if body < 0:
+            try:
+                _link_inertial(src, links[lname])
+            except ConfigError as exc:
+                ignored.append((lname, exc.message))
             continue
+        m, c, inertia = _link_inertial(src, links[lname])
         members[body].append(lname)
         if m > 0:
             R = T[:3, :3]
             parts[body].append((m, R @ c + T[:3, 3], R @ inertia @ R.T))
     tree_joints = []
+    placeholders: list[str] = []  # joints whose <limit> zeros were read as no limit
     for k, (j, parent, T) in enumerate(order):
         where = f"joint {j.name!r}"
         if not parts[k]:
@@ -301,62 +446,61 @@ def from_urdf(
                 f"moves no mass (links {', '.join(members[k])}: {why}); "
                 "URDF links without <inertial> are massless",
             )
-        mass = sum(m for m, _, _ in parts[k])
-        com = sum(m * c for m, c, _ in parts[k]) / mass
-        inertia = np.zeros((3, 3))
-        for m, c, inertia_c in parts[k]:
-            d = c - com
-            inertia += inertia_c + m * (d @ d * np.eye(3) - np.outer(d, d))
-        limit = j.limit
-        lower = -math.inf if limit is None or j.type == "continuous" else limit.lower
-        upper = math.inf if limit is None or j.type == "continuous" else limit.upper
+        with np.errstate(over="ignore", invalid="ignore"):  # an overflow: check_joint says so
+            mass = sum(m for m, _, _ in parts[k])
+            com = sum(m * c for m, c, _ in parts[k]) / mass
+            inertia = np.zeros((3, 3))
+            for m, c, inertia_c in parts[k]:
+                d = c - com
+                inertia += inertia_c + m * (d @ d * np.eye(3) - np.outer(d, d))
+        limits, placeholder = _limits(src, j)
+        if placeholder:
+            placeholders.append(j.name)
         dyn = j.dynamics
-        tree_joints.append(
-            TreeJoint(
-                name=j.name,
-                link=j.child,
-                parent=parent,
-                rotation=_tuple3x3(T[:3, :3]),
-                translation=tuple(float(x) for x in T[:3, 3]),
-                axis=tuple(float(x) for x in _unit_axis(src, j)),
-                mass=float(mass),
-                com=tuple(float(x) for x in com),
-                inertia=tuple(float(x) for x in _inertia6(inertia)),
-                damping=_float(src, f"{where} <dynamics damping>", dyn and dyn.damping, 0.0),
-                friction=_float(src, f"{where} <dynamics friction>", dyn and dyn.friction, 0.0),
-                lower=_float(src, f"{where} <limit lower>", lower, -math.inf),
-                upper=_float(src, f"{where} <limit upper>", upper, math.inf),
-                velocity=_float(
-                    src, f"{where} <limit velocity>", limit and limit.velocity, math.inf
-                ),
-                effort=_float(src, f"{where} <limit effort>", limit and limit.effort, math.inf),
-            )
+        joint = TreeJoint(
+            name=j.name,
+            link=j.child,
+            parent=parent,
+            rotation=_tuple3x3(T[:3, :3]),
+            translation=tuple(float(x) for x in T[:3, 3]),
+            axis=tuple(float(x) for x in _unit_axis(src, j)),
+            mass=float(mass),
+            com=tuple(float(x) for x in com),
+            inertia=tuple(float(x) for x in _inertia6(inertia)),
+            damping=_float(src, f"{where} <dynamics damping>", dyn and dyn.damping, 0.0),
+            friction=_float(src, f"{where} <dynamics friction>", dyn and dyn.friction, 0.0),
+            **limits,
         )
+        check_joint(src, joint, _element_key(j))  # named as the file says, before ArmModel's
+        tree_joints.append(joint)
     tool_link = tip if tip is not None else order[-1][0].child
     tool_body, T_tool = pose[tool_link]
     if tool_body < 0:
-        raise ConfigError(src, f"tip {tip!r}", "no movable joint between the base and the tip")
-    locked = f", locked {lock}" if lock else ""
+        raise OptionError(src, "tip", "", f"no movable joint between the base and {tip!r}")
+    notes = [f"base {base}, tip {tool_link}" + (f", locked {lock}" if lock else "")]
+    if placeholders:
+        notes.append(f"<limit> zeros read as no limit on {', '.join(placeholders)}")
+    if ignored:
+        names = ", ".join(repr(lname) for lname, _ in ignored)
+        notes.append(f"invalid inertials of the fixed base ignored: {names} ({ignored[0][1]})")
     return ArmModel(
         name=name or robot.name,
         joints=tuple(tree_joints),
         tool_frame=tool_body,
         tool_point=tuple(float(x) for x in T_tool[:3, 3]),
-        description=f"from URDF {path.name} (base {base}, tip {tool_link}{locked})",
+        description=f"from URDF {path.name} ({'; '.join(notes)})",
         source=src,
     )
 
 
 def builtin_from_urdf(name: str) -> ArmModel:
     """A built-in arm read from its shipped URDF (what ``arms/tree/NAME.toml`` holds)."""
-    from .tree import builtin_description, builtin_urdf_spec
-
     path, tip, lock = builtin_urdf_spec(name)
     model = from_urdf(path, tip=tip, lock=lock, name=name)
     return ArmModel(
         name=model.name,
         joints=model.joints,
-        gravity=model.gravity,
+        gravity_vector=model.gravity_vector,
         tool_frame=model.tool_frame,
         tool_point=model.tool_point,
         description=builtin_description(name),
@@ -366,8 +510,6 @@ def builtin_from_urdf(name: str) -> ArmModel:
 
 def write_builtin_trees(folder: str | Path | None = None) -> list[Path]:
     """Write ``arms/tree/NAME.toml`` for the URDF built-ins (``python -m ftcarm.urdf``)."""
-    from .tree import _BUILTINS
-
     out = Path(folder) if folder else Path(__file__).parent / "arms" / "tree"
     out.mkdir(parents=True, exist_ok=True)
     written = []
