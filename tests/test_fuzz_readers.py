@@ -1,5 +1,6 @@
 """Fuzzing the data-file readers (issue 9): the shipped scenario, sweep spec and arm,
-randomly mutated, either load or fail with one ConfigError that names a key.
+randomly mutated, either load or fail with one ConfigError that names a key; the
+shipped URDFs, mutated as XML, load or fail with one ConfigError that names the file.
 
 Nothing is simulated: loading is what is fuzzed. The mutations change a value's
 type, put in huge, tiny, negative and non-finite numbers, long and empty lists,
@@ -12,11 +13,14 @@ from __future__ import annotations
 
 import copy
 import datetime
+import importlib.util
 import math
 import os
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -276,3 +280,73 @@ def test_fuzz_sweep_reader(tmp_path, data, base):
     run_parameters(spec, 0)
     edges = phase_edges(spec.base)
     assert edges == sorted(edges)
+
+
+# --------------------------------------------------------------------------- URDF files
+
+URDF_EXAMPLES = max(20, EXAMPLES // 5)  # a URDF read costs ~30 ms: a few seconds in all
+URDF_FUZZ = settings(FUZZ, max_examples=URDF_EXAMPLES)
+URDFS = {name: Path(str(resources.files("ftcarm") / "arms" / f"{name}.urdf")) for name in
+         ("ur5", "panda")}  # fmt: skip
+BAD_ATTRIBUTES = ["nan", "NaN", "-1", "-0.5", "0", "-0", "inf", "-inf", "1e999", "1e308",
+                  "-1e308", "1e-320", "", " ", "abc", "1 2", "1 2 3 4", "nan 0 0", "0 0 0",
+                  "1e308 1e308 1e308", "\u00e9", "screw", "prismatic", "floating", "planar",
+                  "fixed", "continuous", "revolute", "base_link", "tool0", "panda_link0",
+                  "panda_hand", "shoulder_link"]  # fmt: skip
+
+
+XML_TEXT = st.text(st.characters(exclude_categories=("Cc", "Cs")), max_size=6)
+
+
+@st.composite
+def mutated_urdf(draw: st.DrawFn) -> tuple[str, str]:
+    """``(built-in name, URDF text)``: a shipped URDF with 1-3 mutations of its elements and
+    attributes (delete, duplicate, a bad or borrowed value, a deleted attribute), or its
+    text cut or broken (not XML)."""
+    from lxml import etree
+
+    name = draw(st.sampled_from(sorted(URDFS)))
+    root = etree.parse(str(URDFS[name])).getroot()
+    for _ in range(draw(st.integers(1, 3))):
+        elements = [el for el in root.iter() if el is not root and isinstance(el.tag, str)]
+        el = draw(st.sampled_from(elements))
+        op = draw(st.sampled_from(["delete", "duplicate", "value", "value", "value", "drop"]))
+        if op == "delete":
+            el.getparent().remove(el)
+        elif op == "duplicate":
+            el.addnext(copy.deepcopy(el))
+        elif el.attrib:
+            attr = draw(st.sampled_from(sorted(el.attrib)))
+            if op == "drop":
+                del el.attrib[attr]
+            else:
+                el.set(attr, draw(st.sampled_from(BAD_ATTRIBUTES) | XML_TEXT))
+    text = etree.tostring(root, encoding="unicode")
+    broken = draw(st.sampled_from(["no", "no", "no", "cut", "junk"]))
+    if broken != "no":
+        at = draw(st.integers(0, len(text)))
+        text = text[:at] if broken == "cut" else text[:at] + "<&" + text[at:]
+    return name, text
+
+
+@pytest.mark.skipif(importlib.util.find_spec("yourdfpy") is None, reason="needs yourdfpy")
+@URDF_FUZZ
+@given(case=mutated_urdf(), options=st.booleans())
+def test_fuzz_urdf_reader(tmp_path, case, options):
+    """Mutated shipped URDFs load or give one ConfigError line naming the file (with and
+    without the built-in's tip and lock, so that mutations reach the checks behind them)."""
+    from ftcarm.loader import load_arm
+    from ftcarm.tree import ArmModel, builtin_urdf_spec
+
+    name, text = case
+    path = tmp_path / f"{name}.urdf"
+    path.write_text(text, encoding="utf-8")
+    _, tip, lock = builtin_urdf_spec(name)
+    kwargs = {"tip": tip, "lock": lock} if options else {}
+    try:
+        model = load_arm(path, **kwargs)
+    except ConfigError as exc:
+        assert exc.source == str(path), str(exc)
+        assert "\n" not in str(exc) and "\r" not in str(exc), repr(str(exc))
+        return
+    assert isinstance(model, ArmModel)
