@@ -461,3 +461,37 @@ def test_an_invalid_scaled_arm_is_a_config_error_on_a_joint(name: str, scale: fl
     assert err.value.source == arm.source and "\n" not in str(err.value)
     bigger = arm.scaled(2.0)
     assert bigger.name == f"{name}*2" and bigger.total_mass == pytest.approx(2 * arm.total_mass)
+
+
+@pytest.mark.parametrize("target", list(EVERY_ARM))
+def test_every_function_that_takes_an_arm_takes_every_loaded_arm(target: str) -> None:
+    """What ``ftcarm.load_arm`` returns goes wherever an arm goes: the joint reference, the
+    gain rule and a controller, the payload fault, the observer, the Radau oracle, the MJCF
+    of the MuJoCo plant, a Scenario (its mass_scale plant)."""
+    from ftcarm import Scenario
+    from ftcarm.controllers import Controller, rules
+    from ftcarm.diagnosis import momentum_residual
+    from ftcarm.faults.payload import with_payload
+    from ftcarm.mujoco_plant import mjcf
+    from ftcarm.oracles.radau import Faults, PlantODE
+    from ftcarm.reference import JointSine, joint_reference
+
+    if target.endswith(".urdf"):
+        pytest.importorskip("yourdfpy")
+    arm = load_arm(target)
+    n, ts = arm.n, 0.01
+    ref = JointSine((0.0,) * n, (0.1,) * n, (0.5,) * n, (0.0,) * n)  # center, amplitude, f, phase
+    jref = joint_reference(arm, ref, np.arange(50) * ts)
+    params = rules.derived_params("pd_g", rules.arm_scale(arm, jref.q, ts))
+    ctrl = Controller(arm, params, ts)
+    at0 = (jref.q[0], jref.dq[0], jref.ddq[0])
+    tau, _, _ = ctrl.step(0.0, jref.q[0], jref.dq[0], at0, ctrl.initial_state())
+    np.testing.assert_allclose(tau, arm.gravity(jref.q[0]), rtol=0, atol=1e-9)  # PD + G at rest
+    assert with_payload(arm, 1.0).total_mass == pytest.approx(arm.total_mass + 1.0)
+    G = np.tile(arm.gravity(jref.q[0]), (50, 1))
+    assert momentum_residual(arm, jref.q, jref.dq, G, ts).shape == (50, n)
+    ode = PlantODE(arm, Faults([], n, ts))
+    assert ode(0.0, np.zeros(2 * n)).shape == (2 * n,)
+    assert mjcf(arm).count("<joint ") == n
+    sc = Scenario("any", arm, ref, (), {"pd_g": params}, mass_scale=1.5)
+    assert sc.plant_arm.total_mass == pytest.approx(1.5 * arm.total_mass)
