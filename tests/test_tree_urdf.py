@@ -460,8 +460,7 @@ def test_lock_advice_is_the_scenario_toml(tmp_path: Path) -> None:
     message = err.value.message
     assert "lock={" not in message
     advice = message[message.index("arm = {") :]
-    assert tomllib.loads(advice)["arm"] == {"file": "r.urdf", "lock": {"jc": 0.0}}
-    advice = advice[: advice.rindex("}")].rstrip() + ', tip = "b" }'  # the arm's own tip
+    assert tomllib.loads(advice)["arm"] == {"file": "r.urdf", "tip": "b", "lock": {"jc": 0.0}}
     scenario = tmp_path / "s.toml"
     scenario.write_text(SCENARIO.format(arm=advice))
     from ftcarm.scenario import load_scenario

@@ -246,11 +246,15 @@ def _link_inertial(source: str, link: Any) -> tuple[float, Array, Array]:
     return mass, T[:3, 3].copy(), R @ inertia @ R.T
 
 
-def _lock_advice(path: Path, joint: str) -> str:
-    """How to lock ``joint``, in a scenario's TOML (the Python API takes ``lock={...}``)."""
+def _lock_advice(path: Path, joint: str, options: dict[str, Any]) -> str:
+    """How to lock ``joint`` as well, in a scenario's TOML with the ``base``, ``tip`` and
+    ``lock`` already given (the Python API takes the same as ``lock={...}``)."""
+    lock = {**options["lock"], joint: 0.0}
+    entries = ", ".join(f"{toml_key(k)} = {float(v)!r}" for k, v in lock.items())
+    given = "".join(f", {k} = {toml_string(options[k])}" for k in ("base", "tip") if options[k])
     return (
-        f"lock it at a position, in a scenario: arm = {{ file = {toml_string(path.name)}, "
-        f"lock = {{ {toml_key(joint)} = 0.0 }} }}"
+        f"lock it at a position, in a scenario: arm = {{ file = {toml_string(path.name)}"
+        f"{given}, lock = {{ {entries} }} }}"
     )
 
 
@@ -350,6 +354,7 @@ def from_urdf(
             raise OptionError(src, "lock", jname, f"a {joints[jname].type} joint can't be locked")
         if not math.isfinite(value):
             raise OptionError(src, "lock", jname, "the position must be finite")
+    given = {"base": base, "tip": tip, "lock": lock}  # as the caller gave them, for advice
     base = roots[0] if base is None else base
     if base not in links:
         raise OptionError(src, "base", "", f"no link {base!r}")
@@ -386,20 +391,20 @@ def from_urdf(
                     src,
                     f"joint {j.name!r}",
                     f"{j.type} joints are not supported (only revolute and continuous); "
-                    + _lock_advice(path, j.name),
+                    + _lock_advice(path, j.name, given),
                 )
             if path_joints is not None and j.name not in path_joints:
                 raise ConfigError(
                     src,
                     f"joint {j.name!r}",
                     f"is movable but not on the path from {base!r} to the tip {tip!r}; "
-                    + _lock_advice(path, j.name),
+                    + _lock_advice(path, j.name, given),
                 )
             if j.mimic is not None:
                 raise ConfigError(
                     src,
                     f"joint {j.name!r}",
-                    "mimic joints are not supported; " + _lock_advice(path, j.name),
+                    "mimic joints are not supported; " + _lock_advice(path, j.name, given),
                 )
             order.append((j, body, T))
             pose[j.child] = (len(order) - 1, np.eye(4))
