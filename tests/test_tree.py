@@ -340,8 +340,8 @@ def test_tree_toml_errors_name_file_and_key(tmp_path) -> None:
 
     text = builtin_arm_model("ur5").to_toml()
     cases = {
-        'parent = "shoulder_pan_joint"': ('parent = "nope"', "joints[1].parent: no joint 'nope'"),
-        "mass = 3.7": ("mass = -3.7", "joints[0].mass: must be > 0"),
+        'parent = "shoulder_pan_joint"': ('parent = "nope"', "joints[2].parent: no joint 'nope'"),
+        "mass = 3.7": ("mass = -3.7", "joints[1].mass: must be > 0"),
         'format = "tree"': ('format = "tree"\nextra = 1', "extra: unknown key"),
     }
     for old, (new, words) in cases.items():
