@@ -462,13 +462,30 @@ def run_lanes(plant, ctrl, sim, ref, out, stop, done, b0, nl, ws):
 
 def controller_sample(nom, params, x, ts, t, q, dq, qd, dqd, ddqd, tau, x_next, signals):
     """One controller sample from Python (:meth:`ftcarm.controllers.Controller.step`):
-    the nominal terms and the law, exactly as :func:`run_chunk` calls them."""
+    the nominal terms and the law, exactly as :func:`run_chunk` calls them. Returns 0, or,
+    computing nothing, 1 + the index of the first of ``t, q, dq, qd, dqd, ddqd, x`` that
+    holds a NaN or an infinity (checked here: ~20 ns, where NumPy needed ~2.5 µs)."""
+    if not np.isfinite(t):
+        return 1
+    if not np.all(np.isfinite(q)):  # each array on its own: their types may differ
+        return 2
+    if not np.all(np.isfinite(dq)):
+        return 3
+    if not np.all(np.isfinite(qd)):
+        return 4
+    if not np.all(np.isfinite(dqd)):
+        return 5
+    if not np.all(np.isfinite(ddqd)):
+        return 6
+    if not np.all(np.isfinite(x)):
+        return 7
     M = np.empty((NJ, NJ))
     C = np.empty((NJ, NJ))
     G = np.empty(NJ)
     nominal_terms(nom, q, dq, M, C, G, make_nominal_workspace())
     cw = np.empty(CONTROLLER_WORKSPACE(NJ, params, x.shape[0]))
     controller_step(params, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, cw)
+    return 0
 
 
 def plant_sample(plant, q, dq, tau, t, h, q_out, dq_out):

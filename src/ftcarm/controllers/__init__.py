@@ -15,7 +15,6 @@ simulations ran. ``ftcarm controller list`` prints every controller with its equ
 
 from __future__ import annotations
 
-import math
 import types
 from dataclasses import dataclass, field
 from typing import Any
@@ -38,6 +37,7 @@ from .smc import (
 )
 
 Array = NDArray[np.float64]
+_F64 = np.dtype(np.float64)
 
 __all__ = [
     "CENTER_LAYOUTS", "LAWS", "REGISTRY", "TABLE1_ETA", "TABLE1_K", "TABLE1_LAMBDA", "Controller",
@@ -110,9 +110,12 @@ class Controller:
             qd, dqd, ddqd = ref
         except (TypeError, ValueError):
             raise ValueError("ref: expected a tuple (qd, dqd, ddqd) of three vectors") from None
-        q, dq, qd, dqd, ddqd = (
-            _vector(name, v, (n,))
-            for name, v in (("q", q), ("dq", dq), ("qd", qd), ("dqd", dqd), ("ddqd", ddqd))
+        shape = (n,)
+        q, dq = _vector("q", q, shape), _vector("dq", dq, shape)
+        qd, dqd, ddqd = (
+            _vector("qd", qd, shape),
+            _vector("dqd", dqd, shape),
+            _vector("ddqd", ddqd, shape),
         )
         state = _vector("state", state, None)
         if state.size != self._x0.size:
@@ -122,25 +125,22 @@ class Controller:
             t = float(t)
         except (TypeError, ValueError):
             raise ValueError(f"t: expected a number, got {type(t).__name__}") from None
-        if not math.isfinite(t):
-            raise ValueError(f"t: must be finite, got {t}")
         tau = np.empty(n)
         sig = np.empty((len(signals), n))
         x = state.ravel()
         x_next = np.empty_like(x)
-        self._step(self._nom, self.packed, x, float(self.sample_time), t, q, dq, qd, dqd, ddqd,
-                   tau, x_next, sig)  # fmt: skip
+        bad = self._step(self._nom, self.packed, x, float(self.sample_time), t, q, dq, qd, dqd,
+                         ddqd, tau, x_next, sig)  # fmt: skip
+        if bad:  # the compiled step found a non-finite input and computed nothing
+            name = ("t", "q", "dq", "qd", "dqd", "ddqd", "state")[bad - 1]
+            value = np.ravel((t, q, dq, qd, dqd, ddqd, x)[bad - 1])
+            raise ValueError(f"{name}: must be finite, got {value[~np.isfinite(value)][0]}")
         return tau, x_next.reshape(state.shape), {s: sig[i] for i, s in enumerate(signals)}
 
 
 def _vector(name: str, value: Any, shape: tuple[int, ...] | None) -> Array:
-    """``value`` as a contiguous float array of ``shape`` (any shape for None), finite.
-
-    Cheap on the common path (a float64 array of the right shape: ~1 µs): finiteness is
-    read from the sum, which any NaN or inf makes non-finite, and only then checked element
-    by element (a finite ``a`` whose sum overflows passes that second check).
-    """
-    if type(value) is np.ndarray and value.dtype == np.float64 and value.flags.c_contiguous:
+    """``value`` as a contiguous float array of ``shape`` (any shape for None)."""
+    if type(value) is np.ndarray and value.dtype is _F64 and value.flags.c_contiguous:
         a = value
     else:
         try:
@@ -149,9 +149,6 @@ def _vector(name: str, value: Any, shape: tuple[int, ...] | None) -> Array:
             raise ValueError(f"{name}: expected numbers, got {type(value).__name__}") from None
     if shape is not None and a.shape != shape:
         raise ValueError(f"{name}: expected shape {shape}, got {a.shape}")
-    flat = a.reshape(-1)
-    if not math.isfinite(flat.sum()) and not np.isfinite(flat).all():
-        raise ValueError(f"{name}: must be finite, got {flat[~np.isfinite(flat)][0]}")
     return a
 
 
