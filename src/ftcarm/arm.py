@@ -166,8 +166,10 @@ class Arm:
         return out
 
     def link_points(self, q: ArrayLike) -> Array:
-        """The arm as a polyline, for drawing: the base origin, each frame's origin and the
-        tool point, (n + 2, 3), or (B, n + 2, 3) for a batch of states (metres)."""
+        """The arm's points, for drawing: the base origin, each DH frame's origin and the
+        tool point, (n + 2, 3), or (B, n + 2, 3) for a batch of states (metres). Point k
+        is drawn as a segment from point :attr:`link_parents` [k]; the same method of
+        :class:`ftcarm.tree.ArmModel` gives the same shapes."""
         q, batch = self._state(q)
         qs = q if batch else q[None]
         n = self.n
@@ -179,6 +181,12 @@ class Arm:
             out[k, : n + 1] = o
             out[k, n + 1] = o[n] + R[n] @ self.tool_point
         return out if batch else out[0]
+
+    @property
+    def link_parents(self) -> tuple[int, ...]:
+        """For each of the n + 2 points of :meth:`link_points`, the point its segment is
+        drawn from (-1: the base, drawn from nothing). A serial chain: (-1, 0, 1, ..., n)."""
+        return (-1, *range(self.n + 1))
 
     def jacobian(self, q: ArrayLike) -> Array:
         """Linear Jacobian of the tool point, d(tool)/dq: (3, n) or (B, 3, n)."""

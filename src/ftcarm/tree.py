@@ -265,6 +265,30 @@ class ArmModel:
         q = np.asarray(q, dtype=float)
         return self.jacobian_and_derivative(q, np.zeros_like(q))[1]
 
+    def link_points(self, q: ArrayLike) -> Array:
+        """The arm's points, for drawing: the base origin, each joint frame's origin (in
+        joint order) and the tool point, (n + 2, 3), or (B, n + 2, 3) for a batch of states
+        (metres). A tree branches: point k is drawn as a segment from point
+        :attr:`link_parents` [k], not from point k - 1. The same method of
+        :class:`ftcarm.arm.Arm` gives the same shapes."""
+        q, batch = self._state(q)
+        qs = q if batch else q[None]
+        a = self._arrays
+        out = np.zeros((qs.shape[0], self.n + 2, 3))  # point 0: the base origin
+        oR, op = np.empty((self.n, 3, 3)), np.empty((self.n, 3))
+        for k, qk in enumerate(qs):
+            K.forward_kinematics(a.parents, a.R, a.p, a.axes, qk, oR, op)
+            out[k, 1:-1] = op
+            out[k, -1] = op[a.tool_frame] + oR[a.tool_frame] @ a.tool_point
+        return out if batch else out[0]
+
+    @property
+    def link_parents(self) -> tuple[int, ...]:
+        """For each of the n + 2 points of :meth:`link_points`, the point its segment is
+        drawn from: -1 for the base, the base (0) for a root joint, ``parent + 1`` for
+        joint i's origin (point i + 1), the tool frame's point for the tool."""
+        return (-1, *(j.parent + 1 for j in self.joints), self.tool_frame + 1)
+
     # ------------------------------------------------------------- files
     def to_toml(self) -> str:
         """The model in the tree TOML format that :func:`load_arm_model` reads (exact floats)."""
