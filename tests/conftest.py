@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 from importlib import resources
 from pathlib import Path
@@ -124,3 +125,68 @@ def assert_batch_matches_single(variants: list[Scenario], controller: str, lanes
         assert got.status == ref.status
         for log in LOGS:
             np.testing.assert_array_equal(getattr(got, log), getattr(ref, log), err_msg=log)
+
+
+def upstream_ur5_urdf() -> Path | None:
+    """example-robot-data's own UR5 URDF (``ur_description/urdf/ur5_robot.urdf``), or None
+    where the package is not installed. It loads to the structure of the built-in ur5 (whose
+    URDF is this one without meshes), so a run of it reuses the ur5 kernels."""
+    try:
+        import example_robot_data
+    except ImportError:
+        return None
+    sub = "ur_description/urdf/ur5_robot.urdf"
+    path = Path(example_robot_data.getModelPath(sub)) / sub
+    return path.resolve() if path.is_file() else None
+
+
+def short_tree_scenario_file(tmp_path: Path, arm: str, urdf: Path | None = None) -> Path:
+    """``ur5-faults`` or ``panda-faults`` (``arm``) cut to 2 s, friction from 0.5 s and
+    efficiency 0.5 from 1 s, PD + G only, 10 plant steps per sample (the kernels the suite
+    compiles for these arms already: tests/test_any_arm_scenarios.py, tests/test_tree_loop.py),
+    named ``ARM-short``; ``urdf`` replaces the built-in arm with that file (same joint count),
+    written to ``tmp_path/ARM-short.toml``."""
+    text = scenario_text(f"{arm}-faults")
+    name = f"{arm}-urdf-short" if urdf else f"{arm}-short"
+    edits = {"duration = 30.0": "duration = 2.0", "substeps = 40": "substeps = 10",
+             "onset = 10.0": "onset = 0.5", "onset = 20.0": "onset = 1.0",
+             f'name = "{arm}-faults"': f'name = "{name}"',
+             "[controllers.smc]\n[controllers.smc_rbf]\n": ""}  # fmt: skip
+    if urdf is not None:
+        edits[f'arm = "{arm}"'] = f"arm = {json.dumps(str(urdf))}"
+    for old, new in edits.items():
+        assert old in text, old
+        text = text.replace(old, new, 1)
+    path = tmp_path / f"{name}.toml"
+    path.write_text(text)
+    return path
+
+
+BIAS_SCENARIO = """\
+name = "bias"
+description = "paper arm, PD + G; torque biases on joint 2 for 0.5-1.5 s, on joints 1, 4 from 1 s"
+arm = "paper"
+[simulation]
+duration = 2.0
+[[faults]]
+kind = "torque_bias"
+onset = 0.5
+end = 1.5
+joints = [2]
+bias = 10.0
+[[faults]]
+kind = "torque_bias"
+onset = 1.0
+joints = [1, 4]
+bias = 5.0
+[controllers.pd_g]
+"""
+"""Faults that end and act on some joints, on the kernel of tests/test_torque_bias.py (the
+paper arm, PD + G, torque_bias)."""
+
+
+def bias_scenario_file(tmp_path: Path) -> Path:
+    """:data:`BIAS_SCENARIO` written to ``tmp_path/bias.toml``."""
+    path = tmp_path / "bias.toml"
+    path.write_text(BIAS_SCENARIO)
+    return path

@@ -15,7 +15,7 @@ from matplotlib.figure import Figure
 from ftcarm import plots
 from ftcarm.scenario import load_scenario
 from ftcarm.simulator import simulate
-from tests.conftest import short_scenario
+from tests.conftest import bias_scenario_file, short_scenario
 
 matplotlib.use("Agg")
 
@@ -159,3 +159,134 @@ def test_core_does_not_import_matplotlib():
         "assert 'matplotlib' not in sys.modules, 'core imported matplotlib'\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+# ------------------------------------------------------------ faults by interval and joints
+
+
+@pytest.fixture(scope="module")
+def bias(tmp_path_factory):
+    """:data:`tests.conftest.BIAS_SCENARIO` run: biases on joint 2 for 0.5-1.5 s and on
+    joints 1 and 4 from 1 s (the kernel of tests/test_torque_bias.py)."""
+    sc = load_scenario(bias_scenario_file(tmp_path_factory.mktemp("bias")))
+    return sc, {"pd_g": simulate(sc, "pd_g")}
+
+
+def _fault_lines(ax) -> dict[str, set[float]]:
+    """The vertical fault lines of a panel by style: dashed (onsets), dotted (ends)."""
+    out: dict[str, set[float]] = {"--": set(), ":": set()}
+    for ln in ax.get_lines():
+        x = np.asarray(ln.get_xdata(), dtype=float)
+        if ln.get_linestyle() in out and x.size == 2 and x[0] == x[1]:
+            out[ln.get_linestyle()].add(float(x[0]))
+    return out
+
+
+def test_fault_marks_say_interval_and_joints():
+    from ftcarm.faults.torque_bias import TorqueBias
+
+    sc = load_scenario("paper")
+    faults = [*sc.faults, TorqueBias(bias=(0.0, 3.0, 0.0, 0.0), onset=5, end=8, joints=(2,)),
+              TorqueBias(bias=(1.0,) * 4, onset=6, joints=(1, 4))]  # fmt: skip
+    marks = plots.fault_marks(faults)
+    assert [m.describe() for m in marks] == [
+        "friction from 10 s", "α = 0.5 from 20 s", "torque_bias on joint 2, 5-8 s",
+        "torque_bias on joints 1, 4 from 6 s",
+    ]  # fmt: skip
+    bias = marks[2]
+    assert [bias.active(t) for t in (4.99, 5.0, 7.99, 8.0, 24.0)] == [0, 1, 1, 0, 0]
+    assert [bias.acts_on(j) for j in (1, 2, 3, 4)] == [False, True, False, False]
+    assert plots.active_faults(marks, 9.0) == "torque_bias on joints 1, 4 from 6 s"
+    assert plots.active_faults(marks, 7.0) == (
+        "torque_bias on joint 2, 5-8 s; torque_bias on joints 1, 4 from 6 s"
+    )
+    assert plots.active_faults(marks, 1.0) == "none"
+
+
+def test_figures_mark_onset_and_end_only_on_the_joints_of_the_fault(bias):
+    """Joint 2: the first bias's onset (0.5 s, dashed) and end (1.5 s, dotted, "ends");
+    joints 1 and 4: the second's onset only (1 s); joint 3: nothing. (Before: both onsets
+    on every joint, no end.)"""
+    sc, results = bias
+    expect = {1: ({1.0}, set()), 2: ({0.5}, {1.5}), 3: (set(), set()), 4: ({1.0}, set())}
+    for name, fig in plots.paper_figure_set(results, faults=sc.faults, dpi=40).items():
+        for j, ax in enumerate(_visible_axes(fig), start=1):
+            lines = _fault_lines(ax)
+            assert (lines["--"], lines[":"]) == expect[j], (name, j, lines)
+            texts = {t.get_text().strip() for t in ax.texts} & {"torque_bias", "torque_bias ends"}
+            assert texts == {2: {"torque_bias", "torque_bias ends"}, 3: set()}.get(
+                j, {"torque_bias"}
+            ), (name, j, texts)
+    one = plots.plot_result(results["pd_g"], faults=sc.faults)
+    grid = np.asarray(one.axes).reshape(4, 4)
+    for j in range(4):
+        for i in range(4):
+            lines = _fault_lines(grid[i, j])
+            assert (lines["--"], lines[":"]) == expect[j + 1], (i, j)
+
+
+def _small_figure(seed: int = 0) -> Figure:
+    """A constrained-layout figure like the paper figures' (panels, titles, an outside
+    legend), small enough to draw in a blink."""
+    rng = np.random.default_rng(seed)
+    fig = plots._new_figure((4.0, 2.0), 40)
+    for ax in fig.subplots(1, 2):
+        ax.plot(rng.normal(size=200), lw=0.5, label="x")
+        ax.set_title("(a) Joint 1", fontsize=10)
+        ax.set_ylabel("θ (deg)")
+    fig.suptitle("Joint angles")
+    fig.legend(*fig.axes[0].get_legend_handles_labels(), loc="outside lower center")
+    return fig
+
+
+def test_save_png_is_savefig_with_one_draw(tmp_path, monkeypatch):
+    """The same bytes as ``savefig``, with one draw of the figure instead of two."""
+    draws = []
+    original = Figure.draw
+    monkeypatch.setattr(Figure, "draw", lambda self, r: draws.append(1) or original(self, r))
+    _small_figure().savefig(tmp_path / "a.png", dpi=40)
+    assert len(draws) == 2
+    plots.save_png(_small_figure(), tmp_path / "b.png", 40)
+    assert len(draws) == 3
+    assert (tmp_path / "a.png").read_bytes() == (tmp_path / "b.png").read_bytes()
+
+
+def test_paper_figures_show_progress_unless_quiet(short, tmp_path, capsys, monkeypatch):
+    """A step per figure (the figures here are empty stand-ins: the wiring is tested)."""
+    from ftcarm import feedback
+
+    _, results = short
+    monkeypatch.setattr(feedback, "LINE_EVERY", 0.0)  # stderr is no terminal: a line each
+    stand_ins = {name: lambda: plots._new_figure((1.0, 1.0), 20) for name in plots.FIGURE_FILES}
+    monkeypatch.setattr(plots, "_figure_builders", lambda *args: dict(stand_ins))
+    paths = plots.paper_figures(results, tmp_path / "a", dpi=20, progress=True)
+    assert [p.name for p in paths] == list(plots.FIGURE_FILES)
+    err = capsys.readouterr().err.splitlines()
+    assert [line.rsplit(", ", 1)[0] for line in err] == [
+        f"ftcarm: figures: {100 * k // 5}% ({k} of 5 figures" for k in range(1, 6)
+    ]
+    feedback.set_quiet(True)
+    try:
+        plots.paper_figures(results, tmp_path / "b", dpi=20, progress=True)
+    finally:
+        feedback.set_quiet(False)
+    assert capsys.readouterr().err == ""
+    plots.paper_figures(results, tmp_path / "c", dpi=20)  # a library call: quiet by default
+    assert capsys.readouterr().err == ""
+
+
+def test_link_path_draws_every_segment_of_a_tree_once():
+    chain = plots.link_path((-1, 0, 1, 2))
+    assert chain.tolist() == [0, 1, 2, 3]
+    # base 0 -> joint 1 (point 1) -> joints 2 and 4 (points 2, 4); 2 -> 3; tool on 3.
+    parents = (-1, 0, 1, 2, 1, 3)
+    path = plots.link_path(parents)
+    assert path.tolist() == [0, 1, 2, 3, 5, -1, 1, 4]
+    strokes = np.split(path, np.flatnonzero(path < 0))
+    pairs = [zip(s[s >= 0][:-1], s[s >= 0][1:], strict=True) for s in strokes]
+    segments = {(int(a), int(b)) for pair in pairs for a, b in pair}
+    assert segments == {(p, k) for k, p in enumerate(parents) if p >= 0}
+    pts = np.arange(6 * 3, dtype=float).reshape(6, 3)
+    line = plots.link_polyline(pts, parents)
+    assert line.shape == (8, 3) and np.isnan(line[5]).all()
+    np.testing.assert_array_equal(line[6], pts[1])

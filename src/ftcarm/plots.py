@@ -25,12 +25,15 @@ Readability conventions:
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+import math
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+from .feedback import Progress
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -80,19 +83,105 @@ def controller_colors(names: Iterable[str]) -> dict[str, str]:
     return out
 
 
-def fault_annotations(faults: Sequence[Fault]) -> tuple[list[float], list[str]]:
-    """Onsets and labels of faults: ``"friction"``, ``"α = 0.5"`` (per joint if they differ)."""
-    onsets, labels = [], []
+@dataclass(frozen=True)
+class FaultMark:
+    """One fault instance as a person reads it: in the figures, the HTML report and the
+    animation (:func:`fault_marks`).
+
+    It acts for ``onset <= t < end`` (s; ``end`` infinite: to the end of the run) on
+    ``joints``, numbered from 1 (None: every joint), as the simulator applies it
+    (:mod:`ftcarm.faults`). ``label`` names it: ``"friction"``, ``"α = 0.5"``.
+    """
+
+    label: str
+    onset: float
+    end: float = math.inf
+    joints: tuple[int, ...] | None = None
+
+    def active(self, t: float) -> bool:
+        """Whether the fault acts at time ``t`` (s): ``onset <= t < end``."""
+        return self.onset <= t < self.end
+
+    def acts_on(self, joint: int) -> bool:
+        """Whether the fault acts on ``joint`` (numbered from 1)."""
+        return self.joints is None or joint in self.joints
+
+    @property
+    def where(self) -> str:
+        """``"joint 2"``, ``"joints 1, 4"``, or ``""`` for every joint."""
+        if self.joints is None:
+            return ""
+        s = "s" if len(self.joints) > 1 else ""
+        return f"joint{s} " + ", ".join(str(j) for j in self.joints)
+
+    @property
+    def when(self) -> str:
+        """``"from 10 s"``, or ``"5-8 s"`` for a fault that ends."""
+        if math.isfinite(self.end):
+            return f"{self.onset:g}-{self.end:g} s"
+        return f"from {self.onset:g} s"
+
+    def describe(self) -> str:
+        """The whole fault in a few words: ``"torque_bias on joint 2, 5-8 s"``,
+        ``"friction from 10 s"``."""
+        where = f" on {self.where}" if self.where else ""
+        sep = "," if math.isfinite(self.end) else ""
+        return f"{self.label}{where}{sep} {self.when}"
+
+
+def fault_marks(faults: Sequence[Fault]) -> list[FaultMark]:
+    """Each fault of a scenario as a :class:`FaultMark`, in the scenario's order. Labels:
+    the kind (``"friction"``), for efficiency its α (``"α = 0.5"``, per joint if they
+    differ)."""
+    marks = []
     for f in faults:
-        onsets.append(float(f.onset))
         alpha = getattr(f, "alpha", None)
+        label = str(f.kind)
         if f.kind == "efficiency" and alpha is not None:
             a = np.atleast_1d(np.asarray(alpha, dtype=float))
             text = f"{a[0]:g}" if np.all(a == a[0]) else "(" + ", ".join(f"{x:g}" for x in a) + ")"
-            labels.append(f"α = {text}")
-        else:
-            labels.append(str(f.kind))
-    return onsets, labels
+            label = f"α = {text}"
+        joints = None if f.joints is None else tuple(int(j) for j in f.joints)
+        marks.append(FaultMark(label, float(f.onset), float(f.end), joints))
+    return marks
+
+
+def active_faults(marks: Sequence[FaultMark], t: float) -> str:
+    """The faults acting at time ``t``, for a title: ``"friction from 10 s; torque_bias on
+    joint 2, 5-8 s"``, or ``"none"``."""
+    return "; ".join(m.describe() for m in marks if m.active(t)) or "none"
+
+
+def link_path(parents: Sequence[int]) -> np.ndarray:
+    """Point indices that draw an arm's links as one line with breaks: ``parents[k]`` is
+    the point that point k's segment starts from (-1: none; :attr:`ftcarm.arm.Arm.link_parents`,
+    :attr:`ftcarm.tree.ArmModel.link_parents`). A chain is drawn in order, ``0, 1, ..., K-1``;
+    at a branch the line breaks (-1) and starts again at the branching point, so every
+    segment is drawn parent -> child once (depth first, children in point order)."""
+    children: list[list[int]] = [[] for _ in parents]
+    roots = []
+    for k, p in enumerate(parents):
+        (children[p] if p >= 0 else roots).append(k)
+    path: list[int] = []
+    stack = [(r, i > 0) for i, r in reversed(list(enumerate(roots)))]
+    while stack:
+        k, restart = stack.pop()
+        if restart:  # a new stroke: break, then from the parent (if any)
+            path.append(-1)
+            if parents[k] >= 0:
+                path.append(parents[k])
+        path.append(k)
+        stack += [(c, i > 0) for i, c in reversed(list(enumerate(children[k])))]
+    return np.array(path, dtype=np.int64)
+
+
+def link_polyline(points: np.ndarray, parents: Sequence[int]) -> np.ndarray:
+    """``points`` (..., K, 3) along :func:`link_path`: (..., L, 3), NaN at the breaks
+    (matplotlib and Plotly leave a gap there)."""
+    path = link_path(parents)
+    out = np.asarray(points, dtype=float)[..., np.maximum(path, 0), :]
+    out[..., path < 0, :] = np.nan
+    return out
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -245,25 +334,29 @@ def _finish_panel(
     return full is not None
 
 
-def _group_faults(
-    onsets: Sequence[float], labels: Sequence[str], t_end: float
-) -> dict[float, list[str]]:
-    grouped: dict[float, list[str]] = {}
-    for t_on, lab in zip(onsets, labels, strict=True):
-        if np.isfinite(t_on) and 0.0 <= t_on <= t_end:
-            grouped.setdefault(float(t_on), []).append(lab)
-    return grouped
-
-
-def _mark_faults(ax: Axes, grouped: Mapping[float, list[str]], text: bool = True) -> None:
-    """Vertical dashed lines at the fault onsets, labelled at the top of the panel."""
-    for t_on, labs in grouped.items():
-        ax.axvline(t_on, color="0.3", ls="--", lw=0.9, zorder=2)
+def _mark_faults(
+    ax: Axes, marks: Sequence[FaultMark], joint: int | None, t_end: float, text: bool = True
+) -> bool:
+    """The faults that act on ``joint`` (from 1; None: every fault) as vertical lines in
+    [0, t_end]: dashed at an onset, dotted at an end, labelled at the top of the panel
+    (``"friction"``, ``"torque_bias ends"``). Returns whether a line was drawn."""
+    events: dict[float, tuple[set[str], list[str]]] = {}
+    for m in marks:
+        if joint is not None and not m.acts_on(joint):
+            continue
+        for t, style, label in ((m.onset, "--", m.label), (m.end, ":", f"{m.label} ends")):
+            if np.isfinite(t) and 0.0 <= t <= t_end:
+                styles, labels = events.setdefault(float(t), (set(), []))
+                styles.add(style)
+                labels.append(label)
+    for t, (styles, labels) in events.items():
+        for style in sorted(styles):
+            ax.axvline(t, color="0.3", ls=style, lw=0.9, zorder=2)
         if text:
             ax.text(
-                t_on,
+                t,
                 0.985,
-                " " + " + ".join(labs),
+                " " + " + ".join(labels),
                 transform=ax.get_xaxis_transform(),
                 ha="left",
                 va="top",
@@ -271,24 +364,25 @@ def _mark_faults(ax: Axes, grouped: Mapping[float, list[str]], text: bool = True
                 color="0.2",
                 zorder=5,
             )
+    return bool(events)
 
 
 def _fault_lists(
     fault_onsets: Sequence[float],
     fault_labels: Sequence[str] | None,
     faults: Sequence[Fault] | None,
-) -> tuple[list[float], list[str]]:
+) -> list[FaultMark]:
+    """The faults to mark: ``faults`` (a scenario's), or bare onsets with their labels
+    ("fault" if none), which act on every joint and never end."""
     if faults is not None:
         if len(fault_onsets) or fault_labels is not None:
             raise ValueError("pass either faults or fault_onsets/fault_labels, not both")
-        return fault_annotations(faults)
+        return fault_marks(faults)
     onsets = [float(x) for x in fault_onsets]
-    if fault_labels is None:
-        return onsets, ["fault"] * len(onsets)
-    labels = [str(x) for x in fault_labels]
+    labels = ["fault"] * len(onsets) if fault_labels is None else [str(x) for x in fault_labels]
     if len(labels) != len(onsets):
         raise ValueError(f"{len(labels)} fault labels for {len(onsets)} onsets; give one each")
-    return onsets, labels
+    return [FaultMark(lab, on) for on, lab in zip(onsets, labels, strict=True)]
 
 
 def _n_joints(results: Mapping[str, SimResult]) -> int:
@@ -318,12 +412,13 @@ def _joint_figure(
     suptitle: str,
     ylabel: str,
     unit: str,
-    faults: Mapping[float, list[str]],
+    marks: Sequence[FaultMark],
     dpi: float,
     zero_line: bool = False,
     note: str | None = None,
 ) -> Figure:
-    """One panel per joint (2 columns), every series in every panel, one legend."""
+    """One panel per joint (2 columns), every series in every panel, one legend; each
+    panel marks the faults that act on its joint."""
     fig = _new_figure((10.0, 3.4 * -(-n // 2) + 0.6), dpi)
     ncols = 2 if n > 1 else 1
     grid = fig.subplots(-(-n // ncols), ncols, squeeze=False).ravel()  # every panel its own ticks
@@ -334,8 +429,8 @@ def _joint_figure(
         arrays = [s.draw(ax, j) for s in series]
         if zero_line:
             ax.axhline(0.0, color="0.5", lw=0.6, zorder=2)
-        _mark_faults(ax, faults)
-        clipped |= _finish_panel(ax, _panel_title(j), ylabel, unit, arrays, t_end, bool(faults))
+        marked = _mark_faults(ax, marks, j + 1, t_end)
+        clipped |= _finish_panel(ax, _panel_title(j), ylabel, unit, arrays, t_end, marked)
         if note is not None:
             ax.text(
                 0.5,
@@ -365,6 +460,75 @@ def _joint_figure(
     return fig
 
 
+def _figure_builders(
+    results: Mapping[str, SimResult], marks: Sequence[FaultMark], dpi: float
+) -> dict[str, Callable[[], Figure]]:
+    """The five paper figures as functions that draw each, keyed by file name: a caller
+    draws, saves and frees one at a time (:func:`paper_figures`)."""
+    if not results:
+        raise ValueError("no results to plot")
+    n = _n_joints(results)
+    t_end = max(float(np.asarray(r.t)[-1]) for r in results.values())
+    colors = controller_colors(results)
+    scen = sorted({r.scenario for r in results.values()})
+    where = f" — scenario {', '.join(scen)}"
+    runs = list(results.items())
+    estimating = [(c, r) for c, r in runs if _has_estimator(r)]
+    note = None if estimating else "no controller has an estimator (D̂ ≡ 0)"
+
+    def tracking() -> list[_Series]:  # Figure 4: θ and θd; the reference once per distinct q_ref
+        series: list[_Series] = []
+        refs: list[np.ndarray] = []
+        for _, r in runs:
+            if not any(np.array_equal(r.q_ref, x) for x in refs):
+                refs.append(np.asarray(r.q_ref))
+                label = "θd (reference)" if not series else f"θd, {r.scenario}"
+                series.append(
+                    _series(label, r.t, np.degrees(r.q_ref), REFERENCE_COLOR, lw=1.8, zorder=2.5)
+                )
+        return series + [_series(_run_label(r, c), r.t, np.degrees(r.q), colors[c])
+                         for c, r in runs]  # fmt: skip
+
+    def error() -> list[_Series]:  # Figure 5: tracking error
+        return [_series(_run_label(r, c), r.t, np.degrees(r.error), colors[c]) for c, r in runs]
+
+    def estimate() -> list[_Series]:  # Figure 6: D̂ against d_t, the controllers with one
+        single = len(estimating) == 1
+        series: list[_Series] = []
+        for c, r in estimating:
+            name = display_name(c)
+            d_color = REFERENCE_COLOR if single else colors[c]
+            d_label = "d_t (lumped uncertainty)" if single else f"d_t, {name}"
+            ls = "-" if single else "--"
+            series.append(_series(d_label, r.t, r.d, d_color, ls=ls, zorder=2.5))
+            series.append(_series(f"D̂, {name}", r.t, r.d_hat, colors[c], lw=1.6))
+        return series
+
+    def estimation_error() -> list[_Series]:  # Figure 7: d_t - D̂
+        return [_series(f"d_t − D̂, {display_name(c)}", r.t, r.estimation_error, colors[c])
+                for c, r in estimating]  # fmt: skip
+
+    def torque() -> list[_Series]:  # Figure 8: control torques
+        return [_series(_run_label(r, c), r.t, r.tau, colors[c]) for c, r in runs]
+
+    def figure(
+        series: Callable[[], list[_Series]], title: str, ylabel: str, unit: str, **kw: Any
+    ) -> Callable[[], Figure]:
+        return lambda: _joint_figure(series(), n, t_end, title + where, ylabel, unit, marks,
+                                     dpi, **kw)  # fmt: skip
+
+    zero = {"zero_line": True}
+    return {
+        "fig4_tracking.png": figure(tracking, "Joint angles θ and reference θd", "θ (deg)", "deg"),
+        "fig5_error.png": figure(error, "Tracking error e = θ − θd", "e (deg)", "deg", **zero),
+        "fig6_estimate.png": figure(estimate, "Lumped uncertainty d_t and its RBFNN estimate D̂",
+                                    "d_t, D̂ (N·m)", "N·m", note=note, **zero),
+        "fig7_estimation_error.png": figure(estimation_error, "Estimation error d_t − D̂",
+                                            "d_t − D̂ (N·m)", "N·m", note=note, **zero),
+        "fig8_torque.png": figure(torque, "Control torques τ", "τ (N·m)", "N·m", **zero),
+    }  # fmt: skip
+
+
 def paper_figure_set(
     results: Mapping[str, SimResult],
     fault_onsets: Sequence[float] = (),
@@ -374,96 +538,25 @@ def paper_figure_set(
     dpi: float = 120,
 ) -> dict[str, Figure]:
     """The five figures of :func:`paper_figures` as Figures keyed by file name (not saved)."""
-    if not results:
-        raise ValueError("no results to plot")
-    onsets, labels = _fault_lists(fault_onsets, fault_labels, faults)
-    n = _n_joints(results)
-    t_end = max(float(np.asarray(r.t)[-1]) for r in results.values())
-    marks = _group_faults(onsets, labels, t_end)
-    colors = controller_colors(results)
-    scen = sorted({r.scenario for r in results.values()})
-    where = f" — scenario {', '.join(scen)}"
-    runs = list(results.items())
-    estimating = [(c, r) for c, r in runs if _has_estimator(r)]
-    common = {"n": n, "t_end": t_end, "faults": marks, "dpi": dpi}
-    figs: dict[str, Figure] = {}
+    marks = _fault_lists(fault_onsets, fault_labels, faults)
+    return {name: build() for name, build in _figure_builders(results, marks, dpi).items()}
 
-    # Figure 4: theta and theta_d. The reference is drawn once per distinct q_ref.
-    tracking: list[_Series] = []
-    refs: list[np.ndarray] = []
-    for _, r in runs:
-        if not any(np.array_equal(r.q_ref, x) for x in refs):
-            refs.append(np.asarray(r.q_ref))
-            label = "θd (reference)" if not tracking else f"θd, {r.scenario}"
-            tracking.append(
-                _series(label, r.t, np.degrees(r.q_ref), REFERENCE_COLOR, lw=1.8, zorder=2.5)
-            )
-    tracking += [_series(_run_label(r, c), r.t, np.degrees(r.q), colors[c]) for c, r in runs]
-    figs["fig4_tracking.png"] = _joint_figure(
-        tracking,
-        suptitle="Joint angles θ and reference θd" + where,
-        ylabel="θ (deg)",
-        unit="deg",
-        **common,
-    )
 
-    # Figure 5: tracking error.
-    errors = [_series(_run_label(r, c), r.t, np.degrees(r.error), colors[c]) for c, r in runs]
-    figs["fig5_error.png"] = _joint_figure(
-        errors,
-        suptitle="Tracking error e = θ − θd" + where,
-        ylabel="e (deg)",
-        unit="deg",
-        zero_line=True,
-        **common,
-    )
+def save_png(fig: Figure, path: Path | str, dpi: float) -> None:
+    """``fig.savefig(path, dpi=dpi)``, drawn once instead of twice.
 
-    # Figure 6: D_hat against d_t, for the controllers with an estimator.
-    note = None if estimating else "no controller has an estimator (D̂ ≡ 0)"
-    single = len(estimating) == 1
-    estimate: list[_Series] = []
-    for c, r in estimating:
-        name = display_name(c)
-        d_color = REFERENCE_COLOR if single else colors[c]
-        d_label = "d_t (lumped uncertainty)" if single else f"d_t, {name}"
-        estimate.append(_series(d_label, r.t, r.d, d_color, ls="-" if single else "--", zorder=2.5))
-        estimate.append(_series(f"D̂, {name}", r.t, r.d_hat, colors[c], lw=1.6))
-    figs["fig6_estimate.png"] = _joint_figure(
-        estimate,
-        suptitle="Lumped uncertainty d_t and its RBFNN estimate D̂" + where,
-        ylabel="d_t, D̂ (N·m)",
-        unit="N·m",
-        zero_line=True,
-        note=note,
-        **common,
-    )
-
-    # Figure 7: estimation error d_t - D_hat.
-    est_err = [
-        _series(f"d_t − D̂, {display_name(c)}", r.t, r.estimation_error, colors[c])
-        for c, r in estimating
-    ]
-    figs["fig7_estimation_error.png"] = _joint_figure(
-        est_err,
-        suptitle="Estimation error d_t − D̂" + where,
-        ylabel="d_t − D̂ (N·m)",
-        unit="N·m",
-        zero_line=True,
-        note=note,
-        **common,
-    )
-
-    # Figure 8: control torques.
-    torques = [_series(_run_label(r, c), r.t, r.tau, colors[c]) for c, r in runs]
-    figs["fig8_torque.png"] = _joint_figure(
-        torques,
-        suptitle="Control torques τ" + where,
-        ylabel="τ (N·m)",
-        unit="N·m",
-        zero_line=True,
-        **common,
-    )
-    return figs
+    ``savefig`` draws a figure with a layout engine (ours are constrained) twice: once
+    without rendering, only to place the axes, then again to render. Here the layout runs
+    on its own, the engine is removed, and ``savefig`` renders once: the same pixels, the
+    same file bytes (tests/test_plots.py). The figure keeps its layout and loses its engine:
+    ready to save, not to edit. (Where the rcParams give every figure a layout engine,
+    removing it brings another back, and savefig draws twice as before.)"""
+    engine = fig.get_layout_engine()
+    if engine is not None and fig.axes and dpi == fig.dpi:  # as Figure.draw: no axes, no layout
+        engine.execute(fig)
+        fig.set_layout_engine(None)  # None, not "none": "none" leaves a placeholder engine,
+        # and savefig draws twice for any engine
+    fig.savefig(path, dpi=dpi)
 
 
 def paper_figures(
@@ -475,6 +568,7 @@ def paper_figures(
     fault_labels: Sequence[str] | None = None,
     faults: Sequence[Fault] | None = None,
     diagnoses: Mapping[str, Any] | None = None,
+    progress: bool = False,
 ) -> list[Path]:
     """Write the paper's Figures 4-8 for ``results`` (controller name -> run) into ``out_dir``.
 
@@ -485,25 +579,32 @@ def paper_figures(
     - ``fig7_estimation_error.png``: d_t − D̂ per joint for those controllers, N·m;
     - ``fig8_torque.png``: control torques τ per joint, N·m.
 
-    Fault onsets (s) are dashed vertical lines labelled with ``fault_labels``
-    (one per onset; "fault" if not given); ``faults=scenario.faults`` gives both.
-    ``diagnoses`` (controller -> :class:`ftcarm.diagnosis.Diagnosis`, or a message where
-    there is none) adds ``diagnosis.png``, :func:`diagnosis_overview`.
+    ``faults=scenario.faults`` marks each fault in the panels of the joints it acts on:
+    a dashed line at its onset, a dotted one at its end, labelled. Bare ``fault_onsets``
+    (s) are marked on every joint, labelled with ``fault_labels`` (one per onset; "fault"
+    if not given). ``diagnoses`` (controller -> :class:`ftcarm.diagnosis.Diagnosis`, or a
+    message where there is none) adds ``diagnosis.png``, :func:`diagnosis_overview`.
+    ``progress``: a bar (or a line every 10 s) on stderr, one step per figure
+    (:class:`ftcarm.feedback.Progress`; silent under ``--quiet``).
     Returns the paths written, in the order above.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    figs = paper_figure_set(results, fault_onsets, fault_labels, faults=faults, dpi=dpi)
+    marks = _fault_lists(fault_onsets, fault_labels, faults)
+    builders = _figure_builders(results, marks, dpi)
     if diagnoses and any(not isinstance(d, str) for d in diagnoses.values()):
-        figs["diagnosis.png"] = diagnosis_overview(
+        builders["diagnosis.png"] = lambda: diagnosis_overview(
             {c: results[c] for c in diagnoses}, diagnoses, faults=faults, dpi=dpi
         )
     paths = []
-    for name, fig in figs.items():
-        path = out / name
-        fig.savefig(path, dpi=dpi)
-        fig.clear()  # not in pyplot's list: freed as soon as it is no longer referenced
-        paths.append(path)
+    with Progress(len(builders), "figures", unit="figure", enabled=progress) as bar:
+        for name, build in builders.items():
+            fig = build()
+            path = out / name
+            save_png(fig, path, dpi)
+            fig.clear()  # not in pyplot's list: freed as soon as it is no longer referenced
+            paths.append(path)
+            bar.set(len(paths))
     return paths
 
 
@@ -523,7 +624,7 @@ def plot_result(
     ``ax``: a (4, n) array of Axes to draw into (a new Figure if None).
     Returns the Figure.
     """
-    onsets, labels = _fault_lists(fault_onsets, fault_labels, faults)
+    marks = _fault_lists(fault_onsets, fault_labels, faults)
     n = np.asarray(result.q).shape[1]
     if ax is None:
         fig = _new_figure((3.2 * n + 0.8, 9.5), 100)
@@ -535,7 +636,6 @@ def plot_result(
         fig = axes[0, 0].get_figure()
     t = np.asarray(result.t, dtype=float)
     t_end = float(t[-1])
-    marks = _group_faults(onsets, labels, t_end)
     color = controller_colors([result.controller])[result.controller]
     rows: list[tuple[str, str, list[_Series]]] = [
         (
@@ -559,7 +659,7 @@ def plot_result(
         for j in range(n):
             a = axes[i, j]
             arrays = [s.draw(a, j) for s in series]
-            _mark_faults(a, marks, text=(i == 0))
+            marked = _mark_faults(a, marks, j + 1, t_end, text=(i == 0))
             title = f"Joint {j + 1}" if i == 0 else ""
             _finish_panel(
                 a,
@@ -568,7 +668,7 @@ def plot_result(
                 unit,
                 arrays,
                 t_end,
-                label_room=bool(marks) and i == 0,
+                label_room=marked and i == 0,
                 xlabel=(i == 3),
             )
         if ax is None:
@@ -594,7 +694,7 @@ TRUTH_COLOR = "0.6"
 
 
 def _draw_diagnosis(
-    axes: Sequence[Axes], result: SimResult, diag: Any, marks: Mapping[float, list[str]],
+    axes: Sequence[Axes], result: SimResult, diag: Any, marks: Sequence[FaultMark],
     t_end: float, title: str,
 ) -> None:  # fmt: skip
     """One controller's diagnosis into ``axes`` (one per joint)."""
@@ -623,11 +723,11 @@ def _draw_diagnosis(
                     ax.plot(tj, x[k, j], DETECTOR_MARKERS[kind], ms=6.5, mfc=face, mec=color,
                             mew=1.2, zorder=6, ls="none")  # fmt: skip
         ax.axhline(0.0, color="0.5", lw=0.5, zorder=2)
-        _mark_faults(ax, marks)
-        _finish_panel(ax, f"{title}joint {j + 1}", "N·m", "N·m", arrays, t_end, bool(marks))
+        marked = _mark_faults(ax, marks, j + 1, t_end)
+        _finish_panel(ax, f"{title}joint {j + 1}", "N·m", "N·m", arrays, t_end, marked)
 
 
-def _diagnosis_legend(fig: Figure, names: Iterable[str], ncol: int) -> None:
+def _diagnosis_legend(fig: Figure, names: Iterable[str], ncol: int, ends: bool) -> None:
     from matplotlib.lines import Line2D
 
     handles = [Line2D([], [], color=TRUTH_COLOR, lw=1.0, label="d (truth, evaluation only)")]
@@ -642,6 +742,8 @@ def _diagnosis_legend(fig: Figure, names: Iterable[str], ncol: int) -> None:
         handles.append(Line2D([], [], color="0.2", marker=marker, ls="none", ms=6, mfc="white",
                               label=f"{kind}, re-armed (stage 2)"))  # fmt: skip
     handles.append(Line2D([], [], color="0.3", ls="--", lw=0.9, label="true fault onset"))
+    if ends:
+        handles.append(Line2D([], [], color="0.3", ls=":", lw=0.9, label="true fault end"))
     fig.legend(handles=handles, loc="outside lower center", ncol=ncol, fontsize=8)
 
 
@@ -650,7 +752,8 @@ def diagnosis_figure(
 ) -> Figure:
     """One run's diagnosis (:class:`ftcarm.diagnosis.Diagnosis`), a panel per joint: the
     residuals, their thresholds ``μ ± h`` (dashed), the true onsets (grey dashed, from
-    ``faults`` or the diagnosis's evaluation), the detections (markers at each isolated
+    ``faults`` or the diagnosis's evaluation) and ends (grey dotted, from ``faults``), each
+    on the joints its fault acts on, the detections (markers at each isolated
     joint's first alarm: ▼ threshold, ◆ CUSUM; hollow: the re-armed stage 2) and, light, the
     true d for comparison."""
     return diagnosis_overview({result.controller: result}, {result.controller: diag},
@@ -669,11 +772,10 @@ def diagnosis_overview(
     n = _n_joints({c: results[c] for c in names})
     t_end = max(float(np.asarray(results[c].t)[-1]) for c in names)
     if faults is not None:
-        onsets, labels = fault_annotations(faults)
+        marks = fault_marks(faults)
     else:
         onsets = sorted({o for c in names for o in diagnoses[c].onsets})
-        labels = ["fault"] * len(onsets)
-    marks = _group_faults(onsets, labels, t_end)
+        marks = [FaultMark("fault", o) for o in onsets]
     if len(names) == 1:  # one controller: the joints in two columns, as the paper figures
         cols, rows = (2 if n > 1 else 1), -(-n // 2) if n > 1 else 1
         fig = _new_figure((4.6 * cols + 0.6, 2.7 * rows + 1.6), dpi)
@@ -695,7 +797,8 @@ def diagnosis_overview(
             for ax in axes[:-1]:
                 ax.set_xlabel("")
     used = sorted({k for c in names for k in diagnoses[c].detections}, key=_residual_order)
-    _diagnosis_legend(fig, used, ncol=max(2, min(5, round(4.4 * cols / 2.4))))
+    ends = any(0.0 <= m.end <= t_end for m in marks)
+    _diagnosis_legend(fig, used, ncol=max(2, min(5, round(4.4 * cols / 2.4))), ends=ends)
     scen = sorted({results[c].scenario for c in names})
     th = diagnoses[names[0]].thresholds
     who = f"{display_name(names[0])}, " if len(names) == 1 else ""
