@@ -13,6 +13,7 @@ from PIL import Image
 
 from ftcarm import animate as anim
 from ftcarm.cli import main
+from tests.conftest import bias_scenario_file, short_tree_scenario_file
 from tests.conftest import short_scenario_file as _short
 
 PANEL = round(anim.PANEL_INCHES * anim.DPI)  # px, one controller's panel
@@ -121,3 +122,88 @@ def test_mp4_with_ffmpeg(run_dir, tmp_path):
     assert main(["-q", "animate", str(run_dir), "--out", str(out)]) == 0
     assert out.stat().st_size > 1000 and out.read_bytes()[4:8] == b"ftyp"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["arm.mp4"]
+
+
+# ------------------------------------------------------------------ tree arms, fault titles
+
+
+@pytest.fixture(scope="module")
+def ur5_dir(tmp_path_factory) -> Path:
+    """A 2 s ur5-faults run of PD + G (tests/conftest.py: short_tree_scenario_file)."""
+    tmp = tmp_path_factory.mktemp("ur5")
+    out = tmp / "run"
+    argv = ["-q", "run", str(short_tree_scenario_file(tmp, "ur5")), "--out", str(out)]
+    assert main([*argv, "--no-figures"]) == 0
+    return out
+
+
+def test_a_tree_arm_is_animated(ur5_dir, capsys):
+    """The UR5 (a tree ArmModel): one panel, 5 frames (t = 0, 0.5, ..., 2 s). Before, the
+    animation knew only the DH arm: 'ArmModel' object has no attribute 'link_points'."""
+    assert main(["-q", "animate", str(ur5_dir), "--fps", "2", "--speed", "1"]) == 0
+    assert "(5 frames, 2.5 s at 2 fps" in capsys.readouterr().out
+    size, frames, _ = _frames(ur5_dir / "arm.gif")
+    assert size == (PANEL, PANEL) and len(frames) == 5
+    assert not np.array_equal(frames[0], frames[-1])
+
+
+def test_the_title_names_the_faults_active_then_with_joints_and_interval(tmp_path, monkeypatch):
+    """Biases on joint 2 for 0.5-1.5 s and on joints 1, 4 from 1 s: the title at each frame
+    names those with onset <= t < end (before: every fault since its onset, end ignored)."""
+    from matplotlib.text import Text
+
+    out = tmp_path / "run"
+    assert main(["-q", "run", str(bias_scenario_file(tmp_path)), "--out", str(out),
+                 "--no-figures"]) == 0  # fmt: skip
+    titles: list[str] = []
+    original = Text.set_text
+    monkeypatch.setattr(
+        Text, "set_text", lambda self, s: titles.append(str(s)) or original(self, s)
+    )
+    anim.animate(out, fps=2, speed=1)  # t = 0, 0.5, 1, 1.5, 2 s
+    faults = [t.split("\n", 1)[1].replace("\n", " ") for t in titles if "faults:" in t]
+    first, second = "torque_bias on joint 2, 0.5-1.5 s", "torque_bias on joints 1, 4 from 1 s"
+    assert faults == ["faults: none", f"faults: {first}", f"faults: {first}; {second}",
+                      f"faults: {second}", f"faults: {second}"]  # fmt: skip
+
+
+def test_both_arm_kinds_draw_the_same_way():
+    """``link_points`` (base, joint origins, tool) and ``link_parents`` on the DH arm and on
+    tree arms, a branching one included: the tool is the last point, every parent comes
+    before its point, and a tree's points are its frame origins."""
+    from ftcarm.arm import load_arm
+    from ftcarm.tree import builtin_arm_model
+    from tests.test_tree import random_tree
+
+    rng = np.random.default_rng(3)
+    tree = random_tree(6, 3)
+    assert not tree.is_chain()
+    for arm in (load_arm("paper"), builtin_arm_model("ur5"), tree):
+        q = rng.uniform(-1.0, 1.0, (4, arm.n))
+        pts = arm.link_points(q)
+        parents = arm.link_parents
+        assert pts.shape == (4, arm.n + 2, 3) and len(parents) == arm.n + 2
+        assert parents[0] == -1 and all(0 <= p < k for k, p in enumerate(parents) if k)
+        np.testing.assert_allclose(pts[:, -1], arm.tool_position(q), atol=1e-12)
+        np.testing.assert_array_equal(arm.link_points(q[1]), pts[1])
+        if hasattr(arm, "frames"):  # a tree: its joint origins, parent -> child
+            np.testing.assert_allclose(pts[1, 1:-1], arm.frames(q[1])[1], atol=1e-12)
+            assert parents[1:-1] == tuple(j.parent + 1 for j in arm.joints)
+    assert load_arm("paper").link_parents == (-1, 0, 1, 2, 3, 4)
+
+
+def test_a_branching_tree_is_drawn(tmp_path):
+    """Frames of a branching tree arm (its links in strokes with gaps) from a stand-in run."""
+    from types import SimpleNamespace
+
+    from tests.test_tree import random_tree
+
+    arm = random_tree(5, 1)
+    assert not arm.is_chain()
+    t = np.linspace(0.0, 1.0, 11)
+    q = 0.3 * np.sin(np.outer(t, np.arange(1, arm.n + 1)))
+    log = SimpleNamespace(t=t, q=q, q_ref=q)
+    run = SimpleNamespace(scenario=SimpleNamespace(arm=arm, faults=()), logs={"pd_g": log})
+    frames = list(anim._frames(run, ["pd_g"], np.array([0.0, 1.0]), lambda k: None))
+    assert len(frames) == 2 and frames[0].shape == (PANEL, PANEL, 3)
+    assert not np.array_equal(frames[0], frames[1])

@@ -2,10 +2,13 @@
 
 ``animate(folder)`` reads a results folder of ``ftcarm run``
 (:func:`ftcarm.report.read_results`) and draws, per controller, the links as
-segments with a marker at each joint (:meth:`ftcarm.arm.Arm.link_points`), the
-tool's path so far and the whole reference tool path (dashed), on axes whose
-limits are fixed over the whole run and equal in x, y and z. Each panel's
-title gives the time, the controller and the faults active at that time.
+segments from each point to its parent, with a marker at each joint
+(``link_points`` and ``link_parents`` of the arm: :class:`ftcarm.arm.Arm` or a
+tree :class:`ftcarm.tree.ArmModel`, which may branch), the tool's path so far and
+the whole reference tool path (dashed), on axes whose limits are fixed over the
+whole run and equal in x, y and z. Each panel's title gives the time, the
+controller and the faults active at that time (``onset <= t < end``, with their
+joints and interval: :class:`ftcarm.plots.FaultMark`).
 
 Frames are ``speed / fps`` seconds of simulated time apart, from t = 0 to the
 end of the run (both included); the defaults (10 fps, 2x) make the 30 s paper
@@ -27,6 +30,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+import textwrap
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -48,6 +52,7 @@ MAX_GIF_FPS = 50.0  # GIF delays are whole 1/100 s, and viewers slow down shorte
 SUFFIXES = (".gif", ".mp4")
 PANEL_INCHES = 4.8
 DPI = 80  # 384 px square panels
+TITLE_WIDTH = 64  # characters of a title line before the active faults wrap: one panel's width
 FFMPEG_HINT = "pip install imageio-ffmpeg"
 
 
@@ -247,24 +252,25 @@ def _frames(
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from .plots import REFERENCE_COLOR, controller_colors, fault_annotations
+    from . import plots
     from .report import display_name
 
     arm = run.scenario.arm
-    colors = controller_colors(names)
-    onsets, labels = fault_annotations(run.scenario.faults)
-    data = {}
+    colors = plots.controller_colors(names)
+    marks = plots.fault_marks(run.scenario.faults)
+    data, points = {}, []
     for c in names:
         log = run.logs[c]
+        lp = arm.link_points(log.q)  # (N, n + 2, 3): base, joints, tool
+        points.append(lp.reshape(-1, 3))
         data[c] = (
             log.t,
-            arm.link_points(log.q),
+            plots.link_polyline(lp, arm.link_parents),  # parent -> child, a gap where it branches
             arm.tool_position(log.q),
             arm.tool_position(log.q_ref),
         )
-    pts = np.concatenate(
-        [np.concatenate([lp.reshape(-1, 3), ref]) for _, lp, _, ref in data.values()]
-    )
+        points.append(data[c][3])
+    pts = np.concatenate(points)
     pts = pts[np.all(np.isfinite(pts), axis=1)]
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     centre, half = (lo + hi) / 2, max(float(np.max(hi - lo)) / 2 * 1.05, 1e-3)
@@ -286,7 +292,7 @@ def _frames(
         ax.tick_params(labelsize=7, pad=-2)
         ax.view_init(elev=25, azim=-60)
         _, _, _, ref = data[c]
-        ax.plot(*ref.T, color=REFERENCE_COLOR, lw=0.8, ls="--", label="reference tool path")
+        ax.plot(*ref.T, color=plots.REFERENCE_COLOR, lw=0.8, ls="--", label="reference tool path")
         # The moving parts are drawn over a background drawn once (blitting).
         (path,) = ax.plot([], [], [], color=colors[c], lw=1.2, label="tool path", animated=True)
         (links,) = ax.plot(
@@ -311,16 +317,11 @@ def _frames(
             j = min(int(np.searchsorted(t, tk - 1e-9)), len(t) - 1)
             path.set_data_3d(*tp[: j + 1].T)
             links.set_data_3d(*lp[j].T)
-            tool.set_data_3d(*lp[j, -1:].T)
-            active = [
-                f"{lab} since {on:g} s"
-                for on, lab in zip(onsets, labels, strict=True)
-                if on <= t[j]
-            ]
+            tool.set_data_3d(*tp[j : j + 1].T)
             err = float(np.linalg.norm(tp[j] - ref[j])) * 1e3
+            faults = textwrap.fill(f"faults: {plots.active_faults(marks, t[j])}", TITLE_WIDTH)
             title.set_text(
-                f"{display_name(c)}   t = {t[j]:5.2f} s   tool error {err:5.1f} mm\n"
-                f"faults: {', '.join(active) if active else 'none'}"
+                f"{display_name(c)}   t = {t[j]:5.2f} s   tool error {err:5.1f} mm\n{faults}"
             )
             for artist in (path, links, tool):
                 ax.draw_artist(artist)
