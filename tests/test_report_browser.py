@@ -4,8 +4,10 @@ The page's own script records every error (``window.onerror``, unhandled
 rejections, ``console.error``) and, once every Plotly promise has resolved,
 writes into ``#ftcarm-status`` how many plots were drawn (the 3D one counts only
 if its WebGL scene exists) and where each lies on the page. ``--dump-dom``
-reads that back; ``--screenshot`` shows whether the plot areas hold a picture.
-Skipped only where Chromium is not installed (.ci/run installs it)."""
+reads that back; ``--screenshot``, in the same Chromium run, shows whether the
+plot areas hold a picture. The reports of four arms (:data:`ARMS`): the paper's
+DH arm, two tree arms and a URDF arm. Skipped only where Chromium is not
+installed (.ci/run installs it)."""
 
 from __future__ import annotations
 
@@ -15,14 +17,14 @@ import os
 import re
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-import ftcarm
+from ftcarm.cli import main
 from tests.conftest import short_scenario_file as _short
+from tests.conftest import short_tree_scenario_file, upstream_ur5_urdf
 
 CHROMIUM = shutil.which("chromium") or (
     "/usr/bin/chromium" if os.path.exists("/usr/bin/chromium") else None
@@ -55,52 +57,31 @@ def _status(dom: str) -> dict[str, str]:
     return {k: html.unescape(v) for k, v in re.findall(r'data-([\w-]+)="([^"]*)"', m.group(1))}
 
 
-@pytest.fixture(scope="module")
-def report(tmp_path_factory) -> Path:
-    tmp = tmp_path_factory.mktemp("browser")
+ARMS = ("paper", "ur5", "panda", "urdf")
+"""The reports opened: the paper arm (ftcarm.arm.Arm, a 3 s run of both controllers), the
+UR5 and the Panda (ftcarm.tree.ArmModel, 2 s of PD + G) and example-robot-data's own UR5
+URDF loaded as a URDF arm (tests/conftest.py: short_tree_scenario_file)."""
+HEIGHT = 4000  # px: the screenshot's window, taller than any of these pages
+AT = 1.5  # s: the time in the URL (#t=1.5) that the 3D view must move to
+
+
+@pytest.fixture(scope="module", params=ARMS)
+def report(request, tmp_path_factory) -> Path:
+    tmp = tmp_path_factory.mktemp(f"browser-{request.param}")
+    if request.param == "paper":
+        scenario = _short(tmp)
+    elif request.param == "urdf":
+        urdf = upstream_ur5_urdf()
+        if urdf is None:
+            pytest.skip("example-robot-data is not installed (pip install example-robot-data)")
+        scenario = short_tree_scenario_file(tmp, "ur5", urdf)
+    else:
+        scenario = short_tree_scenario_file(tmp, request.param)
     out = tmp / "out"
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(
-        [str(Path(ftcarm.__file__).resolve().parents[1]), *filter(None, [env.get("PYTHONPATH")])]
-    )
-    proc = subprocess.run(
-        [sys.executable, "-m", "ftcarm", "run", str(_short(tmp)), "--out", str(out),
-         "--no-figures", "--report", "-q"],
-        capture_output=True, text=True, timeout=TIMEOUT, env=env,
-    )  # fmt: skip
-    assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.splitlines()[-1].startswith(f"# wrote {out / 'report.html'} (")
+    argv = ["-q", "run", str(scenario), "--out", str(out), "--no-figures", "--report"]
+    assert main(argv) == 0  # in this process: the ur5 and URDF runs share their kernels
+    assert (out / "report.html").is_file()
     return out / "report.html"
-
-
-@pytest.fixture(scope="module")
-def page(report, tmp_path_factory):
-    """The page after rendering, with #t=2.5 asking the 3D view to go to t = 2.5 s."""
-    profile = tmp_path_factory.mktemp("profile")
-    proc = _chromium(
-        report.as_uri() + "#t=2.5", profile, "--dump-dom", f"--window-size={WIDTH},1200"
-    )
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    return proc
-
-
-def test_no_errors_and_every_plot_rendered(page, report):
-    status = _status(page.stdout)
-    assert status.get("done") == "1", "the page's script did not finish"
-    assert status["errors"] == ""
-    console = [ln for ln in page.stderr.splitlines() if "CONSOLE" in ln]
-    assert not [ln for ln in console if re.search(r"error|uncaught", ln, re.I)], console
-    expected = len(SPEC_RE.findall(report.read_text(encoding="utf-8")))
-    assert expected == 3  # time plots, task space, 3D
-    assert status["expected"] == status["rendered"] == str(expected)
-    assert "3 of 3 plots rendered" in page.stdout
-
-
-def test_a_time_in_the_url_moves_the_3d_view(page, report):
-    # The same code path as hovering a time plot: goTo(t) -> Plotly.animate on the frame.
-    specs = dict(SPEC_RE.findall(report.read_text(encoding="utf-8")))
-    times = np.array(json.loads(specs["plot-3d"])["extra"]["frame_times"])
-    assert _status(page.stdout)["frame"] == str(int(np.argmin(np.abs(times - 2.5))))
 
 
 def _blank_regions(img: np.ndarray, rects: list) -> list:
@@ -109,8 +90,9 @@ def _blank_regions(img: np.ndarray, rects: list) -> list:
     for name, x, y, w, h in rects:
         region = img[y : y + h, x : x + w]
         ink = np.mean(np.any(region < 200, axis=2))  # share of pixels that are not near-white
-        coloured = np.mean((region.max(axis=2) - region.min(axis=2)) > 80)  # the traces
-        if not (region.size and region.std() > 15 and ink > 0.01 and coloured > 0.002):
+        # The traces: one arm of PD + G alone, 7 px wide, is 0.2 % of the 3D view.
+        coloured = np.mean((region.max(axis=2) - region.min(axis=2)) > 80)
+        if not (region.size and region.std() > 15 and ink > 0.01 and coloured > 0.001):
             bad.append((name, region.std() if region.size else 0.0, ink, coloured))
     # The 3D scene's middle (WebGL) holds the arm, not an empty canvas.
     name, x, y, w, h = rects[2]
@@ -120,26 +102,56 @@ def _blank_regions(img: np.ndarray, rects: list) -> list:
     return bad
 
 
-def test_the_screenshot_shows_every_plot(page, report, tmp_path):
-    """Every plot area of a screenshot is drawn. Chromium takes it when the virtual-time
-    budget runs out; SwiftShader draws the WebGL frame in real time, and with the cores
-    busy (a test suite beside it) one screenshot in a run of many came back with the 3D
-    view half drawn, so up to three are taken: a blank area in all three fails."""
+@pytest.fixture(scope="module")
+def page(report, tmp_path_factory):
+    """The page after rendering (``#t=1.5`` asks the 3D view to go to t = 1.5 s): the DOM
+    and a screenshot, from one Chromium run. SwiftShader draws the WebGL frame in real time,
+    and with the cores busy (a test suite beside it) one screenshot in a run of many came
+    back with the 3D view half drawn, so up to three runs are made: the first whose plot
+    areas all hold a picture is kept, else the last. Returns the run, its status, the plot
+    rectangles and the blank areas of the screenshot (a list, empty if none)."""
     from PIL import Image
 
-    rects = json.loads(_status(page.stdout)["rects"])
-    assert [r[0] for r in rects] == ["plot-time", "plot-task", "plot-3d"]
-    height = max(y + h for _, _, y, _, h in rects) + 20
+    tmp = tmp_path_factory.mktemp("page")
     for attempt in range(3):
-        shot = tmp_path / f"report{attempt}.png"
+        shot = tmp / f"report{attempt}.png"
         proc = _chromium(
-            report.as_uri(), tmp_path / f"profile{attempt}", f"--screenshot={shot}",
-            f"--window-size={WIDTH},{height}",
+            f"{report.as_uri()}#t={AT}", tmp / f"profile{attempt}", "--dump-dom",
+            f"--screenshot={shot}", f"--window-size={WIDTH},{HEIGHT}",
         )  # fmt: skip
         assert proc.returncode == 0 and shot.exists(), proc.stderr[-3000:]
+        status = _status(proc.stdout)
+        rects = json.loads(status.get("rects", "[]"))
         img = np.asarray(Image.open(shot).convert("RGB"), dtype=float)
-        assert img.shape[:2] == (height, WIDTH)
+        assert img.shape[:2] == (HEIGHT, WIDTH)
+        assert rects and max(y + h for _, _, y, _, h in rects) <= HEIGHT, rects
         bad = _blank_regions(img, rects)
         if not bad:
             break
+    return proc, status, rects, bad
+
+
+def test_no_errors_and_every_plot_rendered(page, report):
+    proc, status, _, _ = page
+    assert status.get("done") == "1", "the page's script did not finish"
+    assert status["errors"] == ""
+    console = [ln for ln in proc.stderr.splitlines() if "CONSOLE" in ln]
+    assert not [ln for ln in console if re.search(r"error|uncaught", ln, re.I)], console
+    expected = len(SPEC_RE.findall(report.read_text(encoding="utf-8")))
+    assert expected == 3  # time plots, task space, 3D
+    assert status["expected"] == status["rendered"] == str(expected)
+    assert "3 of 3 plots rendered" in proc.stdout
+
+
+def test_a_time_in_the_url_moves_the_3d_view(page, report):
+    # The same code path as hovering a time plot: goTo(t) -> Plotly.animate on the frame.
+    specs = dict(SPEC_RE.findall(report.read_text(encoding="utf-8")))
+    times = np.array(json.loads(specs["plot-3d"])["extra"]["frame_times"])
+    assert page[1]["frame"] == str(int(np.argmin(np.abs(times - AT))))
+
+
+def test_the_screenshot_shows_every_plot(page):
+    """Every plot area of the screenshot is drawn, the middle of the 3D scene included."""
+    _, _, rects, bad = page
+    assert [r[0] for r in rects] == ["plot-time", "plot-task", "plot-3d"]
     assert not bad, bad

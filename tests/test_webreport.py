@@ -19,6 +19,7 @@ import pytest
 import ftcarm
 from ftcarm.sweep import Store, load_sweep
 from ftcarm.webreport import MAX_FRAMES, MAX_POINTS, REPORT, subsample
+from tests.conftest import bias_scenario_file, short_tree_scenario_file
 from tests.conftest import short_scenario_file as _short
 
 TIMEOUT = 300  # s: bound on every subprocess wait
@@ -221,3 +222,65 @@ def test_a_sweep_folder_gets_box_and_scatter_plots(tmp_path):
     proc = _cli("report", str(out))
     assert proc.returncode == 0, proc.stderr
     assert not [p for p in out.iterdir() if ".tmp-" in p.name]
+
+
+# ------------------------------------------------------------ tree arms, faults that end
+
+
+def _run_and_report(scenario: Path, out: Path) -> Path:
+    """``ftcarm run SCENARIO --out OUT --no-figures --report``, in this process."""
+    from ftcarm.cli import main
+
+    assert main(["-q", "run", str(scenario), "--out", str(out), "--no-figures", "--report"]) == 0
+    return out / REPORT
+
+
+def _columns(fig: dict, n: int, dash: str) -> dict[float, set[int]]:
+    """The time plots' fault lines of one dash: time -> the columns (joints) it is in."""
+    out: dict[float, set[int]] = {}
+    for s in fig["layout"]["shapes"]:
+        if s["type"] == "line" and s["line"]["dash"] == dash:
+            k = int(s["xref"][1:] or 1)  # subplot k of a rows x n grid, row-major
+            out.setdefault(s["x0"], set()).add((k - 1) % n + 1)
+    return out
+
+
+def test_a_tree_arm_has_a_report(tmp_path):
+    """The UR5 (a tree ArmModel): written, names the arm, 6 joint columns, 8-point arms in
+    the 3D frames. Before: 'ArmModel' object has no attribute 'link_points', exit 1, after
+    the run's results were written."""
+    report = _run_and_report(short_tree_scenario_file(tmp_path, "ur5"), tmp_path / "out")
+    text = report.read_text(encoding="utf-8")
+    assert (
+        "<td>ur5 (6 joints)</td>" in text
+        and "<td>friction from 0.5 s; α = 0.5 from 1 s</td>" in text
+    )
+    specs = _specs(text)
+    fig = specs["plot-time"]["fig"]
+    assert len([k for k in fig["layout"] if k.startswith("xaxis")]) == 4 * 6
+    assert _columns(fig, 6, "dash") == {0.5: set(range(1, 7)), 1.0: set(range(1, 7))}
+    frames = specs["plot-3d"]["fig"]["frames"]
+    assert [len(_array(tr["x"])) for tr in frames[-1]["data"]] == [6 + 2]  # base, joints, tool
+    assert "α = 0.5 from 1 s" in frames[-1]["layout"]["title"]["text"]
+
+
+def test_faults_that_end_are_marked_by_interval_and_joints(tmp_path):
+    """Biases on joint 2 for 0.5-1.5 s and on joints 1, 4 from 1 s: the scenario table says
+    so, the time plots mark the onsets (dashed) and the end (dotted) only in those joints'
+    columns, and each 3D frame's title names the faults with onset <= t < end (before:
+    onsets only, in every column, and a fault active from its onset on for ever)."""
+    text = _run_and_report(bias_scenario_file(tmp_path), tmp_path / "out").read_text("utf-8")
+    first, second = "torque_bias on joint 2, 0.5-1.5 s", "torque_bias on joints 1, 4 from 1 s"
+    assert f"<td>{first}; {second}</td>" in text
+    specs = _specs(text)
+    fig = specs["plot-time"]["fig"]
+    assert _columns(fig, 4, "dash") == {0.5: {2}, 1.0: {1, 4}}
+    assert _columns(fig, 4, "dot") == {1.5: {2}}
+    labels = {(a["text"], a["x"]) for a in fig["layout"]["annotations"] if "x" in a}
+    assert {("torque_bias", 0.5), ("torque_bias ends", 1.5), ("torque_bias", 1.0)} <= labels
+    spec = specs["plot-3d"]
+    for frame, t in zip(spec["fig"]["frames"], spec["extra"]["frame_times"], strict=True):
+        active = [f for f, on in ((first, 0.5 <= t < 1.5), (second, t >= 1.0)) if on]
+        assert frame["layout"]["title"]["text"].endswith(
+            "active faults: " + ("; ".join(active) or "none")
+        ), (t, frame["layout"]["title"]["text"])

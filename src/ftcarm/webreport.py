@@ -8,10 +8,12 @@ embedded, and nothing is fetched from the network (docs/report.md).
 - A run's folder: the scenario (name, description, source, ``scenario.toml``),
   Table 2 and the per-phase table from ``summary.json``; time plots of θ against
   θd, the error, τ, d_t and D̂ (one row per quantity, one column per joint, one
-  linked time axis, fault onsets marked); the tool's path x, y, z against x_d;
-  and the arm in 3D, animated over time (slider, play), the time and the active
-  faults in its title. Hovering or clicking a time in any time plot moves the 3D
-  view to that time.
+  linked time axis, each fault's onset and end marked on the joints it acts on); the
+  tool's path x, y, z against x_d; and the arm in 3D (any arm: its links parent ->
+  child, so a branching tree too), animated over time (slider, play), the time and
+  the faults active then in its title. Hovering or clicking a time in any time plot
+  moves the 3D view to that time. Faults are described by
+  :class:`ftcarm.plots.FaultMark`, as in the figures and the animation.
 - A sweep's folder: the status counts, box plots of RMSE per joint and
   controller (overall and per phase), and parameter-against-RMSE scatter plots.
 
@@ -31,10 +33,11 @@ beside its place and renamed in. Plotly is imported only when a report is built.
 
 from __future__ import annotations
 
+import base64
 import html
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -42,8 +45,11 @@ import numpy as np
 
 from . import outdir
 from .errors import ConfigError
+from .feedback import Progress
 
 REPORT = "report.html"
+RUN_PLOTS = 3  # a run's report: time plots, task space, the arm in 3D
+SWEEP_PLOTS = 3  # a sweep's: box plots, per-phase box plots, scatter plots (where it has them)
 MAX_POINTS = 3000  # per time trace: the runs are subsampled to at most this many samples
 MAX_FRAMES = 300  # of the 3D animation
 REFERENCE = "#000000"
@@ -55,17 +61,19 @@ _TAB = {
 _FAULT_LINE = {"color": "#7f7f7f", "dash": "dash", "width": 1}
 
 
-def write_report(folder: str | Path) -> Path:
+def write_report(folder: str | Path, progress: bool = False) -> Path:
     """Write ``folder/report.html`` for a run's or a sweep's results folder; return its path.
 
-    Any other folder is a ConfigError (one line in the CLI)."""
+    Any other folder is a ConfigError (one line in the CLI). ``progress``: a bar (or a line
+    every 10 s) on stderr, one step per plot (:class:`ftcarm.feedback.Progress`; silent under
+    ``--quiet``)."""
     folder = Path(folder)
     manifest = outdir.read_manifest(folder) if folder.is_dir() else None
     kind = outdir.manifest_kind(manifest)
     if kind == "run":
-        return _write_run(folder)
+        return _write_run(folder, progress)
     if kind == "sweep":
-        return _write_sweep(folder)
+        return _write_sweep(folder, progress)
     if not folder.exists():
         raise ConfigError(folder, "", "does not exist")
     raise ConfigError(
@@ -73,20 +81,23 @@ def write_report(folder: str | Path) -> Path:
     )
 
 
-def _write_run(folder: Path) -> Path:
+def _write_run(folder: Path, progress: bool) -> Path:
     from .report import read_results
 
-    text = run_report_html(read_results(folder))
+    run = read_results(folder)
+    with Progress(RUN_PLOTS, "report", unit="plot", enabled=progress) as bar:
+        text = run_report_html(run, bar.update)
     outdir.write_run_files(
         folder, [REPORT], lambda staging: (staging / REPORT).write_text(text, encoding="utf-8")
     )
     return folder / REPORT
 
 
-def _write_sweep(folder: Path) -> Path:
+def _write_sweep(folder: Path, progress: bool) -> Path:
     from .sweep import _atomic_text
 
-    text = sweep_report_html(folder)
+    with Progress(SWEEP_PLOTS, "report", unit="plot", enabled=progress) as bar:
+        text = sweep_report_html(folder, bar.update)
     path = folder / REPORT
     try:
         _atomic_text(text, path)
@@ -96,6 +107,10 @@ def _write_sweep(folder: Path) -> Path:
 
 
 # --------------------------------------------------------------------------- helpers
+
+
+def _nothing(count: int) -> None:
+    """The default progress callback: nothing to report to."""
 
 
 def color(controller: str, index: int) -> str:
@@ -126,6 +141,11 @@ def _f4(a: Any) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=np.float32)
 
 
+def _typed(a: Any) -> dict[str, str]:
+    """``a`` as float32 in plotly.js's base64 typed-array form, as plotly.py embeds arrays."""
+    return {"dtype": "f4", "bdata": base64.b64encode(_f4(a).tobytes()).decode("ascii")}
+
+
 def _esc(text: Any) -> str:
     return html.escape(str(text), quote=True)
 
@@ -146,14 +166,19 @@ def _plot(
     extra: dict[str, Any] | None = None,
     height: int = 0,
     share_x: bool = False,
+    frames: list[dict[str, Any]] | None = None,
 ) -> str:
     """A div and its figure as JSON in a script tag, rendered by the page's script.
 
     ``share_x``: the first trace's ``x`` (the time axis) is embedded once, as ``extra.x``,
-    and the page's script gives it back to every trace that had the same (half the bytes)."""
+    and the page's script gives it back to every trace that had the same (half the bytes).
+    ``frames``: the figure's animation frames as plain dicts (arrays as :func:`_typed`),
+    set beside the figure, not validated by plotly.py."""
     from plotly.io.json import to_json_plotly
 
     data = fig.to_plotly_json()  # arrays as base64 typed-array specs already
+    if frames is not None:
+        data["frames"] = frames
     extra = dict(extra or {})
     if share_x and data["data"]:
         x = data["data"][0].get("x")
@@ -170,37 +195,48 @@ def _plot(
     )
 
 
-def _fault_text(faults: Sequence[Any], t: float) -> str:
-    from .plots import fault_annotations
+def _mark_faults(
+    fig: Any, marks: Sequence[Any], rows: int, cols: int, t_end: float, joints: bool
+) -> None:
+    """Vertical lines at the fault onsets (dashed) and ends (dotted) in [0, t_end], labels
+    on the top row (``"friction"``, ``"torque_bias ends"``). ``joints``: the columns are
+    the joints (column c is joint c), and a fault is marked only in those it acts on.
 
-    onsets, labels = fault_annotations(faults)
-    active = [f"{lab} (from {on:g} s)" for on, lab in zip(onsets, labels, strict=True) if on <= t]
-    return "active faults: " + (", ".join(active) if active else "none")
-
-
-def _mark_faults(fig: Any, faults: Sequence[Any], rows: int, cols: int, t_end: float) -> None:
-    """Dashed vertical lines at the fault onsets in every subplot, labels on the top row."""
-    from .plots import fault_annotations
-
-    onsets, labels = fault_annotations(faults)
-    for on, lab in zip(onsets, labels, strict=True):
-        if not 0.0 <= on <= t_end:
-            continue
-        for r in range(1, rows + 1):
-            for c in range(1, cols + 1):
-                kw: dict[str, Any] = {}
-                if r == 1:
-                    kw = {"annotation_text": lab, "annotation_position": "top right",
-                          "annotation_font_size": 10}  # fmt: skip
-                fig.add_vline(x=on, line=_FAULT_LINE, row=r, col=c, **kw)
+    The lines and labels are what ``fig.add_vline(..., row, col, annotation_text=...)``
+    makes, set in one go: each ``add_vline`` validates every shape already there, which
+    made the marks of a 6-joint arm's report take seconds (quadratic in their number)."""
+    shapes, notes = [], []
+    for m in marks:
+        for t, dash, label in ((m.onset, "dash", m.label), (m.end, "dot", f"{m.label} ends")):
+            if not (math.isfinite(t) and 0.0 <= t <= t_end):
+                continue
+            for r in range(1, rows + 1):
+                for c in range(1, cols + 1):
+                    if joints and not m.acts_on(c):
+                        continue
+                    sub = fig.get_subplot(r, c)
+                    x, y = (a.plotly_name.replace("axis", "") for a in (sub.xaxis, sub.yaxis))
+                    line = {**_FAULT_LINE, "dash": dash}
+                    shapes.append({"type": "line", "x0": t, "x1": t, "xref": x, "y0": 0, "y1": 1,
+                                   "yref": f"{y} domain", "line": line})  # fmt: skip
+                    if r == 1:
+                        notes.append({"text": label, "x": t, "xref": x, "xanchor": "left",
+                                      "y": 1, "yref": f"{y} domain", "yanchor": "top",
+                                      "showarrow": False, "font": {"size": 10}})  # fmt: skip
+    fig.update_layout(shapes=[*fig.layout.shapes, *shapes],
+                      annotations=[*fig.layout.annotations, *notes])  # fmt: skip
 
 
 # --------------------------------------------------------------------------- run report
 
 
-def run_report_html(run: Any) -> str:
-    """The report of a run's folder read by :func:`ftcarm.report.read_results`."""
+def run_report_html(run: Any, done: Callable[[int], None] = _nothing) -> str:
+    """The report of a run's folder read by :func:`ftcarm.report.read_results`; ``done(1)``
+    after each of its :data:`RUN_PLOTS` plots."""
+    from .plots import fault_marks
+
     sc, summary, logs = run.scenario, run.summary, run.logs
+    marks = fault_marks(sc.faults)
     names = list(logs)
     folder = Path(run.path)
     info = summary.get("run", {})
@@ -212,7 +248,7 @@ def run_report_html(run: Any) -> str:
         ("arm", f"{sc.arm.name} ({sc.arm.n} joints)"),
         ("controllers", ", ".join(display(c) for c in names)),
         ("duration", f"{sc.simulation.duration:g} s, sample time {sc.simulation.sample_time:g} s"),
-        ("faults", "; ".join(_fault_desc(f) for f in sc.faults) or "none"),
+        ("faults", "; ".join(m.describe() for m in marks) or "none"),
         ("ftcarm", f"{info.get('ftcarm_version', '?')}, {info.get('time', '?')}"),
         ("command", info.get("command", "?")),
         ("platform", f"{info.get('platform', '?')}, {info.get('processor', '?')}"),
@@ -237,22 +273,18 @@ def run_report_html(run: Any) -> str:
     if step > 1:
         hint += f" Every {step}th of the {n_samples} samples is drawn; the CSVs hold them all."
     parts.append(f'<h2 id="time">Joints over time</h2><p class="hint">{hint}</p>')
-    fig = _time_figure(sc, logs)
+    fig = _time_figure(sc, logs, marks)
     parts.append(_plot("plot-time", fig, {"link": True}, fig.layout.height, True))
+    done(1)
     parts.append('<h2 id="task">Tool path in task space</h2>')
-    fig = _task_figure(sc, logs)
+    fig = _task_figure(sc, logs, marks)
     parts.append(_plot("plot-task", fig, {"link": True}, fig.layout.height, True))
+    done(1)
     parts.append('<h2 id="arm3d">The arm in 3D</h2>')
-    fig, times = _arm_figure(sc, logs)
-    parts.append(_plot("plot-3d", fig, {"frame_times": times}, height=fig.layout.height))
+    fig, times, frames = _arm_figure(sc, logs, marks)
+    parts.append(_plot("plot-3d", fig, {"frame_times": times}, fig.layout.height, frames=frames))
+    done(1)
     return _page(f"scenario {sc.name}", "\n".join(parts))
-
-
-def _fault_desc(f: Any) -> str:
-    from .plots import fault_annotations
-
-    _, (label,) = fault_annotations([f])
-    return f"{label} from {f.onset:g} s" if label != f.kind else f"{f.kind} from {f.onset:g} s"
 
 
 def _table2(summary: dict[str, Any], names: list[str], n: int) -> str:
@@ -306,7 +338,7 @@ def _estimate_table(summary: dict[str, Any], names: list[str], n: int) -> str:
                   + [f"J{j + 1}" for j in range(n)], rows, "num")  # fmt: skip
 
 
-def _time_figure(sc: Any, logs: dict[str, Any]) -> Any:
+def _time_figure(sc: Any, logs: dict[str, Any], marks: Sequence[Any]) -> Any:
     from plotly.subplots import make_subplots
 
     n = sc.arm.n
@@ -344,7 +376,7 @@ def _time_figure(sc: Any, logs: dict[str, Any]) -> Any:
                 add(4, j, res.d_hat[idx, j], f"{display(c)}: D̂", f"{c}:dhat",
                     color="#2ca02c" if col != "#2ca02c" else "#9467bd", width=1.4)  # fmt: skip
     T = float(first.t[-1])
-    _mark_faults(fig, sc.faults, len(rows), n, T)
+    _mark_faults(fig, marks, len(rows), n, T, joints=True)
     fig.update_xaxes(matches="x", showspikes=True, spikemode="across", spikethickness=1,
                      hoverformat=".3f")  # fmt: skip
     fig.update_xaxes(title_text="t (s)", row=len(rows))
@@ -358,7 +390,7 @@ def _time_figure(sc: Any, logs: dict[str, Any]) -> Any:
     return fig
 
 
-def _task_figure(sc: Any, logs: dict[str, Any]) -> Any:
+def _task_figure(sc: Any, logs: dict[str, Any], marks: Sequence[Any]) -> Any:
     from plotly.subplots import make_subplots
 
     first = next(iter(logs.values()))
@@ -385,7 +417,7 @@ def _task_figure(sc: Any, logs: dict[str, Any]) -> Any:
             x=t, y=_f4(err), name=display(c), legendgroup=c, showlegend=False, mode="lines",
             line={"color": color(c, k), "width": 1.2}, row=1, col=4,
         )  # fmt: skip
-    _mark_faults(fig, sc.faults, 1, 4, float(first.t[-1]))
+    _mark_faults(fig, marks, 1, 4, float(first.t[-1]), joints=False)
     fig.update_xaxes(matches="x", title_text="t (s)", hoverformat=".3f")
     fig.update_yaxes(hoverformat=".4g")
     fig.update_layout(
@@ -395,43 +427,49 @@ def _task_figure(sc: Any, logs: dict[str, Any]) -> Any:
     return fig
 
 
-def _arm_figure(sc: Any, logs: dict[str, Any]) -> tuple[Any, list[float]]:
-    """The arms (one per controller) as Plotly frames over time, with the tool paths."""
+def _arm_figure(
+    sc: Any, logs: dict[str, Any], marks: Sequence[Any]
+) -> tuple[Any, list[float], list[dict[str, Any]]]:
+    """The arms (one per controller) with the tool paths, their frames over time (plain
+    dicts, for :func:`_plot`) and the frames' times. An arm is its links drawn parent ->
+    child (:func:`ftcarm.plots.link_polyline`: one line with gaps where a tree branches),
+    a marker at the base, each joint and the tool."""
     import plotly.graph_objects as go
+
+    from .plots import active_faults, link_path, link_polyline
 
     first = next(iter(logs.values()))
     fidx = subsample(len(first.t), MAX_FRAMES)
     times = [round(float(x), 6) for x in first.t[fidx]]
     pidx = subsample(len(first.t), MAX_POINTS)
     points = {c: sc.arm.link_points(res.q[fidx]) for c, res in logs.items()}  # (F, n+2, 3)
+    parents = sc.arm.link_parents
+    lines = {c: link_polyline(p, parents) for c, p in points.items()}  # (F, L, 3)
     ref_path = sc.arm.tool_position(first.q_ref[pidx])
     paths = {c: sc.arm.tool_position(res.q[pidx]) for c, res in logs.items()}
     every = np.concatenate([*(p.reshape(-1, 3) for p in points.values()), ref_path,
                             *paths.values()])  # fmt: skip
     centre = (every.max(axis=0) + every.min(axis=0)) / 2
     half = 0.55 * float(np.max(every.max(axis=0) - every.min(axis=0))) or 0.5
-    n_pts = first.q.shape[1] + 2
-    sizes = [7] + [5] * (n_pts - 2) + [8]  # base, joints, tool
+    tool = len(parents) - 1
+    sizes = [7 if k == 0 else 8 if k == tool else 5 for k in link_path(parents).tolist()]
 
-    def arms(k: int, style: bool = True) -> list[Any]:
-        """The arms at frame ``k``; in a frame only the points (the style stays the trace's)."""
-        out = []
-        for i, (c, p) in enumerate(points.items()):
-            xyz = {"x": _f4(p[k, :, 0]), "y": _f4(p[k, :, 1]), "z": _f4(p[k, :, 2])}
-            if style:
-                xyz.update(
-                    name=f"{display(c)} arm", mode="lines+markers", legendgroup=c,
-                    line={"color": color(c, i), "width": 7},
-                    marker={"size": sizes, "color": color(c, i)},
-                    hovertemplate="%{x:.3f}, %{y:.3f}, %{z:.3f} m<extra>" + display(c) + "</extra>",
-                )  # fmt: skip
-            out.append(go.Scatter3d(**xyz))
-        return out
+    def arms(k: int) -> list[dict[str, Any]]:
+        """The arms at frame ``k``: only the points (the style stays the trace's)."""
+        return [{"type": "scatter3d", "x": _typed(p[k, :, 0]), "y": _typed(p[k, :, 1]),
+                 "z": _typed(p[k, :, 2])} for p in lines.values()]  # fmt: skip
 
     def title(k: int) -> str:
-        return f"t = {times[k]:.2f} s · {_fault_text(sc.faults, times[k])}"
+        return f"t = {times[k]:.2f} s · active faults: {active_faults(marks, times[k])}"
 
-    data = arms(0)
+    data = []
+    for i, (c, p) in enumerate(lines.items()):
+        data.append(go.Scatter3d(
+            x=_f4(p[0, :, 0]), y=_f4(p[0, :, 1]), z=_f4(p[0, :, 2]), name=f"{display(c)} arm",
+            mode="lines+markers", legendgroup=c, line={"color": color(c, i), "width": 7},
+            marker={"size": sizes, "color": color(c, i)},
+            hovertemplate="%{x:.3f}, %{y:.3f}, %{z:.3f} m<extra>" + display(c) + "</extra>",
+        ))  # fmt: skip
     data.append(go.Scatter3d(
         x=_f4(ref_path[:, 0]), y=_f4(ref_path[:, 1]), z=_f4(ref_path[:, 2]),
         name="x_d path (reference)", mode="lines", hoverinfo="skip",
@@ -445,14 +483,10 @@ def _arm_figure(sc: Any, logs: dict[str, Any]) -> tuple[Any, list[float]]:
         ))  # fmt: skip
     arm_traces = list(range(len(points)))
     frames = [
-        go.Frame(
-            name=str(k),
-            data=arms(k, style=False),
-            traces=arm_traces,
-            layout={"title": {"text": title(k)}},
-        )
+        {"name": str(k), "data": arms(k), "traces": arm_traces,
+         "layout": {"title": {"text": title(k)}}}
         for k in range(len(times))
-    ]
+    ]  # fmt: skip
     duration = max(30, round(1000 * (times[-1] - times[0]) / max(1, len(times) - 1)))
     still = {"mode": "immediate", "frame": {"duration": 0, "redraw": True},
              "transition": {"duration": 0}}  # fmt: skip
@@ -463,7 +497,7 @@ def _arm_figure(sc: Any, logs: dict[str, Any]) -> tuple[Any, list[float]]:
     play = {"frame": {"duration": duration, "redraw": True}, "fromcurrent": True,
             "transition": {"duration": 0}, "mode": "immediate"}  # fmt: skip
     axis = {"showbackground": True, "backgroundcolor": "#f4f4f8"}
-    fig = go.Figure(data=data, frames=frames)
+    fig = go.Figure(data=data)
     fig.update_layout(
         title={"text": title(0), "x": 0.02, "font": {"size": 14}},
         height=720, template="plotly_white", uirevision="arm",
@@ -488,14 +522,15 @@ def _arm_figure(sc: Any, logs: dict[str, Any]) -> tuple[Any, list[float]]:
         }],
         legend={"x": 0.01, "y": 0.95},
     )  # fmt: skip
-    return fig, times
+    return fig, times, frames
 
 
 # --------------------------------------------------------------------------- sweep report
 
 
-def sweep_report_html(folder: Path) -> str:
-    """The report of a sweep's folder: manifest.json, results.parquet, sweep.toml."""
+def sweep_report_html(folder: Path, done: Callable[[int], None] = _nothing) -> str:
+    """The report of a sweep's folder: manifest.json, results.parquet, sweep.toml;
+    ``done(1)`` after each of its :data:`SWEEP_PLOTS` plots (also one it has no data for)."""
     import pyarrow.parquet as pq
 
     from .sweep import MANIFEST, RESULTS
@@ -543,11 +578,13 @@ def sweep_report_html(folder: Path) -> str:
     parts.append('<h2 id="box">RMSE per joint and controller</h2>')
     fig = _box_figure(controllers, joints, values)
     parts.append(_plot("plot-box", fig, height=fig.layout.height))
+    done(1)
     n_phases = sum(1 for c in cols if c.startswith("phase") and c.endswith("_t0"))
     if n_phases:
         parts.append('<h2 id="phase-box">RMSE per phase</h2>')
         fig = _phase_box_figure(table, controllers, joints, n_phases, values)
         parts.append(_plot("plot-phase-box", fig, height=fig.layout.height))
+    done(1)
     varied = [p for p in params if np.unique(table[p].to_numpy()).size > 1]
     fixed = [p for p in params if p not in varied]
     if varied:
@@ -558,6 +595,7 @@ def sweep_report_html(folder: Path) -> str:
         run_of = {c: run[(ctrl_col == c) & ok] for c in controllers}
         fig = _scatter_figure(controllers, joints, varied, values, run_of)
         parts.append(_plot("plot-scatter", fig, height=fig.layout.height))
+    done(1)
     return _page(f"sweep {name}", "\n".join(parts))
 
 
