@@ -263,7 +263,7 @@ def test_paper_figures_show_progress_unless_quiet(short, tmp_path, capsys, monke
     assert [p.name for p in paths] == list(plots.FIGURE_FILES)
     err = capsys.readouterr().err.splitlines()
     assert [line.rsplit(", ", 1)[0] for line in err] == [
-        f"ftcarm: figures: {100 * k // 5}% ({k} of 5 figures" for k in range(1, 6)
+        f"ftcarm: figures: {100 * k / 5:.0f}% ({k} of 5 figures" for k in range(1, 6)
     ]
     feedback.set_quiet(True)
     try:

@@ -284,3 +284,24 @@ def test_faults_that_end_are_marked_by_interval_and_joints(tmp_path):
         assert frame["layout"]["title"]["text"].endswith(
             "active faults: " + ("; ".join(active) or "none")
         ), (t, frame["layout"]["title"]["text"])
+
+
+def test_run_shows_progress_of_figures_and_report(tmp_path, capsys, monkeypatch):
+    """`ftcarm run --report` says on stderr how far the figures and the report are (here a
+    line per step; on a terminal a bar). The five paper figures are stand-ins: the wiring
+    is tested, tests/test_plots.py draws them."""
+    from ftcarm import feedback, plots
+    from ftcarm.cli import main
+
+    monkeypatch.setattr(feedback, "LINE_EVERY", 0.0)
+    blank = {name: lambda: plots._new_figure((1.0, 1.0), 20) for name in plots.FIGURE_FILES}
+    monkeypatch.setattr(plots, "_figure_builders", lambda *args: dict(blank))
+    argv = ["run", str(bias_scenario_file(tmp_path)), "--out", str(tmp_path / "out"), "--report"]
+    assert main(argv) == 0
+    err = [line.rsplit(", ", 1)[0] for line in capsys.readouterr().err.splitlines()]
+    assert [line for line in err if line.startswith("ftcarm: figures")] == [
+        f"ftcarm: figures: {100 * k / 6:.0f}% ({k} of 6 figures" for k in range(1, 7)
+    ]  # the five and diagnosis.png
+    assert [line for line in err if line.startswith("ftcarm: report")] == [
+        f"ftcarm: report: {100 * k / 3:.0f}% ({k} of 3 plots" for k in range(1, 4)
+    ]

@@ -139,7 +139,8 @@ def _run(args: argparse.Namespace) -> int:
         from .plots import paper_figures
 
         def figures(tmp: Path) -> list[Path]:
-            return paper_figures(results, tmp, faults=sc.faults, diagnoses=diagnoses)
+            return paper_figures(results, tmp, faults=sc.faults, diagnoses=diagnoses,
+                                 progress=True)  # fmt: skip
 
     report.write_results(out, sc, results, figures, files, diagnoses=diagnoses)
     written = report.output_names(names, False, files)
@@ -222,7 +223,7 @@ def _write_report(folder: str | Path) -> str:
     """Write folder/report.html (ftcarm.webreport); the line that says where and how big."""
     from .webreport import write_report
 
-    path = write_report(folder)
+    path = write_report(folder, progress=True)
     return f"# wrote {path} ({path.stat().st_size / 1e6:.1f} MB)"
 
 
