@@ -128,7 +128,8 @@ def test_engine_key_dispatches(mujoco, tmp_path: Path) -> None:
     (tmp_path / "mj.toml").write_text(text)
     sc = load_scenario(tmp_path / "mj.toml")
     assert sc.engine == "mujoco" and load_scenario("paper").engine == "builtin"
-    sc = sc.replace(simulation=dataclasses.replace(sc.simulation, duration=0.2))
+    # faults after the shortened end never act (no file's: not Scenario.replace)
+    sc = dataclasses.replace(sc, simulation=dataclasses.replace(sc.simulation, duration=0.2))
     res = simulate(sc, "smc")
     assert res.success and "MuJoCo" in res.message
     bad = text.replace('engine = "mujoco"', 'engine = "bullet"')

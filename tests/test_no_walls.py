@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 import subprocess
 import sys
 import time
@@ -26,6 +27,7 @@ from ftcarm._toml import parse
 from ftcarm.cli import EXIT_RUN_FAILED, main
 from ftcarm.controllers import make_controller
 from ftcarm.errors import ConfigError
+from ftcarm.limits import SECONDS_ENV
 from ftcarm.report import write_results
 from ftcarm.scenario import load_scenario, scenario_from_dict, scenario_table
 from ftcarm.simulator import simulate
@@ -323,11 +325,20 @@ def _changes(draw: st.DrawFn) -> dict:
 @given(_changes())
 def test_replace_fuzzed_gives_a_scenario_or_one_config_error(changes):
     """Any change through Scenario.replace is a valid scenario or one ConfigError naming a
-    key, never another exception; a valid one reads back from its file form."""
+    key, never another exception; a valid one reads back from its file form. (A run budget
+    of 2 s refuses the long runs an example may make valid, whose reachability check over
+    every sample would take seconds each.)"""
+    before = os.environ.get(SECONDS_ENV)
+    os.environ[SECONDS_ENV] = "2"
     try:
         sc = _PAPER.replace(**changes)
     except ConfigError as exc:
         assert "\n" not in str(exc)
         return
+    finally:
+        if before is None:
+            del os.environ[SECONDS_ENV]
+        else:
+            os.environ[SECONDS_ENV] = before
     back = scenario_from_dict(scenario_table(sc, "paper"), "back")
     assert back.simulation == sc.simulation and back.faults == sc.faults

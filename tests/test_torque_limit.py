@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -18,7 +20,7 @@ LIMIT = 20.0  # N·m: SMC's switching term alone is ±39-42 N·m
 @pytest.fixture(scope="module")
 def limited(paper):
     sc = short_scenario(paper, 1.0, friction=5.0, eff=5.0)  # faults after the run
-    sc = sc.replace(torque_limit=(LIMIT,) * 4)
+    sc = dataclasses.replace(sc, torque_limit=(LIMIT,) * 4)  # idle faults: no file's
     return sc, simulate(sc, "smc")
 
 
@@ -51,7 +53,7 @@ def test_saturation_is_in_the_lumped_uncertainty_and_the_metrics(limited):
 def test_no_limit_is_the_unlimited_run(paper):
     sc = short_scenario(paper, 0.5)
     free = simulate(sc, "smc")
-    high = simulate(sc.replace(torque_limit=(1e6,) * 4), "smc")
+    high = simulate(dataclasses.replace(sc, torque_limit=(1e6,) * 4), "smc")  # idle faults
     np.testing.assert_array_equal(free.tau, high.tau)
     assert "saturated" not in free.metrics()["overall"]
     assert high.metrics()["overall"]["saturated"] == [0.0] * 4

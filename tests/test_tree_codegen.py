@@ -171,8 +171,9 @@ def _short(name: str, duration: float):
     """The scenario over ``duration``, its fault onsets (10 s, 20 s) at a tenth."""
     sc = load_scenario(name)
     faults = tuple(dataclasses.replace(f, onset=f.onset / 10) for f in sc.faults)
-    return sc.replace(simulation=dataclasses.replace(sc.simulation, duration=duration),
-                      faults=faults)  # fmt: skip
+    # a fault after the shortened end never acts (no file's: not Scenario.replace)
+    return dataclasses.replace(sc, simulation=dataclasses.replace(sc.simulation, duration=duration),
+                               faults=faults)  # fmt: skip
 
 
 def test_ur5_closed_loop_agrees_with_the_generic_kernels(monkeypatch: pytest.MonkeyPatch) -> None:
