@@ -34,7 +34,8 @@ SAMPLE_S = 2 * 0.5e-6  # controller sample overhead besides the network
 
 # Bytes per sample and joint held for one run: six logs, the reference's q, dq, ddq
 # (computed twice on the way), t.
-LOG_BYTES_PER_SAMPLE_JOINT = 8 * (6 + 3 * 2 + 1)
+REFERENCE_BYTES_PER_SAMPLE_JOINT = 8 * (3 * 2 + 1)
+LOG_BYTES_PER_SAMPLE_JOINT = 8 * 6 + REFERENCE_BYTES_PER_SAMPLE_JOINT
 NEURON_BYTES_PER_JOINT = 8 * 6  # centres (2), weights (2 copies), H, workspace
 RESULT_ROW_BYTES = 2048  # a sweep results row (about 60 float columns) and its bookkeeping
 
@@ -106,26 +107,52 @@ class RunSize:
         )
 
 
-def check_run(source: str, key: str, value: object, size: RunSize, runs_held: int = 1) -> None:
+def within(size: RunSize, runs_held: int = 1) -> bool:
+    """Whether a run of ``size`` (``runs_held`` kept at once) fits both budgets."""
+    return size.bytes() * runs_held <= max_memory() and size.seconds() <= max_run_seconds()
+
+
+def check_run(
+    source: str, key: str, value: object, size: RunSize, runs_held: int = 1, run: str = ""
+) -> None:
     """Raise a ConfigError on ``key`` if a run of ``size`` (``runs_held`` of them kept in
-    memory at once) exceeds the time or the memory budget."""
+    memory at once) exceeds the time or the memory budget. The message gives every size
+    of the run (``run``: which one, such as a controller's name)."""
+    what = f"{run}: " if run else ""
     need = size.bytes() * runs_held
     have = max_memory()
     if need > have:
         held = f" for {runs_held} runs kept at once" if runs_held > 1 else ""
         raise ConfigError(
             source, key,
-            f"{value!r} needs about {_bytes(need)} of memory{held} ({size.samples:.4g} samples, "
-            f"{size.neurons} neurons); the limit is {_bytes(have)} (set {MEMORY_ENV} to raise it)",
+            f"{value!r} needs about {_bytes(need)} of memory{held} ({what}{size.samples:.4g} "
+            f"samples x {size.joints} joints, {size.neurons} neurons); the limit is "
+            f"{_bytes(have)} (set {MEMORY_ENV} to raise it)",
         )  # fmt: skip
     secs = size.seconds()
     limit = max_run_seconds()
     if secs > limit:
         raise ConfigError(
             source, key,
-            f"{value!r} makes a run of about {secs:.3g} s ({size.samples:.4g} samples x "
-            f"{size.substeps} plant steps each, {size.neurons} neurons); the limit is {limit:g} s "
-            f"per run (set {SECONDS_ENV} to raise it)",
+            f"{value!r} makes a run of about {secs:.3g} s ({what}{size.samples:.4g} samples x "
+            f"{size.substeps} plant steps each, {size.joints} joints, {size.neurons} neurons); "
+            f"the limit is {limit:g} s per run (set {SECONDS_ENV} to raise it)",
+        )  # fmt: skip
+
+
+def check_reference(source: str, key: str, value: object, samples: int, joints: int) -> None:
+    """Raise a ConfigError on ``key`` if the joint reference of ``samples`` samples alone
+    exceeds the memory budget. A scenario computes it (for gains derived from the arm)
+    while it is being read, before the sizes of its controllers are known: this checks
+    what is then allocated, and :func:`check_run` the whole run once every size is known."""
+    need = float(samples) * joints * REFERENCE_BYTES_PER_SAMPLE_JOINT
+    have = max_memory()
+    if need > have:
+        raise ConfigError(
+            source, key,
+            f"{value!r} makes a reference of {samples:.4g} samples x {joints} joints, about "
+            f"{_bytes(need)} of memory before the run itself; the limit is {_bytes(have)} "
+            f"(set {MEMORY_ENV} to raise it)",
         )  # fmt: skip
 
 

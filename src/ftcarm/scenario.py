@@ -170,7 +170,9 @@ def scenario_from_dict(data: dict[str, Any], source: str, base: Path | None = No
 
     def arm_scale() -> rules.ArmScale:
         if not scale:
-            t = np.arange(sample_count(sim.duration, sim.sample_time)) * sim.sample_time
+            samples = sample_count(sim.duration, sim.sample_time)
+            limits.check_reference(source, *_samples_key(sim), samples, arm.n)  # allocated next
+            t = np.arange(samples) * sim.sample_time
             jref = _feasible_reference(source, arm, reference, t)
             scale.append(rules.arm_scale(arm, jref.q, sim.sample_time))
         return scale[0]
@@ -209,27 +211,38 @@ def check_name(r: Reader, key: str, name: str) -> None:
         )
 
 
+def _samples_key(sim: Simulation) -> tuple[str, float]:
+    """The key that sets the number of samples: the duration or the sample time, whichever
+    is further from its default."""
+    d = Simulation()
+    if sim.duration / d.duration > d.sample_time / sim.sample_time:
+        return "simulation.duration", sim.duration
+    return "simulation.sample_time", sim.sample_time
+
+
 def check_size(sc: Scenario) -> None:
     """Every size the scenario sets, against the memory and time budgets (:mod:`ftcarm.limits`),
-    before anything is allocated. The samples alone are checked when [simulation] is read."""
+    before a run is allocated: one check, once every size is known, of its largest run (the
+    controller with the most neurons) with every other controller's logs held beside it. The
+    key named is the substeps or the samples, or that controller's neurons if the run
+    without its network would fit."""
     sim, d = sc.simulation, Simulation()
     samples = sample_count(sim.duration, sim.sample_time)
     held = len(sc.controllers)  # `ftcarm run` keeps every controller's logs
-    n = sc.arm.n
-    samples_key = (
-        ("simulation.duration", sim.duration)
-        if sim.duration / d.duration > d.sample_time / sim.sample_time
-        else ("simulation.sample_time", sim.sample_time)
-    )
-    key, value = ("simulation.substeps", sim.substeps) if sim.substeps > d.substeps else samples_key
-    limits.check_run(sc.source, key, value, limits.RunSize(samples, n, sim.substeps), held)
+    sizes = {}
     for name, params in sc.controllers.items():
         rbf = getattr(params, "rbf", None)
         m = rbf.neurons if rbf is not None else 0
-        ckey, cvalue = (
-            (f"controllers.{name}.rbf.neurons", m) if m > RBFParams().neurons else (key, value)
-        )
-        limits.check_run(sc.source, ckey, cvalue, limits.RunSize(samples, n, sim.substeps, m), held)
+        sizes[name] = limits.RunSize(samples, sc.arm.n, sim.substeps, m)
+    name = max(sizes, key=lambda c: sizes[c].seconds())  # the first of equals
+    size = sizes[name]
+    key, value = ("simulation.substeps", sim.substeps) if sim.substeps > d.substeps else (
+        _samples_key(sim))  # fmt: skip
+    if size.neurons > RBFParams().neurons and limits.within(
+        dataclasses.replace(size, neurons=0), held
+    ):
+        key, value = f"controllers.{name}.rbf.neurons", size.neurons
+    limits.check_run(sc.source, key, value, size, held, run=name)
 
 
 def _load_arm_for(arm_name: str, base: Path | None, top: Reader) -> Arm | ArmModel:
@@ -313,8 +326,7 @@ def _simulation(r: Reader) -> Simulation:
     key = "duration" if duration / d.duration > d.sample_time / ts else "sample_time"
     if not steps < 1e15:  # far over any budget; round() and the checks below need a finite count
         raise r.error(key, f"duration / sample_time = {steps:.3g} samples is far too many")
-    limits.check_run(r.source, r.key(key), duration if key == "duration" else ts,
-                     limits.RunSize(sample_count(duration, ts), 1))  # fmt: skip
+    # the budgets: in check_size once every size is known (and check_reference before that)
     if abs(steps - round(steps)) > 1e-9 * steps:
         raise r.error("sample_time", f"duration {duration:g} s is not a whole number of samples")
     sim = Simulation(
