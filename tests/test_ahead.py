@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from ftcarm import ahead
+from ftcarm import _codegen, ahead
 from ftcarm.compare import comparison_scenario
 from ftcarm.scenario import load_scenario
 from ftcarm.simulator import simulate
@@ -55,18 +55,28 @@ def test_an_interrupt_stops_the_helper_within_a_second(monkeypatch: pytest.Monke
 
 def test_cold_run_compiles_in_two_processes_with_the_same_results(tmp_path: Path) -> None:
     """`ftcarm run` on a fresh kernel cache, a scenario of two kernel modules (SMC and
-    PD + G): the helper compiles one, the results equal this process's runs bit for bit."""
+    PD + G): the helper compiles one, the results equal this process's runs bit for bit.
+    The command says so in one line (the helper, the runs and the diagnosis' runs say
+    nothing), keeps the compile times for the next estimate, and a warm run says nothing."""
     path = short_scenario_with_controller(tmp_path, "pd", "pd_g", "")
-    env = dict(os.environ, FTCARM_CACHE_DIR=str(tmp_path / "cache"), FTCARM_COMPILE_AHEAD="1")
+    cache = tmp_path / "cache"
+    env = dict(os.environ, FTCARM_CACHE_DIR=str(cache), FTCARM_COMPILE_AHEAD="1")
     out = tmp_path / "out"
-    res = subprocess.run(
-        [sys.executable, "-m", "ftcarm", "run", str(path), "--out", str(out), "--no-figures",
-         "--controllers", "smc,pd"],
-        capture_output=True, text=True, env=env, timeout=600,
-    )  # fmt: skip
+    cmd = [sys.executable, "-m", "ftcarm", "run", str(path), "--out", str(out), "--no-figures",
+           "--controllers", "smc,pd"]  # fmt: skip
+    res = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
     assert res.returncode == 0, res.stderr
-    assert "compiling the kernels of 2 controller laws in two processes" in res.stderr
+    assert [line for line in res.stderr.splitlines() if "compil" in line] == [
+        "ftcarm: compiling the kernels of smc, pd for the 4-joint arm paper (about "
+        f"{_codegen._about(_codegen.DEFAULT_COMPILE_SECONDS['dh'][1])} s, in 2 processes, "
+        f"once; cached in {cache / 'kernels'})"
+    ]
+    times = [json.loads(line) for line in (cache / _codegen.COMPILE_TIMES).read_text().splitlines()]
+    assert [t["kind"] for t in times] == ["dh/4", "dh/4"]  # both modules, both processes
+    assert min(t["seconds"] for t in times) > 0
     summary = json.loads((out / "summary.json").read_text())["controllers"]
     sc = load_scenario(path)
     for name in ("smc", "pd"):
         assert summary[name]["rmse_deg"] == simulate(sc, name).rmse().tolist()
+    warm = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
+    assert warm.returncode == 0 and warm.stderr == "", warm.stderr

@@ -162,25 +162,9 @@ def test_warm_process_does_not_run_sympy(paper, tmp_path: Path) -> None:
     first, second = (p.stdout.split() for p in procs)
     assert first == [first[0], "True"] and Path(first[0]).parent == tmp_path / "kernels"
     assert second == [first[0], "False"]
-    # The first run for an arm says so on stderr instead of being silent for ~20 s.
-    assert "first run for this 4-joint arm structure: generating" in procs[0].stderr
-    assert procs[1].stderr == ""
-
-
-def test_compiling_is_announced_once(monkeypatch) -> None:
-    from ftcarm import feedback
-
-    calls = []
-    monkeypatch.setattr(feedback, "note", calls.append)
-
-    class Uncompiled:  # a dispatcher that was never compiled and has no on-disk cache
-        signatures = ()
-
-    mod = type(sys)("m")
-    mod.run_loop = Uncompiled()
-    _codegen.announce_compile(mod, "run_loop")
-    _codegen.announce_compile(mod, "run_loop")
-    assert len(calls) == 1 and calls[0].startswith("compiling run_loop")
+    # Generating says nothing itself: what runs it says beforehand, in one line, what
+    # compiles (announce_compile, tests/test_feedback.py).
+    assert procs[0].stderr == procs[1].stderr == ""
 
 
 def test_unwritable_cache_falls_back_to_one_reused_folder(

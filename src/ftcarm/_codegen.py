@@ -1370,9 +1370,6 @@ def controller_kernels(arm: Any, component: types.ModuleType) -> types.ModuleTyp
     return kernels(Parts(st, st, law_module(component), (), "ros2", 1))
 
 
-_ANNOUNCED: set[int] = set()
-
-
 def is_cached(fn: Any) -> bool:
     """Whether the compiled function ``fn`` has code: compiled in this process, or in
     Numba's on-disk cache (its index file: a private attribute, hence the guard)."""
@@ -1384,16 +1381,145 @@ def is_cached(fn: Any) -> bool:
         return False
 
 
-def announce_compile(mod: types.ModuleType, name: str) -> None:
-    """Say on stderr that ``mod.name`` is about to be compiled, when Numba has no cache of
-    it: the first run for an arm is otherwise silent for ~15 s."""
-    fn = getattr(mod, name)
-    if id(fn) in _ANNOUNCED:
-        return
-    _ANNOUNCED.add(id(fn))
-    if is_cached(fn):  # compiled in this process or on disk
-        return
-    feedback.note(f"compiling {name} for this arm (first run; ~15 s, cached afterwards)")
+def module_path(parts: Parts) -> Path:
+    """Where the generated module of ``parts`` is (or will be) written."""
+    return kernels_dir() / f"ftcarm_kernels_{_key(parts)}.py"
+
+
+def is_compiled(parts: Parts) -> bool:
+    """Whether the module of ``parts`` is generated and its loop (``run_chunk``) compiled,
+    in this process or in Numba's cache (:func:`is_cached`). A module not yet generated is
+    not generated here (no SymPy): it is not compiled."""
+    mod = _MODULES.get((parts, parts.generated))
+    if mod is None:
+        if not module_path(parts).exists():
+            return False
+        mod = kernels(parts)  # loads the file; compiles nothing
+    return is_cached(mod.run_chunk)
+
+
+# ---------------------------------------------------------------- compile times
+
+COMPILE_TIMES = "compile-times.jsonl"  # beside the kernel folder: `ftcarm cache clear` keeps it
+KEEP_TIMES = 5  # measurements kept per module kind and size; the estimate is their median
+MAX_TIMES_BYTES = 16384  # the file is cut back to the kept measurements past this size
+# The estimate before this machine has measured its own (kind: (joints, seconds from asking
+# for a module to its compiled loop running, SymPy generation included)): medians of three
+# cold `ftcarm run` (paper: dh; ur5-faults: tree; 1 lane) and `ftcarm sweep` (lanes) on the
+# project's 2-core AMD EPYC VM, 2025-12-21, load average 2-6 from other work (docs/performance.md).
+# Kinds without a measurement take their generated counterpart's.
+DEFAULT_COMPILE_SECONDS = {
+    "dh": (4, 45.0),
+    "dh-lanes": (4, 70.0),
+    "tree": (6, 40.0),
+    "tree-lanes": (6, 60.0),
+}
+
+
+def compile_kind(parts: Parts) -> tuple[str, int]:
+    """What a module's compile time depends on most: its kind (``dh`` or ``tree``, then
+    ``-generic`` for the generic dynamics, ``-lanes`` for a batch module) and its joints."""
+    kind = parts.kind + ("" if parts.generated else "-generic")
+    return kind + ("-lanes" if parts.lanes > 1 else ""), parts.plant.n
+
+
+def compile_times_path() -> Path:
+    return kernels_dir().parent / COMPILE_TIMES
+
+
+def _stored_times() -> dict[str, list[float]]:
+    """The kept measurements, ``"kind/joints" -> seconds`` (the last :data:`KEEP_TIMES`)."""
+    import json
+
+    try:
+        lines = compile_times_path().read_text().splitlines()
+    except OSError:
+        return {}  # none yet: the defaults serve
+    times: dict[str, list[float]] = {}
+    for line in lines:
+        try:
+            entry = json.loads(line)
+            times.setdefault(str(entry["kind"]), []).append(float(entry["seconds"]))
+        except (ValueError, KeyError, TypeError):
+            continue  # a line another version (or a crash) left
+    return {kind: values[-KEEP_TIMES:] for kind, values in times.items()}
+
+
+def record_compile(parts: Parts, seconds: float) -> None:
+    """Keep a measured compile time of ``parts``' kind and size for later estimates
+    (:func:`compile_seconds`). One line appended in one write, so that two processes
+    compiling at once (``ftcarm.ahead``) lose neither; the file is cut back to the kept
+    measurements now and then. A cache folder that cannot be written keeps none."""
+    import json
+
+    def line(kind: str, seconds: float) -> str:
+        return json.dumps({"kind": kind, "seconds": round(float(seconds), 2)}) + "\n"
+
+    kind, n = compile_kind(parts)
+    path = compile_times_path()
+    try:
+        with open(path, "a", encoding="utf-8") as fh:
+            fh.write(line(f"{kind}/{n}", seconds))
+        if path.stat().st_size > MAX_TIMES_BYTES:
+            kept = sorted(_stored_times().items())
+            _write("".join(line(k, x) for k, values in kept for x in values), path)
+    except OSError:
+        pass
+
+
+def compile_seconds(parts: Parts) -> tuple[float, bool]:
+    """``(seconds, measured)``: the estimated time to generate and compile the module of
+    ``parts``. ``measured``: from this machine's own measurements (:func:`record_compile`;
+    the median of the kind's nearest size, scaled by the joints), else from
+    :data:`DEFAULT_COMPILE_SECONDS`."""
+    kind, n = compile_kind(parts)
+    sizes: dict[int, list[float]] = {}
+    for key, values in _stored_times().items():
+        k, _, m = key.rpartition("/")
+        if k == kind and m.isdigit() and int(m) > 0 and values:
+            sizes[int(m)] = values
+    if sizes:
+        m = min(sizes, key=lambda m: (abs(m - n), m))
+        values = sorted(sizes[m])
+        return values[len(values) // 2] * n / m, True
+    default = (
+        DEFAULT_COMPILE_SECONDS.get(kind) or DEFAULT_COMPILE_SECONDS[kind.replace("-generic", "")]
+    )
+    return default[1] * n / default[0], False
+
+
+def _about(seconds: float) -> str:
+    """A duration as an estimate is worth: whole seconds below 10 s, else to 5 s."""
+    return f"{max(1, round(seconds))}" if seconds < 10 else f"{5 * round(seconds / 5):.0f}"
+
+
+_ANNOUNCED: set[Parts] = set()  # modules said to compile in this process
+
+
+def announce_compile(modules: list[tuple[Parts, list[str]]], arm: str, processes: int = 1) -> bool:
+    """Say on stderr, in one line, what is about to compile: the modules of ``modules``
+    (each with the controllers that run on it) that are neither compiled
+    (:func:`is_compiled`) nor said before, for the arm named ``arm``, with the estimated
+    time (:func:`compile_seconds`; ``processes``: compiled on so many cores at once). A
+    command says it once (:func:`ftcarm.feedback.note_once`): a later module compiles
+    without a second line. Returns whether any of ``modules`` is to be compiled."""
+    todo = [(p, names) for p, names in modules if p not in _ANNOUNCED and not is_compiled(p)]
+    if not todo:
+        return False
+    _ANNOUNCED.update(p for p, _ in todo)
+    names = ", ".join(dict.fromkeys(name for _, ns in todo for name in ns))
+    estimates = [compile_seconds(p) for p, _ in todo]
+    secs = [s for s, _ in estimates]
+    parallel = processes > 1 and len(secs) > 1
+    total = max(max(secs), sum(secs) / min(processes, len(secs))) if parallel else sum(secs)
+    where = " on this machine" if all(m for _, m in estimates) else ""
+    how = f", in {min(processes, len(secs))} processes" if parallel else ""
+    feedback.note_once(
+        "compile",
+        f"compiling the kernels of {names} for the {todo[0][0].plant.n}-joint arm {arm} "
+        f"(about {_about(total)} s{where}{how}, once; cached in {kernels_dir()})",
+    )
+    return True
 
 
 def _key(parts: Parts) -> str:
@@ -1403,6 +1529,12 @@ def _key(parts: Parts) -> str:
     process finds the file without running SymPy, and a changed source never reuses an
     old file (Numba's cache of a function does not notice a change in a callee's module).
     """
+    return _key_of(parts, parts.generated)
+
+
+@functools.lru_cache(maxsize=64)
+def _key_of(parts: Parts, generated: bool) -> str:
+    """:func:`_key`, computed once per module and process (:func:`is_compiled` asks too)."""
     from importlib.metadata import version
 
     from . import _dynamics, _loop, _model, _rnea, components
@@ -1413,7 +1545,7 @@ def _key(parts: Parts) -> str:
     mods += [sys.modules[ctrl.STEP.__module__], sys.modules[ctrl.WORKSPACE.__module__]]
     mods += [components.fault(k) for k in parts.faults]
     sources = tuple(inspect.getsource(m) for m in mods)
-    key = (version("sympy"), repr(parts), parts.generated, *sources)
+    key = (version("sympy"), repr(parts), generated, *sources)
     return hashlib.sha256(repr(key).encode()).hexdigest()[:20]
 
 
@@ -1424,12 +1556,7 @@ def _load(parts: Parts) -> types.ModuleType:
     if parts.kind == "tree" and parts.generated:
         tree_dynamics_module(parts.plant)  # the module imports it by name
     path = kernels_dir() / f"{name}.py"
-    if not path.exists():
-        if parts.generated:
-            feedback.note(
-                f"first run for this {parts.plant.n}-joint arm structure: generating its "
-                f"kernels (~5 s; kept in {path.parent})"
-            )
+    if not path.exists():  # said beforehand, with its compile (announce_compile)
         path = _write(module_source(parts), path)
     return _exec_module(name, path)
 

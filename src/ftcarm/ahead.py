@@ -10,10 +10,13 @@ compiled or the caller may compile it itself, and otherwise waits for the helper
 
 The helper compiles by simulating two samples of the scenario under a controller of
 the module (the types of every argument are those of the full run, so Numba caches
-the same compiled code), writes nothing but the kernel cache, which the caller then
-loads, and is stopped when the caller leaves the ``with`` block, Ctrl-C included.
-A module whose compiled code is already cached is not handed to the helper, so a warm
-run starts none. Set ``FTCARM_COMPILE_AHEAD=0`` to compile in the caller only.
+the same compiled code), writes nothing but the kernel cache (and its compile time,
+:func:`ftcarm._codegen.record_compile`), which the caller then loads, and is stopped
+when the caller leaves the ``with`` block, Ctrl-C included. A module whose compiled
+code is already cached is not handed to the helper, so a warm run starts none. Set
+``FTCARM_COMPILE_AHEAD=0`` to compile in the caller only. Either way the caller says in
+one line what is about to compile and about how long it takes
+(:func:`ftcarm._codegen.announce_compile`); the helper says nothing.
 
 Numba compiles while holding the interpreter lock, so threads would not help; a process
 does (multiprocessing's ``spawn``: a fresh interpreter, no fork of a process that may
@@ -27,12 +30,15 @@ import contextlib
 import dataclasses
 import multiprocessing
 import os
+import signal
 import sys
 import time
 from collections.abc import Callable, Iterator
+from multiprocessing import resource_tracker
 from typing import Any
 
 from . import _codegen
+from .simulator import kernel_groups
 
 TODO, CALLER, HELPER, DONE = 0, 1, 2, 3  # each module's state, shared with the helper
 POLL_S = 0.05  # how often ``ready`` looks at a module the helper is compiling
@@ -43,30 +49,19 @@ def enabled() -> bool:
     return os.environ.get("FTCARM_COMPILE_AHEAD", "1") != "0" and (os.cpu_count() or 1) > 1
 
 
-def _groups(scenario: Any, controllers: list[str]) -> dict[Any, list[str]]:
-    """The controllers by the parts of the kernel module they run on, in first-use order."""
-    from .simulator import _inputs
-
-    groups: dict[Any, list[str]] = {}
-    for name in controllers:
-        groups.setdefault(_inputs(scenario, name).parts(1), []).append(name)
-    return groups
-
-
 def modules(scenario: Any, controllers: list[str]) -> list[list[str]]:
     """The controllers grouped by the kernel module they run on, in first-use order."""
-    return list(_groups(scenario, controllers).values())
+    return list(kernel_groups(scenario, controllers).values())
 
 
 def _is_compiled(parts: Any) -> bool:
-    """Whether the kernel module of ``parts`` is already compiled and cached."""
-    return _codegen.is_cached(_codegen.kernels(parts).run_chunk)
+    """Whether the kernel module of ``parts`` is already compiled and cached (a module
+    not yet generated is not generated to find out)."""
+    return _codegen.is_compiled(parts)
 
 
 def _helper(scenario: Any, groups: list[list[str]], state: Any, lock: Any) -> None:
     """The helper process: compile the modules not yet taken, last first."""
-    import signal
-
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the caller stops it (and says why)
     sys.stderr = open(os.devnull, "w")  # the caller's notes are the ones the user sees
     from . import feedback
@@ -91,14 +86,38 @@ def _helper(scenario: Any, groups: list[list[str]], state: Any, lock: Any) -> No
             state[g] = DONE
 
 
+def _start_without_sigint(process: Any) -> None:
+    """Start ``process`` with SIGINT blocked from its first instruction: a Ctrl-C while it
+    starts (the caller and its helper share the terminal's process group) would otherwise
+    print a KeyboardInterrupt traceback from the helper's start-up. The signal mask is
+    inherited across fork and exec, and the caller's is restored at once, so a Ctrl-C
+    meanwhile reaches the caller just after. CPython starts multiprocessing's resource
+    tracker the same way, and unblocks SIGINT when it has: it is started first, so that it
+    does not do so in the middle. The caller stops the helper (SIGTERM)."""
+    if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - not POSIX
+        process.start()
+        return
+    resource_tracker.ensure_running()
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        process.start()
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 @contextlib.contextmanager
 def compiled_ahead(scenario: Any, controllers: list[str]) -> Iterator[Callable[[str], None]]:
     """``with compiled_ahead(sc, names) as ready:`` then ``ready(name)`` before simulating
     each controller (module docstring)."""
-    by_parts = _groups(scenario, controllers) if enabled() else {}
+    by_parts = kernel_groups(scenario, controllers)
     groups = list(by_parts.values())
     todo = [g for g, parts in enumerate(by_parts) if not _is_compiled(parts)]
-    if len(todo) < 2:
+    helped = enabled() and len(todo) > 1
+    if getattr(scenario, "engine", "builtin") == "builtin":  # MuJoCo runs compile no loop
+        # the command's one line on compiling (its runs then say nothing more)
+        cold = [(p, names) for g, (p, names) in enumerate(by_parts.items()) if g in todo]
+        _codegen.announce_compile(cold, scenario.arm.name, 2 if helped else 1)
+    if not helped:
         yield lambda name: None
         return
     ctx = multiprocessing.get_context("spawn")
@@ -107,10 +126,7 @@ def compiled_ahead(scenario: Any, controllers: list[str]) -> Iterator[Callable[[
     group_of = {name: g for g, names in enumerate(groups) for name in names}
     helper = ctx.Process(target=_helper, args=(scenario, groups, state, lock), daemon=True,
                          name="ftcarm-compile-ahead")  # fmt: skip
-    helper.start()
-    from . import feedback
-
-    feedback.note(f"compiling the kernels of {len(todo)} controller laws in two processes")
+    _start_without_sigint(helper)
 
     def ready(name: str) -> None:
         g = group_of[name]

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -365,6 +366,32 @@ def simulate_batch(
                 f"batch of {len(inputs)} {controller}")  # fmt: skip
 
 
+def kernel_groups(
+    scenario: Any, controllers: list[str], lanes: int = 1
+) -> dict[_codegen.Parts, list[str]]:
+    """The controllers by the kernel module (its parts, at ``lanes`` lanes) their runs of
+    ``scenario`` run on, in first-use order: smc and smc_rbf share one."""
+    groups: dict[_codegen.Parts, list[str]] = {}
+    for name in controllers:
+        groups.setdefault(_inputs(scenario, name).parts(lanes), []).append(name)
+    return groups
+
+
+def announce_kernels(
+    scenario: Any, controllers: list[str], lanes: int = 1, processes: int = 1
+) -> bool:
+    """Say in one line which kernel modules the runs of ``controllers`` on ``scenario``
+    are about to compile, if any (:func:`ftcarm._codegen.announce_compile`): a command
+    calls it before its first run, so that its runs say nothing more."""
+    groups = kernel_groups(scenario, controllers, lanes)
+    return _codegen.announce_compile(list(groups.items()), scenario.arm.name, processes)
+
+
+def _lanes(runs: int, lanes: int) -> int:
+    """The lane count of the module a group of ``runs`` runs on (``lanes = 0``: one each)."""
+    return 1 if runs == 1 or lanes == 0 else lanes
+
+
 def _run(
     inputs: list[_Inputs], scenarios: list[Any], controller: str, lanes: int, progress: bool,
     label: str,
@@ -376,8 +403,12 @@ def _run(
         if lanes:
             key += (inp.ts, inp.n_samples, inp.substeps)
         groups.setdefault(key, []).append(i)
+    modules = {inputs[idx[0]].parts(_lanes(len(idx), lanes)): [controller]
+               for idx in groups.values()}  # fmt: skip
+    _codegen.announce_compile(list(modules.items()), scenarios[0].arm.name)
     total = sum(inp.n_samples for inp in inputs)
-    with Progress(total, label, enabled=progress) as bar:
+    # the clock starts when a compiled loop does: compiling is not the run's time
+    with Progress(total, label, enabled=progress, started=False) as bar:
         for idx in groups.values():
             batch = [inputs[i] for i in idx]
             before = bar.count
@@ -473,16 +504,12 @@ def _run_group(batch: list[_Inputs], lanes: int = 0, progress: Progress | None =
     sensed = any(components.fault(k).EFFECT == "sensor" for k in first.fault_kinds)
     out = outputs(B, N, n, len(first.component.SIGNALS), instances, ctrl.state0.shape[1],
                   sensed)  # fmt: skip
-    nl = 1 if B == 1 or lanes == 0 else lanes
-    mod = _codegen.kernels(first.parts(nl))
-    _codegen.announce_compile(mod, "run_chunk")
-    on_done = None
-    if progress is not None:
-        base = progress.count  # this group's samples count on top of the groups before it
-
-        def on_done(count: int) -> None:
-            progress.set(base + count)
-
+    nl = _lanes(B, lanes)
+    parts = first.parts(nl)
+    asked = time.perf_counter()
+    cold = not _codegen.is_compiled(parts)  # generated (SymPy) and compiled below
+    mod = _codegen.kernels(parts)
+    on_done = _LoopStart(mod.run_chunk, parts if cold else None, asked, progress)
     args = (plant, ctrl, sim, ref, out)
     if B == 1:
         short = first.size.seconds() < INLINE_SECONDS and mod.run_chunk.signatures
@@ -490,6 +517,40 @@ def _run_group(batch: list[_Inputs], lanes: int = 0, progress: Progress | None =
     else:
         run_kernel(functools.partial(run_chunks, mod.run_chunk, nl), args, B, (), on_done)
     return out
+
+
+class _LoopStart:
+    """``on_done`` of :func:`run_kernel` for one group: waits for the kernel to be
+    compiled (or loaded from Numba's cache: its dispatcher then has a signature), then
+    starts the progress clock (:meth:`ftcarm.feedback.Progress.start`) and reports the
+    samples done; the compile time of a module that was not compiled (``parts``) is
+    recorded for the next estimate (:func:`ftcarm._codegen.record_compile`), from the
+    moment it was asked for (``asked``, ``time.perf_counter``), generation included."""
+
+    def __init__(self, kernel: Any, parts: _codegen.Parts | None, asked: float,
+                 progress: Progress | None) -> None:  # fmt: skip
+        self.kernel = kernel
+        self.parts = parts
+        self.asked = asked
+        self.progress = progress
+        self.base = 0 if progress is None else progress.count  # the groups before this one
+        self.running = bool(kernel.signatures)  # compiled in this process already
+        if progress is not None and self.running:
+            progress.start()
+        elif progress is not None:
+            progress.pause()  # until this group's loop runs
+
+    def __call__(self, count: int) -> None:
+        if not self.running:
+            if not self.kernel.signatures:
+                return  # still compiling (or loading its cache)
+            self.running = True
+            if self.parts is not None:
+                _codegen.record_compile(self.parts, time.perf_counter() - self.asked)
+            if self.progress is not None:
+                self.progress.start()
+        if self.progress is not None:
+            self.progress.set(self.base + count)
 
 
 def run_chunks(kernel: Any, nl: int, *args: Any) -> None:

@@ -51,7 +51,7 @@ from .feedback import Progress
 from .metrics import WINDOW_KEYS, Phase, after_onsets, window_metrics
 from .reference import joint_reference
 from .scenario import Scenario, check_name, load_scenario
-from .simulator import SimResult, sample_count, simulate_batch
+from .simulator import DEFAULT_LANES, SimResult, announce_kernels, sample_count, simulate_batch
 
 FORMAT = 2  # of the spec hash and the part files; bump when either changes meaning
 MANIFEST = "manifest.json"
@@ -846,6 +846,7 @@ def _init_worker() -> None:  # pragma: no cover - runs in the worker processes
 
     # Ctrl-C reaches the whole process group; the parent alone handles it and ends the pool.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    feedback.set_quiet(True)  # the parent says what compiles, once (_run_local)
     numba.set_num_threads(1)
     parent = os.getppid()
 
@@ -874,6 +875,10 @@ def _run_local(spec: SweepSpec, work: list[list[int]], workers: int, done: Done)
         return
     import multiprocessing
 
+    # The workers compile quietly, at once: one line, for the modules of the first chunk.
+    first = work[0]
+    announce_kernels(run_scenario(spec, first[0]), list(spec.controllers),
+                     DEFAULT_LANES if len(first) > 1 else 1)  # fmt: skip
     # spawn, not fork: a forked child of a process whose OpenMP/TBB threads are running can hang.
     # A Pool, not a ProcessPoolExecutor: terminate() ends the workers at once on Ctrl-C.
     ctx = multiprocessing.get_context("spawn")
