@@ -1,9 +1,35 @@
-"""ftcarm: fault-tolerant control of robot manipulators."""
+"""ftcarm: fault-tolerant control of robot manipulators.
 
-from .arm import Arm, Joint, load_arm
-from .errors import ConfigError, SimulationError
-from .scenario import Scenario, load_scenario
-from .simulator import SimResult, simulate, simulate_batch
+The public names below are imported on first use (PEP 562): ``import ftcarm`` and the
+``ftcarm`` command's start-up stay light (no NumPy or Numba until a name needs them), so
+that the command handles a Ctrl-C from its first line (:func:`ftcarm.cli.main`).
+``import ftcarm; ftcarm.simulate(...)`` and ``from ftcarm import simulate`` work as usual.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+TYPE_CHECKING = False  # typing's own constant, without importing typing at start-up
+if TYPE_CHECKING:
+    from .arm import Arm, Joint, load_arm
+    from .errors import ConfigError, SimulationError
+    from .scenario import Scenario, load_scenario
+    from .simulator import SimResult, simulate, simulate_batch
+
+# public name -> the module that defines it
+_LAZY = {
+    "ConfigError": "errors",
+    "SimulationError": "errors",
+    "Arm": "arm",
+    "Joint": "arm",
+    "load_arm": "arm",
+    "Scenario": "scenario",
+    "load_scenario": "scenario",
+    "SimResult": "simulator",
+    "simulate": "simulator",
+    "simulate_batch": "simulator",
+}
 
 __all__ = [
     "Arm",
@@ -18,3 +44,16 @@ __all__ = [
     "simulate_batch",
 ]
 __version__ = "0.1.0"
+
+
+def __getattr__(name: str) -> object:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value  # imported once: later uses find it directly
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_LAZY})

@@ -3,7 +3,10 @@
 Every command loads its input, does its work through the public API, and
 prints. Bad input (:class:`~ftcarm.errors.ConfigError`) and failed runs
 (:class:`~ftcarm.errors.SimulationError`) end with one line on stderr and exit
-status 2, never a traceback.
+status 2, never a traceback; Ctrl-C at any moment, the start-up's imports included,
+ends with ``ftcarm: interrupted`` and exit status 130. This module imports nothing
+heavy at its top (nor does ``ftcarm/__init__.py``): the console script imports it
+before :func:`main` can handle an interrupt, and ``ftcarm --help`` needs no NumPy.
 """
 
 from __future__ import annotations
@@ -15,8 +18,6 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from .errors import ConfigError, SimulationError
 
 EXIT_BAD_INPUT = 2
@@ -26,6 +27,8 @@ EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE: stdout was closed early (`ftcarm run | 
 
 
 def _arm_show(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from .arm import load_arm
     from .tree import builtin_names, load_arm_model
 
@@ -49,6 +52,8 @@ def _arm_show(args: argparse.Namespace) -> int:
 
 def _tree_arm_show(model: Any) -> int:
     """A tree arm: its facts, a joint table with limits, then its tree TOML."""
+    import numpy as np
+
     print(f"# arm {model.name!r} from {model.source}")
     print(f"# {model.description}")
     print(f"# joints: {model.n}   total mass: {model.total_mass:.4g} kg")
@@ -475,6 +480,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """The ``ftcarm`` command: parse ``argv`` (default ``sys.argv[1:]``), run, return the
+    exit status. A Ctrl-C at any moment inside, the imports of the command included,
+    ends as ``ftcarm: interrupted`` and 130, never a traceback."""
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        return _interrupted()
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     from . import feedback
@@ -483,6 +498,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     _stdout_closed = False
     quiet_before = feedback.quiet()
     feedback.set_quiet(args.quiet)
+    feedback.begin_command()  # a command says some things once (the compile line)
     try:
         return _dispatch(args)
     finally:  # main() may be called again in the same process (tests, notebooks)
@@ -503,23 +519,32 @@ def _dispatch(args: argparse.Namespace) -> int:
         _silence_stdout()
         return EXIT_BROKEN_PIPE
     except KeyboardInterrupt:
-        print("ftcarm: interrupted", file=sys.stderr, flush=True)
-        if _kernel_still_running():  # a kernel still compiling: do not wait for it at exit
-            sys.stdout.flush()
-            os._exit(EXIT_INTERRUPTED)
-        return EXIT_INTERRUPTED
+        return _interrupted()
     except OSError as exc:  # the environment, not ftcarm: still one line, not a traceback
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"ftcarm: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
 
 
+def _interrupted() -> int:
+    """Ctrl-C: one line, exit status 130."""
+    print("ftcarm: interrupted", file=sys.stderr, flush=True)
+    if _kernel_still_running():  # a kernel still compiling: do not wait for it at exit
+        sys.stdout.flush()
+        os._exit(EXIT_INTERRUPTED)
+    return EXIT_INTERRUPTED
+
+
 def _kernel_still_running() -> bool:
+    """Whether a compiled kernel's thread still runs. Without the simulator imported
+    there is none, and it is not imported here: Ctrl-C may have stopped its import."""
     import threading
 
-    from .simulator import KERNEL_THREAD
-
-    return any(t.name == KERNEL_THREAD and t.is_alive() for t in threading.enumerate())
+    simulator = sys.modules.get("ftcarm.simulator")
+    if simulator is None or not hasattr(simulator, "KERNEL_THREAD"):
+        return False
+    name = simulator.KERNEL_THREAD
+    return any(t.name == name and t.is_alive() for t in threading.enumerate())
 
 
 if __name__ == "__main__":  # pragma: no cover

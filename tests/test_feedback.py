@@ -1,0 +1,217 @@
+"""Honest feedback (ftcarm.feedback and its users): one compile line per command with a
+measured estimate, progress that counts the loop and not its compilation and reports to
+the end, refusals that name the real sizes, and Ctrl-C at any moment of the start-up."""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+import subprocess
+import sys
+import time
+import types
+from pathlib import Path
+
+import pytest
+
+from ftcarm import _codegen, _loop, ahead, feedback, simulator
+from ftcarm.compare import comparison_scenario
+from ftcarm.errors import ConfigError
+from ftcarm.scenario import load_scenario
+from tests.conftest import short_scenario, short_scenario_file
+
+
+def dh_default() -> str:
+    """The estimate said for one 4-joint DH module before any was measured here."""
+    return _codegen._about(_codegen.DEFAULT_COMPILE_SECONDS["dh"][1])
+
+
+class FakeClock:
+    """A monotonic clock that moves only when told to."""
+
+    def __init__(self) -> None:
+        self.now = 1000.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+@pytest.fixture
+def fake_clock(monkeypatch: pytest.MonkeyPatch) -> FakeClock:
+    clock = FakeClock()
+    monkeypatch.setattr(feedback, "time", types.SimpleNamespace(monotonic=clock))
+    return clock
+
+
+@pytest.fixture
+def fresh_cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """An empty kernel cache, and no module loaded or said to compile yet in this process."""
+    monkeypatch.setenv("FTCARM_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(_codegen, "_MODULES", {})
+    monkeypatch.setattr(_codegen, "_ANNOUNCED", set())
+    return tmp_path / "cache"
+
+
+def test_progress_counts_only_the_time_it_runs(fake_clock, monkeypatch, capsys) -> None:
+    monkeypatch.setattr(feedback, "LINE_EVERY", 10.0)
+    with feedback.Progress(100, "work", unit="run", started=False) as p:
+        fake_clock.now += 500  # set-up (compiling) before the work starts
+        p.start()
+        fake_clock.now += 12
+        p.set(40)
+        p.pause()
+        fake_clock.now += 300  # the next group's compile
+        p.start()
+        fake_clock.now += 3
+        p.set(60)  # 3 s since the last line: none
+        p.set(100)
+    assert capsys.readouterr().err.splitlines() == [
+        "ftcarm: work: 40% (40 of 100 runs, 12 s)",
+        "ftcarm: work: 100% (100 of 100 runs, 15 s)",  # the last line, at the end
+    ]
+
+
+class _CompilingKernel:
+    """A stand-in for a module's ``run_chunk``: "compiles" for 100 s of the fake clock
+    (no signature meanwhile, as a Numba dispatcher), then runs its samples at 11 s per 64."""
+
+    def __init__(self, clock: FakeClock) -> None:
+        self.clock = clock
+        self.signatures: list[str] = []
+
+    def __call__(self, plant, ctrl, sim, ref, out, stop, done, b0, nl) -> None:
+        self.clock.now += 100.0
+        time.sleep(0.15)  # the waiting thread sees it compiling
+        self.signatures.append("compiled")
+        n_samples = int(sim.n_samples[b0])
+        for k in range(0, n_samples, _loop.PROGRESS_EVERY):
+            done[b0] = k
+            time.sleep(0.06)  # one look of the waiting thread (every 0.05 s) per block
+            self.clock.now += 11.0
+        out.status[b0] = _loop.OK
+        done[b0] = n_samples
+
+
+def test_run_progress_starts_with_the_loop_and_reports_to_the_end(
+    paper, fake_clock, fresh_cache, monkeypatch, capsys
+) -> None:
+    """The plain progress lines of a run that compiles first: the seconds they show are
+    the loop's alone, they go on while it runs and the last one says it is done; the
+    compile time is kept for the next estimate."""
+    kernel = _CompilingKernel(fake_clock)
+    module = type(sys)("fake_kernels")
+    module.run_chunk = kernel
+    monkeypatch.setattr(_codegen, "kernels", lambda parts: module)
+    sc = short_scenario(paper, duration=3.0)  # 301 samples: 5 blocks of 64
+    simulator.simulate(sc, "smc", progress=True)
+    err = capsys.readouterr().err.splitlines()
+    lines = [line for line in err if " samples, " in line]
+    assert len(lines) >= 3, err
+    seconds = [int(line.rsplit(", ", 1)[1].split()[0]) for line in lines]
+    assert max(seconds) < 100  # the 100 s of compiling are not the run's
+    assert seconds == sorted(seconds)
+    assert lines[-1].endswith(": 100% (301 of 301 samples, 55 s)")
+    assert [line for line in err if "compiling" in line] == [
+        f"ftcarm: compiling the kernels of smc for the 4-joint arm paper (about {dh_default()} s, "
+        f"once; cached in {fresh_cache / 'kernels'})"
+    ]
+    (kind, recorded), = _codegen._stored_times().items()  # fmt: skip
+    assert kind == "dh/4" and len(recorded) == 1 and 0.15 < recorded[0] < 30
+
+
+def test_compiling_is_said_once_per_command_with_a_measured_estimate(
+    fresh_cache, capsys, monkeypatch
+) -> None:
+    sc = comparison_scenario("paper", ["smc", "smc_rbf", "pd_g"])
+    monkeypatch.setattr(feedback, "_given", None)  # restored: outside a command again
+    feedback.begin_command()
+    assert simulator.announce_kernels(sc, ["smc", "smc_rbf", "pd_g"], processes=2)
+    assert not simulator.announce_kernels(sc, ["smc"])  # said already
+    groups = simulator.kernel_groups(sc, ["pd_g"], lanes=32)
+    assert _codegen.announce_compile(list(groups.items()), "paper")  # another module...
+    assert capsys.readouterr().err == (  # ...but one line per command; two modules at once
+        "ftcarm: compiling the kernels of smc, smc_rbf, pd_g for the 4-joint arm paper "
+        f"(about {dh_default()} s, in 2 processes, once; cached in {fresh_cache / 'kernels'})\n"
+    )
+    feedback._given = None
+    # Measured here: the estimate is this machine's median, said to be so.
+    parts = next(iter(simulator.kernel_groups(sc, ["smc"], lanes=32)))
+    for seconds in (30.0, 20.0, 1000.0):
+        _codegen.record_compile(parts, seconds)
+    assert _codegen.compile_seconds(parts) == (30.0, True)
+    monkeypatch.setattr(_codegen, "_ANNOUNCED", set())
+    assert simulator.announce_kernels(sc, ["smc"], lanes=32)
+    assert "(about 30 s on this machine, once;" in capsys.readouterr().err
+    # Compiled (in Numba's cache): nothing to say.
+    monkeypatch.setattr(_codegen, "_ANNOUNCED", set())
+    monkeypatch.setattr(_codegen, "is_compiled", lambda parts: True)
+    assert not simulator.announce_kernels(sc, ["smc", "pd_g"])
+    assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize(
+    ("setting", "value", "expected"),
+    [
+        ("FTCARM_MAX_RUN_SECONDS", "0.001",
+         "(smc_rbf: 3001 samples x 10 plant steps each, 4 joints, 100 neurons)"),
+        ("FTCARM_MAX_MEMORY", "1M", "(smc_rbf: 3001 samples x 4 joints, 100 neurons)"),
+    ],
+)  # fmt: skip
+def test_a_refused_run_names_its_real_sizes(monkeypatch, setting, value, expected) -> None:
+    monkeypatch.setenv(setting, value)
+    with pytest.raises(ConfigError) as info:
+        load_scenario("paper")
+    assert info.value.key == "simulation.sample_time"
+    assert expected in info.value.message and setting in info.value.message
+
+
+def test_import_is_light_and_the_names_are_there() -> None:
+    code = (
+        "import sys, ftcarm\n"
+        "light = not {'numpy', 'numba', 'ftcarm.simulator'} & set(sys.modules)\n"
+        "from ftcarm import load_scenario, simulate\n"
+        "print(light, ftcarm.simulate is simulate, callable(ftcarm.SimResult.rmse))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, timeout=120).stdout  # fmt: skip
+    assert out.split() == ["True", "True", "True"]
+
+
+def test_ctrl_c_at_any_moment_of_the_start_up(tmp_path: Path) -> None:
+    """SIGINT to a real `python -m ftcarm run` while it starts (importing NumPy and Numba,
+    reading the scenario, compiling or running), at delays counted from the moment the
+    interpreter is up (the environment's own start-up, ``site`` and its ``.pth`` files,
+    comes before any ftcarm code): one line, exit status 130, no traceback."""
+    path = short_scenario_file(tmp_path, {"duration = 30.0": "duration = 3000.0"})  # long
+    for delay in (0.1, 0.3, 0.5, 1.0, 2.0):
+        argv = ["ftcarm", "run", str(path), "--no-figures", "--out", str(tmp_path / str(delay))]
+        code = (
+            "import runpy, sys; print('up', file=sys.stderr, flush=True); "
+            f"sys.argv = {argv!r}; runpy.run_module('ftcarm', run_name='__main__')"
+        )
+        proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL,
+                                stderr=subprocess.PIPE, text=True)  # fmt: skip
+        assert proc.stderr is not None and proc.stderr.readline() == "up\n"
+        time.sleep(delay)
+        assert proc.poll() is None, f"ended before {delay} s"
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+        assert (proc.returncode, err) == (130, "ftcarm: interrupted\n"), delay
+
+
+def test_the_helper_starts_deaf_to_ctrl_c() -> None:
+    """The compile-ahead helper shares the terminal's Ctrl-C: it starts with SIGINT
+    blocked, so it cannot die with a traceback while it starts; the caller stops it."""
+    proc = multiprocessing.get_context("spawn").Process(target=time.sleep, args=(30,))
+    ahead._start_without_sigint(proc)
+    try:
+        assert signal.SIGINT not in signal.pthread_sigmask(signal.SIG_BLOCK, [])  # ours: back
+        for _ in range(5):  # while it starts, and after
+            os.kill(proc.pid, signal.SIGINT)
+            time.sleep(0.1)
+        assert proc.is_alive()
+    finally:
+        proc.terminate()
+        proc.join(5)
+    assert proc.exitcode == -signal.SIGTERM
