@@ -197,7 +197,8 @@ def test_ctrl_c_at_any_moment_of_the_start_up(tmp_path: Path) -> None:
         assert proc.poll() is None, f"ended before {delay} s"
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=60)
-        assert (proc.returncode, err) == (130, "ftcarm: interrupted\n"), delay
+        assert (proc.returncode, err.splitlines()[-1:]) == (130, ["ftcarm: interrupted"]), err
+        assert "Traceback" not in err and "Exception ignored" not in err, err
 
 
 def test_the_helper_starts_deaf_to_ctrl_c() -> None:
@@ -215,3 +216,54 @@ def test_the_helper_starts_deaf_to_ctrl_c() -> None:
         proc.terminate()
         proc.join(5)
     assert proc.exitcode == -signal.SIGTERM
+
+
+def test_ctrl_c_while_numba_compiles_lands_after_the_compile() -> None:
+    """Raised inside Numba's compiler (a first run compiles the reference's and the
+    diagnosis' functions in the main thread) a KeyboardInterrupt is lost in a C callback
+    or leaves a half-compiled function: the command's handler holds it back while this
+    thread holds Numba's compiler lock and raises it as soon as the compile is done."""
+    from numba.core.compiler_lock import global_compiler_lock
+
+    from ftcarm import cli
+
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    t0 = time.monotonic()
+    try:
+        with pytest.raises(KeyboardInterrupt), cli._Sigint():
+            with global_compiler_lock:  # compiling, in this thread
+                signal.raise_signal(signal.SIGINT)
+                time.sleep(0.3)  # resent meanwhile: held back
+                compiled = time.monotonic()
+            time.sleep(5.0)  # raised here, at once
+    finally:
+        signal.signal(signal.SIGINT, before)
+    assert compiled - t0 >= 0.3 and time.monotonic() - compiled < 0.5
+    assert signal.getsignal(signal.SIGINT) is before
+
+
+def test_ctrl_c_lost_in_a_callback_is_sent_again() -> None:
+    """A KeyboardInterrupt raised inside a callback Python cannot raise from (here a
+    weakref callback, also ``__del__`` and ctypes callbacks) is "Exception ignored" and
+    the command would run on: the command's handler sends it again, from outside."""
+    import weakref
+
+    from ftcarm import cli
+
+    class Thing:
+        pass
+
+    def lost(ref: object) -> None:
+        raise KeyboardInterrupt  # as if Ctrl-C had come during the callback
+
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt), cli._Sigint():
+            thing = Thing()
+            ref = weakref.ref(thing, lost)
+            del thing  # the callback runs, and its KeyboardInterrupt is lost...
+            t0 = time.monotonic()
+            time.sleep(5.0)  # ...and comes again here
+    finally:
+        signal.signal(signal.SIGINT, before)
+    assert ref() is None and time.monotonic() - t0 < 1.0
