@@ -76,10 +76,12 @@ class Progress:
         self.desc = desc
         self.unit = unit
         self.enabled = enabled and not _quiet and self.total > 0
+        self.terminal = sys.stderr.isatty()  # a bar; else plain lines
         self.bar: Any = None
         self.count = 0
         self._ran = 0.0  # s the work ran before the current start
         self._since: float | None = None  # when the clock was last started; None: stopped
+        self._paused_at = 0.0  # when it was last stopped
         self._last_line = 0.0  # work time of the last plain line
         self._line_count = 0  # units done at the last plain line
         self._lines = 0
@@ -100,8 +102,9 @@ class Progress:
         """Start (or restart after :meth:`pause`) the clock; a no-op while it runs."""
         if self._since is not None:
             return
-        self._since = time.monotonic()
-        if not (self.enabled and sys.stderr.isatty()):
+        now = time.monotonic()
+        paused, self._since = now - self._paused_at, now
+        if not (self.enabled and self.terminal):
             return
         if self.bar is None:
             from tqdm import tqdm
@@ -110,13 +113,15 @@ class Progress:
                 total=self.total, desc=self.desc, unit=self.unit, file=sys.stderr,
                 delay=BAR_DELAY, dynamic_ncols=True, unit_scale=True, initial=self.count,
             )  # fmt: skip
-        else:
-            self.bar.unpause()  # tqdm's rate leaves out the time since its last print
+        else:  # the bar's elapsed time and rate leave out the pause
+            self.bar.start_t += paused
+            self.bar.last_print_t += paused
 
     def pause(self) -> None:
         """Stop the clock (work that is not the work: compiling the next kernels)."""
         if self._since is not None:
-            self._ran += time.monotonic() - self._since
+            self._paused_at = time.monotonic()
+            self._ran += self._paused_at - self._since
             self._since = None
 
     def set(self, count: int) -> None:
@@ -127,7 +132,7 @@ class Progress:
         if self.bar is not None:
             self.bar.update(count - self.count)
         self.count = count
-        if self.bar is None and self.elapsed - self._last_line >= LINE_EVERY:
+        if not self.terminal and self.elapsed - self._last_line >= LINE_EVERY:
             self._line()
 
     def update(self, n: int) -> None:

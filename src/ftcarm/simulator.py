@@ -405,7 +405,8 @@ def _run(
         groups.setdefault(key, []).append(i)
     modules = {inputs[idx[0]].parts(_lanes(len(idx), lanes)): [controller]
                for idx in groups.values()}  # fmt: skip
-    _codegen.announce_compile(list(modules.items()), scenarios[0].arm.name)
+    if modules:  # (an empty batch has none)
+        _codegen.announce_compile(list(modules.items()), scenarios[0].arm.name)
     total = sum(inp.n_samples for inp in inputs)
     # the clock starts when a compiled loop does: compiling is not the run's time
     with Progress(total, label, enabled=progress, started=False) as bar:
