@@ -48,6 +48,7 @@ import functools
 import hashlib
 import importlib.util
 import inspect
+import json
 import os
 import re
 import sys
@@ -1403,16 +1404,18 @@ def is_compiled(parts: Parts) -> bool:
 COMPILE_TIMES = "compile-times.jsonl"  # beside the kernel folder: `ftcarm cache clear` keeps it
 KEEP_TIMES = 5  # measurements kept per module kind and size; the estimate is their median
 MAX_TIMES_BYTES = 16384  # the file is cut back to the kept measurements past this size
-# The estimate before this machine has measured its own (kind: (joints, seconds from asking
-# for a module to its compiled loop running, SymPy generation included)): medians of three
-# cold `ftcarm run` (paper: dh; ur5-faults: tree; 1 lane) and `ftcarm sweep` (lanes) on the
-# project's 2-core AMD EPYC VM, 2025-12-21, load average 2-6 from other work (docs/performance.md).
-# Kinds without a measurement take their generated counterpart's.
+# The estimate before this machine has measured its own, kind: (joints, seconds to generate
+# and compile one module): the median CPU seconds of three cold compiles (empty kernel and
+# Numba caches; `simulate` or a 2-run `simulate_batch` of paper and ur5-faults, SMC) on the
+# project's 2-core AMD EPYC VM, 2026-12-21. The compile runs on one core, so that is about
+# its wall time on an idle machine; at load average 4-9 from other work the wall time was
+# 1.0-2.4x that (docs/performance.md). Kinds without a measurement take their generated
+# counterpart's.
 DEFAULT_COMPILE_SECONDS = {
-    "dh": (4, 45.0),
-    "dh-lanes": (4, 70.0),
-    "tree": (6, 40.0),
-    "tree-lanes": (6, 60.0),
+    "dh": (4, 43.0),
+    "dh-lanes": (4, 42.0),
+    "tree": (6, 48.0),
+    "tree-lanes": (6, 57.0),
 }
 
 
@@ -1429,8 +1432,6 @@ def compile_times_path() -> Path:
 
 def _stored_times() -> dict[str, list[float]]:
     """The kept measurements, ``"kind/joints" -> seconds`` (the last :data:`KEEP_TIMES`)."""
-    import json
-
     try:
         lines = compile_times_path().read_text().splitlines()
     except OSError:
@@ -1450,7 +1451,6 @@ def record_compile(parts: Parts, seconds: float) -> None:
     (:func:`compile_seconds`). One line appended in one write, so that two processes
     compiling at once (``ftcarm.ahead``) lose neither; the file is cut back to the kept
     measurements now and then. A cache folder that cannot be written keeps none."""
-    import json
 
     def line(kind: str, seconds: float) -> str:
         return json.dumps({"kind": kind, "seconds": round(float(seconds), 2)}) + "\n"
