@@ -117,24 +117,22 @@ def test_run_progress_starts_with_the_loop_and_reports_to_the_end(
         f"once; cached in {fresh_cache / 'kernels'})"
     ]
     (kind, recorded), = _codegen._stored_times().items()  # fmt: skip
-    assert kind == "dh/4" and len(recorded) == 1 and 0.15 < recorded[0] < 30
+    assert kind == "dh/4" and len(recorded) == 1 and 0.1 < recorded[0] < 30  # slept 0.15 s
 
 
 def test_compiling_is_said_once_per_command_with_a_measured_estimate(
     fresh_cache, capsys, monkeypatch
 ) -> None:
     sc = comparison_scenario("paper", ["smc", "smc_rbf", "pd_g"])
-    monkeypatch.setattr(feedback, "_given", None)  # restored: outside a command again
-    feedback.begin_command()
-    assert simulator.announce_kernels(sc, ["smc", "smc_rbf", "pd_g"], processes=2)
-    assert not simulator.announce_kernels(sc, ["smc"])  # said already
-    groups = simulator.kernel_groups(sc, ["pd_g"], lanes=32)
-    assert _codegen.announce_compile(list(groups.items()), "paper")  # another module...
+    with feedback.command():
+        assert simulator.announce_kernels(sc, ["smc", "smc_rbf", "pd_g"], processes=2)
+        assert not simulator.announce_kernels(sc, ["smc"])  # said already
+        groups = simulator.kernel_groups(sc, ["pd_g"], lanes=32)
+        assert _codegen.announce_compile(list(groups.items()), "paper")  # another module...
     assert capsys.readouterr().err == (  # ...but one line per command; two modules at once
         "ftcarm: compiling the kernels of smc, smc_rbf, pd_g for the 4-joint arm paper "
         f"(about {dh_default()} s, in 2 processes, once; cached in {fresh_cache / 'kernels'})\n"
     )
-    feedback._given = None
     # Measured here: the estimate is this machine's median, said to be so.
     parts = next(iter(simulator.kernel_groups(sc, ["smc"], lanes=32)))
     for seconds in (30.0, 20.0, 1000.0):

@@ -1405,17 +1405,17 @@ COMPILE_TIMES = "compile-times.jsonl"  # beside the kernel folder: `ftcarm cache
 KEEP_TIMES = 5  # measurements kept per module kind and size; the estimate is their median
 MAX_TIMES_BYTES = 16384  # the file is cut back to the kept measurements past this size
 # The estimate before this machine has measured its own, kind: (joints, seconds to generate
-# and compile one module): the median CPU seconds of three cold compiles (empty kernel and
-# Numba caches; `simulate` or a 2-run `simulate_batch` of paper and ur5-faults, SMC) on the
-# project's 2-core AMD EPYC VM, 2026-12-21. The compile runs on one core, so that is about
-# its wall time on an idle machine; at load average 4-9 from other work the wall time was
-# 1.0-2.4x that (docs/performance.md). Kinds without a measurement take their generated
-# counterpart's.
+# and compile one module, as record_compile measures them): medians of three isolated cold
+# compiles (empty kernel and Numba caches; `simulate` or a 2-run `simulate_batch` of paper
+# and ur5-faults, SMC) on the project's 2-core AMD EPYC VM, 2026-12-21, at load average
+# 3-3.7 with a core free (wall = CPU time then); at load 7-9 from other work the same
+# compiles took 1.5-3x as long (docs/performance.md). Kinds without a measurement take
+# their generated counterpart's.
 DEFAULT_COMPILE_SECONDS = {
-    "dh": (4, 43.0),
-    "dh-lanes": (4, 42.0),
-    "tree": (6, 48.0),
-    "tree-lanes": (6, 57.0),
+    "dh": (4, 24.0),
+    "dh-lanes": (4, 28.0),
+    "tree": (6, 32.0),
+    "tree-lanes": (6, 41.0),
 }
 
 

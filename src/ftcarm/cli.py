@@ -506,7 +506,8 @@ class _Sigint:
       ctypes callback): Python reports it as "Exception ignored" and the command would
       run on; :func:`sys.unraisablehook` catches it instead.
 
-    Installed only in the main thread, over Python's default handler; restored after."""
+    Installed only in the main thread, over Python's default handler (and where threads
+    can be sent signals: POSIX); restored after."""
 
     RESEND_S = 0.05
     STALE_S = 0.2  # a resent SIGINT this soon after the held one was raised is that one's
@@ -521,7 +522,8 @@ class _Sigint:
 
     def __enter__(self) -> _Sigint:
         if (threading.current_thread() is threading.main_thread()
-                and signal.getsignal(signal.SIGINT) is signal.default_int_handler):  # fmt: skip
+                and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+                and hasattr(signal, "pthread_kill")):  # fmt: skip
             self.before = signal.signal(signal.SIGINT, self)
             self.hook_before, sys.unraisablehook = sys.unraisablehook, self._unraisable
         return self
@@ -588,9 +590,9 @@ def _main(argv: Sequence[str] | None) -> int:
     _stdout_closed = False
     quiet_before = feedback.quiet()
     feedback.set_quiet(args.quiet)
-    feedback.begin_command()  # a command says some things once (the compile line)
     try:
-        return _dispatch(args)
+        with feedback.command():  # a command says some things once (the compile line)
+            return _dispatch(args)
     finally:  # main() may be called again in the same process (tests, notebooks)
         feedback.set_quiet(quiet_before)
 

@@ -9,15 +9,17 @@ compiled loop starts, not while its kernels compile (:meth:`Progress.start`,
 are printed regardless. Library callers get nothing unless they ask:
 :func:`ftcarm.simulate` shows no progress by default.
 
-One command says some things once (:func:`note_once`): the CLI begins each command
-with :func:`begin_command`, and a note on a topic already given in this command (the
-one line that says which kernels compile) is not given again.
+One command says some things once (:func:`note_once`): the CLI runs each command
+inside :func:`command`, and a note on a topic already given in this command (the one
+line that says which kernels compile) is not given again.
 """
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import time
+from collections.abc import Iterator
 from typing import Any
 
 BAR_DELAY = 1.0  # s of work before a bar appears on a terminal
@@ -42,16 +44,22 @@ def note(message: str) -> None:
         print(f"ftcarm: {message}", file=sys.stderr, flush=True)
 
 
-def begin_command() -> None:
-    """Start of one CLI command: from now on :func:`note_once` gives each topic once."""
+@contextlib.contextmanager
+def command() -> Iterator[None]:
+    """``with command():`` one CLI command, inside which :func:`note_once` gives each
+    topic once (the previous state comes back after: main() may run again in-process)."""
     global _given
-    _given = set()
+    before, _given = _given, set()
+    try:
+        yield
+    finally:
+        _given = before
 
 
 def note_once(topic: str, message: str) -> bool:
     """:func:`note` ``message``, unless a note on ``topic`` was given earlier in this
-    command (:func:`begin_command`; outside a command every call notes). Returns whether
-    the topic is now said (also when quiet: quiet is not a reason to say it later)."""
+    command (:func:`command`; outside a command every call notes). Returns whether the
+    topic is now said (also when quiet: quiet is not a reason to say it later)."""
     if _given is not None:
         if topic in _given:
             return False
