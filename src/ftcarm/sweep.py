@@ -53,7 +53,7 @@ from .metrics import WINDOW_KEYS, Phase, after_onsets, window_metrics
 from .metrics import column_name as metric_column
 from .reference import joint_reference
 from .scenario import Scenario, check_name, load_scenario
-from .simulator import SimResult, sample_count, simulate_batch
+from .simulator import DEFAULT_LANES, SimResult, announce_kernels, sample_count, simulate_batch
 
 FORMAT = 3  # of the spec hash and the part files; bump when either changes meaning
 # (3: per-joint columns end in _j<k>, rmse_deg_j1 for rmse_deg_1; a [draw]'s two phases)
@@ -906,6 +906,7 @@ def _init_worker() -> None:  # pragma: no cover - runs in the worker processes
 
     # Ctrl-C reaches the whole process group; the parent alone handles it and ends the pool.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    feedback.set_quiet(True)  # the parent says what compiles, once (_run_local)
     numba.set_num_threads(1)
     parent = os.getppid()
 
@@ -982,6 +983,10 @@ def _run_local(spec: SweepSpec, work: list[list[int]], workers: int, done: Done)
         return
     import multiprocessing
 
+    # The workers compile quietly, at once: one line, for the modules of the first chunk.
+    first = work[0]
+    announce_kernels(run_scenario(spec, first[0]), list(spec.controllers),
+                     DEFAULT_LANES if len(first) > 1 else 1)  # fmt: skip
     # spawn, not fork: a forked child of a process whose OpenMP/TBB threads are running can hang.
     # A Pool, not a ProcessPoolExecutor: terminate() ends the workers at once on Ctrl-C.
     ctx = multiprocessing.get_context("spawn")
