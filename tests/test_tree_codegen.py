@@ -192,5 +192,5 @@ def test_ur5_closed_loop_agrees_with_the_generic_kernels(monkeypatch: pytest.Mon
 
 def test_ur5_lanes_equal_single_runs_bit_for_bit() -> None:
     sc = _short("ur5-faults", 1.2)
-    variants = [sc, sc.replace(mass_scale=1.3), sc.replace(faults=())]
+    variants = [sc, dataclasses.replace(sc, mass_scale=1.3), dataclasses.replace(sc, faults=())]
     assert_batch_matches_single(variants, "pd_g", lanes=3)
