@@ -71,7 +71,7 @@ from _timing import best_of
 from bench_sim import baseline_control, baseline_faults, baseline_run, robustness_scenarios
 from bench_tree import cpu_name
 
-from ftcarm import simulator
+from ftcarm import result, simulator
 from ftcarm.controllers import LAWS, make_controller, rbf_centers
 from ftcarm.metrics import rmse
 from ftcarm.reference import joint_reference
@@ -147,10 +147,10 @@ def lean_baseline(sc: Scenario, controller: str, duration: float, h: float = 1e-
     params = sc.controllers[controller]
     pdg = params.kind == "pd_g"
     generic = params.kind not in ("smc", "smc_rbf", "pd_g")
-    lim = simulator.torque_limits(sc)[P]
+    lim = result.torque_limits(sc)[P]
     if generic:  # no NumPy law here: ftcarm's compiled step (faster than NumPy: a lower bound)
         assert np.array_equal(P, np.arange(n)), "the generic controller needs the model's order"
-        n_full = simulator.sample_count(sc.simulation.duration, ts)
+        n_full = result.sample_count(sc.simulation.duration, ts)
         q_range = simulator._reference_cached(sc.arm, sc.reference, ts, n_full)[1]
         ctrl = make_controller(params.kind, sc.arm, params, ts, q_range=q_range, seed=sc.seed)
         x = ctrl.initial_state()
@@ -165,7 +165,7 @@ def lean_baseline(sc: Scenario, controller: str, duration: float, h: float = 1e-
         if rbf is None:
             net, W = None, np.zeros((0, n))
         else:  # the simulator's centres: from the full run's reference range
-            n_full = simulator.sample_count(sc.simulation.duration, ts)
+            n_full = result.sample_count(sc.simulation.duration, ts)
             q_range = simulator._reference_cached(sc.arm, sc.reference, ts, n_full)[1]
             mu = rbf_centers(rbf, n, q_range, sc.seed)
             net = (
@@ -512,7 +512,7 @@ def main(argv: list[str] | None = None) -> int:
           "nominal terms, array checks included), best of 5 x 2000 calls, µs")  # fmt: skip
     for arm, sc in scs.items():
         ts = sc.simulation.sample_time
-        n_full = simulator.sample_count(sc.simulation.duration, ts)
+        n_full = result.sample_count(sc.simulation.duration, ts)
         q_range = simulator._reference_cached(sc.arm, sc.reference, ts, n_full)[1]
         ref = joint_reference(sc.arm, sc.reference, np.array([1.0]))
         cells = []

@@ -29,8 +29,9 @@ from typing import Any
 import numpy as np
 
 from ftcarm.oracles.radau import simulate_radau
+from ftcarm.result import SimResult
 from ftcarm.scenario import load_scenario
-from ftcarm.simulator import SimResult, simulate
+from ftcarm.simulator import simulate
 
 SUBSTEPS = (1, 2, 5, 10, 20, 40)
 CONTROLLERS = ("smc", "smc_rbf")

@@ -17,8 +17,9 @@ import pytest
 os.environ.setdefault("FTCARM_COMPILE_AHEAD", "0")
 
 from ftcarm._toml import parse
+from ftcarm.result import SimResult
 from ftcarm.scenario import Scenario, load_scenario, scenario_text
-from ftcarm.simulator import SimResult, simulate
+from ftcarm.simulator import simulate
 
 
 @pytest.fixture(scope="session")

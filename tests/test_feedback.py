@@ -223,12 +223,12 @@ def test_ctrl_c_while_numba_compiles_lands_after_the_compile() -> None:
     thread holds Numba's compiler lock and raises it as soon as the compile is done."""
     from numba.core.compiler_lock import global_compiler_lock
 
-    from ftcarm import cli
+    from ftcarm.interrupt import Sigint
 
     before = signal.signal(signal.SIGINT, signal.default_int_handler)
     t0 = time.monotonic()
     try:
-        with pytest.raises(KeyboardInterrupt), cli._Sigint():
+        with pytest.raises(KeyboardInterrupt), Sigint():
             with global_compiler_lock:  # compiling, in this thread
                 signal.raise_signal(signal.SIGINT)
                 time.sleep(0.3)  # resent meanwhile: held back
@@ -246,7 +246,7 @@ def test_ctrl_c_lost_in_a_callback_is_sent_again() -> None:
     the command would run on: the command's handler sends it again, from outside."""
     import weakref
 
-    from ftcarm import cli
+    from ftcarm.interrupt import Sigint
 
     class Thing:
         pass
@@ -256,7 +256,7 @@ def test_ctrl_c_lost_in_a_callback_is_sent_again() -> None:
 
     before = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        with pytest.raises(KeyboardInterrupt), cli._Sigint():
+        with pytest.raises(KeyboardInterrupt), Sigint():
             thing = Thing()
             ref = weakref.ref(thing, lost)
             del thing  # the callback runs, and its KeyboardInterrupt is lost...

@@ -29,7 +29,8 @@ from ftcarm.controllers import make_controller
 from ftcarm.errors import ConfigError
 from ftcarm.limits import SECONDS_ENV
 from ftcarm.report import write_results
-from ftcarm.scenario import load_scenario, scenario_from_dict, scenario_table
+from ftcarm.scenario import load_scenario, scenario_from_dict
+from ftcarm.scenario_data import scenario_table
 from ftcarm.simulator import simulate
 from tests.conftest import short_scenario, short_scenario_file
 from tests.test_fuzz_readers import FUZZ, numbers, values

@@ -15,8 +15,9 @@ if TYPE_CHECKING:
     from .arm import Arm, Joint
     from .errors import ConfigError, SimulationError
     from .loader import load_arm
+    from .result import SimResult
     from .scenario import Scenario, load_scenario
-    from .simulator import SimResult, simulate, simulate_batch
+    from .simulator import simulate, simulate_batch
 
 # public name -> the module that defines it
 _LAZY = {
@@ -27,7 +28,7 @@ _LAZY = {
     "load_arm": "loader",
     "Scenario": "scenario",
     "load_scenario": "scenario",
-    "SimResult": "simulator",
+    "SimResult": "result",
     "simulate": "simulator",
     "simulate_batch": "simulator",
 }

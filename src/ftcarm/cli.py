@@ -13,16 +13,15 @@ from __future__ import annotations
 
 import argparse
 import os
-import signal
 import sys
 import threading
-import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from . import outdir
 from .errors import ConfigError, SimulationError
+from .interrupt import Sigint
 
 EXIT_BAD_INPUT = 2
 EXIT_ALL_FAILED = 1  # a sweep whose every run failed
@@ -501,100 +500,13 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """The ``ftcarm`` command: parse ``argv`` (default ``sys.argv[1:]``), run, return the
     exit status. A Ctrl-C at any moment inside, the imports of the command included,
-    ends as ``ftcarm: interrupted`` and 130, never a traceback (:class:`_Sigint`)."""
+    ends as ``ftcarm: interrupted`` and 130, never a traceback
+    (:class:`ftcarm.interrupt.Sigint`)."""
     try:
-        with _Sigint():
+        with Sigint():
             return _main(argv)
     except KeyboardInterrupt:
         return _interrupted()
-
-
-class _Sigint:
-    """The command's SIGINT handling: a KeyboardInterrupt, as Python's own, where it can
-    end the command. Two places lose it, and there it is held back and sent again every
-    :data:`RESEND_S` until it lands outside them:
-
-    - while this thread compiles with Numba (holds its compiler lock; a first run compiles
-      the functions the reference and the diagnosis call in the main thread): raised in
-      there it is lost in a C callback or leaves a half-compiled function ("RuntimeError:
-      no compiled object yet"). Said at once on stderr, since a compile takes seconds.
-    - inside a callback Python cannot raise from (a weakref callback, ``__del__``, a
-      ctypes callback): Python reports it as "Exception ignored" and the command would
-      run on; :func:`sys.unraisablehook` catches it instead.
-
-    Installed only in the main thread, over Python's default handler (and where threads
-    can be sent signals: POSIX); restored after."""
-
-    RESEND_S = 0.05
-    STALE_S = 0.2  # a resent SIGINT this soon after the held one was raised is that one's
-
-    def __init__(self) -> None:
-        self.lock = threading.RLock()  # RLock: the handler may run inside itself
-        self.held = False
-        self.raised_at = -1.0
-        self.said = False
-        self.before: Any = None
-        self.hook_before: Any = None
-
-    def __enter__(self) -> _Sigint:
-        if (threading.current_thread() is threading.main_thread()
-                and signal.getsignal(signal.SIGINT) is signal.default_int_handler
-                and hasattr(signal, "pthread_kill")):  # fmt: skip
-            self.before = signal.signal(signal.SIGINT, self)
-            self.hook_before, sys.unraisablehook = sys.unraisablehook, self._unraisable
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        if self.before is not None:
-            signal.signal(signal.SIGINT, self.before)
-            sys.unraisablehook = self.hook_before
-        with self.lock:
-            self.held = False  # ends the resending thread
-
-    def __call__(self, signum: int, frame: Any) -> None:
-        with self.lock:
-            if _compiling():
-                if not self.said:  # os.write: print() may be what this interrupted
-                    self.said = True
-                    os.write(2, b"ftcarm: interrupted; stopping when this compile ends\n")
-                self._hold()
-                return
-            if self.held:
-                self.held = False
-                self.raised_at = time.monotonic()
-            elif time.monotonic() - self.raised_at < self.STALE_S:
-                return
-        raise KeyboardInterrupt
-
-    def _unraisable(self, unraisable: Any) -> None:
-        if isinstance(unraisable.exc_value, KeyboardInterrupt):
-            self._hold()  # lost where it was raised: again, from outside
-        else:
-            self.hook_before(unraisable)
-
-    def _hold(self) -> None:
-        with self.lock:
-            if not self.held:
-                self.held = True
-                threading.Thread(target=self._resend, name="ftcarm-sigint", daemon=True,
-                                 args=(threading.main_thread().ident,)).start()  # fmt: skip
-
-    def _resend(self, main: int) -> None:
-        while True:
-            time.sleep(self.RESEND_S)
-            with self.lock:
-                if not self.held:
-                    return
-                signal.pthread_kill(main, signal.SIGINT)  # wakes a blocking call too
-
-
-def _compiling() -> bool:
-    """Whether this thread holds Numba's compiler lock (Numba not imported: no)."""
-    lock = sys.modules.get("numba.core.compiler_lock")
-    try:
-        return lock is not None and bool(lock.global_compiler_lock.is_locked())
-    except AttributeError:  # pragma: no cover - another Numba version
-        return False
 
 
 def _main(argv: Sequence[str] | None) -> int:

@@ -27,8 +27,8 @@ from . import components
 from ._toml import parse, resolve
 from .errors import ConfigError
 from .report import markdown_table
+from .result import SimResult
 from .scenario import Scenario, scenario_from_dict
-from .simulator import SimResult
 
 FIGURES = ("compare_error.png", "compare_torque.png", "compare_metrics.png")
 FILES = ("comparison.md", "comparison.json")

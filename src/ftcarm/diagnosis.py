@@ -426,7 +426,7 @@ def calibrate(
     results: Sequence[Any], arm: Any, false_alarms_per_hour: float = 1.0,
     settings: Settings | None = None,
 ) -> Thresholds:  # fmt: skip
-    """Thresholds per residual from fault-free runs (:class:`~ftcarm.simulator.SimResult`
+    """Thresholds per residual from fault-free runs (:class:`~ftcarm.result.SimResult`
     or anything with ``t, q, dq, tau, signals``) on the nominal ``arm``.
 
     ``false_alarms_per_hour``: the target rate λ for one run (any joint, one detector).
@@ -883,7 +883,7 @@ def _evaluate(
 
 
 def diagnose(result: Any, scenario: Any, thresholds: Thresholds) -> Diagnosis:
-    """The diagnosis of one run (a :class:`~ftcarm.simulator.SimResult`) of ``scenario``.
+    """The diagnosis of one run (a :class:`~ftcarm.result.SimResult`) of ``scenario``.
 
     The detections are :func:`monitor` on the run's ``t, q, dq, tau`` and
     ``signals["d_hat"]`` with the nominal ``scenario.arm``: they never read ``d`` or

@@ -41,7 +41,7 @@ from .faults import instance_names, kinds_present
 from .faults.payload import loaded_arm
 from .oracles.radau import Faults
 from .reference import joint_reference
-from .simulator import STATUS_TEXT, SimResult, sample_count, torque_limits
+from .result import STATUS_TEXT, SimResult, sample_count, torque_limits
 from .tree import ArmModel, from_dh
 
 Array = NDArray[np.float64]

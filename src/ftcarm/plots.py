@@ -40,7 +40,7 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
     from .faults import Fault
-    from .simulator import SimResult
+    from .result import SimResult
 
 DISPLAY_NAMES = {"smc": "SMC", "smc_rbf": "SMC-RBFNN"}
 # The paper (§4.3): black the reference, blue SMC, red SMC-RBFNN.

@@ -40,7 +40,7 @@ from .metrics import UNITS as METRIC_UNITS
 from .metrics import WINDOW_KEYS as METRIC_KEYS
 from .metrics import column_name as metric_column
 from .metrics import correlation
-from .simulator import SimResult
+from .result import SimResult
 
 # The paper's Table 2 (RMSE, degrees, on the paper's unpublished arm): a reference only.
 PAPER_TABLE2 = {
@@ -80,7 +80,7 @@ def write_csv(path: Path, result: SimResult) -> None:
 @dataclass(frozen=True)
 class RunFolder:
     """A run's results folder read back: the resolved scenario, summary.json, and one
-    :class:`~ftcarm.simulator.SimResult`-like log per controller (from its CSV)."""
+    :class:`~ftcarm.result.SimResult`-like log per controller (from its CSV)."""
 
     path: Path
     scenario: Any

@@ -28,7 +28,8 @@ from typing import Any
 from ._toml import parse, toml_key, toml_string, toml_value
 from .arm import Arm
 from .loader import load_arm
-from .scenario import Scenario, scenario_table
+from .scenario import Scenario
+from .scenario_data import scenario_table
 from .sweep import Distribution, Fixed, Grid, LogUniform, SweepSpec, Uniform
 from .tree import ArmModel, builtin_names
 
@@ -94,7 +95,7 @@ def _builtin_name(arm: Arm | ArmModel) -> str | None:
 
 
 def _scenario(sc: Scenario, arm: str) -> str:
-    """The scenario's file data (:func:`ftcarm.scenario.scenario_table`, beside its reader)
+    """The scenario's file data (:func:`ftcarm.scenario_data.scenario_table`)
     as TOML text; the gains the default-gain rule derived are said in a comment above
     their controller's table."""
     comments = {

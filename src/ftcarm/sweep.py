@@ -52,8 +52,9 @@ from .feedback import Progress
 from .metrics import WINDOW_KEYS, Phase, after_onsets, window_metrics
 from .metrics import column_name as metric_column
 from .reference import joint_reference
+from .result import SimResult, sample_count
 from .scenario import Scenario, check_name, load_scenario
-from .simulator import DEFAULT_LANES, SimResult, announce_kernels, sample_count, simulate_batch
+from .simulator import DEFAULT_LANES, announce_kernels, simulate_batch
 
 FORMAT = 3  # of the spec hash and the part files; bump when either changes meaning
 # (3: per-joint columns end in _j<k>, rmse_deg_j1 for rmse_deg_1; a [draw]'s two phases)

@@ -41,7 +41,7 @@ from ..controllers import Controller
 from ..faults import level_values, snap_to_samples
 from ..faults.payload import loaded_arm
 from ..reference import joint_reference
-from ..simulator import STATUS_TEXT, SimResult, sample_count, torque_limits
+from ..result import STATUS_TEXT, SimResult, sample_count, torque_limits
 from ..tree import ArmModel
 
 Array = np.ndarray
