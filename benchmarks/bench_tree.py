@@ -34,13 +34,13 @@ from _timing import best_of, best_us
 from numba import njit
 
 from ftcarm import _rnea as K
-from ftcarm.tree import builtin_arm_model
+from ftcarm.loader import builtin_arm_model
 
 _COMPILE = r"""
 import json, time, numpy as np
 t0 = time.perf_counter()
 from ftcarm import _rnea as K
-from ftcarm.tree import builtin_arm_model
+from ftcarm.loader import builtin_arm_model
 A = builtin_arm_model("panda").arrays()
 body = (A.parents, A.R, A.p, A.axes, A.mass, A.com, A.inertia)
 n = len(A.mass)

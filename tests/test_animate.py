@@ -172,7 +172,7 @@ def test_both_arm_kinds_draw_the_same_way():
     tree arms, a branching one included: the tool is the last point, every parent comes
     before its point, and a tree's points are its frame origins."""
     from ftcarm import load_arm
-    from ftcarm.tree import builtin_arm_model
+    from ftcarm.loader import builtin_arm_model
     from tests.test_tree import random_tree
 
     rng = np.random.default_rng(3)

@@ -10,9 +10,9 @@ import pytest
 from ftcarm.controllers.pd_g import PDGParams
 from ftcarm.errors import ConfigError
 from ftcarm.faults.payload import Payload, with_payload
+from ftcarm.loader import builtin_arm_model
 from ftcarm.scenario import load_scenario
 from ftcarm.simulator import plant_stepper, simulate, simulate_batch
-from ftcarm.tree import builtin_arm_model
 from tests.conftest import short_scenario_with
 from tests.test_fault_kinds import with_faults
 

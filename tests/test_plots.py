@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from ftcarm import plots
+from ftcarm import display, plots
 from ftcarm.scenario import load_scenario
 from ftcarm.simulator import simulate
 from tests.conftest import bias_scenario_file, short_scenario
@@ -188,7 +188,7 @@ def test_fault_marks_say_interval_and_joints():
     sc = load_scenario("paper")
     faults = [*sc.faults, TorqueBias(bias=(0.0, 3.0, 0.0, 0.0), onset=5, end=8, joints=(2,)),
               TorqueBias(bias=(1.0,) * 4, onset=6, joints=(1, 4))]  # fmt: skip
-    marks = plots.fault_marks(faults)
+    marks = display.fault_marks(faults)
     assert [m.describe() for m in marks] == [
         "friction from 10 s", "α = 0.5 from 20 s", "torque_bias on joint 2, 5-8 s",
         "torque_bias on joints 1, 4 from 6 s",
@@ -196,11 +196,11 @@ def test_fault_marks_say_interval_and_joints():
     bias = marks[2]
     assert [bias.active(t) for t in (4.99, 5.0, 7.99, 8.0, 24.0)] == [0, 1, 1, 0, 0]
     assert [bias.acts_on(j) for j in (1, 2, 3, 4)] == [False, True, False, False]
-    assert plots.active_faults(marks, 9.0) == "torque_bias on joints 1, 4 from 6 s"
-    assert plots.active_faults(marks, 7.0) == (
+    assert display.active_faults(marks, 9.0) == "torque_bias on joints 1, 4 from 6 s"
+    assert display.active_faults(marks, 7.0) == (
         "torque_bias on joint 2, 5-8 s; torque_bias on joints 1, 4 from 6 s"
     )
-    assert plots.active_faults(marks, 1.0) == "none"
+    assert display.active_faults(marks, 1.0) == "none"
 
 
 def test_figures_mark_onset_and_end_only_on_the_joints_of_the_fault(bias):
@@ -276,17 +276,17 @@ def test_paper_figures_show_progress_unless_quiet(short, tmp_path, capsys, monke
 
 
 def test_link_path_draws_every_segment_of_a_tree_once():
-    chain = plots.link_path((-1, 0, 1, 2))
+    chain = display.link_path((-1, 0, 1, 2))
     assert chain.tolist() == [0, 1, 2, 3]
     # base 0 -> joint 1 (point 1) -> joints 2 and 4 (points 2, 4); 2 -> 3; tool on 3.
     parents = (-1, 0, 1, 2, 1, 3)
-    path = plots.link_path(parents)
+    path = display.link_path(parents)
     assert path.tolist() == [0, 1, 2, 3, 5, -1, 1, 4]
     strokes = np.split(path, np.flatnonzero(path < 0))
     pairs = [zip(s[s >= 0][:-1], s[s >= 0][1:], strict=True) for s in strokes]
     segments = {(int(a), int(b)) for pair in pairs for a, b in pair}
     assert segments == {(p, k) for k, p in enumerate(parents) if p >= 0}
     pts = np.arange(6 * 3, dtype=float).reshape(6, 3)
-    line = plots.link_polyline(pts, parents)
+    line = display.link_polyline(pts, parents)
     assert line.shape == (8, 3) and np.isnan(line[5]).all()
     np.testing.assert_array_equal(line[6], pts[1])

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from ftcarm.errors import ConfigError
+from ftcarm.loader import builtin_arm_model
 from ftcarm.reference import JointSine, Waypoints, joint_reference
 from ftcarm.scenario import load_scenario
-from ftcarm.tree import builtin_arm_model
 
 
 def _fd(f, t, h=1e-5):

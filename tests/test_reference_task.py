@@ -16,6 +16,7 @@ import pytest
 from ftcarm import load_arm
 from ftcarm.arm import Arm, Joint
 from ftcarm.errors import ConfigError
+from ftcarm.loader import builtin_arm_model
 from ftcarm.reference import (
     CosineLine,
     _joint_reference,
@@ -25,7 +26,6 @@ from ftcarm.reference import (
 )
 from ftcarm.scenario import load_scenario
 from ftcarm.simulator import simulate
-from ftcarm.tree import builtin_arm_model
 
 UR5_POSTURE = (0.0, -1.2, 1.2, -1.5, -1.5, 0.0)
 LINES = {

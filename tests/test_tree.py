@@ -18,7 +18,8 @@ from hypothesis import strategies as st
 
 from ftcarm import load_arm
 from ftcarm.errors import ConfigError
-from ftcarm.tree import ArmModel, TreeJoint, builtin_arm_model, from_dh
+from ftcarm.loader import builtin_arm_model
+from ftcarm.tree import ArmModel, TreeJoint, from_dh
 
 pytest.importorskip("pinocchio")
 from ftcarm.oracles.pinocchio_tree import PinocchioTree, depth_first_order, pinocchio_tree

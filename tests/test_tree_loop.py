@@ -11,11 +11,11 @@ import pytest
 from ftcarm.controllers.pd_g import PDGParams
 from ftcarm.faults.efficiency import Efficiency
 from ftcarm.faults.friction import Friction
+from ftcarm.loader import builtin_arm_model
 from ftcarm.oracles.radau import simulate_radau
 from ftcarm.reference import JointSine
 from ftcarm.scenario import Scenario, Simulation, load_scenario
 from ftcarm.simulator import simulate
-from ftcarm.tree import builtin_arm_model
 from tests.conftest import assert_batch_matches_single
 
 CENTERS = {

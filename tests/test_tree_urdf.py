@@ -13,13 +13,8 @@ import numpy as np
 import pytest
 
 from ftcarm.errors import ConfigError
-from ftcarm.tree import (
-    ArmModel,
-    builtin_arm_model,
-    builtin_description,
-    builtin_names,
-    builtin_urdf_spec,
-)
+from ftcarm.loader import builtin_arm_model
+from ftcarm.tree import ArmModel, builtin_description, builtin_names, builtin_urdf_spec
 
 pytest.importorskip("yourdfpy")
 pytest.importorskip("pinocchio")

@@ -8,7 +8,7 @@ tree :class:`ftcarm.tree.ArmModel`, which may branch), the tool's path so far an
 the whole reference tool path (dashed), on axes whose limits are fixed over the
 whole run and equal in x, y and z. Each panel's title gives the time, the
 controller and the faults active at that time (``onset <= t < end``, with their
-joints and interval: :class:`ftcarm.plots.FaultMark`).
+joints and interval: :class:`ftcarm.display.FaultMark`).
 
 Frames are ``speed / fps`` seconds of simulated time apart, from t = 0 to the
 end of the run (both included); the defaults (10 fps, 2x) make the 30 s paper
@@ -252,12 +252,11 @@ def _frames(
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from . import plots
-    from .report import display_name
+    from . import display
 
     arm = run.scenario.arm
-    colors = plots.controller_colors(names)
-    marks = plots.fault_marks(run.scenario.faults)
+    colors = display.controller_colors(names)
+    marks = display.fault_marks(run.scenario.faults)
     data, points = {}, []
     for c in names:
         log = run.logs[c]
@@ -265,7 +264,7 @@ def _frames(
         points.append(lp.reshape(-1, 3))
         data[c] = (
             log.t,
-            plots.link_polyline(lp, arm.link_parents),  # parent -> child, a gap where it branches
+            display.link_polyline(lp, arm.link_parents),  # parent -> child, a gap where it branches
             arm.tool_position(log.q),
             arm.tool_position(log.q_ref),
         )
@@ -292,7 +291,7 @@ def _frames(
         ax.tick_params(labelsize=7, pad=-2)
         ax.view_init(elev=25, azim=-60)
         _, _, _, ref = data[c]
-        ax.plot(*ref.T, color=plots.REFERENCE_COLOR, lw=0.8, ls="--", label="reference tool path")
+        ax.plot(*ref.T, color=display.REFERENCE_COLOR, lw=0.8, ls="--", label="reference tool path")
         # The moving parts are drawn over a background drawn once (blitting).
         (path,) = ax.plot([], [], [], color=colors[c], lw=1.2, label="tool path", animated=True)
         (links,) = ax.plot(
@@ -319,9 +318,10 @@ def _frames(
             links.set_data_3d(*lp[j].T)
             tool.set_data_3d(*tp[j : j + 1].T)
             err = float(np.linalg.norm(tp[j] - ref[j])) * 1e3
-            faults = textwrap.fill(f"faults: {plots.active_faults(marks, t[j])}", TITLE_WIDTH)
+            faults = textwrap.fill(f"faults: {display.active_faults(marks, t[j])}", TITLE_WIDTH)
             title.set_text(
-                f"{display_name(c)}   t = {t[j]:5.2f} s   tool error {err:5.1f} mm\n{faults}"
+                f"{display.display_name(c)}   t = {t[j]:5.2f} s   tool error {err:5.1f} mm\n"
+                f"{faults}"
             )
             for artist in (path, links, tool):
                 ax.draw_artist(artist)

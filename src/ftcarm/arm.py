@@ -369,7 +369,7 @@ def _validate_physics(arm: Arm) -> None:
                 raise ConfigError(
                     arm.source,
                     f"{key}.inertia",
-                    f"not positive definite (principal moments {_moments(eig)}); "
+                    f"not positive definite (principal moments {principal_moments(eig)}); "
                     f"order is {_INERTIA_KEYS}",
                 )
             # A rigid body's principal moments obey the triangle inequality.
@@ -377,7 +377,7 @@ def _validate_physics(arm: Arm) -> None:
                 raise ConfigError(
                     arm.source,
                     f"{key}.inertia",
-                    f"principal moments {_moments(eig)} break the triangle "
+                    f"principal moments {principal_moments(eig)} break the triangle "
                     "inequality (I1 + I2 >= I3): no rigid body has them",
                 )
     if not np.all(np.isfinite(arm.gvec)):
@@ -386,7 +386,7 @@ def _validate_physics(arm: Arm) -> None:
         raise ConfigError(arm.source, "tool", "must be finite")
 
 
-def _moments(eig: Array) -> list[float]:
+def principal_moments(eig: Array) -> list[float]:
     """Principal moments for a message: rounded to 1e-12 (noise shows as 0), huge ones kept."""
     with np.errstate(over="ignore", invalid="ignore"):
         rounded = np.round(eig, 12)

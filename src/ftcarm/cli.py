@@ -75,7 +75,8 @@ def _tree_arm_show(model: Any) -> int:
 
 
 def _arm_list(args: argparse.Namespace) -> int:
-    from .tree import builtin_arm_model, builtin_description, builtin_names
+    from .loader import builtin_arm_model
+    from .tree import builtin_description, builtin_names
 
     for name in builtin_names():
         n = builtin_arm_model(name).n

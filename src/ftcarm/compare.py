@@ -199,7 +199,8 @@ def markdown(data: dict[str, Any]) -> str:
 
 def metrics_figure(data: dict[str, Any], dpi: float = 120) -> Any:
     """Bars per controller: RMSE, max |e|, TV(τ), ∫τ² (joints combined as in the table)."""
-    from .plots import _new_figure, controller_colors
+    from .display import controller_colors
+    from .plots import _new_figure
 
     rows = data["controllers"]
     names = [r["controller"] for r in rows]

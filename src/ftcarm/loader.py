@@ -11,16 +11,20 @@ use, every other arm an :class:`~ftcarm.tree.ArmModel`.
 
 from __future__ import annotations
 
+import math
+from importlib import resources
 from pathlib import Path
 
+from ._toml import Reader, expect_kind, is_file, parse, resolve
 from ._toml import builtin_names as dh_builtin_names
-from ._toml import is_file, parse, resolve
-from .arm import Arm, arm_from_dict
+from .arm import Arm, arm_from_dict, load_dh_arm
 from .errors import ConfigError
-from .tree import ArmModel, builtin_arm_model, builtin_names, from_dh, model_from_dict
+from .tree import BUILTIN_ARMS, JOINT_LIMITS, ArmModel, TreeJoint, builtin_names, from_dh
 from .urdf import OptionError, from_urdf
 
-__all__ = ["OptionError", "load_arm", "load_arm_model"]
+__all__ = [
+    "OptionError", "builtin_arm_model", "load_arm", "load_arm_model", "model_from_dict",
+]  # fmt: skip
 
 
 def load_arm(
@@ -62,3 +66,89 @@ def load_arm_model(name_or_path: str | Path) -> ArmModel:
     :func:`ftcarm.tree.from_dh`, exact)."""
     arm = load_arm(name_or_path)
     return from_dh(arm) if isinstance(arm, Arm) else arm
+
+
+# ---------------------------------------------------------------- tree TOML files
+
+
+def model_from_dict(data: dict, source: str) -> ArmModel:
+    """An :class:`ArmModel` from a parsed TOML file: the tree format, or the DH format."""
+    expect_kind(source, data, "arm")
+    if "format" not in data:
+        return from_dh(arm_from_dict(data, source))
+    top = Reader(source, data)
+    top.string("format", choices=["tree"])
+    name = top.string("name")
+    description = top.string("description", "")
+    gravity = tuple(top.vector("gravity", 3, [0.0, 0.0, -9.81]))
+    joints: list[TreeJoint] = []
+    index: dict[str, int] = {}
+    for jr in top.table_list("joints"):
+        jname = jr.string("name")
+        if jname in index:
+            raise jr.error("name", f"joint {jname!r} appears twice")
+        parent_name = jr.string("parent", "")
+        if parent_name and parent_name not in index:
+            raise jr.error(
+                "parent", f"no joint {parent_name!r} before this one (parents come first)"
+            )
+        rot = jr.vector("rotation", 9)
+        unlimited = (-math.inf, math.inf, math.inf, math.inf)
+        limits = {  # absent = unlimited (the Reader refuses a non-finite number)
+            k: jr.number(k) if jr.has(k) else d
+            for k, d in zip(JOINT_LIMITS, unlimited, strict=True)
+        }
+        joints.append(
+            TreeJoint(
+                name=jname,
+                link=jr.string("link", ""),
+                parent=index[parent_name] if parent_name else -1,
+                rotation=(tuple(rot[0:3]), tuple(rot[3:6]), tuple(rot[6:9])),
+                translation=tuple(jr.vector("translation", 3)),
+                axis=tuple(jr.vector("axis", 3)),
+                mass=jr.number("mass", positive=True),
+                com=tuple(jr.vector("com", 3)),
+                inertia=tuple(jr.vector("inertia", 6)),
+                armature=jr.number("armature", 0.0, min=0.0),
+                damping=jr.number("damping", 0.0, min=0.0),
+                friction=jr.number("friction", 0.0, min=0.0),
+                **limits,
+            )
+        )
+        index[jname] = len(joints) - 1
+        jr.done()
+    tool_name = top.string("tool_frame", joints[-1].name if joints else "")
+    if joints and tool_name not in index:
+        raise top.error("tool_frame", f"no joint {tool_name!r}")
+    tool = tuple(top.vector("tool", 3, [0.0, 0.0, 0.0]))
+    top.done()
+    return ArmModel(
+        name=name,
+        joints=tuple(joints),
+        gravity_vector=gravity,  # type: ignore[arg-type]
+        tool_frame=index.get(tool_name, -1),
+        tool_point=tool,  # type: ignore[arg-type]
+        description=description,
+        source=source,
+    )
+
+
+# ---------------------------------------------------------------- built-ins
+
+
+def builtin_arm_model(name: str) -> ArmModel:
+    """A built-in arm as an :class:`ArmModel`.
+
+    ``paper`` comes from the DH file ``arms/paper.toml`` through :func:`from_dh`;
+    ``ur5`` and ``panda`` from ``arms/tree/NAME.toml``, the tree form of the
+    shipped ``arms/NAME.urdf`` written by :func:`ftcarm.urdf.from_urdf` (a test
+    checks the two agree, bit for bit), so that loading a built-in needs no
+    URDF parser.
+    """
+    if name not in BUILTIN_ARMS:
+        raise ConfigError(name, "", f"no built-in arm of this name ({', '.join(BUILTIN_ARMS)})")
+    if name == "paper":
+        return from_dh(load_dh_arm("paper"))
+    res = resources.files("ftcarm") / "arms" / "tree" / f"{name}.toml"
+    source = f"{name} (built-in)"
+    return model_from_dict(parse(source, res.read_text(encoding="utf-8")), source)

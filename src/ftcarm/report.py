@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from . import outdir
+from .display import display_name
 from .errors import ConfigError
 from .logs import column
 from .metrics import UNITS as METRIC_UNITS
@@ -47,12 +48,7 @@ PAPER_TABLE2 = {
     "smc": [5.1409, 5.2411, 5.5501, 3.4810],
     "smc_rbf": [2.2537, 1.9933, 2.8485, 1.7519],
 }
-DISPLAY = {"smc": "SMC", "smc_rbf": "SMC-RBFNN"}
 CSV_FIELDS = ("q", "q_ref", "dq", "tau", "d", "d_hat")
-
-
-def display_name(controller: str) -> str:
-    return DISPLAY.get(controller, controller)
 
 
 MEASURED_FIELDS = ("q_meas", "dq_meas")

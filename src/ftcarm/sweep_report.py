@@ -16,8 +16,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .display import COLORS, DISPLAY_NAMES
 from .metrics import column_name as metric_column
-from .plots import COLORS, DISPLAY_NAMES
 from .report import markdown_table
 
 if TYPE_CHECKING:

@@ -6,7 +6,7 @@ rotation axis, the inertial of the body it moves, armature, limits, damping and
 friction; plus the gravity vector and a tool point. Algorithms take the model
 and a state and change nothing::
 
-    model = builtin_arm_model("ur5")    # or from_dh(arm), from_urdf(path), ftcarm.load_arm(path)
+    model = ftcarm.load_arm("ur5")  # or from_dh(arm), from_urdf(path), loader.builtin_arm_model
     M = model.mass_matrix(q)            # (n, n) or (B, n, n)
     C = model.coriolis_matrix(q, dq)    # Christoffel form
     G = model.gravity(q)                # G(q), as ftcarm.arm.Arm.gravity
@@ -47,14 +47,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _rnea as K
-from ._toml import Reader, expect_kind, parse, toml_string
-from .arm import LIMIT_KEYS, Arm, _moments, arm_from_dict, load_dh_arm
+from ._toml import toml_string
+from .arm import LIMIT_KEYS, Arm, principal_moments
 from .errors import ConfigError
 
 Array = NDArray[np.float64]
 
 _INERTIA_KEYS = "[ixx, iyy, izz, ixy, ixz, iyz]"
-_LIMITS = LIMIT_KEYS[:4]  # lower, upper, velocity, effort
+JOINT_LIMITS = LIMIT_KEYS[:4]  # lower, upper, velocity, effort: a joint's <limit> in a URDF
 
 
 @dataclass(frozen=True)
@@ -312,7 +312,8 @@ class ArmModel:
 
     # ------------------------------------------------------------- files
     def to_toml(self) -> str:
-        """The model in the tree TOML format that :func:`model_from_dict` reads (exact floats)."""
+        """The model in the tree TOML format (exact floats), which
+        :func:`ftcarm.loader.model_from_dict` reads."""
 
         def num(x: float) -> str:
             return repr(float(x))
@@ -345,7 +346,7 @@ class ArmModel:
             for key in ("armature", "damping", "friction"):
                 if getattr(j, key) != 0.0:
                     lines.append(f"{key} = {num(getattr(j, key))}")
-            for key in _LIMITS:
+            for key in JOINT_LIMITS:
                 if math.isfinite(getattr(j, key)):
                     lines.append(f"{key} = {num(getattr(j, key))}")
         return "\n".join(lines) + "\n"
@@ -414,7 +415,7 @@ def check_joint(source: str, j: TreeJoint, key: JointKey, who: str = "") -> None
         raise fail("axis", f"must be a unit vector, got {list(j.axis)}")
     if not j.mass > 0:
         raise fail("mass", f"must be > 0, got {j.mass!r}")
-    _check_inertia(source, key("inertia"), j.inertia_matrix(), who)
+    check_inertia(source, key("inertia"), j.inertia_matrix(), who)
     for name in ("armature", "damping", "friction"):
         value = getattr(j, name)
         if not (math.isfinite(value) and value >= 0):
@@ -426,12 +427,12 @@ def check_joint(source: str, j: TreeJoint, key: JointKey, who: str = "") -> None
             raise fail(name, f"must be > 0, got {getattr(j, name)!r}")
 
 
-def _check_inertia(source: str, key: str, inertia: Array, who: str = "") -> None:
+def check_inertia(source: str, key: str, inertia: Array, who: str = "") -> None:
     """Positive definite, and principal moments that obey the triangle inequality."""
     pre = f"{who}: " if who else ""
     with np.errstate(over="ignore", invalid="ignore"):
         eig = np.linalg.eigvalsh(inertia)
-    moments = _moments(eig)
+    moments = principal_moments(eig)
     if not eig[0] > 0:
         raise ConfigError(
             source,
@@ -462,11 +463,12 @@ def _dh_body(a: float, alpha: float, d: float) -> tuple[Array, Array]:
     return np.array([[1.0, 0.0, 0.0], [0.0, ca, -sa], [0.0, sa, ca]]), np.array([a, 0.0, d])
 
 
-def _tuple3x3(m: Array) -> tuple[tuple[float, float, float], ...]:
+def tuple3x3(m: Array) -> tuple[tuple[float, float, float], ...]:
     return tuple(tuple(float(x) for x in row) for row in m)
 
 
-def _inertia6(m: Array) -> tuple[float, float, float, float, float, float]:
+def inertia6(m: Array) -> tuple[float, float, float, float, float, float]:
+    """A symmetric 3x3 inertia as ``(ixx, iyy, izz, ixy, ixz, iyz)``, the files' order."""
     return (m[0, 0], m[1, 1], m[2, 2], m[0, 1], m[0, 2], m[1, 2])
 
 
@@ -492,12 +494,12 @@ def from_dh(arm: Arm) -> ArmModel:
             TreeJoint(
                 name=j.name,
                 parent=i - 1,
-                rotation=_tuple3x3(R),
+                rotation=tuple3x3(R),
                 translation=tuple(float(x) for x in prev_p),
                 axis=(0.0, 0.0, 1.0),
                 mass=j.mass,
                 com=tuple(float(x) for x in com),
-                inertia=tuple(float(x) for x in _inertia6(inertia)),
+                inertia=tuple(float(x) for x in inertia6(inertia)),
                 armature=j.armature,
             )
         )
@@ -517,71 +519,10 @@ def from_dh(arm: Arm) -> ArmModel:
 # ---------------------------------------------------------------- tree TOML
 
 
-def model_from_dict(data: dict, source: str) -> ArmModel:
-    """An :class:`ArmModel` from a parsed TOML file: the tree format, or the DH format."""
-    expect_kind(source, data, "arm")
-    if "format" not in data:
-        return from_dh(arm_from_dict(data, source))
-    top = Reader(source, data)
-    top.string("format", choices=["tree"])
-    name = top.string("name")
-    description = top.string("description", "")
-    gravity = tuple(top.vector("gravity", 3, [0.0, 0.0, -9.81]))
-    joints: list[TreeJoint] = []
-    index: dict[str, int] = {}
-    for jr in top.table_list("joints"):
-        jname = jr.string("name")
-        if jname in index:
-            raise jr.error("name", f"joint {jname!r} appears twice")
-        parent_name = jr.string("parent", "")
-        if parent_name and parent_name not in index:
-            raise jr.error(
-                "parent", f"no joint {parent_name!r} before this one (parents come first)"
-            )
-        rot = jr.vector("rotation", 9)
-        unlimited = (-math.inf, math.inf, math.inf, math.inf)
-        limits = {  # absent = unlimited (the Reader refuses a non-finite number)
-            k: jr.number(k) if jr.has(k) else d for k, d in zip(_LIMITS, unlimited, strict=True)
-        }
-        joints.append(
-            TreeJoint(
-                name=jname,
-                link=jr.string("link", ""),
-                parent=index[parent_name] if parent_name else -1,
-                rotation=(tuple(rot[0:3]), tuple(rot[3:6]), tuple(rot[6:9])),
-                translation=tuple(jr.vector("translation", 3)),
-                axis=tuple(jr.vector("axis", 3)),
-                mass=jr.number("mass", positive=True),
-                com=tuple(jr.vector("com", 3)),
-                inertia=tuple(jr.vector("inertia", 6)),
-                armature=jr.number("armature", 0.0, min=0.0),
-                damping=jr.number("damping", 0.0, min=0.0),
-                friction=jr.number("friction", 0.0, min=0.0),
-                **limits,
-            )
-        )
-        index[jname] = len(joints) - 1
-        jr.done()
-    tool_name = top.string("tool_frame", joints[-1].name if joints else "")
-    if joints and tool_name not in index:
-        raise top.error("tool_frame", f"no joint {tool_name!r}")
-    tool = tuple(top.vector("tool", 3, [0.0, 0.0, 0.0]))
-    top.done()
-    return ArmModel(
-        name=name,
-        joints=tuple(joints),
-        gravity_vector=gravity,  # type: ignore[arg-type]
-        tool_frame=index.get(tool_name, -1),
-        tool_point=tool,  # type: ignore[arg-type]
-        description=description,
-        source=source,
-    )
-
-
 # ---------------------------------------------------------------- built-ins
 
 # name -> (one-line description, URDF file in ftcarm/arms, tip link, locked joints)
-_BUILTINS: dict[str, tuple[str, str | None, str | None, dict[str, float] | None]] = {
+BUILTIN_ARMS: dict[str, tuple[str, str | None, str | None, dict[str, float] | None]] = {
     "paper": ("4-DOF yaw + planar 3R arm of docs/paper.md §5 (its DH table)", None, None, None),
     "ur5": (
         "Universal Robots UR5, 6 DOF (example-robot-data ur_description), tool at tool0",
@@ -601,34 +542,16 @@ _BUILTINS: dict[str, tuple[str, str | None, str | None, dict[str, float] | None]
 
 def builtin_names() -> list[str]:
     """Names of the built-in tree arms: ``paper``, ``ur5``, ``panda``."""
-    return list(_BUILTINS)
+    return list(BUILTIN_ARMS)
 
 
 def builtin_description(name: str) -> str:
-    return _BUILTINS[name][0]
+    return BUILTIN_ARMS[name][0]
 
 
 def builtin_urdf_spec(name: str) -> tuple[Path, str | None, dict[str, float] | None]:
     """The shipped URDF of a built-in arm, its tip link and locked joints (not for ``paper``)."""
-    _desc, urdf, tip, lock = _BUILTINS[name]
+    _desc, urdf, tip, lock = BUILTIN_ARMS[name]
     if urdf is None:
         raise ValueError(f"built-in arm {name!r} has no URDF")
     return Path(str(resources.files("ftcarm") / "arms" / urdf)), tip, lock
-
-
-def builtin_arm_model(name: str) -> ArmModel:
-    """A built-in arm as an :class:`ArmModel`.
-
-    ``paper`` comes from the DH file ``arms/paper.toml`` through :func:`from_dh`;
-    ``ur5`` and ``panda`` from ``arms/tree/NAME.toml``, the tree form of the
-    shipped ``arms/NAME.urdf`` written by :func:`ftcarm.urdf.from_urdf` (a test
-    checks the two agree, bit for bit), so that loading a built-in needs no
-    URDF parser.
-    """
-    if name not in _BUILTINS:
-        raise ConfigError(name, "", f"no built-in arm of this name ({', '.join(_BUILTINS)})")
-    if name == "paper":
-        return from_dh(load_dh_arm("paper"))
-    res = resources.files("ftcarm") / "arms" / "tree" / f"{name}.toml"
-    source = f"{name} (built-in)"
-    return model_from_dict(parse(source, res.read_text(encoding="utf-8")), source)

@@ -63,16 +63,16 @@ from numpy.typing import NDArray
 from ._toml import is_file, toml_key, toml_string
 from .errors import ConfigError
 from .tree import (
-    _BUILTINS,
+    BUILTIN_ARMS,
     ArmModel,
     JointKey,
     TreeJoint,
-    _check_inertia,
-    _inertia6,
-    _tuple3x3,
     builtin_description,
     builtin_urdf_spec,
+    check_inertia,
     check_joint,
+    inertia6,
+    tuple3x3,
 )
 
 Array = NDArray[np.float64]
@@ -241,7 +241,7 @@ def _link_inertial(source: str, link: Any) -> tuple[float, Array, Array]:
         if np.any(inertia != 0):
             raise ConfigError(source, f"{where} <inertia>", "nonzero inertia with zero mass")
         return 0.0, np.zeros(3), np.zeros((3, 3))
-    _check_inertia(source, f"{where} <inertia>", inertia)
+    check_inertia(source, f"{where} <inertia>", inertia)
     R = T[:3, :3]
     return mass, T[:3, 3].copy(), R @ inertia @ R.T
 
@@ -466,12 +466,12 @@ def from_urdf(
             name=j.name,
             link=j.child,
             parent=parent,
-            rotation=_tuple3x3(T[:3, :3]),
+            rotation=tuple3x3(T[:3, :3]),
             translation=tuple(float(x) for x in T[:3, 3]),
             axis=tuple(float(x) for x in _unit_axis(src, j)),
             mass=float(mass),
             com=tuple(float(x) for x in com),
-            inertia=tuple(float(x) for x in _inertia6(inertia)),
+            inertia=tuple(float(x) for x in inertia6(inertia)),
             damping=_float(src, f"{where} <dynamics damping>", dyn and dyn.damping, 0.0),
             friction=_float(src, f"{where} <dynamics friction>", dyn and dyn.friction, 0.0),
             **limits,
@@ -518,7 +518,7 @@ def write_builtin_trees(folder: str | Path | None = None) -> list[Path]:
     out = Path(folder) if folder else Path(__file__).parent / "arms" / "tree"
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    for name, (_desc, urdf, _tip, _lock) in _BUILTINS.items():
+    for name, (_desc, urdf, _tip, _lock) in BUILTIN_ARMS.items():
         if urdf is None:
             continue
         header = (

@@ -13,7 +13,7 @@ embedded, and nothing is fetched from the network (docs/report.md).
   child, so a branching tree too), animated over time (slider, play), the time and
   the faults active then in its title. Hovering or clicking a time in any time plot
   moves the 3D view to that time. Faults are described by
-  :class:`ftcarm.plots.FaultMark`, as in the figures and the animation.
+  :class:`ftcarm.display.FaultMark`, as in the figures and the animation.
 - A sweep's folder: the status counts, box plots of RMSE per joint and
   controller (overall and per phase), and parameter-against-RMSE scatter plots.
 
@@ -119,14 +119,14 @@ def _nothing(count: int) -> None:
 
 
 def color(controller: str, index: int) -> str:
-    from .plots import _OTHER_COLORS, COLORS
+    from .display import COLORS, OTHER_COLORS
 
-    name = COLORS.get(controller) or _OTHER_COLORS[index % len(_OTHER_COLORS)]
+    name = COLORS.get(controller) or OTHER_COLORS[index % len(OTHER_COLORS)]
     return _TAB.get(name, name)
 
 
 def display(controller: str) -> str:
-    from .plots import DISPLAY_NAMES
+    from .display import DISPLAY_NAMES
 
     return DISPLAY_NAMES.get(controller, controller)
 
@@ -238,7 +238,7 @@ def _mark_faults(
 def run_report_html(run: Any, done: Callable[[int], None] = _nothing) -> str:
     """The report of a run's folder read by :func:`ftcarm.report.read_results`; ``done(1)``
     after each of its :data:`RUN_PLOTS` plots."""
-    from .plots import fault_marks
+    from .display import fault_marks
 
     sc, summary, logs = run.scenario, run.summary, run.logs
     marks = fault_marks(sc.faults)
@@ -437,11 +437,11 @@ def _arm_figure(
 ) -> tuple[Any, list[float], list[dict[str, Any]]]:
     """The arms (one per controller) with the tool paths, their frames over time (plain
     dicts, for :func:`_plot`) and the frames' times. An arm is its links drawn parent ->
-    child (:func:`ftcarm.plots.link_polyline`: one line with gaps where a tree branches),
+    child (:func:`ftcarm.display.link_polyline`: one line with gaps where a tree branches),
     a marker at the base, each joint and the tool."""
     import plotly.graph_objects as go
 
-    from .plots import active_faults, link_path, link_polyline
+    from .display import active_faults, link_path, link_polyline
 
     first = next(iter(logs.values()))
     fidx = subsample(len(first.t), MAX_FRAMES)

@@ -53,15 +53,11 @@ def _shifted(mass: float, com: np.ndarray, inertia: np.ndarray, m_p: float, r: n
     return m, c, inertia_new
 
 
-def _inertia6(i: np.ndarray) -> tuple[float, ...]:
-    return (i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2])
-
-
 def with_payload(arm: Any, mass: float, point: Any = None) -> Any:
     """The arm (a DH :class:`~ftcarm.arm.Arm` or a tree :class:`~ftcarm.tree.ArmModel`) with
     a point mass ``mass`` at ``point`` in its tool link's frame (default: the tool point)."""
     from ..arm import Arm
-    from ..tree import ArmModel
+    from ..tree import ArmModel, inertia6
 
     if isinstance(arm, ArmModel):
         k = arm.tool_frame
@@ -74,7 +70,7 @@ def with_payload(arm: Any, mass: float, point: Any = None) -> Any:
     j = arm.joints[k]
     m, c, inertia = _shifted(j.mass, np.asarray(j.com, float), j.inertia_matrix(), mass, r)
     joint = dataclasses.replace(j, mass=float(m), com=tuple(float(x) for x in c),
-                                inertia=tuple(float(x) for x in _inertia6(inertia)))  # fmt: skip
+                                inertia=tuple(float(x) for x in inertia6(inertia)))  # fmt: skip
     joints = (*arm.joints[:k], joint, *arm.joints[k + 1 :])
     name = f"{arm.name}+{mass:g}kg"
     if isinstance(arm, ArmModel):
