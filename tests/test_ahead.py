@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from ftcarm import _codegen, ahead
+from ftcarm import ahead, compile_times
 from ftcarm.compare import comparison_scenario
 from ftcarm.scenario import load_scenario
 from ftcarm.simulator import simulate
@@ -66,12 +66,14 @@ def test_cold_run_compiles_in_two_processes_with_the_same_results(tmp_path: Path
            "--controllers", "smc,pd"]  # fmt: skip
     res = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
     assert res.returncode == 0, res.stderr
+    about = compile_times._about(compile_times.DEFAULT_COMPILE_SECONDS["dh"][1])
     assert [line for line in res.stderr.splitlines() if "compil" in line] == [
-        "ftcarm: compiling the kernels of smc, pd for the 4-joint arm paper (about "
-        f"{_codegen._about(_codegen.DEFAULT_COMPILE_SECONDS['dh'][1])} s, in 2 processes, "
-        f"once; cached in {cache / 'kernels'})"
+        f"ftcarm: compiling the kernels of smc, pd for the 4-joint arm paper (about {about} s, "
+        f"in 2 processes, once; cached in {cache / 'kernels'})"
     ]
-    times = [json.loads(line) for line in (cache / _codegen.COMPILE_TIMES).read_text().splitlines()]
+    times = [
+        json.loads(line) for line in (cache / compile_times.COMPILE_TIMES).read_text().splitlines()
+    ]
     assert [t["kind"] for t in times] == ["dh/4", "dh/4"]  # both modules, both processes
     assert min(t["seconds"] for t in times) > 0
     summary = json.loads((out / "summary.json").read_text())["controllers"]

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from ftcarm import _codegen, _loop, ahead, feedback, simulator
+from ftcarm import _codegen, _loop, ahead, compile_times, feedback, simulator
 from ftcarm.compare import comparison_scenario
 from ftcarm.errors import ConfigError
 from ftcarm.scenario import load_scenario
@@ -24,7 +24,7 @@ from tests.conftest import short_scenario, short_scenario_file
 
 def dh_default() -> str:
     """The estimate said for one 4-joint DH module before any was measured here."""
-    return _codegen._about(_codegen.DEFAULT_COMPILE_SECONDS["dh"][1])
+    return compile_times._about(compile_times.DEFAULT_COMPILE_SECONDS["dh"][1])
 
 
 class FakeClock:
@@ -49,7 +49,7 @@ def fresh_cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     """An empty kernel cache, and no module loaded or said to compile yet in this process."""
     monkeypatch.setenv("FTCARM_CACHE_DIR", str(tmp_path / "cache"))
     monkeypatch.setattr(_codegen, "_MODULES", {})
-    monkeypatch.setattr(_codegen, "_ANNOUNCED", set())
+    monkeypatch.setattr(compile_times, "_ANNOUNCED", set())
     return tmp_path / "cache"
 
 
@@ -116,7 +116,7 @@ def test_run_progress_starts_with_the_loop_and_reports_to_the_end(
         f"ftcarm: compiling the kernels of smc for the 4-joint arm paper (about {dh_default()} s, "
         f"once; cached in {fresh_cache / 'kernels'})"
     ]
-    (kind, recorded), = _codegen._stored_times().items()  # fmt: skip
+    (kind, recorded), = compile_times._stored_times().items()  # fmt: skip
     assert kind == "dh/4" and len(recorded) == 1 and 0.1 < recorded[0] < 30  # slept 0.15 s
 
 
@@ -128,7 +128,7 @@ def test_compiling_is_said_once_per_command_with_a_measured_estimate(
         assert simulator.announce_kernels(sc, ["smc", "smc_rbf", "pd_g"], processes=2)
         assert not simulator.announce_kernels(sc, ["smc"])  # said already
         groups = simulator.kernel_groups(sc, ["pd_g"], lanes=32)
-        assert _codegen.announce_compile(list(groups.items()), "paper")  # another module...
+        assert compile_times.announce_compile(list(groups.items()), "paper")  # another module...
     assert capsys.readouterr().err == (  # ...but one line per command; two modules at once
         "ftcarm: compiling the kernels of smc, smc_rbf, pd_g for the 4-joint arm paper "
         f"(about {dh_default()} s, in 2 processes, once; cached in {fresh_cache / 'kernels'})\n"
@@ -136,14 +136,14 @@ def test_compiling_is_said_once_per_command_with_a_measured_estimate(
     # Measured here: the estimate is this machine's median, said to be so.
     parts = next(iter(simulator.kernel_groups(sc, ["smc"], lanes=32)))
     for seconds in (30.0, 20.0, 1000.0):
-        _codegen.record_compile(parts, seconds)
-    assert _codegen.compile_seconds(parts) == (30.0, True)
-    monkeypatch.setattr(_codegen, "_ANNOUNCED", set())
+        compile_times.record_compile(parts, seconds)
+    assert compile_times.compile_seconds(parts) == (30.0, True)
+    monkeypatch.setattr(compile_times, "_ANNOUNCED", set())
     assert simulator.announce_kernels(sc, ["smc"], lanes=32)
     assert "(about 30 s on this machine, once;" in capsys.readouterr().err
     # Compiled (in Numba's cache): nothing to say.
-    monkeypatch.setattr(_codegen, "_ANNOUNCED", set())
-    monkeypatch.setattr(_codegen, "is_compiled", lambda parts: True)
+    monkeypatch.setattr(compile_times, "_ANNOUNCED", set())
+    monkeypatch.setattr(compile_times, "is_compiled", lambda parts: True)
     assert not simulator.announce_kernels(sc, ["smc", "pd_g"])
     assert capsys.readouterr().err == ""
 

@@ -11,12 +11,12 @@ compiled or the caller may compile it itself, and otherwise waits for the helper
 The helper compiles by simulating two samples of the scenario under a controller of
 the module (the types of every argument are those of the full run, so Numba caches
 the same compiled code), writes nothing but the kernel cache (and its compile time,
-:func:`ftcarm._codegen.record_compile`), which the caller then loads, and is stopped
+:func:`ftcarm.compile_times.record_compile`), which the caller then loads, and is stopped
 when the caller leaves the ``with`` block, Ctrl-C included. A module whose compiled
 code is already cached is not handed to the helper, so a warm run starts none. Set
 ``FTCARM_COMPILE_AHEAD=0`` to compile in the caller only. Either way the caller says in
 one line what is about to compile and about how long it takes
-(:func:`ftcarm._codegen.announce_compile`); the helper says nothing.
+(:func:`ftcarm.compile_times.announce_compile`); the helper says nothing.
 
 Numba compiles while holding the interpreter lock, so threads would not help; a process
 does (multiprocessing's ``spawn``: a fresh interpreter, no fork of a process that may
@@ -37,7 +37,7 @@ from collections.abc import Callable, Iterator
 from multiprocessing import resource_tracker
 from typing import Any
 
-from . import _codegen
+from . import _codegen, compile_times
 from .simulator import kernel_groups
 
 TODO, CALLER, HELPER, DONE = 0, 1, 2, 3  # each module's state, shared with the helper
@@ -119,7 +119,7 @@ def compiled_ahead(scenario: Any, controllers: list[str]) -> Iterator[Callable[[
     if getattr(scenario, "engine", "builtin") == "builtin":  # MuJoCo runs compile no loop
         # the command's one line on compiling (its runs then say nothing more)
         cold = [(p, names) for g, (p, names) in enumerate(by_parts.items()) if g in todo]
-        _codegen.announce_compile(cold, scenario.arm.name, 2 if helped else 1)
+        compile_times.announce_compile(cold, scenario.arm.name, 2 if helped else 1)
     if not helped:
         yield lambda name: None
         return

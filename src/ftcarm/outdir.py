@@ -274,3 +274,16 @@ def write_run_files(
             written = sorted(p.name for p in st.path.iterdir())
             st.commit(written, run_manifest(prev, written))
     return written
+
+
+def write_atomically(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file beside it, renamed into place:
+    a reader never sees half a file, a failed write leaves the old one (OSError raised)."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise

@@ -18,7 +18,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _codegen, _loop, components, faults, limits
+from . import _codegen, _loop, compile_times, components, faults, limits
 from ._model import (
     ControllerModel,
     FaultArrays,
@@ -271,10 +271,10 @@ def announce_kernels(
     scenario: Any, controllers: list[str], lanes: int = 1, processes: int = 1
 ) -> bool:
     """Say in one line which kernel modules the runs of ``controllers`` on ``scenario``
-    are about to compile, if any (:func:`ftcarm._codegen.announce_compile`): a command
+    are about to compile, if any (:func:`ftcarm.compile_times.announce_compile`): a command
     calls it before its first run, so that its runs say nothing more."""
     groups = kernel_groups(scenario, controllers, lanes)
-    return _codegen.announce_compile(list(groups.items()), scenario.arm.name, processes)
+    return compile_times.announce_compile(list(groups.items()), scenario.arm.name, processes)
 
 
 def _lanes(runs: int, lanes: int) -> int:
@@ -296,7 +296,7 @@ def _run(
     modules = {inputs[idx[0]].parts(_lanes(len(idx), lanes)): [controller]
                for idx in groups.values()}  # fmt: skip
     if modules:  # (an empty batch has none)
-        _codegen.announce_compile(list(modules.items()), scenarios[0].arm.name)
+        compile_times.announce_compile(list(modules.items()), scenarios[0].arm.name)
     total = sum(inp.n_samples for inp in inputs)
     # the clock starts when a compiled loop does: compiling is not the run's time
     with Progress(total, label, enabled=progress, started=False) as bar:
@@ -415,7 +415,7 @@ class _LoopStart:
     compiled (or loaded from Numba's cache: its dispatcher then has a signature), then
     starts the progress clock (:meth:`ftcarm.feedback.Progress.start`) and reports the
     samples done; the compile time of a module that was not compiled (``parts``) is
-    recorded for the next estimate (:func:`ftcarm._codegen.record_compile`), from the
+    recorded for the next estimate (:func:`ftcarm.compile_times.record_compile`), from the
     moment it was asked for (``asked``, ``time.perf_counter``), generation included."""
 
     def __init__(self, kernel: Any, parts: _codegen.Parts | None, asked: float,
@@ -437,7 +437,7 @@ class _LoopStart:
                 return  # still compiling (or loading its cache)
             self.running = True
             if self.parts is not None:
-                _codegen.record_compile(self.parts, time.perf_counter() - self.asked)
+                compile_times.record_compile(self.parts, time.perf_counter() - self.asked)
             if self.progress is not None:
                 self.progress.start()
         if self.progress is not None:
