@@ -144,27 +144,33 @@ def test_generic_and_generated_kernels_agree(paper, monkeypatch: pytest.MonkeyPa
 
 def test_warm_process_does_not_run_sympy(paper, tmp_path: Path) -> None:
     """The generated file is found by a key of its inputs: a second process imports it
-    without importing SymPy (a warm `ftcarm run` must not pay for code generation)."""
+    without importing SymPy (a warm `ftcarm run` must not pay for code generation). SymPy's
+    work for the arm is kept too: a third process generating another module for the same
+    arm (other faults: another controller's module is the same case) does not run it."""
     code = textwrap.dedent(
         """
-        import sys
+        import dataclasses, sys
         from ftcarm.scenario import load_scenario
         from ftcarm.simulator import _inputs
         from ftcarm import _codegen
-        mod = _codegen.kernels(_inputs(load_scenario("paper"), "smc").parts())
+        parts = _inputs(load_scenario("paper"), "smc").parts()
+        if sys.argv[1] == "other":
+            parts = dataclasses.replace(parts, faults=())
+        mod = _codegen.kernels(parts)
         print(mod.__file__, "sympy" in sys.modules)
         """
     )
     env = {"FTCARM_CACHE_DIR": str(tmp_path), "PATH": "/usr/bin:/bin"}
-    cmd = [sys.executable, "-c", code]
-    procs = [subprocess.run(cmd, capture_output=True, text=True, check=True, env=env)
-             for _ in range(2)]  # fmt: skip
-    first, second = (p.stdout.split() for p in procs)
+    procs = [subprocess.run([sys.executable, "-c", code, which], capture_output=True,
+                            text=True, check=True, env=env)
+             for which in ("same", "same", "other")]  # fmt: skip
+    first, second, other = (p.stdout.split() for p in procs)
     assert first == [first[0], "True"] and Path(first[0]).parent == tmp_path / "kernels"
     assert second == [first[0], "False"]
+    assert other[0] != first[0] and other[1] == "False"
     # Generating says nothing itself: what runs it says beforehand, in one line, what
     # compiles (announce_compile, tests/test_feedback.py).
-    assert procs[0].stderr == procs[1].stderr == ""
+    assert procs[0].stderr == procs[1].stderr == procs[2].stderr == ""
 
 
 def test_unwritable_cache_falls_back_to_one_reused_folder(
@@ -220,3 +226,18 @@ def test_a_cleared_cache_is_written_again_in_the_same_process(
     _codegen.clear_cache()
     assert not folder.exists()
     assert _codegen._write("x = 1\n", folder / "k.py").read_text() == "x = 1\n"
+
+
+def test_kept_sympy_work_is_named_by_its_structure_and_survives_a_damaged_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("FTCARM_CACHE_DIR", str(tmp_path))
+    st = structure(load_arm("paper"))
+    other = dataclasses.replace(st, gravity=(True, False, False))
+    assert _codegen._stored("t", st, lambda: ["a", 1]) == ["a", 1]
+    assert _codegen._stored("t", st, lambda: ["b", 2]) == ["a", 1]  # kept
+    assert _codegen._stored("t", other, lambda: ["c", 3]) == ["c", 3]  # another structure
+    (kept,) = (f for f in (tmp_path / "kernels").glob("ftcarm_t_*.json") if "a" in f.read_text())
+    kept.write_text('["a", ')  # cut short (a full disk, a killed process)
+    assert _codegen._stored("t", st, lambda: ["d", 4]) == ["d", 4]
+    assert _codegen._stored("t", st, lambda: ["e", 5]) == ["d", 4]

@@ -48,6 +48,7 @@ import functools
 import hashlib
 import importlib.util
 import inspect
+import json
 import os
 import re
 import sys
@@ -373,6 +374,17 @@ def _mass_assignments(n: int, outs: list[str]) -> str:
 
 
 def controller_source(st: Structure) -> str:
+    """Python source of the generated ``controller_terms_ws``: M, the Christoffel C and G
+    (:func:`_controller_source`, kept on disk per structure: :func:`_stored`)."""
+    return _controller_source_cached(st)
+
+
+@functools.lru_cache(maxsize=8)
+def _controller_source_cached(st: Structure) -> str:
+    return _stored("controller-terms", st, lambda: _controller_source(st))
+
+
+def _controller_source(st: Structure) -> str:
     """Python source of the generated ``controller_terms_ws``: M, the Christoffel C and G.
 
     ``C[i, j] = sum_k 1/2 (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i) dq_k`` (as
@@ -415,7 +427,41 @@ def controller_source(st: Structure) -> str:
 
 @functools.lru_cache(maxsize=8)
 def _plant_code(st: Structure) -> tuple[list[tuple[str, str]], list[str], list[str], int]:
-    """:func:`_straight_line` of the plant's M (upper triangle) and h, once per structure."""
+    """:func:`_straight_line` of the plant's M (upper triangle) and h, once per structure
+    (and kept on disk: :func:`_stored`)."""
+    loads, body, outs, ops = _stored("plant-dynamics", st, lambda: _plant_code_of(st))
+    return [(s, code) for s, code in loads], body, outs, ops
+
+
+def _stored(kind: str, st: Structure, make: Any) -> Any:
+    """``make()`` (SymPy's work for the structure ``st``: 3-15 s for a 4-joint arm), kept as
+    JSON in the kernel folder beside the modules, so that another process (the next
+    command, the compile-ahead helper, a test worker) generating another module for the
+    same arm (another controller, other faults) does not run SymPy again. Named by what the
+    text depends on: ``st``, this generator's source, SymPy's version."""
+    path = kernels_dir() / f"ftcarm_{kind}_{_structure_key(kind, st)}.json"
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        pass
+    value = make()
+    _write(json.dumps(value), path)
+    return value
+
+
+def _structure_key(kind: str, st: Structure) -> str:
+    from importlib.metadata import version
+
+    key = (kind, version("sympy"), CODEGEN_VERSION, repr(st), _own_source_hash())
+    return hashlib.sha256(repr(key).encode()).hexdigest()[:20]
+
+
+@functools.lru_cache(maxsize=1)
+def _own_source_hash() -> str:
+    return hashlib.sha256(inspect.getsource(sys.modules[__name__]).encode()).hexdigest()
+
+
+def _plant_code_of(st: Structure) -> tuple[list[tuple[str, str]], list[str], list[str], int]:
     n = st.n
     sym = _symbolic(st)
     upper = [sym.M[a, b] for a in range(n) for b in range(a, n)]
