@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from ftcarm import diagnosis as D
+from ftcarm import diagnosis_signatures as S
 from ftcarm.controllers.pd_g import PDGParams
 from ftcarm.faults.torque_bias import TorqueBias
 from ftcarm.simulator import LOGS, simulate
@@ -56,7 +57,7 @@ def test_two_column_nnls_against_scipy():
         X[:, 1] = rng.uniform(0.01, 3) * X[:, 1] + rng.uniform(-1, 1) * X[:, 0]
         y = X @ rng.uniform(-2, 2, 2) + rng.standard_normal(40)
         want, rnorm = nnls(X, y)
-        got, sse = D._nnls2(X, y)
+        got, sse = S._nnls2(X, y)
         np.testing.assert_allclose(got, want, atol=1e-8)
         assert sse == pytest.approx(rnorm**2, rel=1e-8, abs=1e-10)
 
@@ -225,7 +226,7 @@ def test_each_signature_is_recognised(filtered):
     rng = np.random.default_rng(0)
 
     def seen(d_samples, held):
-        return D._regressor(d_samples, pole, held)  # how a residual of this kind shows d
+        return S._regressor(d_samples, pole, held)  # how a residual of this kind shows d
 
     window = slice(100, 2900)
     friction = seen(5.0 * dq + 50.0 * np.tanh(dq / 0.05), held=False)

@@ -24,6 +24,10 @@ such as a second fault.
 
 ``monitor(arm, t, q, dq, tau, d_hat, thresholds)`` does all of this from the logs alone;
 ``diagnose(result, scenario, thresholds)`` calls it and adds the evaluation.
+
+The residuals and the settings are in :mod:`ftcarm.diagnosis_residuals`, the detectors and
+their calibration in :mod:`ftcarm.diagnosis_detectors`, the signatures in
+:mod:`ftcarm.diagnosis_signatures`; their public names are importable from here too.
 """
 
 from __future__ import annotations
@@ -35,582 +39,37 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
-Array = NDArray[np.float64]
-
-RESIDUALS = ("momentum", "d_hat")
-DETECTORS = ("threshold", "cusum")
-CLASSES = ("friction", "efficiency", "bias")
-SECONDS_PER_HOUR = 3600.0
-
-
-@dataclass(frozen=True)
-class Settings:
-    """Every constant of the diagnosis, with its unit (docs/diagnosis.md)."""
-
-    observer_gain: float = 20.0  # K_O, 1/s: the momentum observer's bandwidth (50 ms lag)
-    warmup: float = 0.25  # s: detectors armed from here on (5 observer time constants)
-    dwell: int = 5  # samples: the threshold detector's dwell m
-    cusum_drift: float = 0.5  # κ, in σ: the CUSUM's allowance (optimal for a 1 σ shift)
-    isolation_window: float = 0.2  # s: joints alarming this soon after the first one
-    fit_window: float = 6.0  # s: the signature fit after a detection, then re-armed
-    margin: float = 1.5  # threshold multiplier where the calibration runs cannot show the rate
-    sigma_floor: float = 0.02  # N·m: smallest σ of a residual (a noise-free one has ~0)
-    threshold_floor: float = 0.1  # N·m: smallest h of the threshold detector
-    cusum_floor: float = 5.0  # in σ: smallest CUSUM threshold
-    class_min_r2: float = 0.8  # a class is claimed only with an R² at least this
-    class_margin: float = 0.02  # a runner-up within this R² makes the guess ambiguous
-    model_tolerance: float = 0.15  # stage 2 ignores deviations below this share of the residual
-    psi_grid: tuple[float, ...] = (0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0)  # rad/s
-
-    def as_dict(self) -> dict[str, Any]:
-        out = dataclasses.asdict(self)
-        out["psi_grid"] = list(self.psi_grid)
-        return out
-
-
-# ----------------------------------------------------------------------------- residuals
-
-
-def observer_pole(gain: float, ts: float) -> float:
-    """``a = exp(-K_O Ts)``: the discrete pole of the observer (exact for a held input)."""
-    return math.exp(-gain * ts)
-
-
-def lowpass(u: Array, pole: float) -> Array:
-    """``y_0 = 0``, ``y_{k+1} = a y_k + (1 - a) u_k``: u (N-1, ...) per interval -> y (N, ...).
-
-    The continuous ``ẏ = K_O (u - y)`` sampled exactly for a ``u`` held over each
-    interval (``a = exp(-K_O Ts)``); ``y_{k+1}`` uses ``u_0 .. u_k`` only.
-    """
-    u = np.asarray(u, dtype=float)
-    flat = np.ascontiguousarray(u.reshape(u.shape[0], -1))
-    y = np.zeros((u.shape[0] + 1, flat.shape[1]))
-    _lowpass_kernel(flat, float(pole), y)
-    return y.reshape((u.shape[0] + 1, *u.shape[1:]))
-
-
-@njit(cache=True)
-def _lowpass_kernel(u, a, y):  # pragma: no cover - compiled
-    for k in range(u.shape[0]):
-        for j in range(u.shape[1]):
-            y[k + 1, j] = a * y[k, j] + (1.0 - a) * u[k, j]
-
-
-def interval_disturbance(arm: Any, q: Array, dq: Array, tau: Array, ts: float) -> Array:
-    """``d̄_k``, the mean of d over ``[t_k, t_k+1)`` by the momentum balance, (N-1, n).
-
-    With ``p = M(q) q̇`` and ``Ṁ = C + Cᵀ`` (the Christoffel C), eq. (2) gives
-    ``ṗ = τ + Cᵀ q̇ - G - d``; over one interval, with τ held,
-    ``p_{k+1} - p_k = Ts τ_k + ∫ β dt - ∫ d dt`` where ``β = Cᵀ(q, q̇) q̇ - G(q)``, so
-    ``d̄_k = τ_k + β̄_k - (p_{k+1} - p_k) / Ts``. The one approximation is β's mean ``β̄_k``:
-    the trapezoid rule ``(β_k + β_{k+1}) / 2`` less ``Cᵀ(q̄, Δq̇) Δq̇ / 6``
-    (``q̄ = (q_k + q_{k+1}) / 2``, ``Δq̇ = q̇_{k+1} - q̇_k``), exact for a quadratic form of a
-    velocity linear in time (the held τ keeps q̈ nearly constant over an interval). The
-    correction matters under a switching torque: smc's ±80 N·m per sample left 0.36 N·m
-    of trapezoid bias on joints 2-3 before a fault, 0.03 N·m with it. Vectorised over the
-    samples (batched M, C, G).
-    """
-    q, dq, tau = (np.asarray(x, dtype=float) for x in (q, dq, tau))
-    M = arm.mass_matrix(q)
-    C = arm.coriolis_matrix(q, dq)
-    p = np.einsum("kij,kj->ki", M, dq)
-    beta = np.einsum("kji,kj->ki", C, dq) - arm.gravity(q)
-    dv = np.ascontiguousarray(np.diff(dq, axis=0))
-    qm = np.ascontiguousarray(0.5 * (q[:-1] + q[1:]))
-    curvature = np.einsum("kji,kj->ki", arm.coriolis_matrix(qm, dv), dv) / 6.0
-    return tau[:-1] + 0.5 * (beta[:-1] + beta[1:]) - curvature - np.diff(p, axis=0) / ts
-
-
-def momentum_residual(
-    arm: Any, q: Array, dq: Array, tau: Array, ts: float, gain: float = 20.0
-) -> Array:
-    """The generalized-momentum residual r (N, n), N·m, an estimate of d.
-
-    ``r_0 = 0``, ``r_{k+1} = a r_k + (1 - a) d̄_k`` with ``a = exp(-K_O Ts)`` and ``d̄_k``
-    of :func:`interval_disturbance`. This is De Luca's observer
-    ``r = K_O (∫ (τ + Cᵀq̇ - G - r) dt - (p - p_0))``, i.e. ``ṙ = K_O (d - r)``, sampled
-    exactly for a d held over each interval: a constant d from ``t_0`` gives
-    ``r(t_k) = d (1 - exp(-K_O (t_k - t_0)))`` at the samples. Forward Euler
-    (``a = 1 - K_O Ts``) is the same with 0.2 for 0.181 at K_O = 20/s, Ts = 0.01 s, and
-    unstable beyond K_O Ts = 2. ``r_k`` uses samples ``≤ k``.
-    """
-    return lowpass(interval_disturbance(arm, q, dq, tau, ts), observer_pole(gain, ts))
-
-
-@dataclass(frozen=True)
-class Residual:
-    """One residual of a run: ``values`` (N, n) in N·m, estimating d.
-
-    ``pole``: the momentum observer's discrete pole, with which the signature regressors
-    are filtered too (the residual is d̄ low-passed); None for ``D̂``, whose dynamics are the
-    controller's own and unknown here (regressors are compared sample by sample).
-    """
-
-    name: str
-    values: Array
-    pole: float | None = None
-
-
-def residuals(
-    arm: Any, t: Array, q: Array, dq: Array, tau: Array, d_hat: Array | None,
-    settings: Settings | None = None,
-) -> dict[str, Residual]:  # fmt: skip
-    """The residuals of one run's logs: ``"momentum"`` always, ``"d_hat"`` when given and
-    not all zero (smc and smc_bl log a zero D̂: no residual of their own)."""
-    s = settings or Settings()
-    ts = _sample_time(t)
-    out = {"momentum": Residual("momentum", momentum_residual(arm, q, dq, tau, ts,
-                                s.observer_gain), observer_pole(s.observer_gain, ts))}  # fmt: skip
-    if d_hat is not None and np.any(np.nan_to_num(np.asarray(d_hat, dtype=float)) != 0.0):
-        out["d_hat"] = Residual("d_hat", np.asarray(d_hat, dtype=float), None)
-    return out
-
-
-def _sample_time(t: Array) -> float:
-    t = np.asarray(t, dtype=float)
-    if t.size < 2:
-        raise ValueError("a diagnosis needs at least two samples")
-    return float(t[1] - t[0])
-
-
-# ----------------------------------------------------------------------------- detectors
-
-
-def dwell_alarm(x: Array, h: Array, dwell: int) -> NDArray[np.bool_]:
-    """(N, n): True at k when ``|x_i| > h_i`` at each of the samples ``k-m+1 .. k``."""
-    over = np.abs(np.asarray(x, dtype=float)) > np.asarray(h, dtype=float)
-    c = np.cumsum(over, axis=0)
-    window = c.copy()
-    window[dwell:] -= c[:-dwell]
-    return window >= dwell
-
-
-@njit(cache=True)
-def _cusum_kernel(z, drift, h, reset, gp, gn, alarm):  # pragma: no cover - compiled
-    N, n = z.shape
-    for j in range(n):
-        p = 0.0
-        m = 0.0
-        for k in range(N):
-            p = max(0.0, p + z[k, j] - drift)
-            m = max(0.0, m - z[k, j] - drift)
-            gp[k, j] = p
-            gn[k, j] = m
-            if p > h[j] or m > h[j]:
-                alarm[k, j] = True
-                if reset:
-                    p = 0.0
-                    m = 0.0
-
-
-def cusum(
-    z: Array, drift: float, h: Array | float = np.inf, reset: bool = False
-) -> tuple[Array, Array, NDArray[np.bool_]]:
-    """Page's two-sided CUSUM on ``z`` (N, n), per column, from ``g_{-1} = 0``::
-
-        g⁺_k = max(0, g⁺_{k-1} + z_k - κ),   g⁻_k = max(0, g⁻_{k-1} - z_k - κ)
-
-    alarm at k when ``g⁺_k > h`` or ``g⁻_k > h``; ``reset``: both restart from 0 after an
-    alarm (for counting alarms; the logged ``g_k`` is the value that crossed, the next one
-    starts from 0). Returns ``(g⁺, g⁻, alarm)``.
-    """
-    z = np.ascontiguousarray(z, dtype=float)
-    if z.ndim == 1:
-        z = z[:, None]
-    N, n = z.shape
-    hh = np.broadcast_to(np.asarray(h, dtype=float), (n,)).copy()
-    gp, gn = np.zeros((N, n)), np.zeros((N, n))
-    alarm = np.zeros((N, n), dtype=np.bool_)
-    _cusum_kernel(z, float(drift), hh, bool(reset), gp, gn, alarm)
-    return gp, gn, alarm
-
-
-def first_alarms(alarm: NDArray[np.bool_]) -> NDArray[np.int64]:
-    """Per column, the index of the first True; -1 where there is none."""
-    alarm = np.asarray(alarm, dtype=bool)
-    idx = np.argmax(alarm, axis=0).astype(np.int64)
-    idx[~alarm.any(axis=0)] = -1
-    return idx
-
-
-def isolate(first: NDArray[np.int64], window: int) -> tuple[int, ...]:
-    """The isolated joints (0-based): those whose first alarm (``first``, -1: none) comes
-    at most ``window`` samples after the earliest one; () if none alarms."""
-    first = np.asarray(first)
-    if not np.any(first >= 0):
-        return ()
-    k = int(first[first >= 0].min())
-    return tuple(int(j) for j in np.flatnonzero((first >= 0) & (first <= k + window)))
-
-
-def episodes(alarm: NDArray[np.bool_]) -> NDArray[np.int64]:
-    """Per column, the number of alarm episodes (rising edges; a True first sample counts)."""
-    a = np.asarray(alarm, dtype=bool)
-    if a.ndim == 1:
-        a = a[:, None]
-    rising = a.copy()
-    rising[1:] &= ~a[:-1]
-    return rising.sum(axis=0)
-
-
-# ----------------------------------------------------------------------------- calibration
-
-
-@dataclass(frozen=True)
-class ResidualThresholds:
-    """What :func:`calibrate` sets for one residual, per joint (tuples of n).
-
-    ``offset`` μ and ``scale`` σ (N·m, σ ≥ ``sigma_floor``); ``threshold`` h (N·m) of the
-    dwell detector on ``|r - μ|``; ``cusum_threshold`` (in σ) of the CUSUM on
-    ``(r - μ) / σ``. ``alarms``: each detector's alarm count per joint on the calibration
-    runs at these thresholds; ``allowed``: the count the target rate allows there
-    (``floor(rate / n × hours)``); ``resolved``: whether that is at least 1 (else the
-    thresholds are ``margin`` × the smallest with no alarm: the runs cannot show the rate).
-    """
-
-    offset: tuple[float, ...]
-    scale: tuple[float, ...]
-    threshold: tuple[float, ...]
-    cusum_threshold: tuple[float, ...]
-    alarms: dict[str, tuple[int, ...]]
-    allowed: int
-    resolved: bool
-
-    def as_dict(self) -> dict[str, Any]:
-        return {
-            "offset": list(self.offset),
-            "scale": list(self.scale),
-            "threshold": list(self.threshold),
-            "cusum_threshold": list(self.cusum_threshold),
-            "alarms_on_calibration": {k: list(v) for k, v in self.alarms.items()},
-            "alarms_allowed_per_joint": self.allowed,
-            "rate_resolved": self.resolved,
-        }
-
-
-@dataclass(frozen=True)
-class Thresholds:
-    """Per residual name, its :class:`ResidualThresholds`; how they were set."""
-
-    residuals: dict[str, ResidualThresholds]
-    false_alarms_per_hour: float  # the target for a whole run (any joint); λ/n per joint
-    calibration_hours: float  # armed time of the calibration runs
-    runs: int
-    settings: Settings = field(default_factory=Settings)
-
-    def as_dict(self) -> dict[str, Any]:
-        return {"false_alarms_per_hour": self.false_alarms_per_hour,
-                "calibration_hours": self.calibration_hours, "calibration_runs": self.runs,
-                "residuals": {k: v.as_dict() for k, v in self.residuals.items()}}  # fmt: skip
-
-
-def _runmin(x: Array, dwell: int) -> Array:
-    """min of |x| over the samples ``k-m+1 .. k``, for k ≥ m - 1 (the dwell detector's
-    statistic: it alarms where this exceeds h)."""
-    a = np.abs(np.asarray(x, dtype=float))
-    if a.shape[0] < dwell:
-        return np.empty(0)
-    return np.lib.stride_tricks.sliding_window_view(a, dwell, axis=0).min(axis=-1)
-
-
-def _count_above(stats: Sequence[Array], h: float) -> int:
-    return int(sum(episodes(s > h)[0] for s in stats if s.size))
-
-
-def _smallest_threshold(stats: Sequence[Array], allowed: int) -> tuple[float, bool]:
-    """The smallest h with at most ``allowed`` episodes of ``stat > h`` over the runs
-    (binary search over the statistic's values), and whether ``allowed`` was at least 1."""
-    values = np.concatenate([s for s in stats if s.size]) if stats else np.empty(0)
-    if values.size == 0:
-        return 0.0, False
-    top = float(values.max())
-    if allowed < 1:
-        return top, False
-    cand = np.unique(values)
-    lo, hi = 0, cand.size - 1  # count(cand[hi]) = 0 <= allowed
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if _count_above(stats, float(cand[mid])) <= allowed:
-            hi = mid
-        else:
-            lo = mid + 1
-    return float(cand[lo]), True
-
-
-def _smallest_cusum(z_runs: Sequence[Array], drift: float, allowed: int) -> tuple[float, bool]:
-    """As :func:`_smallest_threshold` for the CUSUM (restarted after each alarm): bisection
-    on h between 0 and the largest statistic of the runs (no alarm there)."""
-    tops = []
-    for z in z_runs:
-        if z.size:
-            gp, gn, _ = cusum(z, drift)
-            tops.append(max(gp.max(), gn.max()))
-    top = float(max(tops, default=0.0))
-    if allowed < 1 or top == 0.0:
-        return top, False
-
-    def count(h: float) -> int:
-        return int(sum(cusum(z, drift, h, reset=True)[2].sum() for z in z_runs if z.size))
-
-    lo, hi = 0.0, top
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        if count(mid) <= allowed:
-            hi = mid
-        else:
-            lo = mid
-        if hi - lo <= 1e-6 * top:
-            break
-    return hi, True
-
-
-def calibrate_residual(
-    runs: Sequence[Array], ts: float, false_alarms_per_hour: float,
-    settings: Settings | None = None,
-) -> ResidualThresholds:  # fmt: skip
-    """Thresholds for one residual from its fault-free runs (each (N, n), the warm-up
-    already dropped): the rule of docs/diagnosis.md §Calibration.
-
-    Per joint: ``μ`` the mean and ``σ`` the standard deviation over every sample (σ at
-    least ``sigma_floor``). The target λ per hour for a run (any joint) is λ/n per joint
-    (so n joints together stay within λ); over the runs' ``H`` hours that allows
-    ``A = floor(λ H / n)`` alarms per joint. If ``A ≥ 1``: ``h`` is the smallest threshold
-    with at most A alarm episodes on the runs (the dwell detector), and the CUSUM's the
-    smallest with at most A alarms (restarting after each). If ``A = 0`` (the runs are too
-    short to show the rate, e.g. one 30 s run at 1/h): ``margin`` × the smallest threshold
-    with no alarm. Then the floors (``threshold_floor``, ``cusum_floor``).
-    """
-    s = settings or Settings()
-    runs = [np.asarray(r, dtype=float) for r in runs if np.asarray(r).shape[0]]
-    if not runs:
-        raise ValueError("calibration needs at least one fault-free run with samples")
-    n = runs[0].shape[1]
-    allx = np.concatenate(runs, axis=0)
-    mu = allx.mean(axis=0)
-    sigma = np.maximum(allx.std(axis=0), s.sigma_floor)
-    hours = allx.shape[0] * ts / SECONDS_PER_HOUR
-    allowed = math.floor(false_alarms_per_hour / n * hours + 1e-9)
-    h = np.empty(n)
-    hc = np.empty(n)
-    resolved = True
-    for j in range(n):
-        stats = [_runmin(r[:, j] - mu[j], s.dwell) for r in runs]
-        hj, ok = _smallest_threshold(stats, allowed)
-        h[j] = max(hj if ok else s.margin * hj, s.threshold_floor)
-        z_runs = [((r[:, j] - mu[j]) / sigma[j])[:, None] for r in runs]
-        cj, ok2 = _smallest_cusum(z_runs, s.cusum_drift, allowed)
-        hc[j] = max(cj if ok2 else s.margin * cj, s.cusum_floor)
-        resolved &= ok and ok2
-    thr_count = sum(episodes(dwell_alarm(r - mu, h, s.dwell)) for r in runs)
-    cus_count = sum(cusum((r - mu) / sigma, s.cusum_drift, hc, reset=True)[2].sum(axis=0)
-                    for r in runs)  # fmt: skip
-    alarms = {"threshold": tuple(int(c) for c in thr_count),
-              "cusum": tuple(int(c) for c in cus_count)}  # fmt: skip
-    return ResidualThresholds(_floats(mu), _floats(sigma), _floats(h), _floats(hc), alarms,
-                              allowed, bool(resolved))  # fmt: skip
-
-
-def _floats(a: Any) -> tuple[float, ...]:
-    return tuple(float(x) for x in np.asarray(a, dtype=float))
-
-
-def _armed_from(t: Array, settings: Settings) -> int:
-    ts = _sample_time(t)
-    return min(math.ceil(settings.warmup / ts - 1e-9), len(t))
-
-
-def calibrate(
-    results: Sequence[Any], arm: Any, false_alarms_per_hour: float = 1.0,
-    settings: Settings | None = None,
-) -> Thresholds:  # fmt: skip
-    """Thresholds per residual from fault-free runs (:class:`~ftcarm.result.SimResult`
-    or anything with ``t, q, dq, tau, signals``) on the nominal ``arm``.
-
-    ``false_alarms_per_hour``: the target rate λ for one run (any joint, one detector).
-    The samples before ``settings.warmup`` are left out, as the detectors are not armed
-    there. A residual is calibrated if every run has it (``"d_hat"``: a D̂ not all zero).
-    The rule: :func:`calibrate_residual`.
-    """
-    s = settings or Settings()
-    if false_alarms_per_hour <= 0:
-        raise ValueError(f"false_alarms_per_hour must be > 0, got {false_alarms_per_hour}")
-    results = list(results)
-    if not results:
-        raise ValueError("calibration needs at least one fault-free run")
-    per: dict[str, list[Array]] = {}
-    counts: dict[str, int] = {}
-    ts = _sample_time(results[0].t)
-    armed_samples = 0
-    for res in results:
-        if abs(_sample_time(res.t) - ts) > 1e-12 * max(1.0, ts):
-            raise ValueError("calibration runs must share one sample time")
-        k0 = _armed_from(res.t, s)
-        armed_samples += len(res.t) - k0
-        found = residuals(arm, res.t, res.q, res.dq, res.tau, res.signals.get("d_hat"), s)
-        for name, r in found.items():
-            per.setdefault(name, []).append(r.values[k0:])
-            counts[name] = counts.get(name, 0) + 1
-    out = {
-        name: calibrate_residual(runs, ts, false_alarms_per_hour, s)
-        for name, runs in per.items()
-        if counts[name] == len(results)
-    }
-    hours = armed_samples * ts / SECONDS_PER_HOUR
-    return Thresholds(out, float(false_alarms_per_hour), hours, len(results), s)
-
-
-# ----------------------------------------------------------------------------- signatures
-
-
-@dataclass(frozen=True)
-class SignatureFit:
-    """The three signature regressions of one joint over one window (docs/diagnosis.md).
-
-    ``r2``: uncentred R² = 1 - |e - ê|² / |e|² of each class's least-squares fit;
-    ``params``: friction ``b, c, psi`` (b, c ≥ 0), efficiency ``kappa`` (≥ 0) and
-    ``alpha = 1 / (1 + kappa)``, bias ``bias``; ``guess``: the best class, or the classes
-    within ``class_margin`` of the best joined by ``"|"`` (in :data:`CLASSES` order:
-    ambiguous), ``"unknown"`` if the best R² is below ``class_min_r2``.
-    """
-
-    joint: int
-    r2: dict[str, float]
-    params: dict[str, float]
-    guess: str
-
-    @property
-    def best(self) -> str:
-        return max(CLASSES, key=lambda c: self.r2[c])
-
-    def as_dict(self) -> dict[str, Any]:
-        return {"joint": self.joint + 1, "class": self.guess, "r2": dict(self.r2),
-                "params": dict(self.params)}  # fmt: skip
-
-
-def _regressor(x: Array, pole: float | None, held: bool) -> Array:
-    """A signature regressor as the residual sees it: for the momentum residual (a pole),
-    its interval mean (the held τ as is, a function of q̇ by the trapezoid rule), low-passed
-    like d̄; for D̂ (None) the samples as they are."""
-    x = np.asarray(x, dtype=float)
-    if pole is None:
-        return x
-    u = x[:-1] if held else 0.5 * (x[:-1] + x[1:])
-    return lowpass(u, pole)
-
-
-def _nnls2(X: Array, y: Array) -> tuple[Array, float]:
-    """min |X θ - y|² over θ ≥ 0 for two columns, by the KKT cases: the unconstrained
-    solution if it is ≥ 0, else the better of the one-column fits (each clipped at 0).
-    Returns (θ, the residual sum of squares)."""
-    G = X.T @ X
-    g = X.T @ y
-    yy = float(y @ y)
-    best = (np.zeros(2), yy)
-    det = G[0, 0] * G[1, 1] - G[0, 1] * G[1, 0]
-    if det > 1e-12 * max(G[0, 0] * G[1, 1], 1e-300):
-        th = np.array([G[1, 1] * g[0] - G[0, 1] * g[1], G[0, 0] * g[1] - G[1, 0] * g[0]]) / det
-        if np.all(th >= 0):
-            return th, max(0.0, yy - float(th @ g))
-    for i in range(2):
-        if G[i, i] > 0 and g[i] > 0:
-            th = np.zeros(2)
-            th[i] = g[i] / G[i, i]
-            sse = max(0.0, yy - th[i] * g[i])
-            if sse < best[1]:
-                best = (th, sse)
-    return best
-
-
-def _friction_columns(dq: Array, psi: float, pole: float | None) -> Array:
-    return _regressor(np.column_stack([dq, np.tanh(dq / psi)]), pole, held=False)
-
-
-def fit_signatures(
-    e: Array, dq: Array, tau: Array, window: slice, pole: float | None,
-    settings: Settings | None = None, joint: int = 0,
-) -> SignatureFit:  # fmt: skip
-    """Fit the friction, efficiency and bias signatures to ``e`` (N,) over ``window``.
-
-    With ``e`` the residual (or its deviation from an earlier fit), per joint:
-
-    - friction: ``e ≈ b q̇ + c tanh(q̇ / ψ)``, b, c ≥ 0 (non-negative least squares), ψ the
-      best of ``psi_grid``;
-    - efficiency: ``e ≈ κ (τ - e)``, κ ≥ 0: a loss ``α τ`` gives ``d = (1 - α) τ``, i.e.
-      ``κ = (1 - α)/α`` times the torque the motion takes (τ less the residual);
-      fitting ``e ≈ β τ`` instead would fit anything the controller compensates
-      (then τ ≈ e, β ≈ 1);
-    - bias: ``e ≈ constant``.
-    """
-    s = settings or Settings()
-    stop = window.indices(len(e))[
-        1
-    ]  # the regressors are causal: the samples up to the window's end
-    dq = np.asarray(dq, dtype=float)[:stop]
-    tau = np.asarray(tau, dtype=float)[:stop]
-    y = np.asarray(e, dtype=float)[:stop][window]
-    yy = float(y @ y)
-    r2: dict[str, float] = {}
-    params: dict[str, float] = {}
-    if yy == 0.0 or y.size < 3:
-        return SignatureFit(joint, dict.fromkeys(CLASSES, 0.0), {}, "unknown")
-    best = (-np.inf, 0.0, 0.0, 0.0)
-    for psi in s.psi_grid:
-        X = _friction_columns(dq, psi, pole)[window]
-        th, sse = _nnls2(X, y)
-        v = 1.0 - sse / yy
-        if v > best[0]:
-            best = (v, float(th[0]), float(th[1]), float(psi))
-    r2["friction"] = float(best[0])
-    params.update(b=best[1], c=best[2], psi=best[3])
-    w = _regressor(tau, pole, held=True)[window] - y
-    ww = float(w @ w)
-    kappa = max(0.0, float(w @ y) / ww) if ww > 0 else 0.0
-    res = y - kappa * w
-    r2["efficiency"] = float(1.0 - (res @ res) / yy)
-    params.update(kappa=kappa, alpha=1.0 / (1.0 + kappa))
-    m = float(y.mean())
-    r2["bias"] = float(m * m * y.size / yy)  # 1 - |y - m|² / |y|²
-    params["bias"] = m
-    top = max(r2.values())
-    if top < s.class_min_r2:
-        guess = "unknown"
-    else:  # the best and every class within class_margin of it, in CLASSES order
-        guess = "|".join(c for c in CLASSES if r2[c] >= top - s.class_margin)
-    return SignatureFit(joint, r2, params, guess)
-
-
-def predict(
-    fit: SignatureFit, dq: Array, tau: Array, pole: float | None, cls: str | None = None
-) -> Array:
-    """Class ``cls``'s fitted signature (default the best) over the whole run (N,), as the
-    residual sees it."""
-    p = fit.params
-    if not p:
-        return np.zeros(len(dq))
-    cls = cls or fit.best
-    if cls == "friction":
-        return _friction_columns(dq, p["psi"], pole) @ np.array([p["b"], p["c"]])
-    if cls == "efficiency":  # e = κ (τ - e)  =>  e = κ / (1 + κ) τ
-        return p["kappa"] / (1.0 + p["kappa"]) * _regressor(tau, pole, held=True)
-    return np.full(len(dq), p["bias"])
-
-
-def overall_class(fits: Sequence[SignatureFit]) -> str:
-    """The guess most of the isolated joints make; a tie: the classes of the tied guesses
-    joined by '|' ("unknown" only if every tied guess is)."""
-    if not fits:
-        return "unknown"
-    votes: dict[str, int] = {}
-    for f in fits:
-        votes[f.guess] = votes.get(f.guess, 0) + 1
-    top = max(votes.values())
-    tied = {c for g, v in votes.items() if v == top for c in g.split("|")}
-    named = [c for c in CLASSES if c in tied]
-    return "|".join(named) if named else "unknown"
-
+from .diagnosis_detectors import (
+    DETECTORS,
+    SECONDS_PER_HOUR,
+    ResidualThresholds,
+    Thresholds,
+    as_floats,
+    calibrate,
+    calibrate_residual,
+    cusum,
+    dwell_alarm,
+    dwell_statistic,
+    episodes,
+    first_alarms,
+    first_armed,
+    isolate,
+)
+from .diagnosis_residuals import (
+    RESIDUALS,
+    Array,
+    Residual,
+    Settings,
+    interval_disturbance,
+    lowpass,
+    momentum_residual,
+    observer_pole,
+    residuals,
+    sample_time,
+)
+from .diagnosis_signatures import CLASSES, SignatureFit, fit_signatures, overall_class, predict
 
 # ----------------------------------------------------------------------------- monitoring
 
@@ -663,13 +122,13 @@ def _stage(
 ) -> Detection:  # fmt: skip
     """The detection of ``stat_alarm`` (N, n; armed from ``k0``), its isolation and class."""
     N, n = e.shape
-    ts = _sample_time(t)
+    ts = sample_time(t)
     alarm = stat_alarm.copy()
     alarm[:k0] = False
     first = first_alarms(alarm)
     armed = float(t[k0]) if k0 < N else float("inf")
     if not np.any(first >= 0):
-        return Detection(stage, armed, thresholds=_floats(thresholds))
+        return Detection(stage, armed, thresholds=as_floats(thresholds))
     k = int(first[first >= 0].min())
     joints = isolate(first, round(s.isolation_window / ts))
     times = tuple(float(t[first[j]]) if first[j] >= 0 else None for j in range(n))
@@ -677,7 +136,7 @@ def _stage(
     window = slice(k, k_end)
     fits = tuple(fit_signatures(e[:, j], dq[:, j], tau[:, j], window, pole, s, j) for j in joints)
     return Detection(stage, armed, k, float(t[k]), joints, times, fits, overall_class(fits),
-                     (float(t[k]), float(t[k_end - 1])), _floats(thresholds))  # fmt: skip
+                     (float(t[k]), float(t[k_end - 1])), as_floats(thresholds))  # fmt: skip
 
 
 def _detector_alarm(
@@ -706,7 +165,7 @@ def _rearmed(
     ``h ≥ ε``; for the CUSUM ``σ ≥ ε / κ``, so that a deviation within ε never accumulates.
     """
     N, n = x.shape
-    ts = _sample_time(t)
+    ts = sample_time(t)
     k_fit = min(N, first.k + round(s.fit_window / ts))
     if not first.detected or k_fit >= N or k_fit - first.k < s.dwell + 2:
         return None
@@ -721,7 +180,7 @@ def _rearmed(
     level = s.model_tolerance * np.sqrt(np.mean(x[window] ** 2, axis=0))
     if kind == "threshold":
         sigma = np.ones(n)
-        h0 = np.array([_runmin(ew[:, j], s.dwell).max() for j in range(n)])
+        h0 = np.array([dwell_statistic(ew[:, j], s.dwell).max() for j in range(n)])
         h = np.maximum(np.maximum(s.margin * h0, level), s.threshold_floor)
     else:
         rms = np.sqrt(np.mean(ew**2, axis=0))
@@ -759,7 +218,7 @@ def _monitor(
     s = thresholds.settings
     t = np.asarray(t, dtype=float)
     found = residuals(arm, t, q, dq, tau, d_hat, s)
-    k0 = _armed_from(t, s)
+    k0 = first_armed(t, s)
     dq = np.asarray(dq, dtype=float)
     tau = np.asarray(tau, dtype=float)
     out: dict[str, dict[str, list[Detection]]] = {}
@@ -931,3 +390,37 @@ def diagnose_run(
         th = calibrate([free], scenario.arm, false_alarms_per_hour, settings)
         out[name] = diagnose(res, scenario, th)
     return out
+
+
+__all__ = [
+    "CLASSES",
+    "DETECTORS",
+    "RESIDUALS",
+    "SECONDS_PER_HOUR",
+    "Detection",
+    "Diagnosis",
+    "Residual",
+    "ResidualThresholds",
+    "Settings",
+    "SignatureFit",
+    "Thresholds",
+    "calibrate",
+    "calibrate_residual",
+    "cusum",
+    "diagnose",
+    "diagnose_run",
+    "dwell_alarm",
+    "episodes",
+    "fault_free",
+    "first_alarms",
+    "fit_signatures",
+    "interval_disturbance",
+    "isolate",
+    "lowpass",
+    "momentum_residual",
+    "monitor",
+    "observer_pole",
+    "overall_class",
+    "predict",
+    "residuals",
+]
