@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from ftcarm import display, plots
+from ftcarm import display, plot_panels, plots
 from ftcarm.scenario import load_scenario
 from ftcarm.simulator import simulate
 from tests.conftest import bias_scenario_file, short_scenario
@@ -138,9 +138,9 @@ def test_fault_label_count_must_match(short):
 def test_moving_mean_removes_period_two_chattering():
     t = np.arange(200) * 0.01
     x = 5.0 + 80.0 * (-1.0) ** np.arange(200)
-    assert np.allclose(plots._moving_mean(t, x)[10:-10], 5.0)
-    assert plots._chatters(t, x[:, None])
-    assert not plots._chatters(t, np.sin(t)[:, None])
+    assert np.allclose(plot_panels.moving_mean(t, x)[10:-10], 5.0)
+    assert plot_panels.chatters(t, x[:, None])
+    assert not plot_panels.chatters(t, np.sin(t)[:, None])
 
 
 def test_plot_result_returns_figure(short):
@@ -229,7 +229,7 @@ def _small_figure(seed: int = 0) -> Figure:
     """A constrained-layout figure like the paper figures' (panels, titles, an outside
     legend), small enough to draw in a blink."""
     rng = np.random.default_rng(seed)
-    fig = plots._new_figure((4.0, 2.0), 40)
+    fig = plot_panels.new_figure((4.0, 2.0), 40)
     for ax in fig.subplots(1, 2):
         ax.plot(rng.normal(size=200), lw=0.5, label="x")
         ax.set_title("(a) Joint 1", fontsize=10)
@@ -257,7 +257,9 @@ def test_paper_figures_show_progress_unless_quiet(short, tmp_path, capsys, monke
 
     _, results = short
     monkeypatch.setattr(feedback, "LINE_EVERY", 0.0)  # stderr is no terminal: a line each
-    stand_ins = {name: lambda: plots._new_figure((1.0, 1.0), 20) for name in plots.FIGURE_FILES}
+    stand_ins = {
+        name: lambda: plot_panels.new_figure((1.0, 1.0), 20) for name in plots.FIGURE_FILES
+    }
     monkeypatch.setattr(plots, "_figure_builders", lambda *args: dict(stand_ins))
     paths = plots.paper_figures(results, tmp_path / "a", dpi=20, progress=True)
     assert [p.name for p in paths] == list(plots.FIGURE_FILES)

@@ -290,11 +290,11 @@ def test_run_shows_progress_of_figures_and_report(tmp_path, capsys, monkeypatch)
     """`ftcarm run --report` says on stderr how far the figures and the report are (here a
     line per step; on a terminal a bar). The five paper figures are stand-ins: the wiring
     is tested, tests/test_plots.py draws them."""
-    from ftcarm import feedback, plots
+    from ftcarm import feedback, plot_panels, plots
     from ftcarm.cli import main
 
     monkeypatch.setattr(feedback, "LINE_EVERY", 0.0)
-    blank = {name: lambda: plots._new_figure((1.0, 1.0), 20) for name in plots.FIGURE_FILES}
+    blank = {name: lambda: plot_panels.new_figure((1.0, 1.0), 20) for name in plots.FIGURE_FILES}
     monkeypatch.setattr(plots, "_figure_builders", lambda *args: dict(blank))
     argv = ["run", str(bias_scenario_file(tmp_path)), "--out", str(tmp_path / "out"), "--report"]
     assert main(argv) == 0

@@ -200,13 +200,13 @@ def markdown(data: dict[str, Any]) -> str:
 def metrics_figure(data: dict[str, Any], dpi: float = 120) -> Any:
     """Bars per controller: RMSE, max |e|, TV(τ), ∫τ² (joints combined as in the table)."""
     from .display import controller_colors
-    from .plots import _new_figure
+    from .plot_panels import new_figure
 
     rows = data["controllers"]
     names = [r["controller"] for r in rows]
     colors = controller_colors(names)
     shown = [TABLE[0], TABLE[1], TABLE[6], TABLE[5]]
-    fig = _new_figure((10.0, 1.2 + 0.35 * len(names) * 2), dpi)
+    fig = new_figure((10.0, 1.2 + 0.35 * len(names) * 2), dpi)
     axes = fig.subplots(1, len(shown), sharey=True)
     y = np.arange(len(names))
     for ax, (key, head, how) in zip(axes, shown, strict=True):
