@@ -28,7 +28,8 @@ from ftcarm._toml import parse, toml_string
 from ftcarm.arm import Arm, arm_from_dict
 from ftcarm.errors import ConfigError
 from ftcarm.scenario import Scenario, scenario_from_dict
-from ftcarm.sweep import SweepSpec, phase_edges, run_parameters, sweep_from_dict
+from ftcarm.sweep import SweepSpec, phase_edges, run_parameters
+from ftcarm.sweep_load import sweep_from_dict
 from tests.conftest import shipped
 
 EXAMPLES = int(os.environ.get("FTCARM_FUZZ_EXAMPLES", "300"))

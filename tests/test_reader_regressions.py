@@ -17,7 +17,8 @@ from ftcarm.arm import Arm, arm_from_dict
 from ftcarm.cli import main
 from ftcarm.errors import ConfigError
 from ftcarm.scenario import load_scenario, scenario_from_dict
-from ftcarm.sweep import load_sweep, sweep_from_dict
+from ftcarm.sweep import load_sweep
+from ftcarm.sweep_load import sweep_from_dict
 from tests.conftest import shipped
 
 SCENARIO = shipped("scenarios", "paper")

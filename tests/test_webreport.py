@@ -17,8 +17,10 @@ import numpy as np
 import pytest
 
 import ftcarm
-from ftcarm.sweep import Store, load_sweep
-from ftcarm.webreport import MAX_FRAMES, MAX_POINTS, REPORT, subsample
+from ftcarm.sweep import load_sweep
+from ftcarm.sweep_store import Store
+from ftcarm.webreport import MAX_FRAMES, MAX_POINTS, REPORT
+from ftcarm.webreport_page import subsample
 from tests.conftest import bias_scenario_file, short_tree_scenario_file
 from tests.conftest import short_scenario_file as _short
 

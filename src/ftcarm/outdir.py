@@ -23,8 +23,10 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import shutil
 import tempfile
+import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
@@ -276,14 +278,33 @@ def write_run_files(
     return written
 
 
-def write_atomically(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file beside it, renamed into place:
-    a reader never sees half a file, a failed write leaves the old one (OSError raised)."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+TEMPORARY_MARK = ".tmp-"
+TEMPORARY_NAME = re.compile(r"\.(?P<name>.+)\.tmp-(?P<pid>\d+)(?:\.\d+|\.png)?")
+"""A temporary file of an output ``name``, by process ``pid`` (:func:`temporary_path`;
+:func:`ftcarm.sweep_report.write_summary`'s ``.{name}.tmp-{pid}.png`` and ``…tmp-{pid}``):
+a folder's owner can tell those of a process that was killed
+(:meth:`ftcarm.sweep_store.Store.open`)."""
+
+
+def temporary_path(path: Path) -> Path:
+    """The temporary file beside ``path`` that this process and thread write it through,
+    ``.{name}.tmp-{pid}.{thread}`` (:data:`TEMPORARY_NAME`)."""
+    return path.with_name(f".{path.name}{TEMPORARY_MARK}{os.getpid()}.{threading.get_ident()}")
+
+
+def replace_atomically(path: Path, write: Callable[[Path], object]) -> None:
+    """``write(tmp)`` the file at :func:`temporary_path`, then rename it to ``path``: a reader
+    never sees half a file; a failed write leaves the old one and no temporary (the error
+    raised)."""
+    tmp = temporary_path(path)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
+        write(tmp)
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
+
+
+def write_atomically(path: Path, text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path`` atomically (:func:`replace_atomically`)."""
+    replace_atomically(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))

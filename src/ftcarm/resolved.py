@@ -30,7 +30,7 @@ from .arm import Arm
 from .loader import load_arm
 from .scenario import Scenario
 from .scenario_data import scenario_table
-from .sweep import Distribution, Fixed, Grid, LogUniform, SweepSpec, Uniform
+from .sweep_spec import Distribution, Fixed, Grid, LogUniform, SweepSpec, Uniform
 from .tree import ArmModel, builtin_names
 
 SCENARIO_FILE = "scenario.toml"

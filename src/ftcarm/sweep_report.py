@@ -21,7 +21,7 @@ from .metrics import column_name as metric_column
 from .report import markdown_table
 
 if TYPE_CHECKING:
-    from .sweep import SweepSpec
+    from .sweep_spec import SweepSpec
 
 QUANTILES = (5, 25, 50, 75, 95)
 BOXPLOT = "rmse_boxplot.png"

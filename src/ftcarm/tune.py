@@ -39,7 +39,8 @@ from . import components, outdir
 from .errors import ConfigError
 from .metrics import WINDOW_KEYS
 from .scenario import Scenario
-from .sweep import _atomic_text  # the sweep's writer: a process-marked temporary, renamed
+from .sweep_load import load_sweep
+from .sweep_spec import canonical, run_scenario
 
 SCALE_RANGE = (0.1, 10.0)
 DEFAULT_OBJECTIVE = {"rmse_deg": 1.0, "tv_rate": 1e-4}
@@ -120,8 +121,6 @@ def tuning_draws(scenario: Scenario, controller: str, spec_name: str | None, dra
     only = dataclasses.replace(scenario, controllers={controller: scenario.controllers[controller]})
     if spec_name is None:
         return [only]
-    from .sweep import load_sweep, run_scenario
-
     spec = load_sweep(spec_name)
     spec = spec.replace(base=only, controllers=(controller,), seed=spec.seed + TUNE_SEED_OFFSET)
     return [
@@ -159,9 +158,8 @@ class TuneResult:
 def _identity(scenario: Scenario, controller: str, spec: str | None, draws: int,
               weights: dict[str, float], seed: int) -> dict[str, Any]:  # fmt: skip
     from . import __version__
-    from .sweep import _canonical
 
-    return {"scenario": _canonical(dataclasses.replace(scenario, controllers={
+    return {"scenario": canonical(dataclasses.replace(scenario, controllers={
                 controller: scenario.controllers[controller]})),
             "controller": controller, "spec": spec, "draws": draws, "objective": weights,
             "seed": seed, "scale_range": list(SCALE_RANGE), "ftcarm": __version__}  # fmt: skip
@@ -182,7 +180,7 @@ def _check_folder(folder: Path, identity: dict[str, Any], fresh: bool) -> None:
             (folder / name).unlink(missing_ok=True)
     text = json.dumps({"ftcarm": {"kind": "tune"}, "identity": identity,
                        "files": list(OUTPUTS)}, indent=2)  # fmt: skip
-    _atomic_text(text + "\n", folder / outdir.MANIFEST)
+    outdir.write_atomically(folder / outdir.MANIFEST, text + "\n")
 
 
 def tune(scenario: Scenario, controller: str, folder: Path, trials: int = 40, draws: int = 8,
@@ -266,11 +264,11 @@ def _write(result: TuneResult, scenario: Scenario, identity: dict[str, Any], com
     if result.best_params.kind != name:
         head.append("type = " + json.dumps(result.best_params.kind))
     lines = head + components.params_toml(result.best_params, f"controllers.{name}")
-    _atomic_text("\n".join(lines) + "\n", result.folder / "tuned.toml")
+    outdir.write_atomically(result.folder / "tuned.toml", "\n".join(lines) + "\n")
     data = {"settings": identity, "untuned_cost": result.default_cost,
             "best_cost": result.best_cost, "best_scales": result.best_scales,
             "best_params": components.params_dict(result.best_params),
             "trials": [{"number": t.number, "cost": t.value, "scales": t.params}
                        for t in complete],
             "seconds_this_call": round(seconds, 3)}  # fmt: skip
-    _atomic_text(json.dumps(data, indent=2) + "\n", result.folder / "tune.json")
+    outdir.write_atomically(result.folder / "tune.json", json.dumps(data, indent=2) + "\n")
