@@ -54,12 +54,12 @@ class FaultDraw:
 def read_draw(r: Reader, n: int, duration: float, size: Any = None) -> FaultDraw:
     """``[draw]`` from a spec, every error naming the file and the key; ``size`` (a
     :class:`ftcarm.limits.RunSize`) bounds the calibration batch's memory."""
-    from .scenario import _fault
+    from .scenario import read_fault
 
     tables = r.table_list("faults")
     if not tables:
         raise r.error("faults", "needs at least one [[draw.faults]] template")
-    templates = tuple(_fault(t, n, duration) for t in tables)
+    templates = tuple(read_fault(t, n, duration) for t in tables)
     free = r.number("fault_free", 0.2, min=0.0, max=1.0)
     onset = tuple(r.vector("onset", 2, [5.0, 25.0], min=0.0))
     if not onset[0] <= onset[1] <= duration:

@@ -199,7 +199,7 @@ def scenario_from_dict(
     plant.done()
     reference = _reference(top.sub("reference"), arm)
     fault_tables = top.table_list("faults", [])
-    faults = tuple(_fault(r, arm.n, sim.duration) for r in fault_tables)
+    faults = tuple(read_fault(r, arm.n, sim.duration) for r in fault_tables)
     loads = [i for i, f in enumerate(faults) if f.kind == "payload"]
     if len(loads) > 1:
         raise top.error(f"faults[{loads[1] + 1}]", "at most one payload fault per scenario")
@@ -462,7 +462,7 @@ def _reference(r: Reader, arm: Arm | ArmModel) -> CosineLine | JointSine | Waypo
     return ref
 
 
-def _fault(r: Reader, n: int, duration: float) -> Fault:
+def read_fault(r: Reader, n: int, duration: float) -> Fault:
     """One ``[[faults]]`` entry: its kind's component reads and checks the rest."""
     kind = r.string("kind", choices=list(components.FAULTS))
     comp = components.fault(kind)

@@ -145,6 +145,11 @@ def _inputs(scenario: Any, controller: str) -> _Inputs:
     )  # fmt: skip
 
 
+def run_size(scenario: Any, controller: str) -> limits.RunSize:
+    """The sizes that a run of ``controller`` on ``scenario`` costs by (:mod:`ftcarm.limits`)."""
+    return _inputs(scenario, controller).size
+
+
 def _message(controller: str, status: int, k_fail: int, joint: int, inp: _Inputs) -> str:
     if status == _loop.OK:
         return f"completed {inp.n_samples} samples"

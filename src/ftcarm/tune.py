@@ -207,9 +207,9 @@ def tune(scenario: Scenario, controller: str, folder: Path, trials: int = 40, dr
     if not paths:
         raise ConfigError("--controller", controller, "has no tunable gains")
     from . import limits
-    from .simulator import _inputs
+    from .simulator import run_size
 
-    size = _inputs(scenario, controller).size  # every draw is held at once in a trial's batch
+    size = run_size(scenario, controller)  # every draw is held at once in a trial's batch
     limits.check_run("--draws", "", draws, size, runs_held=draws if spec else 1)
     scenarios = tuning_draws(scenario, controller, spec, draws if spec else 1)
     identity = _identity(scenario, controller, spec, len(scenarios), weights, seed)

@@ -16,7 +16,8 @@ import numpy as np
 from ..arm import Arm
 
 
-def _import_pinocchio() -> Any:
+def import_pinocchio() -> Any:
+    """The ``pinocchio`` module, or an ImportError that says how to install it."""
     try:
         import pinocchio
     except ImportError as exc:  # pragma: no cover - depends on the environment
@@ -68,7 +69,7 @@ class PinocchioArm:
 
 
 def pinocchio_arm(arm: Arm) -> PinocchioArm:
-    pin = _import_pinocchio()
+    pin = import_pinocchio()
     model = pin.Model()
     model.name = arm.name
     parent = 0

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from ..tree import ArmModel
-from .pinocchio_model import _import_pinocchio
+from .pinocchio_model import import_pinocchio
 
 
 def depth_first_order(parents: np.ndarray) -> np.ndarray:
@@ -118,7 +118,7 @@ class PinocchioTree:
 
 
 def pinocchio_tree(model: ArmModel) -> PinocchioTree:
-    pin = _import_pinocchio()
+    pin = import_pinocchio()
     arrays = model.arrays()
     order = depth_first_order(arrays.parents)
     pin_id = {}
