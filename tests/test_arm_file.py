@@ -471,9 +471,10 @@ def test_every_function_that_takes_an_arm_takes_every_loaded_arm(target: str) ->
     from ftcarm import Scenario
     from ftcarm.controllers import Controller, rules
     from ftcarm.diagnosis import momentum_residual
+    from ftcarm.fault_schedule import FaultSchedule
     from ftcarm.faults.payload import with_payload
     from ftcarm.mujoco_plant import mjcf
-    from ftcarm.oracles.radau import Faults, PlantODE
+    from ftcarm.oracles.radau import PlantODE
     from ftcarm.reference import JointSine, joint_reference
 
     if target.endswith(".urdf"):
@@ -490,7 +491,7 @@ def test_every_function_that_takes_an_arm_takes_every_loaded_arm(target: str) ->
     assert with_payload(arm, 1.0).total_mass == pytest.approx(arm.total_mass + 1.0)
     G = np.tile(arm.gravity(jref.q[0]), (50, 1))
     assert momentum_residual(arm, jref.q, jref.dq, G, ts).shape == (50, n)
-    ode = PlantODE(arm, Faults([], n, ts))
+    ode = PlantODE(arm, FaultSchedule([], n, ts))
     assert ode(0.0, np.zeros(2 * n)).shape == (2 * n,)
     assert mjcf(arm).count("<joint ") == n
     sc = Scenario("any", arm, ref, (), {"pd_g": params}, mass_scale=1.5)

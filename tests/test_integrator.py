@@ -16,8 +16,9 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from ftcarm.arm import Arm
+from ftcarm.fault_schedule import FaultSchedule
 from ftcarm.faults import Efficiency, Friction
-from ftcarm.oracles.radau import Faults, PlantODE, simulate_radau
+from ftcarm.oracles.radau import PlantODE, simulate_radau
 from ftcarm.scenario import load_scenario
 from ftcarm.simulator import plant_stepper, simulate
 from tests.conftest import short_scenario
@@ -119,9 +120,7 @@ def _ros2(arm, fa, q0, dq0, tau, h, T):
 
 
 def _ode(arm, fa):
-    faults = Faults([fa.fault], arm.n, 0.01)
-    faults.at(0.0)
-    return PlantODE(arm, faults)
+    return PlantODE(arm, FaultSchedule([fa.fault], arm.n, 0.01), t=0.0)
 
 
 def _radau_plant(arm, fa, q0, dq0, tau, T):

@@ -1,16 +1,19 @@
 """MuJoCo as a second plant: the same sampled closed loop on an independent physics engine.
 
-``simulate_mujoco(scenario, controller) -> SimResult`` runs the sampled-data loop of
-:func:`ftcarm.simulator.simulate` (docs/paper.md §3.6) with MuJoCo integrating the plant:
+``simulate_mujoco(scenario, controller) -> SimResult`` runs the one Python sampled loop
+(:func:`ftcarm.sampled_loop.sampled_loop`, the sampled-data semantics of
+:func:`ftcarm.simulator.simulate`, docs/integrator.md §2) with :class:`MujocoPlant`
+integrating the plant:
 
     tau_k       = controller(t_k, q(t_k), dq(t_k), ref_k, state_k)      t_k = k Ts
     tau(t)      = tau_k  for t in [t_k, t_{k+1})                        (zero-order hold)
     plant       M(q) q'' + C(q, dq) dq + G(q) + fault forces(t, q, dq) = actuators(t, tau(t))
 
 with a fault acting for ``onset <= t < end`` and a hold interval that contains an onset or
-end split there, as in :func:`ftcarm.oracles.radau.simulate_radau`. The controller is the
-same compiled law (:class:`ftcarm.controllers.Controller`); the faults are evaluated from
-each component's law (:class:`ftcarm.oracles.radau.Faults`). MuJoCo computes M, C dq and
+end split there, as for the Radau oracle (:class:`ftcarm.oracles.radau.RadauPlant`, a plant
+of the same loop). The controller is the same compiled law
+(:class:`ftcarm.controllers.Controller`); the faults are evaluated from each component's
+law (:class:`ftcarm.fault_schedule.FaultSchedule`). MuJoCo computes M, C dq and
 G itself, from an MJCF model generated from the arm (:func:`mjcf`); nothing of the
 built-in plant (:mod:`ftcarm._loop`, :mod:`ftcarm._rnea`, :mod:`ftcarm._dynamics`) runs.
 
@@ -26,22 +29,17 @@ integrates the scenario's ODE; :data:`METHODS` lists the alternatives measured.
 
 from __future__ import annotations
 
-import dataclasses
-import itertools
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _loop
 from .arm import Arm
-from .controllers import Controller
 from .errors import ConfigError
-from .faults import instance_names, kinds_present
+from .fault_schedule import FaultSchedule
 from .faults.payload import loaded_arm
-from .oracles.radau import Faults
-from .reference import joint_reference
-from .result import STATUS_TEXT, SimResult, sample_count, torque_limits
+from .result import SimResult
+from .sampled_loop import sampled_loop
 from .tree import ArmModel, from_dh
 
 Array = NDArray[np.float64]
@@ -184,48 +182,94 @@ def full_mass_matrix(m: Any, d: Any) -> Array:
     return M
 
 
-class _Faults:
-    """The scenario's fault instances, from each component's law (:class:`Faults` of the
-    Radau oracle), with the force laws evaluated over all joints at once where the law is
-    written in NumPy ufuncs (friction's is), joint by joint otherwise."""
+class MujocoPlant:
+    """The plant for :func:`~ftcarm.sampled_loop.sampled_loop` on MuJoCo: ``arm`` (and a
+    payload's ``loaded`` arm, a second model the state is handed to while it acts) as
+    :func:`mjcf` models, advanced over each piece of a hold interval in whole steps of at
+    most ``timestep`` (default :data:`DEFAULT_TIMESTEP`), the fault forces entering as
+    ``method`` says (:data:`METHODS`). ``source`` names what asked for MuJoCo in the
+    one-line error without it."""
 
-    def __init__(self, faults: Any, n: int, ts: float, tau_max: Any = None) -> None:
-        self.inner = Faults(faults, n, ts, tau_max)
-        self.n = n
-        self.events = self.inner.events
-        self.onsets = np.array([it[5] for it in self.inner.items])
-        self.ends = np.array([it[6] for it in self.inner.items])
-        self.vector_ok = True
+    def __init__(self, arm: Arm | ArmModel, loaded: Arm | ArmModel | None = None,
+                 timestep: float | None = None, method: str = "rk4",
+                 source: str = "ftcarm.mujoco_plant") -> None:  # fmt: skip
+        self.mujoco = mujoco = import_mujoco(source)
+        self.h_max = DEFAULT_TIMESTEP if timestep is None else float(timestep)
+        if not self.h_max > 0.0:
+            raise ValueError(f"timestep must be > 0, got {timestep}")
+        self.m, self.d = build(arm, self.h_max)
+        self.m_load, self.d_load = (self.m, self.d) if loaded is None else build(loaded, self.h_max)
+        if method not in METHODS:
+            raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+        self.method = method
+        self.m.opt.integrator = getattr(mujoco.mjtIntegrator, METHODS[method])
+        self.m_load.opt.integrator = self.m.opt.integrator
+        self.name = f"MuJoCo {mujoco.__version__}, step <= {self.h_max:g} s"
+        self.faults = FaultSchedule((), arm.n, 1.0)
+        self.active = self.faults.active(0.0)
         self.active_force = False
+        self.cur = self.d  # the data of the model integrating now
+        self.calls = 0  # passive-callback calls that applied fault forces
+        self._callback = self._passive
 
-    def at(self, t: float) -> None:
-        self.inner.at(t)
-        self.active_force = any(it[1] == "force" for it in self.inner.active)
+    def reset(self, q0: Array, dq0: Array, faults: FaultSchedule) -> None:
+        for m, d in ((self.m, self.d), (self.m_load, self.d_load)):
+            self.mujoco.mj_resetData(m, d)
+        self.d.qpos[:] = q0
+        self.d.qvel[:] = dq0
+        self.d.time = 0.0
+        self.cur = self.d
+        self.faults = faults
 
-    def force(self, q: Array, dq: Array) -> tuple[Array, Array]:
-        if not self.vector_ok:
-            return self.inner.force(q, dq)
-        f = np.zeros(self.n)
-        slope = np.zeros(self.n)
+    def state(self) -> tuple[Array, Array]:
+        return self.cur.qpos.copy(), self.cur.qvel.copy()
+
+    def advance(self, u: Array, t0: float, t1: float) -> None:
+        self.active = self.faults.active(t0)
+        self.active_force = self.faults.forced(self.active)
+        m, d = (self.m_load, self.d_load) if self.faults.loaded(self.active) else (self.m, self.d)
+        if d is not self.cur:  # the payload comes or goes: hand the state over
+            d.qpos[:], d.qvel[:], d.time = self.cur.qpos, self.cur.qvel, self.cur.time
+            self.cur = d
+        calls = self.calls
+        previous = self.mujoco.get_mjcb_passive()
+        if self.method == "rk4":
+            self.mujoco.set_mjcb_passive(self._callback)
         try:
-            for _, effect, fn, lv, mask, *_rest in self.inner.active:
-                if effect == "force":
-                    fi, si = fn(lv.T, q, dq)
-                    f += np.where(mask, fi, 0.0)
-                    slope += np.where(mask, si, 0.0)
-        except (TypeError, ValueError):  # a law written for one joint at a time
-            self.vector_ok = False
-            return self.inner.force(q, dq)
-        return f, slope
+            self._hold(m, d, u, t1 - t0)
+        finally:
+            self.mujoco.set_mjcb_passive(previous)
+        if self.method == "rk4" and self.active_force and self.calls == calls:
+            # never silently without the friction
+            raise RuntimeError("MuJoCo's passive callback never applied the fault forces")
 
-    def actuator(self, tau: Array) -> Array:
-        return self.inner.actuator(tau)
+    def _passive(self, m: Any, d: Any) -> None:
+        """MuJoCo's passive callback, at every stage of every step: the fault forces into
+        ``qfrc_passive``."""
+        if self.active_force and (d is self.d or d is self.d_load):
+            f, _ = self.faults.force(self.active, d.qpos, d.qvel)
+            d.qfrc_passive -= f
+            self.calls += 1
 
-    def command(self, tau: Array) -> Array:
-        return self.inner.command(tau)
-
-    def sensor(self, q: Array, dq: Array, k: int) -> tuple[Array, Array]:
-        return self.inner.sensor(q, dq, k)
+    def _hold(self, m: Any, d: Any, u: Array, span: float) -> None:
+        """Advance MuJoCo over ``span`` seconds with the applied torque ``u`` held, in whole
+        steps of at most ``h_max``; the fault forces as ``method`` says (:data:`METHODS`)."""
+        mujoco = self.mujoco
+        steps = max(1, int(np.ceil(span / self.h_max - 1e-9)))
+        m.opt.timestep = span / steps
+        d.qfrc_applied[:] = u
+        if not self.active_force or self.method == "rk4":  # rk4: the forces in the callback
+            m.dof_damping[:] = 0.0
+            mujoco.mj_step(m, d, steps)
+            return
+        for _ in range(steps):
+            f, slope = self.faults.force(self.active, d.qpos, d.qvel)
+            if self.method == "implicitfast":  # f(dq_n) + D (dq_{n+1} - dq_n), D implicit
+                m.dof_damping[:] = slope
+                d.qfrc_applied[:] = u + slope * d.qvel - f
+            else:  # "held": f(dq_n) held over the step, explicit
+                d.qfrc_applied[:] = u - f
+            mujoco.mj_step(m, d)
 
 
 def simulate_mujoco(
@@ -236,7 +280,8 @@ def simulate_mujoco(
     duration: float | None = None,
     progress: bool = False,
 ) -> SimResult:
-    """Run ``scenario`` under ``controller`` with MuJoCo integrating the plant.
+    """Run ``scenario`` under ``controller`` with MuJoCo integrating the plant
+    (:class:`MujocoPlant` in :func:`~ftcarm.sampled_loop.sampled_loop`).
 
     ``timestep`` (s): MuJoCo's step, at most this, each hold interval (or its piece between
     fault events) cut into whole steps; default :data:`DEFAULT_TIMESTEP`. ``duration`` (s)
@@ -244,138 +289,6 @@ def simulate_mujoco(
     in the built-in plant. Logs, ``d`` (eq. 2: fault forces - (applied - commanded), at
     t_k+) and the result as :func:`ftcarm.simulator.simulate`'s.
     """
-    from .feedback import Progress
-
-    sc = scenario
-    mujoco = import_mujoco(sc.source)
-    if duration is not None:
-        # shortened: a fault after the new end never acts (no file's: not Scenario.replace)
-        sim = dataclasses.replace(sc.simulation, duration=duration)
-        sc = dataclasses.replace(sc, simulation=sim)
-    if controller not in sc.controllers:
-        known = ", ".join(sc.controllers)
-        raise KeyError(f"scenario {sc.name!r} has no controller {controller!r} (it has {known})")
-    h_max = DEFAULT_TIMESTEP if timestep is None else float(timestep)
-    if not h_max > 0.0:
-        raise ValueError(f"timestep must be > 0, got {timestep}")
-    sim = sc.simulation
-    ts = sim.sample_time
-    N = sample_count(sim.duration, ts)
-    n = sc.arm.n
-    ref = joint_reference(sc.arm, sc.reference, np.arange(N) * ts)
-    faults = _Faults(sc.faults, n, ts, torque_limits(sc))
-    q_range = (ref.q.min(axis=0), ref.q.max(axis=0))
-    ctrl = Controller(sc.arm, sc.controllers[controller], ts, q_range=q_range, seed=sc.seed)
-    m, d = build(sc.plant_arm, h_max)
-    # a payload: a second model of the loaded arm, the state handed over at each switch
-    heavy = loaded_arm(sc.plant_arm, sc.faults)
-    m_load, d_load = (m, d) if heavy is None else build(heavy, h_max)
-    if method not in METHODS:
-        raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
-    m.opt.integrator = getattr(mujoco.mjtIntegrator, METHODS[method])
-    m_load.opt.integrator = m.opt.integrator
-    names = ctrl.component.SIGNALS
-    logs = {k: np.full((N, n), np.nan) for k in ("q", "dq", "tau", "d", *names)}
-    kinds = kinds_present(sc.faults)
-    order = [i for k in kinds for i, f in enumerate(sc.faults) if f.kind == k]
-    fault_names = instance_names(sc.faults)
-    fault_active = np.zeros((N, len(order)), dtype=np.int8)
-    x = ctrl.initial_state()
-    d.qpos[:] = ref.q[0]
-    d.qvel[:] = 0.0
-    d.time = 0.0
-    q = d.qpos.copy()
-    dq = d.qvel.copy()
-    cur = d  # the data of the model integrating now
-    status, failure = _loop.OK, ""
-
-    calls = [0, 0]  # passive-callback calls with a force fault active; steps that needed one
-
-    def passive(m_: Any, d_: Any) -> None:  # every stage of every step, forces into qfrc_passive
-        if faults.active_force and (d_ is d or d_ is d_load):
-            f, _ = faults.force(d_.qpos, d_.qvel)
-            d_.qfrc_passive -= f
-            calls[0] += 1
-
-    previous = mujoco.get_mjcb_passive()
-    if method == "rk4":
-        mujoco.set_mjcb_passive(passive)
-    try:
-        with Progress(N, f"{sc.name} {controller} (MuJoCo)", enabled=progress) as bar:
-            for k in range(N):
-                t = k * ts
-                if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
-                    status, failure = _loop.NONFINITE, f"at t = {t:.4g} s"
-                    break
-                if np.any(np.abs(dq) > sim.max_speed) or np.any(
-                    np.abs(q - ref.q[k]) > sim.max_error
-                ):
-                    status = _loop.DIVERGED
-                    failure = (f"at t = {t:.4g} s (|dq| > {sim.max_speed:g} rad/s or "
-                               f"|q - q_ref| > {sim.max_error:g} rad)")  # fmt: skip
-                    break
-                faults.at(t)
-                qm, dqm = faults.sensor(q, dq, k)
-                tau, x, info = ctrl.step(t, qm, dqm, (ref.q[k], ref.dq[k], ref.ddq[k]), x)
-                u = faults.command(tau)
-                fault_active[k] = (faults.onsets[order] <= t) & (t < faults.ends[order])
-                f, _ = faults.force(q, dq)
-                dist = f - (faults.actuator(u) - tau)
-                for key, val in (("q", q), ("dq", dq), ("tau", tau), ("d", dist), *info.items()):
-                    logs[key][k] = val
-                if k % 100 == 0:
-                    bar.set(k)
-                if k == N - 1:
-                    break
-                t_end = (k + 1) * ts
-                cuts = sorted({t, t_end} | {e for e in faults.events if t < e < t_end})
-                for a, b in itertools.pairwise(cuts):
-                    faults.at(a)
-                    calls[1] += faults.active_force
-                    mm, dd = (m_load, d_load) if faults.inner.loaded else (m, d)
-                    if dd is not cur:  # the payload comes or goes: hand the state over
-                        dd.qpos[:], dd.qvel[:], dd.time = cur.qpos, cur.qvel, cur.time
-                        cur = dd
-                    _hold(mujoco, mm, dd, faults, faults.actuator(u), b - a, h_max, method)
-                q = cur.qpos.copy()
-                dq = cur.qvel.copy()
-            bar.set(N)
-    finally:
-        mujoco.set_mjcb_passive(previous)
-    if method == "rk4" and calls[1] and not calls[0]:  # never silently without the friction
-        raise RuntimeError("MuJoCo's passive callback never applied the fault forces")
-
-    ok = status == _loop.OK
-    message = (f"completed {N} samples (MuJoCo {mujoco.__version__}, step <= {h_max:g} s)" if ok
-               else f"{controller}: {STATUS_TEXT[status]} {failure}")  # fmt: skip
-    return SimResult(
-        scenario=sc.name, controller=controller, t=ref.t, q_ref=ref.q, dq_ref=ref.dq,
-        q=logs["q"], dq=logs["dq"], tau=logs["tau"], d=logs["d"],
-        signals={k: logs[k] for k in names}, state_final=np.asarray(x).ravel(), success=ok,
-        message=message, phases=sc.phases(), status=STATUS_TEXT[status],
-        fault_active=fault_active, fault_names=fault_names,
-        torque_limit=None if sc.torque_limit is None else np.array(sc.torque_limit),
-    )  # fmt: skip
-
-
-def _hold(
-    mujoco: Any, m: Any, d: Any, faults: _Faults, u: Array, span: float, h_max: float,
-    method: str,
-) -> None:  # fmt: skip
-    """Advance MuJoCo over ``span`` seconds with the applied torque ``u`` held, in whole
-    steps of at most ``h_max``; the fault forces as ``method`` says (:data:`METHODS`)."""
-    steps = max(1, int(np.ceil(span / h_max - 1e-9)))
-    m.opt.timestep = span / steps
-    d.qfrc_applied[:] = u
-    if not faults.active_force or method == "rk4":  # rk4: the forces in the passive callback
-        m.dof_damping[:] = 0.0
-        mujoco.mj_step(m, d, steps)
-        return
-    for _ in range(steps):
-        f, slope = faults.force(d.qpos, d.qvel)
-        if method == "implicitfast":  # f(dq_n) + D (dq_{n+1} - dq_n), D implicit
-            m.dof_damping[:] = slope
-            d.qfrc_applied[:] = u + slope * d.qvel - f
-        else:  # "held": f(dq_n) held over the step, explicit
-            d.qfrc_applied[:] = u - f
-        mujoco.mj_step(m, d)
+    arm = scenario.plant_arm
+    plant = MujocoPlant(arm, loaded_arm(arm, scenario.faults), timestep, method, scenario.source)
+    return sampled_loop(scenario, controller, plant, duration=duration, progress=progress)

@@ -1,8 +1,9 @@
 """A run's result: :class:`SimResult` (the logs at the controller samples, their metrics,
 figures and tables), the statuses a run ends with, and the sample grid.
 
-Every engine makes one (the compiled loop of :mod:`ftcarm.simulator`, the Radau oracle,
-the MuJoCo plant); this module depends on none of them.
+Every engine makes one (the compiled loop of :mod:`ftcarm.simulator`, and the Python
+sampled loop of :mod:`ftcarm.sampled_loop` that the Radau oracle and the MuJoCo plant run
+on); this module depends on none of them.
 """
 
 from __future__ import annotations
@@ -25,6 +26,9 @@ STATUS_TEXT = {
     _loop.NONFINITE: "non-finite state",
     _loop.INTERRUPTED: "interrupted",
 }
+PLANT_FAILED = "plant failed"
+"""The status of a run whose plant could not be advanced over a hold interval (a Python-side
+plant's integrator failed: :class:`ftcarm.sampled_loop.PlantFailure`)."""
 
 
 @dataclass
@@ -56,7 +60,7 @@ class SimResult:
     success: bool
     message: str
     phases: tuple[Phase, ...] = field(default=())
-    status: str = "ok"  # "ok", "diverged" or "non-finite state"
+    status: str = "ok"  # "ok", "diverged", "non-finite state" or "plant failed"
     fault_active: Array | None = None
     fault_names: tuple[str, ...] = ()
     torque_limit: Array | None = None  # (n,) the plant's actuator limits, N·m; None: none
