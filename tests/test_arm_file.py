@@ -471,11 +471,11 @@ def test_every_function_that_takes_an_arm_takes_every_loaded_arm(target: str) ->
     from ftcarm import Scenario
     from ftcarm.controllers import Controller, rules
     from ftcarm.diagnosis import momentum_residual
-    from ftcarm.fault_schedule import FaultSchedule
     from ftcarm.faults.payload import with_payload
     from ftcarm.mujoco_plant import mjcf
     from ftcarm.oracles.radau import PlantODE
     from ftcarm.reference import JointSine, joint_reference
+    from ftcarm.sampled_loop import FaultSchedule
 
     if target.endswith(".urdf"):
         pytest.importorskip("yourdfpy")

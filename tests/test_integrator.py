@@ -16,9 +16,9 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from ftcarm.arm import Arm
-from ftcarm.fault_schedule import FaultSchedule
 from ftcarm.faults import Efficiency, Friction
 from ftcarm.oracles.radau import PlantODE, simulate_radau
+from ftcarm.sampled_loop import FaultSchedule
 from ftcarm.scenario import load_scenario
 from ftcarm.simulator import plant_stepper, simulate
 from tests.conftest import short_scenario

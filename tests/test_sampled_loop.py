@@ -1,6 +1,6 @@
-"""The one Python sampled loop (ftcarm.sampled_loop) and its fault schedule
-(ftcarm.fault_schedule): the compiled engine held to it, every SimResult field from every
-engine, a plant's failure as a status, and the schedule's semantics one by one."""
+"""The one Python sampled loop (ftcarm.sampled_loop) and its FaultSchedule: the compiled
+engine held to it, every SimResult field from every engine, a plant's failure as a status,
+and the schedule's semantics one by one."""
 
 from __future__ import annotations
 
@@ -12,7 +12,6 @@ import pytest
 
 from ftcarm import components
 from ftcarm.controllers.pd_g import PDGParams
-from ftcarm.fault_schedule import FaultSchedule
 from ftcarm.faults import Efficiency, Friction, instance_names
 from ftcarm.faults.command_delay import CommandDelay
 from ftcarm.faults.encoder_offset import EncoderOffset
@@ -22,7 +21,7 @@ from ftcarm.faults.stuck_actuator import StuckActuator
 from ftcarm.faults.torque_limit_drop import TorqueLimitDrop
 from ftcarm.oracles import radau
 from ftcarm.result import PLANT_FAILED, SimResult
-from ftcarm.sampled_loop import PlantFailure, sampled_loop
+from ftcarm.sampled_loop import FaultSchedule, PlantFailure, sampled_loop
 from ftcarm.simulator import plant_stepper, simulate
 from tests.conftest import short_scenario
 from tests.test_fault_kinds import with_faults
@@ -73,7 +72,7 @@ def assert_same_result(fast: SimResult, slow: SimResult, exact: bool = True) -> 
         if a is None:
             continue
         assert a.shape == b.shape and a.dtype == b.dtype, name
-        if name == "d" and exact:  # the force laws' tanh: NumPy's and the kernel's, 1 ulp apart
+        if name == "d" and exact:  # the force laws' tanh: NumPy's and the kernel's, ulps apart
             np.testing.assert_allclose(b, a, rtol=1e-13, atol=1e-13, err_msg=name)
         elif exact or name in ("t", "q_ref", "dq_ref", "fault_active", "torque_limit"):
             np.testing.assert_array_equal(b, a, err_msg=name)

@@ -13,7 +13,7 @@ with a fault acting for ``onset <= t < end`` and a hold interval that contains a
 end split there, as for the Radau oracle (:class:`ftcarm.oracles.radau.RadauPlant`, a plant
 of the same loop). The controller is the same compiled law
 (:class:`ftcarm.controllers.Controller`); the faults are evaluated from each component's
-law (:class:`ftcarm.fault_schedule.FaultSchedule`). MuJoCo computes M, C dq and
+law (:class:`ftcarm.sampled_loop.FaultSchedule`). MuJoCo computes M, C dq and
 G itself, from an MJCF model generated from the arm (:func:`mjcf`); nothing of the
 built-in plant (:mod:`ftcarm._loop`, :mod:`ftcarm._rnea`, :mod:`ftcarm._dynamics`) runs.
 
@@ -36,10 +36,9 @@ from numpy.typing import NDArray
 
 from .arm import Arm
 from .errors import ConfigError
-from .fault_schedule import FaultSchedule
 from .faults.payload import loaded_arm
 from .result import SimResult
-from .sampled_loop import sampled_loop
+from .sampled_loop import FaultSchedule, sampled_loop
 from .tree import ArmModel, from_dh
 
 Array = NDArray[np.float64]

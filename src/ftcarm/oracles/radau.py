@@ -10,7 +10,7 @@ the same sampled-data semantics as :func:`ftcarm.simulator.simulate` (docs/integ
     plant       M(q) q'' + C(q, dq) dq + G(q) + fault forces(t, q, dq) = actuators(t, tau(t))
 
 with a fault acting for ``onset <= t < end`` and a hold interval that contains an
-onset or end split there (:class:`~ftcarm.fault_schedule.FaultSchedule`). Only the plant
+onset or end split there (:class:`~ftcarm.sampled_loop.FaultSchedule`). Only the plant
 integration differs: each piece of a hold interval is one ``solve_ivp(method="Radau")``
 call at tight tolerances instead of ``substeps`` ROS2 steps. The controller is the same
 compiled law (:class:`ftcarm.controllers.Controller`); the plant's right-hand side is
@@ -37,10 +37,9 @@ from scipy.integrate import solve_ivp
 
 from .._dynamics import bias_forces, coriolis_matrix, mass_matrix
 from ..arm import Arm
-from ..fault_schedule import FaultSchedule
 from ..faults.payload import loaded_arm
 from ..result import SimResult
-from ..sampled_loop import PlantFailure, sampled_loop
+from ..sampled_loop import FaultSchedule, PlantFailure, sampled_loop
 from ..tree import ArmModel
 
 Array = np.ndarray
