@@ -11,7 +11,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ftcarm import components, paths
+from ftcarm import components, paths, specs
 from ftcarm._toml import Reader, parse
 from ftcarm.cli import main
 from ftcarm.controllers.pd_g import PDGParams
@@ -25,26 +25,118 @@ from tests.conftest import short_scenario_file
 
 
 def test_every_component_has_its_parts():
-    for name in components.CONTROLLERS:
-        mod = components.controller(name)
-        for attr in ("NAME", "SUMMARY", "EQUATIONS", "TERMS", "SIGNALS", "Params", "STEP",
-                     "WORKSPACE", "pack", "initial_state", "default_params"):  # fmt: skip
-            assert hasattr(mod, attr), f"{name}.{attr}"
-        assert mod.NAME == name and mod.default_params(4).kind == name
-        assert mod.TERMS in ("MCG", "G")
-    for kind in components.FAULTS:
-        mod = components.fault(kind)
-        assert mod.NAME == kind and mod.Params.kind == kind
-        law = {"force": "FORCE", "actuator": "ACTUATOR", "command": "COMMAND",
-               "sensor": "SENSOR", "plant": None}[mod.EFFECT]  # fmt: skip
-        assert law is None or hasattr(mod, law), f"{kind}.{law}"
-        if mod.EFFECT == "plant":  # a payload scales its mass, a field of its own
-            assert set(mod.SCALED) <= {f.name for f in dataclasses.fields(mod.Params)}
-        else:
-            assert set(mod.SCALED) <= set(mod.LEVELS)
-        assert getattr(mod, "STATE", 0) >= 0 and not (
-            mod.EFFECT == "force" and getattr(mod, "STATE", 0)
+    """Every registered spec loads and checks; the module names the engines read agree."""
+    ctrl, flt = components.registry()
+    assert [c.name for c in ctrl] == list(components.CONTROLLERS)
+    assert [f.name for f in flt] == list(components.FAULTS)
+    for c in ctrl:
+        mod = components.controller(c.name)
+        assert c.default_params(4).kind == c.name and c.params is mod.Params
+        assert (mod.TERMS, mod.SIGNALS, mod.STEP, mod.WORKSPACE) == (
+            c.terms,
+            c.signal_names,
+            c.step,
+            c.workspace,
         )
+    for f in flt:
+        mod = components.fault(f.name)
+        assert f.params.kind == f.name and mod.EFFECT == f.effect
+        if f.effect == "plant":  # a payload scales its mass, a field of its own
+            assert set(f.scaled) <= {x.name for x in dataclasses.fields(f.params)}
+        else:
+            assert set(f.scaled) <= set(f.levels)
+    assert [f.order for f in flt] == sorted(f.order for f in flt)
+    assert components.role_signal("estimate") == "d_hat"
+    assert components.role_signal("sliding") == "s"
+
+
+def test_spec_fields_reach_the_outputs():
+    """Names, colours, CSV units, Table 2 and the figures' fault labels come from the specs."""
+    from ftcarm import display, logs, report
+
+    assert display.display_name("smc_rbf") == "SMC-RBFNN" and display.display_name("pd_g") == "pd_g"
+    assert display.display_name("my_own") == "my_own"
+    assert display.controller_colors(["pd_g", "smc", "smc_rbf", "ctc"]) == {
+        "pd_g": "tab:green",
+        "smc": "tab:blue",
+        "smc_rbf": "tab:red",
+        "ctc": "tab:orange",
+    }
+    assert logs.units()["d_hat"] == "Nm" and logs.units()["s"] == "rad_s"
+    assert report.paper_table2()["smc"][0] == 5.1409 and set(report.paper_table2()) == {
+        "smc",
+        "smc_rbf",
+    }
+    marks = display.fault_marks([Efficiency(onset=20.0, alpha=(0.5,) * 4),
+                                 Friction(onset=10.0, viscous=(5.0,) * 4, coulomb=(50.0,) * 4,
+                                          psi=(0.05,) * 4)])  # fmt: skip
+    assert [m.label for m in marks] == ["α = 0.5", "friction"]
+    assert (
+        components.controller_spec("smc_rbf").neurons(
+            components.controller_spec("smc_rbf").default_params(4)
+        )
+        == 100
+    )
+    assert components.controller_spec("smc").neurons(components.controller_spec("smc")
+                                                     .default_params(4)) == 0  # fmt: skip
+    assert components.controller_spec("eso").neurons(None) == 0  # ESO's state is no network
+
+
+def _bad(spec, **changes):
+    return dataclasses.replace(spec, **changes)
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"name": "smc2"}, "registry lists it as 'smc'"),
+        ({"terms": "MC"}, "SPEC.terms: expected one of G, MCG"),
+        ({"summary": ""}, "SPEC.summary: expected a non-empty text"),
+        ({"colour": "blue"}, "SPEC.colour: expected tab:NAME or #rrggbb"),
+        ({"gain_rule": None}, "SPEC.rule_keys: a gain rule and the keys it sets"),
+        ({"signals": (specs.Signal("d_hat", "Nm", "x", role="guess"),)}, "role 'guess' unknown"),
+        ({"signals": (specs.Signal("s", "Nm", "x"), specs.Signal("s", "Nm", "y"))}, "given twice"),
+        ({"step": 3}, "SPEC.step: expected a function"),
+    ],
+)
+def test_a_malformed_controller_spec_is_refused(changes, message):
+    spec = _bad(components.controller_spec("smc"), **changes)
+    with pytest.raises(specs.SpecError, match=message.replace("(", r"\(")):
+        specs.check_controller("ftcarm.controllers.smc", "smc", spec)
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"effect": "torque"}, "SPEC.effect: expected one of force, actuator"),
+        ({"law": None}, "every effect but 'plant' has a compiled law"),
+        ({"levels": ("beta",)}, "SPEC.levels: not fields of Efficiency: beta"),
+        ({"state": -1}, "SPEC.state: expected a count >= 0"),
+        ({"diagnosis": "wear"}, "SPEC.diagnosis: expected one of friction, efficiency, bias"),
+        ({"order": 2.5}, "SPEC.order: expected an integer"),
+    ],
+)
+def test_a_malformed_fault_spec_is_refused(changes, message):
+    spec = _bad(components.fault_spec("efficiency"), **changes)
+    with pytest.raises(specs.SpecError, match=message):
+        specs.check_fault("ftcarm.faults.efficiency", "efficiency", spec)
+
+
+def test_the_registry_checks_what_specs_share(monkeypatch):
+    ctrl, flt = components.registry()
+    eso = ctrl[list(components.CONTROLLERS).index("eso")]
+    other = _bad(eso, signals=(specs.Signal("estimate", "Nm", "D̂", role="estimate"),))
+    with pytest.raises(specs.SpecError, match="role 'estimate' is 'd_hat' in smc: one name"):
+        specs.check_registry([*ctrl, other], flt)
+    wrong_unit = _bad(eso, signals=(specs.Signal("d_hat", "N", "D̂", "estimate"),))
+    with pytest.raises(specs.SpecError, match="unit 'N' and role"):
+        specs.check_registry([*ctrl, wrong_unit], flt)
+    with pytest.raises(specs.SpecError, match="listed after 'efficiency'"):
+        specs.check_registry(ctrl, [flt[1], flt[0], *flt[2:]])
+    # a module whose spec is not one, loaded through the registry: one line naming it
+    monkeypatch.setitem(components.CONTROLLERS, "bogus", "ftcarm.specs")
+    with pytest.raises(specs.SpecError, match=r"ftcarm\.specs: SPEC must be a ControllerSpec"):
+        components.controller("bogus")
 
 
 def test_cli_lists_and_shows(capsys):

@@ -7,40 +7,47 @@ and its validation (:func:`read_params`), the written ``scenario.toml``
 (:func:`params_toml`), the sweepable parameters (:func:`numeric_fields`) and the docs
 (``ftcarm controller list``, ``ftcarm fault list``).
 
-A **controller** module defines ``NAME``, ``SUMMARY`` (one line), ``EQUATIONS`` (the law
-and its source), ``Params``, ``TERMS`` (what it needs of the nominal arm each sample:
-``"MCG"`` for M(q), the Christoffel C(q, q̇) and G(q); ``"G"`` for G alone), ``SIGNALS``
-(the per-joint signals it logs each sample), ``default_params(n)``, ``pack(params, ctx)``
-(the parameters as one flat float vector), ``initial_state(params, ctx)`` (a flat
-vector, possibly empty), and the compiled ``STEP`` and ``WORKSPACE``::
+Each component module declares itself once as a frozen ``SPEC`` (:mod:`ftcarm.specs`), which
+:func:`controller_spec` and :func:`fault_spec` return, checked when the module loads
+(:func:`registry` checks every spec, and what they must agree on together).
 
-    STEP(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, w)
-    WORKSPACE(n, p, state_size) -> int   # scratch floats STEP needs in w
+A **controller**'s :class:`~ftcarm.specs.ControllerSpec` holds its name, summary, equations,
+``params``, ``terms`` (what it needs of the nominal arm each sample: ``"MCG"`` for M(q),
+the Christoffel C(q, q̇) and G(q); ``"G"`` for G alone), ``signals`` (the per-joint signals
+it logs each sample, with their units and roles), ``default_params(n)``, ``pack(params,
+ctx)`` (the parameters as one flat float vector), ``initial_state(params, ctx)`` (a flat
+vector, possibly empty), and the compiled ``step`` and ``workspace``::
 
-A **fault** module defines ``NAME``, ``SUMMARY``, ``EQUATIONS``, ``Params`` (a
-:class:`FaultParams`: every fault has ``onset``, ``end`` and ``joints``), ``EFFECT``
-and its compiled law, per joint, where it acts:
+    step(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, w)
+    workspace(n, p, state_size) -> int   # scratch floats step needs in w
 
-- ``"force"``: a generalized force in the plant, ``FORCE(levels, q, dq) -> (f, df/dq̇)``;
-- ``"actuator"``: what the actuator delivers for the drive's torque, ``ACTUATOR(levels,
-  tau) -> tau`` (plant side);
+A **fault**'s :class:`~ftcarm.specs.FaultSpec` holds its ``params`` (a :class:`FaultParams`:
+every fault has ``onset``, ``end`` and ``joints``), its order of application, and its
+``effect`` and compiled ``law``, per joint, where it acts:
+
+- ``"force"``: a generalized force in the plant, ``law(levels, q, dq) -> (f, df/dq̇)``;
+- ``"actuator"``: what the actuator delivers for the drive's torque, ``law(levels, tau) ->
+  tau`` (plant side);
 - ``"command"``: what the drive receives for the controller's command, once per sample,
-  ``COMMAND(levels, tau) -> tau``;
-- ``"sensor"``: what the controller measures, once per sample, ``SENSOR(levels, q, dq,
-  k) -> (q, dq)`` (``k`` the sample index); the plant and the metrics keep the true state.
+  ``law(levels, tau) -> tau``;
+- ``"sensor"``: what the controller measures, once per sample, ``law(levels, q, dq, k) ->
+  (q, dq)`` (``k`` the sample index); the plant and the metrics keep the true state.
 
 A ``"plant"`` kind (a payload) has no compiled law: while it acts, the plant integrates
 a second arm the simulator builds for it (:func:`ftcarm.simulator.plant_arms`).
 
-A kind with memory sets ``STATE`` (floats per instance and joint); its law then takes
+A kind with memory sets ``state`` (floats per instance and joint); its law then takes
 ``active`` and ``st`` (its memory) last, and runs at every sample (``actuator``: every
 hold segment, so it must give the same within a sample) whether active or not. The
-module also defines ``LEVELS`` (the per-joint level fields, in the order the compiled law reads
-them as ``levels[0], levels[1], ...``), and ``SCALED`` (the fields that
+spec also holds ``levels`` (the per-joint level fields, in the order the compiled law reads
+them as ``levels[0], levels[1], ...``), and ``scaled`` (the fields that
 ``faults.<kind>.scale`` multiplies in a sweep).
 
-The simulator writes the compiled pieces of the components a run uses into one
-generated module (:mod:`ftcarm._codegen`); nothing else in ftcarm names a component.
+The module keeps, beside ``SPEC``, the names the code generator and the Python plants read
+of it (``TERMS``, ``SIGNALS``, ``STEP``, ``WORKSPACE``; ``EFFECT``, ``FORCE``/``ACTUATOR``/
+``COMMAND``/``SENSOR``, ``STATE``), checked against the spec when it loads. The simulator
+writes the compiled pieces of the components a run uses into one generated module
+(:mod:`ftcarm._codegen`).
 """
 
 from __future__ import annotations
@@ -56,7 +63,9 @@ from typing import Any
 
 import numpy as np
 
+from . import specs
 from ._toml import Reader, toml_value
+from .specs import ControllerSpec, FaultSpec, Signal, SpecError  # noqa: F401 - for components
 
 CONTROLLERS: dict[str, str] = {
     "smc": "ftcarm.controllers.smc",
@@ -86,18 +95,80 @@ FAULTS: dict[str, str] = {
 """Fault components by kind; the generated loop applies them in this order."""
 
 
+# The names the code generator and the Python plants read of a component module (its spec's
+# fields under their module names), checked against the spec when the module loads.
+_CONTROLLER_NAMES = {"TERMS": "terms", "SIGNALS": "signal_names", "STEP": "step",
+                     "WORKSPACE": "workspace"}  # fmt: skip
+_FAULT_NAMES = {"EFFECT": "effect", "STATE": "state"}
+_LAW_NAMES = {"force": "FORCE", "actuator": "ACTUATOR", "command": "COMMAND", "sensor": "SENSOR"}
+
+
 def controller(name: str) -> types.ModuleType:
-    """The module of controller ``name``; KeyError naming the known ones."""
+    """The module of controller ``name``, its spec checked; KeyError naming the known ones."""
     if name not in CONTROLLERS:
         raise KeyError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
-    return importlib.import_module(CONTROLLERS[name])
+    return _loaded(CONTROLLERS[name], name)
 
 
 def fault(kind: str) -> types.ModuleType:
-    """The module of fault kind ``kind``; KeyError naming the known ones."""
+    """The module of fault kind ``kind``, its spec checked; KeyError naming the known ones."""
     if kind not in FAULTS:
         raise KeyError(f"unknown fault kind {kind!r}; known: {', '.join(FAULTS)}")
-    return importlib.import_module(FAULTS[kind])
+    return _loaded(FAULTS[kind], kind)
+
+
+def controller_spec(name: str) -> specs.ControllerSpec:
+    """Controller ``name``'s spec (:class:`ftcarm.specs.ControllerSpec`)."""
+    return controller(name).SPEC
+
+
+def fault_spec(kind: str) -> specs.FaultSpec:
+    """Fault kind ``kind``'s spec (:class:`ftcarm.specs.FaultSpec`)."""
+    return fault(kind).SPEC
+
+
+@functools.cache
+def _loaded(module: str, name: str) -> types.ModuleType:
+    """Import ``module`` and check its ``SPEC`` (and the names the engines read of it)."""
+    mod = importlib.import_module(module)
+    spec = getattr(mod, "SPEC", None)
+    if module in CONTROLLERS.values():
+        specs.check_controller(module, name, spec)
+        engine = dict(_CONTROLLER_NAMES)
+    else:
+        specs.check_fault(module, name, spec)
+        engine = dict(_FAULT_NAMES)
+        if spec.effect in _LAW_NAMES:
+            engine[_LAW_NAMES[spec.effect]] = "law"
+    for attr, key in engine.items():
+        if getattr(mod, attr, 0) != getattr(spec, key):
+            raise specs.SpecError(module, key, f"the module's {attr} differs from the spec's")
+    return mod
+
+
+@functools.cache
+def registry() -> tuple[tuple[specs.ControllerSpec, ...], tuple[specs.FaultSpec, ...]]:
+    """Every controller's and fault kind's spec, in registry order, each checked and the
+    lot checked together (:func:`ftcarm.specs.check_registry`)."""
+    ctrl = tuple(controller_spec(n) for n in CONTROLLERS)
+    flt = tuple(fault_spec(k) for k in FAULTS)
+    specs.check_registry(ctrl, flt)
+    return ctrl, flt
+
+
+def role_signal(role: str) -> str:
+    """The name every controller logs its signal of ``role`` under (``"estimate"`` ->
+    ``"d_hat"``; :data:`ftcarm.specs.ROLES`), checked across the registry."""
+    for c in registry()[0]:
+        name = c.role(role)
+        if name is not None:
+            return name
+    raise KeyError(f"no controller logs a signal with role {role!r}")
+
+
+def signal_units() -> dict[str, str]:
+    """The unit (as column names write it) of every signal a registered controller logs."""
+    return {s.name: s.unit for c in registry()[0] for s in c.signals}
 
 
 def controller_of(params: Any) -> types.ModuleType:
@@ -326,9 +397,9 @@ class FaultParams:
 def listing(kind: str) -> list[str]:
     """One line per registered controller (``kind = "controller"``) or fault kind:
     name, one-line summary, where its equations are."""
-    names, get = (CONTROLLERS, controller) if kind == "controller" else (FAULTS, fault)
+    names, get = (CONTROLLERS, controller_spec) if kind == "controller" else (FAULTS, fault_spec)
     width = max(len(n) for n in names)
-    return [f"{n:<{width}}  {get(n).SUMMARY}  [{get(n).EQUATIONS}]" for n in names]
+    return [f"{n:<{width}}  {get(n).summary}  [{get(n).equations}]" for n in names]
 
 
 def describe(kind: str, name: str) -> list[str]:
@@ -336,26 +407,26 @@ def describe(kind: str, name: str) -> list[str]:
     ``[controllers.NAME]`` table or a ``[[faults]]`` entry, every key with its default (the
     paper arm's, for a controller), unit and meaning in a comment; a key with no default
     (required, or optional: ``end``, ``joints``) is a comment line saying so."""
-    mod = controller(name) if kind == "controller" else fault(name)
-    lines = [f"# {name}: {mod.SUMMARY}", f"# equations: {mod.EQUATIONS}"]
+    spec: Any = controller_spec(name) if kind == "controller" else fault_spec(name)
+    lines = [f"# {name}: {spec.summary}", f"# equations: {spec.equations}"]
     if kind == "controller":
         try:
-            default: Any = mod.default_params(4)
+            default: Any = spec.default_params(4)
         except ValueError:
             default = None
-        lines.append(f"# needs of the nominal arm: {mod.TERMS}; logs: "
-                     f"{', '.join(mod.SIGNALS) or 'nothing of its own'}")  # fmt: skip
+        lines.append(f"# needs of the nominal arm: {spec.terms}; logs: "
+                     f"{', '.join(spec.signal_names) or 'nothing of its own'}")  # fmt: skip
         lines.append("# defaults of the paper arm; on other arms the default-gain rule derives "
                      "the gains (docs/controllers.md)")  # fmt: skip
         lines += ["", f"[controllers.{name}]"]
         table = f"controllers.{name}"
     else:
         default = None
-        lines.append(f"# effect: {mod.EFFECT}; faults.{name}.scale multiplies "
-                     f"{', '.join(mod.SCALED)}")  # fmt: skip
+        lines.append(f"# effect: {spec.effect}; faults.{name}.scale multiplies "
+                     f"{', '.join(spec.scaled)}")  # fmt: skip
         lines += ["", "[[faults]]", f"kind = {toml_value(name)}"]
         table = "faults"
-    lines += _field_lines(mod.Params, default, table)
+    lines += _field_lines(spec.params, default, table)
     return lines
 
 

@@ -38,11 +38,13 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from .specs import DIAGNOSIS_CLASSES
+
 Array = NDArray[np.float64]
 
 RESIDUALS = ("momentum", "d_hat")
 DETECTORS = ("threshold", "cusum")
-CLASSES = ("friction", "efficiency", "bias")
+CLASSES = DIAGNOSIS_CLASSES  # the signatures fitted; a fault kind names its own (ftcarm.specs)
 SECONDS_PER_HOUR = 3600.0
 
 
@@ -449,7 +451,7 @@ def calibrate(
             raise ValueError("calibration runs must share one sample time")
         k0 = _armed_from(res.t, s)
         armed_samples += len(res.t) - k0
-        found = residuals(arm, res.t, res.q, res.dq, res.tau, res.signals.get("d_hat"), s)
+        found = residuals(arm, res.t, res.q, res.dq, res.tau, res.d_hat, s)
         for name, r in found.items():
             per.setdefault(name, []).append(r.values[k0:])
             counts[name] = counts.get(name, 0) + 1
@@ -891,7 +893,7 @@ def diagnose(result: Any, scenario: Any, thresholds: Thresholds) -> Diagnosis:
     the true onsets, the true joints).
     """
     det, values = _monitor(scenario.arm, result.t, result.q, result.dq, result.tau,
-                           result.signals.get("d_hat"), thresholds)  # fmt: skip
+                           result.d_hat, thresholds)  # fmt: skip
     onsets, info = _truth(result, scenario)
     ev = {name: {kind: _evaluate(stages, onsets, info) for kind, stages in per.items()}
           for name, per in det.items()}  # fmt: skip

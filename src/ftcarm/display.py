@@ -9,32 +9,47 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+from . import components
 
 if TYPE_CHECKING:
     from .faults import Fault
 
-DISPLAY_NAMES = {"smc": "SMC", "smc_rbf": "SMC-RBFNN"}
-# The paper (§4.3): black the reference, blue SMC, red SMC-RBFNN.
-COLORS = {"smc": "tab:blue", "smc_rbf": "tab:red"}
+# Controllers without a colour of their own (:attr:`ftcarm.specs.ControllerSpec.colour`).
 OTHER_COLORS = ("tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:olive", "tab:cyan")
 REFERENCE_COLOR = "black"
 
 
+def _spec(controller: str) -> Any:
+    """The spec of registered controller ``controller``; None for another name."""
+    return components.controller_spec(controller) if controller in components.CONTROLLERS else None
+
+
 def display_name(controller: str) -> str:
-    """``smc`` -> ``SMC``, ``smc_rbf`` -> ``SMC-RBFNN``; any other name as is."""
-    return DISPLAY_NAMES.get(controller, controller)
+    """A controller's label (its spec's: ``smc`` -> ``SMC``, ``smc_rbf`` -> ``SMC-RBFNN``);
+    a name without one as is."""
+    spec = _spec(controller)
+    return spec.display if spec is not None else controller
+
+
+def own_colour(controller: str) -> str | None:
+    """A controller's own colour (its spec's), None where it has none."""
+    spec = _spec(controller)
+    return spec.colour or None if spec is not None else None
 
 
 def controller_colors(names: Iterable[str]) -> dict[str, str]:
-    """Blue SMC, red SMC-RBFNN as in the paper; other controllers get other colours."""
+    """Each controller's own colour (the paper's blue SMC and red SMC-RBFNN); the others get
+    the spare colours in turn."""
     out: dict[str, str] = {}
     spare = 0
     for name in names:
-        if name in COLORS:
-            out[name] = COLORS[name]
+        colour = own_colour(name)
+        if colour is not None:
+            out[name] = colour
         else:
             out[name] = OTHER_COLORS[spare % len(OTHER_COLORS)]
             spare += 1
@@ -88,17 +103,12 @@ class FaultMark:
 
 
 def fault_marks(faults: Sequence[Fault]) -> list[FaultMark]:
-    """Each fault of a scenario as a :class:`FaultMark`, in the scenario's order. Labels:
-    the kind (``"friction"``), for efficiency its α (``"α = 0.5"``, per joint if they
-    differ)."""
+    """Each fault of a scenario as a :class:`FaultMark`, in the scenario's order, labelled as
+    its kind's spec says (:meth:`ftcarm.specs.FaultSpec.label`: the kind, ``"friction"``;
+    for efficiency its α, ``"α = 0.5"``)."""
     marks = []
     for f in faults:
-        alpha = getattr(f, "alpha", None)
-        label = str(f.kind)
-        if f.kind == "efficiency" and alpha is not None:
-            a = np.atleast_1d(np.asarray(alpha, dtype=float))
-            text = f"{a[0]:g}" if np.all(a == a[0]) else "(" + ", ".join(f"{x:g}" for x in a) + ")"
-            label = f"α = {text}"
+        label = components.fault_spec(f.kind).label(f)
         joints = None if f.joints is None else tuple(int(j) for j in f.joints)
         marks.append(FaultMark(label, float(f.onset), float(f.end), joints))
     return marks

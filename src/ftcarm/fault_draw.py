@@ -79,8 +79,8 @@ def read_draw(r: Reader, n: int, duration: float, size: Any = None) -> FaultDraw
         limits.check_run(r.source, r.key("calibration_runs"), cal, size, runs_held=int(cal))
     r.done()
     for i, t in enumerate(templates):
-        if t.kind == "payload" and joints == "one":
-            raise r.error(f"faults[{i + 1}]", 'a payload has no joint: use joints = "template"')
+        if components.fault_spec(t.kind).effect == "plant" and joints == "one":
+            raise r.error(f"faults[{i + 1}]", f'a {t.kind} has no joint: use joints = "template"')
     return FaultDraw(templates, free, onset, scale, joints, diagnose, rate, cal)  # type: ignore[arg-type]
 
 
@@ -106,9 +106,8 @@ def draw(d: FaultDraw, seed: int, index: int, n: int) -> Drawn:
 
 
 def _scaled(f: Any, s: float) -> Any:
-    comp = components.fault(f.kind)
     changes = {}
-    for name in comp.SCALED:
+    for name in components.fault_spec(f.kind).scaled:
         v = getattr(f, name)
         changes[name] = tuple(x * s for x in v) if isinstance(v, tuple) else v * s
     return dataclasses.replace(f, **changes)

@@ -19,18 +19,30 @@ from typing import Any
 
 import numpy as np
 
-UNITS = {
+from . import components
+
+LOG_UNITS = {
     "q": "rad", "q_ref": "rad", "dq": "rad_s", "dq_ref": "rad_s", "tau": "Nm", "d": "Nm",
-    "d_hat": "Nm", "s": "rad_s", "q_meas": "rad", "dq_meas": "rad_s",
+    "q_meas": "rad", "dq_meas": "rad_s",
 }  # fmt: skip
-"""The unit of each per-joint log, as it appears in column names."""
+"""The unit of each per-joint log the loop writes, as it appears in column names; the
+controllers' signals have theirs in their specs (:func:`units`)."""
+
+
+def units() -> dict[str, str]:
+    """The unit of every per-joint log, the controllers' signals' included
+    (:func:`ftcarm.components.signal_units`)."""
+    loop = list(LOG_UNITS.items())
+    signals = components.signal_units()
+    return {**dict(loop[:6]), **signals, **dict(loop[6:])}  # the signals after d, as logged
+
 
 PANDAS_HINT = "pip install 'ftcarm[pandas]'"
 
 
 def column(name: str, joint: int) -> str:
     """The column of joint ``joint`` (from 0 here, shown from 1) of log ``name``."""
-    unit = UNITS.get(name)
+    unit = units().get(name)
     return f"{name}_{unit}_j{joint + 1}" if unit else f"{name}_j{joint + 1}"
 
 
@@ -93,7 +105,7 @@ def save_mat(result: Any, path: str | Path, overwrite: bool = False) -> Path:
     if result.fault_active is not None:
         data["fault_active"] = np.asarray(result.fault_active, dtype=bool)
         data["fault_names"] = np.array(list(result.fault_names), dtype=object)
-    data["units"] = {"t": "s", **{name: UNITS.get(name, "") for name in logs}}
+    data["units"] = {"t": "s", **{name: units().get(name, "") for name in logs}}
     data.update({k: v for k, v in _meta(result).items() if k != "units"})
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".mat", dir=path.parent)
     os.close(fd)
@@ -108,5 +120,5 @@ def save_mat(result: Any, path: str | Path, overwrite: bool = False) -> Path:
 def _meta(result: Any) -> dict[str, Any]:
     return {
         "scenario": result.scenario, "controller": result.controller, "status": result.status,
-        "message": result.message, "units": {"t": "s", **UNITS},
+        "message": result.message, "units": {"t": "s", **units()},
     }  # fmt: skip

@@ -150,7 +150,7 @@ def _faults_of(base: Any, sel: str, fail: Any) -> list[Any]:
 
 
 def _scaled(f: Any) -> tuple[str, ...]:
-    return components.fault(f.kind).SCALED
+    return components.fault_spec(f.kind).scaled
 
 
 def _target(path: str, section: str, sel: str, fpath: str, mode: str,

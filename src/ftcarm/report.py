@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from . import outdir
+from . import components, outdir
 from .display import display_name
 from .errors import ConfigError
 from .logs import column
@@ -43,32 +43,39 @@ from .metrics import column_name as metric_column
 from .metrics import correlation
 from .result import SimResult
 
-# The paper's Table 2 (RMSE, degrees, on the paper's unpublished arm): a reference only.
-PAPER_TABLE2 = {
-    "smc": [5.1409, 5.2411, 5.5501, 3.4810],
-    "smc_rbf": [2.2537, 1.9933, 2.8485, 1.7519],
-}
-CSV_FIELDS = ("q", "q_ref", "dq", "tau", "d", "d_hat")
+
+def paper_table2() -> dict[str, list[float]]:
+    """The paper's Table 2 (RMSE, degrees, on the paper's unpublished arm): a reference only,
+    by controller (their specs' ``paper_rmse_deg``)."""
+    return {c.name: list(c.paper_rmse_deg) for c in components.registry()[0] if c.paper_rmse_deg}
+
+
+def csv_fields() -> tuple[str, ...]:
+    """The per-joint logs of a controller's CSV, in order: the states, the reference, the
+    torque, d, and the controller's estimate D̂ (the signal of role ``"estimate"``; zero for
+    one without)."""
+    return ("q", "q_ref", "dq", "tau", "d", components.role_signal("estimate"))
 
 
 MEASURED_FIELDS = ("q_meas", "dq_meas")
-"""CSV columns after :data:`CSV_FIELDS` when sensor faults made the measurement differ."""
+"""CSV columns after :func:`csv_fields` when sensor faults made the measurement differ."""
 
 
 def csv_columns(n: int, measured: bool = False) -> list[str]:
     """The CSV's header: ``t_s``, then per field one column per joint with its unit
     (``q_rad_j1``; :func:`ftcarm.logs.column`)."""
-    fields = CSV_FIELDS + (MEASURED_FIELDS if measured else ())
+    fields = csv_fields() + (MEASURED_FIELDS if measured else ())
     return ["t_s"] + [column(f, i) for f in fields for i in range(n)]
 
 
 def write_csv(path: Path, result: SimResult) -> None:
-    """One row per controller sample: :data:`CSV_FIELDS`, and with sensor faults what the
+    """One row per controller sample: :func:`csv_fields`, and with sensor faults what the
     controller measured (``q_meas``, ``dq_meas``) after them."""
     n = result.q.shape[1]
     measured = result.q_meas is not None
-    fields = CSV_FIELDS + (MEASURED_FIELDS if measured else ())
-    data = np.column_stack([result.t] + [getattr(result, f) for f in fields])
+    fields = csv_fields() + (MEASURED_FIELDS if measured else ())
+    logs = [result.q, result.q_ref, result.dq, result.tau, result.d, result.d_hat]
+    data = np.column_stack([result.t, *logs] + [getattr(result, f) for f in fields[len(logs) :]])
     header = ",".join(csv_columns(n, measured))
     np.savetxt(path, data, delimiter=",", header=header, comments="", fmt="%.10g")
 
@@ -118,15 +125,17 @@ def read_csv(path: Path, scenario: Any, controller: str) -> SimResult:
         data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
     except (OSError, ValueError) as exc:
         raise ConfigError(path, "", f"cannot read: {exc}") from None
-    plain, measured = 1 + n * len(CSV_FIELDS), 1 + n * (len(CSV_FIELDS) + len(MEASURED_FIELDS))
+    logged = csv_fields()
+    plain, measured = 1 + n * len(logged), 1 + n * (len(logged) + len(MEASURED_FIELDS))
     if data.shape[1] not in (plain, measured):
         raise ConfigError(path, "", f"expected {plain} or {measured} columns, got {data.shape[1]}")
-    fields = CSV_FIELDS + (MEASURED_FIELDS if data.shape[1] == measured else ())
+    fields = logged + (MEASURED_FIELDS if data.shape[1] == measured else ())
     cols = {f: data[:, 1 + i * n : 1 + (i + 1) * n] for i, f in enumerate(fields)}
     return SimResult(
         scenario=scenario.name, controller=controller, t=data[:, 0], q=cols["q"], dq=cols["dq"],
         q_ref=cols["q_ref"], dq_ref=np.full_like(cols["q"], np.nan), tau=cols["tau"],
-        d=cols["d"], signals={"d_hat": cols["d_hat"], "s": np.zeros_like(cols["q"])},
+        d=cols["d"], signals={logged[-1]: cols[logged[-1]],
+                              components.role_signal("sliding"): np.zeros_like(cols["q"])},
         state_final=np.empty(0),
         success=bool(np.all(np.isfinite(cols["q"]))), message="read from " + path.name,
         phases=scenario.phases(), q_meas=cols.get("q_meas"), dq_meas=cols.get("dq_meas"),
@@ -219,7 +228,7 @@ def summary(
     if diagnoses is not None:
         out["diagnosis"] = diagnosis_summary(diagnoses)
     if scenario.name == "paper":
-        out["paper_table2"] = {"rmse_deg": PAPER_TABLE2, "note": "the paper's arm, not ours"}
+        out["paper_table2"] = {"rmse_deg": paper_table2(), "note": "the paper's arm, not ours"}
     return out
 
 
@@ -333,11 +342,12 @@ def table2(results: Mapping[str, SimResult], with_paper: bool) -> str:
         for i in range(n):
             rows[i].append(f"{val[i]:.4f}")
     if with_paper:
+        paper = paper_table2()
         for c in names:
-            if c in PAPER_TABLE2:
+            if c in paper:
                 head.append(f"paper {display_name(c)}")
                 for i in range(n):
-                    rows[i].append(f"{PAPER_TABLE2[c][i]:.4f}")
+                    rows[i].append(f"{paper[c][i]:.4f}")
     rad_head = [f"{display_name(c)} (rad)" for c in names]
     head += rad_head
     for c in names:

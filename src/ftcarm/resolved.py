@@ -30,6 +30,7 @@ from .arm import Arm
 from .loader import load_arm
 from .scenario import Scenario
 from .scenario_data import scenario_table
+from .specs import field_name
 from .sweep import Distribution, Fixed, Grid, LogUniform, SweepSpec, Uniform
 from .tree import ArmModel, builtin_names
 
@@ -139,8 +140,9 @@ def derived_gains_text(sc: Scenario) -> str:
     for name, keys in sc.derived_gains.items():
         p = sc.controllers[name]
         for key in keys:
-            obj, attr = (p.rbf, key[4:]) if key.startswith("rbf.") else (p, key)
-            value = getattr(obj, {"lambda": "lam"}.get(attr, attr))
+            value = p
+            for part in key.split("."):  # a dotted key (rbf.gain) through its sub-tables
+                value = getattr(value, field_name(value, part))
             lines.append(f"#   controllers.{toml_key(name)}.{key} = {toml_value(value)}")
     return "\n".join(lines) + "\n"
 

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _loop, logs
+from . import _loop, components, logs
 from .metrics import Phase, onsets_of, rmse, rmse_table, run_metrics
 
 Array = NDArray[np.float64]
@@ -66,13 +66,15 @@ class SimResult:
 
     @property
     def d_hat(self) -> Array:
-        """The controller's estimate D̂ of d (zero where it has none), (N, n)."""
-        return self.signals.get("d_hat", np.zeros_like(self.q))
+        """The controller's estimate D̂ of d, its signal of role ``"estimate"`` (zero where it
+        has none), (N, n)."""
+        return self.signals.get(components.role_signal("estimate"), np.zeros_like(self.q))
 
     @property
     def s(self) -> Array:
-        """The sliding variable (NaN for a controller without one), (N, n)."""
-        return self.signals.get("s", np.full_like(self.q, np.nan))
+        """The sliding variable, its signal of role ``"sliding"`` (NaN for a controller
+        without one), (N, n)."""
+        return self.signals.get(components.role_signal("sliding"), np.full_like(self.q, np.nan))
 
     @property
     def W_final(self) -> Array:

@@ -200,9 +200,10 @@ def scenario_from_dict(
     reference = _reference(top.sub("reference"), arm)
     fault_tables = top.table_list("faults", [])
     faults = tuple(_fault(r, arm.n, sim.duration) for r in fault_tables)
-    loads = [i for i, f in enumerate(faults) if f.kind == "payload"]
-    if len(loads) > 1:
-        raise top.error(f"faults[{loads[1] + 1}]", "at most one payload fault per scenario")
+    for kind in dict.fromkeys(f.kind for f in faults if components.fault_spec(f.kind).at_most_one):
+        loads = [i for i, f in enumerate(faults) if f.kind == kind]
+        if len(loads) > 1:
+            raise top.error(f"faults[{loads[1] + 1}]", f"at most one {kind} fault per scenario")
     metrics = top.sub("metrics")
     bounds = None
     if metrics.has("phases"):
@@ -286,8 +287,7 @@ def check_size(sc: Scenario) -> None:
     held = len(sc.controllers)  # `ftcarm run` keeps every controller's logs
     sizes = {}
     for name, params in sc.controllers.items():
-        rbf = getattr(params, "rbf", None)
-        m = rbf.neurons if rbf is not None else 0
+        m = components.controller_spec(params.kind).neurons(params)
         sizes[name] = limits.RunSize(samples, sc.arm.n, sim.substeps, m)
     name = max(sizes, key=lambda c: sizes[c].seconds())  # the first of equals
     size = sizes[name]
@@ -296,7 +296,8 @@ def check_size(sc: Scenario) -> None:
     if size.neurons > RBFParams().neurons and limits.within(
         dataclasses.replace(size, neurons=0), held
     ):
-        key, value = f"controllers.{name}.rbf.neurons", size.neurons
+        size_key = components.controller_spec(sc.controllers[name].kind).size_key
+        key, value = f"controllers.{name}.{size_key}", size.neurons
     limits.check_run(sc.source, key, value, size, held, run=name)
 
 
@@ -507,11 +508,17 @@ def _controller(
             raise r.error("type", str(exc)) from None
     if use_rule and rules.rule_keys(kind):
         default = rules.derived_params(kind, arm_scale())
-        rbf_table = r.table.get("rbf", {})
-        keys = tuple(k for k in rules.rule_keys(kind)
-                     if not (k in r.table or (k.startswith("rbf.") and isinstance(rbf_table, dict)
-                                              and k[4:] in rbf_table)))  # fmt: skip
+        keys = tuple(k for k in rules.rule_keys(kind) if not _has_key(r.table, k))
     return components.read_params(comp.Params, r, n, default), keys
+
+
+def _has_key(table: dict, path: str) -> bool:
+    """Whether TOML ``table`` sets the dotted key ``path`` (``rbf.gain``)."""
+    head, _, rest = path.partition(".")
+    if not rest:
+        return head in table
+    sub = table.get(head)
+    return isinstance(sub, dict) and _has_key(sub, rest)
 
 
 def _arm_scale(

@@ -256,8 +256,8 @@ def check_chunk(spec: SweepSpec, source: str, key: str, chunk: int) -> None:
 def _run_size(base: Scenario, ts: float) -> limits.RunSize:
     """The largest run of ``base`` at sample time ``ts``: its controller with most neurons."""
     sim = base.simulation
-    rbfs = [getattr(p, "rbf", None) for p in base.controllers.values()]
-    neurons = max((r.neurons for r in rbfs if r is not None), default=0)
+    neurons = max((components.controller_spec(p.kind).neurons(p)
+                   for p in base.controllers.values()), default=0)  # fmt: skip
     return limits.RunSize(sample_count(sim.duration, ts), base.arm.n, sim.substeps, neurons)
 
 

@@ -16,9 +16,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .display import COLORS, DISPLAY_NAMES
+from .display import display_name, own_colour
 from .metrics import column_name as metric_column
 from .report import markdown_table
+from .specs import DIAGNOSIS_CLASSES
 
 if TYPE_CHECKING:
     from .sweep import SweepSpec
@@ -32,7 +33,7 @@ STATUSES = ("ok", "diverged", "non-finite state")
 
 
 def display(controller: str) -> str:
-    return DISPLAY_NAMES.get(controller, controller)
+    return display_name(controller)
 
 
 def by_run(table: Any, controller: str, column: str) -> tuple[np.ndarray, np.ndarray]:
@@ -324,7 +325,7 @@ def summary_markdown(spec: SweepSpec, table: Any, out_dir: Path | None = None) -
 
 def _color(c: str, i: int) -> str:
     others = ("tab:green", "tab:orange", "tab:purple", "tab:brown")
-    return COLORS.get(c, others[i % len(others)])
+    return own_colour(c) or others[i % len(others)]
 
 
 def boxplot_figure(spec: SweepSpec, table: Any, phases: bool = False) -> Any:
@@ -468,7 +469,7 @@ def diagnosis_section(spec: SweepSpec, table: Any) -> list[str]:
             guess = np.array(
                 ["unknown" if g is None else str(g) for g in _col(table, f"{p}_class")]
             )
-            classes = ["friction", "efficiency", "bias", "ambiguous", "unknown", "not detected"]
+            classes = [*DIAGNOSIS_CLASSES, "ambiguous", "unknown", "not detected"]
             kinds = [*dict.fromkeys(t.kind for t in d.templates), "none"]
             rows = []
             for k in kinds:

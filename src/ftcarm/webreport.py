@@ -119,16 +119,16 @@ def _nothing(count: int) -> None:
 
 
 def color(controller: str, index: int) -> str:
-    from .display import COLORS, OTHER_COLORS
+    from .display import OTHER_COLORS, own_colour
 
-    name = COLORS.get(controller) or OTHER_COLORS[index % len(OTHER_COLORS)]
+    name = own_colour(controller) or OTHER_COLORS[index % len(OTHER_COLORS)]
     return _TAB.get(name, name)
 
 
 def display(controller: str) -> str:
-    from .display import DISPLAY_NAMES
+    from .display import display_name
 
-    return DISPLAY_NAMES.get(controller, controller)
+    return display_name(controller)
 
 
 def subsample(n: int, most: int) -> np.ndarray:

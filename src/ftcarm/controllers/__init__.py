@@ -90,7 +90,7 @@ class Controller:
 
     def initial_state(self) -> Array:
         """The initial state, in the component's own shape (Ŵ as (m, n) for smc_rbf)."""
-        view = getattr(self.component, "state_view", None)
+        view = self.component.SPEC.state_view
         x0 = self._x0.copy()
         return view(x0, self.arm.n) if view is not None else x0
 
@@ -105,7 +105,7 @@ class Controller:
         into NaN torques without a word).
         """
         n = self.arm.n
-        signals = self.component.SIGNALS
+        signals = self.component.SPEC.signal_names
         try:
             qd, dqd, ddqd = ref
         except (TypeError, ValueError):

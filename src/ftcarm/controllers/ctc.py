@@ -23,13 +23,9 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from ..components import Context, param
+from ..components import Context, ControllerSpec, param
 
 NAME = "ctc"
-SUMMARY = "computed torque, tau = M(q)(ddqd + Kd de + Kp e) + C(q, dq) dq + G(q), e = qd - q"
-EQUATIONS = "docs/controllers.md (ctc); Spong et al. 2006, §8.3"
-TERMS = "MCG"
-SIGNALS = ()
 
 PAPER_OMEGA = 20.0  # rad/s: pd_g's bandwidth on the paper arm
 PAPER_KP = (PAPER_OMEGA**2,) * 4
@@ -50,7 +46,7 @@ class CTCParams:
                                   per_joint=True, min=0.0)  # fmt: skip
     kd: tuple[float, ...] = param(PAPER_KD, "derivative gain Kd", unit="1/s",
                                   per_joint=True, min=0.0)  # fmt: skip
-    kind = "ctc"
+    kind = NAME
 
 
 Params = CTCParams
@@ -103,5 +99,21 @@ def step(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, w):
         tau[i] = acc
 
 
-STEP = step
-WORKSPACE = workspace
+SPEC = ControllerSpec(
+    name=NAME,
+    summary="computed torque, tau = M(q)(ddqd + Kd de + Kp e) + C(q, dq) dq + G(q), e = qd - q",
+    equations="docs/controllers.md (ctc); Spong et al. 2006, §8.3",
+    params=Params,
+    default_params=default_params,
+    terms="MCG",
+    step=step,
+    workspace=workspace,
+    pack=pack,
+    initial_state=initial_state,
+    signals=(),
+    state="none",
+    gain_rule=gain_rule,
+    rule_keys=RULE_KEYS,
+)
+# What the code generator and the Python plants read of the module (ftcarm._codegen):
+TERMS, SIGNALS, STEP, WORKSPACE = SPEC.terms, SPEC.signal_names, SPEC.step, SPEC.workspace

@@ -54,13 +54,9 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from ..components import Context, param
+from ..components import Context, ControllerSpec, Signal, param
 
 NAME = "eso"
-SUMMARY = "computed torque with a discrete linear extended-state observer per joint (ADRC)"
-EQUATIONS = "docs/controllers.md (eso); Han 2009; Gao 2003; Miklosovic, Radke & Gao 2006"
-TERMS = "MCG"
-SIGNALS = ("d_hat",)
 
 OMEGA = 20.0  # rad/s: the PD loop's bandwidth, critically damped
 PAPER_KP = (OMEGA * OMEGA,) * 4
@@ -84,7 +80,7 @@ class ESOParams:
     omega_o: tuple[float, ...] = param(PAPER_OMEGA_O, "observer bandwidth ω_o (error poles "
                                        "at exp(-ω_o Ts))", unit="rad/s", per_joint=True,
                                        positive=True)  # fmt: skip
-    kind = "eso"
+    kind = NAME
 
 
 Params = ESOParams
@@ -170,5 +166,21 @@ def step(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, w):
         d_hat[i] = est
 
 
-STEP = step
-WORKSPACE = workspace
+SPEC = ControllerSpec(
+    name=NAME,
+    summary="computed torque with a discrete linear extended-state observer per joint (ADRC)",
+    equations="docs/controllers.md (eso); Han 2009; Gao 2003; Miklosovic, Radke & Gao 2006",
+    params=Params,
+    default_params=default_params,
+    terms="MCG",
+    step=step,
+    workspace=workspace,
+    pack=pack,
+    initial_state=initial_state,
+    signals=(Signal("d_hat", "Nm", "the observer's disturbance estimate -M ẑ3", role="estimate"),),
+    state="[z̄1 (n), z̄2 (n), z̄3 (n), started]: the observer's predicted state",
+    gain_rule=gain_rule,
+    rule_keys=RULE_KEYS,
+)
+# What the code generator and the Python plants read of the module (ftcarm._codegen):
+TERMS, SIGNALS, STEP, WORKSPACE = SPEC.terms, SPEC.signal_names, SPEC.step, SPEC.workspace

@@ -22,13 +22,9 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from ..components import Context, param
+from ..components import Context, ControllerSpec, param
 
 NAME = "pd_g"
-SUMMARY = "PD plus gravity compensation, tau = Kp e + Kd de + G(q), e = qd - q"
-EQUATIONS = "docs/controllers.md (pd_g); Spong et al. 2006, §8.4"
-TERMS = "G"
-SIGNALS = ()
 
 PAPER_KP = (110.0, 155.0, 75.0, 40.0)
 PAPER_KD = (11.0, 15.5, 7.5, 4.0)
@@ -49,7 +45,7 @@ class PDGParams:
                                   per_joint=True, min=0.0)  # fmt: skip
     kd: tuple[float, ...] = param(PAPER_KD, "derivative gain Kd", unit="N·m·s/rad",
                                   per_joint=True, min=0.0)  # fmt: skip
-    kind = "pd_g"
+    kind = NAME
 
 
 Params = PDGParams
@@ -95,5 +91,21 @@ def step(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, w):
         tau[i] = p[i] * (qd[i] - q[i]) + p[n + i] * (dqd[i] - dq[i]) + G[i]
 
 
-STEP = step
-WORKSPACE = workspace
+SPEC = ControllerSpec(
+    name=NAME,
+    summary="PD plus gravity compensation, tau = Kp e + Kd de + G(q), e = qd - q",
+    equations="docs/controllers.md (pd_g); Spong et al. 2006, §8.4",
+    params=Params,
+    default_params=default_params,
+    terms="G",
+    step=step,
+    workspace=workspace,
+    pack=pack,
+    initial_state=initial_state,
+    signals=(),
+    state="none",
+    gain_rule=gain_rule,
+    rule_keys=RULE_KEYS,
+)
+# What the code generator and the Python plants read of the module (ftcarm._codegen):
+TERMS, SIGNALS, STEP, WORKSPACE = SPEC.terms, SPEC.signal_names, SPEC.step, SPEC.workspace

@@ -11,8 +11,9 @@ from the nominal arm's M(θd) at the reference samples (at most :data:`SAMPLES` 
   (spectral radius, ≤ n), which keeps every damping loop sampled at Ts with a margin of
   2: ``2 ω Ts ρ(M⁻¹ diag(m)) ≤ 1`` where instability starts at 2.
 
-Each controller component with a rule defines ``gain_rule(scale: ArmScale) -> Params``
-and ``RULE_KEYS`` (the keys it sets) in its own module; per joint i (Ts the sample time):
+Each controller component with a rule declares ``gain_rule(scale: ArmScale) -> Params``
+and ``rule_keys`` (the keys it sets) in its spec (:class:`ftcarm.specs.ControllerSpec`);
+per joint i (Ts the sample time):
 
 ==========  =====================================================================
 ``pd_g``    ``Kp = ω² m_i``, ``Kd = 2 ω m_i`` (critically damped at ω)
@@ -76,14 +77,14 @@ def derived_params(kind: str, scale: ArmScale) -> Any:
     """Controller ``kind``'s parameters by its own rule (its component's ``gain_rule``)."""
     from .. import components
 
-    rule = getattr(components.controller(kind), "gain_rule", None)
+    rule = components.controller_spec(kind).gain_rule
     if rule is None:
         raise ValueError(f"no default-gain rule for controller {kind!r}")
     return rule(scale)
 
 
 def rule_keys(kind: str) -> tuple[str, ...]:
-    """The keys controller ``kind``'s rule sets (its ``RULE_KEYS``; none without a rule)."""
+    """The keys controller ``kind``'s rule sets (its spec's ``rule_keys``; none without a rule)."""
     from .. import components
 
-    return getattr(components.controller(kind), "RULE_KEYS", ())
+    return components.controller_spec(kind).rule_keys

@@ -21,13 +21,9 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from ..components import Context, param
+from ..components import Context, ControllerSpec, Signal, param
 
 NAME = "smc"
-SUMMARY = "sliding-mode control (the paper's passive FTC)"
-EQUATIONS = "docs/paper.md §3.2, eqs. (10), (13)-(15); Table 1 gains"
-TERMS = "MCG"
-SIGNALS = ("d_hat", "s")
 
 # Table 1: λ = 6.5 diag(6.5, 6.5, 6, 6), η = 6.5 diag(6.5, 6.5, 6, 6), k = 3.5 diag(3, 3, 3, 2).
 TABLE1_LAMBDA = (42.25, 42.25, 39.0, 39.0)
@@ -265,6 +261,32 @@ def step(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, w):
             W_next[j, i] = W[j, i] - ts * gain * (law_sign * H[j] * s[i] + leak * snorm * W[j, i])
 
 
+SIGNAL_LIST = (
+    Signal("d_hat", "Nm", "the RBF estimate D̂ = Ŵᵀ H (zero for plain SMC)", role="estimate"),
+    Signal("s", "rad_s", "the sliding variable s = ė + λ e", role="sliding"),
+)
+
+SPEC = ControllerSpec(
+    name=NAME,
+    summary="sliding-mode control (the paper's passive FTC)",
+    equations="docs/paper.md §3.2, eqs. (10), (13)-(15); Table 1 gains",
+    params=SMCParams,
+    default_params=default_params,
+    terms="MCG",
+    step=step,
+    workspace=workspace,
+    pack=pack,
+    initial_state=initial_state,
+    signals=SIGNAL_LIST,
+    state="Ŵ (m, n) flat, one row per neuron; empty for plain SMC",
+    state_view=state_view,
+    gain_rule=gain_rule,
+    rule_keys=RULE_KEYS,
+    size_key="rbf.neurons",
+    label="SMC",
+    colour="tab:blue",  # the paper (§4.3): black the reference, blue SMC, red SMC-RBFNN
+    paper_rmse_deg=(5.1409, 5.2411, 5.5501, 3.4810),
+)
 Params = SMCParams
-STEP = step
-WORKSPACE = workspace
+# What the code generator and the Python plants read of the module (ftcarm._codegen):
+TERMS, SIGNALS, STEP, WORKSPACE = SPEC.terms, SPEC.signal_names, SPEC.step, SPEC.workspace

@@ -23,25 +23,17 @@ gain at 1 gives ``φ_i = ρ η_i Ts / m_i``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
 from ..components import Context, param
-from .smc import (  # noqa: F401 - the component's parts
-    SIGNALS,
-    STEP,
-    TERMS,
-    WORKSPACE,
-    SlidingGains,
-    pack_law,
-)
+from . import smc
+from .smc import SlidingGains, pack_law
 from .smc import gain_rule as _smc_rule
 
 NAME = "smc_bl"
-SUMMARY = "SMC with a boundary layer, eta sat(s/phi) in place of eta sign(s) (Slotine & Li)"
-EQUATIONS = "docs/controllers.md (smc_bl); Slotine & Li 1991, §7.2; paper eqs. (10), (13)-(14)"
 
 # φ_i = ρ η_i Ts / m_i on the paper arm (ρ = 1.492, m = 0.2733, 0.3641, 0.1769, 0.1032
 # kg·m², Ts = 0.01 s, Table 1's η), rounded up.
@@ -61,7 +53,7 @@ class SMCBLParams(SlidingGains):
 
     phi: tuple[float, ...] = param(PAPER_PHI, "boundary-layer width φ", unit="rad/s",
                                    per_joint=True, positive=True)  # fmt: skip
-    kind = "smc_bl"
+    kind = NAME
 
 
 Params = SMCBLParams
@@ -94,3 +86,25 @@ def pack(params: SMCBLParams, ctx: Context) -> np.ndarray:
 
 def initial_state(params: SMCBLParams, ctx: Context) -> np.ndarray:
     return np.zeros(0)
+
+
+SPEC = replace(
+    smc.SPEC,
+    name=NAME,
+    summary="SMC with a boundary layer, eta sat(s/phi) in place of eta sign(s) (Slotine & Li)",
+    equations="docs/controllers.md (smc_bl); Slotine & Li 1991, §7.2; paper eqs. (10), (13)-(14)",
+    params=Params,
+    default_params=default_params,
+    pack=pack,
+    initial_state=initial_state,
+    state="none",
+    state_view=None,
+    gain_rule=gain_rule,
+    rule_keys=RULE_KEYS,
+    size_key="",
+    label="",
+    colour="",
+    paper_rmse_deg=None,
+)
+# smc's compiled law with a packed boundary layer (one generated module for the three):
+TERMS, SIGNALS, STEP, WORKSPACE = smc.TERMS, smc.SIGNALS, smc.STEP, smc.WORKSPACE

@@ -14,44 +14,43 @@ which is plain SMC at m = 0), so both run in one generated module.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
-from .smc import (  # noqa: F401 - the component's parts
-    SIGNALS,
-    STEP,
-    TERMS,
-    WORKSPACE,
-    RBFParams,
-    SMCParams,
-    initial_state,
-    pack,
-    state_view,
-)
+from . import smc
+from .smc import RBFParams, SMCParams, initial_state, pack, state_view  # noqa: F401 - its parts
 from .smc import default_params as _smc_defaults
 from .smc import gain_rule as _smc_rule
 
 NAME = "smc_rbf"
-SUMMARY = "SMC plus an adaptive RBF estimate of the lumped uncertainty (the paper's AFTC)"
-EQUATIONS = "docs/paper.md §3.3-§3.4, eqs. (6)-(9), (21); Table 1"
 Params = SMCParams
 
 
 def default_params(n: int) -> SMCParams:
     """Table 1 for the paper arm, with its 100-neuron network."""
-    from dataclasses import replace
-
     return replace(_smc_defaults(n), rbf=RBFParams())
-
-
-RULE_KEYS = ("lambda", "eta", "k", "rbf.gain")
 
 
 def gain_rule(scale: Any) -> SMCParams:
     """smc's rule (:func:`ftcarm.controllers.smc.gain_rule`) and Table 1's network with
     ``Δ = min(0.4, ω² min_i m_i / neurons)``, which keeps the estimate's integral loop
     (``D̂' ≈ -Δ m h² s``, ``h ≤ 1``) below ω on the lightest joint."""
-    from dataclasses import replace
-
     rbf = RBFParams()
     gain = min(rbf.gain, scale.omega**2 * float(scale.m.min()) / rbf.neurons)
     return replace(_smc_rule(scale), rbf=replace(rbf, gain=gain))
+
+
+SPEC = replace(
+    smc.SPEC,
+    name=NAME,
+    summary="SMC plus an adaptive RBF estimate of the lumped uncertainty (the paper's AFTC)",
+    equations="docs/paper.md §3.3-§3.4, eqs. (6)-(9), (21); Table 1",
+    default_params=default_params,
+    gain_rule=gain_rule,
+    rule_keys=("lambda", "eta", "k", "rbf.gain"),
+    label="SMC-RBFNN",
+    colour="tab:red",
+    paper_rmse_deg=(2.2537, 1.9933, 2.8485, 1.7519),
+)
+# smc's compiled law (the code generator shares one module between the two):
+TERMS, SIGNALS, STEP, WORKSPACE = smc.TERMS, smc.SIGNALS, smc.STEP, smc.WORKSPACE

@@ -29,14 +29,10 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from ..components import Context, param
+from ..components import Context, ControllerSpec, Signal, param
 from .smc import SlidingSurface
 
 NAME = "sta"
-SUMMARY = "super-twisting SMC, w = -k1 |s|^1/2 sign(s) + v, v' = -k2 sign(s), scaled by M(q)"
-EQUATIONS = "docs/controllers.md (sta); Levant 1993; Moreno & Osorio 2012"
-TERMS = "MCG"
-SIGNALS = ("d_hat", "s")
 
 
 def levant_gains(L: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -69,7 +65,7 @@ class STAParams(SlidingSurface):
                                   per_joint=True, min=0.0)  # fmt: skip
     k2: tuple[float, ...] = param(PAPER_K2, "gain of the integral term v", unit="rad/s³",
                                   per_joint=True, min=0.0)  # fmt: skip
-    kind = "sta"
+    kind = NAME
 
 
 Params = STAParams
@@ -151,5 +147,24 @@ def step(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, w):
         d_hat[i] = est
 
 
-STEP = step
-WORKSPACE = workspace
+SPEC = ControllerSpec(
+    name=NAME,
+    summary="super-twisting SMC, w = -k1 |s|^1/2 sign(s) + v, v' = -k2 sign(s), scaled by M(q)",
+    equations="docs/controllers.md (sta); Levant 1993; Moreno & Osorio 2012",
+    params=Params,
+    default_params=default_params,
+    terms="MCG",
+    step=step,
+    workspace=workspace,
+    pack=pack,
+    initial_state=initial_state,
+    signals=(
+        Signal("d_hat", "Nm", "the integral term as a torque, D̂ = M(q) v", role="estimate"),
+        Signal("s", "rad_s", "the sliding variable s = ė + λ e", role="sliding"),
+    ),
+    state="the integral term v (n)",
+    gain_rule=gain_rule,
+    rule_keys=RULE_KEYS,
+)
+# What the code generator and the Python plants read of the module (ftcarm._codegen):
+TERMS, SIGNALS, STEP, WORKSPACE = SPEC.terms, SPEC.signal_names, SPEC.step, SPEC.workspace

@@ -47,13 +47,9 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from ..components import Context, param
+from ..components import Context, ControllerSpec, Signal, param
 
 NAME = "tde"
-SUMMARY = "time-delay estimation control, tau_k = Mbar v_k + tau_{k-1} - Mbar (dq_k - dq_{k-1})/Ts"
-EQUATIONS = "docs/controllers.md (tde); Hsia & Gao 1990; Youcef-Toumi & Ito 1990"
-TERMS = "MCG"
-SIGNALS = ("d_hat",)
 
 OMEGA = 20.0  # rad/s: the PD loop's bandwidth, critically damped
 PAPER_KP = (OMEGA * OMEGA,) * 4
@@ -79,7 +75,7 @@ class TDEParams:
                                   unit="1/s", per_joint=True, min=0.0)  # fmt: skip
     mbar: tuple[float, ...] = param(PAPER_MBAR, "constant diagonal inertia M̄", unit="kg·m²",
                                     per_joint=True, positive=True)  # fmt: skip
-    kind = "tde"
+    kind = NAME
 
 
 Params = TDEParams
@@ -155,5 +151,23 @@ def step(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, w):
     x_next[2 * n] = 1.0
 
 
-STEP = step
-WORKSPACE = workspace
+SPEC = ControllerSpec(
+    name=NAME,
+    summary=(
+        "time-delay estimation control, tau_k = Mbar v_k + tau_{k-1} - Mbar (dq_k - dq_{k-1})/Ts"
+    ),
+    equations="docs/controllers.md (tde); Hsia & Gao 1990; Youcef-Toumi & Ito 1990",
+    params=Params,
+    default_params=default_params,
+    terms="MCG",
+    step=step,
+    workspace=workspace,
+    pack=pack,
+    initial_state=initial_state,
+    signals=(Signal("d_hat", "Nm", "the time-delay estimate d̂ of the residual", role="estimate"),),
+    state="[τ_{k-1} (n), q̇_{k-1} (n), started]: the previous sample",
+    gain_rule=gain_rule,
+    rule_keys=RULE_KEYS,
+)
+# What the code generator and the Python plants read of the module (ftcarm._codegen):
+TERMS, SIGNALS, STEP, WORKSPACE = SPEC.terms, SPEC.signal_names, SPEC.step, SPEC.workspace

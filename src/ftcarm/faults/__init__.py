@@ -59,10 +59,12 @@ def snap_to_samples(t: float, ts: float) -> float:
 
 
 def level_values(comp: Any, f: Any, n: int) -> np.ndarray:
-    """(n, K): the fault's per-joint level fields (its kind's ``LEVELS``) side by side."""
-    if not comp.LEVELS:
+    """(n, K): the fault's per-joint level fields (its kind's spec's ``levels``) side by side;
+    ``comp`` is the kind's module."""
+    levels = comp.SPEC.levels
+    if not levels:
         return np.zeros((n, 0))
-    return np.stack([np.asarray(getattr(f, name), dtype=float) for name in comp.LEVELS], axis=1)
+    return np.stack([np.asarray(getattr(f, name), dtype=float) for name in levels], axis=1)
 
 
 def pack(
@@ -76,7 +78,7 @@ def pack(
     for kind in kinds:
         comp = components.fault(kind)
         inst = [f for f in faults if f.kind == kind]
-        K = len(comp.LEVELS)
+        K = len(comp.SPEC.levels)
         mask = np.zeros((1, len(inst), n), dtype=bool)
         onset = np.zeros((1, len(inst)))
         end = np.zeros((1, len(inst)))

@@ -17,14 +17,9 @@ from typing import Any
 
 from numba import njit
 
-from ..components import FaultParams, param
+from ..components import FaultParams, FaultSpec, param
 
 NAME = "command_delay"
-SUMMARY = "command delay: the drive receives the command of `samples` samples before"
-EQUATIONS = "docs/faults.md (command_delay)"
-EFFECT = "command"
-LEVELS = ("samples",)
-SCALED = ()
 MAX_SAMPLES = 100
 STATE = 2 + MAX_SAMPLES  # per joint: the ring buffer's next slot, then MAX_SAMPLES + 1 slots
 
@@ -36,7 +31,7 @@ class CommandDelay(FaultParams):
 
     samples: tuple[float, ...] = param(doc="delay, in controller samples (a whole number)",
                                        per_joint=True, min=1.0, max=float(MAX_SAMPLES))  # fmt: skip
-    kind = "command_delay"
+    kind = NAME
 
     def check(self, r: Any) -> None:
         super().check(r)
@@ -61,4 +56,16 @@ def command(lv, tau, active, st):
     return st[1 + (i - int(lv[0] + 0.5)) % slots]  # samples >= 1: rounded to nearest
 
 
-COMMAND = command
+SPEC = FaultSpec(
+    name=NAME,
+    summary="command delay: the drive receives the command of `samples` samples before",
+    equations="docs/faults.md (command_delay)",
+    params=Params,
+    effect="command",
+    order=70,
+    law=command,
+    levels=("samples",),
+    state=STATE,
+)
+# What the code generator and the oracle read of the module (ftcarm._codegen):
+EFFECT, COMMAND = SPEC.effect, SPEC.law

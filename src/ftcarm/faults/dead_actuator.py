@@ -12,21 +12,16 @@ from dataclasses import dataclass
 
 from numba import njit
 
-from ..components import FaultParams
+from ..components import FaultParams, FaultSpec
 
 NAME = "dead_actuator"
-SUMMARY = "dead actuator: the joint delivers no torque"
-EQUATIONS = "docs/faults.md (dead_actuator)"
-EFFECT = "actuator"
-LEVELS = ()
-SCALED = ()
 
 
 @dataclass(frozen=True, kw_only=True)
 class DeadActuator(FaultParams):
     """The chosen joints deliver no torque from ``onset`` to ``end``."""
 
-    kind = "dead_actuator"
+    kind = NAME
 
 
 Params = DeadActuator
@@ -37,4 +32,14 @@ def actuator(lv, tau):
     return 0.0
 
 
-ACTUATOR = actuator
+SPEC = FaultSpec(
+    name=NAME,
+    summary="dead actuator: the joint delivers no torque",
+    equations="docs/faults.md (dead_actuator)",
+    params=Params,
+    effect="actuator",
+    order=40,
+    law=actuator,
+)
+# What the code generator and the oracle read of the module (ftcarm._codegen):
+EFFECT, ACTUATOR = SPEC.effect, SPEC.law

@@ -8,16 +8,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 from numba import njit
 
-from ..components import FaultParams, param
+from ..components import FaultParams, FaultSpec, param
 
 NAME = "efficiency"
-SUMMARY = "actuator efficiency loss: the joint delivers alpha * tau"
-EQUATIONS = "docs/paper.md §2.2, eq. (30)"
-EFFECT = "actuator"
-LEVELS = ("alpha",)
-SCALED = ("alpha",)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -25,10 +21,17 @@ class Efficiency(FaultParams):
     """Actuator efficiency loss, eq. (30): torque delivered is ``alpha · tau`` from ``onset`` on."""
 
     alpha: tuple[float, ...] = param(doc="efficiency α", per_joint=True, min=0.0, max=1.0)
-    kind = "efficiency"
+    kind = NAME
 
 
 Params = Efficiency
+
+
+def mark(f: Efficiency) -> str:
+    """How figures name an instance: ``"α = 0.5"``, per joint where they differ."""
+    a = np.atleast_1d(np.asarray(f.alpha, dtype=float))
+    text = f"{a[0]:g}" if np.all(a == a[0]) else "(" + ", ".join(f"{x:g}" for x in a) + ")"
+    return f"α = {text}"
 
 
 @njit(cache=True, inline="always")
@@ -36,4 +39,18 @@ def actuator(lv, tau):
     return lv[0] * tau
 
 
-ACTUATOR = actuator
+SPEC = FaultSpec(
+    name=NAME,
+    summary="actuator efficiency loss: the joint delivers alpha * tau",
+    equations="docs/paper.md §2.2, eq. (30)",
+    params=Params,
+    effect="actuator",
+    order=20,
+    law=actuator,
+    levels=("alpha",),
+    scaled=("alpha",),
+    diagnosis="efficiency",
+    mark=mark,
+)
+# What the code generator and the oracle read of the module (ftcarm._codegen):
+EFFECT, ACTUATOR = SPEC.effect, SPEC.law

@@ -16,14 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from ..components import FaultParams, param
+from ..components import FaultParams, FaultSpec, param
 
 NAME = "encoder_noise"
-SUMMARY = "encoder noise: the controller measures q + sigma z, dq + sigma_rate z' (seeded)"
-EQUATIONS = "docs/faults.md (encoder_noise)"
-EFFECT = "sensor"
-LEVELS = ("sigma", "sigma_rate", "stream")
-SCALED = ("sigma", "sigma_rate")
 JOINT_STREAMS = 64  # stream = seed * 64 + joint: distinct per joint and seed
 
 
@@ -38,7 +33,7 @@ class EncoderNoise(FaultParams):
         0.0, "standard deviation on the velocity", unit="rad/s", per_joint=True, min=0.0
     )
     seed: int = param(0, "seed of the draws", integer=True, min=0, max=2**40, sweep=False)
-    kind = "encoder_noise"
+    kind = NAME
 
     def __post_init__(self) -> None:
         if not isinstance(self.sigma_rate, tuple):  # the default: one number for every joint
@@ -80,4 +75,16 @@ def sensor(lv, q, dq, k):
     return q + lv[0] * z1, dq + lv[1] * z2
 
 
-SENSOR = sensor
+SPEC = FaultSpec(
+    name=NAME,
+    summary="encoder noise: the controller measures q + sigma z, dq + sigma_rate z' (seeded)",
+    equations="docs/faults.md (encoder_noise)",
+    params=Params,
+    effect="sensor",
+    order=90,
+    law=sensor,
+    levels=("sigma", "sigma_rate", "stream"),
+    scaled=("sigma", "sigma_rate"),
+)
+# What the code generator and the oracle read of the module (ftcarm._codegen):
+EFFECT, SENSOR = SPEC.effect, SPEC.law

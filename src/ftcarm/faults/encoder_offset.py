@@ -11,14 +11,9 @@ from dataclasses import dataclass
 
 from numba import njit
 
-from ..components import FaultParams, param
+from ..components import FaultParams, FaultSpec, param
 
 NAME = "encoder_offset"
-SUMMARY = "encoder offset: the controller measures q + offset"
-EQUATIONS = "docs/faults.md (encoder_offset)"
-EFFECT = "sensor"
-LEVELS = ("offset",)
-SCALED = ("offset",)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -27,7 +22,7 @@ class EncoderOffset(FaultParams):
 
     offset: tuple[float, ...] = param(doc="added to the measured angle", unit="rad",
                                       per_joint=True)  # fmt: skip
-    kind = "encoder_offset"
+    kind = NAME
 
 
 Params = EncoderOffset
@@ -38,4 +33,16 @@ def sensor(lv, q, dq, k):
     return q + lv[0], dq
 
 
-SENSOR = sensor
+SPEC = FaultSpec(
+    name=NAME,
+    summary="encoder offset: the controller measures q + offset",
+    equations="docs/faults.md (encoder_offset)",
+    params=Params,
+    effect="sensor",
+    order=80,
+    law=sensor,
+    levels=("offset",),
+    scaled=("offset",),
+)
+# What the code generator and the oracle read of the module (ftcarm._codegen):
+EFFECT, SENSOR = SPEC.effect, SPEC.law

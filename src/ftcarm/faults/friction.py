@@ -12,14 +12,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from ..components import FaultParams, param
+from ..components import FaultParams, FaultSpec, param
 
 NAME = "friction"
-SUMMARY = "viscous + smooth Coulomb joint friction, b dq + c tanh(dq / psi)"
-EQUATIONS = "docs/paper.md §2.2, eq. (5)"
-EFFECT = "force"
-LEVELS = ("viscous", "coulomb", "psi")
-SCALED = ("viscous", "coulomb")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -32,7 +27,7 @@ class Friction(FaultParams):
                                        min=0.0)  # fmt: skip
     psi: tuple[float, ...] = param(doc="smoothing velocity ψ", unit="rad/s", per_joint=True,
                                    positive=True)  # fmt: skip
-    kind = "friction"
+    kind = NAME
 
 
 Params = Friction
@@ -45,4 +40,17 @@ def force(lv, q, dq):
     return lv[0] * dq + lv[1] * th, lv[0] + lv[1] / lv[2] * (1.0 - th * th)
 
 
-FORCE = force
+SPEC = FaultSpec(
+    name=NAME,
+    summary="viscous + smooth Coulomb joint friction, b dq + c tanh(dq / psi)",
+    equations="docs/paper.md §2.2, eq. (5)",
+    params=Params,
+    effect="force",
+    order=10,
+    law=force,
+    levels=("viscous", "coulomb", "psi"),
+    scaled=("viscous", "coulomb"),
+    diagnosis="friction",
+)
+# What the code generator and the oracle read of the module (ftcarm._codegen):
+EFFECT, FORCE = SPEC.effect, SPEC.law

@@ -18,14 +18,9 @@ from typing import Any
 
 import numpy as np
 
-from ..components import FaultParams, param
+from ..components import FaultParams, FaultSpec, param
 
 NAME = "payload"
-SUMMARY = "payload: a point mass at the tool changes the plant's M, C and G"
-EQUATIONS = "docs/faults.md (payload)"
-EFFECT = "plant"
-LEVELS = ()
-SCALED = ("mass",)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -34,7 +29,7 @@ class Payload(FaultParams):
     used: the mass sits on the tool link."""
 
     mass: float = param(doc="the payload's mass", unit="kg", positive=True)
-    kind = "payload"
+    kind = NAME
 
 
 Params = Payload
@@ -86,3 +81,16 @@ def loaded_arm(arm: Any, faults: Any) -> Any:
     if len(loads) > 1:
         raise ValueError("at most one payload fault per scenario")
     return with_payload(arm, loads[0].mass) if loads else None
+
+
+SPEC = FaultSpec(
+    name=NAME,
+    summary="payload: a point mass at the tool changes the plant's M, C and G",
+    equations="docs/faults.md (payload)",
+    params=Params,
+    effect="plant",
+    order=110,
+    scaled=("mass",),
+    at_most_one=True,  # the loop switches between two arms, empty and loaded
+)
+EFFECT = SPEC.effect  # what the code generator and the oracle read of the module

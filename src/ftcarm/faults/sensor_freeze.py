@@ -12,14 +12,9 @@ from dataclasses import dataclass
 
 from numba import njit
 
-from ..components import FaultParams
+from ..components import FaultParams, FaultSpec
 
 NAME = "sensor_freeze"
-SUMMARY = "sensor freeze: the controller keeps measuring the last q, dq before the onset"
-EQUATIONS = "docs/faults.md (sensor_freeze)"
-EFFECT = "sensor"
-LEVELS = ()
-SCALED = ()
 STATE = 3  # per joint: the last reading (q, dq), and whether there is one
 
 
@@ -27,7 +22,7 @@ STATE = 3  # per joint: the last reading (q, dq), and whether there is one
 class SensorFreeze(FaultParams):
     """The chosen joints' readings freeze from ``onset`` to ``end``."""
 
-    kind = "sensor_freeze"
+    kind = NAME
 
 
 Params = SensorFreeze
@@ -44,4 +39,15 @@ def sensor(lv, q, dq, k, active, st):
     return q, dq
 
 
-SENSOR = sensor
+SPEC = FaultSpec(
+    name=NAME,
+    summary="sensor freeze: the controller keeps measuring the last q, dq before the onset",
+    equations="docs/faults.md (sensor_freeze)",
+    params=Params,
+    effect="sensor",
+    order=100,
+    law=sensor,
+    state=STATE,
+)
+# What the code generator and the oracle read of the module (ftcarm._codegen):
+EFFECT, SENSOR = SPEC.effect, SPEC.law

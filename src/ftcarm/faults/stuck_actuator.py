@@ -14,14 +14,9 @@ from dataclasses import dataclass
 
 from numba import njit
 
-from ..components import FaultParams
+from ..components import FaultParams, FaultSpec
 
 NAME = "stuck_actuator"
-SUMMARY = "stuck actuator: the joint keeps delivering the torque of the onset"
-EQUATIONS = "docs/faults.md (stuck_actuator)"
-EFFECT = "actuator"
-LEVELS = ()
-SCALED = ()
 STATE = 2  # per joint: held (0 or 1), the held torque
 
 
@@ -29,7 +24,7 @@ STATE = 2  # per joint: held (0 or 1), the held torque
 class StuckActuator(FaultParams):
     """The chosen joints hold the torque of the onset from ``onset`` to ``end``."""
 
-    kind = "stuck_actuator"
+    kind = NAME
 
 
 Params = StuckActuator
@@ -48,4 +43,15 @@ def actuator(lv, tau, active, st):
     return st[1]
 
 
-ACTUATOR = actuator
+SPEC = FaultSpec(
+    name=NAME,
+    summary="stuck actuator: the joint keeps delivering the torque of the onset",
+    equations="docs/faults.md (stuck_actuator)",
+    params=Params,
+    effect="actuator",
+    order=60,
+    law=actuator,
+    state=STATE,
+)
+# What the code generator and the oracle read of the module (ftcarm._codegen):
+EFFECT, ACTUATOR = SPEC.effect, SPEC.law

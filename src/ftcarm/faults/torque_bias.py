@@ -11,14 +11,9 @@ from dataclasses import dataclass
 
 from numba import njit
 
-from ..components import FaultParams, param
+from ..components import FaultParams, FaultSpec, param
 
 NAME = "torque_bias"
-SUMMARY = "constant torque added to the actuators: the joint delivers tau + bias"
-EQUATIONS = 'docs/scenario.md (kind = "torque_bias")'
-EFFECT = "actuator"
-LEVELS = ("bias",)
-SCALED = ("bias",)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -26,7 +21,7 @@ class TorqueBias(FaultParams):
     """A constant torque ``bias`` added on the chosen joints from ``onset`` to ``end``."""
 
     bias: tuple[float, ...] = param(doc="added torque b", unit="N·m", per_joint=True)
-    kind = "torque_bias"
+    kind = NAME
 
 
 Params = TorqueBias
@@ -37,4 +32,17 @@ def actuator(lv, tau):
     return tau + lv[0]
 
 
-ACTUATOR = actuator
+SPEC = FaultSpec(
+    name=NAME,
+    summary="constant torque added to the actuators: the joint delivers tau + bias",
+    equations='docs/scenario.md (kind = "torque_bias")',
+    params=Params,
+    effect="actuator",
+    order=30,
+    law=actuator,
+    levels=("bias",),
+    scaled=("bias",),
+    diagnosis="bias",
+)
+# What the code generator and the oracle read of the module (ftcarm._codegen):
+EFFECT, ACTUATOR = SPEC.effect, SPEC.law

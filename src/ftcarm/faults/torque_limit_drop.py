@@ -12,14 +12,9 @@ from dataclasses import dataclass
 
 from numba import njit
 
-from ..components import FaultParams, param
+from ..components import FaultParams, FaultSpec, param
 
 NAME = "torque_limit_drop"
-SUMMARY = "the actuator's torque limit drops: the joint delivers clip(tau, -limit, limit)"
-EQUATIONS = "docs/faults.md (torque_limit_drop)"
-EFFECT = "actuator"
-LEVELS = ("limit",)
-SCALED = ("limit",)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -28,7 +23,7 @@ class TorqueLimitDrop(FaultParams):
 
     limit: tuple[float, ...] = param(doc="torque limit while the fault acts", unit="N·m",
                                      per_joint=True, min=0.0)  # fmt: skip
-    kind = "torque_limit_drop"
+    kind = NAME
 
 
 Params = TorqueLimitDrop
@@ -39,4 +34,16 @@ def actuator(lv, tau):
     return min(max(tau, -lv[0]), lv[0])
 
 
-ACTUATOR = actuator
+SPEC = FaultSpec(
+    name=NAME,
+    summary="the actuator's torque limit drops: the joint delivers clip(tau, -limit, limit)",
+    equations="docs/faults.md (torque_limit_drop)",
+    params=Params,
+    effect="actuator",
+    order=50,
+    law=actuator,
+    levels=("limit",),
+    scaled=("limit",),
+)
+# What the code generator and the oracle read of the module (ftcarm._codegen):
+EFFECT, ACTUATOR = SPEC.effect, SPEC.law
