@@ -95,3 +95,40 @@ def test_onsets_and_recovery_by_hand():
     # from 6 s to the end: joint 1 stays inside; joint 2 is outside at the last sample
     assert b["recovery_s"] == [0.0, None]
     np.testing.assert_allclose(b["peak_error_deg"], [0.0, 3.0])
+
+
+def test_the_registry_names_every_table():
+    """Each metric is declared once: the JSON units, the column names, the comparison's
+    and the sweep summary's tables, the tuner's objective all come from METRICS."""
+    from ftcarm import compare, sweep, sweep_report, tune
+    from ftcarm.metrics import METRICS, UNITS, column_name
+
+    keys = [m.key for m in METRICS]
+    assert keys[-1] == "saturated" and METRICS[-1].limited
+    assert [k for k in UNITS][: len(keys)] == keys
+    assert [column_name(k) for k in ("rmse_deg", "iae_deg_s", "tau_rms", "energy", "tv_rate",
+                                     "hf_share", "recovery_s", "t0")] == [
+        "rmse_deg", "iae_deg_s", "tau_rms_Nm", "energy_N2m2s", "tv_rate_Nm_s", "hf_share",
+        "recovery_s", "t0_s"]  # fmt: skip
+    assert [k for k, _, _ in compare.TABLE] == keys[:-1]
+    table = {k: (head, joints) for k, head, joints in compare.TABLE}
+    assert table["rmse_deg"] == ("RMSE (deg)", "mean")
+    assert table["energy"] == ("∫τ² dt (N²·m²·s)", "sum")
+    assert [k for k, _ in sweep_report.METRIC_TABLE] == [m.key for m in METRICS if m.summary]
+    assert set(sweep.SWEEP_METRICS) == set(keys) - {"rmse_deg"}
+    assert tune.OBJECTIVE_KEYS == tuple(keys)
+
+
+def test_a_malformed_metric_is_refused():
+    import dataclasses
+
+    from ftcarm.metrics import METRICS, check_metrics
+
+    rmse_ = METRICS[0]
+    for changes, msg in [({"joints": "median"}, "joints 'median' is not one of mean, max, sum"),
+                         ({"unit": "furlong"}, "unit 'furlong' has no ASCII form"),
+                         ({"key": "rmse deg"}, "not an identifier")]:  # fmt: skip
+        with pytest.raises(ValueError, match=msg):
+            check_metrics((dataclasses.replace(rmse_, **changes),))
+    with pytest.raises(ValueError, match="declared twice"):
+        check_metrics((rmse_, rmse_))

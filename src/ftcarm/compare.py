@@ -26,6 +26,7 @@ import numpy as np
 from . import components
 from ._toml import parse, resolve
 from .errors import ConfigError
+from .metrics import BY_KEY, JOINTS, METRICS
 from .report import markdown_table
 from .result import SimResult
 from .scenario import Scenario, scenario_from_dict
@@ -34,17 +35,9 @@ FIGURES = ("compare_error.png", "compare_torque.png", "compare_metrics.png")
 FILES = ("comparison.md", "comparison.json")
 
 # The overall columns of comparison.md: (metric, header, how the joints are combined)
-TABLE = (
-    ("rmse_deg", "RMSE (deg)", "mean"),
-    ("max_error_deg", "max error (deg)", "max"),
-    ("iae_deg_s", "IAE (deg·s)", "mean"),
-    ("tau_rms", "τ RMS (N·m)", "mean"),
-    ("tau_peak", "τ peak (N·m)", "max"),
-    ("energy", "∫τ² dt (N²·m²·s)", "sum"),
-    ("tv_rate", "TV(τ) (N·m/s)", "mean"),
-    ("hf_share", "τ power > 5 Hz", "mean"),
-)
-_COMBINE = {"mean": np.mean, "max": np.max, "sum": np.sum}
+TABLE = tuple((m.key, m.label, m.joints) for m in METRICS if not m.limited)
+FIGURE_KEYS = ("rmse_deg", "max_error_deg", "tv_rate", "energy")
+"""The metrics compare_metrics.png shows, one panel each."""
 
 
 def comparison_scenario(
@@ -77,7 +70,7 @@ def _combined(values: Sequence[float] | None, how: str) -> float:
     if values is None:
         return float("nan")
     a = np.asarray(values, dtype=float)
-    return float(_COMBINE[how](a)) if a.size and np.all(np.isfinite(a)) else float("nan")
+    return float(JOINTS[how](a)) if a.size and np.all(np.isfinite(a)) else float("nan")
 
 
 def comparison(scenario: Scenario, results: Mapping[str, SimResult]) -> dict[str, Any]:
@@ -111,6 +104,17 @@ def comparison(scenario: Scenario, results: Mapping[str, SimResult]) -> dict[str
     }
 
 
+def _combined_text() -> str:
+    """``", or the max for the max error and τ peak, or the sum for ∫τ² dt"``: the metrics
+    whose joints a table does not average."""
+    out = ""
+    for how in JOINTS:
+        names = [m.name for m in METRICS if m.joints == how and how != "mean"]
+        if names:
+            out += f", or the {how} for the {' and '.join(names)}"
+    return out
+
+
 def _fmt(x: float) -> str:
     if not np.isfinite(x):
         return "—"
@@ -134,21 +138,22 @@ def markdown(data: dict[str, Any]) -> str:
         + ". "
         "Gains: the scenario's own, else each controller's defaults or its default-gain "
         "rule (derived keys listed below). Metrics: docs/metrics.md; over the joints the "
-        "mean, or the max for the max error and τ peak, or the sum for ∫τ².",
+        f"mean{_combined_text()}.",
         "",
         "## Whole run",
         "",
     ]
     head = ["controller", "status", *(h for _, h, _ in TABLE)]
+    limited = [m for m in METRICS if m.limited]
     if lim is not None:
-        head.append("saturated")
+        head += [m.label for m in limited]
     body = []
     for r in rows:
         o = r["overall"]
         cells = [f"`{r['controller']}`", r["status"]]
         cells += [_fmt(_combined(o.get(k), how)) for k, _, how in TABLE]
         if lim is not None:
-            cells.append(_fmt(_combined(o.get("saturated"), "mean")))
+            cells += [_fmt(_combined(o.get(m.key), m.joints)) for m in limited]
         body.append(cells)
     lines += _md(head, body)
     n = len(rows[0]["overall"]["rmse_deg"]) if rows else 0
@@ -160,12 +165,12 @@ def markdown(data: dict[str, Any]) -> str:
         last = len(rows[0]["phases"]) - 1
         windows = [f"[{p['t0']:g}, {p['t1']:g}{']' if i == last else ')'}"
                    for i, p in enumerate(rows[0]["phases"])]  # fmt: skip
-        for key, title in (("rmse_deg", "RMSE (deg, mean over joints)"),
-                           ("tv_rate", "TV(τ) (N·m/s, mean over joints)")):  # fmt: skip
+        for m in (m for m in METRICS if m.phases):
+            title = f"{m.name} ({m.unit}, {m.joints} over joints)"
             lines += ["", f"## Per phase: {title}", ""]
             lines += _md(["controller", *windows],
                          [[f"`{r['controller']}`",
-                           *(_fmt(_combined(p.get(key), "mean")) for p in r["phases"])]
+                           *(_fmt(_combined(p.get(m.key), m.joints)) for p in r["phases"])]
                           for r in rows])  # fmt: skip
     if rows and rows[0]["faults"]:
         band = data["definitions"]["recovery_band_deg"]
@@ -205,7 +210,7 @@ def metrics_figure(data: dict[str, Any], dpi: float = 120) -> Any:
     rows = data["controllers"]
     names = [r["controller"] for r in rows]
     colors = controller_colors(names)
-    shown = [TABLE[0], TABLE[1], TABLE[6], TABLE[5]]
+    shown = [(k, BY_KEY[k].label, BY_KEY[k].joints) for k in FIGURE_KEYS]
     fig = _new_figure((10.0, 1.2 + 0.35 * len(names) * 2), dpi)
     axes = fig.subplots(1, len(shown), sharey=True)
     y = np.arange(len(names))

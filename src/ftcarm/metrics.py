@@ -29,6 +29,7 @@ from ``t_f`` to the first sample from which on |e| stays inside :data:`RECOVERY_
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -102,57 +103,133 @@ frequency at Ts = 0.01 s, where a sign-switching τ puts its power."""
 RECOVERY_BAND_DEG = 0.5
 """Error band of ``recovery_s``, degrees (docs/metrics.md)."""
 
-WINDOW_KEYS = ("rmse_deg", "max_error_deg", "iae_deg_s", "tau_rms", "tau_peak", "energy",
-               "tv_rate", "hf_share")  # fmt: skip
-"""The per-joint metrics of every window, in :func:`window_metrics`' order (``saturated``
-is added where the plant has torque limits)."""
 
-UNITS = {"rmse_deg": "deg", "max_error_deg": "deg", "iae_deg_s": "deg·s", "tau_rms": "N·m",
-         "tau_peak": "N·m", "energy": "N²·m²·s", "tv_rate": "N·m/s", "hf_share": "1",
-         "saturated": "1", "peak_error_deg": "deg", "recovery_s": "s", "t0": "s", "t1": "s",
-         "rmse_rad": "rad"}  # fmt: skip
+@dataclass(frozen=True)
+class Window:
+    """What a window metric reads: the samples ``t`` (equally spaced), ``|e|`` in degrees and
+    ``τ`` (N, n) each, the sample time ``ts`` and span ``t_last - t_first`` (0 for one
+    sample), the chattering cutoff and the actuator limits (None: none)."""
 
-_ASCII_UNITS = {"N·m": "Nm", "N²·m²·s": "N2m2s", "N·m/s": "Nm_s", "s": "s"}
+    t: Array
+    e: Array
+    tau: Array
+    ts: float
+    span: float
+    cutoff_hz: float
+    tau_max: Array | None
+
+
+@dataclass(frozen=True)
+class Metric:
+    """One per-joint metric of a window, declared once in :data:`METRICS`.
+
+    ``key``: its name in the JSON files (a column adds its unit, :func:`column_name`);
+    ``unit`` (``"1"``: a fraction); ``name``: what a table's header calls it (the unit is
+    added, :attr:`label`); ``joints``: how a table combines the joints (``"mean"``,
+    ``"max"``, ``"sum"``); ``fn``: the metric per joint, ``(n,)``, of a :class:`Window`.
+    ``summary``: in a sweep's summary.md table too (comparison.md has every one);
+    ``phases``: in comparison.md's per-phase tables; ``limited``: only where the plant has
+    torque limits.
+    """
+
+    key: str
+    unit: str
+    name: str
+    joints: str
+    fn: Callable[[Window], Array]
+    summary: bool = True
+    phases: bool = False
+    limited: bool = False
+
+    @property
+    def label(self) -> str:
+        """The header of a table: ``"RMSE (deg)"``; a fraction's name alone."""
+        return self.name if self.unit == "1" else f"{self.name} ({self.unit})"
+
+
+def _tv_rate(w: Window) -> Array:
+    tv = np.abs(np.diff(w.tau, axis=0)).sum(axis=0)
+    return tv / w.span if w.span > 0 else np.zeros(w.tau.shape[1])
+
+
+METRICS = (
+    Metric("rmse_deg", "deg", "RMSE", "mean", lambda w: np.sqrt(np.mean(w.e**2, axis=0)),
+           phases=True),
+    Metric("max_error_deg", "deg", "max error", "max", lambda w: w.e.max(axis=0)),
+    Metric("iae_deg_s", "deg·s", "IAE", "mean", lambda w: w.ts * w.e.sum(axis=0),
+           summary=False),
+    Metric("tau_rms", "N·m", "τ RMS", "mean", lambda w: np.sqrt(np.mean(w.tau**2, axis=0))),
+    Metric("tau_peak", "N·m", "τ peak", "max", lambda w: np.abs(w.tau).max(axis=0),
+           summary=False),
+    Metric("energy", "N²·m²·s", "∫τ² dt", "sum", lambda w: w.ts * (w.tau**2).sum(axis=0)),
+    Metric("tv_rate", "N·m/s", "TV(τ)", "mean", _tv_rate, phases=True),
+    Metric("hf_share", "1", f"τ power > {CHATTER_CUTOFF_HZ:g} Hz", "mean",
+           lambda w: high_frequency_share(w.tau, w.ts, w.cutoff_hz)),
+    Metric("saturated", "1", "saturated", "mean",
+           lambda w: np.mean(np.abs(w.tau) > np.asarray(w.tau_max), axis=0), limited=True),
+)  # fmt: skip
+"""Every window metric, in the order of the tables and files (docs/metrics.md)."""
+
+JOINTS = {"mean": np.mean, "max": np.max, "sum": np.sum}
+"""How a table may combine a metric's joints."""
+
+
+def check_metrics(metrics: tuple[Metric, ...]) -> dict[str, Metric]:
+    """``metrics`` by key, each checked: an identifier key, a known unit and way of
+    combining the joints, a function; ValueError naming the metric otherwise."""
+    out: dict[str, Metric] = {}
+    for m in metrics:
+        if not m.key.isidentifier() or m.key in out:
+            raise ValueError(f"metrics.METRICS: {m.key!r}: not an identifier, or declared twice")
+        if m.joints not in JOINTS:
+            raise ValueError(f"metrics.METRICS: {m.key!r}: joints {m.joints!r} is not one of "
+                             f"{', '.join(JOINTS)}")  # fmt: skip
+        if m.unit not in _ASCII_UNITS:
+            raise ValueError(f"metrics.METRICS: {m.key!r}: unit {m.unit!r} has no ASCII form "
+                             "for column names (metrics._ASCII_UNITS)")  # fmt: skip
+        if not callable(m.fn):
+            raise ValueError(f"metrics.METRICS: {m.key!r}: fn is not a function")
+        out[m.key] = m
+    return out
+
+
+_ASCII_UNITS = {"1": "", "deg": "deg", "deg·s": "deg_s", "rad": "rad", "N·m": "Nm",
+                "N²·m²·s": "N2m2s", "N·m/s": "Nm_s", "s": "s"}  # fmt: skip
+BY_KEY = check_metrics(METRICS)
+"""The metrics by key, checked when the module loads."""
+
+WINDOW_KEYS = tuple(m.key for m in METRICS if not m.limited)
+"""The per-joint metrics of every window, in :func:`window_metrics`' order (the ``limited``
+ones, ``saturated``, are added where the plant has torque limits)."""
+
+UNITS = {**{m.key: m.unit for m in METRICS}, "peak_error_deg": "deg", "recovery_s": "s",
+         "t0": "s", "t1": "s", "rmse_rad": "rad"}  # fmt: skip
+"""The unit of every key of the metrics' JSON: the window metrics, the after-onset ones
+(:func:`after_onsets`) and the windows' bounds."""
 
 
 def column_name(key: str) -> str:
     """A metric's name as a table column, its unit in it (ASCII, as :mod:`ftcarm.logs`'
-    columns): ``tau_rms_Nm``, ``tv_rate_Nm_s``; a key that already says its unit
+    columns): ``tau_rms_Nm``, ``tv_rate_Nm_s``; a key that already ends in its unit
     (``rmse_deg``, ``recovery_s``) or has none (``hf_share``, a fraction) stays as it is."""
-    unit = UNITS.get(key, "1")
-    if unit in ("1", "deg", "deg·s", "rad") or key.endswith("_s"):
-        return key
-    return f"{key}_{_ASCII_UNITS[unit]}"
+    unit = _ASCII_UNITS[UNITS.get(key, "1")]
+    return key if not unit or key.endswith(unit) else f"{key}_{unit}"
 
 
 def window_metrics(
     t: Array, error: Array, tau: Array, tau_max: Array | None = None,
     cutoff_hz: float = CHATTER_CUTOFF_HZ,
 ) -> dict[str, Array]:  # fmt: skip
-    """The metrics of :data:`WINDOW_KEYS` per joint over samples ``t`` (equally spaced),
-    and ``saturated`` when ``tau_max`` is given."""
+    """The metrics of :data:`METRICS` per joint over samples ``t`` (equally spaced); the
+    ``limited`` ones (``saturated``) only when ``tau_max`` is given."""
     t = np.asarray(t, dtype=float)
-    e = np.degrees(np.abs(np.asarray(error, dtype=float)))
-    tau = np.asarray(tau, dtype=float)
     N = len(t)
     if N == 0:
         raise ValueError("no samples in the window")
-    ts = float(t[1] - t[0]) if N > 1 else 0.0
-    span = float(t[-1] - t[0])
-    tv = np.abs(np.diff(tau, axis=0)).sum(axis=0)
-    out = {
-        "rmse_deg": np.sqrt(np.mean(e**2, axis=0)),
-        "max_error_deg": e.max(axis=0),
-        "iae_deg_s": ts * e.sum(axis=0),
-        "tau_rms": np.sqrt(np.mean(tau**2, axis=0)),
-        "tau_peak": np.abs(tau).max(axis=0),
-        "energy": ts * (tau**2).sum(axis=0),
-        "tv_rate": tv / span if span > 0 else np.zeros(tau.shape[1]),
-        "hf_share": high_frequency_share(tau, ts, cutoff_hz),
-    }
-    if tau_max is not None:
-        out["saturated"] = np.mean(np.abs(tau) > np.asarray(tau_max), axis=0)
-    return out
+    w = Window(t, np.degrees(np.abs(np.asarray(error, dtype=float))),
+               np.asarray(tau, dtype=float), float(t[1] - t[0]) if N > 1 else 0.0,
+               float(t[-1] - t[0]), cutoff_hz, tau_max)  # fmt: skip
+    return {m.key: m.fn(w) for m in METRICS if tau_max is not None or not m.limited}
 
 
 def high_frequency_share(x: Array, ts: float, cutoff_hz: float) -> Array:

@@ -37,10 +37,9 @@ from . import components, outdir
 from .display import display_name
 from .errors import ConfigError
 from .logs import column
+from .metrics import METRICS, correlation
 from .metrics import UNITS as METRIC_UNITS
-from .metrics import WINDOW_KEYS as METRIC_KEYS
 from .metrics import column_name as metric_column
-from .metrics import correlation
 from .result import SimResult
 
 
@@ -242,7 +241,7 @@ FIGURES = (
 def metrics_csv(results: Mapping[str, SimResult]) -> str:
     """Every controller's metrics (:meth:`SimResult.metrics`) as CSV: one row per
     controller, window (``all``, ``phase1``..., ``fault1``...) and joint."""
-    keys = [*METRIC_KEYS, "saturated", "peak_error_deg", "recovery_s"]
+    keys = [*(m.key for m in METRICS), "peak_error_deg", "recovery_s"]
     names = ["controller", "window", "t0_s", "t1_s", "joint", *map(metric_column, keys)]
     lines = [",".join(names)]
 

@@ -49,7 +49,7 @@ from ._toml import Reader, builtin_names, expect_kind, is_file, parse, resolve
 from .errors import ConfigError, SimulationError
 from .faults import kinds_present
 from .feedback import Progress
-from .metrics import WINDOW_KEYS, Phase, after_onsets, window_metrics
+from .metrics import METRICS, Phase, after_onsets, window_metrics
 from .metrics import column_name as metric_column
 from .reference import joint_reference
 from .result import SimResult, sample_count
@@ -495,9 +495,10 @@ def status_of(result: SimResult) -> str:
     return result.status
 
 
-SWEEP_METRICS = (*WINDOW_KEYS[1:], "saturated")
-"""The per-joint metrics of a whole run in a sweep's table, besides its RMSE
-(:mod:`ftcarm.metrics`; ``saturated`` is 0 without torque limits)."""
+SWEEP_METRICS = tuple(m.key for m in METRICS if m.key != "rmse_deg")
+"""The per-joint metrics of a whole run in a sweep's table, besides its RMSE (which has
+columns of its own, per phase too; :data:`ftcarm.metrics.METRICS`; ``saturated`` is 0
+without torque limits)."""
 
 
 def columns(spec: SweepSpec) -> list[tuple[str, str]]:
@@ -642,6 +643,7 @@ def spec_identity(spec: SweepSpec) -> dict[str, Any]:
         "ftcarm": __version__,
         "scenario": _canonical(spec.base),
         "controllers": list(spec.controllers),
+        "metrics": list(SWEEP_METRICS),  # a new metric is a new column: not resumed into
         "seed": spec.seed,
         "parameters": [[name, type(d).__name__, _canonical(d)] for name, d in spec.parameters],
         **({"draw": _canonical(spec.draw)} if spec.draw is not None else {}),

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .display import display_name, own_colour
+from .metrics import METRICS
 from .metrics import column_name as metric_column
 from .report import markdown_table
 from .specs import DIAGNOSIS_CLASSES
@@ -165,11 +166,7 @@ def phase_labels(spec: SweepSpec) -> list[str]:
     return [f"[{names[p]}, {names[p + 1]}{']' if p == P - 1 else ')'}" for p in range(P)]
 
 
-METRIC_TABLE = (
-    ("rmse_deg", "RMSE (deg)"), ("max_error_deg", "max error (deg)"), ("tau_rms", "τ RMS (N·m)"),
-    ("energy", "∫τ² dt (N²·m²·s)"), ("tv_rate", "TV(τ) (N·m/s)"), ("hf_share", "τ power > 5 Hz"),
-    ("saturated", "saturated"),
-)  # fmt: skip
+METRIC_TABLE = tuple((m.key, m.label) for m in METRICS if m.summary)
 """The whole-run metrics of summary.md's per-controller table (docs/metrics.md)."""
 
 
@@ -227,7 +224,7 @@ def metrics_section(spec: SweepSpec, table: Any) -> list[str]:
     finished runs of the joints' mean, with the 5-95 % range."""
     n = spec.n_joints
     have = set(table.column_names)
-    keys = [(k, h) for k, h in METRIC_TABLE if f"{k}_j1" in have]
+    keys = [(k, h) for k, h in METRIC_TABLE if f"{metric_column(k)}_j1" in have]
     rows = []
     for c in spec.controllers:
         cells = [display(c)]

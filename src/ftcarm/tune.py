@@ -37,13 +37,13 @@ import numpy as np
 
 from . import components, outdir
 from .errors import ConfigError
-from .metrics import WINDOW_KEYS
+from .metrics import METRICS
 from .scenario import Scenario
 from .sweep import _atomic_text  # the sweep's writer: a process-marked temporary, renamed
 
 SCALE_RANGE = (0.1, 10.0)
 DEFAULT_OBJECTIVE = {"rmse_deg": 1.0, "tv_rate": 1e-4}
-OBJECTIVE_KEYS = (*WINDOW_KEYS, "saturated")
+OBJECTIVE_KEYS = tuple(m.key for m in METRICS)
 FAILED_COST = 1e3
 TUNE_SEED_OFFSET = 1_000_003
 MAX_TRIALS = 100_000
