@@ -57,6 +57,10 @@ def test_window_metrics_by_hand():
     np.testing.assert_allclose(m["rmse_deg"], [np.sqrt((1 + 4 + 0 + 9) / 4)])
     np.testing.assert_allclose(m["max_error_deg"], [3.0])
     np.testing.assert_allclose(m["iae_deg_s"], [0.5 * (1 + 2 + 0 + 3)])
+    np.testing.assert_allclose(m["itae_deg_s2"], [0.5 * (0 * 1 + 0.5 * 2 + 1.0 * 0 + 1.5 * 3)])
+    # the time from the window's start: the same window later in a run weighs the same
+    later = window_metrics(t + 10.0, e, tau)["itae_deg_s2"]
+    np.testing.assert_allclose(later, m["itae_deg_s2"], rtol=1e-12)
     np.testing.assert_allclose(m["tau_rms"], [np.sqrt((4 + 4 + 16 + 0) / 4)])
     np.testing.assert_allclose(m["tau_peak"], [4.0])
     np.testing.assert_allclose(m["energy"], [0.5 * (4 + 4 + 16 + 0)])

@@ -10,6 +10,8 @@ a window of samples ``k`` with ``e = q - q_ref`` and the commanded torque ``τ``
 ``rmse_deg``        ``sqrt(mean e_k²)``, eq. (31)
 ``max_error_deg``   ``max |e_k|``
 ``iae_deg_s``       ``Ts Σ |e_k|``, the integral of |e| with e held like τ
+``itae_deg_s2``     ``Ts Σ (t_k - t_first) |e_k|``, the integral of the time-weighted |e|
+                    (time from the window's start: a late error weighs more)
 ``tau_rms``         ``sqrt(mean τ_k²)``, N·m
 ``tau_peak``        ``max |τ_k|``, N·m
 ``energy``          ``∫ τ² dt = Ts Σ τ_k²`` (exact for the held τ), N²·m²·s
@@ -147,6 +149,11 @@ class Metric:
         return self.name if self.unit == "1" else f"{self.name} ({self.unit})"
 
 
+def _itae(w: Window) -> Array:
+    """``Ts Σ (t_k - t_first) |e_k|``: |e| weighted by the time since the window began."""
+    return w.ts * ((w.t - w.t[0])[:, None] * w.e).sum(axis=0)
+
+
 def _tv_rate(w: Window) -> Array:
     tv = np.abs(np.diff(w.tau, axis=0)).sum(axis=0)
     return tv / w.span if w.span > 0 else np.zeros(w.tau.shape[1])
@@ -158,6 +165,7 @@ METRICS = (
     Metric("max_error_deg", "deg", "max error", "max", lambda w: w.e.max(axis=0)),
     Metric("iae_deg_s", "deg·s", "IAE", "mean", lambda w: w.ts * w.e.sum(axis=0),
            summary=False),
+    Metric("itae_deg_s2", "deg·s²", "ITAE", "mean", _itae, summary=False),
     Metric("tau_rms", "N·m", "τ RMS", "mean", lambda w: np.sqrt(np.mean(w.tau**2, axis=0))),
     Metric("tau_peak", "N·m", "τ peak", "max", lambda w: np.abs(w.tau).max(axis=0),
            summary=False),
@@ -193,8 +201,8 @@ def check_metrics(metrics: tuple[Metric, ...]) -> dict[str, Metric]:
     return out
 
 
-_ASCII_UNITS = {"1": "", "deg": "deg", "deg·s": "deg_s", "rad": "rad", "N·m": "Nm",
-                "N²·m²·s": "N2m2s", "N·m/s": "Nm_s", "s": "s"}  # fmt: skip
+_ASCII_UNITS = {"1": "", "deg": "deg", "deg·s": "deg_s", "deg·s²": "deg_s2", "rad": "rad",
+                "N·m": "Nm", "N²·m²·s": "N2m2s", "N·m/s": "Nm_s", "s": "s"}  # fmt: skip
 BY_KEY = check_metrics(METRICS)
 """The metrics by key, checked when the module loads."""
 
