@@ -96,5 +96,5 @@ def test_successful_run_replaces_its_own_results_and_no_others(tmp_path):
 
 
 def test_unknown_controller_option(tmp_path):
-    proc = _run(str(_short(tmp_path)), "--controllers", "pid", "--out", str(tmp_path / "x"))
-    assert proc.returncode == 2 and "pid" in proc.stderr and "Traceback" not in proc.stderr
+    proc = _run(str(_short(tmp_path)), "--controllers", "lqr", "--out", str(tmp_path / "x"))
+    assert proc.returncode == 2 and "lqr" in proc.stderr and "Traceback" not in proc.stderr

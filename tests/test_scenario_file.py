@@ -64,7 +64,7 @@ BAD = [
     ("wrong vector length", "psi = [0.05, 0.05, 0.025, 0.35]", "psi = [0.05, 0.05]",
      "faults[1].psi"),
     ("negative psi", "psi = [0.05, 0.05, 0.025, 0.35]", "psi = -0.05", "faults[1].psi[1]"),
-    ("unknown controller type", "[controllers.smc]", "[controllers.pid]", "controllers.pid.type"),
+    ("unknown controller type", "[controllers.smc]", "[controllers.lqr]", "controllers.lqr.type"),
     ("non-integer substeps", "substeps = 10", "substeps = 2.5", "simulation.substeps"),
 ]  # fmt: skip
 

@@ -356,7 +356,7 @@ BAD = [
     ("fractional runs", "runs = 8", "runs = 2.5", "runs"),
     ("missing scenario", 'scenario = "short.toml"', 'scenario = "nope.toml"', "scenario"),
     ("no scenario key", 'scenario = "short.toml"', "", "scenario"),
-    ("unknown controller", "seed = 7", 'seed = 7\ncontrollers = ["smc", "pid"]',
+    ("unknown controller", "seed = 7", 'seed = 7\ncontrollers = ["smc", "lqr"]',
      "controllers[2]"),
     ("empty grid", "values = [1.0, 1.25]", "values = []", "parameters.mass_scale.values"),
     ("bad grid value", "values = [1.0, 1.25]", "values = [1.0, -1]",

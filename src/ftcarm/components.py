@@ -76,6 +76,7 @@ CONTROLLERS: dict[str, str] = {
     "sta": "ftcarm.controllers.sta",
     "eso": "ftcarm.controllers.eso",
     "tde": "ftcarm.controllers.tde",
+    "pid": "ftcarm.controllers.pid",
 }
 """Controller components by name: the module that defines each."""
 

@@ -1,0 +1,117 @@
+"""``pid``: PID control plus gravity feed-forward.
+
+The textbook joint-space PID (Spong, Hutchinson & Vidyasagar, *Robot Modeling and
+Control*, 2006, §8.3-§8.4; Åström & Hägglund, *PID Controllers*, 1995) with the gravity of
+the nominal arm fed forward, and with this controller's own error convention ``e = qd - q``
+(as :mod:`ftcarm.controllers.pd_g`, of which it is the version with an integral)::
+
+    τ_k = Kp e_k + Ki z_k + Kd ė_k + G(q_k),    e = qd - q,  ė = q̇d - q̇
+    z_{k+1} = z_k + Ts e_k,  z_0 = 0
+
+Discrete: τ is computed at each sample from the measured state and held over Ts; the
+integral ``z`` (n) is the controller's state, the forward-Euler sum of the held error, so
+``τ_k`` uses the error up to the previous sample. The integral removes the steady error a
+constant disturbance leaves under PD + G (a torque bias, the Coulomb share of friction);
+against a loss of efficiency or a moving reference it is no estimator. Every gain must be
+positive (a zero gain is pd_g, or P + D alone).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from ..components import Context, ControllerSpec, param
+
+NAME = "pid"
+
+OMEGA = 20.0  # rad/s: pd_g's bandwidth on the paper arm
+INTEGRAL_RATIO = 0.1  # Ki = 0.1 ω Kp: well inside m s³ + Kd s² + Kp s + Ki's Routh bound
+PAPER_KP = (110.0, 155.0, 75.0, 40.0)  # pd_g's
+PAPER_KD = (11.0, 15.5, 7.5, 4.0)
+PAPER_KI = tuple(INTEGRAL_RATIO * OMEGA * k for k in PAPER_KP)
+
+
+@dataclass(frozen=True)
+class PIDParams:
+    """Proportional, integral and derivative gains per joint; defaults for the paper arm:
+    pd_g's Kp and Kd (ω = 20 rad/s, critically damped) and ``Ki = 0.1 ω Kp``. On an inertia
+    m the loop ``m s³ + Kd s² + Kp s + Ki`` is stable for ``Ki < Kd Kp / m = 2 ω³ m``; the
+    default is a twentieth of that."""
+
+    kp: tuple[float, ...] = param(PAPER_KP, "proportional gain Kp", unit="N·m/rad",
+                                  per_joint=True, positive=True)  # fmt: skip
+    ki: tuple[float, ...] = param(PAPER_KI, "integral gain Ki", unit="N·m/(rad·s)",
+                                  per_joint=True, positive=True)  # fmt: skip
+    kd: tuple[float, ...] = param(PAPER_KD, "derivative gain Kd", unit="N·m·s/rad",
+                                  per_joint=True, positive=True)  # fmt: skip
+    kind = NAME
+
+
+Params = PIDParams
+
+
+def default_params(n: int) -> PIDParams:
+    """The paper arm's gains (n = 4)."""
+    if n != len(PAPER_KP):
+        raise ValueError(f"pid has default gains for the 4-joint paper arm only; give kp, ki "
+                         f"and kd for this {n}-joint arm")  # fmt: skip
+    return PIDParams()
+
+
+RULE_KEYS = ("kp", "ki", "kd")
+
+
+def gain_rule(scale: Any) -> PIDParams:
+    """Gains for any arm (:mod:`ftcarm.controllers.rules`): pd_g's ``Kp = ω² m_i``,
+    ``Kd = 2 ω m_i`` and ``Ki = 0.1 ω Kp``."""
+    w, m = scale.omega, scale.m
+    kp = w * w * m
+    return PIDParams(kp=tuple(kp), ki=tuple(INTEGRAL_RATIO * w * kp), kd=tuple(2.0 * w * m))
+
+
+def pack(params: PIDParams, ctx: Context) -> np.ndarray:
+    """``[Kp (n), Ki (n), Kd (n)]``."""
+    return np.concatenate([params.kp, params.ki, params.kd]).astype(float)
+
+
+def initial_state(params: PIDParams, ctx: Context) -> np.ndarray:
+    """The integral z (n), zero."""
+    return np.zeros(ctx.n)
+
+
+@njit(cache=True)
+def workspace(n, p, state_size):
+    return 0
+
+
+@njit(cache=True, _nrt=False)  # allocates nothing: no reference counts
+def step(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, w):
+    """``τ = Kp e + Ki z + Kd ė + G(q)``, ``z_next = z + Ts e``, ``e = qd - q``."""
+    n = q.shape[0]
+    for i in range(n):
+        e = qd[i] - q[i]
+        tau[i] = p[i] * e + p[n + i] * x[i] + p[2 * n + i] * (dqd[i] - dq[i]) + G[i]
+        x_next[i] = x[i] + ts * e
+
+
+SPEC = ControllerSpec(
+    name=NAME,
+    summary="PID plus gravity feed-forward, tau = Kp e + Ki int(e) + Kd de + G(q), e = qd - q",
+    equations="docs/controllers.md (pid); Spong et al. 2006, §8.3-§8.4",
+    params=Params,
+    default_params=default_params,
+    terms="G",
+    step=step,
+    workspace=workspace,
+    pack=pack,
+    initial_state=initial_state,
+    state="the integral z (n) of the error",
+    gain_rule=gain_rule,
+    rule_keys=RULE_KEYS,
+)
+# What the code generator and the Python plants read of the module (ftcarm._codegen):
+TERMS, SIGNALS, STEP, WORKSPACE = SPEC.terms, SPEC.signal_names, SPEC.step, SPEC.workspace
