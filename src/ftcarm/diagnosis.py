@@ -350,7 +350,7 @@ def diagnose(result: Any, scenario: Any, thresholds: Thresholds) -> Diagnosis:
     the true onsets, the true joints).
     """
     det, values = _monitor(scenario.arm, result.t, result.q, result.dq, result.tau,
-                           result.signals.get("d_hat"), thresholds)  # fmt: skip
+                           result.d_hat, thresholds)  # fmt: skip
     onsets, info = _truth(result, scenario)
     ev = {name: {kind: _evaluate(stages, onsets, info) for kind, stages in per.items()}
           for name, per in det.items()}  # fmt: skip

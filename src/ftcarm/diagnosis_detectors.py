@@ -296,7 +296,7 @@ def calibrate(
             raise ValueError("calibration runs must share one sample time")
         k0 = first_armed(res.t, s)
         armed_samples += len(res.t) - k0
-        found = residuals(arm, res.t, res.q, res.dq, res.tau, res.signals.get("d_hat"), s)
+        found = residuals(arm, res.t, res.q, res.dq, res.tau, res.d_hat, s)
         for name, r in found.items():
             per.setdefault(name, []).append(r.values[k0:])
             counts[name] = counts.get(name, 0) + 1

@@ -11,8 +11,9 @@ from typing import Any
 import numpy as np
 
 from .diagnosis_residuals import Array, Settings, lowpass
+from .specs import DIAGNOSIS_CLASSES
 
-CLASSES = ("friction", "efficiency", "bias")
+CLASSES = DIAGNOSIS_CLASSES  # the signatures fitted; a fault kind names its own (ftcarm.specs)
 
 
 @dataclass(frozen=True)

@@ -16,9 +16,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .display import COLORS, DISPLAY_NAMES
+from .display import display_name, own_colour
+from .metrics import METRICS
 from .metrics import column_name as metric_column
 from .report import markdown_table
+from .specs import DIAGNOSIS_CLASSES
 
 if TYPE_CHECKING:
     from .sweep_spec import SweepSpec
@@ -32,7 +34,7 @@ STATUSES = ("ok", "diverged", "non-finite state")
 
 
 def display(controller: str) -> str:
-    return DISPLAY_NAMES.get(controller, controller)
+    return display_name(controller)
 
 
 def by_run(table: Any, controller: str, column: str) -> tuple[np.ndarray, np.ndarray]:
@@ -164,11 +166,7 @@ def phase_labels(spec: SweepSpec) -> list[str]:
     return [f"[{names[p]}, {names[p + 1]}{']' if p == P - 1 else ')'}" for p in range(P)]
 
 
-METRIC_TABLE = (
-    ("rmse_deg", "RMSE (deg)"), ("max_error_deg", "max error (deg)"), ("tau_rms", "τ RMS (N·m)"),
-    ("energy", "∫τ² dt (N²·m²·s)"), ("tv_rate", "TV(τ) (N·m/s)"), ("hf_share", "τ power > 5 Hz"),
-    ("saturated", "saturated"),
-)  # fmt: skip
+METRIC_TABLE = tuple((m.key, m.label) for m in METRICS if m.summary)
 """The whole-run metrics of summary.md's per-controller table (docs/metrics.md)."""
 
 
@@ -226,7 +224,7 @@ def metrics_section(spec: SweepSpec, table: Any) -> list[str]:
     finished runs of the joints' mean, with the 5-95 % range."""
     n = spec.n_joints
     have = set(table.column_names)
-    keys = [(k, h) for k, h in METRIC_TABLE if f"{k}_j1" in have]
+    keys = [(k, h) for k, h in METRIC_TABLE if f"{metric_column(k)}_j1" in have]
     rows = []
     for c in spec.controllers:
         cells = [display(c)]
@@ -324,7 +322,7 @@ def summary_markdown(spec: SweepSpec, table: Any, out_dir: Path | None = None) -
 
 def _color(c: str, i: int) -> str:
     others = ("tab:green", "tab:orange", "tab:purple", "tab:brown")
-    return COLORS.get(c, others[i % len(others)])
+    return own_colour(c) or others[i % len(others)]
 
 
 def boxplot_figure(spec: SweepSpec, table: Any, phases: bool = False) -> Any:
@@ -468,7 +466,7 @@ def diagnosis_section(spec: SweepSpec, table: Any) -> list[str]:
             guess = np.array(
                 ["unknown" if g is None else str(g) for g in _col(table, f"{p}_class")]
             )
-            classes = ["friction", "efficiency", "bias", "ambiguous", "unknown", "not detected"]
+            classes = [*DIAGNOSIS_CLASSES, "ambiguous", "unknown", "not detected"]
             kinds = [*dict.fromkeys(t.kind for t in d.templates), "none"]
             rows = []
             for k in kinds:

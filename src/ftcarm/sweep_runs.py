@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from .metrics import WINDOW_KEYS, Phase, after_onsets, window_metrics
+from .metrics import METRICS, Phase, after_onsets, window_metrics
 from .metrics import column_name as metric_column
 from .result import SimResult
 from .simulator import simulate_batch
@@ -22,9 +22,10 @@ def status_of(result: SimResult) -> str:
     return result.status
 
 
-SWEEP_METRICS = (*WINDOW_KEYS[1:], "saturated")
-"""The per-joint metrics of a whole run in a sweep's table, besides its RMSE
-(:mod:`ftcarm.metrics`; ``saturated`` is 0 without torque limits)."""
+SWEEP_METRICS = tuple(m.key for m in METRICS if m.key != "rmse_deg")
+"""The per-joint metrics of a whole run in a sweep's table, besides its RMSE (which has
+columns of its own, per phase too; :data:`ftcarm.metrics.METRICS`; ``saturated`` is 0
+without torque limits)."""
 
 
 def columns(spec: SweepSpec) -> list[tuple[str, str]]:

@@ -25,7 +25,7 @@ import numpy as np
 
 from . import paths
 from .faults import kinds_present
-from .metrics import Phase
+from .metrics import METRICS, Phase
 from .scenario import Scenario
 
 FORMAT = 3  # of the spec hash and the part files; bump when either changes meaning
@@ -237,6 +237,7 @@ def spec_identity(spec: SweepSpec) -> dict[str, Any]:
         "ftcarm": __version__,
         "scenario": canonical(spec.base),
         "controllers": list(spec.controllers),
+        "metrics": [m.key for m in METRICS],  # a new metric is a new column: not resumed into
         "seed": spec.seed,
         "parameters": [[name, type(d).__name__, canonical(d)] for name, d in spec.parameters],
         **({"draw": canonical(spec.draw)} if spec.draw is not None else {}),

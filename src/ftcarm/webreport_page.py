@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from .display import COLORS, DISPLAY_NAMES, OTHER_COLORS
+from .display import OTHER_COLORS, display_name, own_colour
 
 REFERENCE = "#000000"
 TAB_COLORS = {
@@ -29,12 +29,12 @@ def nothing(count: int) -> None:
 
 
 def color(controller: str, index: int) -> str:
-    name = COLORS.get(controller) or OTHER_COLORS[index % len(OTHER_COLORS)]
+    name = own_colour(controller) or OTHER_COLORS[index % len(OTHER_COLORS)]
     return TAB_COLORS.get(name, name)
 
 
 def display(controller: str) -> str:
-    return DISPLAY_NAMES.get(controller, controller)
+    return display_name(controller)
 
 
 def subsample(n: int, most: int) -> np.ndarray:
