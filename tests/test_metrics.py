@@ -104,7 +104,7 @@ def test_onsets_and_recovery_by_hand():
 def test_the_registry_names_every_table():
     """Each metric is declared once: the JSON units, the column names, the comparison's
     and the sweep summary's tables, the tuner's objective all come from METRICS."""
-    from ftcarm import compare, sweep, sweep_report, tune
+    from ftcarm import compare, sweep_report, sweep_runs, tune
     from ftcarm.metrics import METRICS, UNITS, column_name
 
     keys = [m.key for m in METRICS]
@@ -119,7 +119,7 @@ def test_the_registry_names_every_table():
     assert table["rmse_deg"] == ("RMSE (deg)", "mean")
     assert table["energy"] == ("∫τ² dt (N²·m²·s)", "sum")
     assert [k for k, _ in sweep_report.METRIC_TABLE] == [m.key for m in METRICS if m.summary]
-    assert set(sweep.SWEEP_METRICS) == set(keys) - {"rmse_deg"}
+    assert set(sweep_runs.SWEEP_METRICS) == set(keys) - {"rmse_deg"}
     assert tune.OBJECTIVE_KEYS == tuple(keys)
 
 
