@@ -39,7 +39,7 @@ scenarios: paper (``paper``, 4-joint DH arm), ur5 (``ur5-faults``, 6-joint tree)
     ``NUMBA_CACHE_DIR`` at an empty temporary folder (nothing is deleted; Numba then
     compiles ftcarm's own modules too, as after a fresh install).
 (5) generation and compile time by arm, in one subprocess per arm with a fresh empty
-    ``FTCARM_CACHE_DIR``, per controller in the scenario's order: ``_codegen.kernels(parts)``
+    ``FTCARM_CACHE_DIR``, per controller in the scenario's order: ``codegen.kernels(parts)``
     split into ``module_source(parts)`` (timed by a wrapper around it inside that call:
     SymPy for the paper arm's generated dynamics and controller terms, none for tree
     arms; the plant part's SymPy results are cached within the process, so the first
@@ -262,15 +262,15 @@ def cli_times(name: str, fresh_install: bool) -> dict[str, dict[str, Any]]:
 _COMPILE = r"""
 import json, sys, time
 t0 = time.perf_counter()
-from ftcarm import _codegen, simulator
+from ftcarm import codegen, simulator
 from ftcarm.scenario import load_scenario
 from ftcarm.simulator import simulate, simulate_batch
 from bench_sim import robustness_scenarios
 name, lanes = sys.argv[1], int(sys.argv[2])
 sc = load_scenario(name)
 rows = [{"what": "import + load_scenario", "s": time.perf_counter() - t0}]
-gen = []  # (seconds, lines) of each module_source call, as _codegen._load makes it
-source = _codegen.module_source
+gen = []  # (seconds, lines) of each module_source call, as codegen.load makes it
+source = codegen.module_source
 
 def timed_source(parts):
     t0 = time.perf_counter()
@@ -278,7 +278,7 @@ def timed_source(parts):
     gen.append((time.perf_counter() - t0, src.count("\n")))
     return src
 
-_codegen.module_source = timed_source  # looked up as a global by _codegen._load
+codegen.load.module_source = timed_source  # looked up as a global by codegen.load
 
 def timed(fn):
     t0 = time.perf_counter()
@@ -287,7 +287,7 @@ def timed(fn):
 
 def row(what, nl, parts, first, second):
     gen.clear()
-    _, t_mod = timed(lambda: _codegen.kernels(parts))
+    _, t_mod = timed(lambda: codegen.kernels(parts))
     assert len(gen) == 1, gen
     r1, t_first = timed(first)
     _, t_second = timed(second)
@@ -615,9 +615,9 @@ def main(argv: list[str] | None = None) -> int:
             "FTCARM_CACHE_DIR; s)"
         )
         print(
-            "#   module_source: the kernel module's text, timed inside _codegen.kernels (SymPy "
+            "#   module_source: the kernel module's text, timed inside codegen.kernels (SymPy "
             "for generated DH dynamics; the arm's plant part is cached in-process after its "
-            "first row); write + import: the rest of _codegen.kernels;"
+            "first row); write + import: the rest of codegen.kernels;"
         )
         print(
             "#   compile = first simulate - second simulate (run_chunk compiled on the first); "

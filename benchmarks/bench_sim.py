@@ -62,7 +62,7 @@ import numpy as np
 from _timing import best_of, best_us
 from numba import njit
 
-from ftcarm import _codegen, _model, simulator
+from ftcarm import _model, codegen, simulator
 from ftcarm.controllers import LAWS, make_controller
 from ftcarm.faults import Efficiency, Friction
 from ftcarm.metrics import rmse
@@ -76,7 +76,7 @@ CONTROLLERS = ("smc", "smc_rbf")
 
 def kernels_of(sc: Scenario, controller: str, lanes: int = 1) -> types.ModuleType:
     """The generated kernel module that runs ``sc`` under ``controller`` (``lanes`` lanes)."""
-    return _codegen.kernels(simulator._inputs(sc, controller).parts(lanes))
+    return codegen.kernels(simulator._inputs(sc, controller).parts(lanes))
 
 
 # ---------------------------------------------------------------- (a) the baseline
@@ -533,7 +533,7 @@ def op_counts(sc: Scenario) -> dict[str, dict[str, int]]:
     if sc.simulation.integrator != "ros2":
         inp = dataclasses.replace(inp, integrator="ros2")
     fric = [g for g, name in enumerate(inp.fault_names) if name.startswith("friction.")]
-    with _python_kernels(_codegen.kernels(inp.parts(1))) as K:
+    with _python_kernels(codegen.kernels(inp.parts(1))) as K:
         assert (K["NJ"], K["NL"], K["NS"]) == (n, 1, 2), (K["NJ"], K["NL"], K["NS"])
         plant = _obj(inp.plant)
         runs = np.zeros(1, dtype=np.int64)
@@ -555,7 +555,7 @@ def op_counts(sc: Scenario) -> dict[str, dict[str, int]]:
     for kind in CONTROLLERS:
         inp = simulator._inputs(sc, kind)
         nom = _obj(tuple(a[0] for a in inp.ctrl.nom))
-        with _python_kernels(_codegen.kernels(inp.parts(1))) as K:
+        with _python_kernels(codegen.kernels(inp.parts(1))) as K:
             if kind == "smc_rbf":
                 Counted.counts.clear()
                 K["nominal_terms"](nom, _obj(q), _obj(dq), _obj(np.zeros((n, n))),
@@ -691,7 +691,7 @@ def part_costs(sc: Scenario, logs: Any) -> dict[str, float]:
         return best_of(fn, 15) / N * 1e6
 
     inp = simulator._inputs(sc, "smc_rbf")
-    timers = _part_timers(_codegen.kernels(inp.parts(1)))
+    timers = _part_timers(codegen.kernels(inp.parts(1)))
     fric = [g for g, name in enumerate(inp.fault_names) if name.startswith("friction.")]
     for on in (True, False):
         act = np.zeros((1, len(inp.fault_names)), dtype=np.bool_)
@@ -704,7 +704,7 @@ def part_costs(sc: Scenario, logs: Any) -> dict[str, float]:
     out["nominal_terms"] = us(lambda: timers.terms(nom, Q, DQ))
     for kind in CONTROLLERS:
         inp_k = simulator._inputs(sc, kind)
-        tk = timers if kind == "smc_rbf" else _part_timers(_codegen.kernels(inp_k.parts(1)))
+        tk = timers if kind == "smc_rbf" else _part_timers(codegen.kernels(inp_k.parts(1)))
         args = (inp_k.ctrl.params[0], inp_k.ctrl.state0[0], len(inp_k.component.SIGNALS), ts)
         out[f"controller_{kind}"] = us(
             lambda tk=tk, args=args: tk.controller(nom, *args, Q, DQ, QD, DQD, DDQD)
@@ -722,7 +722,7 @@ def kernel_only(sc: Scenario, controller: str, repeat: int) -> float:
     instances = sum(f.onset.shape[1] for f in plant.faults)
     out = _model.outputs(1, inp.n_samples, n, len(inp.component.SIGNALS), instances,
                          ctrl.state0.shape[1])  # fmt: skip
-    mod = _codegen.kernels(inp.parts(1))
+    mod = codegen.kernels(inp.parts(1))
     stop, done = np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64)
 
     def call() -> object:

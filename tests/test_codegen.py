@@ -1,4 +1,4 @@
-"""The generated kernels (ftcarm._codegen) against Pinocchio, their lane twin and the cache.
+"""The generated kernels (ftcarm.codegen) against Pinocchio, their lane twin and the cache.
 
 The generated plant dynamics and controller terms are what every simulation runs,
 so they get the oracle test of the hand-written kernels, on the paper arm and on
@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ftcarm import _codegen, load_arm
+from ftcarm import codegen, load_arm
 from ftcarm._model import stack_arms
 from ftcarm.arm import Arm
 from ftcarm.controllers import arm_tuple
@@ -33,14 +33,14 @@ from ftcarm.oracles.pinocchio_model import pinocchio_arm
 TOL = 1e-9
 
 
-def structure(arm: Arm) -> _codegen.Structure:
+def structure(arm: Arm) -> codegen.Structure:
     dh, mass, com, inertia, _armature, gvec = arm_tuple(arm)
-    return _codegen.structure_of(dh, mass, com, inertia, gvec)
+    return codegen.structure_of(dh, mass, com, inertia, gvec)
 
 
-def module(st: _codegen.Structure, lanes: int = 1):
+def module(st: codegen.Structure, lanes: int = 1):
     """The kernel module of an arm structure (smc, no faults) with ``lanes`` lanes."""
-    return _codegen.kernels(_codegen.Parts(st, st, "ftcarm.controllers.smc", (), "ros2", lanes))
+    return codegen.kernels(codegen.Parts(st, st, "ftcarm.controllers.smc", (), "ros2", lanes))
 
 
 def plant_terms(mod, arm: Arm, q, dq):
@@ -112,18 +112,18 @@ def test_irregular_arms_keep_the_generic_controller_terms(arm: Arm) -> None:
 
     mod = module(structure(arm))
     generic = mod.controller_terms_ws is _dynamics.controller_terms_ws
-    assert generic == (_codegen.plant_ops(structure(arm)) > _codegen.CONTROLLER_MAX_OPS)
+    assert generic == (codegen.plant_ops(structure(arm)) > codegen.CONTROLLER_MAX_OPS)
     assert generic == (arm.name != "paper")
 
 
 def test_zeros_are_baked_in_values_are_not() -> None:
     """The paper arm's zero products of inertia are not even loaded; its masses are."""
     arm = load_arm("paper")
-    src = _codegen.dynamics_source(structure(arm))
+    src = codegen.dynamics_source(structure(arm))
     assert "inertia[b, 0, 0, 1]" not in src and "com[b, 1, 1]" not in src
     assert "mass[b, 1]" in src and "inertia[b, 1, 0, 0]" in src
     # Scaling the masses (the scenario's mass_scale) keeps the structure: one module.
-    scaled = _codegen.structure_of(arm.dh, 2 * arm.masses, arm.coms, 2 * arm.inertias, arm.gvec)
+    scaled = codegen.structure_of(arm.dh, 2 * arm.masses, arm.coms, 2 * arm.inertias, arm.gvec)
     assert scaled == structure(arm)
     assert module(scaled) is module(structure(arm))
 
@@ -152,15 +152,17 @@ def test_warm_process_does_not_run_sympy(paper, tmp_path: Path) -> None:
         import dataclasses, sys
         from ftcarm.scenario import load_scenario
         from ftcarm.simulator import _inputs
-        from ftcarm import _codegen
+        from ftcarm import codegen
         parts = _inputs(load_scenario("paper"), "smc").parts()
         if sys.argv[1] == "other":
             parts = dataclasses.replace(parts, faults=())
-        mod = _codegen.kernels(parts)
+        mod = codegen.kernels(parts)
         print(mod.__file__, "sympy" in sys.modules)
         """
     )
     env = {"FTCARM_CACHE_DIR": str(tmp_path), "PATH": "/usr/bin:/bin"}
+    if "PYTHONPATH" in os.environ:  # a checkout run with PYTHONPATH=src, not the installed one
+        env["PYTHONPATH"] = os.environ["PYTHONPATH"]
     procs = [subprocess.run([sys.executable, "-c", code, which], capture_output=True,
                             text=True, check=True, env=env)
              for which in ("same", "same", "other")]  # fmt: skip
@@ -182,23 +184,23 @@ def test_unwritable_cache_falls_back_to_one_reused_folder(
     blocker.write_text("not a folder")
     monkeypatch.setenv("FTCARM_CACHE_DIR", str(blocker))
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
-    _codegen._usable_kernels_dir.cache_clear()
+    codegen.cache._usable_kernels_dir.cache_clear()
     try:
-        first = _codegen.kernels_dir()
+        first = codegen.kernels_dir()
         assert first == tmp_path / "tmp" / f"ftcarm-{os.getuid()}" / "kernels"
         assert "cannot write the kernel cache" in capsys.readouterr().err
-        _codegen._usable_kernels_dir.cache_clear()  # a later process
-        assert _codegen.kernels_dir() == first
+        codegen.cache._usable_kernels_dir.cache_clear()  # a later process
+        assert codegen.kernels_dir() == first
         assert sorted(p.name for p in (tmp_path / "tmp").iterdir()) == [f"ftcarm-{os.getuid()}"]
     finally:
-        _codegen._usable_kernels_dir.cache_clear()
+        codegen.cache._usable_kernels_dir.cache_clear()
 
 
 def test_long_arms_use_the_generic_kernels() -> None:
     """Arms past MAX_JOINTS use the generic kernels instead of slow symbolic work."""
     arm = load_arm("paper")
     st = dataclasses.replace(structure(arm), dh=arm.dh.tolist() * 3)  # 12 joints
-    assert not _codegen.enabled(st)
+    assert not codegen.enabled(st)
 
 
 def test_cache_info_and_clear(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
@@ -222,10 +224,10 @@ def test_a_cleared_cache_is_written_again_in_the_same_process(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     monkeypatch.setenv("FTCARM_CACHE_DIR", str(tmp_path))
-    folder = _codegen.kernels_dir()
-    _codegen.clear_cache()
+    folder = codegen.kernels_dir()
+    codegen.clear_cache()
     assert not folder.exists()
-    assert _codegen._write("x = 1\n", folder / "k.py").read_text() == "x = 1\n"
+    assert codegen.cache.write_module("x = 1\n", folder / "k.py").read_text() == "x = 1\n"
 
 
 def test_kept_sympy_work_is_named_by_its_structure_and_survives_a_damaged_file(
@@ -234,10 +236,10 @@ def test_kept_sympy_work_is_named_by_its_structure_and_survives_a_damaged_file(
     monkeypatch.setenv("FTCARM_CACHE_DIR", str(tmp_path))
     st = structure(load_arm("paper"))
     other = dataclasses.replace(st, gravity=(True, False, False))
-    assert _codegen._stored("t", st, lambda: ["a", 1]) == ["a", 1]
-    assert _codegen._stored("t", st, lambda: ["b", 2]) == ["a", 1]  # kept
-    assert _codegen._stored("t", other, lambda: ["c", 3]) == ["c", 3]  # another structure
+    assert codegen.symbolic._stored("t", st, lambda: ["a", 1]) == ["a", 1]
+    assert codegen.symbolic._stored("t", st, lambda: ["b", 2]) == ["a", 1]  # kept
+    assert codegen.symbolic._stored("t", other, lambda: ["c", 3]) == ["c", 3]  # another structure
     (kept,) = (f for f in (tmp_path / "kernels").glob("ftcarm_t_*.json") if "a" in f.read_text())
     kept.write_text('["a", ')  # cut short (a full disk, a killed process)
-    assert _codegen._stored("t", st, lambda: ["d", 4]) == ["d", 4]
-    assert _codegen._stored("t", st, lambda: ["e", 5]) == ["d", 4]
+    assert codegen.symbolic._stored("t", st, lambda: ["d", 4]) == ["d", 4]
+    assert codegen.symbolic._stored("t", st, lambda: ["e", 5]) == ["d", 4]

@@ -4,7 +4,7 @@ The slow loop (:func:`slow_run`) is plain Python + NumPy on independent code
 paths: Pinocchio (the oracle) for M, C, G and ``h = C dq + G``, ``np.linalg``
 for every solve, the full 8x8 W matrix of the state ``x = (q, dq)`` instead of
 the kernel's block elimination. It implements the same algorithm as
-:func:`ftcarm._loop.run_loop`:
+:func:`ftcarm.codegen.template.run_chunk`:
 
 - controller at ``t_k = k Ts`` (eqs. 10, 13-15, 6-9, 21, consistent law),
   torque held until ``t_{k+1}``;

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from ftcarm import _codegen, _loop, ahead, compile_times, feedback, simulator
+from ftcarm import _loop, ahead, codegen, compile_times, feedback, simulator
 from ftcarm.compare import comparison_scenario
 from ftcarm.errors import ConfigError
 from ftcarm.scenario import load_scenario
@@ -48,7 +48,7 @@ def fake_clock(monkeypatch: pytest.MonkeyPatch) -> FakeClock:
 def fresh_cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     """An empty kernel cache, and no module loaded or said to compile yet in this process."""
     monkeypatch.setenv("FTCARM_CACHE_DIR", str(tmp_path / "cache"))
-    monkeypatch.setattr(_codegen, "_MODULES", {})
+    monkeypatch.setattr(codegen.load, "_MODULES", {})
     monkeypatch.setattr(compile_times, "_ANNOUNCED", set())
     return tmp_path / "cache"
 
@@ -102,7 +102,7 @@ def test_run_progress_starts_with_the_loop_and_reports_to_the_end(
     kernel = _CompilingKernel(fake_clock)
     module = type(sys)("fake_kernels")
     module.run_chunk = kernel
-    monkeypatch.setattr(_codegen, "kernels", lambda parts: module)
+    monkeypatch.setattr(codegen, "kernels", lambda parts: module)
     sc = short_scenario(paper, duration=3.0)  # 301 samples: 5 blocks of 64
     simulator.simulate(sc, "smc", progress=True)
     err = capsys.readouterr().err.splitlines()

@@ -1,4 +1,4 @@
-"""The plant integrator (ROS2 W-method in ftcarm._loop) against scipy's Radau.
+"""The plant integrator (ROS2 W-method in ftcarm.codegen.template) against scipy's Radau.
 
 The full 30 s convergence study is benchmarks/check_convergence.py
 (docs/integrator.md); here: a short window of the closed loop, the order of

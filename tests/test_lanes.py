@@ -1,4 +1,4 @@
-"""The lane-major batch kernel equals the one-run loop bit for bit (ftcarm._lanes)."""
+"""The lane-major batch kernel equals the one-run loop bit for bit (ftcarm.codegen.template)."""
 
 from __future__ import annotations
 

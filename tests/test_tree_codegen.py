@@ -1,8 +1,8 @@
-"""Generated plant dynamics of tree arms (ftcarm._codegen's emitter) against the generic
+"""Generated plant dynamics of tree arms (ftcarm.codegen's emitter) against the generic
 recursive kernels (ftcarm._rnea), Pinocchio, their lane twin and in the closed loop.
 
 The emitter unrolls CRBA and RNEA over one tree with the exact 0s and ±1s of its
-placements and axes baked in (:class:`ftcarm._codegen.TreeStructure`), so its M and h
+placements and axes baked in (:class:`ftcarm.codegen.TreeStructure`), so its M and h
 are ``_rnea.mass_and_bias_ws``'s up to rounding: checked to 1e-12 relative on the
 built-in UR5 and Panda and on random trees of 1 to 8 joints (general axes and
 rotations, any topological order), some with unit-basis axes and identity placements
@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ftcarm import _codegen, _rnea
+from ftcarm import _rnea, codegen
 from ftcarm._model import stack_arms
 from ftcarm.controllers import arm_tuple
 from ftcarm.loader import builtin_arm_model
@@ -34,10 +34,10 @@ REL = 1e-12
 PIN = 1e-9
 
 
-def module(st: _codegen.TreeStructure, lanes: int = 1):
+def module(st: codegen.TreeStructure, lanes: int = 1):
     """The kernel module of a tree structure (pd_g, no faults) with ``lanes`` lanes."""
-    parts = _codegen.Parts(st, st, "ftcarm.controllers.pd_g", (), "ros2", lanes)
-    return _codegen.kernels(parts)
+    parts = codegen.Parts(st, st, "ftcarm.controllers.pd_g", (), "ros2", lanes)
+    return codegen.kernels(parts)
 
 
 def plant_terms(mod, model: ArmModel, q, dq):
@@ -94,8 +94,8 @@ def model(request: pytest.FixtureRequest) -> ArmModel:
 
 
 def test_generated_tree_dynamics_match_rnea_and_pinocchio(model: ArmModel) -> None:
-    st = _codegen.model_structure(model)
-    assert _codegen.Parts(st, st, "ftcarm.controllers.pd_g", (), "ros2", 1).generated
+    st = codegen.model_structure(model)
+    assert codegen.Parts(st, st, "ftcarm.controllers.pd_g", (), "ros2", 1).generated
     mod = module(st)
     assert "generated plant dynamics" in Path(mod.__file__).read_text()
     pin = pinocchio_tree(model)
@@ -117,14 +117,14 @@ def test_tree_lane_twin_is_bit_identical() -> None:
     module's, each lane reading its own run's row."""
     model = builtin_arm_model("panda")
     L, n = 8, model.n
-    st = _codegen.model_structure(model)
+    st = codegen.model_structure(model)
     mod = module(st, L)
     rng = np.random.default_rng(3)
     q, dq = rng.uniform(-2, 2, (n, L)), rng.normal(size=(n, L))
     scaled = [dataclasses.replace(model, joints=tuple(
         dataclasses.replace(j, mass=j.mass * (1 + 0.1 * k)) for j in model.joints))
         for k in range(L)]  # fmt: skip
-    assert all(_codegen.model_structure(m) == st for m in scaled)
+    assert all(codegen.model_structure(m) == st for m in scaled)
     runs = np.arange(L)[::-1].copy()
     ML, hL = np.empty((n, n, L)), np.empty((n, L))
     mod.plant_dynamics(stack_arms([arm_tuple(m) for m in scaled]), runs, q, dq, ML, hL,
@@ -141,29 +141,29 @@ def test_constants_are_baked_in_values_are_not() -> None:
     components are not even loaded; the rest is read at run time, so mass_scale keeps
     the structure. A payload's second row (non-zero where the first is zero) widens it."""
     model = builtin_arm_model("ur5")
-    st = _codegen.model_structure(model)
-    src = _codegen.tree_dynamics_source(st)
+    st = codegen.model_structure(model)
+    src = codegen.tree_dynamics_source(st)
     assert "axes[b" not in src and "R[b, 0," not in src and "com[b, 0, 0]" not in src
     assert "R[b, 1, 0, 0]" in src  # 4.9e-12, not snapped to 0
     assert "mass[b, 1]" in src and "inertia[b, 1, 0, 0]" in src and "p[b, 1, 1]" in src
     assert "p[b, 0, 2]" not in src  # the base joint's offset moves nothing
     a = arm_tuple(model)
     scaled = stack_arms([(*a[:4], 2 * a[4], a[5], 2 * a[6], *a[7:])])
-    assert _codegen.arm_structure(scaled) == st
+    assert codegen.arm_structure(scaled) == st
     loaded = list(a)
     loaded[5] = a[5].copy()
     loaded[5][5] = (0.01, 0.02, 0.1)
-    both = _codegen.arm_structure(stack_arms([a, tuple(loaded)]))
+    both = codegen.arm_structure(stack_arms([a, tuple(loaded)]))
     assert both.com[5] == (True, True, True) and st.com[5] == (False, False, False)
     assert both.parents == st.parents and both.R == st.R
 
 
 def test_generic_path_remains() -> None:
     """A structure of the topology alone, or FTCARM_CODEGEN=0, runs ftcarm._rnea."""
-    st = _codegen.model_structure(builtin_arm_model("ur5"))
-    topo = _codegen.TreeStructure(st.parents)
-    assert not _codegen.Parts(topo, topo, "ftcarm.controllers.pd_g", (), "ros2", 1).generated
-    src = _codegen.module_source(_codegen.Parts(topo, topo, "ftcarm.controllers.pd_g", (),
+    st = codegen.model_structure(builtin_arm_model("ur5"))
+    topo = codegen.TreeStructure(st.parents)
+    assert not codegen.Parts(topo, topo, "ftcarm.controllers.pd_g", (), "ros2", 1).generated
+    src = codegen.module_source(codegen.Parts(topo, topo, "ftcarm.controllers.pd_g", (),
                                                 "ros2", 1))  # fmt: skip
     assert "tree_mass_and_bias_ws(" in src and "generated plant dynamics" not in src
 

@@ -2,7 +2,7 @@
 
 Times the loop template's ``rosenbrock_step`` (one ROS2 step for 32 lanes, friction on)
 and the generated ``plant_dynamics`` of the paper scenario's 32-lane kernel module
-(:mod:`ftcarm._codegen`, what ``simulate_batch`` runs) on changing states, one thread,
+(:mod:`ftcarm.codegen`, what ``simulate_batch`` runs) on changing states, one thread,
 and reports ns per lane. Each lane is its own run of a stacked model (as in a batch).
 ``--asm`` compiles them afresh (a temporary Numba cache and kernel folder) and counts
 scalar and packed multiplies in the assembly of the two timing loops, into which the
@@ -25,12 +25,12 @@ if "--asm" in sys.argv:  # before Numba is imported: compile, do not load from a
 import numpy as np
 from numba import njit
 
-from ftcarm import _codegen, simulator
+from ftcarm import codegen, simulator
 from ftcarm.scenario import load_scenario
 
 LANES = 32
 _INP = simulator._inputs(load_scenario("paper"), "smc_rbf")
-K = _codegen.kernels(_INP.parts(LANES))
+K = codegen.kernels(_INP.parts(LANES))
 PLANT = simulator._stack_models([_INP] * LANES)[0]  # one run per lane
 FRICTION = [g for g, name in enumerate(_INP.fault_names) if name.startswith("friction.")]
 

@@ -26,11 +26,11 @@ import time
 import numpy as np
 from numba import njit
 
-from ftcarm import _codegen, simulator
+from ftcarm import codegen, simulator
 from ftcarm.scenario import load_scenario
 
 INP = simulator._inputs(load_scenario("paper"), "smc_rbf")
-K = _codegen.kernels(INP.parts(1))
+K = codegen.kernels(INP.parts(1))
 PLANT = simulator._stack_models([INP])[0]
 FRICTION = [g for g, n in enumerate(INP.fault_names) if n.startswith("friction.")]
 NJ = 4

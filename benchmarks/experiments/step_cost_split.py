@@ -3,13 +3,13 @@ the rest (the W and M(q_i) factorizations, the solves, the stage sums).
 
 Copies the installed ``ftcarm`` package to a temporary folder, replaces the
 ``plant_dynamics`` call inside the loop template's ``rosenbrock_step``
-(:mod:`ftcarm._loop`) by a trivial stand-in (same outputs, no dynamics), and times
+(:mod:`ftcarm.codegen.template`) by a trivial stand-in (same outputs, no dynamics), and times
 one step both ways, with the scenario's friction acting and without it, one thread.
 Each step starts near one state (joint speeds 0.2 - 0.05 i rad/s, where the friction's
 tanh is neither flat nor linear), from a state that depends on the previous step's
 result, so that the steps wait on each other as in a run and the compiler cannot hoist
 work out of the timing loop. The step runs in the scenario's one-lane kernel module
-(:mod:`ftcarm._codegen`: generated dynamics; with ``FTCARM_CODEGEN=0`` the generic
+(:mod:`ftcarm.codegen`: generated dynamics; with ``FTCARM_CODEGEN=0`` the generic
 ones), written afresh into a temporary kernel folder for each variant, and is called
 from a loop compiled without reference counts, as ``run_lanes`` calls it. Also timed:
 ``plant_dynamics`` alone in such a loop (one evaluation, M and C dq + G).
@@ -45,11 +45,11 @@ TIMER = textwrap.dedent(
     from numba import njit
     sys.path.insert(0, sys.argv[1])
     import ftcarm
-    from ftcarm import _codegen, simulator
+    from ftcarm import codegen, simulator
     from ftcarm.scenario import load_scenario
     assert ftcarm.__file__.startswith(sys.argv[1]), ftcarm.__file__
     inp = simulator._inputs(load_scenario(sys.argv[2]), "smc")
-    L = _codegen.kernels(inp.parts(1))
+    L = codegen.kernels(inp.parts(1))
     n = inp.plant.tau_max.shape[1]
     friction = np.zeros((1, len(inp.fault_names)), dtype=np.bool_)
     friction[0, [g for g, nm in enumerate(inp.fault_names) if nm.startswith("friction.")]] = True
@@ -117,7 +117,7 @@ def main() -> None:
             root = Path(tmp) / variant.replace(" ", "_")
             pkg = root / "ftcarm"
             shutil.copytree(src, pkg, ignore=shutil.ignore_patterns("__pycache__"))
-            loop = pkg / "_loop.py"
+            loop = pkg / "codegen" / "template.py"
             text = loop.read_text()
             assert text.count(CALL) == 1, "rosenbrock_step changed: update this experiment"
             if variant == "no dynamics":

@@ -2,7 +2,7 @@
 
 Everything here is a Numba ``njit`` function over plain arrays, so the same
 code serves one state from Python, a batch from Python, and the closed loop in
-:mod:`ftcarm._loop`. The arm is described by the arrays of :class:`ArmArrays`
+:mod:`ftcarm.codegen.template`. The arm is described by the arrays of :class:`ArmArrays`
 (see :mod:`ftcarm.arm`):
 
 - ``dh``      (n, 4): standard DH rows ``[a, alpha, d, offset]``,

@@ -112,7 +112,7 @@ class Outputs(NamedTuple):
 class LoopData(NamedTuple):
     """The loop's state and scratch for one chunk of ``L`` lanes (``n`` joints, ``I`` fault
     instances, ``X`` controller states): allocated by the template's ``run_chunk``, used by
-    its ``run_lanes``, which allocates nothing (:mod:`ftcarm._loop`)."""
+    its ``run_lanes``, which allocates nothing (:mod:`ftcarm.codegen.template`)."""
 
     sws: Any  # the ROS2 step's workspace (make_step_workspace)
     nws: Any  # the nominal terms' workspace (make_nominal_workspace)

@@ -37,7 +37,7 @@ from collections.abc import Callable, Iterator
 from multiprocessing import resource_tracker
 from typing import Any
 
-from . import _codegen, compile_times
+from . import codegen, compile_times
 from .simulator import kernel_groups
 
 TODO, CALLER, HELPER, DONE = 0, 1, 2, 3  # each module's state, shared with the helper
@@ -57,7 +57,7 @@ def modules(scenario: Any, controllers: list[str]) -> list[list[str]]:
 def _is_compiled(parts: Any) -> bool:
     """Whether the kernel module of ``parts`` is already compiled and cached (a module
     not yet generated is not generated to find out)."""
-    return _codegen.is_compiled(parts)
+    return codegen.is_compiled(parts)
 
 
 def _helper(scenario: Any, groups: list[list[str]], state: Any, lock: Any) -> None:

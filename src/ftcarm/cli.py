@@ -342,15 +342,17 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _cache(args: argparse.Namespace) -> int:
-    from . import _codegen
+    from . import codegen
 
     if args.cache_command == "clear":
-        removed = _codegen.clear_cache()
-        print(f"# removed {removed} files from {_codegen.kernels_dir()}")
+        removed = codegen.clear_cache()
+        print(f"# removed {removed} files from {codegen.kernels_dir()}")
         return 0
-    folder, modules, size = _codegen.cache_summary()
+    folder, modules, size = codegen.cache_summary()
     print(f"# generated kernels: {folder} (FTCARM_CACHE_DIR sets the parent)")
     print(f"# {modules} generated modules, {size / 1e6:.1f} MB with their compiled caches")
+    for name, record in codegen.cache.listing():
+        print(f"{name}  {codegen.cache.describe(record)}")
     return 0
 
 
@@ -491,7 +493,9 @@ def build_parser() -> argparse.ArgumentParser:
     cache = sub.add_parser(
         "cache", help="the generated, compiled kernels (docs/arm.md)"
     ).add_subparsers(dest="cache_command", required=True)
-    p = cache.add_parser("info", help="where they are and how much space they take")
+    p = cache.add_parser(
+        "info", help="where they are, how much space they take, what each was generated for"
+    )
     p.set_defaults(func=_cache)
     p = cache.add_parser("clear", help="delete them (the next run generates them again)")
     p.set_defaults(func=_cache)

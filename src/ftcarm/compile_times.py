@@ -13,7 +13,7 @@ import json
 from pathlib import Path
 
 from . import feedback
-from ._codegen import Parts, is_compiled, kernels_dir
+from .codegen import Parts, is_compiled, kernels_dir
 from .outdir import write_atomically
 
 COMPILE_TIMES = "compile-times.jsonl"  # beside the kernel folder: `ftcarm cache clear` keeps it

@@ -40,7 +40,7 @@ them as ``levels[0], levels[1], ...``), and ``SCALED`` (the fields that
 ``faults.<kind>.scale`` multiplies in a sweep).
 
 The simulator writes the compiled pieces of the components a run uses into one
-generated module (:mod:`ftcarm._codegen`); nothing else in ftcarm names a component.
+generated module (:mod:`ftcarm.codegen`); nothing else in ftcarm names a component.
 """
 
 from __future__ import annotations

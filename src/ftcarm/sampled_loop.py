@@ -63,7 +63,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _codegen, _loop, components
+from . import _loop, codegen, components
 from .controllers import Controller
 from .faults import instance_names, kinds_present, level_values, snap_to_samples
 from .feedback import Progress
@@ -371,7 +371,7 @@ def _stop(
 
 def _instance(f: Any, name: str, n: int, ts: float) -> FaultInstance:
     comp = components.fault(f.kind)
-    law = _codegen.fault_law(comp)
+    law = codegen.fault_law(comp)
     return FaultInstance(
         params=f, name=name, effect=comp.EFFECT, law=getattr(law, "py_func", law),
         levels=level_values(comp, f, n), mask=f.mask(n), onset=snap_to_samples(f.onset, ts),

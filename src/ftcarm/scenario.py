@@ -63,7 +63,9 @@ class Scenario:
     description: str = ""
     seed: int = 0
     mass_scale: float = 1.0  # plant masses and inertias relative to the nominal arm
-    engine: str = "builtin"  # the plant: "builtin" (ftcarm._loop) or "mujoco" (docs/mujoco.md)
+    engine: str = (
+        "builtin"  # the plant: "builtin" (ftcarm.codegen.template) or "mujoco" (docs/mujoco.md)
+    )
     # per-joint actuator torque limits, N·m: the plant applies the command clipped to them
     # (None: no limit, as in the paper)
     torque_limit: tuple[float, ...] | None = None

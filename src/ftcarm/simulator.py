@@ -1,7 +1,7 @@
 """Simulation of one scenario (or a batch) under one controller.
 
 ``simulate(scenario, controller="smc_rbf") -> SimResult``. The loop itself is
-compiled (:func:`ftcarm._loop.run_loop`); this module turns the scenario into
+compiled (:func:`ftcarm.codegen.template.run_chunk`); this module turns the scenario into
 arrays before it and wraps the logs after it. Time is on axis 0 of every log.
 """
 
@@ -18,7 +18,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _codegen, _loop, compile_times, components, faults, limits
+from . import _loop, codegen, compile_times, components, faults, limits
 from ._model import (
     ControllerModel,
     FaultArrays,
@@ -74,6 +74,7 @@ class _Inputs:
     fault_names: tuple[str, ...]
     integrator: str
     limits: tuple[float, float]
+    arm_name: str = ""  # what its kernel module is generated for (the cache's index)
 
     @property
     def ts(self) -> float:
@@ -97,13 +98,13 @@ class _Inputs:
     @functools.cached_property
     def structure(self) -> tuple[Any, Any]:
         """The plant's and the nominal arm's structures: which generated kernels run this."""
-        return (_codegen.arm_structure(self.plant.arm), _codegen.arm_structure(self.ctrl.nom))
+        return (codegen.arm_structure(self.plant.arm), codegen.arm_structure(self.ctrl.nom))
 
-    def parts(self, lanes: int = 1) -> _codegen.Parts:
+    def parts(self, lanes: int = 1) -> codegen.Parts:
         """What the kernel module for this run is written from."""
         plant, nominal = self.structure
-        return _codegen.Parts(plant, nominal, _codegen.law_module(self.component), self.fault_kinds,
-                              self.integrator, lanes)  # fmt: skip
+        return codegen.Parts(plant, nominal, codegen.law_module(self.component), self.fault_kinds,
+                             self.integrator, lanes, made_for=self.arm_name)  # fmt: skip
 
     def group_key(self) -> tuple:
         """Runs with equal keys can share one kernel call (array shapes match)."""
@@ -141,7 +142,7 @@ def _inputs(scenario: Any, controller: str) -> _Inputs:
         sim=Settings(np.array([ts]), np.array([n_samples]), np.array([sim.substeps]),
                      np.array([sim.max_speed]), np.array([sim.max_error])),
         ref=ref, component=comp, fault_kinds=kinds, fault_names=names,
-        integrator=sim.integrator, limits=(sim.max_speed, sim.max_error),
+        integrator=sim.integrator, limits=(sim.max_speed, sim.max_error), arm_name=nominal.name,
     )  # fmt: skip
 
 
@@ -247,7 +248,7 @@ def simulate_batch(
     (arm structure, controller and fault kinds, array sizes, integrator; with lanes
     also Ts, duration and substeps). With ``lanes > 0`` each group runs ``lanes``
     scenarios in lockstep, one per SIMD lane; ``lanes=0`` runs them one by one, in
-    parallel over the cores. Either way the same template (:mod:`ftcarm._loop`) runs,
+    parallel over the cores. Either way the same template (:mod:`ftcarm.codegen.template`) runs,
     the results come back in input order and equal :func:`simulate`'s, bit for bit.
     ``progress`` and Ctrl-C: as in :func:`simulate`.
     """
@@ -263,10 +264,10 @@ def simulate_batch(
 
 def kernel_groups(
     scenario: Any, controllers: list[str], lanes: int = 1
-) -> dict[_codegen.Parts, list[str]]:
+) -> dict[codegen.Parts, list[str]]:
     """The controllers by the kernel module (its parts, at ``lanes`` lanes) their runs of
     ``scenario`` run on, in first-use order: smc and smc_rbf share one."""
-    groups: dict[_codegen.Parts, list[str]] = {}
+    groups: dict[codegen.Parts, list[str]] = {}
     for name in controllers:
         groups.setdefault(_inputs(scenario, name).parts(lanes), []).append(name)
     return groups
@@ -403,8 +404,8 @@ def _run_group(batch: list[_Inputs], lanes: int = 0, progress: Progress | None =
     nl = _lanes(B, lanes)
     parts = first.parts(nl)
     asked = time.perf_counter()
-    cold = not _codegen.is_compiled(parts)  # generated (SymPy) and compiled below
-    mod = _codegen.kernels(parts)
+    cold = not codegen.is_compiled(parts)  # generated (SymPy) and compiled below
+    mod = codegen.kernels(parts)
     on_done = _LoopStart(mod.run_chunk, parts if cold else None, asked, progress)
     args = (plant, ctrl, sim, ref, out)
     if B == 1:
@@ -423,7 +424,7 @@ class _LoopStart:
     recorded for the next estimate (:func:`ftcarm.compile_times.record_compile`), from the
     moment it was asked for (``asked``, ``time.perf_counter``), generation included."""
 
-    def __init__(self, kernel: Any, parts: _codegen.Parts | None, asked: float,
+    def __init__(self, kernel: Any, parts: codegen.Parts | None, asked: float,
                  progress: Progress | None) -> None:  # fmt: skip
         self.kernel = kernel
         self.parts = parts
@@ -480,9 +481,9 @@ def plant_stepper(arm: Arm | ArmModel, fault_list: Any = (), integrator: str = "
     fa, events = faults.pack(fault_list, arm.n, 1.0, kinds)
     plant = PlantModel(stack_arms(plant_arms(arm, fault_list)), fa, events,
                        np.full((1, arm.n), np.inf))  # fmt: skip
-    st = _codegen.model_structure(arm)
-    parts = _codegen.Parts(st, st, "ftcarm.controllers.smc", kinds, integrator, 1)
-    kernel = _codegen.kernels(parts).plant_sample
+    st = codegen.model_structure(arm)
+    parts = codegen.Parts(st, st, "ftcarm.controllers.smc", kinds, integrator, 1, made_for=arm.name)
+    kernel = codegen.kernels(parts).plant_sample
 
     def step(q: Any, dq: Any, tau: Any, t: float, h: float) -> tuple[Array, Array, bool]:
         qn, dqn = np.empty(arm.n), np.empty(arm.n)

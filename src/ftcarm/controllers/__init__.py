@@ -9,7 +9,7 @@ Every controller is used the same way::
 ``ref`` is ``(qd, dqd, ddqd)``; ``info`` holds the controller's signals by name
 (``d_hat`` and ``s`` for the sliding-mode ones). The step calls the same compiled law,
 with the same nominal-arm terms, as the simulator's loop (the generated module of
-:mod:`ftcarm._codegen`), so what a 1 kHz hardware loop would run is what the
+:mod:`ftcarm.codegen`), so what a 1 kHz hardware loop would run is what the
 simulations ran. ``ftcarm controller list`` prints every controller with its equations.
 """
 
@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import _codegen, components
+from .. import codegen, components
 from ..arm import Arm
 from ..tree import ArmModel
 from .smc import (
@@ -82,7 +82,7 @@ class Controller:
         self.packed = self.component.pack(self.params, ctx)
         self._x0 = self.component.initial_state(self.params, ctx)
         self._nom = arm_tuple(self.arm)
-        self._step = _codegen.controller_kernels(self.arm, self.component).controller_sample
+        self._step = codegen.controller_kernels(self.arm, self.component).controller_sample
 
     @property
     def name(self) -> str:

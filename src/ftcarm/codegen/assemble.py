@@ -1,0 +1,179 @@
+"""A kernel module's text from its parts (:class:`Parts`): constants, the components'
+compiled pieces, the arm's dynamics, the fault hooks and the loop template's pieces.
+
+Why a generated *module* and not a generated function passed to the loop kernels:
+Numba cannot cache a kernel that takes a jitted function as an argument across
+processes (the cache key holds the dispatcher's address, numba#2956), and a warm
+``ftcarm run`` must not recompile. So the loop template (:mod:`ftcarm._loop`) is
+compiled in a module beside the generated dynamics, whose definitions it calls (Numba
+resolves globals at compile time).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import inspect
+import sys
+import types
+from typing import Any
+
+import numpy as np
+
+from .. import _loop
+from . import template
+from .arm_terms import (
+    ARM_VALUES,
+    NOMINAL_TERMS,
+    TREE_NOMINAL_TERMS,
+    TREE_PLANT_DYNAMICS,
+    per_lane_dynamics,
+)
+from .fault_hooks import faults_source, law_imports
+from .structure import CODEGEN_VERSION, Structure, TreeStructure, enabled
+from .symbolic import CONTROLLER_MAX_OPS, controller_source, dynamics_source, plant_ops
+from .tree_plant import tree_dynamics_name
+
+
+def law_module(component: types.ModuleType) -> str:
+    """The module whose ``STEP``, ``WORKSPACE`` and ``TERMS`` a controller component runs:
+    the component itself, or the one it takes its compiled law from (``smc_rbf`` runs
+    ``smc``'s, at m > 0 neurons). Kernels are keyed by it, so controllers sharing a law
+    share one generated module and one compile."""
+    name = component.STEP.__module__
+    law = sys.modules[name]
+    if (law.STEP, law.WORKSPACE, law.TERMS) != (component.STEP, component.WORKSPACE,
+                                                 component.TERMS):  # fmt: skip
+        return component.__name__  # the same STEP with other terms: a module of its own
+    return name
+
+
+@dataclasses.dataclass(frozen=True)
+class Parts:
+    """Everything a generated kernel module is written from.
+
+    The plant and the nominal arm are both DH arms (:class:`Structure`) or both tree arms
+    (:class:`TreeStructure`); :attr:`kind` says which.
+    """
+
+    plant: Structure | TreeStructure
+    nominal: Structure | TreeStructure
+    controller: str  # the module defining the controller's compiled STEP (law_module)
+    faults: tuple[str, ...]  # fault kinds present, registry order
+    integrator: str
+    lanes: int  # NL
+    made_for: str = dataclasses.field(default="", compare=False, repr=False)
+    """The arm the module is generated for, as the cache's index records it: not one of its
+    parts (arms of one structure share a module), so neither compared nor hashed."""
+
+    def __post_init__(self) -> None:
+        if type(self.plant) is not type(self.nominal) or self.plant.n != self.nominal.n:
+            raise ValueError("the plant and the nominal arm must be of one kind and size")
+
+    @property
+    def kind(self) -> str:
+        """``"dh"`` (generated or generic DH kernels) or ``"tree"`` (generated plant
+        dynamics or :mod:`ftcarm._rnea`'s; the nominal terms by :mod:`ftcarm._rnea`)."""
+        return "tree" if isinstance(self.plant, TreeStructure) else "dh"
+
+    @property
+    def generated(self) -> bool:
+        """Whether the plant's dynamics are generated (and, for a DH arm, the nominal arm
+        has its generated controller terms available; a tree arm's stay generic)."""
+        if self.kind == "tree":
+            return enabled(self.plant)
+        return enabled(self.plant) and enabled(self.nominal)
+
+    def record(self) -> dict[str, Any]:
+        """What the module is generated for, as the cache's index keeps it."""
+        return {"module": "kernels", "arm": self.made_for, "structure": self.kind,
+                "joints": self.plant.n,
+                "controller": self.controller.rsplit(".", 1)[-1], "faults": list(self.faults),
+                "integrator": self.integrator, "lanes": self.lanes,
+                "dynamics": "generated" if self.generated else "generic"}  # fmt: skip
+
+
+def _pieces() -> str:
+    """The loop template's pieces (:data:`ftcarm.codegen.template.PIECES`), each with its
+    decorator."""
+    deco = {"inline": "@njit(cache=True, inline='always')",
+            "nogil": "@njit(cache=True, nogil=True)",
+            "nonrt": "@njit(cache=True, nogil=True, _nrt=False)",
+            "": "@njit(cache=True)"}  # fmt: skip
+    out = []
+    for name, how in template.PIECES:
+        out.append(deco[how] + "\n" + inspect.getsource(getattr(template, name)))
+    return "\n\n".join(out)
+
+
+def _array(x: Any) -> str:
+    return "np.array(" + repr(np.asarray(x, dtype=float).tolist()) + ")"
+
+
+def module_source(parts: Parts) -> str:
+    """The whole generated module, from its parts: constants, the components' compiled
+    pieces, the arm's dynamics, the fault hooks and the loop template's pieces."""
+    ctrl = importlib.import_module(parts.controller)
+    step_mod = ctrl.STEP.__module__
+    ws_mod = ctrl.WORKSPACE.__module__
+    ta, tc, tm, gamma = _loop.TABLEAUS[parts.integrator]
+    n = parts.plant.n
+    head = [
+        f'"""ftcarm kernels: a {n}-joint arm, controller {parts.controller.rsplit(".", 1)[-1]},'
+        f" faults {', '.join(parts.faults) or 'none'}, {parts.integrator}, {parts.lanes} lane(s);",
+        f'generated by ftcarm.codegen (version {CODEGEN_VERSION})."""',
+        "",
+        "import numpy as np",
+        "from numba import njit",
+        "",
+        "from ftcarm._dynamics import (controller_terms_ws, gravity_ws, make_workspace,",
+        "                              mass_and_bias_ws)",
+        "from ftcarm._loop import DIVERGED, INTERRUPTED, NONFINITE, OK, PROGRESS_EVERY",
+        "from ftcarm._model import LoopData",
+        "from ftcarm._rnea import controller_terms_ws as tree_controller_terms_ws",
+        "from ftcarm._rnea import make_workspace as tree_make_workspace",
+        "from ftcarm._rnea import mass_and_bias_ws as tree_mass_and_bias_ws",
+        "from ftcarm._rnea import rnea_ws as tree_rnea_ws",
+        f"from {step_mod} import {ctrl.STEP.__name__} as controller_step",
+        f"from {ws_mod} import {ctrl.WORKSPACE.__name__} as CONTROLLER_WORKSPACE",
+    ]
+    if parts.kind == "tree" and parts.generated:
+        head.append(f"from {tree_dynamics_name(parts.plant)} import lane_dynamics as "
+                    "tree_lane_dynamics")  # fmt: skip
+    head += law_imports(parts.faults)
+    head += [
+        "",
+        f"NJ = {n}",
+        f"NL = {parts.lanes}",
+        f"NS = {tm.shape[0]}",
+        f"TA = {_array(ta)}",
+        f"TC = {_array(tc)}",
+        f"TM = {_array(tm)}",
+        f"GAMMA = {float(gamma)!r}",
+    ]
+    src = "\n".join(head) + "\n"
+    src += "\n\n# ---- the arm's values of a run" + ARM_VALUES[parts.kind]
+    if parts.kind == "tree":
+        if parts.generated:
+            src += "\n\n# ---- generated plant dynamics" + TREE_PLANT_DYNAMICS.format(
+                name=tree_dynamics_name(parts.plant)
+            )
+        else:
+            src += "\n\n# ---- tree arm dynamics: ftcarm._rnea's recursive kernels"
+            src += per_lane_dynamics("CRBA and RNEA (ftcarm._rnea)", "tree_mass_and_bias_ws",
+                                      "tree_make_workspace", 9)  # fmt: skip
+        src += "\n\n# ---- what the controller needs of its arm" + TREE_NOMINAL_TERMS[ctrl.TERMS]
+    else:
+        if parts.generated:
+            src += "\n\n# ---- generated plant dynamics" + dynamics_source(parts.plant)
+        else:
+            src += "\n\n# ---- plant dynamics: ftcarm._dynamics' generic kernels"
+            src += per_lane_dynamics("ftcarm._dynamics' generic kernels", "mass_and_bias_ws",
+                                      "make_workspace", 6)  # fmt: skip
+        if (ctrl.TERMS == "MCG" and parts.generated
+                and plant_ops(parts.nominal) <= CONTROLLER_MAX_OPS):  # fmt: skip
+            src += "\n\n# ---- generated controller terms" + controller_source(parts.nominal)
+        src += "\n\n# ---- what the controller needs of its arm" + NOMINAL_TERMS[ctrl.TERMS]
+    src += "\n\n# ---- faults" + faults_source(parts.faults)
+    src += "\n\n# ---- the loop (ftcarm.codegen.template)\n\n\n" + _pieces()
+    return src
