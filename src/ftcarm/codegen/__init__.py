@@ -11,15 +11,19 @@ in is the *structure* (:mod:`.structure`); the values stay run-time arguments, s
 ``mass_scale``, payload sweeps and a plant that differs from the nominal arm share one
 generated module.
 
-The modules, each one job, importing only those above them in this list:
+The modules, each one job, importing only those above them in this list (and
+:mod:`ftcarm.components`, :mod:`ftcarm._loop`, :mod:`ftcarm._model`, :mod:`ftcarm.errors`,
+:mod:`ftcarm.outdir`, :mod:`ftcarm.feedback`):
 
 - :mod:`.structure`: what generated code bakes in of an arm;
 - :mod:`.graph`, :mod:`.emit`: the expression graph and its Numba-Python printer;
+- :mod:`.cache`: the kernel folder, its index, atomic writes, imports of generated files;
 - :mod:`.symbolic`: a DH arm's dynamics and controller terms through SymPy;
 - :mod:`.tree_plant`: a tree arm's dynamics through the graph;
 - :mod:`.arm_terms`, :mod:`.fault_hooks`: the fixed arm pieces and the fault hooks;
+- :mod:`.provided`, :mod:`.template`: what a kernel module provides to the loop, and the
+  loop itself, compiled in each kernel module (:func:`.template.instantiate`);
 - :mod:`.assemble`: one kernel module's text from its :class:`Parts`;
-- :mod:`.cache`: the kernel folder, atomic writes, imports of generated files;
 - :mod:`.load`: the module of a run's parts, generated once, named by a hash.
 """
 

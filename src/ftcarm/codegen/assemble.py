@@ -1,19 +1,19 @@
 """A kernel module's text from its parts (:class:`Parts`): constants, the components'
-compiled pieces, the arm's dynamics, the fault hooks and the loop template's pieces.
+compiled pieces, the arm's dynamics and the fault hooks, then one call that compiles the
+loop template's functions in the module (:func:`ftcarm.codegen.template.instantiate`).
 
 Why a generated *module* and not a generated function passed to the loop kernels:
 Numba cannot cache a kernel that takes a jitted function as an argument across
 processes (the cache key holds the dispatcher's address, numba#2956), and a warm
-``ftcarm run`` must not recompile. So the loop template (:mod:`ftcarm._loop`) is
-compiled in a module beside the generated dynamics, whose definitions it calls (Numba
-resolves globals at compile time).
+``ftcarm run`` must not recompile. So the loop template (:mod:`ftcarm.codegen.template`)
+is compiled with the module's names, beside the generated dynamics whose definitions it
+calls (Numba resolves globals at compile time).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import importlib
-import inspect
 import sys
 import types
 from typing import Any
@@ -21,7 +21,6 @@ from typing import Any
 import numpy as np
 
 from .. import _loop
-from . import template
 from .arm_terms import (
     ARM_VALUES,
     NOMINAL_TERMS,
@@ -93,26 +92,14 @@ class Parts:
                 "dynamics": "generated" if self.generated else "generic"}  # fmt: skip
 
 
-def _pieces() -> str:
-    """The loop template's pieces (:data:`ftcarm.codegen.template.PIECES`), each with its
-    decorator."""
-    deco = {"inline": "@njit(cache=True, inline='always')",
-            "nogil": "@njit(cache=True, nogil=True)",
-            "nonrt": "@njit(cache=True, nogil=True, _nrt=False)",
-            "": "@njit(cache=True)"}  # fmt: skip
-    out = []
-    for name, how in template.PIECES:
-        out.append(deco[how] + "\n" + inspect.getsource(getattr(template, name)))
-    return "\n\n".join(out)
-
-
 def _array(x: Any) -> str:
     return "np.array(" + repr(np.asarray(x, dtype=float).tolist()) + ")"
 
 
 def module_source(parts: Parts) -> str:
     """The whole generated module, from its parts: constants, the components' compiled
-    pieces, the arm's dynamics, the fault hooks and the loop template's pieces."""
+    pieces, the arm's dynamics, the fault hooks and the call that compiles the loop
+    template's functions in it."""
     ctrl = importlib.import_module(parts.controller)
     step_mod = ctrl.STEP.__module__
     ws_mod = ctrl.WORKSPACE.__module__
@@ -128,12 +115,11 @@ def module_source(parts: Parts) -> str:
         "",
         "from ftcarm._dynamics import (controller_terms_ws, gravity_ws, make_workspace,",
         "                              mass_and_bias_ws)",
-        "from ftcarm._loop import DIVERGED, INTERRUPTED, NONFINITE, OK, PROGRESS_EVERY",
-        "from ftcarm._model import LoopData",
         "from ftcarm._rnea import controller_terms_ws as tree_controller_terms_ws",
         "from ftcarm._rnea import make_workspace as tree_make_workspace",
         "from ftcarm._rnea import mass_and_bias_ws as tree_mass_and_bias_ws",
         "from ftcarm._rnea import rnea_ws as tree_rnea_ws",
+        "from ftcarm.codegen.template import instantiate",
         f"from {step_mod} import {ctrl.STEP.__name__} as controller_step",
         f"from {ws_mod} import {ctrl.WORKSPACE.__name__} as CONTROLLER_WORKSPACE",
     ]
@@ -175,5 +161,9 @@ def module_source(parts: Parts) -> str:
             src += "\n\n# ---- generated controller terms" + controller_source(parts.nominal)
         src += "\n\n# ---- what the controller needs of its arm" + NOMINAL_TERMS[ctrl.TERMS]
     src += "\n\n# ---- faults" + faults_source(parts.faults)
-    src += "\n\n# ---- the loop (ftcarm.codegen.template)\n\n\n" + _pieces()
+    src += (
+        "\n\n# ---- the loop: ftcarm.codegen.template's PIECES (run_chunk, controller_sample,\n"
+        "# plant_sample and what they call), compiled here with this module's names\n\n"
+        "instantiate(globals(), njit)\n"
+    )
     return src

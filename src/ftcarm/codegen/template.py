@@ -57,10 +57,16 @@ and ``Reference``; the kernel writes ``Outputs``. Every array has a leading run 
 
 from __future__ import annotations
 
+import types
+from typing import Any
+
 import numpy as np
+from numba import njit
 
 from .._loop import DIVERGED, INTERRUPTED, NONFINITE, OK, PROGRESS_EVERY
 from .._model import LoopData
+from ..errors import SimulationError
+from . import provided
 from .provided import (
     CONTROLLER_WORKSPACE,
     FAULT_STATE,
@@ -490,7 +496,54 @@ PIECES = (
     ("controller_sample", ""),
     ("plant_sample", ""),
 )
-"""The template's pieces in the order the generated module defines them, each with how it
-is compiled: ``inline`` (Numba-level, into its one caller), ``nogil`` (the entry point,
-run in threads of the caller's: :func:`ftcarm.simulator.run_chunks`) or ``nonrt`` (also
-without Numba's reference counting: it must not allocate)."""
+"""The template's pieces, each with how it is compiled: ``inline`` (Numba-level, into its
+one caller), ``nogil`` (the entry point, run in threads of the caller's:
+:func:`ftcarm.simulator.run_chunks`) or ``nonrt`` (also without Numba's reference
+counting: it must not allocate)."""
+
+_COMPILED: dict[str, dict[str, Any]] = {
+    "inline": {"inline": "always"},
+    "nogil": {"nogil": True},
+    "nonrt": {"nogil": True, "_nrt": False},
+    "": {},
+}
+
+_OWN = {"np": np, "LoopData": LoopData, "OK": OK, "DIVERGED": DIVERGED, "NONFINITE": NONFINITE,
+        "INTERRUPTED": INTERRUPTED, "PROGRESS_EVERY": PROGRESS_EVERY}  # fmt: skip
+"""The names the pieces read that the template brings itself (added to a kernel module)."""
+
+
+class KernelModuleError(SimulationError):
+    """A kernel module that does not provide what the template needs (a generated file
+    edited, or written by another version under the same name)."""
+
+
+def instantiate(namespace: dict[str, Any], jit: Any = njit) -> None:
+    """Compile the template's :data:`PIECES` with ``jit`` (Numba's ``njit``; the module's own,
+    which a benchmark replaces to run the module as Python) in a generated kernel module,
+    whose globals are ``namespace`` (it ends with ``instantiate(globals(), njit)``).
+
+    The module is first held to :mod:`ftcarm.codegen.provided` (a clear error if it lacks
+    a name or a function takes other arguments). Each piece then becomes a Numba function
+    of the module: the template's code, run with the module's names (Numba resolves a
+    function's globals when it compiles it, so the pieces call the module's definitions
+    and inline them as if written there), and filed under the module's file, so that
+    Numba caches it beside the module, one cache per kernel module. Numba's messages
+    about a piece therefore name the module's file at the template's line numbers.
+    """
+    where = namespace.get("__file__", "a kernel module")
+    problems = provided.missing(namespace)
+    for name, value in _OWN.items():
+        if namespace.setdefault(name, value) is not value:
+            problems.append(f"{name} is not the template's")
+    if problems:
+        raise KernelModuleError(
+            f"{where}: {'; '.join(problems)} (not what the loop template needs: "
+            "`ftcarm cache clear` removes stale kernel modules)"
+        )
+    for name, how in PIECES:
+        fn = globals()[name]
+        code = fn.__code__.replace(co_filename=where)
+        piece = types.FunctionType(code, namespace, name, fn.__defaults__)
+        piece.__doc__ = fn.__doc__
+        namespace[name] = jit(cache=True, **_COMPILED[how])(piece)
