@@ -47,7 +47,7 @@ The module keeps, beside ``SPEC``, the names the code generator and the Python p
 of it (``TERMS``, ``SIGNALS``, ``STEP``, ``WORKSPACE``; ``EFFECT``, ``FORCE``/``ACTUATOR``/
 ``COMMAND``/``SENSOR``, ``STATE``), checked against the spec when it loads. The simulator
 writes the compiled pieces of the components a run uses into one generated module
-(:mod:`ftcarm._codegen`).
+(:mod:`ftcarm.codegen`).
 """
 
 from __future__ import annotations

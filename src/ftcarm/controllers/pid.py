@@ -113,5 +113,5 @@ SPEC = ControllerSpec(
     gain_rule=gain_rule,
     rule_keys=RULE_KEYS,
 )
-# What the code generator and the Python plants read of the module (ftcarm._codegen):
+# What the code generator and the Python plants read of the module (ftcarm.codegen):
 TERMS, SIGNALS, STEP, WORKSPACE = SPEC.terms, SPEC.signal_names, SPEC.step, SPEC.workspace

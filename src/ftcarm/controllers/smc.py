@@ -288,5 +288,5 @@ SPEC = ControllerSpec(
     paper_rmse_deg=(5.1409, 5.2411, 5.5501, 3.4810),
 )
 Params = SMCParams
-# What the code generator and the Python plants read of the module (ftcarm._codegen):
+# What the code generator and the Python plants read of the module (ftcarm.codegen):
 TERMS, SIGNALS, STEP, WORKSPACE = SPEC.terms, SPEC.signal_names, SPEC.step, SPEC.workspace

@@ -67,5 +67,5 @@ SPEC = FaultSpec(
     levels=("samples",),
     state=STATE,
 )
-# What the code generator and the oracle read of the module (ftcarm._codegen):
+# What the code generator and the oracle read of the module (ftcarm.codegen):
 EFFECT, COMMAND = SPEC.effect, SPEC.law

@@ -41,5 +41,5 @@ SPEC = FaultSpec(
     order=40,
     law=actuator,
 )
-# What the code generator and the oracle read of the module (ftcarm._codegen):
+# What the code generator and the oracle read of the module (ftcarm.codegen):
 EFFECT, ACTUATOR = SPEC.effect, SPEC.law

@@ -52,5 +52,5 @@ SPEC = FaultSpec(
     diagnosis="efficiency",
     mark=mark,
 )
-# What the code generator and the oracle read of the module (ftcarm._codegen):
+# What the code generator and the oracle read of the module (ftcarm.codegen):
 EFFECT, ACTUATOR = SPEC.effect, SPEC.law

@@ -86,5 +86,5 @@ SPEC = FaultSpec(
     levels=("sigma", "sigma_rate", "stream"),
     scaled=("sigma", "sigma_rate"),
 )
-# What the code generator and the oracle read of the module (ftcarm._codegen):
+# What the code generator and the oracle read of the module (ftcarm.codegen):
 EFFECT, SENSOR = SPEC.effect, SPEC.law

@@ -44,5 +44,5 @@ SPEC = FaultSpec(
     levels=("offset",),
     scaled=("offset",),
 )
-# What the code generator and the oracle read of the module (ftcarm._codegen):
+# What the code generator and the oracle read of the module (ftcarm.codegen):
 EFFECT, SENSOR = SPEC.effect, SPEC.law

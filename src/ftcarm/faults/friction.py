@@ -52,5 +52,5 @@ SPEC = FaultSpec(
     scaled=("viscous", "coulomb"),
     diagnosis="friction",
 )
-# What the code generator and the oracle read of the module (ftcarm._codegen):
+# What the code generator and the oracle read of the module (ftcarm.codegen):
 EFFECT, FORCE = SPEC.effect, SPEC.law

@@ -49,5 +49,5 @@ SPEC = FaultSpec(
     law=sensor,
     state=STATE,
 )
-# What the code generator and the oracle read of the module (ftcarm._codegen):
+# What the code generator and the oracle read of the module (ftcarm.codegen):
 EFFECT, SENSOR = SPEC.effect, SPEC.law

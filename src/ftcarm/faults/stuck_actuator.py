@@ -53,5 +53,5 @@ SPEC = FaultSpec(
     law=actuator,
     state=STATE,
 )
-# What the code generator and the oracle read of the module (ftcarm._codegen):
+# What the code generator and the oracle read of the module (ftcarm.codegen):
 EFFECT, ACTUATOR = SPEC.effect, SPEC.law

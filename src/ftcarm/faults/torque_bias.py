@@ -44,5 +44,5 @@ SPEC = FaultSpec(
     scaled=("bias",),
     diagnosis="bias",
 )
-# What the code generator and the oracle read of the module (ftcarm._codegen):
+# What the code generator and the oracle read of the module (ftcarm.codegen):
 EFFECT, ACTUATOR = SPEC.effect, SPEC.law

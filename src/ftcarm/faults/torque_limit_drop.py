@@ -45,5 +45,5 @@ SPEC = FaultSpec(
     levels=("limit",),
     scaled=("limit",),
 )
-# What the code generator and the oracle read of the module (ftcarm._codegen):
+# What the code generator and the oracle read of the module (ftcarm.codegen):
 EFFECT, ACTUATOR = SPEC.effect, SPEC.law
