@@ -15,6 +15,18 @@ import pytest
 # No compile-ahead helper processes beside pytest-xdist's workers (tests/test_ahead.py
 # turns it on where it is tested).
 os.environ.setdefault("FTCARM_COMPILE_AHEAD", "0")
+# The suite compiles its ~55 kernel modules at LLVM -O1 instead of Numba's default -O3: 20 %
+# less CPU on compile-bound test files (tests/test_tde.py and test_sta.py from an empty
+# cache: 96.7 -> 77.4 s), and the same floating-point results, since without fast-math LLVM
+# keeps IEEE semantics at every level (the suite passes at both; FTCARM_TEST_NUMBA_OPT=3
+# runs it as users compile). Its kernels go to a cache folder of their own, so that a
+# user's runs never load a test's -O1 module.
+os.environ.setdefault("NUMBA_OPT", os.environ.get("FTCARM_TEST_NUMBA_OPT", "1"))
+os.environ.setdefault(
+    "FTCARM_CACHE_DIR",
+    os.path.join(os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"),
+                 "ftcarm-tests"),
+)  # fmt: skip
 
 from ftcarm._toml import parse
 from ftcarm.result import SimResult

@@ -232,22 +232,23 @@ def test_onset_inside_hold_interval(paper, fault):
     """An onset at 0.505 s (Ts = 0.01) splits the hold interval [0.50, 0.51) there.
 
     (The same as 10.005 s in the paper's timeline, without 10 s of run-up.) Only
-    that fault is kept, so the comparison is not blurred by the other.
+    that fault acts, so the comparison is not blurred by the other, which is kept idle
+    (onset after the end: the paper's kernel module, compiled once for the suite).
     """
 
     def with_onset(onset):
-        faults = tuple(
-            dataclasses.replace(f, onset=onset) for f in paper.faults if isinstance(f, fault)
-        )
+        faults = tuple(dataclasses.replace(f, onset=onset if isinstance(f, fault) else 99.0)
+                       for f in paper.faults)  # fmt: skip
         sim = dataclasses.replace(paper.simulation, duration=0.8, substeps=SUBSTEPS)
-        return paper.replace(simulation=sim, faults=faults)
+        # an idle fault (onset after the end) is no file's: not Scenario.replace
+        return dataclasses.replace(paper, simulation=sim, faults=faults)
 
     sc = with_onset(0.505)
     fast = simulate(sc, "smc")
     radau = simulate_radau(sc, "smc", rtol=RTOL, atol=ATOL)
     assert fast.success and radau.success
     k = 51  # the first sample after the onset, t = 0.51
-    (f,) = sc.faults
+    (f,) = (f for f in sc.faults if isinstance(f, fault))
     for res in (fast, radau):
         assert np.all(res.d[:k] == 0.0)  # t_k < 0.505: the fault is not acting at t_k+
         if fault is Friction:
