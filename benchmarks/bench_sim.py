@@ -17,7 +17,7 @@ Everything below runs in one process and prints one report:
 (b) ftcarm: ``simulate(paper, controller)`` after warm-up, best of R; also the
     compiled kernel alone (the generated module's ``run_chunk`` for one run, its
     inputs prepared as ``simulator._run_group`` does), and the run predicted from
-    its parts (one ROS2 step, the plant dynamics, the controller's nominal terms and
+    its parts (one ROSW2 step, the plant dynamics, the controller's nominal terms and
     one controller sample, each timed in a compiled loop over the run's states).
 (c) ftcarm: ``simulate_batch`` of N paper-like scenarios (alpha ~ U(0.2, 1),
     friction scale on b and c ~ U(0.5, 2), friction onset ~ U(5, 15),
@@ -325,8 +325,8 @@ def _fn_rate(kind: int, xs: np.ndarray, reps: int) -> float:
 
 
 MEASURED = {
-    "plant_step_friction": "ros2_step_friction_on",
-    "plant_step_no_friction": "ros2_step_friction_off",
+    "plant_step_friction": "rosw2_step_friction_on",
+    "plant_step_no_friction": "rosw2_step_friction_off",
 }
 FUNCS = ("tanh", "exp", "sin", "cos", "sqrt", "div")
 
@@ -523,15 +523,15 @@ def _lane(x: np.ndarray) -> np.ndarray:
 
 
 def op_counts(sc: Scenario) -> dict[str, dict[str, int]]:
-    """Arithmetic of one ROS2 plant step (friction on / off), one plant dynamics evaluation,
+    """Arithmetic of one ROSW2 plant step (friction on / off), one plant dynamics evaluation,
     the nominal terms and one controller sample, from the generated modules' Python source."""
     n = sc.arm.n
     rng = np.random.default_rng(1)
     q, dq, tau = rng.uniform(-1, 1, n), rng.uniform(-1, 1, n), rng.uniform(-20, 20, n)
     out: dict[str, dict[str, int]] = {}
     inp = simulator._inputs(sc, "smc_rbf")
-    if sc.simulation.integrator != "ros2":
-        inp = dataclasses.replace(inp, integrator="ros2")
+    if sc.simulation.integrator != "rosw2":
+        inp = dataclasses.replace(inp, integrator="rosw2")
     fric = [g for g, name in enumerate(inp.fault_names) if name.startswith("friction.")]
     with _python_kernels(codegen.kernels(inp.parts(1))) as K:
         assert (K["NJ"], K["NL"], K["NS"]) == (n, 1, 2), (K["NJ"], K["NL"], K["NS"])
@@ -696,7 +696,7 @@ def part_costs(sc: Scenario, logs: Any) -> dict[str, float]:
     for on in (True, False):
         act = np.zeros((1, len(inp.fault_names)), dtype=np.bool_)
         act[0, fric] = on
-        out[f"ros2_step_friction_{'on' if on else 'off'}"] = us(
+        out[f"rosw2_step_friction_{'on' if on else 'off'}"] = us(
             lambda act=act: timers.plant_steps(inp.plant, act, Q, DQ, TAU, h)
         )
     out["plant_dynamics"] = us(lambda: timers.dynamics(inp.plant, Q, DQ))
@@ -899,21 +899,21 @@ def main(argv: list[str] | None = None) -> int:
     parts = part_costs(sc, logs)
     report["parts_us"] = parts
     fric_on_share = friction_share(sc)
-    ros2_mean = (
-        fric_on_share * parts["ros2_step_friction_on"]
-        + (1 - fric_on_share) * parts["ros2_step_friction_off"]
+    rosw2_mean = (
+        fric_on_share * parts["rosw2_step_friction_on"]
+        + (1 - fric_on_share) * parts["rosw2_step_friction_off"]
     )
     print("  where the time goes (µs per call, compiled loop over the run's states):")
     for key, val in parts.items():
         print(f"    {key:28s} {val:8.3f}")
     for name in CONTROLLERS:
-        plant_ms = plant_steps * ros2_mean * 1e-3
+        plant_ms = plant_steps * rosw2_mean * 1e-3
         ctrl_ms = n_samples * parts[f"controller_{name}"] * 1e-3
         print(
             f"    predicted {name:8s}: plant {plant_ms:6.1f} ms + controller {ctrl_ms:5.1f} ms = "
             f"{plant_ms + ctrl_ms:6.1f} ms (run_chunk measured {kernel[name] * 1e3:.1f} ms; "
-            f"plant share {plant_ms / (plant_ms + ctrl_ms):.0%}; of a ROS2 step, "
-            f"2 x plant_dynamics = {2 * parts['plant_dynamics'] / ros2_mean:.0%})"
+            f"plant share {plant_ms / (plant_ms + ctrl_ms):.0%}; of a ROSW2 step, "
+            f"2 x plant_dynamics = {2 * parts['plant_dynamics'] / rosw2_mean:.0%})"
         )
 
     # ---- floor

@@ -2,7 +2,7 @@
 
 For each controller, the sampled loop is run once with the plant integrated by
 Radau (:func:`ftcarm.oracles.radau.simulate_radau`, the reference) and with the
-fast path (:func:`ftcarm.simulator.simulate`, ROS2) at several ``substeps``. Per
+fast path (:func:`ftcarm.simulator.simulate`, ROSW2) at several ``substeps``. Per
 run it prints the wall time, the largest relative RMSE difference over the
 joints, ``max_j |RMSE_fast,j / RMSE_radau,j - 1|``, overall and in each phase
 (``[0,10), [10,20), [20,30]`` for the paper), and ``max |q_fast - q_radau|``.
@@ -15,7 +15,7 @@ the fault-free first phase.
     python benchmarks/check_convergence.py                  # full 30 s, a few minutes
     python benchmarks/check_convergence.py --duration 2 --json out.json
     python benchmarks/check_convergence.py --scenario ur5-faults --reference-substeps 320 \
-        --substeps 10 20 30 40                 # tree arms: a fine ROS2 run as the reference
+        --substeps 10 20 30 40                 # tree arms: a fine ROSW2 run as the reference
 """
 
 from __future__ import annotations
@@ -70,7 +70,7 @@ def main() -> None:
     ap.add_argument("--check-rtol", type=float, default=1e-8, help="second Radau, compared")
     ap.add_argument("--substeps", type=int, nargs="+", default=list(SUBSTEPS))
     ap.add_argument("--controllers", nargs="+", default=list(CONTROLLERS))
-    ap.add_argument("--integrator", default="ros2", help="fast-path plant integrator")
+    ap.add_argument("--integrator", default="rosw2", help="fast-path plant integrator")
     ap.add_argument(
         "--reference-substeps",
         type=int,

@@ -40,7 +40,7 @@ def structure(arm: Arm) -> codegen.Structure:
 
 def module(st: codegen.Structure, lanes: int = 1):
     """The kernel module of an arm structure (smc, no faults) with ``lanes`` lanes."""
-    return codegen.kernels(codegen.Parts(st, st, "ftcarm.controllers.smc", (), "ros2", lanes))
+    return codegen.kernels(codegen.Parts(st, st, "ftcarm.controllers.smc", (), "rosw2", lanes))
 
 
 def plant_terms(mod, arm: Arm, q, dq):

@@ -9,7 +9,7 @@ the kernel's block elimination. It implements the same algorithm as
 - controller at ``t_k = k Ts`` (eqs. 10, 13-15, 6-9, 21, consistent law),
   torque held until ``t_{k+1}``;
 - plant ``M q'' + C q' + G + tau_fric = alpha tau``, each hold interval split
-  at a fault onset inside it, ``substeps`` ROS2 steps per piece
+  at a fault onset inside it, ``substeps`` ROSW2 steps per piece
   (Verwer et al. 1999, gamma = 1 + 1/sqrt(2)):
   ``W = I - gamma h J``, ``J = [[0, I], [0, -M0^-1 D0]]``,
   ``D0 = diag(b + c/psi sech^2(dq/psi))`` (0 without friction),
@@ -70,7 +70,7 @@ def slow_run(sc: Scenario, controller: str) -> dict[str, np.ndarray]:
     plant, nom = pinocchio_arm(sc.plant_arm), pinocchio_arm(sc.arm)
     sim = sc.simulation
     ts, substeps = sim.sample_time, sim.substeps
-    assert sim.integrator == "ros2"
+    assert sim.integrator == "rosw2"
     N = round(sim.duration / ts) + 1
     ref = joint_reference(sc.arm, sc.reference, np.arange(N) * ts)
     t_fric, b, c, psi, t_eff, alpha = _faults(sc)
@@ -91,7 +91,7 @@ def slow_run(sc: Scenario, controller: str) -> dict[str, np.ndarray]:
         rhs = tau_eff - plant.bias_forces(q, v) - (fric(v) if fric_on else 0.0)
         return np.concatenate([v, np.linalg.solve(plant.mass_matrix(q), rhs)])
 
-    def ros2(x: np.ndarray, tau_eff: np.ndarray, fric_on: bool, h: float) -> np.ndarray:
+    def rosw2(x: np.ndarray, tau_eff: np.ndarray, fric_on: bool, h: float) -> np.ndarray:
         v = x[n:]
         D0 = b + c / psi / np.cosh(v / psi) ** 2 if fric_on else np.zeros(n)
         J = np.zeros((2 * n, 2 * n))
@@ -132,7 +132,7 @@ def slow_run(sc: Scenario, controller: str) -> dict[str, np.ndarray]:
             tau_eff = alpha * tau if t0 >= t_eff else tau
             h = (t1 - t0) / substeps
             for _ in range(substeps):
-                x = ros2(x, tau_eff, t0 >= t_fric, h)
+                x = rosw2(x, tau_eff, t0 >= t_fric, h)
     return logs
 
 

@@ -73,8 +73,8 @@ SWEEPS = [
 # --------------------------------------------------------------------------- values
 
 # Words the readers know, so that a mutation sometimes gets past the first check.
-WORDS = ["paper", "smc", "smc_rbf", "friction", "efficiency", "cosine_line", "ros2", "ros34pw2",
-         "consistent", "printed", "grid", "lhs", "uniform", "loguniform", "fixed",
+WORDS = ["paper", "smc", "smc_rbf", "friction", "efficiency", "cosine_line", "rosw2", "ros2",
+         "ros34pw2", "consistent", "printed", "grid", "lhs", "uniform", "loguniform", "fixed",
          "paper-robustness", "alpha", "friction_onset", "efficiency_onset", "friction_scale",
          "mass_scale", "k_scale", "lambda_scale", "eta_scale", "sample_time"]  # fmt: skip
 ODD_TEXT = ["", " ", "\x00", "a\nb", "\t\r", "\x7f", "é", "\u202e", "\U0001f4a5", "/", "\\",

@@ -1,4 +1,4 @@
-"""The plant integrator (ROS2 W-method in ftcarm.codegen.template) against scipy's Radau.
+"""The plant integrator (ROSW2 W-method in ftcarm.codegen.template) against scipy's Radau.
 
 The full 30 s convergence study is benchmarks/check_convergence.py
 (docs/integrator.md); here: a short window of the closed loop, the order of
@@ -110,7 +110,7 @@ class _Fric:
                                     self.fault.coulomb, self.fault.psi))  # fmt: skip
 
 
-def _ros2(arm, fa, q0, dq0, tau, h, T):
+def _rosw2(arm, fa, q0, dq0, tau, h, T):
     step = plant_stepper(arm, [fa.fault])
     q, dq = q0.copy(), dq0.copy()
     for _ in range(round(T / h)):
@@ -142,14 +142,14 @@ Q0 = np.array([0.3, 0.4, -0.8, 0.4])
         ("sliding", 0.2 / 40, slice(None)),
         # Friction on, creeping inside the tanh band (slope c/psi up to 2000):
         # stiff. Order 2 shows once h·lambda is O(1) (lambda = max eig M⁻¹D ~ 1.2e4 1/s); at
-        # practical steps (h·lambda >> 1) ROS2 shows the stiff order reduction
+        # practical steps (h·lambda >> 1) ROSW2 shows the stiff order reduction
         # of Rosenbrock methods (about first order, with tiny constants; see
         # docs/integrator.md). The position is checked, the velocity is
         # quasi-static.
         ("creep", 0.2 / 1280, slice(0, 4)),
     ],
 )
-def test_ros2_second_order(paper, case, h0, which):
+def test_rosw2_second_order(paper, case, h0, which):
     arm = paper.plant_arm
     fa = _Fric(paper)
     G = arm.gravity(Q0)
@@ -162,20 +162,20 @@ def test_ros2_second_order(paper, case, h0, which):
     T = 0.2
     ref = _radau_plant(arm, fa, Q0, dq0, tau, T)
     errs = [
-        np.abs(_ros2(arm, fa, Q0, dq0, tau, h, T) - ref)[which].max() for h in (h0, h0 / 2, h0 / 4)
+        np.abs(_rosw2(arm, fa, Q0, dq0, tau, h, T) - ref)[which].max() for h in (h0, h0 / 2, h0 / 4)
     ]
     orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
     assert np.all((orders > 1.7) & (orders < 2.5)), f"errors {errs}, orders {orders}"
 
 
-def test_ros2_stiff_error_small_at_practical_step(paper):
+def test_rosw2_stiff_error_small_at_practical_step(paper):
     """At the default step (1 ms) in the stiff creep regime the error is tiny."""
     arm = paper.plant_arm
     fa = _Fric(paper)
     tau = arm.gravity(Q0) + 20.0
     dq0 = np.zeros(arm.n)
     ref = _radau_plant(arm, fa, Q0, dq0, tau, 0.2)
-    err = np.abs(_ros2(arm, fa, Q0, dq0, tau, 1e-3, 0.2) - ref)
+    err = np.abs(_rosw2(arm, fa, Q0, dq0, tau, 1e-3, 0.2) - ref)
     assert err.max() < 1e-5
 
 
@@ -183,7 +183,7 @@ def test_ros2_stiff_error_small_at_practical_step(paper):
 
 
 def test_stiff_friction_10ms_step_settles(paper):
-    """One ROS2 step per 10 ms sample settles where friction balances tau.
+    """One ROSW2 step per 10 ms sample settles where friction balances tau.
 
     The step is stiff: h·lambda ~ 120, with lambda = max eig M⁻¹D ~ 1.2e4 1/s.
 
@@ -260,7 +260,7 @@ def test_onset_inside_hold_interval(paper, fault):
         np.testing.assert_allclose(res.d[k], expected, rtol=1e-14, atol=0)
     diff = np.abs(fast.q - radau.q).max(axis=1)
     assert diff[:k].max() < Q_TOL_SMOOTH
-    # Switching friction on mid-step is a jump in the force; ROS2 crosses it at
+    # Switching friction on mid-step is a jump in the force; ROSW2 crosses it at
     # reduced order, so the first interval after the onset may add ~1e-4 rad.
     assert diff[k] < 2 * Q_TOL_SMOOTH
     # The split matters: the onset at 0.50 or 0.51 instead puts the state at

@@ -72,7 +72,7 @@ def test_payload_runs_in_lanes_and_the_oracle_agrees(base):
     lanes = simulate_batch([a, b], "pd")
     for s, ln in zip(single, lanes, strict=True):
         np.testing.assert_array_equal(s.q, ln.q)
-    slow = simulate_radau(b, "pd")  # 6 kg from 0.6 s: ROS2's error at 1 ms is 4.6e-6 rad
+    slow = simulate_radau(b, "pd")  # 6 kg from 0.6 s: ROSW2's error at 1 ms is 4.6e-6 rad
     np.testing.assert_allclose(slow.q, single[1].q, rtol=0, atol=1e-5)  # (16x less at 4x steps)
     np.testing.assert_allclose(slow.q[:60], single[1].q[:60], rtol=0, atol=1e-7)
 

@@ -32,11 +32,11 @@ ARRAYS = ("t", "q", "dq", "q_ref", "dq_ref", "tau", "d", "state_final", "fault_a
 
 class CompiledStepPlant:
     """A plant of the sampled loop that steps the compiled engine's own plant step
-    (:func:`ftcarm.simulator.plant_stepper`: ``substeps`` ROS2 steps per piece of a hold,
+    (:func:`ftcarm.simulator.plant_stepper`: ``substeps`` ROSW2 steps per piece of a hold,
     the scenario's force faults inside the kernel, the loaded arm's own stepper while a
     payload acts): the compiled loop must then equal the Python loop."""
 
-    name = "compiled ROS2 step"
+    name = "compiled ROSW2 step"
 
     def __init__(self, sc):
         forces = [f for f in sc.faults if components.fault(f.kind).EFFECT == "force"]
@@ -126,7 +126,7 @@ def test_compiled_engine_is_the_python_loop_paper(paper, controller):
     sc = paper_short(paper)
     fast = simulate(sc, controller)
     slow = sampled_loop(sc, controller, CompiledStepPlant(sc))
-    assert fast.success and slow.message == "completed 101 samples (compiled ROS2 step)"
+    assert fast.success and slow.message == "completed 101 samples (compiled ROSW2 step)"
     assert_same_result(fast, slow)
 
 

@@ -9,9 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ftcarm import codegen, feedback
+from ftcarm.cli import main
 from ftcarm.errors import ConfigError
 from ftcarm.faults import Efficiency, Friction
-from ftcarm.scenario import list_scenarios, load_scenario, scenario_text
+from ftcarm.scenario import Simulation, list_scenarios, load_scenario, scenario_text
+from tests.conftest import short_scenario_file
 
 
 def test_paper_scenario_has_the_papers_values(paper):
@@ -66,6 +69,7 @@ BAD = [
     ("negative psi", "psi = [0.05, 0.05, 0.025, 0.35]", "psi = -0.05", "faults[1].psi[1]"),
     ("unknown controller type", "[controllers.smc]", "[controllers.lqr]", "controllers.lqr.type"),
     ("non-integer substeps", "substeps = 10", "substeps = 2.5", "simulation.substeps"),
+    ("unknown integrator", 'integrator = "rosw2"', 'integrator = "ros3"', "simulation.integrator"),
 ]  # fmt: skip
 
 
@@ -125,3 +129,59 @@ def test_scenario_show_round_trips(tmp_path):
     assert listed.returncode == 0
     names = [line.split()[0] for line in listed.stdout.splitlines()]
     assert names == ["panda-faults", "paper", "paper-tuned", "ur5-faults"]
+
+
+OLD_NAME = 'integrator = "ros2"'
+
+
+def _renamed_lines(err: str) -> list[str]:
+    return [line for line in err.splitlines() if 'is now "rosw2"' in line]
+
+
+def test_old_integrator_name_reads_as_rosw2_with_one_note(tmp_path, capsys):
+    """ "ros2" (the integrator's old name) in a scenario file runs as "rosw2": one note on
+    stderr naming the file and key, the same results bit for bit, "rosw2" written back."""
+    old_dir, new_dir = tmp_path / "old", tmp_path / "new"
+    old_dir.mkdir()
+    new_dir.mkdir()
+    old = short_scenario_file(old_dir, {'integrator = "rosw2"': OLD_NAME})
+    new = short_scenario_file(new_dir)
+    assert OLD_NAME in old.read_text() and OLD_NAME not in new.read_text()
+    assert main(["run", str(old), "--out", str(old_dir / "out"), "--no-figures"]) == 0
+    err = capsys.readouterr().err
+    assert _renamed_lines(err) == [
+        f'ftcarm: {old}: [simulation] integrator = "ros2" is now "rosw2" (the old name still works)'
+    ], err
+    assert main(["run", str(new), "--out", str(new_dir / "out"), "--no-figures"]) == 0
+    assert _renamed_lines(capsys.readouterr().err) == []
+    written = sorted(p.name for p in (new_dir / "out").iterdir())
+    assert sorted(p.name for p in (old_dir / "out").iterdir()) == written
+    assert "smc.csv" in written and "smc_rbf.csv" in written
+    for name in ("smc.csv", "smc_rbf.csv"):
+        assert (old_dir / "out" / name).read_bytes() == (new_dir / "out" / name).read_bytes()
+    for out in (old_dir / "out", new_dir / "out"):
+        text = (out / "scenario.toml").read_text()
+        assert 'integrator = "rosw2"' in text and "ros2" not in text
+
+
+def test_old_integrator_name_in_the_python_api(tmp_path, capsys):
+    """Simulation, Scenario.replace and Parts read "ros2" as "rosw2" (one kernel module for
+    both names); inside one command the note is given once."""
+    sc = load_scenario(short_scenario_file(tmp_path, {'integrator = "rosw2"': OLD_NAME}))
+    assert sc.simulation.integrator == "rosw2"
+    assert Simulation(integrator="ros2") == Simulation(integrator="rosw2") == Simulation()
+    again = sc.replace(simulation=Simulation(duration=3.0, integrator="ros2"))
+    assert again.simulation == sc.simulation
+    st = codegen.model_structure(sc.arm)
+    old, new = (codegen.Parts(st, st, "ftcarm.controllers.smc", (), name, 1)
+                for name in ("ros2", "rosw2"))  # fmt: skip
+    assert old == new and old.integrator == "rosw2"
+    assert codegen.module_path(old) == codegen.module_path(new)
+    err = capsys.readouterr().err
+    assert len(_renamed_lines(err)) == 4, err  # outside a command: every time
+    assert 'Simulation(integrator="ros2") is now "rosw2"' in err
+    assert 'Parts(integrator="ros2") is now "rosw2"' in err
+    with feedback.command():
+        load_scenario(short_scenario_file(tmp_path, {'integrator = "rosw2"': OLD_NAME}))
+        Simulation(integrator="ros2")
+    assert len(_renamed_lines(capsys.readouterr().err)) == 1

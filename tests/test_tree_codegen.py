@@ -36,7 +36,7 @@ PIN = 1e-9
 
 def module(st: codegen.TreeStructure, lanes: int = 1):
     """The kernel module of a tree structure (pd_g, no faults) with ``lanes`` lanes."""
-    parts = codegen.Parts(st, st, "ftcarm.controllers.pd_g", (), "ros2", lanes)
+    parts = codegen.Parts(st, st, "ftcarm.controllers.pd_g", (), "rosw2", lanes)
     return codegen.kernels(parts)
 
 
@@ -95,7 +95,7 @@ def model(request: pytest.FixtureRequest) -> ArmModel:
 
 def test_generated_tree_dynamics_match_rnea_and_pinocchio(model: ArmModel) -> None:
     st = codegen.model_structure(model)
-    assert codegen.Parts(st, st, "ftcarm.controllers.pd_g", (), "ros2", 1).generated
+    assert codegen.Parts(st, st, "ftcarm.controllers.pd_g", (), "rosw2", 1).generated
     mod = module(st)
     assert "generated plant dynamics" in Path(mod.__file__).read_text()
     pin = pinocchio_tree(model)
@@ -162,9 +162,9 @@ def test_generic_path_remains() -> None:
     """A structure of the topology alone, or FTCARM_CODEGEN=0, runs ftcarm._rnea."""
     st = codegen.model_structure(builtin_arm_model("ur5"))
     topo = codegen.TreeStructure(st.parents)
-    assert not codegen.Parts(topo, topo, "ftcarm.controllers.pd_g", (), "ros2", 1).generated
+    assert not codegen.Parts(topo, topo, "ftcarm.controllers.pd_g", (), "rosw2", 1).generated
     src = codegen.module_source(codegen.Parts(topo, topo, "ftcarm.controllers.pd_g", (),
-                                                "ros2", 1))  # fmt: skip
+                                                "rosw2", 1))  # fmt: skip
     assert "tree_mass_and_bias_ws(" in src and "generated plant dynamics" not in src
 
 

@@ -1,6 +1,6 @@
 """Experiment: one plant step and one dynamics evaluation per lane in the lane kernels.
 
-Times the loop template's ``rosenbrock_step`` (one ROS2 step for 32 lanes, friction on)
+Times the loop template's ``rosenbrock_step`` (one ROSW2 step for 32 lanes, friction on)
 and the generated ``plant_dynamics`` of the paper scenario's 32-lane kernel module
 (:mod:`ftcarm.codegen`, what ``simulate_batch`` runs) on changing states, one thread,
 and reports ns per lane. Each lane is its own run of a stacked model (as in a batch).
@@ -89,7 +89,7 @@ def main() -> None:
     print(f"kernels {K.__name__}, {K.NL} lanes")
     step = best_ns_per_lane(lambda n: steps(PLANT, act, n))
     dyn = best_ns_per_lane(lambda n: dynamics(PLANT, n))
-    print(f"one ROS2 step: {step:.1f} ns per lane; one M, C dq + G: {dyn:.1f} ns per lane")
+    print(f"one ROSW2 step: {step:.1f} ns per lane; one M, C dq + G: {dyn:.1f} ns per lane")
     if "--asm" in sys.argv:
         for name, fn in (("plant_dynamics (in its loop)", dynamics),
                          ("rosenbrock_step (in its loop)", steps)):  # fmt: skip

@@ -1,4 +1,4 @@
-"""Experiment: the one-lane ROS2 step with the template's arrays as local scalars, with and
+"""Experiment: the one-lane ROSW2 step with the template's arrays as local scalars, with and
 without Numba's reference counting.
 
 Generates, from the same tableau and in the same floating-point order, a one-lane step
@@ -196,7 +196,7 @@ def main() -> None:
         a = loop(PLANT, act, 3000)
         same = np.array_equal(a[0], ref[0]) and np.array_equal(a[1], ref[1])
         print(f"{name}: bit-identical to the template over 3000 steps: {same}")
-    print("one ROS2 step, friction on:")
+    print("one ROSW2 step, friction on:")
     for name, loop in loops.items():
         print(f"  {name:22s} {best_ns(lambda n, loop=loop: loop(PLANT, act, n)):7.1f} ns")
 

@@ -1,4 +1,4 @@
-"""Experiment: where one ROS2 plant step's time goes: the arm's dynamics, the friction,
+"""Experiment: where one ROSW2 plant step's time goes: the arm's dynamics, the friction,
 the rest (the W and M(q_i) factorizations, the solves, the stage sums).
 
 Copies the installed ``ftcarm`` package to a temporary folder, replaces the
@@ -123,7 +123,7 @@ def main() -> None:
             if variant == "no dynamics":
                 loop.write_text(text.replace(CALL, STUB))
             roots[variant] = root
-        print("µs per ROS2 plant step, one lane, one thread (friction on / off):")
+        print("µs per ROSW2 plant step, one lane, one thread (friction on / off):")
         for name in names:
             times = {}
             for variant, root in roots.items():

@@ -1,6 +1,6 @@
 """What the compiled loop (:mod:`ftcarm.codegen.template`) shares with those who run it and
 read its results: the run status codes, how often it reports progress, and the plant
-integrators by name (:data:`TABLEAUS`).
+integrators by name (:data:`TABLEAUS`; an old name still read: :func:`integrator_name`).
 
 The sampled-data semantics are written once, in the template's docstring (docs/paper.md
 §3.6, docs/integrator.md §2).
@@ -9,6 +9,8 @@ The sampled-data semantics are written once, in the template's docstring (docs/p
 from __future__ import annotations
 
 import numpy as np
+
+from . import feedback
 
 # Status codes of a run.
 OK = 0
@@ -44,7 +46,7 @@ _G34 = 4.3586652150845900e-01
 TABLEAUS = {
     # Verwer, Spee, Blom & Hundsdorfer (1999): 2 stages, order 2 for any W, L-stable.
     # Given directly in transformed form (u_i = h gamma k_i of its own stage equations).
-    "ros2": (
+    "rosw2": (
         np.array([[0.0, 0.0], [1.0 / GAMMA, 0.0]]),
         np.array([[0.0, 0.0], [-2.0 / GAMMA, 0.0]]),
         np.array([1.5 / GAMMA, 0.5 / GAMMA]),
@@ -69,3 +71,19 @@ TABLEAUS = {
     ),
 }
 """Plant integrators by name: the transformed tableau (a, c, m, gamma)."""
+
+RENAMED = {"ros2": "rosw2"}
+"""Old integrator names, still read (:func:`integrator_name`) -> the name in :data:`TABLEAUS`
+("ros2" read as ROS 2, the robotics middleware)."""
+
+
+def integrator_name(name: str, written: str) -> str:
+    """``name`` as :data:`TABLEAUS` spells it: an old name (:data:`RENAMED`) reads as its new
+    one, with one note per command (:func:`ftcarm.feedback.note_once`) saying where it was
+    ``written`` (``paper.toml: [simulation] integrator = "ros2"``). Any other name is
+    returned as it is (the caller checks it)."""
+    new = RENAMED.get(name) if isinstance(name, str) else None
+    if new is None:
+        return name
+    feedback.note_once("integrator renamed", f'{written} is now "{new}" (the old name still works)')
+    return new

@@ -114,7 +114,7 @@ class LoopData(NamedTuple):
     instances, ``X`` controller states): allocated by the template's ``run_chunk``, used by
     its ``run_lanes``, which allocates nothing (:mod:`ftcarm.codegen.template`)."""
 
-    sws: Any  # the ROS2 step's workspace (make_step_workspace)
+    sws: Any  # the ROSW2 step's workspace (make_step_workspace)
     nws: Any  # the nominal terms' workspace (make_nominal_workspace)
     cw: Array  # the controller step's scratch floats
     q: Array  # (n, L) joint angles of each lane

@@ -26,7 +26,7 @@ and ``"non-finite state"`` as the compiled loop says them, ``"plant failed"`` wh
 plant raised :class:`PlantFailure`); logs from the failing sample on are NaN.
 
 The compiled template stays the fast engine of the same semantics: tests/test_sampled_loop.py
-holds it to this loop, with a plant that steps the compiled ROS2 step: equal bit for bit
+holds it to this loop, with a plant that steps the compiled ROSW2 step: equal bit for bit
 (the logged d to 1e-14 N·m: NumPy's tanh in the friction law is not the kernel's).
 
 The fault schedule (:class:`FaultSchedule`) is the compiled loop's fault semantics

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from . import components, limits
-from ._loop import TABLEAUS
+from ._loop import RENAMED, TABLEAUS, integrator_name
 from ._toml import Reader, builtin_names, expect_kind, is_file, parse, resolve
 from .arm import Arm
 from .controllers import RBFParams, rules
@@ -47,9 +47,13 @@ class Simulation:
     duration: float = 30.0  # s
     sample_time: float = 0.01  # Ts, s
     substeps: int = 10  # plant steps per hold interval (docs/integrator.md §6)
-    integrator: str = "ros2"  # a name in ftcarm._loop.TABLEAUS
+    integrator: str = "rosw2"  # a name in ftcarm._loop.TABLEAUS (an old one reads as its new)
     max_speed: float = 100.0  # rad/s: faster is a diverged run
     max_error: float = 2 * np.pi  # rad: a larger tracking error is a diverged run
+
+    def __post_init__(self) -> None:
+        written = f'Simulation(integrator="{self.integrator}")'
+        object.__setattr__(self, "integrator", integrator_name(self.integrator, written))
 
 
 @dataclass(frozen=True)
@@ -394,12 +398,21 @@ def _simulation(r: Reader) -> Simulation:
         duration=duration,
         sample_time=ts,
         substeps=r.number("substeps", d.substeps, integer=True, min=1),
-        integrator=r.string("integrator", d.integrator, choices=list(TABLEAUS)),
+        integrator=_integrator(r, d.integrator),
         max_speed=r.number("max_speed", d.max_speed, positive=True),
         max_error=r.number("max_error", d.max_error, positive=True),
     )
     r.done()
     return sim
+
+
+def _integrator(r: Reader, default: str) -> str:
+    """``integrator``: a name in :data:`~ftcarm._loop.TABLEAUS`; an old name
+    (:data:`~ftcarm._loop.RENAMED`) reads as its new one, with a note naming the file."""
+    old = r.raw("integrator")
+    if isinstance(old, str) and old in RENAMED:
+        return integrator_name(old, f'{r.source}: [{r.prefix}] integrator = "{old}"')
+    return r.string("integrator", default, choices=list(TABLEAUS))
 
 
 def _reference(r: Reader, arm: Arm | ArmModel) -> CosineLine | JointSine | Waypoints:

@@ -473,10 +473,12 @@ def run_chunks(kernel: Any, nl: int, *args: Any) -> None:
             f.result()
 
 
-def plant_stepper(arm: Arm | ArmModel, fault_list: Any = (), integrator: str = "ros2") -> Callable:
+def plant_stepper(arm: Arm | ArmModel, fault_list: Any = (), integrator: str = "rosw2") -> Callable:
     """One plant step from Python, as the loop takes it (tests, benchmarks):
     ``step(q, dq, tau, t, h) -> (q_next, dq_next, ok)`` with the faults acting at ``t``
-    on ``tau``, held over one Rosenbrock-W step of length ``h``."""
+    on ``tau``, held over one Rosenbrock-W step of length ``h`` (``integrator``: a name in
+    :data:`ftcarm._loop.TABLEAUS`; an old name reads as its new one, noted)."""
+    integrator = _loop.integrator_name(integrator, f'plant_stepper(integrator="{integrator}")')
     kinds = faults.kinds_present(fault_list)
     fa, events = faults.pack(fault_list, arm.n, 1.0, kinds)
     plant = PlantModel(stack_arms(plant_arms(arm, fault_list)), fa, events,

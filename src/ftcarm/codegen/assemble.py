@@ -59,7 +59,7 @@ class Parts:
     nominal: Structure | TreeStructure
     controller: str  # the module defining the controller's compiled STEP (law_module)
     faults: tuple[str, ...]  # fault kinds present, registry order
-    integrator: str
+    integrator: str  # a name in ftcarm._loop.TABLEAUS (an old one reads as its new)
     lanes: int  # NL
     made_for: str = dataclasses.field(default="", compare=False, repr=False)
     """The arm the module is generated for, as the cache's index records it: not one of its
@@ -68,6 +68,9 @@ class Parts:
     def __post_init__(self) -> None:
         if type(self.plant) is not type(self.nominal) or self.plant.n != self.nominal.n:
             raise ValueError("the plant and the nominal arm must be of one kind and size")
+        # normalised here, so that an old name and its new one are one module
+        written = f'Parts(integrator="{self.integrator}")'
+        object.__setattr__(self, "integrator", _loop.integrator_name(self.integrator, written))
 
     @property
     def kind(self) -> str:

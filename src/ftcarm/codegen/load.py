@@ -67,7 +67,7 @@ def kernels(parts: Parts) -> types.ModuleType:
 def controller_kernels(arm: Any, component: types.ModuleType) -> types.ModuleType:
     """The module whose ``controller_sample`` runs ``component`` on ``arm`` from Python."""
     st = model_structure(arm)
-    return kernels(Parts(st, st, law_module(component), (), "ros2", 1, made_for=arm.name))
+    return kernels(Parts(st, st, law_module(component), (), "rosw2", 1, made_for=arm.name))
 
 
 def is_cached(fn: Any) -> bool:

@@ -17,9 +17,9 @@ A fault instance acts for ``onset <= t < end``; a hold interval that contains an
 or an end is split there, so they need not fall on samples.
 
 The plant is integrated over each hold interval with ``substeps`` steps of a
-Rosenbrock W-method (:data:`ftcarm._loop.TABLEAUS`: ROS2 by default, Verwer et al. 1999,
+Rosenbrock W-method (:data:`ftcarm._loop.TABLEAUS`: ROSW2 by default, Verwer et al. 1999,
 gamma = 1 + 1/√2; or ROS34PW2) whose W matrix carries only the stiff Jacobian of the
-fault forces in q' (for friction ``D = diag(b + c/psi · sech²(dq/psi))``). ROS2 is
+fault forces in q' (for friction ``D = diag(b + c/psi · sech²(dq/psi))``). ROSW2 is
 second order for any W and L-stable for the exact one, so the stiff tanh friction
 (slope up to 2000 N·m·s/rad) costs no step-size limit. docs/integrator.md has the
 convergence study that picked the default (10 substeps, 1 ms; 40 for the tree scenarios).

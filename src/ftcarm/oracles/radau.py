@@ -12,7 +12,7 @@ the same sampled-data semantics as :func:`ftcarm.simulator.simulate` (docs/integ
 with a fault acting for ``onset <= t < end`` and a hold interval that contains an
 onset or end split there (:class:`~ftcarm.sampled_loop.FaultSchedule`). Only the plant
 integration differs: each piece of a hold interval is one ``solve_ivp(method="Radau")``
-call at tight tolerances instead of ``substeps`` ROS2 steps. The controller is the same
+call at tight tolerances instead of ``substeps`` ROSW2 steps. The controller is the same
 compiled law (:class:`ftcarm.controllers.Controller`); the plant's right-hand side is
 written here from the dynamics kernels of :mod:`ftcarm._dynamics` (``mass_matrix``,
 ``bias_forces``, tested against Pinocchio) for a DH arm, or a tree arm's own
