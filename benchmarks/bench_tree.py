@@ -40,6 +40,7 @@ _COMPILE = r"""
 import json, time, numpy as np
 t0 = time.perf_counter()
 from ftcarm import _rnea as K
+from ftcarm import _spatial as S
 from ftcarm.loader import builtin_arm_model
 A = builtin_arm_model("panda").arrays()
 body = (A.parents, A.R, A.p, A.axes, A.mass, A.com, A.inertia)
@@ -52,7 +53,7 @@ calls = {
     "gravity_torque": lambda: K.gravity_torque(*body, A.gravity, q, out),
     "ns_torque": lambda: K.ns_torque(*body, A.armature, A.gravity, q, dq, dq, q, out),
     "coriolis_matrix": lambda: K.coriolis_matrix(*body, q, dq, M),
-    "tool_jacobian": lambda: K.tool_jacobian(A.parents, A.R, A.p, A.axes, A.tool_frame,
+    "tool_jacobian": lambda: S.tool_jacobian(A.parents, A.R, A.p, A.axes, A.tool_frame,
         A.tool_point, q, dq, np.empty(3), np.empty((3, n)), np.empty((3, n))),
     "mass_matrix_batch": lambda: K.mass_matrix_batch(*body, A.armature, q[None], M[None]),
     "ns_torque_batch": lambda: K.ns_torque_batch(*body, A.armature, A.gravity, q[None],

@@ -1,39 +1,12 @@
-"""Recursive kinematics and dynamics of kinematic trees of revolute joints (Numba kernels).
+"""Recursive dynamics of kinematic trees of revolute joints (Numba kernels).
 
 Everything here is a Numba ``njit`` function over plain arrays, like
 :mod:`ftcarm._dynamics`, so the same code serves one state from Python, a batch
 (the ``*_batch`` wrappers, ``prange`` over a leading axis) and a compiled loop
 (the ``*_ws`` forms, which allocate nothing). The arm is the packed arrays of
-:class:`ftcarm.tree.ArmModel` (``model.arrays()``):
-
-- ``parents``  (n,) int64: parent joint of joint i, -1 for the base; ``parents[i] < i``
-- ``R``, ``p`` (n, 3, 3), (n, 3): placement of joint frame i in its parent's
-  frame at q = 0 (``x_parent = R x_i + p``)
-- ``axes``     (n, 3): unit rotation axis of joint i, in joint frame i
-- ``mass``     (n,), ``com`` (n, 3), ``inertia`` (n, 3, 3): the body joint i
-  moves: mass, centre of mass and rotational inertia about the centre of mass,
-  all in joint frame i
-- ``armature`` (n,): reflected rotor inertia, added to M's diagonal
-- ``gravity``  (3,): gravitational acceleration in the base frame
-
-Joint i turns its frame about ``axes[i]`` through the frame's origin, so the
-pose of frame i in its parent's is ``(R_i Rot(axes[i], q_i), p_i)``.
-
-Spatial algebra in local frames (Featherstone, *Rigid Body Dynamics
-Algorithms*, 2008, ch. 2): a motion vector is ``(omega, v)`` (angular, then the
-linear velocity of the body point at the frame origin), a force vector
-``(n, f)`` (moment about the origin, then force), both in the coordinates of
-the frame they belong to. For the transform from parent frame λ to frame i with
-E = ``R_i Rot(axes[i], q_i)`` (λ ← i) and r = ``p_i``:
-
-    omega_i = E^T omega_λ,      v_i = E^T (v_λ + omega_λ x r)        (motion)
-    f_λ = E f_i,                n_λ = E n_i + r x f_λ                 (force)
-
-A body's spatial inertia about its frame origin, with h = m c and
-I_o = I_c + m (|c|² 1 - c c^T), acts as ``I (omega, v) = (I_o omega + h x v,
-m v - h x omega)``. The cross products are ``(w, u) x (w', u') = (w x w',
-w x u' + u x w')`` and ``(w, u) x* (n, f) = (w x n + u x f, w x f)``. The motion
-subspace of joint i is ``S_i = (axes[i], 0)``.
+:class:`ftcarm.tree.ArmModel` (``model.arrays()``); :mod:`ftcarm._spatial` says
+what they hold and holds the spatial algebra (Featherstone 2008, ch. 2) the passes
+here are written in, and the kinematics (``forward_kinematics``, ``tool_jacobian``).
 
 Algorithms (Featherstone 2008 tables 5.1 and 6.2; Niemeyer and Slotine,
 "Performance in adaptive manipulator control", IJRR 10(2), 1991):
@@ -62,16 +35,24 @@ Algorithms (Featherstone 2008 tables 5.1 and 6.2; Niemeyer and Slotine,
   a = 0, g = 0, whose forward pass touches j's subtree alone (W and dW are zero
   elsewhere) and shares ``I_i V_i`` with the other columns: O(n²) in all, n(n+1)/2
   body passes on a chain.
-- ``tool_jacobian``: the tool point ``o_k + oR_k t`` of frame k, its linear
-  Jacobian ``J_j = z_j x (p - o_j)`` for the joints j on the path from the base
-  to k (0 elsewhere) and ``dJ/dt``, column by column
-  ``(omega_j x z_j) x (p - o_j) + z_j x (dp - do_j)`` (world frame).
 """
 
 from __future__ import annotations
 
 import numpy as np
 from numba import njit, prange
+
+from ._spatial import (
+    backward,
+    body_inertias,
+    cross,
+    cross_force,
+    force_to_parent,
+    inertia_times,
+    local_rotations,
+    motion_to_child,
+    velocities,
+)
 
 _CACHE = True
 _INLINE = "always"
@@ -97,146 +78,7 @@ def make_workspace(n):
     )
 
 
-# ---------------------------------------------------------------- small helpers
-
-
-@njit(cache=_CACHE, inline=_INLINE)
-def _cross(a0, a1, a2, b0, b1, b2):
-    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
-
-
-@njit(cache=_CACHE, inline=_INLINE)
-def _local_rotations(R, axes, q, E):
-    """``E[i] = R[i] Rot(axes[i], q[i])`` (Rodrigues' formula)."""
-    n = q.shape[0]
-    for i in range(n):
-        x, y, z = axes[i, 0], axes[i, 1], axes[i, 2]
-        c = np.cos(q[i])
-        s = np.sin(q[i])
-        u = 1.0 - c
-        r00, r01, r02 = c + u * x * x, u * x * y - s * z, u * x * z + s * y
-        r10, r11, r12 = u * x * y + s * z, c + u * y * y, u * y * z - s * x
-        r20, r21, r22 = u * x * z - s * y, u * y * z + s * x, c + u * z * z
-        for a in range(3):
-            P0, P1, P2 = R[i, a, 0], R[i, a, 1], R[i, a, 2]
-            E[i, a, 0] = P0 * r00 + P1 * r10 + P2 * r20
-            E[i, a, 1] = P0 * r01 + P1 * r11 + P2 * r21
-            E[i, a, 2] = P0 * r02 + P1 * r12 + P2 * r22
-
-
-@njit(cache=_CACHE, inline=_INLINE)
-def _body_inertias(mass, com, inertia, Io, h):
-    """``h = m c`` and ``I_o = I_c + m (|c|² 1 - c c^T)``: inertia about the frame origin."""
-    n = mass.shape[0]
-    for i in range(n):
-        m = mass[i]
-        c0, c1, c2 = com[i, 0], com[i, 1], com[i, 2]
-        h[i, 0], h[i, 1], h[i, 2] = m * c0, m * c1, m * c2
-        cc = c0 * c0 + c1 * c1 + c2 * c2
-        for a in range(3):
-            for b in range(3):
-                Io[i, a, b] = inertia[i, a, b] - m * com[i, a] * com[i, b]
-            Io[i, a, a] += m * cc
-
-
-@njit(cache=_CACHE, inline=_INLINE)
-def _motion_to_child(E, p, i, w0, w1, w2, u0, u1, u2):
-    """Motion vector (w, u) of the parent frame, in frame i's coordinates."""
-    x0, x1, x2 = _cross(w0, w1, w2, p[i, 0], p[i, 1], p[i, 2])
-    u0, u1, u2 = u0 + x0, u1 + x1, u2 + x2
-    e = E[i]
-    return (
-        e[0, 0] * w0 + e[1, 0] * w1 + e[2, 0] * w2,
-        e[0, 1] * w0 + e[1, 1] * w1 + e[2, 1] * w2,
-        e[0, 2] * w0 + e[1, 2] * w1 + e[2, 2] * w2,
-        e[0, 0] * u0 + e[1, 0] * u1 + e[2, 0] * u2,
-        e[0, 1] * u0 + e[1, 1] * u1 + e[2, 1] * u2,
-        e[0, 2] * u0 + e[1, 2] * u1 + e[2, 2] * u2,
-    )
-
-
-@njit(cache=_CACHE, inline=_INLINE)
-def _force_to_parent(E, p, i, n0, n1, n2, f0, f1, f2):
-    """Force vector (n, f) of frame i, in its parent's coordinates."""
-    e = E[i]
-    g0 = e[0, 0] * f0 + e[0, 1] * f1 + e[0, 2] * f2
-    g1 = e[1, 0] * f0 + e[1, 1] * f1 + e[1, 2] * f2
-    g2 = e[2, 0] * f0 + e[2, 1] * f1 + e[2, 2] * f2
-    x0, x1, x2 = _cross(p[i, 0], p[i, 1], p[i, 2], g0, g1, g2)
-    return (
-        e[0, 0] * n0 + e[0, 1] * n1 + e[0, 2] * n2 + x0,
-        e[1, 0] * n0 + e[1, 1] * n1 + e[1, 2] * n2 + x1,
-        e[2, 0] * n0 + e[2, 1] * n1 + e[2, 2] * n2 + x2,
-        g0,
-        g1,
-        g2,
-    )
-
-
-@njit(cache=_CACHE, inline=_INLINE)
-def _inertia_times(Io, h, mass, i, w0, w1, w2, u0, u1, u2):
-    """Spatial inertia of body i times the motion vector (w, u): a force vector."""
-    I = Io[i]
-    h0, h1, h2 = h[i, 0], h[i, 1], h[i, 2]
-    m = mass[i]
-    a0, a1, a2 = _cross(h0, h1, h2, u0, u1, u2)
-    b0, b1, b2 = _cross(h0, h1, h2, w0, w1, w2)
-    return (
-        I[0, 0] * w0 + I[0, 1] * w1 + I[0, 2] * w2 + a0,
-        I[1, 0] * w0 + I[1, 1] * w1 + I[1, 2] * w2 + a1,
-        I[2, 0] * w0 + I[2, 1] * w1 + I[2, 2] * w2 + a2,
-        m * u0 - b0,
-        m * u1 - b1,
-        m * u2 - b2,
-    )
-
-
-@njit(cache=_CACHE, inline=_INLINE)
-def _cross_force(w0, w1, w2, u0, u1, u2, n0, n1, n2, f0, f1, f2):
-    """``(w, u) x* (n, f) = (w x n + u x f, w x f)``."""
-    a0, a1, a2 = _cross(w0, w1, w2, n0, n1, n2)
-    b0, b1, b2 = _cross(u0, u1, u2, f0, f1, f2)
-    c0, c1, c2 = _cross(w0, w1, w2, f0, f1, f2)
-    return a0 + b0, a1 + b1, a2 + b2, c0, c1, c2
-
-
-@njit(cache=_CACHE, inline=_INLINE)
-def _velocities(parents, p, axes, E, dq, V):
-    """Body velocities ``V_i = X_i V_λ + S_i dq_i`` (frame i)."""
-    n = dq.shape[0]
-    for i in range(n):
-        k = parents[i]
-        if k < 0:
-            w0 = w1 = w2 = u0 = u1 = u2 = 0.0
-        else:
-            w0, w1, w2, u0, u1, u2 = _motion_to_child(
-                E, p, i, V[k, 0], V[k, 1], V[k, 2], V[k, 3], V[k, 4], V[k, 5]
-            )
-        V[i, 0] = w0 + axes[i, 0] * dq[i]
-        V[i, 1] = w1 + axes[i, 1] * dq[i]
-        V[i, 2] = w2 + axes[i, 2] * dq[i]
-        V[i, 3] = u0
-        V[i, 4] = u1
-        V[i, 5] = u2
-
-
-@njit(cache=_CACHE, inline=_INLINE)
-def _backward(parents, p, axes, E, F, tau):
-    """``tau_i = S_i^T F_i`` and ``F_λ += X_i^T F_i``, leaves to base (F is summed in place)."""
-    n = tau.shape[0]
-    for i in range(n - 1, -1, -1):
-        tau[i] = axes[i, 0] * F[i, 0] + axes[i, 1] * F[i, 1] + axes[i, 2] * F[i, 2]
-        k = parents[i]
-        if k >= 0:
-            n0, n1, n2, f0, f1, f2 = _force_to_parent(
-                E, p, i, F[i, 0], F[i, 1], F[i, 2], F[i, 3], F[i, 4], F[i, 5]
-            )
-            F[k, 0] += n0
-            F[k, 1] += n1
-            F[k, 2] += n2
-            F[k, 3] += f0
-            F[k, 4] += f1
-            F[k, 5] += f2
+# ---------------------------------------------------------------- recursive passes
 
 
 @njit(cache=_CACHE, inline=_INLINE)
@@ -252,12 +94,12 @@ def _rnea_pass(parents, p, axes, E, mass, Io, h, gvec, dq, ddq, V, A, F, tau):
         else:
             w0, w1, w2, u0, u1, u2 = V[k, 0], V[k, 1], V[k, 2], V[k, 3], V[k, 4], V[k, 5]
             b0, b1, b2, c0, c1, c2 = A[k, 0], A[k, 1], A[k, 2], A[k, 3], A[k, 4], A[k, 5]
-        w0, w1, w2, u0, u1, u2 = _motion_to_child(E, p, i, w0, w1, w2, u0, u1, u2)
-        b0, b1, b2, c0, c1, c2 = _motion_to_child(E, p, i, b0, b1, b2, c0, c1, c2)
+        w0, w1, w2, u0, u1, u2 = motion_to_child(E, p, i, w0, w1, w2, u0, u1, u2)
+        b0, b1, b2, c0, c1, c2 = motion_to_child(E, p, i, b0, b1, b2, c0, c1, c2)
         s0, s1, s2 = axes[i, 0] * dq[i], axes[i, 1] * dq[i], axes[i, 2] * dq[i]
         # a_i = X a_λ + S ddq + v_i x S dq (v_i x S dq = v_λ' x S dq: S dq x S dq = 0)
-        x0, x1, x2 = _cross(w0, w1, w2, s0, s1, s2)
-        y0, y1, y2 = _cross(u0, u1, u2, s0, s1, s2)
+        x0, x1, x2 = cross(w0, w1, w2, s0, s1, s2)
+        y0, y1, y2 = cross(u0, u1, u2, s0, s1, s2)
         w0, w1, w2 = w0 + s0, w1 + s1, w2 + s2
         b0 += x0 + axes[i, 0] * ddq[i]
         b1 += x1 + axes[i, 1] * ddq[i]
@@ -266,12 +108,12 @@ def _rnea_pass(parents, p, axes, E, mass, Io, h, gvec, dq, ddq, V, A, F, tau):
         V[i, 0], V[i, 1], V[i, 2], V[i, 3], V[i, 4], V[i, 5] = w0, w1, w2, u0, u1, u2
         A[i, 0], A[i, 1], A[i, 2], A[i, 3], A[i, 4], A[i, 5] = b0, b1, b2, c0, c1, c2
         # f_i = I a_i + v_i x* I v_i
-        n0, n1, n2, f0, f1, f2 = _inertia_times(Io, h, mass, i, b0, b1, b2, c0, c1, c2)
-        m0, m1, m2, g0, g1, g2 = _inertia_times(Io, h, mass, i, w0, w1, w2, u0, u1, u2)
-        z0, z1, z2, z3, z4, z5 = _cross_force(w0, w1, w2, u0, u1, u2, m0, m1, m2, g0, g1, g2)
+        n0, n1, n2, f0, f1, f2 = inertia_times(Io, h, mass, i, b0, b1, b2, c0, c1, c2)
+        m0, m1, m2, g0, g1, g2 = inertia_times(Io, h, mass, i, w0, w1, w2, u0, u1, u2)
+        z0, z1, z2, z3, z4, z5 = cross_force(w0, w1, w2, u0, u1, u2, m0, m1, m2, g0, g1, g2)
         F[i, 0], F[i, 1], F[i, 2] = n0 + z0, n1 + z1, n2 + z2
         F[i, 3], F[i, 4], F[i, 5] = f0 + z3, f1 + z4, f2 + z5
-    _backward(parents, p, axes, E, F, tau)
+    backward(parents, p, axes, E, F, tau)
 
 
 @njit(cache=_CACHE, inline=_INLINE)
@@ -283,17 +125,17 @@ def _ns_body(Io, h, mass, i, V, w0, w1, w2, u0, u1, u2, b0, b1, b2, c0, c1, c2, 
     Vu0, Vu1, Vu2 = V[i, 3], V[i, 4], V[i, 5]
     W[i, 0], W[i, 1], W[i, 2], W[i, 3], W[i, 4], W[i, 5] = w0, w1, w2, u0, u1, u2
     dW[i, 0], dW[i, 1], dW[i, 2], dW[i, 3], dW[i, 4], dW[i, 5] = b0, b1, b2, c0, c1, c2
-    n0, n1, n2, f0, f1, f2 = _inertia_times(Io, h, mass, i, b0, b1, b2, c0, c1, c2)
-    m0, m1, m2, g0, g1, g2 = _inertia_times(Io, h, mass, i, w0, w1, w2, u0, u1, u2)
-    z0, z1, z2, z3, z4, z5 = _cross_force(Vw0, Vw1, Vw2, Vu0, Vu1, Vu2, m0, m1, m2, g0, g1, g2)
+    n0, n1, n2, f0, f1, f2 = inertia_times(Io, h, mass, i, b0, b1, b2, c0, c1, c2)
+    m0, m1, m2, g0, g1, g2 = inertia_times(Io, h, mass, i, w0, w1, w2, u0, u1, u2)
+    z0, z1, z2, z3, z4, z5 = cross_force(Vw0, Vw1, Vw2, Vu0, Vu1, Vu2, m0, m1, m2, g0, g1, g2)
     # V x W (motion cross)
-    r0, r1, r2 = _cross(Vw0, Vw1, Vw2, w0, w1, w2)
-    t0, t1, t2 = _cross(Vw0, Vw1, Vw2, u0, u1, u2)
-    q0, q1, q2 = _cross(Vu0, Vu1, Vu2, w0, w1, w2)
-    m0, m1, m2, g0, g1, g2 = _inertia_times(Io, h, mass, i, r0, r1, r2, t0 + q0, t1 + q1, t2 + q2)
+    r0, r1, r2 = cross(Vw0, Vw1, Vw2, w0, w1, w2)
+    t0, t1, t2 = cross(Vw0, Vw1, Vw2, u0, u1, u2)
+    q0, q1, q2 = cross(Vu0, Vu1, Vu2, w0, w1, w2)
+    m0, m1, m2, g0, g1, g2 = inertia_times(Io, h, mass, i, r0, r1, r2, t0 + q0, t1 + q1, t2 + q2)
     z0, z1, z2, z3, z4, z5 = z0 - m0, z1 - m1, z2 - m2, z3 - g0, z4 - g1, z5 - g2
     p0, p1, p2, p3, p4, p5 = IV
-    y0, y1, y2, y3, y4, y5 = _cross_force(w0, w1, w2, u0, u1, u2, p0, p1, p2, p3, p4, p5)
+    y0, y1, y2, y3, y4, y5 = cross_force(w0, w1, w2, u0, u1, u2, p0, p1, p2, p3, p4, p5)
     F[i, 0] = n0 + 0.5 * (z0 + y0)
     F[i, 1] = n1 + 0.5 * (z1 + y1)
     F[i, 2] = n2 + 0.5 * (z2 + y2)
@@ -317,22 +159,22 @@ def _ns_pass(parents, p, axes, E, mass, Io, h, g0_, g1_, g2_, V, v, a, W, dW, F,
             w0, w1, w2, u0, u1, u2 = W[k, 0], W[k, 1], W[k, 2], W[k, 3], W[k, 4], W[k, 5]
             b0, b1, b2 = dW[k, 0], dW[k, 1], dW[k, 2]
             c0, c1, c2 = dW[k, 3], dW[k, 4], dW[k, 5]
-        w0, w1, w2, u0, u1, u2 = _motion_to_child(E, p, i, w0, w1, w2, u0, u1, u2)
-        b0, b1, b2, c0, c1, c2 = _motion_to_child(E, p, i, b0, b1, b2, c0, c1, c2)
+        w0, w1, w2, u0, u1, u2 = motion_to_child(E, p, i, w0, w1, w2, u0, u1, u2)
+        b0, b1, b2, c0, c1, c2 = motion_to_child(E, p, i, b0, b1, b2, c0, c1, c2)
         s0, s1, s2 = axes[i, 0] * v[i], axes[i, 1] * v[i], axes[i, 2] * v[i]
         Vw0, Vw1, Vw2 = V[i, 0], V[i, 1], V[i, 2]
         Vu0, Vu1, Vu2 = V[i, 3], V[i, 4], V[i, 5]
         # dW_i = X dW_λ + S a_i + V_i x (S v_i)
-        x0, x1, x2 = _cross(Vw0, Vw1, Vw2, s0, s1, s2)
-        y0, y1, y2 = _cross(Vu0, Vu1, Vu2, s0, s1, s2)
+        x0, x1, x2 = cross(Vw0, Vw1, Vw2, s0, s1, s2)
+        y0, y1, y2 = cross(Vu0, Vu1, Vu2, s0, s1, s2)
         b0 += x0 + axes[i, 0] * a[i]
         b1 += x1 + axes[i, 1] * a[i]
         b2 += x2 + axes[i, 2] * a[i]
         c0, c1, c2 = c0 + y0, c1 + y1, c2 + y2
         w0, w1, w2 = w0 + s0, w1 + s1, w2 + s2
-        IV = _inertia_times(Io, h, mass, i, Vw0, Vw1, Vw2, Vu0, Vu1, Vu2)
+        IV = inertia_times(Io, h, mass, i, Vw0, Vw1, Vw2, Vu0, Vu1, Vu2)
         _ns_body(Io, h, mass, i, V, w0, w1, w2, u0, u1, u2, b0, b1, b2, c0, c1, c2, IV, W, dW, F)
-    _backward(parents, p, axes, E, F, tau)
+    backward(parents, p, axes, E, F, tau)
 
 
 @njit(cache=_CACHE, inline=_INLINE)
@@ -352,11 +194,11 @@ def _crba(parents, p, axes, E, mass, Io, h, armature, cI, ch, cm, M):
         n0 = cI[i, 0, 0] * x + cI[i, 0, 1] * y + cI[i, 0, 2] * z
         n1 = cI[i, 1, 0] * x + cI[i, 1, 1] * y + cI[i, 1, 2] * z
         n2 = cI[i, 2, 0] * x + cI[i, 2, 1] * y + cI[i, 2, 2] * z
-        f0, f1, f2 = _cross(x, y, z, ch[i, 0], ch[i, 1], ch[i, 2])
+        f0, f1, f2 = cross(x, y, z, ch[i, 0], ch[i, 1], ch[i, 2])
         M[i, i] = x * n0 + y * n1 + z * n2 + armature[i]
         j = i
         while parents[j] >= 0:
-            n0, n1, n2, f0, f1, f2 = _force_to_parent(E, p, j, n0, n1, n2, f0, f1, f2)
+            n0, n1, n2, f0, f1, f2 = force_to_parent(E, p, j, n0, n1, n2, f0, f1, f2)
             j = parents[j]
             val = axes[j, 0] * n0 + axes[j, 1] * n1 + axes[j, 2] * n2
             M[i, j] = val
@@ -400,8 +242,8 @@ def _crba(parents, p, axes, E, mass, Io, h, armature, cI, ch, cm, M):
 def mass_matrix_ws(parents, R, p, axes, mass, com, inertia, armature, q, M, ws):
     """Joint-space inertia M(q) (n, n) by CRBA, armature on the diagonal; no allocation."""
     E, Io, h, _V, _W, _dW, _F, cI, ch, cm, _e, _t, _IV = ws
-    _local_rotations(R, axes, q, E)
-    _body_inertias(mass, com, inertia, Io, h)
+    local_rotations(R, axes, q, E)
+    body_inertias(mass, com, inertia, Io, h)
     _crba(parents, p, axes, E, mass, Io, h, armature, cI, ch, cm, M)
 
 
@@ -409,8 +251,8 @@ def mass_matrix_ws(parents, R, p, axes, mass, com, inertia, armature, q, M, ws):
 def rnea_ws(parents, R, p, axes, mass, com, inertia, gravity, q, dq, ddq, tau, ws):
     """Inverse dynamics ``tau = M(q) ddq + C(q, dq) dq + G(q)`` by RNEA (no armature term)."""
     E, Io, h, V, A, _dW, F, _cI, _ch, _cm, _e, _t, _IV = ws
-    _local_rotations(R, axes, q, E)
-    _body_inertias(mass, com, inertia, Io, h)
+    local_rotations(R, axes, q, E)
+    body_inertias(mass, com, inertia, Io, h)
     _rnea_pass(parents, p, axes, E, mass, Io, h, gravity, dq, ddq, V, A, F, tau)
 
 
@@ -418,8 +260,8 @@ def rnea_ws(parents, R, p, axes, mass, com, inertia, gravity, q, dq, ddq, tau, w
 def mass_and_bias_ws(parents, R, p, axes, mass, com, inertia, armature, gravity, q, dq, M, b, ws):
     """M(q) by CRBA and ``b = C(q, dq) dq + G(q)`` by RNEA from one kinematics pass."""
     E, Io, h, V, A, _dW, F, cI, ch, cm, e, _t, _IV = ws
-    _local_rotations(R, axes, q, E)
-    _body_inertias(mass, com, inertia, Io, h)
+    local_rotations(R, axes, q, E)
+    body_inertias(mass, com, inertia, Io, h)
     _crba(parents, p, axes, E, mass, Io, h, armature, cI, ch, cm, M)
     e[:] = 0.0
     _rnea_pass(parents, p, axes, E, mass, Io, h, gravity, dq, e, V, A, F, b)
@@ -429,9 +271,9 @@ def mass_and_bias_ws(parents, R, p, axes, mass, com, inertia, armature, gravity,
 def ns_torque_ws(parents, R, p, axes, mass, com, inertia, armature, gravity, q, dq, v, a, tau, ws):
     """Niemeyer–Slotine ``tau = M(q) a + C(q, dq) v + G(q)`` (armature included in M)."""
     E, Io, h, V, W, dW, F, _cI, _ch, _cm, _e, _t, _IV = ws
-    _local_rotations(R, axes, q, E)
-    _body_inertias(mass, com, inertia, Io, h)
-    _velocities(parents, p, axes, E, dq, V)
+    local_rotations(R, axes, q, E)
+    body_inertias(mass, com, inertia, Io, h)
+    velocities(parents, p, axes, E, dq, V)
     _ns_pass(
         parents, p, axes, E, mass, Io, h, gravity[0], gravity[1], gravity[2], V, v, a, W, dW, F, tau
     )
@@ -453,7 +295,7 @@ def _coriolis_columns(parents, p, axes, E, mass, Io, h, V, W, dW, F, IV, t, C):
     """
     n = C.shape[0]
     for i in range(n):
-        IV[i, 0], IV[i, 1], IV[i, 2], IV[i, 3], IV[i, 4], IV[i, 5] = _inertia_times(
+        IV[i, 0], IV[i, 1], IV[i, 2], IV[i, 3], IV[i, 4], IV[i, 5] = inertia_times(
             Io, h, mass, i, V[i, 0], V[i, 1], V[i, 2], V[i, 3], V[i, 4], V[i, 5]
         )
     for j in range(n):
@@ -468,14 +310,14 @@ def _coriolis_columns(parents, p, axes, E, mass, Io, h, V, W, dW, F, IV, t, C):
                 t[i] = 1.0
                 w0, w1, w2 = axes[i, 0], axes[i, 1], axes[i, 2]
                 u0 = u1 = u2 = 0.0
-                b0, b1, b2 = _cross(Vw0, Vw1, Vw2, w0, w1, w2)
-                c0, c1, c2 = _cross(Vu0, Vu1, Vu2, w0, w1, w2)
+                b0, b1, b2 = cross(Vw0, Vw1, Vw2, w0, w1, w2)
+                c0, c1, c2 = cross(Vu0, Vu1, Vu2, w0, w1, w2)
             elif k >= j and t[k] == 1.0:  # in the subtree: the parent's, transformed
                 t[i] = 1.0
-                w0, w1, w2, u0, u1, u2 = _motion_to_child(
+                w0, w1, w2, u0, u1, u2 = motion_to_child(
                     E, p, i, W[k, 0], W[k, 1], W[k, 2], W[k, 3], W[k, 4], W[k, 5]
                 )
-                b0, b1, b2, c0, c1, c2 = _motion_to_child(
+                b0, b1, b2, c0, c1, c2 = motion_to_child(
                     E, p, i, dW[k, 0], dW[k, 1], dW[k, 2], dW[k, 3], dW[k, 4], dW[k, 5]
                 )
             else:
@@ -486,7 +328,7 @@ def _coriolis_columns(parents, p, axes, E, mass, Io, h, V, W, dW, F, IV, t, C):
             _ns_body(
                 Io, h, mass, i, V, w0, w1, w2, u0, u1, u2, b0, b1, b2, c0, c1, c2, iv, W, dW, F
             )
-        _backward(parents, p, axes, E, F, t)
+        backward(parents, p, axes, E, F, t)
         for i in range(n):
             C[i, j] = t[i]
 
@@ -495,9 +337,9 @@ def _coriolis_columns(parents, p, axes, E, mass, Io, h, V, W, dW, F, IV, t, C):
 def coriolis_matrix_ws(parents, R, p, axes, mass, com, inertia, q, dq, C, ws):
     """Christoffel-consistent C(q, dq) (n, n): column j is the NS torque at v = e_j, a = 0."""
     E, Io, h, V, W, dW, F, _cI, _ch, _cm, _e, t, IV = ws
-    _local_rotations(R, axes, q, E)
-    _body_inertias(mass, com, inertia, Io, h)
-    _velocities(parents, p, axes, E, dq, V)
+    local_rotations(R, axes, q, E)
+    body_inertias(mass, com, inertia, Io, h)
+    velocities(parents, p, axes, E, dq, V)
     _coriolis_columns(parents, p, axes, E, mass, Io, h, V, W, dW, F, IV, t, C)
 
 
@@ -507,14 +349,14 @@ def controller_terms_ws(
 ):
     """M(q), the Christoffel-consistent C(q, dq) and G(q) from one kinematics pass."""
     E, Io, h, V, W, dW, F, cI, ch, cm, e, t, IV = ws
-    _local_rotations(R, axes, q, E)
-    _body_inertias(mass, com, inertia, Io, h)
+    local_rotations(R, axes, q, E)
+    body_inertias(mass, com, inertia, Io, h)
     _crba(parents, p, axes, E, mass, Io, h, armature, cI, ch, cm, M)
     e[:] = 0.0
     # gravity: RNEA at dq = ddq = 0 (NS at dq = v = a = 0 is the same arithmetic on
     # non-zero values, with twice the inertia products); V and W are its scratch
     _rnea_pass(parents, p, axes, E, mass, Io, h, gravity, e, e, V, W, F, G)
-    _velocities(parents, p, axes, E, dq, V)
+    velocities(parents, p, axes, E, dq, V)
     _coriolis_columns(parents, p, axes, E, mass, Io, h, V, W, dW, F, IV, t, C)
 
 
@@ -577,78 +419,6 @@ def coriolis_matrix(parents, R, p, axes, mass, com, inertia, q, dq, C):
     )
 
 
-# ---------------------------------------------------------------- kinematics
-
-
-@njit(cache=_CACHE)
-def forward_kinematics(parents, R, p, axes, q, oR, op):
-    """Pose of every joint frame in the base frame: ``oR`` (n, 3, 3), ``op`` (n, 3)."""
-    n = q.shape[0]
-    E = np.empty((n, 3, 3))
-    _local_rotations(R, axes, q, E)
-    for i in range(n):
-        k = parents[i]
-        if k < 0:
-            for a in range(3):
-                op[i, a] = p[i, a]
-                for b in range(3):
-                    oR[i, a, b] = E[i, a, b]
-        else:
-            for a in range(3):
-                op[i, a] = op[k, a] + oR[k, a, 0] * p[i, 0] + oR[k, a, 1] * p[i, 1]
-                op[i, a] += oR[k, a, 2] * p[i, 2]
-                for b in range(3):
-                    oR[i, a, b] = (
-                        oR[k, a, 0] * E[i, 0, b]
-                        + oR[k, a, 1] * E[i, 1, b]
-                        + oR[k, a, 2] * E[i, 2, b]
-                    )
-
-
-@njit(cache=_CACHE)
-def tool_jacobian(parents, R, p, axes, frame, point, q, dq, pos, J, dJ):
-    """Tool point ``pos`` (3,) of ``point`` in joint frame ``frame``, its linear Jacobian
-    ``J`` (3, n) and ``dJ = dJ/dt`` along dq (3, n); ``dJ @ dq`` is ``dJ/dt dq``."""
-    n = q.shape[0]
-    oR = np.empty((n, 3, 3))
-    op = np.empty((n, 3))
-    forward_kinematics(parents, R, p, axes, q, oR, op)
-    # world angular velocity and origin velocity of every frame
-    om = np.zeros((n, 3))
-    vo = np.zeros((n, 3))
-    z = np.empty((n, 3))
-    for i in range(n):
-        for a in range(3):
-            z[i, a] = oR[i, a, 0] * axes[i, 0] + oR[i, a, 1] * axes[i, 1] + oR[i, a, 2] * axes[i, 2]
-        k = parents[i]
-        if k >= 0:
-            r0, r1, r2 = op[i, 0] - op[k, 0], op[i, 1] - op[k, 1], op[i, 2] - op[k, 2]
-            x0, x1, x2 = _cross(om[k, 0], om[k, 1], om[k, 2], r0, r1, r2)
-            vo[i, 0], vo[i, 1], vo[i, 2] = vo[k, 0] + x0, vo[k, 1] + x1, vo[k, 2] + x2
-            for a in range(3):
-                om[i, a] = om[k, a]
-        for a in range(3):
-            om[i, a] += z[i, a] * dq[i]
-    f = frame
-    for a in range(3):
-        pos[a] = op[f, a] + oR[f, a, 0] * point[0] + oR[f, a, 1] * point[1] + oR[f, a, 2] * point[2]
-    r0, r1, r2 = pos[0] - op[f, 0], pos[1] - op[f, 1], pos[2] - op[f, 2]
-    x0, x1, x2 = _cross(om[f, 0], om[f, 1], om[f, 2], r0, r1, r2)
-    dp0, dp1, dp2 = vo[f, 0] + x0, vo[f, 1] + x1, vo[f, 2] + x2
-    J[:, :] = 0.0
-    dJ[:, :] = 0.0
-    j = f
-    while j >= 0:
-        r0, r1, r2 = pos[0] - op[j, 0], pos[1] - op[j, 1], pos[2] - op[j, 2]
-        J[0, j], J[1, j], J[2, j] = _cross(z[j, 0], z[j, 1], z[j, 2], r0, r1, r2)
-        dz0, dz1, dz2 = _cross(om[j, 0], om[j, 1], om[j, 2], z[j, 0], z[j, 1], z[j, 2])
-        a0, a1, a2 = _cross(dz0, dz1, dz2, r0, r1, r2)
-        u0, u1, u2 = dp0 - vo[j, 0], dp1 - vo[j, 1], dp2 - vo[j, 2]
-        b0, b1, b2 = _cross(z[j, 0], z[j, 1], z[j, 2], u0, u1, u2)
-        dJ[0, j], dJ[1, j], dJ[2, j] = a0 + b0, a1 + b1, a2 + b2
-        j = parents[j]
-
-
 # ---------------------------------------------------------------- batches
 # A leading batch axis B on q, dq, v, a and the outputs; prange over B.
 
@@ -696,9 +466,3 @@ def ns_torque_batch(parents, R, p, axes, mass, com, inertia, armature, gravity, 
 def coriolis_matrix_batch(parents, R, p, axes, mass, com, inertia, q, dq, C):
     for b in prange(q.shape[0]):
         coriolis_matrix(parents, R, p, axes, mass, com, inertia, q[b], dq[b], C[b])
-
-
-@njit(cache=_CACHE)
-def tool_jacobian_batch(parents, R, p, axes, frame, point, q, dq, pos, J, dJ):
-    for b in range(q.shape[0]):
-        tool_jacobian(parents, R, p, axes, frame, point, q[b], dq[b], pos[b], J[b], dJ[b])

@@ -36,7 +36,7 @@ solution of the resolved-rate ODE with a null-space pull toward a posture ``q_p`
 (the last line is d/dt of the second; it satisfies J θ̈ = ẍ_d - J̇ θ̇). Along an exact
 solution J θ̇ = ẋ_d, so x(θ(t)) = x_d(t) for all t once it holds at t = 0; θ̇d, θ̈d
 are the ODE's rate and its time derivative at the sample, computed from J and J̇ (the
-kernels of :mod:`ftcarm._rnea`), not by differencing.
+kernels of :mod:`ftcarm._spatial`), not by differencing.
 
 - θ(0): Newton from ``q0`` (default: the posture) onto x_d(0) with the null-space step,
   ``Δθ = J⁺_λ (x_d - x(θ)) + N (q_p - θ)``, ``J⁺_λ = Jᵀ(JJᵀ + λ²I)⁻¹``, until both
@@ -73,7 +73,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from ._rnea import tool_jacobian
+from ._spatial import tool_jacobian
 from .arm import Arm
 from .errors import ConfigError
 from .tree import ArmModel, from_dh

@@ -18,8 +18,8 @@ parent's frame at q = 0 (``x_parent = R_i x_i + p_i``) and turns by
 ``Rot(axis_i, q_i)`` about its own origin, so at q its pose in the parent's
 frame is ``(R_i Rot(axis_i, q_i), p_i)``. The body joint i moves has its
 centre of mass and its inertia (about the centre of mass) in joint frame i.
-The kernels are :mod:`ftcarm._rnea`; :meth:`ArmModel.arrays` packs a model for
-them. SI units, radians.
+The kernels are :mod:`ftcarm._rnea` (dynamics) and :mod:`ftcarm._spatial`
+(kinematics); :meth:`ArmModel.arrays` packs a model for them. SI units, radians.
 
 File formats: the tree TOML format (``format = "tree"``, see
 ``docs/arm-tree.md``; :meth:`ArmModel.to_toml` writes it), the DH format of
@@ -47,6 +47,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _rnea as K
+from . import _spatial as S
 from ._toml import toml_string
 from .arm import LIMIT_KEYS, Arm, principal_moments
 from .errors import ConfigError
@@ -259,7 +260,7 @@ class ArmModel:
             raise ValueError("frames takes one state, shape (n,)")
         oR, op = np.empty((self.n, 3, 3)), np.empty((self.n, 3))
         a = self._arrays
-        K.forward_kinematics(a.parents, a.R, a.p, a.axes, q, oR, op)
+        S.forward_kinematics(a.parents, a.R, a.p, a.axes, q, oR, op)
         return oR, op
 
     def jacobian_and_derivative(self, q: ArrayLike, dq: ArrayLike) -> tuple[Array, Array, Array]:
@@ -272,7 +273,7 @@ class ArmModel:
             np.empty((*lead, 3, self.n)),
         )
         a = self._arrays
-        fn = K.tool_jacobian_batch if batch else K.tool_jacobian
+        fn = S.tool_jacobian_batch if batch else S.tool_jacobian
         fn(a.parents, a.R, a.p, a.axes, a.tool_frame, a.tool_point, q, dq, pos, J, dJ)
         return pos, J, dJ
 
@@ -298,7 +299,7 @@ class ArmModel:
         out = np.zeros((qs.shape[0], self.n + 2, 3))  # point 0: the base origin
         oR, op = np.empty((self.n, 3, 3)), np.empty((self.n, 3))
         for k, qk in enumerate(qs):
-            K.forward_kinematics(a.parents, a.R, a.p, a.axes, qk, oR, op)
+            S.forward_kinematics(a.parents, a.R, a.p, a.axes, qk, oR, op)
             out[k, 1:-1] = op
             out[k, -1] = op[a.tool_frame] + oR[a.tool_frame] @ a.tool_point
         return out if batch else out[0]

@@ -43,7 +43,7 @@ _SOURCES = tuple(
         "load",
     )
 )
-_SOURCES += ("ftcarm._loop", "ftcarm._dynamics", "ftcarm._rnea", "ftcarm._model")
+_SOURCES += ("ftcarm._loop", "ftcarm._dynamics", "ftcarm._rnea", "ftcarm._spatial", "ftcarm._model")
 """The modules a kernel module is written from or calls into, whatever its parts: their
 sources are part of its name (read from their files: nothing is imported for it)."""
 
