@@ -448,6 +448,8 @@ def _counting_numpy() -> types.SimpleNamespace:
     for name, f in (("tanh", math.tanh), ("exp", math.exp), ("sqrt", math.sqrt),
                     ("sin", math.sin), ("cos", math.cos)):  # fmt: skip
         setattr(shim, name, fn(name, f))
+    # controller_sample's input checks: not arithmetic, so not counted
+    shim.isfinite = np.vectorize(lambda x: math.isfinite(Counted._v(x)), otypes=[bool])
     return shim
 
 
