@@ -181,7 +181,11 @@ def test_ctrl_c_at_any_moment_of_the_start_up(tmp_path: Path) -> None:
     reading the scenario, compiling or running), at delays counted from the moment the
     interpreter is up (the environment's own start-up, ``site`` and its ``.pth`` files,
     comes before any ftcarm code): one line, exit status 130, no traceback."""
-    path = short_scenario_file(tmp_path, {"duration = 30.0": "duration = 3000.0"})  # long
+    # long: 3000 s at 100 plant steps per sample, about 12 s of loop on a warm cache (at 10
+    # steps the warm run could end before the last, 2 s, interrupt: exit 0, seen once)
+    path = short_scenario_file(
+        tmp_path, {"duration = 30.0": "duration = 3000.0", "substeps = 10 ": "substeps = 100 "}
+    )
     for delay in (0.1, 0.3, 0.5, 1.0, 2.0):
         argv = ["ftcarm", "run", str(path), "--no-figures", "--out", str(tmp_path / str(delay))]
         code = (
