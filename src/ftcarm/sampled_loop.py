@@ -279,9 +279,7 @@ def sampled_loop(
     stderr (:mod:`ftcarm.feedback`).
     """
     sc = _shortened(scenario, duration)
-    if controller not in sc.controllers:
-        known = ", ".join(sc.controllers)
-        raise KeyError(f"scenario {sc.name!r} has no controller {controller!r} (it has {known})")
+    params = sc.controller_params(controller)
     sim = sc.simulation
     ts = sim.sample_time
     N = sample_count(sim.duration, ts)
@@ -289,7 +287,7 @@ def sampled_loop(
     ref = joint_reference(sc.arm, sc.reference, np.arange(N) * ts)
     faults = FaultSchedule.of(sc)
     q_range = (ref.q.min(axis=0), ref.q.max(axis=0))
-    ctrl = Controller(sc.arm, sc.controllers[controller], ts, q_range=q_range, seed=sc.seed)
+    ctrl = Controller(sc.arm, params, ts, q_range=q_range, seed=sc.seed)
     names = ctrl.component.SIGNALS
     measured = ("q_meas", "dq_meas") if faults.sensed else ()
     logs = {k: np.full((N, n), np.nan) for k in ("q", "dq", "tau", "d", *measured, *names)}

@@ -84,6 +84,13 @@ class Scenario:
     def __post_init__(self) -> None:
         object.__setattr__(self, "plant_arm", _scaled_arm(self.arm, self.mass_scale))
 
+    def controller_params(self, name: str) -> Any:
+        """The parameters of controller ``name``; a KeyError naming the ones it has."""
+        if name not in self.controllers:
+            known = ", ".join(self.controllers)
+            raise KeyError(f"scenario {self.name!r} has no controller {name!r} (it has {known})")
+        return self.controllers[name]
+
     def phases(self) -> tuple[Phase, ...]:
         """Metric windows: ``[0, t1), [t1, t2), ..., [t_last, T]``, at the fault onsets or
         at ``[metrics] phases``. Every window holds at least one controller sample: of two

@@ -119,9 +119,7 @@ class _Inputs:
 
 def _inputs(scenario: Any, controller: str) -> _Inputs:
     sc = scenario
-    if controller not in sc.controllers:
-        known = ", ".join(sc.controllers)
-        raise KeyError(f"scenario {sc.name!r} has no controller {controller!r} (it has {known})")
+    params = sc.controller_params(controller)
     sim = sc.simulation
     ts = sim.sample_time
     n_samples = sample_count(sim.duration, ts)
@@ -130,7 +128,6 @@ def _inputs(scenario: Any, controller: str) -> _Inputs:
     n = nominal.n
     kinds = faults.kinds_present(sc.faults)
     fault_arrays, events = faults.pack(sc.faults, n, ts, kinds)
-    params = sc.controllers[controller]
     comp = components.controller_of(params)
     ctx = components.Context(n, q_range, sc.seed, ts)
     names = faults.instance_names(sc.faults)

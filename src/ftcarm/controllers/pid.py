@@ -25,13 +25,13 @@ import numpy as np
 from numba import njit
 
 from ..components import Context, ControllerSpec, param
+from . import pd_g
 
 NAME = "pid"
 
 OMEGA = 20.0  # rad/s: pd_g's bandwidth on the paper arm
 INTEGRAL_RATIO = 0.1  # Ki = 0.1 ω Kp: well inside m s³ + Kd s² + Kp s + Ki's Routh bound
-PAPER_KP = (110.0, 155.0, 75.0, 40.0)  # pd_g's
-PAPER_KD = (11.0, 15.5, 7.5, 4.0)
+PAPER_KP, PAPER_KD = pd_g.PAPER_KP, pd_g.PAPER_KD
 PAPER_KI = tuple(INTEGRAL_RATIO * OMEGA * k for k in PAPER_KP)
 
 
@@ -68,9 +68,9 @@ RULE_KEYS = ("kp", "ki", "kd")
 def gain_rule(scale: Any) -> PIDParams:
     """Gains for any arm (:mod:`ftcarm.controllers.rules`): pd_g's ``Kp = ω² m_i``,
     ``Kd = 2 ω m_i`` and ``Ki = 0.1 ω Kp``."""
-    w, m = scale.omega, scale.m
-    kp = w * w * m
-    return PIDParams(kp=tuple(kp), ki=tuple(INTEGRAL_RATIO * w * kp), kd=tuple(2.0 * w * m))
+    pd = pd_g.gain_rule(scale)
+    ki = INTEGRAL_RATIO * scale.omega * np.asarray(pd.kp)
+    return PIDParams(kp=pd.kp, ki=tuple(ki), kd=pd.kd)
 
 
 def pack(params: PIDParams, ctx: Context) -> np.ndarray:
