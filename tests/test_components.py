@@ -301,3 +301,10 @@ def test_describe_all_lists_component_fields(paper):
     listed = dict(paths.describe_all(paper, ("smc_rbf",)))
     assert "controllers.smc_rbf.rbf.gain" in listed and "faults.1.viscous" in listed
     assert listed["alpha"] == "alias of faults.efficiency.alpha"
+
+
+def test_a_timed_force_law_is_refused():
+    """A force law runs inside the integrator's stages, which pass it no time."""
+    spec = _bad(components.fault_spec("friction"), timed=True)
+    with pytest.raises(specs.SpecError, match=r"SPEC\.timed: a force fault has no timed law"):
+        specs.check_fault("ftcarm.faults.friction", "friction", spec)

@@ -310,12 +310,12 @@ def test_schedule_signal_side_faults():
     for k in range(7):
         act = fs.active(k * ts)
         q = np.full(4, float(k))
-        qm, _ = fs.sensor(act, q, -q, k)
+        qm, _ = fs.sensor(act, q, -q, k, k * ts)
         seen.append(qm)
-        u = fs.command(act, np.full(4, 10.0 + k))
+        u = fs.command(act, np.full(4, 10.0 + k), k * ts)
         cmds.append(u)
-        applied.append(fs.actuator(act, u))
-        np.testing.assert_array_equal(fs.actuator(act, u), applied[-1])  # again in the hold
+        applied.append(fs.actuator(act, u, k * ts))
+        np.testing.assert_array_equal(fs.actuator(act, u, k * ts), applied[-1])  # in the hold
     cmds, applied, seen = np.array(cmds), np.array(applied), np.array(seen)
     # command delay on joint 1 from sample 2: the command of 2 samples before
     np.testing.assert_array_equal(cmds[:, 0], [10, 11, 10, 11, 12, 13, 14])

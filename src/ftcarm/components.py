@@ -38,10 +38,12 @@ a second arm the simulator builds for it (:func:`ftcarm.simulator.plant_arms`).
 
 A kind with memory sets ``state`` (floats per instance and joint); its law then takes
 ``active`` and ``st`` (its memory) last, and runs at every sample (``actuator``: every
-hold segment, so it must give the same within a sample) whether active or not. The
-spec also holds ``levels`` (the per-joint level fields, in the order the compiled law reads
-them as ``levels[0], levels[1], ...``), and ``scaled`` (the fields that
-``faults.<kind>.scale`` multiplies in a sweep).
+hold segment, so it must give the same within a sample) whether active or not. A kind
+that evolves while it acts sets ``timed``: its law then takes the instance's age
+``t - onset`` (s) right after its inputs (before ``active`` and ``st``; not for
+``"force"``). The spec also holds ``levels`` (the per-joint level fields, in the order
+the compiled law reads them as ``levels[0], levels[1], ...``), and ``scaled`` (the fields
+that ``faults.<kind>.scale`` multiplies in a sweep).
 
 The module keeps, beside ``SPEC``, the names the code generator and the Python plants read
 of it (``TERMS``, ``SIGNALS``, ``STEP``, ``WORKSPACE``; ``EFFECT``, ``FORCE``/``ACTUATOR``/

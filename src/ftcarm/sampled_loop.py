@@ -48,8 +48,10 @@ plain-Python function, ``py_func``), written once for every Python-side plant:
 
 A stateless kind's law runs only while an instance acts; a kind with memory (``STATE > 0``
 floats per joint) runs at every call on its joints, told whether it acts, so that it keeps
-its memory. The memory is the schedule's (``FaultSchedule.memory``), apart from the
-instances (:class:`FaultInstance`), which never change; ``reset`` clears it for a new run.
+its memory. A timed kind (``FaultSpec.timed``) also gets the instance's age ``t - onset``
+after its inputs (``t``: the time the method is called for). The memory is the schedule's
+(``FaultSchedule.memory``), apart from the instances (:class:`FaultInstance`), which never
+change; ``reset`` clears it for a new run.
 """
 
 from __future__ import annotations
@@ -93,6 +95,7 @@ class FaultInstance:
     onset: float  # s, snapped to the samples
     end: float  # s, snapped to the samples (inf: never ends)
     state: int  # floats of memory per joint (0: stateless)
+    timed: bool  # its law takes the age t - onset after its inputs
 
     def acts_at(self, t: float) -> bool:
         """``onset <= t < end``."""
@@ -103,10 +106,11 @@ class FaultSchedule:
     """The fault instances of one run (``faults``, on ``n`` joints, sample time ``ts``) with
     the drive's torque limits ``tau_max`` (n,) (None: none), and their memory.
 
-    Methods that apply faults take ``active`` (:meth:`active` at the time in question) and
-    return new arrays; ``sensor``, ``command`` and ``actuator`` update the memory of the
-    kinds that have one, so the loop calls them in the compiled loop's order: per sample
-    ``sensor``, ``command``, ``actuator``, then ``actuator`` once per piece of the hold.
+    Methods that apply faults take ``active`` (:meth:`active` at the time in question; the
+    time itself, ``t``, for the timed kinds) and return new arrays; ``sensor``, ``command``
+    and ``actuator`` update the memory of the kinds that have one, so the loop calls them
+    in the compiled loop's order: per sample ``sensor``, ``command``, ``actuator``, then
+    ``actuator`` once per piece of the hold.
     """
 
     def __init__(self, faults: Sequence[Any], n: int, ts: float, tau_max: Any = None) -> None:
@@ -186,40 +190,44 @@ class FaultSchedule:
                     slope[r] += sr
         return f, slope
 
-    def sensor(self, active: Active, q: Array, dq: Array, k: int) -> tuple[Array, Array]:
-        """What the controller measures at sample ``k`` of the true ``(q, dq)`` (once per
-        sample)."""
+    def sensor(self, active: Active, q: Array, dq: Array, k: int, t: float) -> tuple[Array, Array]:
+        """What the controller measures at sample ``k`` (time ``t``) of the true ``(q, dq)``
+        (once per sample)."""
         qm, dqm = np.array(q, dtype=float), np.array(dq, dtype=float)
         for inst, on, st in self._of("sensor", active):
             for r in np.flatnonzero(inst.mask):
-                if inst.state:
-                    qm[r], dqm[r] = inst.law(inst.levels[r], qm[r], dqm[r], k, on, st[r])
-                elif on:
-                    qm[r], dqm[r] = inst.law(inst.levels[r], qm[r], dqm[r], k)
+                if inst.state or on:
+                    qm[r], dqm[r] = inst.law(inst.levels[r], qm[r], dqm[r], k,
+                                             *_extra(inst, t, on, st[r]))  # fmt: skip
         return qm, dqm
 
-    def command(self, active: Active, tau: Array) -> Array:
-        """What the drive receives for the controller's ``tau`` (once per sample)."""
-        return self._apply("command", active, np.array(tau, dtype=float))
+    def command(self, active: Active, tau: Array, t: float) -> Array:
+        """What the drive receives at ``t`` for the controller's ``tau`` (once per sample)."""
+        return self._apply("command", active, np.array(tau, dtype=float), t)
 
-    def actuator(self, active: Active, u: Array) -> Array:
-        """The torque the plant gets for the drive's command ``u``: clipped to the torque
-        limits, then the actuator faults."""
+    def actuator(self, active: Active, u: Array, t: float) -> Array:
+        """The torque the plant gets at ``t`` for the drive's command ``u``: clipped to the
+        torque limits, then the actuator faults."""
         u = np.minimum(np.maximum(np.asarray(u, dtype=float), -self.tau_max), self.tau_max)
-        return self._apply("actuator", active, u)
+        return self._apply("actuator", active, u, t)
 
     def _of(self, effect: str, active: Active) -> list[tuple[FaultInstance, bool, Array]]:
         return [(i, on, m) for i, on, m in zip(self.instances, active, self.memory, strict=True)
                 if i.effect == effect]  # fmt: skip
 
-    def _apply(self, effect: str, active: Active, u: Array) -> Array:
+    def _apply(self, effect: str, active: Active, u: Array, t: float) -> Array:
         for inst, on, st in self._of(effect, active):
             for r in np.flatnonzero(inst.mask):
-                if inst.state:
-                    u[r] = inst.law(inst.levels[r], u[r], on, st[r])
-                elif on:
-                    u[r] = inst.law(inst.levels[r], u[r])
+                if inst.state or on:
+                    u[r] = inst.law(inst.levels[r], u[r], *_extra(inst, t, on, st[r]))
         return u
+
+
+def _extra(inst: FaultInstance, t: float, on: bool, st: Array) -> tuple[Any, ...]:
+    """The arguments of ``inst``'s law after its inputs: its age ``t - onset`` if it is
+    timed, then ``active`` and its memory if it has one."""
+    age = (t - inst.onset,) if inst.timed else ()
+    return (*age, on, st) if inst.state else age
 
 
 class PlantFailure(Exception):
@@ -307,11 +315,11 @@ def sampled_loop(
                            f"{sim.max_error:g} rad or a non-finite value)")  # fmt: skip
                 break
             active = faults.active(t)
-            qm, dqm = faults.sensor(active, q, dq, k)
+            qm, dqm = faults.sensor(active, q, dq, k, t)
             tau, x, signals = ctrl.step(t, qm, dqm, (ref.q[k], ref.dq[k], ref.ddq[k]), x)
-            u = faults.command(active, tau)
+            u = faults.command(active, tau, t)
             f, _ = faults.force(active, q, dq)
-            d = f - (faults.actuator(active, u) - tau)  # lumped uncertainty, eq. (2), at t_k+
+            d = f - (faults.actuator(active, u, t) - tau)  # lumped uncertainty, eq. (2), at t_k+
             row = {"q": q, "dq": dq, "tau": tau, "d": d, **signals}
             if measured:
                 row.update(q_meas=qm, dq_meas=dqm)
@@ -324,7 +332,7 @@ def sampled_loop(
                 break
             try:
                 for a, b in itertools.pairwise(faults.splits(t, (k + 1) * ts)):
-                    plant.advance(faults.actuator(faults.active(a), u), a, b)
+                    plant.advance(faults.actuator(faults.active(a), u, a), a, b)
             except PlantFailure as exc:
                 status = PLANT_FAILED
                 message = f"{controller}: {PLANT_FAILED} on [{a:.6g}, {b:.6g}] s: {exc}"
@@ -374,4 +382,5 @@ def _instance(f: Any, name: str, n: int, ts: float) -> FaultInstance:
         params=f, name=name, effect=comp.EFFECT, law=getattr(law, "py_func", law),
         levels=level_values(comp, f, n), mask=f.mask(n), onset=snap_to_samples(f.onset, ts),
         end=snap_to_samples(f.end, ts), state=int(getattr(comp, "STATE", 0)),
+        timed=comp.SPEC.timed,
     )  # fmt: skip

@@ -123,11 +123,12 @@ class FaultSpec:
     ``effect`` (:data:`EFFECTS`) says where ``law`` acts (None for ``"plant"``: the loop
     switches to a loaded arm); ``levels`` are the per-joint fields the law reads, in order;
     ``scaled`` the fields ``faults.KIND.scale`` multiplies; ``state`` the floats of memory per
-    instance and joint; ``order`` its place among the kinds (the loop applies the kinds of
-    an effect in increasing order: the registry lists them so); ``diagnosis`` the signature
-    class it leaves (:data:`DIAGNOSIS_CLASSES`, empty: none); ``mark`` how a person reads an
-    instance in figures (None: its kind); ``at_most_one``: a scenario holds one instance at
-    most.
+    instance and joint; ``timed``: its law also takes the instance's age ``t - onset`` (s),
+    for a fault that evolves while it acts (gear wear); ``order`` its place among the kinds
+    (the loop applies the kinds of an effect in increasing order: the registry lists them
+    so); ``diagnosis`` the signature class it leaves (:data:`DIAGNOSIS_CLASSES`, empty:
+    none); ``mark`` how a person reads an instance in figures (None: its kind);
+    ``at_most_one``: a scenario holds one instance at most.
     """
 
     name: str
@@ -140,6 +141,7 @@ class FaultSpec:
     levels: tuple[str, ...] = ()
     scaled: tuple[str, ...] = ()
     state: int = 0
+    timed: bool = False
     diagnosis: str = ""
     mark: Callable[[Any], str] | None = None
     at_most_one: bool = False
@@ -235,6 +237,11 @@ def check_fault(where: str, name: str, spec: Any) -> FaultSpec:
         raise SpecError(where, "state", f"expected a count >= 0, got {spec.state!r}")
     if spec.state and spec.effect == "force":
         raise SpecError(where, "state", "a force law has no state")
+    if not isinstance(spec.timed, bool):
+        raise SpecError(where, "timed", f"expected true or false, got {spec.timed!r}")
+    if spec.timed and spec.effect in ("force", "plant"):
+        raise SpecError(where, "timed", f"a {spec.effect} fault has no timed law (the "
+                        "integrator's stages pass no time to a force law)")  # fmt: skip
     if not isinstance(spec.order, int) or isinstance(spec.order, bool):
         raise SpecError(where, "order", f"expected an integer, got {spec.order!r}")
     if spec.diagnosis and spec.diagnosis not in DIAGNOSIS_CLASSES:

@@ -3,19 +3,21 @@ kinds at generation (docs/components.md), so that the loop dispatches on nothing
 
 - ``fault_instances(faults)``, ``fault_activity(plant, b, t, act, ln)``;
 - ``fault_force(faults, b, act, ln, r, q, dq) -> (f, slope)``: the sum of the force kinds;
-- ``fault_actuator(faults, b, act, ln, r, tau, fst)``: the actuator kinds in order, on
+- ``fault_actuator(faults, b, act, ln, r, t, tau, fst)``: the actuator kinds in order, on
   what the drive delivers (called at every hold segment: a stateful one must be
   idempotent within a sample);
-- ``fault_command(faults, b, act, ln, r, tau, fst)``: the command kinds, once per
+- ``fault_command(faults, b, act, ln, r, t, tau, fst)``: the command kinds, once per
   sample, on the controller's output before the drive;
-- ``fault_sensor(faults, b, act, ln, r, q, dq, k, fst) -> (q, dq)``: the sensor kinds,
+- ``fault_sensor(faults, b, act, ln, r, t, q, dq, k, fst) -> (q, dq)``: the sensor kinds,
   once per sample, on what the controller measures;
 - ``fault_loaded(faults, act, ln)``: whether a plant kind (a payload) acts, so that
   the plant integrates its loaded arm (``PlantModel.arm`` rows ``B ..``).
 
 A stateless kind's law runs only while an instance is active; a stateful one
 (``STATE > 0`` floats per joint in ``fst[ln, g, r]``) runs at every sample on its
-joints, with ``active`` as an argument, so that it can keep its memory.
+joints, with ``active`` as an argument, so that it can keep its memory. A timed kind
+(``FaultSpec.timed``) also gets the instance's age ``t - onset`` after its inputs (``t``:
+the sample's time, or the start of the piece of the hold interval the actuator holds).
 """
 
 from __future__ import annotations
@@ -72,16 +74,18 @@ class _Hook:
     ret: str
     then: tuple[str, ...] = ()  # after each call
 
-    def call(self, law: str, stateful: bool) -> list[str]:
+    def call(self, law: str, stateful: bool, timed: bool) -> list[str]:
         """One instance's lines: a stateless law while the instance acts, a stateful one
-        at every sample with ``active`` and its memory."""
+        at every sample with ``active`` and its memory; a timed one gets its age."""
         if stateful:
             guard = "if fs.mask[b, j, r]:"
             memory = ", act[ln, g + j], fst[ln, g + j, r]"
         else:
             guard = "if act[ln, g + j] and fs.mask[b, j, r]:"
             memory = ""
-        body = [f"{self.result} = {law}(fs.levels[b, j, r], {self.inputs}{memory})", *self.then]
+        age = ", t - fs.onset[b, j]" if timed else ""
+        body = [f"{self.result} = {law}(fs.levels[b, j, r], {self.inputs}{age}{memory})",
+                *self.then]  # fmt: skip
         return [guard, *("    " + line for line in body)]
 
 
@@ -89,13 +93,13 @@ _HOOKS = (
     _Hook("force", "fault_force(faults, b, act, ln, r, q, dq)",
           "The active fault forces on joint r and their slope in dq.",
           ("f = 0.0", "s = 0.0"), "fj, sj", "q, dq", "f, s", ("f += fj", "s += sj")),
-    _Hook("actuator", "fault_actuator(faults, b, act, ln, r, tau, fst)",
+    _Hook("actuator", "fault_actuator(faults, b, act, ln, r, t, tau, fst)",
           "The torque joint r's actuator applies for the tau its drive delivers.",
           ("u = tau",), "u", "u", "u"),
-    _Hook("command", "fault_command(faults, b, act, ln, r, tau, fst)",
+    _Hook("command", "fault_command(faults, b, act, ln, r, t, tau, fst)",
           "The command joint r's drive receives for the controller's tau.",
           ("u = tau",), "u", "u", "u"),
-    _Hook("sensor", "fault_sensor(faults, b, act, ln, r, q, dq, k, fst)",
+    _Hook("sensor", "fault_sensor(faults, b, act, ln, r, t, q, dq, k, fst)",
           "What the controller measures of joint r at sample k for its true q, dq.",
           ("qm = q", "dqm = dq"), "qm, dqm", "qm, dqm, k", "qm, dqm"),
 )  # fmt: skip
@@ -114,6 +118,7 @@ def faults_source(kinds: tuple[str, ...]) -> str:
     comps = {k: components.fault(k) for k in kinds}
     effect = {k: comps[k].EFFECT for k in kinds}
     state = {k: getattr(comps[k], "STATE", 0) for k in kinds}
+    timed = {k: comps[k].SPEC.timed for k in kinds}
     for k in kinds:
         if effect[k] == "force" and state[k]:
             raise ValueError(f"fault kind {k!r}: a force law has no state (STATE = 0)")
@@ -124,7 +129,8 @@ def faults_source(kinds: tuple[str, ...]) -> str:
             out.append(f"fs = faults[{c}]")
             if effect[k] == hook.effect:
                 out.append("for j in range(fs.onset.shape[1]):")
-                out += ["    " + line for line in hook.call(law_name(k), bool(state[k]))]
+                call = hook.call(law_name(k), bool(state[k]), timed[k])
+                out += ["    " + line for line in call]
             out.append("g += fs.onset.shape[1]")
         return out
 

@@ -93,17 +93,17 @@ def fault_force(faults, b, act, ln, r, q, dq):
     raise _placeholder()
 
 
-def fault_actuator(faults, b, act, ln, r, tau, fst):
-    """The torque joint r's actuator applies for the tau its drive delivers."""
+def fault_actuator(faults, b, act, ln, r, t, tau, fst):
+    """The torque joint r's actuator applies at t for the tau its drive delivers."""
     raise _placeholder()
 
 
-def fault_command(faults, b, act, ln, r, tau, fst):
-    """The command joint r's drive receives for the controller's tau."""
+def fault_command(faults, b, act, ln, r, t, tau, fst):
+    """The command joint r's drive receives at t for the controller's tau."""
     raise _placeholder()
 
 
-def fault_sensor(faults, b, act, ln, r, q, dq, k, fst):
+def fault_sensor(faults, b, act, ln, r, t, q, dq, k, fst):
     """What the controller measures of joint r at sample k for its true q, dq."""
     raise _placeholder()
 

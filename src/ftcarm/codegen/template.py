@@ -329,7 +329,7 @@ def run_lanes(plant, ctrl, sim, ref, out, stop, done, b0, nl, ws):
                 continue
             fault_activity(plant, b, t, act, ln)
             for i in range(NJ):  # what the controller measures (the true state if no sensor fault)
-                qm[i], dqm[i] = fault_sensor(plant.faults, b, act, ln, i, qs[i], dqs[i], k, fst)
+                qm[i], dqm[i] = fault_sensor(plant.faults, b, act, ln, i, t, qs[i], dqs[i], k, fst)
             nominal_terms(arm_values(ctrl.nom, b), qm, dqm, M, C, G, nws)
             controller_step(ctrl.params[b], x[ln], ts, t, qm, dqm, ref.q[r, k], ref.dq[r, k],
                             ref.ddq[r, k], M, C, G, tau, x_next, out.signals[b, k], cw)
@@ -345,12 +345,12 @@ def run_lanes(plant, ctrl, sim, ref, out, stop, done, b0, nl, ws):
                     out.dq_meas[b, k, i] = dqm[i]
                 out.tau[b, k, i] = tau[i]
                 lim = plant.tau_max[b, i]
-                u = fault_command(plant.faults, b, act, ln, i, tau[i], fst)
+                u = fault_command(plant.faults, b, act, ln, i, t, tau[i], fst)
                 u = min(max(u, -lim), lim)  # the drive's limit (u itself if inf)
                 tau_l[i, ln] = u
                 # lumped uncertainty, eq. (2): M q'' + C q' + G = tau - d, at t_k+
                 f, _slope = fault_force(plant.faults, b, act, ln, i, qs[i], dqs[i])
-                applied = fault_actuator(plant.faults, b, act, ln, i, u, fst)
+                applied = fault_actuator(plant.faults, b, act, ln, i, t, u, fst)
                 out.d[b, k, i] = f - (applied - tau[i])
         if k == n_samples - 1:
             break
@@ -377,7 +377,8 @@ def run_lanes(plant, ctrl, sim, ref, out, stop, done, b0, nl, ws):
                 fault_activity(plant, b, s0, act, ln)
                 arm_runs[ln] = b + B if fault_loaded(plant.faults, act, ln) else b
                 for i in range(NJ):
-                    tau_app[i, ln] = fault_actuator(plant.faults, b, act, ln, i, tau_l[i, ln], fst)
+                    tau_app[i, ln] = fault_actuator(plant.faults, b, act, ln, i, s0, tau_l[i, ln],
+                                                    fst)
                 h[ln] = (e - s0) / substeps
             if not any_moving:
                 break
@@ -469,7 +470,7 @@ def plant_sample(plant, q, dq, tau, t, h, q_out, dq_out):
             dd[i, ln] = dq[i]
             lim = plant.tau_max[0, i]
             u = min(max(tau[i], -lim), lim)
-            ta[i, ln] = fault_actuator(plant.faults, 0, act, 0, i, u, fst)
+            ta[i, ln] = fault_actuator(plant.faults, 0, act, 0, i, t, u, fst)
     hh = np.full(NL, h)
     ok = np.ones(NL, dtype=np.bool_)
     qn = np.empty((NJ, NL))
