@@ -308,3 +308,16 @@ def test_a_timed_force_law_is_refused():
     spec = _bad(components.fault_spec("friction"), timed=True)
     with pytest.raises(specs.SpecError, match=r"SPEC\.timed: a force fault has no timed law"):
         specs.check_fault("ftcarm.faults.friction", "friction", spec)
+
+
+def test_a_per_joint_key_with_one_default_reads_from_a_file(tmp_path):
+    """encoder_noise's sigma_rate defaults to one number for every joint; given in a file
+    (once a TypeError from the reader) it reads as any per-joint key."""
+    table = ('[[faults]]\nkind = "encoder_noise"\nsigma = 0.001\n'
+             "sigma_rate = [0.01, 0.02, 0.0, 0.0]\n")  # fmt: skip
+    sc = load_scenario(short_scenario_file(tmp_path, {"[metrics]": table + "\n[metrics]"}))
+    assert sc.faults[-1].sigma_rate == (0.01, 0.02, 0.0, 0.0)
+    bad = table.replace("[0.01, 0.02, 0.0, 0.0]", "-1.0")
+    with pytest.raises(ConfigError) as info:
+        load_scenario(short_scenario_file(tmp_path, {"[metrics]": bad + "\n[metrics]"}))
+    assert info.value.key == "faults[3].sigma_rate[1]"

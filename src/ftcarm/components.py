@@ -275,7 +275,9 @@ def read_params(cls: type, r: Reader, n: int, default: Any) -> Any:
         if m["choices"] is not None:
             values[f.name] = r.string(key, cur, choices=m["choices"])
         elif m["per_joint"]:
-            vec = r.vector(key, n, None if cur is None else list(cur), **bounds)
+            if cur is not None:  # a tuple, or one number for every joint (a scalar default)
+                cur = list(cur) if isinstance(cur, (tuple, list)) else [cur] * n
+            vec = r.vector(key, n, cur, **bounds)
             values[f.name] = tuple(vec)
         elif m["joint_list"]:
             values[f.name] = _joint_list(r, key, n, cur)
