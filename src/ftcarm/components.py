@@ -89,6 +89,7 @@ FAULTS: dict[str, str] = {
     "dead_actuator": "ftcarm.faults.dead_actuator",
     "torque_limit_drop": "ftcarm.faults.torque_limit_drop",
     "stuck_actuator": "ftcarm.faults.stuck_actuator",
+    "gear_wear": "ftcarm.faults.gear_wear",
     "command_delay": "ftcarm.faults.command_delay",
     "encoder_offset": "ftcarm.faults.encoder_offset",
     "encoder_noise": "ftcarm.faults.encoder_noise",
