@@ -4,13 +4,13 @@
 
 For M, C, G, the bias forces and the tool position it prints µs per call for
 
-- ``Arm`` methods, one state: the public API (shape checks, output allocation);
+- ``ArmModel`` methods, one state: the public API (shape checks, output allocation);
 - kernels, one state: ``ftcarm._dynamics`` called from Python with
   preallocated outputs (Numba's dispatch, ~0.5 µs, included);
 - kernels in a compiled loop: the same kernel called from an ``njit`` loop over
   B different states, the way the closed-loop simulator calls it (no dispatch),
   per call;
-- ``Arm`` methods on a batch of B states: µs per batch and per state
+- ``ArmModel`` methods on a batch of B states: µs per batch and per state
   (``prange`` over B, on ``--threads`` Numba threads; a parallel batch waits
   for its slowest thread, so on a loaded machine time it with ``--threads 1``);
 - Pinocchio's Python bindings (``crba``, ``computeCoriolisMatrix``,
@@ -35,7 +35,7 @@ from numba import njit
 
 from ftcarm import _dynamics as K
 from ftcarm import load_arm
-from ftcarm.arm import Arm
+from ftcarm.tree import ArmModel
 
 
 # Compiled loops: each calls one kernel once per state of Q (so nothing is loop-invariant).
@@ -69,8 +69,9 @@ def _loop_tool(dh, tool, Q, out):
         K.tool_position(dh, tool, Q[b], out[b])
 
 
-def cases(arm: Arm, batch: int, seed: int) -> dict[str, dict[str, Callable[[], object]]]:
-    """Per quantity: the callables to time, keyed by column."""
+def cases(arm: ArmModel, batch: int, seed: int) -> dict[str, dict[str, Callable[[], object]]]:
+    """Per quantity: the callables to time, keyed by column (``arm`` read from DH: the
+    kernels take its table's arrays)."""
     import pinocchio as pin
 
     from ftcarm.oracles.pinocchio_model import pinocchio_arm
@@ -79,8 +80,9 @@ def cases(arm: Arm, batch: int, seed: int) -> dict[str, dict[str, Callable[[], o
     n = arm.n
     q, dq = rng.uniform(-np.pi, np.pi, n), rng.uniform(-3.0, 3.0, n)
     Q, DQ = rng.uniform(-np.pi, np.pi, (batch, n)), rng.uniform(-3.0, 3.0, (batch, n))
-    dh, m, c, Ii, arma = arm.dh, arm.masses, arm.coms, arm.inertias, arm.armatures
-    g, tool = arm.gvec, arm.tool_point
+    t = arm.dh
+    dh, m, c, Ii, arma = t.dh, t.masses, t.coms, t.inertias, t.armatures
+    g, tool = t.gvec, t.tool_point
     out_nn, out_n, out_3 = np.empty((n, n)), np.empty(n), np.empty(3)
     OUT_nn, OUT_n, OUT_3 = np.empty((batch, n, n)), np.empty((batch, n)), np.empty((batch, 3))
     oracle = pinocchio_arm(arm)

@@ -22,8 +22,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from ftcarm import Arm, ConfigError, load_arm
+from ftcarm import ConfigError, dh_arm, load_arm
 from ftcarm.cli import main
+from ftcarm.tree import ArmModel
 
 try:
     import tomllib
@@ -167,7 +168,7 @@ def cylinder_inertia(m: float, length: float, axis: int) -> list[float]:
 
 
 def test_paper_arm_matches_design() -> None:
-    arm = load_arm("paper")
+    arm = load_arm("paper").dh
     d1, a2, a3, a4 = 0.30, 0.30, 0.25, 0.15
     np.testing.assert_array_equal(arm.dh[:, 0], [0.0, a2, a3, a4])
     np.testing.assert_array_equal(arm.dh[:, 1], [math.pi / 2, 0.0, 0.0, 0.0])
@@ -189,7 +190,7 @@ def test_paper_arm_matches_design() -> None:
 
 def test_paper_inertias_are_the_cylinder_formulas() -> None:
     """Recompute every inertia from mass, length and r = 0.03 (is the data file right?)."""
-    joints = load_arm("paper").joints
+    joints = load_arm("paper").dh.joints
     expected = [
         cylinder_inertia(3.0, 0.30, axis=1),  # column, axis = frame 1's y
         cylinder_inertia(2.0, 0.30, axis=0),
@@ -204,7 +205,6 @@ def test_paper_arm_facts() -> None:
     arm = load_arm("paper")
     assert arm.n == 4
     assert arm.total_mass == pytest.approx(7.0, abs=1e-12)
-    assert arm.reach == pytest.approx(0.7, abs=1e-12)
     assert [j.name for j in arm.joints] == ["yaw", "shoulder", "elbow", "wrist"]
 
 
@@ -213,7 +213,9 @@ def test_arm_is_frozen() -> None:
     with pytest.raises(AttributeError):
         arm.name = "other"  # type: ignore[misc]
     with pytest.raises(ValueError, match="read-only"):
-        arm.masses[0] = 1.0
+        arm.dh.masses[0] = 1.0
+    with pytest.raises(ValueError, match="read-only"):
+        arm.arrays().mass[0] = 1.0
 
 
 # ------------------------------------------------------------------ validation
@@ -260,10 +262,10 @@ def test_config_error_is_a_value_error(tmp_path: Path) -> None:
 
 
 def test_from_joints_validates() -> None:
-    good = load_arm("paper").joints[1]
+    good = load_arm("paper").dh.joints[1]
     bad = dataclasses.replace(good, inertia=(1.0, 1.0, 3.0, 0.0, 0.0, 0.0))
     with pytest.raises(ConfigError, match=r"joints\[1\]\.inertia: .*triangle"):
-        Arm.from_joints("bad", [bad])
+        dh_arm("bad", [bad])
 
 
 # ------------------------------------------------------------------ CLI
@@ -311,7 +313,7 @@ def test_cli_show_paper() -> None:
     assert proc.returncode == 0, proc.stderr
     assert proc.stderr == ""
     assert "total mass: 7 kg" in proc.stdout
-    assert "reach: 0.7 m" in proc.stdout
+    assert "#  4  wrist" in proc.stdout  # the joint table (no limits in a DH file)
     # What it prints after the facts is the arm file itself.
     data_text = proc.stdout.split("\n\n", 1)[1]
     assert tomllib.loads(data_text)["name"] == "paper"
@@ -323,11 +325,13 @@ def test_cli_list(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 # ------------------------------------------------------------------ round trip
-def assert_same_arm(a: Arm, b: Arm) -> None:
+def assert_same_arm(a: ArmModel, b: ArmModel) -> None:
     assert (a.name, a.description) == (b.name, b.description)
     assert [j.name for j in a.joints] == [j.name for j in b.joints]
     for field in ("dh", "masses", "coms", "inertias", "armatures", "gvec", "tool_point"):
-        np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=field)
+        np.testing.assert_array_equal(getattr(a.dh, field), getattr(b.dh, field), err_msg=field)
+    for x, y in zip(a.arrays(), b.arrays(), strict=True):
+        np.testing.assert_array_equal(x, y)
 
 
 def test_to_toml_round_trip(tmp_path: Path) -> None:
@@ -340,8 +344,8 @@ def test_to_toml_round_trip(tmp_path: Path) -> None:
 def test_to_toml_round_trip_awkward_strings(tmp_path: Path) -> None:
     """Names and descriptions with quotes, apostrophes, backslashes, newlines, non-ASCII."""
     paper = load_arm("paper")
-    joints = [dataclasses.replace(j, name=f"j\"{i}\\'s") for i, j in enumerate(paper.joints)]
-    arm = Arm.from_joints(
+    joints = [dataclasses.replace(j, name=f"j\"{i}\\'s") for i, j in enumerate(paper.dh.joints)]
+    arm = dh_arm(
         'it\'s "odd"',
         joints,
         gravity=(0.1, 0.0, -9.8),
@@ -358,13 +362,13 @@ def test_to_toml_round_trip_numpy_scalars(tmp_path: Path) -> None:
     paper = load_arm("paper")
     joints = [
         dataclasses.replace(j, a=np.float64(j.a) * 1.1, mass=np.float64(j.mass) / 3.0)
-        for j in paper.joints
+        for j in paper.dh.joints
     ]
-    arm = Arm.from_joints("scaled", joints, paper.gravity_vector, paper.tool)
+    arm = dh_arm("scaled", joints, paper.gravity_vector, paper.dh.tool)
     path = tmp_path / "scaled.toml"
     path.write_text(arm.to_toml(), encoding="utf-8")
     again = load_arm(path)
-    assert again.joints == arm.joints  # exact: repr(float) round-trips every float
+    assert again.dh.joints == arm.dh.joints  # exact: repr(float) round-trips every float
     assert_same_arm(again, arm)
 
 
@@ -372,13 +376,13 @@ def test_to_toml_round_trip_numpy_scalars(tmp_path: Path) -> None:
 README = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
 SNIPPET = re.search(r"^arm = ftcarm\.load_arm\(.*?^M, C, G = .*?$", README, re.M | re.S)
 SHIPPED = Path(str(resources.files("ftcarm") / "arms"))
-EVERY_ARM = {  # what load_arm gets -> the class it returns
-    "paper": Arm,
-    "ur5": "ArmModel",
-    "panda": "ArmModel",
-    str(SHIPPED / "paper.toml"): Arm,  # a DH file
-    str(SHIPPED / "tree" / "ur5.toml"): "ArmModel",  # a tree file
-    str(SHIPPED / "ur5.urdf"): "ArmModel",  # a URDF file (the whole tree)
+EVERY_ARM = {  # what load_arm gets -> whether the model keeps a DH table
+    "paper": True,
+    "ur5": False,
+    "panda": False,
+    str(SHIPPED / "paper.toml"): True,  # a DH file
+    str(SHIPPED / "tree" / "ur5.toml"): False,  # a tree file
+    str(SHIPPED / "ur5.urdf"): False,  # a URDF file (the whole tree)
 }
 
 
@@ -389,7 +393,6 @@ def test_readme_arm_snippet_on_every_arm(target: str) -> None:
     (n, n), (n,). Was: ``load_arm("ur5")`` refused (a DH name only), and a tree arm's
     ``gravity`` the gravity vector."""
     import ftcarm
-    from ftcarm.tree import ArmModel
 
     if target.endswith(".urdf"):
         pytest.importorskip("yourdfpy")
@@ -398,7 +401,7 @@ def test_readme_arm_snippet_on_every_arm(target: str) -> None:
     space: dict[str, Any] = {"np": np, "ftcarm": ftcarm}
     exec(code, space)
     arm, q, dq, M, C, G = (space[k] for k in ("arm", "q", "dq", "M", "C", "G"))
-    assert type(arm) is (ArmModel if EVERY_ARM[target] == "ArmModel" else Arm)
+    assert type(arm) is ArmModel and (arm.dh is not None) == EVERY_ARM[target]
     n = arm.n
     assert (M.shape, C.shape, G.shape) == ((n, n), (n, n), (n,))
     np.testing.assert_allclose(C @ dq + G, arm.bias_forces(q, dq), rtol=0, atol=1e-9)

@@ -21,9 +21,9 @@ import pytest
 
 from ftcarm import codegen, load_arm
 from ftcarm._model import stack_arms
-from ftcarm.arm import Arm
 from ftcarm.controllers import arm_tuple
 from ftcarm.simulator import simulate
+from ftcarm.tree import ArmModel
 from tests.conftest import short_scenario
 from tests.test_dynamics_pinocchio import SECOND_ARM, random_states
 
@@ -33,7 +33,7 @@ from ftcarm.oracles.pinocchio_model import pinocchio_arm
 TOL = 1e-9
 
 
-def structure(arm: Arm) -> codegen.Structure:
+def structure(arm: ArmModel) -> codegen.Structure:
     dh, mass, com, inertia, _armature, gvec = arm_tuple(arm)
     return codegen.structure_of(dh, mass, com, inertia, gvec)
 
@@ -43,7 +43,7 @@ def module(st: codegen.Structure, lanes: int = 1):
     return codegen.kernels(codegen.Parts(st, st, "ftcarm.controllers.smc", (), "rosw2", lanes))
 
 
-def plant_terms(mod, arm: Arm, q, dq):
+def plant_terms(mod, arm: ArmModel, q, dq):
     """M and h of one state through the module's lane-major plant_dynamics (one lane)."""
     n = arm.n
     M, h = np.empty((n, n, 1)), np.empty((n, 1))
@@ -54,7 +54,7 @@ def plant_terms(mod, arm: Arm, q, dq):
 
 
 @pytest.fixture(scope="module", params=["paper", "second"])
-def arm(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Arm:
+def arm(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> ArmModel:
     if request.param == "paper":
         return load_arm("paper")
     path = tmp_path_factory.mktemp("arms") / "skew.toml"
@@ -62,7 +62,7 @@ def arm(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
     return load_arm(path)
 
 
-def test_plant_dynamics_match_pinocchio(arm: Arm) -> None:
+def test_plant_dynamics_match_pinocchio(arm: ArmModel) -> None:
     mod = module(structure(arm))
     pin = pinocchio_arm(arm)
     err = 0.0
@@ -73,7 +73,7 @@ def test_plant_dynamics_match_pinocchio(arm: Arm) -> None:
     assert err < TOL
 
 
-def test_controller_terms_match_pinocchio(arm: Arm) -> None:
+def test_controller_terms_match_pinocchio(arm: ArmModel) -> None:
     mod = module(structure(arm))
     pin = pinocchio_arm(arm)
     a = arm_tuple(arm)
@@ -91,7 +91,7 @@ def test_controller_terms_match_pinocchio(arm: Arm) -> None:
     assert err < TOL
 
 
-def test_lane_twin_is_bit_identical(arm: Arm) -> None:
+def test_lane_twin_is_bit_identical(arm: ArmModel) -> None:
     """The 8-lane module's dynamics compute each lane exactly as the one-lane module's."""
     L, n = 8, arm.n
     mod = module(structure(arm), L)
@@ -106,7 +106,7 @@ def test_lane_twin_is_bit_identical(arm: Arm) -> None:
         np.testing.assert_array_equal(hL[:, ln], h)
 
 
-def test_irregular_arms_keep_the_generic_controller_terms(arm: Arm) -> None:
+def test_irregular_arms_keep_the_generic_controller_terms(arm: ArmModel) -> None:
     """SymPy's Christoffel symbols take minutes for an arm with no zeros to exploit."""
     from ftcarm import _dynamics
 

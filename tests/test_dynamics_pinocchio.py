@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ftcarm import Arm, load_arm
+from ftcarm import ArmModel, load_arm
+from ftcarm.tree import from_dh
 
 pytest.importorskip("pinocchio")
 from ftcarm.oracles.pinocchio_model import PinocchioArm, pinocchio_arm
@@ -83,10 +84,14 @@ def second_arm_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-@pytest.fixture(scope="module", params=["paper", "second"])
-def arm_pair(request: pytest.FixtureRequest, second_arm_file: Path) -> tuple[Arm, PinocchioArm]:
-    arm = load_arm("paper" if request.param == "paper" else second_arm_file)
-    return arm, pinocchio_arm(arm)
+@pytest.fixture(scope="module", params=["paper", "second", "paper-tree", "second-tree"])
+def arm_pair(
+    request: pytest.FixtureRequest, second_arm_file: Path
+) -> tuple[ArmModel, PinocchioArm]:
+    """An arm read from DH, and the same arm as a plain tree (the tree's kernels)."""
+    arm = load_arm(second_arm_file if request.param.startswith("second") else "paper")
+    model = from_dh(arm) if request.param.endswith("-tree") else arm
+    return model, pinocchio_arm(arm)
 
 
 def random_states(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -103,45 +108,46 @@ def max_error(ours: Callable[..., np.ndarray], oracle: Callable[..., np.ndarray]
 def test_second_arm_is_irregular(second_arm_file: Path) -> None:
     """The second arm really exercises what the paper arm leaves at zero."""
     arm = load_arm(second_arm_file)
-    assert np.any(arm.dh[:, 2] != 0) and np.any(arm.dh[:, 3] != 0)
-    assert {round(a, 6) for a in arm.dh[:, 1]} >= {round(-np.pi / 2, 6), round(np.pi / 3, 6)}
-    off_diagonal = arm.inertias[:, [0, 0, 1], [1, 2, 2]]
+    dh = arm.dh
+    assert np.any(dh.dh[:, 2] != 0) and np.any(dh.dh[:, 3] != 0)
+    assert {round(a, 6) for a in dh.dh[:, 1]} >= {round(-np.pi / 2, 6), round(np.pi / 3, 6)}
+    off_diagonal = dh.inertias[:, [0, 0, 1], [1, 2, 2]]
     assert np.all(off_diagonal != 0)
-    assert np.all(arm.tool_point != 0)
+    assert np.all(dh.tool_point != 0)
 
 
-def test_mass_matrix(arm_pair: tuple[Arm, PinocchioArm]) -> None:
+def test_mass_matrix(arm_pair: tuple[ArmModel, PinocchioArm]) -> None:
     arm, pin = arm_pair
     q, _ = random_states(N_STATES, seed=1)
     assert max_error(arm.mass_matrix, pin.mass_matrix, q) < TOL
 
 
-def test_coriolis_matrix(arm_pair: tuple[Arm, PinocchioArm]) -> None:
+def test_coriolis_matrix(arm_pair: tuple[ArmModel, PinocchioArm]) -> None:
     """The full matrix, not only C dq: ours is Christoffel form, as is Pinocchio's."""
     arm, pin = arm_pair
     q, dq = random_states(N_STATES, seed=2)
     assert max_error(arm.coriolis_matrix, pin.coriolis_matrix, q, dq) < TOL
 
 
-def test_gravity(arm_pair: tuple[Arm, PinocchioArm]) -> None:
+def test_gravity(arm_pair: tuple[ArmModel, PinocchioArm]) -> None:
     arm, pin = arm_pair
     q, _ = random_states(N_STATES, seed=3)
     assert max_error(arm.gravity, pin.gravity, q) < TOL
 
 
-def test_bias_forces(arm_pair: tuple[Arm, PinocchioArm]) -> None:
+def test_bias_forces(arm_pair: tuple[ArmModel, PinocchioArm]) -> None:
     arm, pin = arm_pair
     q, dq = random_states(N_STATES, seed=4)
     assert max_error(arm.bias_forces, pin.bias_forces, q, dq) < TOL
 
 
-def test_tool_position(arm_pair: tuple[Arm, PinocchioArm]) -> None:
+def test_tool_position(arm_pair: tuple[ArmModel, PinocchioArm]) -> None:
     arm, pin = arm_pair
     q, _ = random_states(N_STATES, seed=5)
     assert max_error(arm.tool_position, pin.tool_position, q) < TOL
 
 
-def test_forward_dynamics(arm_pair: tuple[Arm, PinocchioArm]) -> None:
+def test_forward_dynamics(arm_pair: tuple[ArmModel, PinocchioArm]) -> None:
     """M ddq + h = tau solved with our M and h gives Pinocchio's ABA answer."""
     arm, pin = arm_pair
     q, dq = random_states(50, seed=6)
@@ -151,7 +157,7 @@ def test_forward_dynamics(arm_pair: tuple[Arm, PinocchioArm]) -> None:
     np.testing.assert_allclose(ddq, expected, rtol=0, atol=1e-8)
 
 
-def test_batch_equals_single(arm_pair: tuple[Arm, PinocchioArm]) -> None:
+def test_batch_equals_single(arm_pair: tuple[ArmModel, PinocchioArm]) -> None:
     """The (B, 4) forms run the same kernel per state: bit for bit equal."""
     arm, _ = arm_pair
     q, dq = random_states(64, seed=8)

@@ -23,8 +23,8 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import minimize
 
-from ftcarm import Arm, Joint, load_arm
-from ftcarm import _dynamics as K
+from ftcarm import ArmModel, Joint, dh_arm, load_arm
+from ftcarm.tree import from_dh
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "arm.md"
 
@@ -41,7 +41,7 @@ _UNITS = {"c_b": "N·m·s²/rad²", "g_b": "N·m"}
 
 
 # ------------------------------------------------------------------ helpers
-def random_arm(seed: int) -> Arm:
+def random_arm(seed: int) -> ArmModel:
     """A random but physical 4R arm: box-shaped links (so the triangle inequality holds)."""
     rng = np.random.default_rng(seed)
     joints = []
@@ -70,16 +70,18 @@ def random_arm(seed: int) -> Arm:
                 inertia=(*np.diag(inertia), inertia[0, 1], inertia[0, 2], inertia[1, 2]),
             )
         )
-    return Arm.from_joints("random", joints, gravity=(0.0, 0.0, -9.81), tool=(0.1, 0.0, 0.02))
+    return dh_arm("random", joints, gravity=(0.0, 0.0, -9.81), tool=(0.1, 0.0, 0.02))
 
 
-@pytest.fixture(scope="module", params=["paper", "random"])
-def arm(request: pytest.FixtureRequest) -> Arm:
-    return load_arm("paper") if request.param == "paper" else random_arm(seed=11)
+@pytest.fixture(scope="module", params=["paper", "random", "paper-tree", "random-tree"])
+def arm(request: pytest.FixtureRequest) -> ArmModel:
+    """Arms read from DH, and the same as plain trees (the tree's kernels)."""
+    model = load_arm("paper") if request.param.startswith("paper") else random_arm(seed=11)
+    return from_dh(model) if request.param.endswith("-tree") else model
 
 
 @pytest.fixture(scope="module")
-def paper_arm() -> Arm:
+def paper_arm() -> ArmModel:
     return load_arm("paper")
 
 
@@ -89,13 +91,13 @@ def random_states(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     return rng.uniform(-np.pi, np.pi, (n, 4)), rng.uniform(-3.0, 3.0, (n, 4))
 
 
-def coriolis_gain(arm: Arm, x: np.ndarray) -> float:
+def coriolis_gain(arm: ArmModel, x: np.ndarray) -> float:
     """||C(q, dq)||_2 / ||dq|| at ``x = (q, dq)``; C is linear in dq, so dq's length is moot."""
     q, dq = x[:4], x[4:]
     return float(np.linalg.norm(arm.coriolis_matrix(q, dq / np.linalg.norm(dq)), 2))
 
 
-def estimate_suprema(arm: Arm, samples: int, starts: int, seed: int) -> dict[str, float]:
+def estimate_suprema(arm: ArmModel, samples: int, starts: int, seed: int) -> dict[str, float]:
     """sup ||C||/||dq|| and sup ||G|| over all states, estimated.
 
     Random sampling alone falls short of the supremum (for the paper arm, 20000
@@ -146,17 +148,17 @@ def documented_bounds(text: str) -> dict[str, float]:
 
 
 # ------------------------------------------------------------------ Property 1
-def test_mass_matrix_symmetric_positive_definite(arm: Arm) -> None:
+def test_mass_matrix_symmetric_positive_definite(arm: ArmModel) -> None:
     q, _ = random_states(500, seed=21)
     M = arm.mass_matrix(q)
     np.testing.assert_array_equal(M, np.swapaxes(M, 1, 2))
     eig = np.linalg.eigvalsh(M)
     assert eig.min() > 0
     # M = (links' inertia, positive semidefinite) + diag(armature).
-    assert eig.min() >= arm.armatures.min() - 1e-12
+    assert eig.min() >= arm.arrays().armature.min() - 1e-12
 
 
-def test_mass_matrix_independent_of_first_joint(paper_arm: Arm) -> None:
+def test_mass_matrix_independent_of_first_joint(paper_arm: ArmModel) -> None:
     """A yaw about the gravity axis changes nothing in M, C or G."""
     q, dq = random_states(50, seed=22)
     q0 = q.copy()
@@ -169,7 +171,7 @@ def test_mass_matrix_independent_of_first_joint(paper_arm: Arm) -> None:
 
 
 # ------------------------------------------------------------------ Property 2
-def test_mdot_minus_2c_skew_symmetric(arm: Arm) -> None:
+def test_mdot_minus_2c_skew_symmetric(arm: ArmModel) -> None:
     q, dq = random_states(300, seed=23)
     h = 1e-6
     Mdot = (arm.mass_matrix(q + h * dq) - arm.mass_matrix(q - h * dq)) / (2 * h)
@@ -180,29 +182,28 @@ def test_mdot_minus_2c_skew_symmetric(arm: Arm) -> None:
     assert np.abs(np.einsum("bi,bij,bj->b", x, S, x)).max() < 1e-6
 
 
-def test_coriolis_times_dq_plus_gravity_is_bias_forces(arm: Arm) -> None:
+def test_coriolis_times_dq_plus_gravity_is_bias_forces(arm: ArmModel) -> None:
     q, dq = random_states(300, seed=25)
     Cdq = np.einsum("bij,bj->bi", arm.coriolis_matrix(q, dq), dq)
     np.testing.assert_allclose(Cdq + arm.gravity(q), arm.bias_forces(q, dq), rtol=0, atol=1e-10)
 
 
-def test_coriolis_linear_in_dq(arm: Arm) -> None:
+def test_coriolis_linear_in_dq(arm: ArmModel) -> None:
     q, dq = random_states(50, seed=26)
     dq2 = random_states(50, seed=27)[1]
     C = arm.coriolis_matrix
     np.testing.assert_allclose(C(q, 2.0 * dq - dq2), 2.0 * C(q, dq) - C(q, dq2), atol=1e-12)
 
 
-def potential_energy(arm: Arm, q: np.ndarray) -> float:
+def potential_energy(arm: ArmModel, q: np.ndarray) -> float:
     """V(q) = -sum_i m_i g . c_i(q), from the link centres of mass."""
-    n = arm.n
-    R, o = np.empty((n + 1, 3, 3)), np.empty((n + 1, 3))
-    c, Iw = np.empty((n, 3)), np.empty((n, 3, 3))
-    K._link_state(arm.dh, arm.coms, arm.inertias, np.ascontiguousarray(q), R, o, c, Iw)
-    return -float(arm.masses @ (c @ arm.gvec))
+    oR, op = arm.frames(np.ascontiguousarray(q))
+    c = op + np.einsum("nij,nj->ni", oR, [j.com for j in arm.joints])
+    masses = np.array([j.mass for j in arm.joints])
+    return -float(masses @ (c @ np.asarray(arm.gravity_vector)))
 
 
-def test_gravity_is_gradient_of_potential(arm: Arm) -> None:
+def test_gravity_is_gradient_of_potential(arm: ArmModel) -> None:
     q, _ = random_states(20, seed=28)
     h = 1e-6
     for x in q:
@@ -213,7 +214,7 @@ def test_gravity_is_gradient_of_potential(arm: Arm) -> None:
         np.testing.assert_allclose(arm.gravity(x), grad, rtol=0, atol=1e-7)
 
 
-def test_energy_conserved_without_friction(arm: Arm) -> None:
+def test_energy_conserved_without_friction(arm: ArmModel) -> None:
     """M ddq + C dq + G = 0 keeps 1/2 dq^T M dq + V(q) constant."""
 
     def rhs(_t: float, x: np.ndarray) -> np.ndarray:
@@ -236,7 +237,7 @@ def test_documented_bounds_match_this_module() -> None:
     assert documented_bounds(DOC.read_text(encoding="utf-8")) == BOUNDS
 
 
-def test_bounds_hold_at_fresh_random_states(paper_arm: Arm) -> None:
+def test_bounds_hold_at_fresh_random_states(paper_arm: ArmModel) -> None:
     q, dq = random_states(5000, seed=31)
     C = paper_arm.coriolis_matrix(q, dq)
     assert np.all(np.linalg.norm(C, 2, axis=(1, 2)) <= BOUNDS["c_b"] * np.linalg.norm(dq, axis=1))
@@ -245,7 +246,7 @@ def test_bounds_hold_at_fresh_random_states(paper_arm: Arm) -> None:
     assert np.linalg.norm(paper_arm.gravity(np.zeros(4))) <= BOUNDS["g_b"]
 
 
-def test_bounds_are_the_documented_computation(paper_arm: Arm) -> None:
+def test_bounds_are_the_documented_computation(paper_arm: ArmModel) -> None:
     """A fresh (smaller, differently seeded) estimate of the suprema: the documented
     constants must bound it and be no looser than the stated margin allows."""
     sup = estimate_suprema(paper_arm, samples=3000, starts=3, seed=32)

@@ -25,7 +25,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from ftcarm._toml import parse, toml_string
-from ftcarm.arm import Arm, arm_from_dict
+from ftcarm.arm import arm_from_dict
 from ftcarm.errors import ConfigError
 from ftcarm.scenario import Scenario, scenario_from_dict
 from ftcarm.sweep import SweepSpec, phase_edges, run_parameters
@@ -243,7 +243,7 @@ def test_fuzz_arm_reader(data):
     except ConfigError as exc:
         _refused_cleanly(exc)
         return
-    assert isinstance(arm, Arm)
+    assert arm.dh is not None
 
 
 @FUZZ

@@ -15,7 +15,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from ftcarm.arm import Arm
+from ftcarm.arm import dh_arm
 from ftcarm.faults import Efficiency, Friction
 from ftcarm.oracles.radau import PlantODE, simulate_radau
 from ftcarm.sampled_loop import FaultSchedule
@@ -193,7 +193,7 @@ def test_stiff_friction_10ms_step_settles(paper):
     magnitude: the stiff friction makes it oscillate until tanh saturates.
     """
     base = paper.plant_arm
-    arm = Arm.from_joints(base.name + "-no-gravity", list(base.joints), (0.0, 0.0, 0.0), base.tool)
+    arm = dh_arm(base.name + "-no-gravity", list(base.dh.joints), (0.0, 0.0, 0.0), base.dh.tool)
     fa = _Fric(paper)
     tau = np.array([10.0, -10.0, 5.0, 2.0])
     expected = np.array(

@@ -14,15 +14,22 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from ftcarm import ConfigError, load_arm
-from ftcarm.arm import Arm
+from ftcarm import ConfigError, dh_arm, load_arm
+from ftcarm.tree import ArmModel, from_dh
 
 D1, A2, A3, A4 = 0.30, 0.30, 0.25, 0.15
 
 
 @pytest.fixture(scope="module")
-def arm() -> Arm:
+def arm() -> ArmModel:
     return load_arm("paper")
+
+
+@pytest.fixture(scope="module", params=["dh", "tree"])
+def kin(request: pytest.FixtureRequest) -> ArmModel:
+    """The paper arm as read (its DH table's kernels), and as a plain tree."""
+    paper = load_arm("paper")
+    return paper if request.param == "dh" else from_dh(paper)
 
 
 def random_states(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -51,54 +58,54 @@ def wrap(angle: np.ndarray) -> np.ndarray:
 
 
 # ------------------------------------------------------------------ forward kinematics
-def test_tool_position_matches_closed_form(arm: Arm) -> None:
+def test_tool_position_matches_closed_form(kin: ArmModel) -> None:
     q, _ = random_states(500, seed=1)
-    np.testing.assert_allclose(arm.tool_position(q), closed_form_tool(q), rtol=0, atol=1e-14)
-    np.testing.assert_allclose(arm.tool_position(np.zeros(4)), [0.7, 0.0, 0.3], atol=1e-15)
+    np.testing.assert_allclose(kin.tool_position(q), closed_form_tool(q), rtol=0, atol=1e-14)
+    np.testing.assert_allclose(kin.tool_position(np.zeros(4)), [0.7, 0.0, 0.3], atol=1e-15)
 
 
-def test_jacobian_matches_finite_differences(arm: Arm) -> None:
+def test_jacobian_matches_finite_differences(kin: ArmModel) -> None:
     q, _ = random_states(200, seed=2)
     h = 1e-6
-    J = arm.jacobian(q)
+    J = kin.jacobian(q)
     assert J.shape == (200, 3, 4)
     for k, e in enumerate(np.eye(4)):
-        fd = (arm.tool_position(q + h * e) - arm.tool_position(q - h * e)) / (2 * h)
+        fd = (kin.tool_position(q + h * e) - kin.tool_position(q - h * e)) / (2 * h)
         assert np.abs(J[:, :, k] - fd).max() < 1e-7
 
 
-def test_jacobian_derivative_matches_finite_differences(arm: Arm) -> None:
+def test_jacobian_derivative_matches_finite_differences(kin: ArmModel) -> None:
     """dJ/dt along dq = d/dt J(q + t dq) at t = 0."""
     q, dq = random_states(200, seed=3)
     h = 1e-6
-    p, J, dJ = arm.jacobian_and_derivative(q, dq)
-    fd = (arm.jacobian(q + h * dq) - arm.jacobian(q - h * dq)) / (2 * h)
+    p, J, dJ = kin.jacobian_and_derivative(q, dq)
+    fd = (kin.jacobian(q + h * dq) - kin.jacobian(q - h * dq)) / (2 * h)
     assert np.abs(dJ - fd).max() < 1e-7
-    np.testing.assert_array_equal(p, arm.tool_position(q))
-    np.testing.assert_array_equal(J, arm.jacobian(q))
+    np.testing.assert_array_equal(p, kin.tool_position(q))
+    np.testing.assert_array_equal(J, kin.jacobian(q))
 
 
-def test_jacobian_single_and_batch(arm: Arm) -> None:
+def test_jacobian_single_and_batch(kin: ArmModel) -> None:
     q, dq = random_states(8, seed=4)
-    batch = arm.jacobian_and_derivative(q, dq)
+    batch = kin.jacobian_and_derivative(q, dq)
     for b in range(8):
-        for got, want in zip(arm.jacobian_and_derivative(q[b], dq[b]), batch, strict=True):
+        for got, want in zip(kin.jacobian_and_derivative(q[b], dq[b]), batch, strict=True):
             np.testing.assert_array_equal(got, want[b])
 
 
-def test_mismatched_state_shapes_raise(arm: Arm) -> None:
+def test_mismatched_state_shapes_raise(kin: ArmModel) -> None:
     """The kernels index dq like q without bounds checks: the wrapper must refuse."""
     q, dq = random_states(8, seed=5)
-    for call in (arm.coriolis_matrix, arm.bias_forces, arm.jacobian_and_derivative):
+    for call in (kin.coriolis_matrix, kin.bias_forces, kin.jacobian_and_derivative):
         with pytest.raises(ValueError, match="shapes differ"):
             call(q, dq[:2])
         with pytest.raises(ValueError, match="shapes differ"):
             call(q, dq[0])
     with pytest.raises(ValueError, match=r"shape \(4,\) or \(B, 4\)"):
-        arm.mass_matrix(np.zeros(3))
+        kin.mass_matrix(np.zeros(3))
 
 
-def test_pitch(arm: Arm) -> None:
+def test_pitch(arm: ArmModel) -> None:
     q, _ = random_states(10, seed=6)
     np.testing.assert_allclose(arm.pitch(q), q[:, 1] + q[:, 2] + q[:, 3], atol=1e-15)
 
@@ -130,7 +137,7 @@ def test_ik_round_trip(q1: float, q2: float, q3: float) -> None:
     np.testing.assert_allclose(wrap(q_ik - q), 0.0, atol=1e-7)
 
 
-def test_ik_paper_reference_reachable(arm: Arm) -> None:
+def test_ik_paper_reference_reachable(arm: ArmModel) -> None:
     """Eq. (29) on a 1 ms grid over the 30 s run: every point reachable, FK(IK) exact."""
     t = np.arange(30001) * 1e-3
     x_d = paper_reference(t)
@@ -143,14 +150,14 @@ def test_ik_paper_reference_reachable(arm: Arm) -> None:
     assert np.abs(np.diff(q_d, axis=0)).max() < 1e-2
 
 
-def test_ik_batch_equals_single(arm: Arm) -> None:
+def test_ik_batch_equals_single(arm: ArmModel) -> None:
     x_d = paper_reference(np.linspace(0.0, 30.0, 37))
     Q = arm.inverse_kinematics(x_d)
     for b in range(len(x_d)):
         np.testing.assert_array_equal(Q[b], arm.inverse_kinematics(x_d[b]))
 
 
-def test_ik_with_nonzero_pitch(arm: Arm) -> None:
+def test_ik_with_nonzero_pitch(arm: ArmModel) -> None:
     p = np.array([0.3, 0.2, 0.45])
     for pitch in (-0.6, 0.0, 0.4):
         q = arm.inverse_kinematics(p, pitch=pitch)
@@ -166,24 +173,26 @@ def test_ik_with_nonzero_pitch(arm: Arm) -> None:
         ((0.16, 0.0, 0.3), "out of reach"),  # wrist inside the inner radius |a2 - a3|
     ],
 )
-def test_ik_unreachable_point_raises(arm: Arm, point: tuple[float, float, float], why: str) -> None:
+def test_ik_unreachable_point_raises(
+    arm: ArmModel, point: tuple[float, float, float], why: str
+) -> None:
     with pytest.raises(ValueError, match=why) as info:
         arm.inverse_kinematics(np.array(point))
     message = str(info.value)
     assert "'paper'" in message and "reaches [0.05, 0.55] m" in message
 
 
-def test_ik_names_first_unreachable_point_of_a_batch(arm: Arm) -> None:
+def test_ik_names_first_unreachable_point_of_a_batch(arm: ArmModel) -> None:
     P = np.array([[0.38, 0.0, 0.4], [0.38, 0.1, 0.4], [3.0, 0.0, 0.0], [4.0, 0.0, 0.0]])
     with pytest.raises(ValueError, match=r"point \[3\.0, 0\.0, 0\.0\]"):
         arm.inverse_kinematics(P)
 
 
-def test_ik_refuses_other_arm_shapes(arm: Arm) -> None:
+def test_ik_refuses_other_arm_shapes(arm: ArmModel) -> None:
     """Closed-form IK is for yaw + planar 3R arms; any other arm is told so."""
-    joints = list(arm.joints)
+    joints = list(arm.dh.joints)
     joints[2] = dataclasses.replace(joints[2], alpha=0.3)
-    other = Arm.from_joints("bent", joints)
+    other = dh_arm("bent", joints)
     with pytest.raises(ConfigError, match="yaw \\+ planar 3R"):
         other.inverse_kinematics(np.array([0.38, 0.0, 0.4]))
 

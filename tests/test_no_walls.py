@@ -69,7 +69,7 @@ def test_replace_keeps_what_is_valid(paper):
     sim = dataclasses.replace(paper.simulation, substeps=20)
     sc = paper.replace(simulation=sim, mass_scale=1.2, seed=3)
     assert sc.simulation.substeps == 20 and sc.mass_scale == 1.2 and sc.seed == 3
-    assert sc.plant_arm.masses[0] == pytest.approx(1.2 * paper.arm.masses[0])
+    assert sc.plant_arm.joints[0].mass == pytest.approx(1.2 * paper.arm.joints[0].mass)
     assert sc.controllers == paper.controllers and sc.faults == paper.faults
     # what replace checks is the scenario's file form, which reads back to the same scenario
     back = scenario_from_dict(scenario_table(sc, "paper"), "x")

@@ -13,7 +13,7 @@ import pytest
 
 from ftcarm import load_arm
 from ftcarm._toml import parse, toml_string
-from ftcarm.arm import Arm, arm_from_dict
+from ftcarm.arm import arm_from_dict, dh_arm
 from ftcarm.cli import main
 from ftcarm.errors import ConfigError
 from ftcarm.scenario import load_scenario, scenario_from_dict
@@ -156,18 +156,18 @@ def test_huge_negative_inertia_is_reported_as_it_is():
 def test_huge_inertia_checks_the_triangle_inequality_without_overflow():
     # was: RuntimeWarning (overflow in I1 + I2)
     arm = arm_from_dict(_arm_with(inertia=[1e308, 1e308, 1e308, 0, 0, 0]), "big.toml")
-    assert isinstance(arm, Arm)
+    assert arm.dh is not None
 
 
 @pytest.mark.parametrize("field", ["mass", "armature", "inertia"])
 def test_arm_with_infinite_values_is_refused(field):
     # was: accepted (only the TOML reader checked finiteness; a scaled arm overflows)
     paper = load_arm("paper")
-    j = paper.joints[0]
+    j = paper.dh.joints[0]
     value = (math.inf, *j.inertia[1:]) if field == "inertia" else math.inf
-    joints = [dataclasses.replace(j, **{field: value}), *paper.joints[1:]]
+    joints = [dataclasses.replace(j, **{field: value}), *paper.dh.joints[1:]]
     with pytest.raises(ConfigError) as info:
-        Arm.from_joints("inf", joints)
+        dh_arm("inf", joints)
     assert info.value.key == f"joints[1].{field}" and info.value.message == "must be finite"
 
 

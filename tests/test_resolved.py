@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from ftcarm import __version__, load_arm
-from ftcarm.arm import Arm, Joint
+from ftcarm.arm import DHArm, Joint, dh_arm
 from ftcarm.controllers import RBFParams, SMCParams
 from ftcarm.faults import Efficiency, Friction
 from ftcarm.reference import CosineLine
@@ -29,7 +29,7 @@ from ftcarm.sweep import Fixed, Grid, LogUniform, SweepSpec, Uniform, load_sweep
 from tests.conftest import short_scenario
 
 SCENARIO_CLASSES = (Scenario, Simulation, CosineLine, Friction, Efficiency, SMCParams, RBFParams)
-ARM_CLASSES = (Arm, Joint)
+ARM_CLASSES = (DHArm, Joint)  # what a DH file sets; the model derives the rest
 SWEEP_CLASSES = (SweepSpec, Fixed, Uniform, LogUniform, Grid)
 
 
@@ -183,8 +183,8 @@ def test_everything_departs_from_every_default(tmp_path: Path) -> None:
     assert checked >= 20
     # Defaults that live in the arm loader, not in the dataclasses.
     assert sc.arm.name not in ("paper", "") and sc.arm.gravity_vector != (0.0, 0.0, -9.81)
-    assert sc.arm.tool != (0.0, 0.0, 0.0)
-    assert all(j.offset != 0.0 and j.armature != 0.0 for j in sc.arm.joints)
+    assert sc.arm.dh.tool != (0.0, 0.0, 0.0)
+    assert all(j.offset != 0.0 and j.armature != 0.0 for j in sc.arm.dh.joints)
     assert not any(j.name.startswith("joint") for j in sc.arm.joints)
 
 
@@ -221,9 +221,9 @@ def test_other_arms(paper: Scenario, tmp_path: Path, kind: str) -> None:
     """A plant arm (it keeps the built-in's source) or an in-memory arm goes to arm.toml."""
     arm = {
         "plant": paper.replace(mass_scale=1.5).plant_arm,
-        "memory": Arm.from_joints("mine", list(paper.arm.joints), tool=(0.01, 0.0, 0.0)),
-        "same as built-in": Arm.from_joints(
-            "paper", list(paper.arm.joints), description=paper.arm.description
+        "memory": dh_arm("mine", list(paper.arm.dh.joints), tool=(0.01, 0.0, 0.0)),
+        "same as built-in": dh_arm(
+            "paper", list(paper.arm.dh.joints), description=paper.arm.description
         ),
     }[kind]
     sc = paper.replace(arm=arm)

@@ -3,7 +3,7 @@
 Oracles: Pinocchio (crba, computeCoriolisMatrix, computeGeneralizedGravity,
 nonLinearEffects, rnea, frame kinematics) on the paper arm, UR5, Panda and
 hypothesis-generated random trees of 1 to 8 joints in any topological order;
-the DH arm's own kernels (ftcarm.arm.Arm) for the paper arm; finite
+the DH table's own kernels (ftcarm.arm.DHArm) for the paper arm; finite
 differences for dM/dt and dJ/dt.
 """
 
@@ -134,8 +134,9 @@ def test_random_trees_include_non_depth_first_orders() -> None:
 
 def test_paper_arm_equals_dh_kernels() -> None:
     arm = load_arm("paper")
-    model = from_dh(arm)
+    model = from_dh(arm)  # the plain tree: the tree's kernels, against the DH table's
     assert model.is_chain() and model.n == arm.n
+    assert model.dh is None and arm.dh is not None
     rng = np.random.default_rng(3)
     q = rng.uniform(-math.pi, math.pi, (50, 4))
     dq = rng.normal(size=(50, 4)) * 2
@@ -156,7 +157,7 @@ def test_paper_arm_equals_dh_kernels() -> None:
 
 def test_dh_offsets_and_tool_convert_exactly() -> None:
     """A DH arm with offsets, twists, d's and a tool point off every axis."""
-    from ftcarm.arm import Arm, Joint
+    from ftcarm.arm import Joint, dh_arm
 
     rng = np.random.default_rng(5)
     joints = []
@@ -166,8 +167,8 @@ def test_dh_offsets_and_tool_convert_exactly() -> None:
         six = (*np.diag(inertia), inertia[0, 1], inertia[0, 2], inertia[1, 2])
         com = tuple(rng.uniform(-0.1, 0.1, 3))
         joints.append(Joint(f"j{i}", *rng.uniform(-1, 1, 4), 0.05, 1.0 + i, com, six))
-    arm = Arm.from_joints("dh", joints, gravity=(0.1, 0.2, -9.8), tool=(0.05, -0.03, 0.02))
-    model = from_dh(arm)
+    arm = dh_arm("dh", joints, gravity=(0.1, 0.2, -9.8), tool=(0.05, -0.03, 0.02))
+    model = from_dh(arm)  # the plain tree: the tree's kernels, against the DH table's
     q, dq = rng.normal(size=(20, 5)), rng.normal(size=(20, 5))
     np.testing.assert_allclose(model.mass_matrix(q), arm.mass_matrix(q), rtol=0, atol=1e-12)
     np.testing.assert_allclose(model.coriolis_matrix(q, dq), arm.coriolis_matrix(q, dq),
@@ -325,20 +326,16 @@ def test_duplicate_names_and_bad_tool_frame() -> None:
 
 
 def test_toml_round_trip_is_exact(tmp_path) -> None:
-    from ftcarm.loader import load_arm_model
-
     for model in (random_tree(6, 3), builtin_arm_model("panda")):
         path = tmp_path / "m.toml"
         path.write_text(model.to_toml())
-        back = load_arm_model(path)
+        back = load_arm(path)
         assert back.to_toml() == model.to_toml()
         for x, y in zip(back.arrays(), model.arrays(), strict=True):
             np.testing.assert_array_equal(x, y)
 
 
 def test_tree_toml_errors_name_file_and_key(tmp_path) -> None:
-    from ftcarm.loader import load_arm_model
-
     text = builtin_arm_model("ur5").to_toml()
     cases = {
         'parent = "shoulder_pan_joint"': ('parent = "nope"', "joints[2].parent: no joint 'nope'"),
@@ -350,14 +347,12 @@ def test_tree_toml_errors_name_file_and_key(tmp_path) -> None:
         path = tmp_path / "bad.toml"
         path.write_text(text.replace(old, new, 1))
         with pytest.raises(ConfigError) as err:
-            load_arm_model(path)
+            load_arm(path)
         assert str(err.value).startswith(f"{path}: ") and words in str(err.value)
 
 
 def test_dh_file_loads_as_tree() -> None:
     from importlib import resources
 
-    from ftcarm.loader import load_arm_model
-
     path = resources.files("ftcarm") / "arms" / "paper.toml"
-    assert load_arm_model(str(path)).to_toml() == builtin_arm_model("paper").to_toml()
+    assert load_arm(str(path)).to_toml() == builtin_arm_model("paper").to_toml()

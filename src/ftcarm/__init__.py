@@ -12,19 +12,21 @@ import importlib
 
 TYPE_CHECKING = False  # typing's own constant, without importing typing at start-up
 if TYPE_CHECKING:
-    from .arm import Arm, Joint
+    from .arm import Joint, dh_arm
     from .errors import ConfigError, SimulationError
     from .loader import load_arm
     from .result import SimResult
     from .scenario import Scenario, load_scenario
     from .simulator import simulate, simulate_batch
+    from .tree import ArmModel
 
 # public name -> the module that defines it
 _LAZY = {
     "ConfigError": "errors",
     "SimulationError": "errors",
-    "Arm": "arm",
+    "ArmModel": "tree",
     "Joint": "arm",
+    "dh_arm": "arm",
     "load_arm": "loader",
     "Scenario": "scenario",
     "load_scenario": "scenario",
@@ -34,12 +36,13 @@ _LAZY = {
 }
 
 __all__ = [
-    "Arm",
+    "ArmModel",
     "ConfigError",
     "Joint",
     "Scenario",
     "SimResult",
     "SimulationError",
+    "dh_arm",
     "load_arm",
     "load_scenario",
     "simulate",

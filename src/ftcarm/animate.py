@@ -3,8 +3,8 @@
 ``animate(folder)`` reads a results folder of ``ftcarm run``
 (:func:`ftcarm.report.read_results`) and draws, per controller, the links as
 segments from each point to its parent, with a marker at each joint
-(``link_points`` and ``link_parents`` of the arm: :class:`ftcarm.arm.Arm` or a
-tree :class:`ftcarm.tree.ArmModel`, which may branch), the tool's path so far and
+(``link_points`` and ``link_parents`` of the arm, a :class:`ftcarm.tree.ArmModel`,
+which may branch), the tool's path so far and
 the whole reference tool path (dashed), on axes whose limits are fixed over the
 whole run and equal in x, y and z. Each panel's title gives the time, the
 controller and the faults active at that time (``onset <= t < end``, with their

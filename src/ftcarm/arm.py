@@ -1,15 +1,13 @@
-"""The DH arm: a frozen description of a serial chain of revolute joints.
+"""The DH arm file format: a serial chain of revolute joints by standard DH rows, read into
+the one arm model, :class:`ftcarm.tree.ArmModel`.
 
-``load_dh_arm("paper" | path)`` reads a DH TOML file (format in
-``ftcarm/arms/paper.toml`` and ``docs/arm.md``), validates it, and returns an
-:class:`Arm`; :func:`ftcarm.load_arm` reads every kind of arm (DH files among
-them). The arm never changes; algorithms take it and a state:
-
-    M = arm.mass_matrix(q)          # (n, n) or (B, n, n)
-    C = arm.coriolis_matrix(q, dq)  # Christoffel form
-    G = arm.gravity(q)
-
-``q`` is one state, shape (n,), or a batch, shape (B, n). SI units, radians.
+``load_dh_arm("paper" | path)`` reads a DH TOML file (format in ``ftcarm/arms/paper.toml``
+and ``docs/arm.md``), validates it, and returns an :class:`~ftcarm.tree.ArmModel`;
+:func:`ftcarm.load_arm` reads every kind of arm (DH files among them).
+:func:`dh_arm` builds one from :class:`Joint` rows in Python. The model keeps its table, a
+:class:`DHArm` (``model.dh``), which it computes with where a DH table has more to say:
+the closed-form inverse kinematics of the paper's yaw + planar 3R structure, the DH file
+it writes back, the DH kernels (:mod:`ftcarm._dynamics`) of its M, C, G.
 """
 
 from __future__ import annotations
@@ -25,11 +23,9 @@ from numpy.typing import ArrayLike, NDArray
 from . import _dynamics as K
 from ._toml import Reader, expect_kind, parse, resolve, toml_string
 from .errors import ConfigError
+from .tree import ArmModel, from_dh, principal_moments, shifted_body
 
 Array = NDArray[np.float64]
-
-LIMIT_KEYS = ("lower", "upper", "velocity", "effort", "damping", "friction")
-"""The keys of ``limits()``, on :class:`Arm` and :class:`ftcarm.tree.ArmModel` alike."""
 
 _INERTIA_KEYS = "[ixx, iyy, izz, ixy, ixz, iyz]"
 
@@ -54,13 +50,9 @@ class Joint:
 
 
 @dataclass(frozen=True, eq=False)
-class Arm:
-    """A validated serial arm. Build it with :func:`load_dh_arm` or :meth:`Arm.from_joints`.
-
-    Its public calls are those of :class:`ftcarm.tree.ArmModel` under the same names and
-    shapes (``gravity(q)`` the torques, ``gravity_vector`` the acceleration, ``limits()``
-    ...); what only a DH arm has (``dh``, ``reach``, ``inverse_kinematics``) is extra.
-    """
+class DHArm:
+    """A validated DH table (build it with :meth:`DHArm.from_joints`): the description that
+    a model read from DH keeps as ``model.dh``, and the arrays of the DH kernels."""
 
     name: str
     description: str
@@ -107,30 +99,23 @@ class Arm:
     def total_mass(self) -> float:
         return float(self.masses.sum())
 
-    def limits(self) -> dict[str, Array]:
-        """``lower``, ``upper``, ``velocity``, ``effort``, ``damping``, ``friction``: (n,)
-        each, as :meth:`ftcarm.tree.ArmModel.limits`. A DH file gives none: unlimited
-        (``-inf``/``inf``), no damping or friction (0)."""
-        bound = {"lower": -np.inf, "damping": 0.0, "friction": 0.0}
-        return {k: np.full(self.n, bound.get(k, np.inf)) for k in LIMIT_KEYS}
-
-    def scaled(self, scale: float) -> Arm:
-        """This arm with every link's mass and inertia times ``scale`` (geometry, centres of
-        mass, armatures unchanged), named ``NAME*SCALE``: a plant of ``mass_scale``. An
-        invalid result (a scale <= 0, NaN, an overflow) is a ``ConfigError`` naming the
-        joint and the field (``joints[1].mass``), for the caller to name its own key."""
+    def scaled(self, scale: float) -> DHArm:
+        """The table with every link's mass and inertia times ``scale``, named
+        ``NAME*SCALE`` (:meth:`ftcarm.tree.ArmModel.scaled`)."""
         joints = [
             dataclasses.replace(j, mass=j.mass * scale, inertia=tuple(x * scale for x in j.inertia))
             for j in self.joints
         ]
-        return Arm.from_joints(f"{self.name}*{scale:g}", joints, self.gravity_vector, self.tool,
-                               self.description, self.source)  # fmt: skip
+        return DHArm.from_joints(f"{self.name}*{scale:g}", joints, self.gravity_vector,
+                                 self.tool, self.description, self.source)  # fmt: skip
 
-    @property
-    def reach(self) -> float:
-        """Upper bound on the tool's distance from joint 2's axis (stretched arm)."""
-        links = sum(math.hypot(j.a, j.d) for j in self.joints[1:])
-        return float(links + np.linalg.norm(self.tool_point))
+    def with_point_mass(self, mass: float, point: ArrayLike | None = None) -> DHArm:
+        """The table with a point mass at ``point`` in the last DH frame (default: the tool
+        point), named ``NAME+MASSkg`` (:meth:`ftcarm.tree.ArmModel.with_point_mass`)."""
+        r = np.asarray(self.tool if point is None else point, dtype=float)
+        joints = [*self.joints[:-1], shifted_body(self.joints[-1], mass, r)]
+        return DHArm.from_joints(f"{self.name}+{mass:g}kg", joints, self.gravity_vector,
+                                 self.tool, self.description, self.source)  # fmt: skip
 
     # ------------------------------------------------------------- dynamics
     def _state(self, q: ArrayLike) -> tuple[Array, bool]:
@@ -250,9 +235,11 @@ class Arm:
         q = np.asarray(q, dtype=float)
         return (q + self.dh[:, 3]) @ self.pitch_row
 
-    def _require_yaw_planar(self) -> None:
+    def yaw_planar(self) -> bool:
+        """Whether the table has the paper arm's structure: 4 joints, yaw + planar 3R, tool
+        on x (:meth:`inverse_kinematics` has a closed form)."""
         js = self.joints
-        ok = (
+        return (
             self.n == 4
             and abs(js[0].a) < 1e-12
             and abs(js[0].alpha - math.pi / 2) < 1e-12
@@ -260,7 +247,9 @@ class Arm:
             and abs(self.tool[1]) < 1e-12
             and abs(self.tool[2]) < 1e-12
         )
-        if not ok:
+
+    def require_yaw_planar(self) -> None:
+        if not self.yaw_planar():
             raise ConfigError(
                 self.source,
                 "joints",
@@ -275,7 +264,7 @@ class Arm:
         the shoulder-wrist line). Raises ``ValueError`` naming the first
         unreachable point.
         """
-        self._require_yaw_planar()
+        self.require_yaw_planar()
         p = np.asarray(p, dtype=float)
         single = p.ndim == 1
         P = np.atleast_2d(p)
@@ -315,7 +304,7 @@ class Arm:
         tool: tuple[float, float, float] = (0.0, 0.0, 0.0),
         description: str = "",
         source: str = "<memory>",
-    ) -> Arm:
+    ) -> DHArm:
         arm = cls(name, description, tuple(joints), tuple(gravity), tuple(tool), source)
         _validate_physics(arm)
         return arm
@@ -352,7 +341,7 @@ class Arm:
         return "\n".join(lines) + "\n"
 
 
-def _validate_physics(arm: Arm) -> None:
+def _validate_physics(arm: DHArm) -> None:
     """Checks that catch silently wrong dynamics: masses, inertias, armature."""
     for i, j in enumerate(arm.joints):
         key = f"joints[{i + 1}]"
@@ -386,21 +375,36 @@ def _validate_physics(arm: Arm) -> None:
         raise ConfigError(arm.source, "tool", "must be finite")
 
 
-def principal_moments(eig: Array) -> list[float]:
-    """Principal moments for a message: rounded to 1e-12 (noise shows as 0), huge ones kept."""
-    with np.errstate(over="ignore", invalid="ignore"):
-        rounded = np.round(eig, 12)
-    return np.where(np.isfinite(rounded), rounded, eig).tolist()
+def dh_arm(
+    name: str,
+    joints: list[Joint],
+    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81),
+    tool: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    description: str = "",
+    source: str = "<memory>",
+) -> ArmModel:
+    """The arm of DH rows ``joints`` (base to tip), validated, as the one model: what a DH
+    file with these values reads as (``gravity`` in m/s², ``tool`` in the last DH frame)."""
+    return model_of(DHArm.from_joints(name, joints, gravity, tool, description, source))
 
 
-def load_dh_arm(name_or_path: str | Path = "paper") -> Arm:
-    """A DH arm by built-in name (``"paper"``) or from a DH TOML file path (every other kind
-    of arm: :func:`ftcarm.load_arm`)."""
+def model_of(table: DHArm) -> ArmModel:
+    """The model read from DH ``table``: its tree (:func:`ftcarm.tree.from_dh`, exact), the
+    table kept, and the paper's defaults for a scenario (the task-space line of eq. 29, the
+    paper's gains rather than the default-gain rule)."""
+    return dataclasses.replace(from_dh(table), default_reference="cosine_line",
+                               derive_gains=False, dh=table)  # fmt: skip
+
+
+def load_dh_arm(name_or_path: str | Path = "paper") -> ArmModel:
+    """The arm of a DH file by built-in name (``"paper"``) or path (every kind of arm:
+    :func:`ftcarm.load_arm`)."""
     source, text = resolve(name_or_path, "arms")
     return arm_from_dict(parse(source, text), source)
 
 
-def arm_from_dict(data: dict, source: str) -> Arm:
+def arm_from_dict(data: dict, source: str) -> ArmModel:
+    """The arm of a parsed DH file."""
     expect_kind(source, data, "arm")
     top = Reader(source, data)
     name = top.string("name")
@@ -426,4 +430,4 @@ def arm_from_dict(data: dict, source: str) -> Arm:
     top.done()
     if not joints:
         raise ConfigError(source, "joints", "an arm needs at least one joint")
-    return Arm.from_joints(name, joints, tuple(gravity), tuple(tool), description, source)
+    return dh_arm(name, joints, tuple(gravity), tuple(tool), description, source)

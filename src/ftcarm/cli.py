@@ -17,7 +17,6 @@ import sys
 import threading
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 from . import outdir
 from .errors import ConfigError, SimulationError
@@ -33,30 +32,13 @@ EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE: stdout was closed early (`ftcarm run | 
 
 
 def _arm_show(args: argparse.Namespace) -> int:
+    """An arm: its facts, a joint table with limits, then its file (the format it was read
+    from)."""
     import numpy as np
 
     from .loader import load_arm
-    from .tree import ArmModel
 
-    arm = load_arm(args.name)
-    if isinstance(arm, ArmModel):
-        return _tree_arm_show(arm)
-    print(f"# arm {arm.name!r} from {arm.source}")
-    print(f"# {arm.description}")
-    print(f"# joints: {arm.n}   total mass: {arm.total_mass:.4g} kg   reach: {arm.reach:.4g} m")
-    q0 = np.zeros(arm.n)
-    print(f"# tool at q = 0: {np.round(arm.tool_position(q0), 6).tolist()} m")
-    print(f"# M(0) diagonal: {np.round(np.diag(arm.mass_matrix(q0)), 6).tolist()} kg·m²")
-    print(f"# G(0): {np.round(arm.gravity(q0), 6).tolist()} N·m")
-    print()
-    print(arm.to_toml(), end="")
-    return 0
-
-
-def _tree_arm_show(model: Any) -> int:
-    """A tree arm: its facts, a joint table with limits, then its tree TOML."""
-    import numpy as np
-
+    model = load_arm(args.name)
     print(f"# arm {model.name!r} from {model.source}")
     print(f"# {model.description}")
     print(f"# joints: {model.n}   total mass: {model.total_mass:.4g} kg")

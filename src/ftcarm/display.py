@@ -122,7 +122,7 @@ def active_faults(marks: Sequence[FaultMark], t: float) -> str:
 
 def link_path(parents: Sequence[int]) -> np.ndarray:
     """Point indices that draw an arm's links as one line with breaks: ``parents[k]`` is
-    the point that point k's segment starts from (-1: none; :attr:`ftcarm.arm.Arm.link_parents`,
+    the point that point k's segment starts from (-1: none;
     :attr:`ftcarm.tree.ArmModel.link_parents`). A chain is drawn in order, ``0, 1, ..., K-1``;
     at a branch the line breaks (-1) and starts again at the branching point, so every
     segment is drawn parent -> child once (depth first, children in point order)."""

@@ -3,10 +3,8 @@
 An arm comes from a built-in name (``ftcarm arm list``: ``paper``, ``ur5``,
 ``panda``), a DH TOML file (docs/arm.md), a tree TOML file (``format = "tree"``,
 docs/arm-tree.md) or a URDF file (:func:`ftcarm.urdf.from_urdf`, which needs the
-``urdf`` extra). What it returns answers the same public calls whatever the source
-(``mass_matrix``, ``coriolis_matrix``, ``gravity``, ``bias_forces``, ``limits``, ...):
-a DH arm is an :class:`~ftcarm.arm.Arm`, whose structure the loop's generated kernels
-use, every other arm an :class:`~ftcarm.tree.ArmModel`.
+``urdf`` extra). Whatever the source, it returns the one model class,
+:class:`~ftcarm.tree.ArmModel` (a DH file's keeps its table: ``model.dh``).
 """
 
 from __future__ import annotations
@@ -17,14 +15,12 @@ from pathlib import Path
 
 from ._toml import Reader, expect_kind, is_file, parse, resolve
 from ._toml import builtin_names as dh_builtin_names
-from .arm import Arm, arm_from_dict, load_dh_arm
+from .arm import arm_from_dict, load_dh_arm
 from .errors import ConfigError
-from .tree import BUILTIN_ARMS, JOINT_LIMITS, ArmModel, TreeJoint, builtin_names, from_dh
+from .tree import BUILTIN_ARMS, JOINT_LIMITS, ArmModel, TreeJoint, builtin_names
 from .urdf import OptionError, from_urdf
 
-__all__ = [
-    "OptionError", "builtin_arm_model", "load_arm", "load_arm_model", "model_from_dict",
-]  # fmt: skip
+__all__ = ["OptionError", "builtin_arm_model", "load_arm", "model_from_dict"]
 
 
 def load_arm(
@@ -33,9 +29,9 @@ def load_arm(
     base: str | None = None,
     tip: str | None = None,
     lock: dict[str, float] | None = None,
-) -> Arm | ArmModel:
-    """The arm of a built-in name or a file: an :class:`Arm` for ``paper`` and DH TOML
-    files, an :class:`ArmModel` for ``ur5``, ``panda``, tree TOML files and URDF files.
+) -> ArmModel:
+    """The arm of a built-in name or a file (``paper``, ``ur5``, ``panda``; DH TOML, tree
+    TOML or URDF files).
 
     ``base``, ``tip`` (link names) and ``lock`` (joint name -> position, rad or m) are a
     URDF's options (:func:`ftcarm.urdf.from_urdf`; without them: the whole tree below
@@ -61,13 +57,6 @@ def load_arm(
     return arm_from_dict(data, source)
 
 
-def load_arm_model(name_or_path: str | Path) -> ArmModel:
-    """:func:`load_arm`'s arm as a kinematic tree (a DH arm through
-    :func:`ftcarm.tree.from_dh`, exact)."""
-    arm = load_arm(name_or_path)
-    return from_dh(arm) if isinstance(arm, Arm) else arm
-
-
 # ---------------------------------------------------------------- tree TOML files
 
 
@@ -75,7 +64,7 @@ def model_from_dict(data: dict, source: str) -> ArmModel:
     """An :class:`ArmModel` from a parsed TOML file: the tree format, or the DH format."""
     expect_kind(source, data, "arm")
     if "format" not in data:
-        return from_dh(arm_from_dict(data, source))
+        return arm_from_dict(data, source)
     top = Reader(source, data)
     top.string("format", choices=["tree"])
     name = top.string("name")
@@ -139,7 +128,7 @@ def model_from_dict(data: dict, source: str) -> ArmModel:
 def builtin_arm_model(name: str) -> ArmModel:
     """A built-in arm as an :class:`ArmModel`.
 
-    ``paper`` comes from the DH file ``arms/paper.toml`` through :func:`from_dh`;
+    ``paper`` comes from the DH file ``arms/paper.toml`` (:func:`ftcarm.arm.load_dh_arm`);
     ``ur5`` and ``panda`` from ``arms/tree/NAME.toml``, the tree form of the
     shipped ``arms/NAME.urdf`` written by :func:`ftcarm.urdf.from_urdf` (a test
     checks the two agree, bit for bit), so that loading a built-in needs no
@@ -148,7 +137,7 @@ def builtin_arm_model(name: str) -> ArmModel:
     if name not in BUILTIN_ARMS:
         raise ConfigError(name, "", f"no built-in arm of this name ({', '.join(BUILTIN_ARMS)})")
     if name == "paper":
-        return from_dh(load_dh_arm("paper"))
+        return load_dh_arm("paper")
     res = resources.files("ftcarm") / "arms" / "tree" / f"{name}.toml"
     source = f"{name} (built-in)"
     return model_from_dict(parse(source, res.read_text(encoding="utf-8")), source)

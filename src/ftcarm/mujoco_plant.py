@@ -34,12 +34,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .arm import Arm
 from .errors import ConfigError
 from .faults.payload import loaded_arm
 from .result import SimResult
 from .sampled_loop import FaultSchedule, sampled_loop
-from .tree import ArmModel, from_dh
+from .tree import ArmModel
 
 Array = NDArray[np.float64]
 
@@ -99,13 +98,8 @@ def _quat(R: Array) -> Array:
     return q / np.linalg.norm(q)
 
 
-def tree_of(arm: Arm | ArmModel) -> ArmModel:
-    """The arm as a kinematic tree (a DH arm through :func:`ftcarm.tree.from_dh`, exact)."""
-    return arm if isinstance(arm, ArmModel) else from_dh(arm)
-
-
-def mjcf(arm: Arm | ArmModel, timestep: float = DEFAULT_TIMESTEP) -> str:
-    """An MJCF model of ``arm``: one body per joint, nested as the tree.
+def mjcf(model: ArmModel, timestep: float = DEFAULT_TIMESTEP) -> str:
+    """An MJCF model of the arm ``model``: one body per joint, nested as the tree.
 
     Body i's frame is joint i's frame: ``pos``/``quat`` are the joint's placement in its
     parent's frame at q = 0, the hinge sits at the body origin about the joint's axis, and
@@ -115,7 +109,6 @@ def mjcf(arm: Arm | ArmModel, timestep: float = DEFAULT_TIMESTEP) -> str:
     no contacts, no actuators (the torque is written into ``qfrc_applied``). Gravity is
     the arm's. Numbers are written with ``repr``, exact.
     """
-    model = tree_of(arm)
     children: dict[int, list[int]] = {}
     for i, j in enumerate(model.joints):
         children.setdefault(j.parent, []).append(i)
@@ -150,7 +143,7 @@ def mjcf(arm: Arm | ArmModel, timestep: float = DEFAULT_TIMESTEP) -> str:
     ])  # fmt: skip
 
 
-def build(arm: Arm | ArmModel, timestep: float = DEFAULT_TIMESTEP) -> tuple[Any, Any]:
+def build(arm: ArmModel, timestep: float = DEFAULT_TIMESTEP) -> tuple[Any, Any]:
     """``(MjModel, MjData)`` of :func:`mjcf`; MuJoCo's dof order is the tree's joint order."""
     mujoco = import_mujoco()
     m = mujoco.MjModel.from_xml_string(mjcf(arm, timestep))
@@ -189,7 +182,7 @@ class MujocoPlant:
     ``method`` says (:data:`METHODS`). ``source`` names what asked for MuJoCo in the
     one-line error without it."""
 
-    def __init__(self, arm: Arm | ArmModel, loaded: Arm | ArmModel | None = None,
+    def __init__(self, arm: ArmModel, loaded: ArmModel | None = None,
                  timestep: float | None = None, method: str = "rk4",
                  source: str = "ftcarm.mujoco_plant") -> None:  # fmt: skip
         self.mujoco = mujoco = import_mujoco(source)

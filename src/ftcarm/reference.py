@@ -14,7 +14,8 @@ Joint space, any n (θd, θ̇d, θ̈d exact derivatives of one closed form):
 The paper's eq. (29) is a :class:`CosineLine`: ``x_d(t) = center + amplitude ·
 cos(2π f t + phase)``, the tool point on a straight line.
 
-**The paper arm** (a DH arm of its structure, :func:`has_closed_form`): joint references
+**The paper arm** (an arm read from DH of its structure,
+:attr:`~ftcarm.tree.ArmModel.closed_form_ik`): joint references
 follow from the closed-form inverse kinematics with the tool pitch held (docs/paper.md
 §6.1), and their derivatives from the augmented Jacobian ``A = [J; a]`` (``a`` the pitch
 row, pitch rate 0):
@@ -74,9 +75,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from ._spatial import tool_jacobian
-from .arm import Arm
-from .errors import ConfigError
-from .tree import ArmModel, from_dh
+from .tree import ArmModel
 
 Array = NDArray[np.float64]
 
@@ -185,7 +184,7 @@ def joint_reference(arm: Any, ref: Any, t: Array) -> JointReference:
     """``qd, dqd, ddqd`` at times ``t`` (raises ``ValueError`` if a point is unreachable).
 
     ``ref`` is a :class:`CosineLine` (any arm of at least 3 joints: the closed form where
-    :func:`has_closed_form`, else resolved rates) or a joint-space reference
+    :attr:`~ftcarm.tree.ArmModel.closed_form_ik`, else resolved rates) or a joint-space reference
     (:class:`JointSine`, :class:`Waypoints`, any arm of as many joints). Also
     ``ValueError`` where the reference is not finite (a huge amplitude or frequency
     overflows); no floating-point warnings on the way.
@@ -196,7 +195,7 @@ def joint_reference(arm: Any, ref: Any, t: Array) -> JointReference:
             if ref.n != arm.n:
                 raise ValueError(f"the reference has {ref.n} joints, the arm {arm.n}")
             out = JointReference(t, *ref.joint(t))
-        elif has_closed_form(arm):
+        elif arm.closed_form_ik:
             out = _joint_reference(arm, ref, t)
         else:
             out = _task_reference(arm, ref, t)
@@ -208,7 +207,7 @@ def joint_reference(arm: Any, ref: Any, t: Array) -> JointReference:
     return out
 
 
-def _joint_reference(arm: Arm, ref: CosineLine, t: Array) -> JointReference:
+def _joint_reference(arm: ArmModel, ref: CosineLine, t: Array) -> JointReference:
     p, dp, ddp = ref.task(t)
     q = arm.inverse_kinematics(p, pitch=ref.pitch)
     n = arm.n
@@ -227,23 +226,9 @@ def _joint_reference(arm: Arm, ref: CosineLine, t: Array) -> JointReference:
     return JointReference(t, q, dq, ddq)
 
 
-def has_closed_form(arm: Any) -> bool:
-    """True for a DH arm of the paper's structure (yaw + planar 3R, tool on x): its
-    cosine_line uses the closed-form inverse kinematics with the tool pitch held."""
-    if not isinstance(arm, Arm):
-        return False
-    try:
-        arm._require_yaw_planar()
-    except ConfigError:
-        return False
-    return True
-
-
 def default_posture(arm: Any) -> Array:
     """The middle of the joint limits (0 for a joint with an infinite limit; a DH arm has
     none: all 0)."""
-    if not hasattr(arm, "limits"):
-        return np.zeros(arm.n)
     lim = arm.limits()
     mid = 0.5 * (lim["lower"] + lim["upper"])
     return np.where(np.isfinite(mid), mid, 0.0)
@@ -264,13 +249,12 @@ def _task_reference(arm: Any, ref: CosineLine, t: Array) -> JointReference:
             f"pitch is held only by the paper arm's closed form; {arm.name!r} tracks the "
             "tool position alone (leave pitch out)"
         )
-    model = arm if isinstance(arm, ArmModel) else from_dh(arm)
     qp = default_posture(arm) if ref.posture is None else np.array(ref.posture, dtype=float)
     seed = qp if ref.q0 is None else np.array(ref.q0, dtype=float)
     for what, v in (("posture", qp), ("q0", seed)):
         if v.shape != (n,):
             raise ValueError(f"{what} has {v.size} joints, the arm {n}")
-    a = model.arrays()
+    a = arm.arrays()
     kin = (a.parents, a.R, a.p, a.axes, a.tool_frame, a.tool_point)
     c, amp = np.array(ref.center, dtype=float), np.array(ref.amplitude, dtype=float)
     w = 2.0 * math.pi * ref.frequency
@@ -316,10 +300,8 @@ def _task_reference(arm: Any, ref: CosineLine, t: Array) -> JointReference:
 
 def check_limits(arm: Any, ref: JointReference) -> None:
     """``ValueError`` (the first time and joint) where the reference leaves the arm's joint
-    position or velocity limits (a tree arm's :meth:`~ftcarm.tree.ArmModel.limits`; a DH
-    arm has none)."""
-    if not hasattr(arm, "limits"):
-        return
+    position or velocity limits (:meth:`~ftcarm.tree.ArmModel.limits`; a DH arm has
+    none)."""
     lim = arm.limits()
     names = arm.names
     for what, bad in (

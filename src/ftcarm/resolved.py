@@ -11,10 +11,10 @@ and reproduces its numbers bit for bit:
 - a built-in arm is named (``arm = "paper"``) only when its data is exactly
   the built-in's; any other arm (a URDF's with its ``tip``, ``base`` and ``lock``
   applied among them) is written beside the scenario as ``arm.toml``
-  (:meth:`ftcarm.arm.Arm.to_toml`, :meth:`ftcarm.tree.ArmModel.to_toml`), which the
+  (:meth:`ftcarm.tree.ArmModel.to_toml`), which the
   scenario loader resolves relative to the scenario file.
 
-TOML is written by hand, as :meth:`~ftcarm.arm.Arm.to_toml` does: no TOML
+TOML is written by hand, as :meth:`~ftcarm.tree.ArmModel.to_toml` does: no TOML
 writer library is a dependency (``tomllib`` only reads). Every file is parsed
 back before it is returned, so a writer bug shows here and not at re-run time.
 """
@@ -26,7 +26,6 @@ from collections.abc import Iterable
 from typing import Any
 
 from ._toml import parse, toml_key, toml_string, toml_value
-from .arm import Arm
 from .loader import load_arm
 from .scenario import Scenario
 from .scenario_data import scenario_table
@@ -82,10 +81,10 @@ def _header(what: str, command: str) -> str:
     )
 
 
-def _builtin_name(arm: Arm | ArmModel) -> str | None:
+def _builtin_name(arm: ArmModel) -> str | None:
     """The built-in name of ``arm`` if its data is exactly that built-in arm's, else None.
 
-    ``Arm.source`` alone is not enough: the plant arm of a scaled scenario keeps
+    ``ArmModel.source`` alone is not enough: the plant arm of a scaled scenario keeps
     its nominal arm's source (``"paper (built-in)"``) under another name. The
     comparison is of the files the two would write (:meth:`to_toml`), so a tree arm
     named ``paper`` is not the DH built-in.

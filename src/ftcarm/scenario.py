@@ -20,7 +20,6 @@ import numpy as np
 from . import components, limits
 from ._loop import RENAMED, TABLEAUS, integrator_name
 from ._toml import Reader, builtin_names, expect_kind, is_file, parse, resolve
-from .arm import Arm
 from .controllers import RBFParams, rules
 from .errors import ConfigError
 from .faults import Fault
@@ -32,7 +31,6 @@ from .reference import (
     JointSine,
     Waypoints,
     check_limits,
-    has_closed_form,
     joint_reference,
 )
 from .result import sample_count
@@ -59,7 +57,7 @@ class Simulation:
 @dataclass(frozen=True)
 class Scenario:
     name: str
-    arm: Arm | ArmModel  # the controller's nominal model: a DH arm or a kinematic tree
+    arm: ArmModel  # the controller's nominal model
     reference: CosineLine | JointSine | Waypoints
     faults: tuple[Fault, ...]
     controllers: dict[str, Any]  # name -> a controller component's parameters
@@ -79,7 +77,7 @@ class Scenario:
     # numbers (bandwidth, effective inertias) in words
     derived_gains: dict[str, tuple[str, ...]] = field(default_factory=dict)
     gain_rule: str = ""
-    plant_arm: Arm | ArmModel = field(init=False, repr=False)
+    plant_arm: ArmModel = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "plant_arm", _scaled_arm(self.arm, self.mass_scale))
@@ -163,7 +161,7 @@ def has_sample(t0: float, t1: float, ts: float) -> bool:
     return first < t1 - eps
 
 
-def _scaled_arm(arm: Arm | ArmModel, scale: float) -> Arm | ArmModel:
+def _scaled_arm(arm: ArmModel, scale: float) -> ArmModel:
     """The arm with every link's mass and inertia times ``scale`` (the plant of
     ``mass_scale``); centres of mass, geometry and armatures unchanged."""
     return arm if scale == 1.0 else arm.scaled(scale)
@@ -186,7 +184,7 @@ def load_scenario(name_or_path: str | Path = "paper") -> Scenario:
 
 def scenario_from_dict(
     data: dict[str, Any], source: str, base: Path | None = None, *,
-    arm: Arm | ArmModel | None = None, check_reference: bool = True,
+    arm: ArmModel | None = None, check_reference: bool = True,
 ) -> Scenario:  # fmt: skip
     """A scenario from a parsed TOML file (``base``: the folder its relative paths are
     in). ``arm``: an arm already in memory instead of loading the file's ``arm`` key
@@ -314,13 +312,11 @@ def check_size(sc: Scenario) -> None:
     limits.check_run(sc.source, key, value, size, held, run=name)
 
 
-def _load_arm_for(top: Reader, base: Path | None) -> Arm | ArmModel:
+def _load_arm_for(top: Reader, base: Path | None) -> ArmModel:
     """``arm = "NAME-or-PATH"``, or an ``[arm]`` table: ``file`` (the same), and for a URDF
     file ``base``, ``tip`` (link names) and ``lock = { JOINT = position }``
     (:func:`ftcarm.urdf.from_urdf`). A path is relative to the scenario file. What
-    :func:`ftcarm.load_arm` returns: the DH paper arm or a DH TOML file stay :class:`Arm`
-    (their generated kernels); ``ur5``, ``panda``, a tree TOML file or a URDF file are
-    :class:`~ftcarm.tree.ArmModel`."""
+    :func:`ftcarm.load_arm` returns."""
     r = top.sub("arm") if isinstance(top.raw("arm"), dict) else None
     options: dict[str, Any] = {}
     if r is None:
@@ -354,7 +350,7 @@ TORQUE_LIMIT_HELP = (
 )
 
 
-def _torque_limit(r: Reader, arm: Arm | ArmModel) -> tuple[float, ...] | None:
+def _torque_limit(r: Reader, arm: ArmModel) -> tuple[float, ...] | None:
     """``[plant] torque_limit``: the actuators' torque limits, or None (the default: the
     paper's plant has none)."""
     value = r.raw("torque_limit")  # read even when absent: a known key of [plant]
@@ -365,7 +361,7 @@ def _torque_limit(r: Reader, arm: Arm | ArmModel) -> tuple[float, ...] | None:
             return None
         if value != "arm":
             raise r.error("torque_limit", f"expected {TORQUE_LIMIT_HELP}; got {value!r}")
-        effort = arm.limits()["effort"] if isinstance(arm, ArmModel) else np.full(arm.n, np.inf)
+        effort = arm.limits()["effort"]
         missing = [i + 1 for i in range(arm.n) if not np.isfinite(effort[i])]
         if missing:
             joints = ", ".join(map(str, missing))
@@ -379,7 +375,7 @@ def _torque_limit(r: Reader, arm: Arm | ArmModel) -> tuple[float, ...] | None:
     return tuple(r.vector("torque_limit", arm.n, positive=True))
 
 
-def _check_plant(r: Reader, arm: Arm | ArmModel, mass_scale: float) -> None:
+def _check_plant(r: Reader, arm: ArmModel, mass_scale: float) -> None:
     """The scaled plant arm must be valid; the error names ``mass_scale``, not the arm file."""
     try:
         _scaled_arm(arm, mass_scale)
@@ -422,13 +418,13 @@ def _integrator(r: Reader, default: str) -> str:
     return r.string("integrator", default, choices=list(TABLEAUS))
 
 
-def _reference(r: Reader, arm: Arm | ArmModel) -> CosineLine | JointSine | Waypoints:
-    """``[reference]``: ``kind = "cosine_line"`` (eq. 29, default for a DH arm; the paper
+def _reference(r: Reader, arm: ArmModel) -> CosineLine | JointSine | Waypoints:
+    """``[reference]``: ``kind = "cosine_line"`` (eq. 29, default for an arm read from DH
+    (:attr:`~ftcarm.tree.ArmModel.default_reference`); the paper
     arm holds ``pitch``, any other arm of 3 or more joints reads ``posture``, ``q0`` and
     ``posture_gain``), ``"joint_sine"`` or ``"waypoints"`` (default for a tree arm); see
     :mod:`ftcarm.reference`."""
-    default_kind = "cosine_line" if isinstance(arm, Arm) else "joint_sine"
-    kind = r.string("kind", default_kind, choices=["cosine_line", *JOINT_KINDS])
+    kind = r.string("kind", arm.default_reference, choices=["cosine_line", *JOINT_KINDS])
     n = arm.n
     if kind == "joint_sine":
         sine = JointSine(
@@ -460,7 +456,7 @@ def _reference(r: Reader, arm: Arm | ArmModel) -> CosineLine | JointSine | Waypo
         r.done()
         return way
     d = CosineLine()
-    closed = has_closed_form(arm)
+    closed = arm.closed_form_ik
     if not closed and n < 3:
         raise r.error("kind", f"cosine_line needs at least 3 joints; {arm.name!r} has {n}")
     fields: dict[str, Any] = {}
@@ -508,12 +504,11 @@ def _fault_defaults(cls: type) -> Any:
     return obj
 
 
-def _controller(
-    r: Reader, name: str, arm: Arm | ArmModel, arm_scale: Any
-) -> tuple[Any, tuple[str, ...]]:
+def _controller(r: Reader, name: str, arm: ArmModel, arm_scale: Any) -> tuple[Any, tuple[str, ...]]:
     """One ``[controllers.NAME]`` table: ``type`` (default: NAME) picks the component,
     which reads and checks the rest; also the gain keys derived by the default-gain rule
-    (:mod:`ftcarm.controllers.rules`: a tree arm, or any arm without default gains), for
+    (:mod:`ftcarm.controllers.rules`: an arm whose ``derive_gains`` is set, or any arm
+    without default gains), for
     the keys the table leaves out."""
     n = arm.n
     kind = r.string("type", name if name in components.CONTROLLERS else None,
@@ -522,7 +517,7 @@ def _controller(
     keys: tuple[str, ...] = ()
     try:
         default = comp.default_params(n)
-        use_rule = isinstance(arm, ArmModel)
+        use_rule = arm.derive_gains
     except ValueError as exc:  # no default gains for this arm: the rule, where it has one
         default = _fault_defaults(comp.Params)
         use_rule = True
@@ -544,7 +539,7 @@ def _has_key(table: dict, path: str) -> bool:
 
 
 def _arm_scale(
-    source: str, arm: Arm | ArmModel, reference: Any, duration: float, ts: float
+    source: str, arm: ArmModel, reference: Any, duration: float, ts: float
 ) -> rules.ArmScale:
     """The default-gain rule's scale of ``arm`` along the reference."""
     _feasible_reference(source, arm, reference, duration, ts)

@@ -29,7 +29,6 @@ from ._model import (
     outputs,
     stack_arms,
 )
-from .arm import Arm
 from .controllers import arm_tuple
 from .feedback import Progress
 from .reference import JointReference, joint_reference
@@ -43,7 +42,7 @@ KERNEL_THREAD = "ftcarm-kernel"
 
 @functools.lru_cache(maxsize=64)
 def _reference_cached(
-    arm: Arm, reference: Any, ts: float, n_samples: int
+    arm: ArmModel, reference: Any, ts: float, n_samples: int
 ) -> tuple[JointReference, tuple[Array, Array]]:
     """The joint reference and its per-joint range (for spread RBF centres), computed once
     for the runs of a sweep that share them."""
@@ -52,7 +51,7 @@ def _reference_cached(
     return ref, (ref.q.min(axis=0), ref.q.max(axis=0))
 
 
-def plant_arms(arm: Arm | ArmModel, fault_list: Any) -> list[tuple[Array, ...]]:
+def plant_arms(arm: ArmModel, fault_list: Any) -> list[tuple[Array, ...]]:
     """The plant's arm as the kernels take it, and with a payload fault also the loaded arm
     (:func:`ftcarm.faults.payload.with_payload`): the loop switches to it while it acts."""
     from .faults.payload import loaded_arm
@@ -123,7 +122,7 @@ def _inputs(scenario: Any, controller: str) -> _Inputs:
     sim = sc.simulation
     ts = sim.sample_time
     n_samples = sample_count(sim.duration, ts)
-    nominal: Arm | ArmModel = sc.arm
+    nominal: ArmModel = sc.arm
     ref, q_range = _reference_cached(nominal, sc.reference, ts, n_samples)
     n = nominal.n
     kinds = faults.kinds_present(sc.faults)
@@ -470,7 +469,7 @@ def run_chunks(kernel: Any, nl: int, *args: Any) -> None:
             f.result()
 
 
-def plant_stepper(arm: Arm | ArmModel, fault_list: Any = (), integrator: str = "rosw2") -> Callable:
+def plant_stepper(arm: ArmModel, fault_list: Any = (), integrator: str = "rosw2") -> Callable:
     """One plant step from Python, as the loop takes it (tests, benchmarks):
     ``step(q, dq, tau, t, h) -> (q_next, dq_next, ok)`` with the faults acting at ``t``
     on ``tau``, held over one Rosenbrock-W step of length ``h`` (``integrator``: a name in

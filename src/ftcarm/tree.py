@@ -6,10 +6,10 @@ rotation axis, the inertial of the body it moves, armature, limits, damping and
 friction; plus the gravity vector and a tool point. Algorithms take the model
 and a state and change nothing::
 
-    model = ftcarm.load_arm("ur5")  # or from_dh(arm), from_urdf(path), loader.builtin_arm_model
+    model = ftcarm.load_arm("ur5")  # any arm: built-in name, DH or tree TOML, URDF
     M = model.mass_matrix(q)            # (n, n) or (B, n, n)
     C = model.coriolis_matrix(q, dq)    # Christoffel form
-    G = model.gravity(q)                # G(q), as ftcarm.arm.Arm.gravity
+    G = model.gravity(q)                # G(q), the gravity torques
     b = model.bias_forces(q, dq)        # C(q, dq) dq + G(q)
     tau = model.ns_torque(q, dq, v, a)  # M a + C(q, dq) v + G (Niemeyer–Slotine)
 
@@ -23,14 +23,9 @@ The kernels are :mod:`ftcarm._rnea` (dynamics) and :mod:`ftcarm._spatial`
 
 File formats: the tree TOML format (``format = "tree"``, see
 ``docs/arm-tree.md``; :meth:`ArmModel.to_toml` writes it), the DH format of
-:mod:`ftcarm.arm` (converted by :func:`from_dh`) and URDF
-(:func:`ftcarm.urdf.from_urdf`); :func:`ftcarm.loader.load_arm` reads any of them.
-
-:class:`ArmModel` answers the public calls of :class:`ftcarm.arm.Arm` under the same
-names and shapes (``n``, ``names``, ``total_mass``, ``gravity_vector``, ``mass_matrix``,
-``coriolis_matrix``, ``gravity``, ``bias_forces``, ``tool_position``, ``jacobian``,
-``jacobian_and_derivative``, ``limits``, ``scaled``, ``to_toml``), so that code taking an
-arm needs no branch on its class for them.
+:mod:`ftcarm.arm` (read into a model whose ``dh`` is its table) and URDF
+(:func:`ftcarm.urdf.from_urdf`); :func:`ftcarm.loader.load_arm` reads any of them
+into this one model class.
 """
 
 from __future__ import annotations
@@ -41,7 +36,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -49,10 +44,15 @@ from numpy.typing import ArrayLike, NDArray
 from . import _rnea as K
 from . import _spatial as S
 from ._toml import toml_string
-from .arm import LIMIT_KEYS, Arm, principal_moments
 from .errors import ConfigError
 
+if TYPE_CHECKING:
+    from .arm import DHArm
+
 Array = NDArray[np.float64]
+
+LIMIT_KEYS = ("lower", "upper", "velocity", "effort", "damping", "friction")
+"""The keys of :meth:`ArmModel.limits`."""
 
 _INERTIA_KEYS = "[ixx, iyy, izz, ixy, ixz, iyz]"
 JOINT_LIMITS = LIMIT_KEYS[:4]  # lower, upper, velocity, effort: a joint's <limit> in a URDF
@@ -114,6 +114,15 @@ class ArmModel:
     ``gravity_vector`` is the gravitational acceleration in the base frame (m/s²; the tree
     TOML key ``gravity``). ``tool_frame`` is the index of the joint whose frame carries
     the tool point ``tool_point`` (default: the last joint).
+
+    What a scenario on the arm defaults to is the model's too: ``default_reference`` (the
+    reference kind, ``"joint_sine"``; the DH reader sets ``"cosine_line"``, the paper's
+    eq. 29) and ``derive_gains`` (whether controller gains left out of a scenario come from
+    the default-gain rule, :mod:`ftcarm.controllers.rules`; the DH reader sets False: the
+    paper's Table 1 gains). ``dh`` is the DH table a model was read from
+    (:mod:`ftcarm.arm`; None for every other source): the model computes with it where it
+    has one (its closed-form inverse kinematics, its files), so that nothing outside the
+    model asks how an arm was described.
     """
 
     name: str
@@ -123,6 +132,9 @@ class ArmModel:
     tool_point: tuple[float, float, float] = (0.0, 0.0, 0.0)
     description: str = ""
     source: str = "<memory>"
+    default_reference: str = "joint_sine"
+    derive_gains: bool = True
+    dh: DHArm | None = field(default=None, repr=False)
     _arrays: TreeArrays = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -176,11 +188,41 @@ class ArmModel:
         mass, armatures unchanged), named ``NAME*SCALE``: a plant of ``mass_scale``. An
         invalid result (a scale <= 0, NaN, an overflow) is a ``ConfigError`` naming the
         joint and the field (``joints[1].mass``), for the caller to name its own key."""
+        if self.dh is not None:
+            return self._from_table(self.dh.scaled(scale))
         joints = tuple(
             dataclasses.replace(j, mass=j.mass * scale, inertia=tuple(x * scale for x in j.inertia))
             for j in self.joints
         )
         return dataclasses.replace(self, name=f"{self.name}*{scale:g}", joints=joints)
+
+    def with_point_mass(self, mass: float, point: ArrayLike | None = None) -> ArmModel:
+        """This arm with a point mass ``mass`` (kg) at ``point`` in the tool's frame (default:
+        the tool point), its tool body's mass, centre of mass and inertia changed (the
+        parallel-axis theorem), named ``NAME+MASSkg``: the plant of a payload fault."""
+        if self.dh is not None:
+            return self._from_table(self.dh.with_point_mass(mass, point))
+        k = self.tool_frame
+        r = np.asarray(self.tool_point if point is None else point, dtype=float)
+        joints = list(self.joints)
+        joints[k] = shifted_body(joints[k], mass, r)
+        return dataclasses.replace(self, name=f"{self.name}+{mass:g}kg", joints=tuple(joints))
+
+    def _from_table(self, table: DHArm) -> ArmModel:
+        """A model read from the DH ``table`` as this one was (its defaults kept)."""
+        return dataclasses.replace(from_dh(table), default_reference=self.default_reference,
+                                   derive_gains=self.derive_gains, dh=table)  # fmt: skip
+
+    def kernel_arrays(self) -> tuple[Array, ...]:
+        """The arm as one row of the compiled loop's arm arrays (:mod:`ftcarm._model`): a
+        model read from DH its DH table's ``(dh, mass, com, inertia, armature, gvec)``
+        (``ArmArrays``; the kernels generated for DH serve it), every other its tree's
+        ``(parents, R, p, axes, mass, com, inertia, armature, gravity)`` (``TreeArmArrays``)."""
+        if self.dh is not None:
+            d = self.dh
+            return (d.dh, d.masses, d.coms, d.inertias, d.armatures, d.gvec)
+        a = self._arrays
+        return (a.parents, a.R, a.p, a.axes, a.mass, a.com, a.inertia, a.armature, a.gravity)
 
     def is_chain(self) -> bool:
         """True when every joint's parent is the joint before it (a serial arm)."""
@@ -214,6 +256,8 @@ class ArmModel:
 
     def mass_matrix(self, q: ArrayLike) -> Array:
         """Joint-space inertia M(q) by CRBA, armature included: (n, n) or (B, n, n)."""
+        if self.dh is not None:
+            return self.dh.mass_matrix(q)
         q, batch = self._state(q)
         out = np.empty((*self._lead(q, batch), self.n, self.n))
         fn = K.mass_matrix_batch if batch else K.mass_matrix
@@ -222,6 +266,8 @@ class ArmModel:
 
     def bias_forces(self, q: ArrayLike, dq: ArrayLike) -> Array:
         """``C(q, dq) dq + G(q)`` by RNEA: (n,) or (B, n)."""
+        if self.dh is not None:
+            return self.dh.bias_forces(q, dq)
         q, dq, batch = self._states(q, ("dq", dq))
         out = np.empty(q.shape)
         fn = K.bias_forces_batch if batch else K.bias_forces
@@ -230,6 +276,8 @@ class ArmModel:
 
     def gravity(self, q: ArrayLike) -> Array:
         """Gravity torques G(q), the torques that hold the arm still: (n,) or (B, n)."""
+        if self.dh is not None:
+            return self.dh.gravity(q)
         q, batch = self._state(q)
         out = np.empty(q.shape)
         fn = K.gravity_batch if batch else K.gravity_torque
@@ -238,6 +286,8 @@ class ArmModel:
 
     def coriolis_matrix(self, q: ArrayLike, dq: ArrayLike) -> Array:
         """Christoffel-consistent C(q, dq) (dM/dt - 2C skew): (n, n) or (B, n, n)."""
+        if self.dh is not None:
+            return self.dh.coriolis_matrix(q, dq)
         q, dq, batch = self._states(q, ("dq", dq))
         out = np.empty((*self._lead(q, batch), self.n, self.n))
         fn = K.coriolis_matrix_batch if batch else K.coriolis_matrix
@@ -265,6 +315,8 @@ class ArmModel:
 
     def jacobian_and_derivative(self, q: ArrayLike, dq: ArrayLike) -> tuple[Array, Array, Array]:
         """Tool position (3,), its linear Jacobian J (3, n) and dJ/dt along dq (3, n)."""
+        if self.dh is not None:
+            return self.dh.jacobian_and_derivative(q, dq)
         q, dq, batch = self._states(q, ("dq", dq))
         lead = self._lead(q, batch)
         pos, J, dJ = (
@@ -279,11 +331,15 @@ class ArmModel:
 
     def tool_position(self, q: ArrayLike) -> Array:
         """Tool point in the base frame: (3,) or (B, 3)."""
+        if self.dh is not None:
+            return self.dh.tool_position(q)
         q = np.asarray(q, dtype=float)
         return self.jacobian_and_derivative(q, np.zeros_like(q))[0]
 
     def jacobian(self, q: ArrayLike) -> Array:
         """Linear Jacobian of the tool point: (3, n) or (B, 3, n)."""
+        if self.dh is not None:
+            return self.dh.jacobian(q)
         q = np.asarray(q, dtype=float)
         return self.jacobian_and_derivative(q, np.zeros_like(q))[1]
 
@@ -291,8 +347,10 @@ class ArmModel:
         """The arm's points, for drawing: the base origin, each joint frame's origin (in
         joint order) and the tool point, (n + 2, 3), or (B, n + 2, 3) for a batch of states
         (metres). A tree branches: point k is drawn as a segment from point
-        :attr:`link_parents` [k], not from point k - 1. The same method of
-        :class:`ftcarm.arm.Arm` gives the same shapes."""
+        :attr:`link_parents` [k], not from point k - 1. A model read from DH draws its DH
+        frames' origins (its base, frames 1..n, then the tool)."""
+        if self.dh is not None:
+            return self.dh.link_points(q)
         q, batch = self._state(q)
         qs = q if batch else q[None]
         a = self._arrays
@@ -311,10 +369,46 @@ class ArmModel:
         joint i's origin (point i + 1), the tool frame's point for the tool."""
         return (-1, *(j.parent + 1 for j in self.joints), self.tool_frame + 1)
 
+    # ------------------------------------------------------------- inverse kinematics
+    @property
+    def closed_form_ik(self) -> bool:
+        """Whether :meth:`inverse_kinematics` has a closed form here: an arm read from DH of
+        the paper arm's structure (yaw + planar 3R, tool on x)."""
+        return self.dh is not None and self.dh.yaw_planar()
+
+    @property
+    def pitch_row(self) -> Array:
+        """Row a with tool pitch = a·(q + offset) (:attr:`closed_form_ik` arms): the planar
+        joints 2..n."""
+        self._require_closed_form()
+        return self.dh.pitch_row  # type: ignore[union-attr]
+
+    def pitch(self, q: ArrayLike) -> Array:
+        """Tool pitch (:attr:`closed_form_ik` arms): the sum of the planar joint angles."""
+        self._require_closed_form()
+        return self.dh.pitch(q)  # type: ignore[union-attr]
+
+    def inverse_kinematics(self, p: ArrayLike, pitch: float = 0.0) -> Array:
+        """Joint angles that put the tool at ``p`` (3,) or (B, 3) with the given tool pitch:
+        closed form, elbow-up branch, for :attr:`closed_form_ik` arms (a one-line
+        ``ConfigError`` for any other); ``ValueError`` naming the first unreachable point.
+        Any arm's task-space reference: :mod:`ftcarm.reference` (resolved rates)."""
+        self._require_closed_form()
+        return self.dh.inverse_kinematics(p, pitch)  # type: ignore[union-attr]
+
+    def _require_closed_form(self) -> None:
+        if self.dh is None:
+            raise ConfigError(self.source, "joints", "closed-form inverse kinematics is "
+                              "implemented for DH arms (yaw + planar 3R) only")  # fmt: skip
+        self.dh.require_yaw_planar()
+
     # ------------------------------------------------------------- files
     def to_toml(self) -> str:
-        """The model in the tree TOML format (exact floats), which
-        :func:`ftcarm.loader.model_from_dict` reads."""
+        """The model as TOML (exact floats) in the format it was read from: a DH table's
+        (:mod:`ftcarm.arm`), else the tree format; :func:`ftcarm.loader.model_from_dict`
+        reads either."""
+        if self.dh is not None:
+            return self.dh.to_toml()
 
         def num(x: float) -> str:
             return repr(float(x))
@@ -428,6 +522,30 @@ def check_joint(source: str, j: TreeJoint, key: JointKey, who: str = "") -> None
             raise fail(name, f"must be > 0, got {getattr(j, name)!r}")
 
 
+def principal_moments(eig: Array) -> list[float]:
+    """Principal moments for a message: rounded to 1e-12 (noise shows as 0), huge ones kept."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        rounded = np.round(eig, 12)
+    return np.where(np.isfinite(rounded), rounded, eig).tolist()
+
+
+def shifted_body(joint: Any, m_p: float, r: Array) -> Any:
+    """``joint`` (a :class:`TreeJoint` or a DH row: any frozen dataclass with ``mass``,
+    ``com``, ``inertia`` and ``inertia_matrix()``) with a point mass ``m_p`` at ``r`` on
+    its body: mass, centre of mass and inertia about the new centre, in the body's frame
+    (the parallel-axis theorem)."""
+    mass, com = joint.mass, np.asarray(joint.com, dtype=float)
+    m = mass + m_p
+    c = (mass * com + m_p * r) / m
+
+    def about(d: Array) -> Array:
+        return float(d @ d) * np.eye(3) - np.outer(d, d)
+
+    inertia = joint.inertia_matrix() + mass * about(com - c) + m_p * about(r - c)
+    return dataclasses.replace(joint, mass=float(m), com=tuple(float(x) for x in c),
+                               inertia=tuple(float(x) for x in inertia6(inertia)))  # fmt: skip
+
+
 def check_inertia(source: str, key: str, inertia: Array, who: str = "") -> None:
     """Positive definite, and principal moments that obey the triangle inequality."""
     pre = f"{who}: " if who else ""
@@ -441,7 +559,9 @@ def check_inertia(source: str, key: str, inertia: Array, who: str = "") -> None:
             f"{pre}inertia not positive definite (principal moments {moments}); "
             f"order is {_INERTIA_KEYS}",
         )
-    if eig[0] + eig[1] < eig[2] * (1 - 1e-9):
+    with np.errstate(over="ignore", invalid="ignore"):  # moments near the float limit
+        broken = eig[0] + eig[1] < eig[2] * (1 - 1e-9)
+    if broken:
         raise ConfigError(
             source,
             key,
@@ -473,8 +593,10 @@ def inertia6(m: Array) -> tuple[float, float, float, float, float, float]:
     return (m[0, 0], m[1, 1], m[2, 2], m[0, 1], m[0, 2], m[1, 2])
 
 
-def from_dh(arm: Arm) -> ArmModel:
-    """The DH arm as a tree, exactly (same M, C, G to rounding).
+def from_dh(arm: DHArm | ArmModel) -> ArmModel:
+    """The DH table ``arm`` (or the one a model was read from) as a plain tree, exactly
+    (same M, C, G to rounding), computing with the tree's kernels: the tree part of what
+    :func:`ftcarm.arm.load_dh_arm` returns.
 
     DH row i: ``T_i = Rz(q_i + offset_i) Tz(d_i) Tx(a_i) Rx(alpha_i)``, link i's
     inertial in DH frame i. Joint frame i is DH frame i-1 turned by
@@ -484,6 +606,10 @@ def from_dh(arm: Arm) -> ArmModel:
     to joint frame i by the constant ``B_i``, and so does the tool point
     (``B_{n-1}``).
     """
+    if isinstance(arm, ArmModel):
+        if arm.dh is None:
+            raise ValueError(f"arm {arm.name!r} was not read from a DH table")
+        arm = arm.dh
     joints = []
     prev_R, prev_p = np.eye(3), np.zeros(3)
     for i, j in enumerate(arm.joints):

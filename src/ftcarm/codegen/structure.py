@@ -158,13 +158,14 @@ def arm_structure(arm: Any) -> Structure | TreeStructure:
 
 
 def model_structure(arm: Any) -> Structure | TreeStructure:
-    """The structure of an arm object: a DH :class:`~ftcarm.arm.Arm` or a tree
-    :class:`~ftcarm.tree.ArmModel`."""
-    if hasattr(arm, "arrays"):
-        a = arm.arrays()
-        return tree_structure_of(a.parents, a.R, a.p, a.axes, a.mass, a.com, a.inertia,
-                                 a.gravity)  # fmt: skip
-    return structure_of(arm.dh, arm.masses, arm.coms, arm.inertias, arm.gvec)
+    """The structure of an :class:`~ftcarm.tree.ArmModel`: of its kernel arrays
+    (:meth:`~ftcarm.tree.ArmModel.kernel_arrays`, as :func:`arm_structure` of one row)."""
+    values = arm.kernel_arrays()
+    if len(values) == 6:  # dh, mass, com, inertia, armature, gvec
+        dh, mass, com, inertia, _armature, gvec = values
+        return structure_of(dh, mass, com, inertia, gvec)
+    parents, R, p, axes, mass, com, inertia, _armature, gravity = values
+    return tree_structure_of(parents, R, p, axes, mass, com, inertia, gravity)
 
 
 def enabled(st: Structure | TreeStructure) -> bool:

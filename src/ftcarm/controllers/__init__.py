@@ -23,7 +23,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import codegen, components
-from ..arm import Arm
 from ..tree import ArmModel
 from .smc import (
     CENTER_LAYOUTS,
@@ -54,22 +53,16 @@ REGISTRY: dict[str, Any] = {name: default_params(name) for name in components.CO
 """Controller names, each with its default parameters for the paper arm."""
 
 
-def arm_tuple(arm: Arm | ArmModel) -> tuple[Array, ...]:
-    """The arm as the tuple the compiled kernels take: a DH arm's ``(dh, mass, com,
-    inertia, armature, gvec)`` (:class:`ftcarm._model.ArmArrays`' fields), a tree arm's
-    ``(parents, R, p, axes, mass, com, inertia, armature, gravity)``
-    (:class:`ftcarm._model.TreeArmArrays`')."""
-    if isinstance(arm, ArmModel):
-        a = arm.arrays()
-        return (a.parents, a.R, a.p, a.axes, a.mass, a.com, a.inertia, a.armature, a.gravity)
-    return (arm.dh, arm.masses, arm.coms, arm.inertias, arm.armatures, arm.gvec)
+def arm_tuple(arm: ArmModel) -> tuple[Array, ...]:
+    """The arm as the tuple the compiled kernels take (:meth:`ArmModel.kernel_arrays`)."""
+    return arm.kernel_arrays()
 
 
 @dataclass
 class Controller:
     """A controller component on a nominal arm, as a step function with explicit state."""
 
-    arm: Arm | ArmModel
+    arm: ArmModel
     params: Any
     sample_time: float = 0.01
     q_range: tuple[Array, Array] | None = None
@@ -153,7 +146,7 @@ def _vector(name: str, value: Any, shape: tuple[int, ...] | None) -> Array:
 
 
 def make_controller(
-    kind: str, arm: Arm | ArmModel, params: Any = None, sample_time: float = 0.01, **kw: Any
+    kind: str, arm: ArmModel, params: Any = None, sample_time: float = 0.01, **kw: Any
 ) -> Controller:
     """A controller by registry name; ``params`` default to the component's defaults."""
     comp = components.controller(kind)

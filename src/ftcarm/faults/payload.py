@@ -12,11 +12,8 @@ uncertainty ``d`` (eq. 2) covers the force and actuator faults, not the payload'
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from typing import Any
-
-import numpy as np
 
 from ..components import FaultParams, FaultSpec, param
 
@@ -35,43 +32,10 @@ class Payload(FaultParams):
 Params = Payload
 
 
-def _shifted(mass: float, com: np.ndarray, inertia: np.ndarray, m_p: float, r: np.ndarray):
-    """Mass, centre of mass and inertia (about the new centre) of a body plus a point mass
-    ``m_p`` at ``r``, all in the body's frame (parallel-axis theorem)."""
-    m = mass + m_p
-    c = (mass * com + m_p * r) / m
-
-    def about(d: np.ndarray) -> np.ndarray:
-        return float(d @ d) * np.eye(3) - np.outer(d, d)
-
-    inertia_new = inertia + mass * about(com - c) + m_p * about(r - c)
-    return m, c, inertia_new
-
-
 def with_payload(arm: Any, mass: float, point: Any = None) -> Any:
-    """The arm (a DH :class:`~ftcarm.arm.Arm` or a tree :class:`~ftcarm.tree.ArmModel`) with
-    a point mass ``mass`` at ``point`` in its tool link's frame (default: the tool point)."""
-    from ..arm import Arm
-    from ..tree import ArmModel, inertia6
-
-    if isinstance(arm, ArmModel):
-        k = arm.tool_frame
-        r = np.asarray(arm.tool_point if point is None else point, dtype=float)
-    elif isinstance(arm, Arm):
-        k = arm.n - 1
-        r = np.asarray(arm.tool if point is None else point, dtype=float)
-    else:  # pragma: no cover - every arm is one of the two
-        raise TypeError(f"not an arm: {type(arm).__name__}")
-    j = arm.joints[k]
-    m, c, inertia = _shifted(j.mass, np.asarray(j.com, float), j.inertia_matrix(), mass, r)
-    joint = dataclasses.replace(j, mass=float(m), com=tuple(float(x) for x in c),
-                                inertia=tuple(float(x) for x in inertia6(inertia)))  # fmt: skip
-    joints = (*arm.joints[:k], joint, *arm.joints[k + 1 :])
-    name = f"{arm.name}+{mass:g}kg"
-    if isinstance(arm, ArmModel):
-        return dataclasses.replace(arm, name=name, joints=joints)
-    return Arm.from_joints(name, list(joints), arm.gravity_vector, arm.tool, arm.description,
-                           arm.source)  # fmt: skip
+    """The arm with a point mass ``mass`` at ``point`` in its tool's frame (default: the
+    tool point): :meth:`ftcarm.tree.ArmModel.with_point_mass`."""
+    return arm.with_point_mass(mass, point)
 
 
 def loaded_arm(arm: Any, faults: Any) -> Any:

@@ -1,4 +1,5 @@
-"""A Pinocchio model built from an :class:`~ftcarm.arm.Arm`'s data, as an oracle.
+"""A Pinocchio model built from the DH table of an arm read from DH (``model.dh``, an
+:class:`~ftcarm.arm.DHArm`), as an oracle.
 
 Pinocchio joint i's frame is DH frame i-1 turned by the joint offset, so its
 placement in the parent joint's frame is ``Tz(d) Tx(a) Rx(alpha)`` of the
@@ -13,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from ..arm import Arm
+from ..tree import ArmModel
 
 
 def import_pinocchio() -> Any:
@@ -68,7 +69,9 @@ class PinocchioArm:
         return self.pin.aba(self.model, self.data, q, dq, tau).copy()
 
 
-def pinocchio_arm(arm: Arm) -> PinocchioArm:
+def pinocchio_arm(model_or_table: Any) -> PinocchioArm:
+    """Pinocchio's model of an arm read from DH (or of its table), built from the DH rows."""
+    arm = model_or_table.dh if isinstance(model_or_table, ArmModel) else model_or_table
     pin = import_pinocchio()
     model = pin.Model()
     model.name = arm.name

@@ -14,10 +14,8 @@ onset or end split there (:class:`~ftcarm.sampled_loop.FaultSchedule`). Only the
 integration differs: each piece of a hold interval is one ``solve_ivp(method="Radau")``
 call at tight tolerances instead of ``substeps`` ROSW2 steps. The controller is the same
 compiled law (:class:`ftcarm.controllers.Controller`); the plant's right-hand side is
-written here from the dynamics kernels of :mod:`ftcarm._dynamics` (``mass_matrix``,
-``bias_forces``, tested against Pinocchio) for a DH arm, or a tree arm's own
-:class:`~ftcarm.tree.ArmModel` methods (``mass_matrix``, ``bias_forces``,
-``coriolis_matrix``: :mod:`ftcarm._rnea`, tested against Pinocchio), the fault
+written here from the arm's own :class:`~ftcarm.tree.ArmModel` methods (``mass_matrix``,
+``bias_forces``, ``coriolis_matrix``, tested against Pinocchio), the fault
 components' laws and NumPy, sharing no code with the loop template of :mod:`ftcarm._loop`.
 A failed Radau call ends the run with status ``"plant failed"``.
 
@@ -35,8 +33,6 @@ from typing import Any
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .._dynamics import bias_forces, coriolis_matrix, mass_matrix
-from ..arm import Arm
 from ..faults.payload import loaded_arm
 from ..result import SimResult
 from ..sampled_loop import FaultSchedule, PlantFailure, sampled_loop
@@ -52,37 +48,14 @@ class PlantODE:
     :meth:`FaultSchedule.active`; at ``t`` to begin with) before each piece.
     """
 
-    def __init__(self, arm: Arm | ArmModel, faults: FaultSchedule, t: float = 0.0) -> None:
+    def __init__(self, arm: ArmModel, faults: FaultSchedule, t: float = 0.0) -> None:
         self.n = n = arm.n
         self.faults = faults
         self.active = faults.active(t)
         self.tau_eff = np.zeros(n)
-        if isinstance(arm, ArmModel):  # the model's own (Pinocchio-tested) methods
-            self.mass_matrix = arm.mass_matrix
-            self.bias_forces = arm.bias_forces
-            self.coriolis_matrix = arm.coriolis_matrix
-        else:
-            dh, mass, com, inertia, armature, gvec = (
-                arm.dh, arm.masses, arm.coms, arm.inertias, arm.armatures, arm.gvec)  # fmt: skip
-
-            def mass_matrix_(q: Array) -> Array:
-                M = np.empty((n, n))
-                mass_matrix(dh, mass, com, inertia, armature, q, M)
-                return M
-
-            def bias_forces_(q: Array, dq: Array) -> Array:
-                h = np.empty(n)
-                bias_forces(dh, mass, com, inertia, gvec, q, dq, h)
-                return h
-
-            def coriolis_matrix_(q: Array, dq: Array) -> Array:
-                C = np.empty((n, n))
-                coriolis_matrix(dh, mass, com, inertia, q, dq, C)
-                return C
-
-            self.mass_matrix = mass_matrix_
-            self.bias_forces = bias_forces_
-            self.coriolis_matrix = coriolis_matrix_
+        self.mass_matrix = arm.mass_matrix  # the model's own (Pinocchio-tested) methods
+        self.bias_forces = arm.bias_forces
+        self.coriolis_matrix = arm.coriolis_matrix
 
     def __call__(self, t: float, y: Array) -> Array:
         """``y' = (dq, M(q)⁻¹ (tau_eff - C(q, dq) dq - G(q) - fault forces))``, ``y = (q, dq)``."""
@@ -124,7 +97,7 @@ class RadauPlant:
 
     name = "Radau"
 
-    def __init__(self, arm: Arm | ArmModel, loaded: Arm | ArmModel | None = None,
+    def __init__(self, arm: ArmModel, loaded: ArmModel | None = None,
                  rtol: float = 1e-9, atol: float = 1e-11) -> None:  # fmt: skip
         self.arm = arm
         self.loaded_arm = loaded
