@@ -186,7 +186,7 @@ def test_both_arm_kinds_draw_the_same_way():
         assert parents[0] == -1 and all(0 <= p < k for k, p in enumerate(parents) if k)
         np.testing.assert_allclose(pts[:, -1], arm.tool_position(q), atol=1e-12)
         np.testing.assert_array_equal(arm.link_points(q[1]), pts[1])
-        if hasattr(arm, "frames"):  # a tree: its joint origins, parent -> child
+        if arm.dh is None:  # a tree: its joint origins, parent -> child (DH: its DH frames)
             np.testing.assert_allclose(pts[1, 1:-1], arm.frames(q[1])[1], atol=1e-12)
             assert parents[1:-1] == tuple(j.parent + 1 for j in arm.joints)
     assert load_arm("paper").link_parents == (-1, 0, 1, 2, 3, 4)

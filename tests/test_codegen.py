@@ -123,7 +123,8 @@ def test_zeros_are_baked_in_values_are_not() -> None:
     assert "inertia[b, 0, 0, 1]" not in src and "com[b, 1, 1]" not in src
     assert "mass[b, 1]" in src and "inertia[b, 1, 0, 0]" in src
     # Scaling the masses (the scenario's mass_scale) keeps the structure: one module.
-    scaled = codegen.structure_of(arm.dh, 2 * arm.masses, arm.coms, 2 * arm.inertias, arm.gvec)
+    t = arm.scaled(2.0).dh
+    scaled = codegen.structure_of(t.dh, t.masses, t.coms, t.inertias, t.gvec)
     assert scaled == structure(arm)
     assert module(scaled) is module(structure(arm))
 
@@ -199,7 +200,7 @@ def test_unwritable_cache_falls_back_to_one_reused_folder(
 def test_long_arms_use_the_generic_kernels() -> None:
     """Arms past MAX_JOINTS use the generic kernels instead of slow symbolic work."""
     arm = load_arm("paper")
-    st = dataclasses.replace(structure(arm), dh=arm.dh.tolist() * 3)  # 12 joints
+    st = dataclasses.replace(structure(arm), dh=arm.dh.dh.tolist() * 3)  # 12 joints
     assert not codegen.enabled(st)
 
 
