@@ -565,7 +565,7 @@ def op_counts(sc: Scenario) -> dict[str, dict[str, int]]:
                                    K["make_nominal_workspace"]())  # fmt: skip
                 out["nominal_terms"] = dict(Counted.counts)
             X = inp.ctrl.state0.shape[1]
-            S = len(inp.component.SIGNALS)
+            S = len(inp.component.SPEC.signal_names)
             Counted.counts.clear()
             K["controller_sample"](
                 nom, _obj(inp.ctrl.params[0]), _obj(np.ones(X)), Counted(0.01), 0.0, _obj(q),
@@ -669,7 +669,7 @@ def _part_timers(mod: types.ModuleType) -> types.SimpleNamespace:
     def controller(nom, params, x0, S, ts, Q, DQ, QD, DQD, DDQD):
         n = Q.shape[1]
         X = x0.shape[0]
-        cw = np.empty(mod.CONTROLLER_WORKSPACE(n, params, X))
+        cw = np.empty(mod.controller_workspace(params, X))
         return _controller(nom, params, ts, Q, DQ, QD, DQD, DDQD, mod.make_nominal_workspace(),
                            cw, np.empty((n, n)), np.empty((n, n)), np.empty(n), x0.copy(),
                            np.empty(X), np.empty(n), np.empty((S, n)))  # fmt: skip
@@ -707,7 +707,12 @@ def part_costs(sc: Scenario, logs: Any) -> dict[str, float]:
     for kind in CONTROLLERS:
         inp_k = simulator._inputs(sc, kind)
         tk = timers if kind == "smc_rbf" else _part_timers(codegen.kernels(inp_k.parts(1)))
-        args = (inp_k.ctrl.params[0], inp_k.ctrl.state0[0], len(inp_k.component.SIGNALS), ts)
+        args = (
+            inp_k.ctrl.params[0],
+            inp_k.ctrl.state0[0],
+            len(inp_k.component.SPEC.signal_names),
+            ts,
+        )
         out[f"controller_{kind}"] = us(
             lambda tk=tk, args=args: tk.controller(nom, *args, Q, DQ, QD, DQD, DDQD)
         )
@@ -722,7 +727,7 @@ def kernel_only(sc: Scenario, controller: str, repeat: int) -> float:
     ref = simulator._references([inp])
     n = inp.ref.q.shape[1]
     instances = sum(f.onset.shape[1] for f in plant.faults)
-    out = _model.outputs(1, inp.n_samples, n, len(inp.component.SIGNALS), instances,
+    out = _model.outputs(1, inp.n_samples, n, len(inp.component.SPEC.signal_names), instances,
                          ctrl.state0.shape[1])  # fmt: skip
     mod = codegen.kernels(inp.parts(1))
     stop, done = np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64)

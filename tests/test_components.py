@@ -32,15 +32,15 @@ def test_every_component_has_its_parts():
     for c in ctrl:
         mod = components.controller(c.name)
         assert c.default_params(4).kind == c.name and c.params is mod.Params
-        assert (mod.TERMS, mod.SIGNALS, mod.STEP, mod.WORKSPACE) == (
-            c.terms,
-            c.signal_names,
-            c.step,
-            c.workspace,
-        )
+        for attr in ("TERMS", "SIGNALS", "STEP", "WORKSPACE"):  # the spec is the one copy
+            assert not hasattr(mod, attr), f"{c.name}.{attr}"
+        params, ctx = c.default_params(4), components.Context(4)
+        m = c.neurons(params)
+        assert c.packed(params, ctx).shape == (c.layout.params.size(4, m),)
+        assert c.layout.state.neurons(c.initial_state(params, ctx).size, 4) == m
     for f in flt:
         mod = components.fault(f.name)
-        assert f.params.kind == f.name and mod.EFFECT == f.effect
+        assert f.params.kind == f.name and not hasattr(mod, "EFFECT")
         if f.effect == "plant":  # a payload scales its mass, a field of its own
             assert set(f.scaled) <= {x.name for x in dataclasses.fields(f.params)}
         else:

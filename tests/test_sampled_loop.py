@@ -39,7 +39,7 @@ class CompiledStepPlant:
     name = "compiled ROSW2 step"
 
     def __init__(self, sc):
-        forces = [f for f in sc.faults if components.fault(f.kind).EFFECT == "force"]
+        forces = [f for f in sc.faults if components.fault_spec(f.kind).effect == "force"]
         heavy = loaded_arm(sc.plant_arm, sc.faults)
         integ = sc.simulation.integrator
         self.steps = [plant_stepper(arm, forces, integ) for arm in

@@ -14,23 +14,26 @@ Each component module declares itself once as a frozen ``SPEC`` (:mod:`ftcarm.sp
 A **controller**'s :class:`~ftcarm.specs.ControllerSpec` holds its name, summary, equations,
 ``params``, ``terms`` (what it needs of the nominal arm each sample: ``"MCG"`` for M(q),
 the Christoffel C(q, q̇) and G(q); ``"G"`` for G alone), ``signals`` (the per-joint signals
-it logs each sample, with their units and roles), ``default_params(n)``, ``pack(params,
-ctx)`` (the parameters as one flat float vector), ``initial_state(params, ctx)`` (a flat
-vector, possibly empty), and the compiled ``step`` and ``workspace``::
+it logs each sample, with their units and roles), ``default_params(n)``, ``layout`` (the
+fields of its parameter, state and scratch vectors, :class:`~ftcarm.specs.ControllerLayout`),
+``pack(params, ctx)`` (the parameters' values by field name; ``SPEC.packed`` gives the flat
+vector, ``SPEC.initial_state`` the zero state its layout sizes), and the compiled ``step``::
 
     step(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, w)
-    workspace(n, p, state_size) -> int   # scratch floats step needs in w
+
+whose ``p``, ``x``, ``x_next`` and ``w`` are named views (``p.lam``, ``x.W``) of the
+parameters, state and scratch that its ``layout`` declares (:mod:`ftcarm.layout`).
 
 A **fault**'s :class:`~ftcarm.specs.FaultSpec` holds its ``params`` (a :class:`FaultParams`:
 every fault has ``onset``, ``end`` and ``joints``), its order of application, and its
 ``effect`` and compiled ``law``, per joint, where it acts:
 
-- ``"force"``: a generalized force in the plant, ``law(levels, q, dq) -> (f, df/dq̇)``;
-- ``"actuator"``: what the actuator delivers for the drive's torque, ``law(levels, tau) ->
+- ``"force"``: a generalized force in the plant, ``law(*levels, q, dq) -> (f, df/dq̇)``;
+- ``"actuator"``: what the actuator delivers for the drive's torque, ``law(*levels, tau) ->
   tau`` (plant side);
 - ``"command"``: what the drive receives for the controller's command, once per sample,
-  ``law(levels, tau) -> tau``;
-- ``"sensor"``: what the controller measures, once per sample, ``law(levels, q, dq, k) ->
+  ``law(*levels, tau) -> tau``;
+- ``"sensor"``: what the controller measures, once per sample, ``law(*levels, q, dq, k) ->
   (q, dq)`` (``k`` the sample index); the plant and the metrics keep the true state.
 
 A ``"plant"`` kind (a payload) has no compiled law: while it acts, the plant integrates
@@ -39,15 +42,13 @@ a second arm the simulator builds for it (:func:`ftcarm.simulator.plant_arms`).
 A kind with memory sets ``state`` (floats per instance and joint); its law then takes
 ``active`` and ``st`` (its memory) last, and runs at every sample (``actuator``: every
 hold segment, so it must give the same within a sample) whether active or not. The
-spec also holds ``levels`` (the per-joint level fields, in the order the compiled law reads
-them as ``levels[0], levels[1], ...``), and ``scaled`` (the fields that
-``faults.<kind>.scale`` multiplies in a sweep).
+spec also holds ``levels`` (the per-joint level fields, which are the compiled law's first
+parameters, by name and in order: ``force(viscous, coulomb, psi, q, dq)``; checked when the
+spec loads), and ``scaled`` (the fields that ``faults.<kind>.scale`` multiplies in a sweep).
 
-The module keeps, beside ``SPEC``, the names the code generator and the Python plants read
-of it (``TERMS``, ``SIGNALS``, ``STEP``, ``WORKSPACE``; ``EFFECT``, ``FORCE``/``ACTUATOR``/
-``COMMAND``/``SENSOR``, ``STATE``), checked against the spec when it loads. The simulator
-writes the compiled pieces of the components a run uses into one generated module
-(:mod:`ftcarm.codegen`).
+The code generator, the Python plants and the rest of the package read a component through
+its ``SPEC`` only. The simulator writes the compiled pieces of the components a run uses
+into one generated module (:mod:`ftcarm.codegen`).
 """
 
 from __future__ import annotations
@@ -96,14 +97,6 @@ FAULTS: dict[str, str] = {
 """Fault components by kind; the generated loop applies them in this order."""
 
 
-# The names the code generator and the Python plants read of a component module (its spec's
-# fields under their module names), checked against the spec when the module loads.
-_CONTROLLER_NAMES = {"TERMS": "terms", "SIGNALS": "signal_names", "STEP": "step",
-                     "WORKSPACE": "workspace"}  # fmt: skip
-_FAULT_NAMES = {"EFFECT": "effect", "STATE": "state"}
-_LAW_NAMES = {"force": "FORCE", "actuator": "ACTUATOR", "command": "COMMAND", "sensor": "SENSOR"}
-
-
 def controller(name: str) -> types.ModuleType:
     """The module of controller ``name``, its spec checked; KeyError naming the known ones."""
     if name not in CONTROLLERS:
@@ -130,20 +123,13 @@ def fault_spec(kind: str) -> specs.FaultSpec:
 
 @functools.cache
 def _loaded(module: str, name: str) -> types.ModuleType:
-    """Import ``module`` and check its ``SPEC`` (and the names the engines read of it)."""
+    """Import ``module`` and check its ``SPEC``: what every engine reads of the component."""
     mod = importlib.import_module(module)
     spec = getattr(mod, "SPEC", None)
     if module in CONTROLLERS.values():
         specs.check_controller(module, name, spec)
-        engine = dict(_CONTROLLER_NAMES)
     else:
         specs.check_fault(module, name, spec)
-        engine = dict(_FAULT_NAMES)
-        if spec.effect in _LAW_NAMES:
-            engine[_LAW_NAMES[spec.effect]] = "law"
-    for attr, key in engine.items():
-        if getattr(mod, attr, 0) != getattr(spec, key):
-            raise specs.SpecError(module, key, f"the module's {attr} differs from the spec's")
     return mod
 
 

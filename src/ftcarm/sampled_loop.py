@@ -167,7 +167,7 @@ class FaultSchedule:
                 for g in self._forces:
                     inst = self.instances[g]
                     if active[g]:
-                        fi, si = inst.law(inst.levels.T, q, dq)
+                        fi, si = inst.law(*inst.levels.T, q, dq)
                         if np.shape(fi) not in ((), (self.n,)):
                             raise ValueError("a law for one joint at a time")
                         f += np.where(inst.mask, fi, 0.0)
@@ -181,7 +181,7 @@ class FaultSchedule:
             inst = self.instances[g]
             if active[g]:
                 for r in np.flatnonzero(inst.mask):
-                    fr, sr = inst.law(inst.levels[r], q[r], dq[r])
+                    fr, sr = inst.law(*inst.levels[r], q[r], dq[r])
                     f[r] += fr
                     slope[r] += sr
         return f, slope
@@ -193,9 +193,9 @@ class FaultSchedule:
         for inst, on, st in self._of("sensor", active):
             for r in np.flatnonzero(inst.mask):
                 if inst.state:
-                    qm[r], dqm[r] = inst.law(inst.levels[r], qm[r], dqm[r], k, on, st[r])
+                    qm[r], dqm[r] = inst.law(*inst.levels[r], qm[r], dqm[r], k, on, st[r])
                 elif on:
-                    qm[r], dqm[r] = inst.law(inst.levels[r], qm[r], dqm[r], k)
+                    qm[r], dqm[r] = inst.law(*inst.levels[r], qm[r], dqm[r], k)
         return qm, dqm
 
     def command(self, active: Active, tau: Array) -> Array:
@@ -216,9 +216,9 @@ class FaultSchedule:
         for inst, on, st in self._of(effect, active):
             for r in np.flatnonzero(inst.mask):
                 if inst.state:
-                    u[r] = inst.law(inst.levels[r], u[r], on, st[r])
+                    u[r] = inst.law(*inst.levels[r], u[r], on, st[r])
                 elif on:
-                    u[r] = inst.law(inst.levels[r], u[r])
+                    u[r] = inst.law(*inst.levels[r], u[r])
         return u
 
 
@@ -288,7 +288,7 @@ def sampled_loop(
     faults = FaultSchedule.of(sc)
     q_range = (ref.q.min(axis=0), ref.q.max(axis=0))
     ctrl = Controller(sc.arm, params, ts, q_range=q_range, seed=sc.seed)
-    names = ctrl.component.SIGNALS
+    names = ctrl.component.SPEC.signal_names
     measured = ("q_meas", "dq_meas") if faults.sensed else ()
     logs = {k: np.full((N, n), np.nan) for k in ("q", "dq", "tau", "d", *measured, *names)}
     fault_active = np.zeros((N, len(faults.instances)), dtype=np.int8)
@@ -371,7 +371,7 @@ def _instance(f: Any, name: str, n: int, ts: float) -> FaultInstance:
     comp = components.fault(f.kind)
     law = codegen.fault_law(comp)
     return FaultInstance(
-        params=f, name=name, effect=comp.EFFECT, law=getattr(law, "py_func", law),
+        params=f, name=name, effect=comp.SPEC.effect, law=getattr(law, "py_func", law),
         levels=level_values(comp, f, n), mask=f.mask(n), onset=snap_to_samples(f.onset, ts),
-        end=snap_to_samples(f.end, ts), state=int(getattr(comp, "STATE", 0)),
+        end=snap_to_samples(f.end, ts), state=comp.SPEC.state,
     )  # fmt: skip

@@ -92,7 +92,7 @@ class _Inputs:
     def size(self) -> limits.RunSize:
         """What the run's cost depends on (:mod:`ftcarm.limits`)."""
         n = self.ref.q.shape[1]
-        neurons = self.ctrl.state0.shape[1] // n
+        neurons = self.component.SPEC.layout.state.neurons(self.ctrl.state0.shape[1], n)
         return limits.RunSize(self.n_samples, n, self.substeps, neurons)
 
     @functools.cached_property
@@ -134,8 +134,9 @@ def _inputs(scenario: Any, controller: str) -> _Inputs:
     return _Inputs(
         plant=PlantModel(stack_arms(plant_arms(sc.plant_arm, sc.faults)), fault_arrays, events,
                          torque_limits(sc)[None, :]),
-        ctrl=ControllerModel(stack_arms([arm_tuple(nominal)]), comp.pack(params, ctx)[None, :],
-                             comp.initial_state(params, ctx)[None, :]),
+        ctrl=ControllerModel(stack_arms([arm_tuple(nominal)]),
+                             comp.SPEC.packed(params, ctx)[None, :],
+                             comp.SPEC.initial_state(params, ctx)[None, :]),
         sim=Settings(np.array([ts]), np.array([n_samples]), np.array([sim.substeps]),
                      np.array([sim.max_speed]), np.array([sim.max_error])),
         ref=ref, component=comp, fault_kinds=kinds, fault_names=names,
@@ -315,7 +316,7 @@ def _run(
 
 def _result(sc: Any, controller: str, inp: _Inputs, out: Outputs, j: int) -> SimResult:
     k = inp.n_samples
-    names = inp.component.SIGNALS
+    names = inp.component.SPEC.signal_names
     signals = {name: out.signals[j, :k, i] for i, name in enumerate(names)}
     st = int(out.status[j])
     return SimResult(
@@ -395,8 +396,8 @@ def _run_group(batch: list[_Inputs], lanes: int = 0, progress: Progress | None =
     plant, ctrl, sim = _stack_models(batch)
     ref = _references(batch)
     instances = sum(f.onset.shape[1] for f in plant.faults)
-    sensed = any(components.fault(k).EFFECT == "sensor" for k in first.fault_kinds)
-    out = outputs(B, N, n, len(first.component.SIGNALS), instances, ctrl.state0.shape[1],
+    sensed = any(components.fault_spec(k).effect == "sensor" for k in first.fault_kinds)
+    out = outputs(B, N, n, len(first.component.SPEC.signal_names), instances, ctrl.state0.shape[1],
                   sensed)  # fmt: skip
     nl = _lanes(B, lanes)
     parts = first.parts(nl)

@@ -20,6 +20,10 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
+from .layout import Layout
+
 ROLES = {
     "estimate": "the controller's estimate D̂ of the lumped uncertainty d (eq. 2)",
     "sliding": "the sliding variable s",
@@ -61,13 +65,39 @@ class Signal:
     role: str = ""
 
 
+@dataclass(frozen=True)
+class ControllerLayout:
+    """The three vectors a controller's compiled law reads and writes, each declared once
+    (:class:`ftcarm.layout.Layout`): its packed ``params``, its ``state`` (the initial state
+    is zero; the law reads the current one and writes the next) and its scratch ``work``.
+    A field's neurons ``m`` are the state's (:meth:`neurons_from`): the params' where the
+    state has none."""
+
+    params: Layout
+    state: Layout
+    work: Layout
+
+    @property
+    def layouts(self) -> tuple[Layout, Layout, Layout]:
+        return (self.params, self.state, self.work)
+
+    def neurons_from(self) -> str:
+        """Which vector the generated unpacking reads ``m`` off: ``"state"``, ``"params"``,
+        or ``""`` where no field has neurons."""
+        if self.state.has_neurons:
+            return "state"
+        return "params" if self.params.has_neurons else ""
+
+
 @dataclass(frozen=True, kw_only=True)
 class ControllerSpec:
     """Everything about one controller (docs/components.md, "A controller").
 
-    ``step`` and ``workspace`` are the compiled law and its scratch size; ``pack`` and
-    ``initial_state`` turn ``params`` into the flat parameter and state vectors, whose
-    layout ``state`` describes (``state_view`` shapes the state for a person);
+    ``step`` is the compiled law; it reads its parameters, state and scratch as named views
+    of the vectors ``layout`` declares (:class:`ControllerLayout`), unpacked by generated
+    code (:mod:`ftcarm.codegen.assemble`); ``pack`` gives ``params``' values by field name
+    (:meth:`packed`: the flat vector); the initial state is zero, sized by the neurons
+    (:meth:`initial_state`); ``state`` says in words what the state holds;
     ``gain_rule`` derives ``rule_keys`` for any arm (:mod:`ftcarm.controllers.rules`);
     ``size_key`` is the dotted parameter that sets its network's neurons (the run-size
     budgets of :mod:`ftcarm.limits`); ``label`` and ``colour`` are how tables and figures
@@ -82,12 +112,10 @@ class ControllerSpec:
     default_params: Callable[[int], Any]
     terms: str
     step: Callable[..., Any]
-    workspace: Callable[..., Any]
+    layout: ControllerLayout
     pack: Callable[..., Any]
-    initial_state: Callable[..., Any]
     signals: tuple[Signal, ...] = ()
     state: str = "none"
-    state_view: Callable[..., Any] | None = None
     gain_rule: Callable[[Any], Any] | None = None
     rule_keys: tuple[str, ...] = ()
     size_key: str = ""
@@ -114,6 +142,22 @@ class ControllerSpec:
         for key in self.size_key.split(".") if self.size_key else ():
             obj = getattr(obj, field_name(obj, key)) if obj is not None else None
         return int(obj) if self.size_key and obj is not None else 0
+
+    def packed(self, params: Any, ctx: Any) -> np.ndarray:
+        """``params`` as the flat vector the law reads (``layout.params``, from :attr:`pack`)."""
+        return self.layout.params.pack(self.pack(params, ctx), ctx.n)
+
+    def initial_state(self, params: Any, ctx: Any) -> np.ndarray:
+        """The initial state, flat: zero, of ``layout.state``'s size for ``params``' neurons."""
+        return self.layout.state.zeros(ctx.n, self.neurons(params))
+
+    def state_view(self, x: np.ndarray, n: int) -> np.ndarray:
+        """The state as a person reads it: a state of one field in that field's shape (Ŵ as
+        (m, n) for smc_rbf), any other flat."""
+        fields = self.layout.state.fields
+        if len(fields) != 1:
+            return x
+        return x.reshape(fields[0].dims(n, self.layout.state.neurons(x.size, n)))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -183,9 +227,10 @@ def check_controller(where: str, name: str, spec: Any) -> ControllerSpec:
     """``spec`` if it is a well-formed controller spec registered as ``name``; else a
     :class:`SpecError` naming ``where`` (its module) and the field."""
     _common(where, spec, name, ControllerSpec)
-    for key in ("default_params", "step", "workspace", "pack", "initial_state"):
+    for key in ("default_params", "step", "pack"):
         if not callable(getattr(spec, key)):
             raise SpecError(where, key, "expected a function")
+    _check_layout(where, spec.layout)
     if spec.terms not in TERMS:
         raise SpecError(where, "terms", f"expected one of {', '.join(TERMS)}, got {spec.terms!r}")
     seen: set[str] = set()
@@ -215,6 +260,21 @@ def check_controller(where: str, name: str, spec: Any) -> ControllerSpec:
     return spec
 
 
+def _check_layout(where: str, layout: Any) -> None:
+    if not isinstance(layout, ControllerLayout):
+        raise SpecError(where, "layout", f"expected a ControllerLayout, got {layout!r}")
+    for key, lay in zip(("params", "state", "work"), layout.layouts, strict=True):
+        if not isinstance(lay, Layout):
+            raise SpecError(where, f"layout.{key}", f"expected a Layout, got {lay!r}")
+        if key != "params" and not lay.writable:
+            raise SpecError(where, f"layout.{key}", "the law writes it: declare it writable")
+    names = [lay.name for lay in layout.layouts]
+    if len(set(names)) != 3:
+        raise SpecError(where, "layout", f"three layouts of one name: {names}")
+    if layout.work.has_neurons and not layout.neurons_from():
+        raise SpecError(where, "layout.work", "neurons m, but neither params nor state has any")
+
+
 def check_fault(where: str, name: str, spec: Any) -> FaultSpec:
     """``spec`` if it is a well-formed fault spec registered as ``name``; else a
     :class:`SpecError` naming ``where`` (its module) and the field."""
@@ -231,6 +291,12 @@ def check_fault(where: str, name: str, spec: Any) -> FaultSpec:
         bad = [f for f in getattr(spec, key) if f not in fields and not hasattr(spec.params, f)]
         if bad:
             raise SpecError(where, key, f"not fields of {spec.params.__name__}: {', '.join(bad)}")
+    if spec.law is not None:  # its first parameters are its levels, by name
+        law = getattr(spec.law, "py_func", spec.law)
+        first = law.__code__.co_varnames[: len(spec.levels)]
+        if first != spec.levels:
+            raise SpecError(where, "law", f"its first parameters {first} must be its levels "
+                            f"{spec.levels}, in order")  # fmt: skip
     if not isinstance(spec.state, int) or spec.state < 0:
         raise SpecError(where, "state", f"expected a count >= 0, got {spec.state!r}")
     if spec.state and spec.effect == "force":

@@ -35,16 +35,59 @@ from .tree_plant import tree_dynamics_name
 
 
 def law_module(component: types.ModuleType) -> str:
-    """The module whose ``STEP``, ``WORKSPACE`` and ``TERMS`` a controller component runs:
-    the component itself, or the one it takes its compiled law from (``smc_rbf`` runs
+    """The module whose spec's ``step``, ``layout`` and ``terms`` a controller component
+    runs: the component itself, or the one it takes its compiled law from (``smc_rbf`` runs
     ``smc``'s, at m > 0 neurons). Kernels are keyed by it, so controllers sharing a law
     share one generated module and one compile."""
-    name = component.STEP.__module__
-    law = sys.modules[name]
-    if (law.STEP, law.WORKSPACE, law.TERMS) != (component.STEP, component.WORKSPACE,
-                                                 component.TERMS):  # fmt: skip
-        return component.__name__  # the same STEP with other terms: a module of its own
+    spec = component.SPEC
+    name = spec.step.__module__
+    law = getattr(sys.modules[name], "SPEC", None)
+    if law is None or _law(law) != _law(spec):
+        return component.__name__  # the same step with other terms: a module of its own
     return name
+
+
+def _law(spec: Any) -> tuple[Any, ...]:
+    """What of a controller's spec its kernel module is written from."""
+    return (spec.step, spec.layout, spec.terms)
+
+
+def law_source(spec: Any, n: int) -> str:
+    """The kernel module's ``controller_step`` and ``controller_workspace`` for controller
+    ``spec`` on ``n`` joints: the flat vectors unpacked into the named views its law reads
+    (``spec.layout``, the offsets as literals), then the law."""
+    lay = spec.layout
+    imports = ", ".join(x.name for x in lay.layouts)
+    m_of = {"state": ("x.shape[0]", "state_size"), "params": ("p.shape[0]", "p.shape[0]"),
+            "": ("", "")}[lay.neurons_from()]  # fmt: skip
+    source = lay.state if lay.neurons_from() == "state" else lay.params
+
+    def neurons(size: str) -> str:
+        return f"    m = {source.neurons_source(size, n)}\n" if size else ""
+
+    views = {
+        "pv": lay.params.unpack_source("p", n),
+        "xv": lay.state.unpack_source("x", n),
+        "xnv": lay.state.unpack_source("x_next", n),
+        "wv": lay.work.unpack_source("w", n),
+    }
+    return (
+        f"\nfrom {spec.step.__module__} import {spec.step.__name__} as controller_law\n"
+        f"from ftcarm.layout import {imports}\n"
+        "\n\n@njit(cache=True, inline='always')\n"
+        "def controller_step(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals,\n"
+        "                    w):\n"
+        '    """The controller\'s law on the named views of its vectors (SPEC.layout)."""\n'
+        + neurons(m_of[0])
+        + "".join(f"    {k} = {v}\n" for k, v in views.items())
+        + "    controller_law(pv, xv, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, xnv, signals,\n"
+        "                   wv)\n"
+        "\n\n@njit(cache=True, inline='always')\n"
+        "def controller_workspace(p, state_size):\n"
+        '    """The scratch floats the law takes as ``w`` (SPEC.layout.work)."""\n'
+        + neurons(m_of[1])
+        + f"    return {lay.work.size_source(n)}\n"
+    )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -103,9 +146,7 @@ def module_source(parts: Parts) -> str:
     """The whole generated module, from its parts: constants, the components' compiled
     pieces, the arm's dynamics, the fault hooks and the call that compiles the loop
     template's functions in it."""
-    ctrl = importlib.import_module(parts.controller)
-    step_mod = ctrl.STEP.__module__
-    ws_mod = ctrl.WORKSPACE.__module__
+    spec = importlib.import_module(parts.controller).SPEC
     ta, tc, tm, gamma = _loop.TABLEAUS[parts.integrator]
     n = parts.plant.n
     head = [
@@ -123,8 +164,6 @@ def module_source(parts: Parts) -> str:
         "from ftcarm._rnea import mass_and_bias_ws as tree_mass_and_bias_ws",
         "from ftcarm._rnea import rnea_ws as tree_rnea_ws",
         "from ftcarm.codegen.template import instantiate",
-        f"from {step_mod} import {ctrl.STEP.__name__} as controller_step",
-        f"from {ws_mod} import {ctrl.WORKSPACE.__name__} as CONTROLLER_WORKSPACE",
     ]
     if parts.kind == "tree" and parts.generated:
         head.append(f"from {tree_dynamics_name(parts.plant)} import lane_dynamics as "
@@ -151,7 +190,7 @@ def module_source(parts: Parts) -> str:
             src += "\n\n# ---- tree arm dynamics: ftcarm._rnea's recursive kernels"
             src += per_lane_dynamics("CRBA and RNEA (ftcarm._rnea)", "tree_mass_and_bias_ws",
                                       "tree_make_workspace", 9)  # fmt: skip
-        src += "\n\n# ---- what the controller needs of its arm" + TREE_NOMINAL_TERMS[ctrl.TERMS]
+        src += "\n\n# ---- what the controller needs of its arm" + TREE_NOMINAL_TERMS[spec.terms]
     else:
         if parts.generated:
             src += "\n\n# ---- generated plant dynamics" + dynamics_source(parts.plant)
@@ -159,10 +198,11 @@ def module_source(parts: Parts) -> str:
             src += "\n\n# ---- plant dynamics: ftcarm._dynamics' generic kernels"
             src += per_lane_dynamics("ftcarm._dynamics' generic kernels", "mass_and_bias_ws",
                                       "make_workspace", 6)  # fmt: skip
-        if (ctrl.TERMS == "MCG" and parts.generated
+        if (spec.terms == "MCG" and parts.generated
                 and plant_ops(parts.nominal) <= CONTROLLER_MAX_OPS):  # fmt: skip
             src += "\n\n# ---- generated controller terms" + controller_source(parts.nominal)
-        src += "\n\n# ---- what the controller needs of its arm" + NOMINAL_TERMS[ctrl.TERMS]
+        src += "\n\n# ---- what the controller needs of its arm" + NOMINAL_TERMS[spec.terms]
+    src += "\n\n# ---- the controller's law and its layout" + law_source(spec, n)
     src += "\n\n# ---- faults" + faults_source(parts.faults)
     src += (
         "\n\n# ---- the loop: ftcarm.codegen.template's PIECES (run_chunk, controller_sample,\n"

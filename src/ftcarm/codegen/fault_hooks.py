@@ -26,27 +26,22 @@ from typing import Any
 
 from .. import components
 
-LAW_NAMES = {"force": "FORCE", "actuator": "ACTUATOR", "command": "COMMAND", "sensor": "SENSOR",
-             "plant": None}  # fmt: skip
-"""The compiled law a fault component of each ``EFFECT`` defines."""
-
 
 def fault_law(comp: types.ModuleType) -> Any:
-    """A fault component's compiled law (its ``FORCE``, ``ACTUATOR``, ``COMMAND`` or
-    ``SENSOR``); None for a ``"plant"`` fault, which switches the plant's arm instead."""
-    name = LAW_NAMES[comp.EFFECT]
-    return None if name is None else getattr(comp, name)
+    """A fault component's compiled law (its spec's ``law``); None for a ``"plant"`` fault,
+    which switches the plant's arm instead."""
+    return comp.SPEC.law
 
 
 def fault_state_size(kinds: tuple[str, ...]) -> int:
-    """Floats of state per fault instance and joint: the largest ``STATE`` of the kinds
-    (at least 1, so that the state array is never empty)."""
-    return max([1, *(getattr(components.fault(k), "STATE", 0) for k in kinds)])
+    """Floats of state per fault instance and joint: the largest ``state`` of the kinds'
+    specs (at least 1, so that the state array is never empty)."""
+    return max([1, *(components.fault_spec(k).state for k in kinds)])
 
 
 def law_name(kind: str) -> str:
     """The name a kernel module gives fault ``kind``'s compiled law (:func:`law_imports`)."""
-    return f"{kind}_{components.fault(kind).EFFECT}"
+    return f"{kind}_{components.fault_spec(kind).effect}"
 
 
 def law_imports(kinds: tuple[str, ...]) -> list[str]:
@@ -72,16 +67,19 @@ class _Hook:
     ret: str
     then: tuple[str, ...] = ()  # after each call
 
-    def call(self, law: str, stateful: bool) -> list[str]:
+    def call(self, law: str, levels: int, stateful: bool) -> list[str]:
         """One instance's lines: a stateless law while the instance acts, a stateful one
-        at every sample with ``active`` and its memory."""
+        at every sample with ``active`` and its memory; the law's first ``levels``
+        arguments are the instance's levels on the joint, in its spec's order (the names
+        of the law's parameters, :func:`ftcarm.specs.check_fault`)."""
         if stateful:
             guard = "if fs.mask[b, j, r]:"
             memory = ", act[ln, g + j], fst[ln, g + j, r]"
         else:
             guard = "if act[ln, g + j] and fs.mask[b, j, r]:"
             memory = ""
-        body = [f"{self.result} = {law}(fs.levels[b, j, r], {self.inputs}{memory})", *self.then]
+        args = "".join(f"fs.levels[b, j, r, {i}], " for i in range(levels))
+        body = [f"{self.result} = {law}({args}{self.inputs}{memory})", *self.then]
         return [guard, *("    " + line for line in body)]
 
 
@@ -111,9 +109,9 @@ def _function(signature: str, doc: str, init: tuple[str, ...], body: list[str], 
 
 def faults_source(kinds: tuple[str, ...]) -> str:
     """The fault hooks for the kinds present (this module's docstring)."""
-    comps = {k: components.fault(k) for k in kinds}
-    effect = {k: comps[k].EFFECT for k in kinds}
-    state = {k: getattr(comps[k], "STATE", 0) for k in kinds}
+    spec = {k: components.fault_spec(k) for k in kinds}
+    effect = {k: spec[k].effect for k in kinds}
+    state = {k: spec[k].state for k in kinds}
     for k in kinds:
         if effect[k] == "force" and state[k]:
             raise ValueError(f"fault kind {k!r}: a force law has no state (STATE = 0)")
@@ -124,7 +122,8 @@ def faults_source(kinds: tuple[str, ...]) -> str:
             out.append(f"fs = faults[{c}]")
             if effect[k] == hook.effect:
                 out.append("for j in range(fs.onset.shape[1]):")
-                out += ["    " + line for line in hook.call(law_name(k), bool(state[k]))]
+                lines = hook.call(law_name(k), len(spec[k].levels), bool(state[k]))
+                out += ["    " + line for line in lines]
             out.append("g += fs.onset.shape[1]")
         return out
 

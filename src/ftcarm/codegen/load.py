@@ -43,7 +43,14 @@ _SOURCES = tuple(
         "load",
     )
 )
-_SOURCES += ("ftcarm._loop", "ftcarm._dynamics", "ftcarm._rnea", "ftcarm._spatial", "ftcarm._model")
+_SOURCES += (
+    "ftcarm._loop",
+    "ftcarm._dynamics",
+    "ftcarm._rnea",
+    "ftcarm._spatial",
+    "ftcarm._model",
+    "ftcarm.layout",
+)
 """The modules a kernel module is written from or calls into, whatever its parts: their
 sources are part of its name (read from their files: nothing is imported for it)."""
 
@@ -111,8 +118,8 @@ def _key(parts: Parts) -> str:
 @functools.lru_cache(maxsize=64)
 def _key_of(parts: Parts, generated: bool) -> str:
     """:func:`_key`, computed once per module and process (:func:`is_compiled` asks too)."""
-    ctrl = importlib.import_module(parts.controller)
-    names = [*_SOURCES, parts.controller, ctrl.STEP.__module__, ctrl.WORKSPACE.__module__]
+    step = importlib.import_module(parts.controller).SPEC.step
+    names = [*_SOURCES, parts.controller, step.__module__]
     names += [components.fault(k).__name__ for k in parts.faults]
     sources = tuple(_source(name) for name in names)
     key = (version("sympy"), repr(parts), generated, *sources)

@@ -69,12 +69,13 @@ def make_nominal_workspace():
 
 
 def controller_step(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, w):
-    """The controller component's compiled law, ``STEP`` (:mod:`ftcarm.components`)."""
+    """The controller component's compiled law (its spec's ``step``) on the flat vectors
+    ``p``, ``x``, ``x_next`` and ``w``, unpacked as its spec's ``layout`` declares."""
     raise _placeholder()
 
 
-def CONTROLLER_WORKSPACE(n, p, state_size):
-    """The scratch floats :func:`controller_step` needs, ``WORKSPACE``."""
+def controller_workspace(p, state_size):
+    """The scratch floats :func:`controller_step` needs as ``w`` (``layout.work``)."""
     raise _placeholder()
 
 
@@ -115,7 +116,7 @@ def fault_loaded(faults, act, ln):
 
 FUNCTIONS: tuple[Callable[..., Any], ...] = (
     plant_dynamics, make_dynamics_workspace, arm_values, nominal_terms, make_nominal_workspace,
-    controller_step, CONTROLLER_WORKSPACE, fault_instances, fault_activity, fault_force,
+    controller_step, controller_workspace, fault_instances, fault_activity, fault_force,
     fault_actuator, fault_command, fault_sensor, fault_loaded,
 )  # fmt: skip
 """The functions a kernel module defines (or imports), each as its placeholder here."""

@@ -36,8 +36,9 @@ module, not here: they call what that module defines for its run's parts, declar
   :mod:`ftcarm._rnea`'s CRBA and RNEA, lane by lane);
 - ``nominal_terms(nom, q, dq, M, C, G, ws)``: what the controller needs of its arm, and
   ``arm_values(arms, b)``: run b's arm as the tuple ``nominal_terms`` takes;
-- ``controller_step`` and ``CONTROLLER_WORKSPACE``: the controller component's compiled
-  law and its scratch size (:mod:`ftcarm.controllers`);
+- ``controller_step`` and ``controller_workspace``: the controller component's compiled
+  law on its flat parameters, state and scratch, unpacked into the named views its spec's
+  ``layout`` declares, and the scratch size (:mod:`ftcarm.controllers`);
 - ``fault_activity``, ``fault_force``, ``fault_actuator``, ``fault_command``,
   ``fault_sensor`` and ``fault_loaded``: the fault components present
   (:mod:`ftcarm.faults`), dispatched at generation, not per step; ``FAULT_STATE`` floats
@@ -68,7 +69,6 @@ from .._model import LoopData
 from ..errors import SimulationError
 from . import provided
 from .provided import (
-    CONTROLLER_WORKSPACE,
     FAULT_STATE,
     GAMMA,
     NJ,
@@ -79,6 +79,7 @@ from .provided import (
     TM,
     arm_values,
     controller_step,
+    controller_workspace,
     fault_activity,
     fault_actuator,
     fault_command,
@@ -238,7 +239,7 @@ def run_chunk(plant, ctrl, sim, ref, out, stop, done, b0, nl):
     X = ctrl.state0.shape[1]
     ws = LoopData(
         sws=make_step_workspace(), nws=make_nominal_workspace(),
-        cw=np.empty(CONTROLLER_WORKSPACE(NJ, ctrl.params[b0], X)),
+        cw=np.empty(controller_workspace(ctrl.params[b0], X)),
         q=np.empty((NJ, NL)), dq=np.zeros((NJ, NL)), qn=np.empty((NJ, NL)),
         dqn=np.empty((NJ, NL)), tau_l=np.empty((NJ, NL)), tau_app=np.empty((NJ, NL)),
         h=np.ones(NL), act=np.zeros((NL, n_inst), dtype=np.bool_),
@@ -447,7 +448,7 @@ def controller_sample(nom, params, x, ts, t, q, dq, qd, dqd, ddqd, tau, x_next, 
     C = np.empty((NJ, NJ))
     G = np.empty(NJ)
     nominal_terms(nom, q, dq, M, C, G, make_nominal_workspace())
-    cw = np.empty(CONTROLLER_WORKSPACE(NJ, params, x.shape[0]))
+    cw = np.empty(controller_workspace(params, x.shape[0]))
     controller_step(params, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, cw)
     return 0
 

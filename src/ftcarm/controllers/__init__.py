@@ -79,8 +79,9 @@ class Controller:
     def __post_init__(self) -> None:
         self.component = components.controller_of(self.params)
         ctx = components.Context(self.arm.n, self.q_range, self.seed, self.sample_time)
-        self.packed = self.component.pack(self.params, ctx)
-        self._x0 = self.component.initial_state(self.params, ctx)
+        spec = self.component.SPEC
+        self.packed = spec.packed(self.params, ctx)
+        self._x0 = spec.initial_state(self.params, ctx)
         self._nom = arm_tuple(self.arm)
         self._step = codegen.controller_kernels(self.arm, self.component).controller_sample
 
@@ -90,9 +91,7 @@ class Controller:
 
     def initial_state(self) -> Array:
         """The initial state, in the component's own shape (Ŵ as (m, n) for smc_rbf)."""
-        view = self.component.SPEC.state_view
-        x0 = self._x0.copy()
-        return view(x0, self.arm.n) if view is not None else x0
+        return self.component.SPEC.state_view(self._x0.copy(), self.arm.n)
 
     def step(
         self, t: float, q: Any, dq: Any, ref: tuple[Any, Any, Any], state: Array

@@ -20,10 +20,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
 from numba import njit
 
 from ..components import Context, ControllerSpec, param
+from ..layout import Field, Layout
+from ..specs import ControllerLayout
 
 NAME = "ctc"
 
@@ -70,28 +71,25 @@ def gain_rule(scale: Any) -> CTCParams:
     return CTCParams(kp=(w * w,) * n, kd=(2.0 * w,) * n)
 
 
-def pack(params: CTCParams, ctx: Context) -> np.ndarray:
-    """``[Kp (n), Kd (n)]``."""
-    return np.concatenate([params.kp, params.kd]).astype(float)
+LAYOUT = ControllerLayout(
+    params=Layout("ctc_params", (Field("kp", ("n",), "Kp"), Field("kd", ("n",), "Kd"))),
+    state=Layout("ctc_state", writable=True),
+    work=Layout("ctc_work", (Field("a", ("n",), "the commanded acceleration"),), writable=True),
+)
+"""What :func:`step` reads and writes: the gains, no state, the scratch a."""
 
 
-def initial_state(params: CTCParams, ctx: Context) -> np.ndarray:
-    return np.zeros(0)
-
-
-@njit(cache=True)
-def workspace(n, p, state_size):
-    """The commanded acceleration a (n)."""
-    return n
+def pack(params: CTCParams, ctx: Context) -> dict[str, Any]:
+    return {"kp": params.kp, "kd": params.kd}
 
 
 @njit(cache=True, _nrt=False)  # allocates nothing: no reference counts
 def step(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, w):
     """``τ = M(q) a + C(q, q̇) q̇ + G(q)``, ``a = q̈d + Kd (q̇d - q̇) + Kp (qd - q)``."""
     n = q.shape[0]
-    a = w[:n]
+    a = w.a
     for i in range(n):
-        a[i] = ddqd[i] + p[n + i] * (dqd[i] - dq[i]) + p[i] * (qd[i] - q[i])
+        a[i] = ddqd[i] + p.kd[i] * (dqd[i] - dq[i]) + p.kp[i] * (qd[i] - q[i])
     for i in range(n):
         acc = G[i]
         for j in range(n):
@@ -107,13 +105,10 @@ SPEC = ControllerSpec(
     default_params=default_params,
     terms="MCG",
     step=step,
-    workspace=workspace,
+    layout=LAYOUT,
     pack=pack,
-    initial_state=initial_state,
     signals=(),
     state="none",
     gain_rule=gain_rule,
     rule_keys=RULE_KEYS,
 )
-# What the code generator and the Python plants read of the module (ftcarm.codegen):
-TERMS, SIGNALS, STEP, WORKSPACE = SPEC.terms, SPEC.signal_names, SPEC.step, SPEC.workspace

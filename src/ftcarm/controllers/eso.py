@@ -55,6 +55,8 @@ import numpy as np
 from numba import njit
 
 from ..components import Context, ControllerSpec, Signal, param
+from ..layout import Field, Layout
+from ..specs import ControllerLayout
 
 NAME = "eso"
 
@@ -106,20 +108,23 @@ def gain_rule(scale: Any) -> ESOParams:
     return ESOParams(kp=(w * w,) * n, kd=(2.0 * w,) * n, omega_o=(wo,) * n)
 
 
-def pack(params: ESOParams, ctx: Context) -> np.ndarray:
-    """``[Kp (n), Kd (n), ω_o (n)]``."""
-    return np.concatenate([params.kp, params.kd, params.omega_o]).astype(float)
+LAYOUT = ControllerLayout(
+    params=Layout("eso_params", (Field("kp", ("n",), "Kp"), Field("kd", ("n",), "Kd"),
+                                 Field("omega_o", ("n",), "observer bandwidth ω_o"))),
+    state=Layout("eso_state", (Field("z1", ("n",), "predicted z̄1"),
+                               Field("z2", ("n",), "predicted z̄2"),
+                               Field("z3", ("n",), "predicted z̄3"),
+                               Field("started", (1,), "0 before the first sample")),
+                 writable=True),
+    work=Layout("eso_work", (Field("u", ("n",), "the command"),
+                             Field("z3", ("n",), "the corrected ẑ3")), writable=True),
+)  # fmt: skip
+"""What :func:`step` reads and writes; the state zero at the start: the first sample sets z̄
+from q, q̇."""
 
 
-def initial_state(params: ESOParams, ctx: Context) -> np.ndarray:
-    """``[z̄1 (n), z̄2 (n), z̄3 (n), started]``, zero: the first sample sets z̄ from q, q̇."""
-    return np.zeros(3 * ctx.n + 1)
-
-
-@njit(cache=True)
-def workspace(n, p, state_size):
-    """u and ẑ3 (n each)."""
-    return 2 * n
+def pack(params: ESOParams, ctx: Context) -> dict[str, Any]:
+    return {"kp": params.kp, "kd": params.kd, "omega_o": params.omega_o}
 
 
 @njit(cache=True, _nrt=False)  # allocates nothing: no reference counts
@@ -130,31 +135,30 @@ def step(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, w):
     ``τ = M u + C q̇ + G``; ``z̄_next = Φ ẑ + Γ u``. Signal ``signals[0]`` = ``-M ẑ3``.
     """
     n = q.shape[0]
-    u = w[:n]
-    z3 = w[n : 2 * n]
-    started = x[3 * n] != 0.0
+    u, z3 = w.u, w.z3
+    started = x.started[0] != 0.0
     for i in range(n):
         if started:
-            z1 = x[i]
-            z2 = x[n + i]
-            zf = x[2 * n + i]
+            z1 = x.z1[i]
+            z2 = x.z2[i]
+            zf = x.z3[i]
         else:
             z1 = q[i]
             z2 = dq[i]
             zf = 0.0
-        b = np.exp(-p[2 * n + i] * ts)
+        b = np.exp(-p.omega_o[i] * ts)
         c = 1.0 - b
         r = q[i] - z1
         z1 += (1.0 - b * b * b) * r
         z2 += 1.5 * c * c * (1.0 + b) / ts * r
         zf += c * c * c / (ts * ts) * r
-        u[i] = ddqd[i] + p[n + i] * (dqd[i] - dq[i]) + p[i] * (qd[i] - q[i]) - zf
+        u[i] = ddqd[i] + p.kd[i] * (dqd[i] - dq[i]) + p.kp[i] * (qd[i] - q[i]) - zf
         z3[i] = zf
         acc = zf + u[i]
-        x_next[i] = z1 + ts * z2 + 0.5 * ts * ts * acc
-        x_next[n + i] = z2 + ts * acc
-        x_next[2 * n + i] = zf
-    x_next[3 * n] = 1.0
+        x_next.z1[i] = z1 + ts * z2 + 0.5 * ts * ts * acc
+        x_next.z2[i] = z2 + ts * acc
+        x_next.z3[i] = zf
+    x_next.started[0] = 1.0
     d_hat = signals[0]
     for i in range(n):
         acc = G[i]
@@ -174,13 +178,10 @@ SPEC = ControllerSpec(
     default_params=default_params,
     terms="MCG",
     step=step,
-    workspace=workspace,
+    layout=LAYOUT,
     pack=pack,
-    initial_state=initial_state,
     signals=(Signal("d_hat", "Nm", "the observer's disturbance estimate -M ẑ3", role="estimate"),),
     state="[z̄1 (n), z̄2 (n), z̄3 (n), started]: the observer's predicted state",
     gain_rule=gain_rule,
     rule_keys=RULE_KEYS,
 )
-# What the code generator and the Python plants read of the module (ftcarm.codegen):
-TERMS, SIGNALS, STEP, WORKSPACE = SPEC.terms, SPEC.signal_names, SPEC.step, SPEC.workspace

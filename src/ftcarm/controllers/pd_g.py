@@ -19,10 +19,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
 from numba import njit
 
 from ..components import Context, ControllerSpec, param
+from ..layout import Field, Layout
+from ..specs import ControllerLayout
 
 NAME = "pd_g"
 
@@ -69,26 +70,24 @@ def gain_rule(scale: Any) -> PDGParams:
     return PDGParams(kp=tuple(w * w * m), kd=tuple(2.0 * w * m))
 
 
-def pack(params: PDGParams, ctx: Context) -> np.ndarray:
-    """``[Kp (n), Kd (n)]``."""
-    return np.concatenate([params.kp, params.kd]).astype(float)
+LAYOUT = ControllerLayout(
+    params=Layout("pd_g_params", (Field("kp", ("n",), "Kp"), Field("kd", ("n",), "Kd"))),
+    state=Layout("pd_g_state", writable=True),
+    work=Layout("pd_g_work", writable=True),
+)
+"""What :func:`step` reads: the gains; no state, no scratch."""
 
 
-def initial_state(params: PDGParams, ctx: Context) -> np.ndarray:
-    return np.zeros(0)
-
-
-@njit(cache=True)
-def workspace(n, p, state_size):
-    return 0
+def pack(params: PDGParams, ctx: Context) -> dict[str, Any]:
+    return {"kp": params.kp, "kd": params.kd}
 
 
 @njit(cache=True, _nrt=False)  # allocates nothing: no reference counts
 def step(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, w):
-    """``τ = Kp (qd - q) + Kd (q̇d - q̇) + G(q)``."""
+    """``τ = Kp (qd - q) + Kd (q̇d - q̇) + G(q)``; ``p``: :data:`LAYOUT`'s named views."""
     n = q.shape[0]
     for i in range(n):
-        tau[i] = p[i] * (qd[i] - q[i]) + p[n + i] * (dqd[i] - dq[i]) + G[i]
+        tau[i] = p.kp[i] * (qd[i] - q[i]) + p.kd[i] * (dqd[i] - dq[i]) + G[i]
 
 
 SPEC = ControllerSpec(
@@ -99,13 +98,10 @@ SPEC = ControllerSpec(
     default_params=default_params,
     terms="G",
     step=step,
-    workspace=workspace,
+    layout=LAYOUT,
     pack=pack,
-    initial_state=initial_state,
     signals=(),
     state="none",
     gain_rule=gain_rule,
     rule_keys=RULE_KEYS,
 )
-# What the code generator and the Python plants read of the module (ftcarm.codegen):
-TERMS, SIGNALS, STEP, WORKSPACE = SPEC.terms, SPEC.signal_names, SPEC.step, SPEC.workspace

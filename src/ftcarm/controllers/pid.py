@@ -25,6 +25,8 @@ import numpy as np
 from numba import njit
 
 from ..components import Context, ControllerSpec, param
+from ..layout import Field, Layout
+from ..specs import ControllerLayout
 from . import pd_g
 
 NAME = "pid"
@@ -73,29 +75,28 @@ def gain_rule(scale: Any) -> PIDParams:
     return PIDParams(kp=pd.kp, ki=tuple(ki), kd=pd.kd)
 
 
-def pack(params: PIDParams, ctx: Context) -> np.ndarray:
-    """``[Kp (n), Ki (n), Kd (n)]``."""
-    return np.concatenate([params.kp, params.ki, params.kd]).astype(float)
+LAYOUT = ControllerLayout(
+    params=Layout("pid_params", (Field("kp", ("n",), "Kp"), Field("ki", ("n",), "Ki"),
+                                 Field("kd", ("n",), "Kd"))),
+    state=Layout("pid_state", (Field("z", ("n",), "the integral of the error"),), writable=True),
+    work=Layout("pid_work", writable=True),
+)  # fmt: skip
+"""What :func:`step` reads and writes: the gains and the integral z (zero at the start)."""
 
 
-def initial_state(params: PIDParams, ctx: Context) -> np.ndarray:
-    """The integral z (n), zero."""
-    return np.zeros(ctx.n)
-
-
-@njit(cache=True)
-def workspace(n, p, state_size):
-    return 0
+def pack(params: PIDParams, ctx: Context) -> dict[str, Any]:
+    return {"kp": params.kp, "ki": params.ki, "kd": params.kd}
 
 
 @njit(cache=True, _nrt=False)  # allocates nothing: no reference counts
 def step(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, w):
     """``τ = Kp e + Ki z + Kd ė + G(q)``, ``z_next = z + Ts e``, ``e = qd - q``."""
     n = q.shape[0]
+    z, z_next = x.z, x_next.z
     for i in range(n):
         e = qd[i] - q[i]
-        tau[i] = p[i] * e + p[n + i] * x[i] + p[2 * n + i] * (dqd[i] - dq[i]) + G[i]
-        x_next[i] = x[i] + ts * e
+        tau[i] = p.kp[i] * e + p.ki[i] * z[i] + p.kd[i] * (dqd[i] - dq[i]) + G[i]
+        z_next[i] = z[i] + ts * e
 
 
 SPEC = ControllerSpec(
@@ -106,12 +107,9 @@ SPEC = ControllerSpec(
     default_params=default_params,
     terms="G",
     step=step,
-    workspace=workspace,
+    layout=LAYOUT,
     pack=pack,
-    initial_state=initial_state,
     state="the integral z (n) of the error",
     gain_rule=gain_rule,
     rule_keys=RULE_KEYS,
 )
-# What the code generator and the Python plants read of the module (ftcarm.codegen):
-TERMS, SIGNALS, STEP, WORKSPACE = SPEC.terms, SPEC.signal_names, SPEC.step, SPEC.workspace

@@ -22,6 +22,8 @@ import numpy as np
 from numba import njit
 
 from ..components import Context, ControllerSpec, Signal, param
+from ..layout import Field, Layout
+from ..specs import ControllerLayout
 
 NAME = "smc"
 
@@ -130,42 +132,45 @@ def rbf_centers(rbf: RBFParams, n: int, q_range: tuple | None, seed: int) -> np.
     return np.hstack([mu, mu])
 
 
-def pack(params: SMCParams, ctx: Context) -> np.ndarray:
-    """``[λ, k, η, φ (n each), b, Δ, ρ, law sign, μ1, μ2 ((n, m) each, one column per
-    neuron)]`` (:func:`pack_law`), with the boundary layer φ = 0: ``sign(s)``."""
+LAYOUT = ControllerLayout(
+    params=Layout("smc_params", (
+        Field("lam", ("n",), "sliding-surface slope λ"),
+        Field("k", ("n",), "reaching gain k"),
+        Field("eta", ("n",), "switching gain η"),
+        Field("phi", ("n",), "boundary layer φ (0: sign(s))"),
+        Field("width", (), "Gaussian width b"),
+        Field("gain", (), "adaptation gain Δ"),
+        Field("leak", (), "leakage ρ"),
+        Field("law_sign", (), "+1 the consistent law, -1 the printed one"),
+        Field("mu1", ("n", "m"), "centres for q, one column per neuron"),
+        Field("mu2", ("n", "m"), "centres for qd, one column per neuron"),
+    )),
+    state=Layout("smc_state", (Field("W", ("m", "n"), "the RBF weights Ŵ"),), writable=True),
+    work=Layout("smc_work", (Field("H", ("m",), "hidden layer"), Field("a", ("n",)),
+                             Field("v", ("n",))), writable=True),
+)  # fmt: skip
+"""What :func:`step` reads and writes, declared once (:class:`ftcarm.specs.ControllerLayout`)."""
+
+
+def pack(params: SMCParams, ctx: Context) -> dict[str, Any]:
+    """:data:`LAYOUT`'s parameters (:func:`pack_law`), with the boundary layer φ = 0:
+    ``sign(s)``."""
     return pack_law(params.lam, params.k, params.eta, np.zeros(ctx.n), params.rbf, ctx)
 
 
 def pack_law(lam: Any, k: Any, eta: Any, phi: Any, rbf: RBFParams | None,
-             ctx: Context) -> np.ndarray:  # fmt: skip
+             ctx: Context) -> dict[str, Any]:  # fmt: skip
     """The parameters :func:`step` reads: gains and boundary layer φ (n each; φ_i = 0 is
-    ``sign(s_i)``), then the network's (none for ``rbf=None``)."""
+    ``sign(s_i)``), then the network's (no neurons for ``rbf=None``)."""
     n = ctx.n
     if rbf is None:
-        head = [1.0, 0.0, 0.0, 1.0]
+        head = (1.0, 0.0, 0.0, 1.0)
         mu = np.zeros((0, 2 * n))
     else:
-        head = [rbf.width, rbf.gain, rbf.leakage, LAWS[rbf.law]]
+        head = (rbf.width, rbf.gain, rbf.leakage, LAWS[rbf.law])
         mu = rbf_centers(rbf, n, ctx.q_range, ctx.seed)
-    return np.concatenate([lam, k, eta, phi, head,
-                           mu[:, :n].T.ravel(), mu[:, n:].T.ravel()]).astype(float)  # fmt: skip
-
-
-def initial_state(params: SMCParams, ctx: Context) -> np.ndarray:
-    """The RBF weights Ŵ (m, n), flat, zero; empty for plain SMC."""
-    m = 0 if params.rbf is None else params.rbf.neurons
-    return np.zeros(m * ctx.n)
-
-
-def state_view(x: np.ndarray, n: int) -> np.ndarray:
-    """The state as the weight matrix Ŵ (m, n)."""
-    return x.reshape(-1, n)
-
-
-@njit(cache=True)
-def workspace(n, p, state_size):
-    """H (m), a and v (n each)."""
-    return state_size // n + 2 * n
+    return dict(lam=lam, k=k, eta=eta, phi=phi, **dict(zip(("width", "gain", "leak", "law_sign"),
+                head, strict=True)), mu1=mu[:, :n].T, mu2=mu[:, n:].T)  # fmt: skip
 
 
 @njit(cache=True)
@@ -205,23 +210,11 @@ def step(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, w):
     Signals: ``signals[0]`` = D̂, ``signals[1]`` = s.
     """
     n = q.shape[0]
-    m = x.shape[0] // n
-    lam = p[0:n]
-    kgain = p[n : 2 * n]
-    eta = p[2 * n : 3 * n]
-    phi = p[3 * n : 4 * n]
-    width = p[4 * n]
-    gain = p[4 * n + 1]
-    leak = p[4 * n + 2]
-    law_sign = p[4 * n + 3]
-    o = 4 * n + 4
-    mu1 = p[o : o + n * m].reshape((n, m))
-    mu2 = p[o + n * m : o + 2 * n * m].reshape((n, m))
-    W = x.reshape((m, n))
-    W_next = x_next.reshape((m, n))
-    H = w[:m]
-    a = w[m : m + n]
-    v = w[m + n : m + 2 * n]
+    m = x.W.shape[0]
+    lam, kgain, eta, phi = p.lam, p.k, p.eta, p.phi
+    width, gain, leak, law_sign = p.width, p.gain, p.leak, p.law_sign
+    W, W_next = x.W, x_next.W
+    H, a, v = w.H, w.a, w.v
     d_hat = signals[0]
     s = signals[1]
     for i in range(n):
@@ -230,7 +223,7 @@ def step(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, w):
         s[i] = de + lam[i] * e
         a[i] = ddqd[i] - lam[i] * de
         v[i] = dqd[i] - lam[i] * e
-    rbf_hidden(q, qd, mu1, mu2, width, H)
+    rbf_hidden(q, qd, p.mu1, p.mu2, width, H)
     snorm = 0.0
     for i in range(n):
         snorm += s[i] * s[i]
@@ -274,12 +267,10 @@ SPEC = ControllerSpec(
     default_params=default_params,
     terms="MCG",
     step=step,
-    workspace=workspace,
+    layout=LAYOUT,
     pack=pack,
-    initial_state=initial_state,
     signals=SIGNAL_LIST,
     state="Ŵ (m, n) flat, one row per neuron; empty for plain SMC",
-    state_view=state_view,
     gain_rule=gain_rule,
     rule_keys=RULE_KEYS,
     size_key="rbf.neurons",
@@ -288,5 +279,3 @@ SPEC = ControllerSpec(
     paper_rmse_deg=(5.1409, 5.2411, 5.5501, 3.4810),
 )
 Params = SMCParams
-# What the code generator and the Python plants read of the module (ftcarm.codegen):
-TERMS, SIGNALS, STEP, WORKSPACE = SPEC.terms, SPEC.signal_names, SPEC.step, SPEC.workspace

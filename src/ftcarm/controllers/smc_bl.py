@@ -79,13 +79,9 @@ def gain_rule(scale: Any) -> SMCBLParams:
     return SMCBLParams(lam=smc.lam, eta=smc.eta, k=smc.k, phi=tuple(phi))
 
 
-def pack(params: SMCBLParams, ctx: Context) -> np.ndarray:
+def pack(params: SMCBLParams, ctx: Context) -> dict[str, Any]:
     """smc's layout (:func:`ftcarm.controllers.smc.pack_law`) with φ and no network."""
     return pack_law(params.lam, params.k, params.eta, params.phi, None, ctx)
-
-
-def initial_state(params: SMCBLParams, ctx: Context) -> np.ndarray:
-    return np.zeros(0)
 
 
 SPEC = replace(
@@ -96,9 +92,7 @@ SPEC = replace(
     params=Params,
     default_params=default_params,
     pack=pack,
-    initial_state=initial_state,
     state="none",
-    state_view=None,
     gain_rule=gain_rule,
     rule_keys=RULE_KEYS,
     size_key="",
@@ -106,5 +100,3 @@ SPEC = replace(
     colour="",
     paper_rmse_deg=None,
 )
-# smc's compiled law with a packed boundary layer (one generated module for the three):
-TERMS, SIGNALS, STEP, WORKSPACE = smc.TERMS, smc.SIGNALS, smc.STEP, smc.WORKSPACE

@@ -18,7 +18,7 @@ from dataclasses import replace
 from typing import Any
 
 from . import smc
-from .smc import RBFParams, SMCParams, initial_state, pack, state_view  # noqa: F401 - its parts
+from .smc import LAYOUT, RBFParams, SMCParams, pack  # noqa: F401 - its parts
 from .smc import default_params as _smc_defaults
 from .smc import gain_rule as _smc_rule
 
@@ -52,5 +52,3 @@ SPEC = replace(
     colour="tab:red",
     paper_rmse_deg=(2.2537, 1.9933, 2.8485, 1.7519),
 )
-# smc's compiled law (the code generator shares one module between the two):
-TERMS, SIGNALS, STEP, WORKSPACE = smc.TERMS, smc.SIGNALS, smc.STEP, smc.WORKSPACE

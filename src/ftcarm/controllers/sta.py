@@ -30,6 +30,8 @@ import numpy as np
 from numba import njit
 
 from ..components import Context, ControllerSpec, Signal, param
+from ..layout import Field, Layout
+from ..specs import ControllerLayout
 from .smc import SlidingSurface
 
 NAME = "sta"
@@ -93,20 +95,18 @@ def gain_rule(scale: Any) -> STAParams:
                      k2=tuple(float(x) for x in k2))  # fmt: skip
 
 
-def pack(params: STAParams, ctx: Context) -> np.ndarray:
-    """``[λ, k1, k2 (n each)]``."""
-    return np.concatenate([params.lam, params.k1, params.k2]).astype(float)
+LAYOUT = ControllerLayout(
+    params=Layout("sta_params", (Field("lam", ("n",), "λ"), Field("k1", ("n",), "k1"),
+                                 Field("k2", ("n",), "k2"))),
+    state=Layout("sta_state", (Field("v", ("n",), "the integral term"),), writable=True),
+    work=Layout("sta_work", (Field("a", ("n",), "the commanded acceleration"),
+                             Field("b", ("n",), "the velocity term")), writable=True),
+)  # fmt: skip
+"""What :func:`step` reads and writes: gains, the integral term v (zero at the start), scratch."""
 
 
-def initial_state(params: STAParams, ctx: Context) -> np.ndarray:
-    """The integral term v (n), zero."""
-    return np.zeros(ctx.n)
-
-
-@njit(cache=True)
-def workspace(n, p, state_size):
-    """The commanded acceleration a and the velocity term b (n each)."""
-    return 2 * n
+def pack(params: STAParams, ctx: Context) -> dict[str, Any]:
+    return {"lam": params.lam, "k1": params.k1, "k2": params.k2}
 
 
 @njit(cache=True, _nrt=False)  # allocates nothing: no reference counts
@@ -118,11 +118,9 @@ def step(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, w):
     Signals: ``signals[0]`` = D̂ = M(q) v, ``signals[1]`` = s.
     """
     n = q.shape[0]
-    lam = p[0:n]
-    k1 = p[n : 2 * n]
-    k2 = p[2 * n : 3 * n]
-    a = w[:n]
-    b = w[n : 2 * n]
+    lam, k1, k2 = p.lam, p.k1, p.k2
+    v, v_next = x.v, x_next.v
+    a, b = w.a, w.b
     d_hat = signals[0]
     s = signals[1]
     for i in range(n):
@@ -134,15 +132,15 @@ def step(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, w):
             sg = 1.0
         elif s[i] < 0.0:
             sg = -1.0
-        a[i] = ddqd[i] - lam[i] * de - k1[i] * np.sqrt(abs(s[i])) * sg + x[i]
+        a[i] = ddqd[i] - lam[i] * de - k1[i] * np.sqrt(abs(s[i])) * sg + v[i]
         b[i] = dqd[i] - lam[i] * e
-        x_next[i] = x[i] - ts * k2[i] * sg
+        v_next[i] = v[i] - ts * k2[i] * sg
     for i in range(n):
         acc = G[i]
         est = 0.0
         for j in range(n):
             acc += M[i, j] * a[j] + C[i, j] * b[j]
-            est += M[i, j] * x[j]
+            est += M[i, j] * v[j]
         tau[i] = acc
         d_hat[i] = est
 
@@ -155,9 +153,8 @@ SPEC = ControllerSpec(
     default_params=default_params,
     terms="MCG",
     step=step,
-    workspace=workspace,
+    layout=LAYOUT,
     pack=pack,
-    initial_state=initial_state,
     signals=(
         Signal("d_hat", "Nm", "the integral term as a torque, D̂ = M(q) v", role="estimate"),
         Signal("s", "rad_s", "the sliding variable s = ė + λ e", role="sliding"),
@@ -166,5 +163,3 @@ SPEC = ControllerSpec(
     gain_rule=gain_rule,
     rule_keys=RULE_KEYS,
 )
-# What the code generator and the Python plants read of the module (ftcarm.codegen):
-TERMS, SIGNALS, STEP, WORKSPACE = SPEC.terms, SPEC.signal_names, SPEC.step, SPEC.workspace

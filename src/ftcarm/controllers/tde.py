@@ -44,10 +44,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
 from numba import njit
 
 from ..components import Context, ControllerSpec, Signal, param
+from ..layout import Field, Layout
+from ..specs import ControllerLayout
 
 NAME = "tde"
 
@@ -103,20 +104,20 @@ def gain_rule(scale: Any) -> TDEParams:
     return TDEParams(kp=(w * w,) * n, kd=(2.0 * w,) * n, mbar=tuple(scale.m / scale.rho))
 
 
-def pack(params: TDEParams, ctx: Context) -> np.ndarray:
-    """``[Kp (n), Kd (n), M̄ (n)]``."""
-    return np.concatenate([params.kp, params.kd, params.mbar]).astype(float)
+LAYOUT = ControllerLayout(
+    params=Layout("tde_params", (Field("kp", ("n",), "Kp"), Field("kd", ("n",), "Kd"),
+                                 Field("mbar", ("n",), "constant diagonal inertia M̄"))),
+    state=Layout("tde_state", (Field("tau", ("n",), "τ_{k-1}"),
+                               Field("dq", ("n",), "q̇_{k-1}"),
+                               Field("started", (1,), "0 before the first sample")),
+                 writable=True),
+    work=Layout("tde_work", (Field("acc", ("n",), "q̈̂_{k-1}"),), writable=True),
+)  # fmt: skip
+"""What :func:`step` reads and writes; the state zero at the start: no previous sample."""
 
 
-def initial_state(params: TDEParams, ctx: Context) -> np.ndarray:
-    """``[τ_{k-1} (n), q̇_{k-1} (n), started]``, zero: the first sample has no previous one."""
-    return np.zeros(2 * ctx.n + 1)
-
-
-@njit(cache=True)
-def workspace(n, p, state_size):
-    """q̈̂_{k-1} (n)."""
-    return n
+def pack(params: TDEParams, ctx: Context) -> dict[str, Any]:
+    return {"kp": params.kp, "kd": params.kd, "mbar": params.mbar}
 
 
 @njit(cache=True, _nrt=False)  # allocates nothing: no reference counts
@@ -125,30 +126,30 @@ def step(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals, w):
     (``C q̇ + G`` at the first sample); ``signals[0]`` = the residual ``d̂`` (module docstring).
     """
     n = q.shape[0]
-    acc = w[:n]
-    started = x[2 * n] != 0.0
+    acc = w.acc
+    started = x.started[0] != 0.0
     d_hat = signals[0]
     for i in range(n):
-        acc[i] = (dq[i] - x[n + i]) / ts if started else 0.0
+        acc[i] = (dq[i] - x.dq[i]) / ts if started else 0.0
     for i in range(n):
         bias = G[i]
         for j in range(n):
             bias += C[i, j] * dq[j]
         if started:
-            h = x[i] - p[2 * n + i] * acc[i]
-            est = x[i] - bias
+            h = x.tau[i] - p.mbar[i] * acc[i]
+            est = x.tau[i] - bias
             for j in range(n):
                 est -= M[i, j] * acc[j]
         else:
             h = bias
             est = 0.0
-        v = ddqd[i] + p[n + i] * (dqd[i] - dq[i]) + p[i] * (qd[i] - q[i])
-        tau[i] = p[2 * n + i] * v + h
+        v = ddqd[i] + p.kd[i] * (dqd[i] - dq[i]) + p.kp[i] * (qd[i] - q[i])
+        tau[i] = p.mbar[i] * v + h
         d_hat[i] = est
     for i in range(n):
-        x_next[i] = tau[i]
-        x_next[n + i] = dq[i]
-    x_next[2 * n] = 1.0
+        x_next.tau[i] = tau[i]
+        x_next.dq[i] = dq[i]
+    x_next.started[0] = 1.0
 
 
 SPEC = ControllerSpec(
@@ -161,13 +162,10 @@ SPEC = ControllerSpec(
     default_params=default_params,
     terms="MCG",
     step=step,
-    workspace=workspace,
+    layout=LAYOUT,
     pack=pack,
-    initial_state=initial_state,
     signals=(Signal("d_hat", "Nm", "the time-delay estimate d̂ of the residual", role="estimate"),),
     state="[τ_{k-1} (n), q̇_{k-1} (n), started]: the previous sample",
     gain_rule=gain_rule,
     rule_keys=RULE_KEYS,
 )
-# What the code generator and the Python plants read of the module (ftcarm.codegen):
-TERMS, SIGNALS, STEP, WORKSPACE = SPEC.terms, SPEC.signal_names, SPEC.step, SPEC.workspace

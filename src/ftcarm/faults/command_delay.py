@@ -44,7 +44,7 @@ Params = CommandDelay
 
 
 @njit(cache=True, inline="always")
-def command(lv, tau, active, st):
+def command(samples, tau, active, st):
     """Called once per sample: store ``tau``, return the one of ``samples`` samples before
     while active (``tau`` itself while not)."""
     slots = st.shape[0] - 1
@@ -53,7 +53,7 @@ def command(lv, tau, active, st):
     st[0] = (i + 1) % slots
     if not active:
         return tau
-    return st[1 + (i - int(lv[0] + 0.5)) % slots]  # samples >= 1: rounded to nearest
+    return st[1 + (i - int(samples + 0.5)) % slots]  # samples >= 1: rounded to nearest
 
 
 SPEC = FaultSpec(
@@ -67,5 +67,3 @@ SPEC = FaultSpec(
     levels=("samples",),
     state=STATE,
 )
-# What the code generator and the oracle read of the module (ftcarm.codegen):
-EFFECT, COMMAND = SPEC.effect, SPEC.law

@@ -28,7 +28,7 @@ Params = DeadActuator
 
 
 @njit(cache=True, inline="always")
-def actuator(lv, tau):
+def actuator(tau):
     return 0.0
 
 
@@ -41,5 +41,3 @@ SPEC = FaultSpec(
     order=40,
     law=actuator,
 )
-# What the code generator and the oracle read of the module (ftcarm.codegen):
-EFFECT, ACTUATOR = SPEC.effect, SPEC.law

@@ -35,8 +35,8 @@ def mark(f: Efficiency) -> str:
 
 
 @njit(cache=True, inline="always")
-def actuator(lv, tau):
-    return lv[0] * tau
+def actuator(alpha, tau):
+    return alpha * tau
 
 
 SPEC = FaultSpec(
@@ -52,5 +52,3 @@ SPEC = FaultSpec(
     diagnosis="efficiency",
     mark=mark,
 )
-# What the code generator and the oracle read of the module (ftcarm.codegen):
-EFFECT, ACTUATOR = SPEC.effect, SPEC.law

@@ -70,9 +70,9 @@ def normal_pair(stream, k):
 
 
 @njit(cache=True, inline="always")
-def sensor(lv, q, dq, k):
-    z1, z2 = normal_pair(int(lv[2]), k)
-    return q + lv[0] * z1, dq + lv[1] * z2
+def sensor(sigma, sigma_rate, stream, q, dq, k):
+    z1, z2 = normal_pair(int(stream), k)
+    return q + sigma * z1, dq + sigma_rate * z2
 
 
 SPEC = FaultSpec(
@@ -86,5 +86,3 @@ SPEC = FaultSpec(
     levels=("sigma", "sigma_rate", "stream"),
     scaled=("sigma", "sigma_rate"),
 )
-# What the code generator and the oracle read of the module (ftcarm.codegen):
-EFFECT, SENSOR = SPEC.effect, SPEC.law

@@ -29,8 +29,8 @@ Params = EncoderOffset
 
 
 @njit(cache=True, inline="always")
-def sensor(lv, q, dq, k):
-    return q + lv[0], dq
+def sensor(offset, q, dq, k):
+    return q + offset, dq
 
 
 SPEC = FaultSpec(
@@ -44,5 +44,3 @@ SPEC = FaultSpec(
     levels=("offset",),
     scaled=("offset",),
 )
-# What the code generator and the oracle read of the module (ftcarm.codegen):
-EFFECT, SENSOR = SPEC.effect, SPEC.law

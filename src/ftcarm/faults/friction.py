@@ -34,10 +34,10 @@ Params = Friction
 
 
 @njit(cache=True, inline="always")
-def force(lv, q, dq):
+def force(viscous, coulomb, psi, q, dq):
     """``(b dq + c tanh(dq/ψ), b + c/ψ sech²(dq/ψ))`` of one joint."""
-    th = np.tanh(dq / lv[2])
-    return lv[0] * dq + lv[1] * th, lv[0] + lv[1] / lv[2] * (1.0 - th * th)
+    th = np.tanh(dq / psi)
+    return viscous * dq + coulomb * th, viscous + coulomb / psi * (1.0 - th * th)
 
 
 SPEC = FaultSpec(
@@ -52,5 +52,3 @@ SPEC = FaultSpec(
     scaled=("viscous", "coulomb"),
     diagnosis="friction",
 )
-# What the code generator and the oracle read of the module (ftcarm.codegen):
-EFFECT, FORCE = SPEC.effect, SPEC.law

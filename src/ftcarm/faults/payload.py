@@ -93,4 +93,3 @@ SPEC = FaultSpec(
     scaled=("mass",),
     at_most_one=True,  # the loop switches between two arms, empty and loaded
 )
-EFFECT = SPEC.effect  # what the code generator and the oracle read of the module

@@ -29,7 +29,7 @@ Params = SensorFreeze
 
 
 @njit(cache=True, inline="always")
-def sensor(lv, q, dq, k, active, st):
+def sensor(q, dq, k, active, st):
     """Called once per sample: while inactive, pass the reading through and keep it."""
     if active and st[2] != 0.0:
         return st[0], st[1]
@@ -49,5 +49,3 @@ SPEC = FaultSpec(
     law=sensor,
     state=STATE,
 )
-# What the code generator and the oracle read of the module (ftcarm.codegen):
-EFFECT, SENSOR = SPEC.effect, SPEC.law

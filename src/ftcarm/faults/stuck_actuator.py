@@ -31,7 +31,7 @@ Params = StuckActuator
 
 
 @njit(cache=True, inline="always")
-def actuator(lv, tau, active, st):
+def actuator(tau, active, st):
     """Called at every hold segment: the first call while active latches ``tau`` (the same
     value at every call within a sample), a call while inactive releases it."""
     if not active:
@@ -53,5 +53,3 @@ SPEC = FaultSpec(
     law=actuator,
     state=STATE,
 )
-# What the code generator and the oracle read of the module (ftcarm.codegen):
-EFFECT, ACTUATOR = SPEC.effect, SPEC.law

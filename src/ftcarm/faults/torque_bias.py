@@ -28,8 +28,8 @@ Params = TorqueBias
 
 
 @njit(cache=True, inline="always")
-def actuator(lv, tau):
-    return tau + lv[0]
+def actuator(bias, tau):
+    return tau + bias
 
 
 SPEC = FaultSpec(
@@ -44,5 +44,3 @@ SPEC = FaultSpec(
     scaled=("bias",),
     diagnosis="bias",
 )
-# What the code generator and the oracle read of the module (ftcarm.codegen):
-EFFECT, ACTUATOR = SPEC.effect, SPEC.law

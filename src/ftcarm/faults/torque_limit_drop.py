@@ -30,8 +30,8 @@ Params = TorqueLimitDrop
 
 
 @njit(cache=True, inline="always")
-def actuator(lv, tau):
-    return min(max(tau, -lv[0]), lv[0])
+def actuator(limit, tau):
+    return min(max(tau, -limit), limit)
 
 
 SPEC = FaultSpec(
@@ -45,5 +45,3 @@ SPEC = FaultSpec(
     levels=("limit",),
     scaled=("limit",),
 )
-# What the code generator and the oracle read of the module (ftcarm.codegen):
-EFFECT, ACTUATOR = SPEC.effect, SPEC.law
