@@ -27,6 +27,28 @@ SWEEP_METRICS = tuple(m.key for m in METRICS if m.key != "rmse_deg")
 columns of its own, per phase too; :data:`ftcarm.metrics.METRICS`; ``saturated`` is 0
 without torque limits)."""
 
+AFTER_FAULT = ("peak_error_deg", "recovery_s")
+"""The metrics of each phase after the first (from a fault kind's onset to the next's)."""
+
+
+def rmse_stems(n_phases: int) -> list[str]:
+    """The stems of the RMSE columns (the joint number follows): the whole run's, then each
+    phase's."""
+    return ["rmse_deg_j", *(f"rmse_deg_phase{p + 1}_j" for p in range(n_phases))]
+
+
+def metric_stems(n_phases: int) -> list[str]:
+    """The stems of the other per-joint metric columns: :data:`SWEEP_METRICS`, then
+    :data:`AFTER_FAULT` of each phase after the first. :func:`columns` and the rows
+    (:func:`run_chunk`) both name their columns from these, so they cannot differ."""
+    stems = [f"{metric_column(k)}_j" for k in SWEEP_METRICS]
+    return stems + [after_stem(k, p) for k in AFTER_FAULT for p in range(n_phases - 1)]
+
+
+def after_stem(key: str, p: int) -> str:
+    """The stem of metric ``key`` (:data:`AFTER_FAULT`) after the fault at phase ``p + 1``."""
+    return f"{key}_fault{p + 1}_j"
+
 
 def columns(spec: SweepSpec) -> list[tuple[str, str]]:
     """``(name, type)`` of every result column, in order (docs/sweeps.md)."""
@@ -38,13 +60,9 @@ def columns(spec: SweepSpec) -> list[tuple[str, str]]:
     if spec.draw is not None:
         cols += draw_columns()
     cols += [("status", "string")]
-    cols += [(f"rmse_deg_j{j + 1}", "float64") for j in range(n)]
-    cols += [(f"rmse_deg_phase{p + 1}_j{j + 1}", "float64") for p in range(P) for j in range(n)]
+    cols += [(f"{stem}{j + 1}", "float64") for stem in rmse_stems(P) for j in range(n)]
     cols += [(f"phase{p + 1}_t0", "float64") for p in range(P)]
-    cols += [(f"{metric_column(key)}_j{j + 1}", "float64") for key in SWEEP_METRICS
-             for j in range(n)]  # fmt: skip
-    cols += [(f"{key}_fault{p + 1}_j{j + 1}", "float64") for key in ("peak_error_deg", "recovery_s")
-             for p in range(P - 1) for j in range(n)]  # fmt: skip
+    cols += [(f"{stem}{j + 1}", "float64") for stem in metric_stems(P) for j in range(n)]
     if spec.draw is not None and spec.draw.diagnose:
         cols += diagnosis_columns()
     cols += [("message", "string")]
@@ -101,15 +119,13 @@ def run_chunk(spec: SweepSpec, runs: Sequence[int], threads: int | None = 1) -> 
             status = status_of(res)
             rows["status"].append(status)
             overall, per_phase = _rmse(res, phases, ok=status == "ok", n=n)
-            for j in range(n):
-                rows[f"rmse_deg_j{j + 1}"].append(overall[j])
-                for p in range(P):
-                    rows[f"rmse_deg_phase{p + 1}_j{j + 1}"].append(per_phase[p][j])
+            rmse = dict(zip(rmse_stems(P), [overall, *per_phase], strict=True))
             for p in range(P):
                 rows[f"phase{p + 1}_t0"].append(edges[p])
-            for key, values in _run_metrics(res, phases, ok=status == "ok", n=n).items():
+            metrics = _run_metrics(res, phases, ok=status == "ok", n=n)
+            for stem, values in [*rmse.items(), *metrics.items()]:
                 for j in range(n):
-                    rows[f"{key}{j + 1}"].append(values[j])
+                    rows[f"{stem}{j + 1}"].append(values[j])
             if spec.draw is not None and spec.draw.diagnose:
                 from .fault_draw import diagnose_logged
 
@@ -122,26 +138,25 @@ def run_chunk(spec: SweepSpec, runs: Sequence[int], threads: int | None = 1) -> 
 
 def _run_metrics(res: SimResult, phases: list[Phase | None], ok: bool, n: int) -> dict[str, Any]:
     """A run's :data:`SWEEP_METRICS` and, in each phase after the first (from a fault kind's
-    onset to the next one's), its peak error and recovery time, by column prefix (the joint
-    number follows); NaN for a failed run or an empty window, and for a recovery that did
-    not happen."""
-    after_keys = ("peak_error_deg", "recovery_s")
-    stems = [f"{metric_column(k)}_j" for k in SWEEP_METRICS]
-    stems += [f"{k}_fault{p + 1}_j" for k in after_keys for p in range(len(phases) - 1)]
+    onset to the next one's), its peak error and recovery time, by column stem
+    (:func:`metric_stems`, in its order; the joint number follows); NaN for a failed run or
+    an empty window, and for a recovery that did not happen."""
+    stems = metric_stems(len(phases))
     if not ok:
         return {s: [np.nan] * n for s in stems}
     lim = res.torque_limit
     w = window_metrics(res.t, res.error, res.tau, np.full(n, np.inf) if lim is None else lim)
-    out: dict[str, Any] = {f"{metric_column(k)}_j": w[k] for k in SWEEP_METRICS}
+    out: dict[str, Any] = dict.fromkeys(stems)
+    out.update({f"{metric_column(k)}_j": w[k] for k in SWEEP_METRICS})
     for p, ph in enumerate(phases[1:]):
         m = None if ph is None else ph.mask(res.t)
         if m is None or not m.any():
-            out[f"peak_error_deg_fault{p + 1}_j"] = out[f"recovery_s_fault{p + 1}_j"] = [np.nan] * n
+            out.update({after_stem(k, p): [np.nan] * n for k in AFTER_FAULT})
             continue
         (after,) = after_onsets(res.t[m], res.error[m], [float(res.t[m][0])])
-        out[f"peak_error_deg_fault{p + 1}_j"] = after["peak_error_deg"]
+        out[after_stem("peak_error_deg", p)] = after["peak_error_deg"]
         rec = after["recovery_s"]
-        out[f"recovery_s_fault{p + 1}_j"] = [np.nan if r is None else r for r in rec]
+        out[after_stem("recovery_s", p)] = [np.nan if r is None else r for r in rec]
     return out
 
 

@@ -35,7 +35,7 @@ efficiency α scales λ by α.
 Signal ``d_hat``: the inverse-dynamics residual of the previous interval on the nominal
 arm, ``d̂_k = τ_{k-1} - M(q_k) q̈̂_{k-1} - C(q_k, q̇_k) q̇_k - G(q_k)`` (zero at the first
 sample): ``Ĥ_k`` less the nominal ``(M - M̄) q̈̂ + C q̇ + G``, an estimate of d in torque
-units with d's sign, one sample late. It is logged only (TERMS ``"MCG"`` for it); the law
+units with d's sign, one sample late. It is logged only (``terms = "MCG"`` for it); the law
 does not use it. The state is ``τ_{k-1}``, ``q̇_{k-1}`` and a flag (2n + 1).
 """
 
