@@ -39,7 +39,7 @@ class CompiledStepPlant:
     name = "compiled ROSW2 step"
 
     def __init__(self, sc):
-        forces = [f for f in sc.faults if components.fault(f.kind).EFFECT == "force"]
+        forces = [f for f in sc.faults if components.fault_spec(f.kind).effect == "force"]
         heavy = loaded_arm(sc.plant_arm, sc.faults)
         integ = sc.simulation.integrator
         self.steps = [plant_stepper(arm, forces, integ) for arm in
@@ -287,9 +287,9 @@ def test_schedule_forces_add_on_their_joints():
     # joint by joint: the same numbers; a law for one joint at a time falls back to it
     inst = fs.instances[0]
 
-    def scalar_law(lv, q, dq):
-        th = math.tanh(dq / lv[2])
-        return lv[0] * dq + lv[1] * th, lv[0] + lv[1] / lv[2] * (1.0 - th * th)
+    def scalar_law(viscous, coulomb, psi, q, dq):
+        th = math.tanh(dq / psi)
+        return viscous * dq + coulomb * th, viscous + coulomb / psi * (1.0 - th * th)
 
     fs.instances = (dataclasses.replace(inst, law=scalar_law), fs.instances[1])
     f2, slope2 = fs.force(fs.active(0.0), q, dq)

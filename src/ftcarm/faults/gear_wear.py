@@ -68,9 +68,9 @@ Params = GearWear
 
 
 @njit(cache=True, inline="always")
-def actuator(lv, tau, age):
+def actuator(rate, max_loss, tau, age):
     """``(1 - min(rate · age, max_loss)) · tau``, ``age = t - onset`` (s)."""
-    return (1.0 - min(lv[0] * age, lv[1])) * tau
+    return (1.0 - min(rate * age, max_loss)) * tau
 
 
 SPEC = FaultSpec(
@@ -86,5 +86,3 @@ SPEC = FaultSpec(
     timed=True,
     diagnosis="efficiency",
 )
-# What the code generator and the oracle read of the module (ftcarm.codegen):
-EFFECT, ACTUATOR = SPEC.effect, SPEC.law
