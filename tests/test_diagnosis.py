@@ -31,7 +31,7 @@ def test_observer_at_rest_with_a_constant_disturbance_is_one_minus_exp(paper, ki
     """At rest, τ = G(q0) + d0 from sample k0 is exactly a constant d0 (M q̈ = τ - d - G = 0):
     r(t_k) = d0 (1 - exp(-K_O (t_k - t_k0))) at the samples, 0 before. For the DH arm and
     the same arm as a kinematic tree (``gravity`` on both)."""
-    from ftcarm.tree import from_dh
+    from ftcarm.arm import from_dh
 
     arm = paper.arm if kind == "dh" else from_dh(paper.arm)
     N, k0 = 200, 37

@@ -336,8 +336,9 @@ def mutated_urdf(draw: st.DrawFn) -> tuple[str, str]:
 def test_fuzz_urdf_reader(tmp_path, case, options):
     """Mutated shipped URDFs load or give one ConfigError line naming the file (with and
     without the built-in's tip and lock, so that mutations reach the checks behind them)."""
+    from ftcarm.catalog import builtin_urdf_spec
     from ftcarm.loader import load_arm
-    from ftcarm.tree import ArmModel, builtin_urdf_spec
+    from ftcarm.tree import ArmModel
 
     name, text = case
     path = tmp_path / f"{name}.urdf"

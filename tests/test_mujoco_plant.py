@@ -19,11 +19,11 @@ import numpy as np
 import pytest
 
 from ftcarm import load_arm
+from ftcarm.arm import from_dh
 from ftcarm.errors import ConfigError
 from ftcarm.loader import builtin_arm_model
 from ftcarm.scenario import load_scenario, scenario_text
 from ftcarm.simulator import simulate
-from ftcarm.tree import from_dh
 from tests.conftest import short_scenario
 
 ARMS = {"paper": lambda: from_dh(load_arm("paper")), "ur5": lambda: builtin_arm_model("ur5"),

@@ -17,9 +17,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from ftcarm import load_arm
+from ftcarm.arm import from_dh
 from ftcarm.errors import ConfigError
 from ftcarm.loader import builtin_arm_model
-from ftcarm.tree import ArmModel, TreeJoint, from_dh
+from ftcarm.tree import ArmModel, TreeJoint
 
 pytest.importorskip("pinocchio")
 from ftcarm.oracles.pinocchio_tree import PinocchioTree, depth_first_order, pinocchio_tree

@@ -12,9 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ftcarm.catalog import builtin_description, builtin_names, builtin_urdf_spec
 from ftcarm.errors import ConfigError
 from ftcarm.loader import builtin_arm_model
-from ftcarm.tree import ArmModel, builtin_description, builtin_names, builtin_urdf_spec
+from ftcarm.tree import ArmModel
 
 pytest.importorskip("yourdfpy")
 pytest.importorskip("pinocchio")
@@ -319,11 +320,11 @@ def test_lock_errors(tmp_path: Path) -> None:
         from_urdf(path, lock={"jd": 0.0})
 
 
-def test_load_arm_model_reads_urdf(tmp_path: Path) -> None:
-    from ftcarm.loader import load_arm_model
+def test_load_arm_reads_urdf(tmp_path: Path) -> None:
+    from ftcarm.loader import load_arm
 
     path = urdf(tmp_path, branching())
-    assert load_arm_model(path).to_toml() == from_urdf(path).to_toml()
+    assert load_arm(path).to_toml() == from_urdf(path).to_toml()
 
 
 # ---------------------------------------------------------------- errors name the file's words

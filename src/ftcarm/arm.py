@@ -23,7 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 from . import _dynamics as K
 from ._toml import Reader, expect_kind, parse, resolve, toml_string
 from .errors import ConfigError
-from .tree import ArmModel, from_dh, principal_moments, shifted_body
+from .tree import ArmModel, TreeJoint, inertia6, principal_moments, shifted_body, tuple3x3
 
 Array = NDArray[np.float64]
 
@@ -118,6 +118,10 @@ class DHArm:
                                  self.tool, self.description, self.source)  # fmt: skip
 
     # ------------------------------------------------------------- dynamics
+    def tree(self) -> ArmModel:
+        """This table as a plain tree, exactly (:func:`from_dh`)."""
+        return from_dh(self)
+
     def _state(self, q: ArrayLike) -> tuple[Array, bool]:
         q = np.ascontiguousarray(q, dtype=float)
         if q.ndim not in (1, 2) or q.shape[-1] != self.n:
@@ -388,8 +392,69 @@ def dh_arm(
     return model_of(DHArm.from_joints(name, joints, gravity, tool, description, source))
 
 
+def _rz(angle: float) -> Array:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _dh_body(a: float, alpha: float, d: float) -> tuple[Array, Array]:
+    """``Tz(d) Tx(a) Rx(alpha)``: DH link frame i in joint frame i (rotation, translation)."""
+    ca, sa = math.cos(alpha), math.sin(alpha)
+    return np.array([[1.0, 0.0, 0.0], [0.0, ca, -sa], [0.0, sa, ca]]), np.array([a, 0.0, d])
+
+
+def from_dh(arm: DHArm | ArmModel) -> ArmModel:
+    """The DH table ``arm`` (or the one a model was read from) as a plain tree, exactly
+    (same M, C, G to rounding), computing with the tree's kernels: the tree part of what
+    :func:`load_dh_arm` returns.
+
+    DH row i: ``T_i = Rz(q_i + offset_i) Tz(d_i) Tx(a_i) Rx(alpha_i)``, link i's
+    inertial in DH frame i. Joint frame i is DH frame i-1 turned by
+    ``Rz(offset_i)``, so joint i's placement in joint frame i-1 is
+    ``B_{i-1} Rz(offset_i)`` with ``B_k = Tz(d_k) Tx(a_k) Rx(alpha_k)`` (and
+    ``Rz(offset_0)`` for the first), its axis z; link i's COM and inertia move
+    to joint frame i by the constant ``B_i``, and so does the tool point
+    (``B_{n-1}``).
+    """
+    if isinstance(arm, ArmModel):
+        if arm.dh is None:
+            raise ValueError(f"arm {arm.name!r} was not read from a DH table")
+        arm = arm.dh
+    joints = []
+    prev_R, prev_p = np.eye(3), np.zeros(3)
+    for i, j in enumerate(arm.joints):
+        R = prev_R @ _rz(j.offset)
+        B_R, B_p = _dh_body(j.a, j.alpha, j.d)
+        com = B_R @ np.array(j.com) + B_p
+        inertia = B_R @ j.inertia_matrix() @ B_R.T
+        joints.append(
+            TreeJoint(
+                name=j.name,
+                parent=i - 1,
+                rotation=tuple3x3(R),
+                translation=tuple(float(x) for x in prev_p),
+                axis=(0.0, 0.0, 1.0),
+                mass=j.mass,
+                com=tuple(float(x) for x in com),
+                inertia=tuple(float(x) for x in inertia6(inertia)),
+                armature=j.armature,
+            )
+        )
+        prev_R, prev_p = B_R, B_p
+    tool = prev_R @ arm.tool_point + prev_p
+    return ArmModel(
+        name=arm.name,
+        joints=tuple(joints),
+        gravity_vector=tuple(float(g) for g in arm.gvec),
+        tool_frame=len(joints) - 1,
+        tool_point=tuple(float(x) for x in tool),
+        description=arm.description,
+        source=arm.source,
+    )
+
+
 def model_of(table: DHArm) -> ArmModel:
-    """The model read from DH ``table``: its tree (:func:`ftcarm.tree.from_dh`, exact), the
+    """The model read from DH ``table``: its tree (:func:`from_dh`, exact), the
     table kept, and the paper's defaults for a scenario (the task-space line of eq. 29, the
     paper's gains rather than the default-gain rule)."""
     return dataclasses.replace(from_dh(table), default_reference="cosine_line",

@@ -57,8 +57,8 @@ def _arm_show(args: argparse.Namespace) -> int:
 
 
 def _arm_list(args: argparse.Namespace) -> int:
+    from .catalog import builtin_description, builtin_names
     from .loader import builtin_arm_model
-    from .tree import builtin_description, builtin_names
 
     for name in builtin_names():
         n = builtin_arm_model(name).n

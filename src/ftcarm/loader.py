@@ -16,8 +16,9 @@ from pathlib import Path
 from ._toml import Reader, expect_kind, is_file, parse, resolve
 from ._toml import builtin_names as dh_builtin_names
 from .arm import arm_from_dict, load_dh_arm
+from .catalog import BUILTIN_ARMS, builtin_names
 from .errors import ConfigError
-from .tree import BUILTIN_ARMS, JOINT_LIMITS, ArmModel, TreeJoint, builtin_names
+from .tree import JOINT_LIMITS, ArmModel, TreeJoint
 from .urdf import OptionError, from_urdf
 
 __all__ = ["OptionError", "builtin_arm_model", "load_arm", "model_from_dict"]

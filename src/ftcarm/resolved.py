@@ -26,12 +26,13 @@ from collections.abc import Iterable
 from typing import Any
 
 from ._toml import parse, toml_key, toml_string, toml_value
+from .catalog import builtin_names
 from .loader import load_arm
 from .scenario import Scenario
 from .scenario_data import scenario_table
 from .specs import field_name
 from .sweep_spec import Distribution, Fixed, Grid, LogUniform, SweepSpec, Uniform
-from .tree import ArmModel, builtin_names
+from .tree import ArmModel
 
 SCENARIO_FILE = "scenario.toml"
 ARM_FILE = "arm.toml"

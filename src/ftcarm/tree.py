@@ -34,8 +34,6 @@ import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from importlib import resources
-from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
@@ -210,7 +208,7 @@ class ArmModel:
 
     def _from_table(self, table: DHArm) -> ArmModel:
         """A model read from the DH ``table`` as this one was (its defaults kept)."""
-        return dataclasses.replace(from_dh(table), default_reference=self.default_reference,
+        return dataclasses.replace(table.tree(), default_reference=self.default_reference,
                                    derive_gains=self.derive_gains, dh=table)  # fmt: skip
 
     def kernel_arrays(self) -> tuple[Array, ...]:
@@ -570,20 +568,6 @@ def check_inertia(source: str, key: str, inertia: Array, who: str = "") -> None:
         )
 
 
-# ---------------------------------------------------------------- DH arms
-
-
-def _rz(angle: float) -> Array:
-    c, s = math.cos(angle), math.sin(angle)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _dh_body(a: float, alpha: float, d: float) -> tuple[Array, Array]:
-    """``Tz(d) Tx(a) Rx(alpha)``: DH link frame i in joint frame i (rotation, translation)."""
-    ca, sa = math.cos(alpha), math.sin(alpha)
-    return np.array([[1.0, 0.0, 0.0], [0.0, ca, -sa], [0.0, sa, ca]]), np.array([a, 0.0, d])
-
-
 def tuple3x3(m: Array) -> tuple[tuple[float, float, float], ...]:
     return tuple(tuple(float(x) for x in row) for row in m)
 
@@ -591,94 +575,3 @@ def tuple3x3(m: Array) -> tuple[tuple[float, float, float], ...]:
 def inertia6(m: Array) -> tuple[float, float, float, float, float, float]:
     """A symmetric 3x3 inertia as ``(ixx, iyy, izz, ixy, ixz, iyz)``, the files' order."""
     return (m[0, 0], m[1, 1], m[2, 2], m[0, 1], m[0, 2], m[1, 2])
-
-
-def from_dh(arm: DHArm | ArmModel) -> ArmModel:
-    """The DH table ``arm`` (or the one a model was read from) as a plain tree, exactly
-    (same M, C, G to rounding), computing with the tree's kernels: the tree part of what
-    :func:`ftcarm.arm.load_dh_arm` returns.
-
-    DH row i: ``T_i = Rz(q_i + offset_i) Tz(d_i) Tx(a_i) Rx(alpha_i)``, link i's
-    inertial in DH frame i. Joint frame i is DH frame i-1 turned by
-    ``Rz(offset_i)``, so joint i's placement in joint frame i-1 is
-    ``B_{i-1} Rz(offset_i)`` with ``B_k = Tz(d_k) Tx(a_k) Rx(alpha_k)`` (and
-    ``Rz(offset_0)`` for the first), its axis z; link i's COM and inertia move
-    to joint frame i by the constant ``B_i``, and so does the tool point
-    (``B_{n-1}``).
-    """
-    if isinstance(arm, ArmModel):
-        if arm.dh is None:
-            raise ValueError(f"arm {arm.name!r} was not read from a DH table")
-        arm = arm.dh
-    joints = []
-    prev_R, prev_p = np.eye(3), np.zeros(3)
-    for i, j in enumerate(arm.joints):
-        R = prev_R @ _rz(j.offset)
-        B_R, B_p = _dh_body(j.a, j.alpha, j.d)
-        com = B_R @ np.array(j.com) + B_p
-        inertia = B_R @ j.inertia_matrix() @ B_R.T
-        joints.append(
-            TreeJoint(
-                name=j.name,
-                parent=i - 1,
-                rotation=tuple3x3(R),
-                translation=tuple(float(x) for x in prev_p),
-                axis=(0.0, 0.0, 1.0),
-                mass=j.mass,
-                com=tuple(float(x) for x in com),
-                inertia=tuple(float(x) for x in inertia6(inertia)),
-                armature=j.armature,
-            )
-        )
-        prev_R, prev_p = B_R, B_p
-    tool = prev_R @ arm.tool_point + prev_p
-    return ArmModel(
-        name=arm.name,
-        joints=tuple(joints),
-        gravity_vector=tuple(float(g) for g in arm.gvec),
-        tool_frame=len(joints) - 1,
-        tool_point=tuple(float(x) for x in tool),
-        description=arm.description,
-        source=arm.source,
-    )
-
-
-# ---------------------------------------------------------------- tree TOML
-
-
-# ---------------------------------------------------------------- built-ins
-
-# name -> (one-line description, URDF file in ftcarm/arms, tip link, locked joints)
-BUILTIN_ARMS: dict[str, tuple[str, str | None, str | None, dict[str, float] | None]] = {
-    "paper": ("4-DOF yaw + planar 3R arm of docs/paper.md §5 (its DH table)", None, None, None),
-    "ur5": (
-        "Universal Robots UR5, 6 DOF (example-robot-data ur_description), tool at tool0",
-        "ur5.urdf",
-        "tool0",
-        None,
-    ),
-    "panda": (
-        "Franka Emika Panda, 7 DOF (example-robot-data panda_description), "
-        "fingers locked closed, tool at panda_hand_tcp",
-        "panda.urdf",
-        "panda_hand_tcp",
-        {"panda_finger_joint1": 0.0, "panda_finger_joint2": 0.0},
-    ),
-}
-
-
-def builtin_names() -> list[str]:
-    """Names of the built-in tree arms: ``paper``, ``ur5``, ``panda``."""
-    return list(BUILTIN_ARMS)
-
-
-def builtin_description(name: str) -> str:
-    return BUILTIN_ARMS[name][0]
-
-
-def builtin_urdf_spec(name: str) -> tuple[Path, str | None, dict[str, float] | None]:
-    """The shipped URDF of a built-in arm, its tip link and locked joints (not for ``paper``)."""
-    _desc, urdf, tip, lock = BUILTIN_ARMS[name]
-    if urdf is None:
-        raise ValueError(f"built-in arm {name!r} has no URDF")
-    return Path(str(resources.files("ftcarm") / "arms" / urdf)), tip, lock

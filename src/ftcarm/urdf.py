@@ -61,14 +61,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._toml import is_file, toml_key, toml_string
+from .catalog import BUILTIN_ARMS, builtin_description, builtin_urdf_spec
 from .errors import ConfigError
 from .tree import (
-    BUILTIN_ARMS,
     ArmModel,
     JointKey,
     TreeJoint,
-    builtin_description,
-    builtin_urdf_spec,
     check_inertia,
     check_joint,
     inertia6,
