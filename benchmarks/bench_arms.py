@@ -72,11 +72,12 @@ from bench_sim import baseline_control, baseline_faults, baseline_run, robustnes
 from bench_tree import cpu_name
 
 from ftcarm import result, simulator
-from ftcarm.controllers import LAWS, make_controller, rbf_centers
+from ftcarm.controllers import LAWS, rbf_centers
 from ftcarm.metrics import rmse
 from ftcarm.reference import joint_reference
 from ftcarm.scenario import Scenario, load_scenario
 from ftcarm.simulator import simulate, simulate_batch
+from ftcarm.stepper import make_controller
 from ftcarm.tree import ArmModel
 
 ARMS = {"paper": "paper", "ur5": "ur5-faults", "panda": "panda-faults"}

@@ -63,13 +63,14 @@ from _timing import best_of, best_us
 from numba import njit
 
 from ftcarm import _model, codegen, simulator
-from ftcarm.controllers import LAWS, make_controller
+from ftcarm.controllers import LAWS
 from ftcarm.faults import Efficiency, Friction
 from ftcarm.metrics import rmse
 from ftcarm.oracles.pinocchio_model import pinocchio_arm
 from ftcarm.reference import joint_reference
 from ftcarm.scenario import Scenario, load_scenario
 from ftcarm.simulator import simulate, simulate_batch
+from ftcarm.stepper import make_controller
 
 CONTROLLERS = ("smc", "smc_rbf")
 

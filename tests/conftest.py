@@ -98,7 +98,7 @@ def short_scenario(
 
 
 def assert_chained_steps(ctrl: Any, slow: Any, rng: Any, steps: int = 5) -> None:
-    """``steps`` chained steps of ``ctrl`` (a :class:`~ftcarm.controllers.Controller`) at
+    """``steps`` chained steps of ``ctrl`` (a :class:`~ftcarm.stepper.Controller`) at
     random states from its initial state equal ``slow``'s, an independent NumPy law with
     ``step(q, dq, qd, dqd, ddqd) -> (tau, d_hat)`` and ``state()``: τ, D̂ and the state."""
 

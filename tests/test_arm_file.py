@@ -472,13 +472,14 @@ def test_every_function_that_takes_an_arm_takes_every_loaded_arm(target: str) ->
     gain rule and a controller, the payload fault, the observer, the Radau oracle, the MJCF
     of the MuJoCo plant, a Scenario (its mass_scale plant)."""
     from ftcarm import Scenario
-    from ftcarm.controllers import Controller, rules
+    from ftcarm.controllers import rules
     from ftcarm.diagnosis import momentum_residual
     from ftcarm.faults.payload import with_payload
     from ftcarm.mujoco_plant import mjcf
     from ftcarm.oracles.radau import PlantODE
     from ftcarm.reference import JointSine, joint_reference
     from ftcarm.sampled_loop import FaultSchedule
+    from ftcarm.stepper import Controller
 
     if target.endswith(".urdf"):
         pytest.importorskip("yourdfpy")

@@ -21,8 +21,8 @@ import pytest
 
 from ftcarm import codegen, load_arm
 from ftcarm._model import stack_arms
-from ftcarm.controllers import arm_tuple
 from ftcarm.simulator import simulate
+from ftcarm.stepper import arm_tuple
 from ftcarm.tree import ArmModel
 from tests.conftest import short_scenario
 from tests.test_dynamics_pinocchio import SECOND_ARM, random_states

@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ftcarm.controllers import REGISTRY, make_controller, rbf_centers
+from ftcarm.controllers import REGISTRY, rbf_centers
 from ftcarm.scenario import load_scenario
+from ftcarm.stepper import make_controller
 
 
 @pytest.fixture(scope="module")

@@ -6,12 +6,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ftcarm.controllers import make_controller, rules
+from ftcarm.controllers import rules
 from ftcarm.controllers.eso import ESOParams, gain_rule
 from ftcarm.errors import ConfigError
 from ftcarm.reference import joint_reference
 from ftcarm.scenario import load_scenario
 from ftcarm.simulator import simulate
+from ftcarm.stepper import make_controller
 from tests.conftest import (
     assert_chained_steps,
     assert_run_replays,

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ftcarm.controllers import make_controller
 from ftcarm.controllers.pd_g import PDGParams
 from ftcarm.errors import ConfigError
 from ftcarm.scenario import load_scenario
 from ftcarm.simulator import simulate
+from ftcarm.stepper import make_controller
 from tests.conftest import short_scenario, short_scenario_with_controller
 
 

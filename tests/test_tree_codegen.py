@@ -19,10 +19,10 @@ import pytest
 
 from ftcarm import _rnea, codegen
 from ftcarm._model import stack_arms
-from ftcarm.controllers import arm_tuple
 from ftcarm.loader import builtin_arm_model
 from ftcarm.scenario import load_scenario
 from ftcarm.simulator import simulate
+from ftcarm.stepper import arm_tuple
 from ftcarm.tree import ArmModel
 from tests.conftest import assert_batch_matches_single
 from tests.test_tree import random_tree, states

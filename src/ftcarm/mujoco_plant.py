@@ -12,7 +12,7 @@ integrating the plant:
 with a fault acting for ``onset <= t < end`` and a hold interval that contains an onset or
 end split there, as for the Radau oracle (:class:`ftcarm.oracles.radau.RadauPlant`, a plant
 of the same loop). The controller is the same compiled law
-(:class:`ftcarm.controllers.Controller`); the faults are evaluated from each component's
+(:class:`ftcarm.stepper.Controller`); the faults are evaluated from each component's
 law (:class:`ftcarm.sampled_loop.FaultSchedule`). MuJoCo computes M, C dq and
 G itself, from an MJCF model generated from the arm (:func:`mjcf`); nothing of the
 built-in plant (:mod:`ftcarm._loop`, :mod:`ftcarm._rnea`, :mod:`ftcarm._dynamics`) runs.

@@ -66,11 +66,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _loop, codegen, components
-from .controllers import Controller
 from .faults import instance_names, kinds_present, level_values, snap_to_samples
 from .feedback import Progress
 from .reference import joint_reference
 from .result import PLANT_FAILED, STATUS_TEXT, SimResult, sample_count, torque_limits
+from .stepper import Controller
 
 Array = NDArray[np.float64]
 Active = tuple[bool, ...]

@@ -29,10 +29,10 @@ from ._model import (
     outputs,
     stack_arms,
 )
-from .controllers import arm_tuple
 from .feedback import Progress
 from .reference import JointReference, joint_reference
 from .result import STATUS_TEXT, SimResult, sample_count, torque_limits
+from .stepper import arm_tuple
 from .tree import ArmModel
 
 Array = NDArray[np.float64]

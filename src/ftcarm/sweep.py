@@ -47,6 +47,7 @@ from .errors import ConfigError, SimulationError
 from .feedback import Progress
 from .resolved import sweep_files
 from .simulator import DEFAULT_LANES, announce_kernels, simulate_batch
+from .sweep_folder import RESULTS
 from .sweep_load import list_sweeps, load_sweep
 from .sweep_report import write_summary
 from .sweep_runs import KERNEL_LOCK, columns, run_chunk
@@ -61,7 +62,7 @@ from .sweep_spec import (
     run_scenario,
     windows,
 )
-from .sweep_store import RESULTS, Store, write_table
+from .sweep_store import Store, write_table
 
 # --------------------------------------------------------------------------- execution
 

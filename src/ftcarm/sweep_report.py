@@ -21,6 +21,7 @@ from .metrics import METRICS
 from .metrics import column_name as metric_column
 from .report import markdown_table
 from .specs import DIAGNOSIS_CLASSES
+from .sweep_folder import STATUSES, SUMMARY
 
 if TYPE_CHECKING:
     from .sweep_spec import SweepSpec
@@ -28,9 +29,7 @@ if TYPE_CHECKING:
 QUANTILES = (5, 25, 50, 75, 95)
 BOXPLOT = "rmse_boxplot.png"
 PHASE_BOXPLOT = "rmse_phase_boxplot.png"
-SUMMARY = "summary.md"
 OUTPUTS = (SUMMARY, BOXPLOT, PHASE_BOXPLOT)
-STATUSES = ("ok", "diverged", "non-finite state")
 
 
 def display(controller: str) -> str:

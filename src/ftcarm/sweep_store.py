@@ -20,12 +20,11 @@ import numpy as np
 
 from . import outdir
 from .errors import ConfigError
+from .sweep_folder import MANIFEST, RESULTS
 from .sweep_report import OUTPUTS
 from .sweep_runs import schema
 from .sweep_spec import FORMAT, SweepSpec, spec_identity
 
-MANIFEST = "manifest.json"
-RESULTS = "results.parquet"
 PART_PREFIX = "part-"
 PART_NAME = re.compile(r"part-(?P<hash>[0-9a-f]{16})-\d{6}-\d{6}\.parquet")
 """A part file's name: ``part-<spec hash>-<first run>-<last run>.parquet``."""

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from .errors import ConfigError
+from .sweep_folder import MANIFEST, RESULTS, STATUSES, SUMMARY
 from .webreport_page import color, details, display, esc, f4, html_table, nothing, page, plot
 
 SWEEP_PLOTS = 3  # a sweep's: box plots, per-phase box plots, scatter plots (where it has them)
@@ -22,9 +23,6 @@ def sweep_report_html(folder: Path, done: Callable[[int], None] = nothing) -> st
     ``done(1)`` after each of its :data:`SWEEP_PLOTS` plots (also one it has no data for)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
-
-    from .sweep_report import STATUSES, SUMMARY
-    from .sweep_store import MANIFEST, RESULTS
 
     manifest = json.loads((folder / MANIFEST).read_text(encoding="utf-8"))
     try:

@@ -427,7 +427,7 @@ def run_lanes(plant, ctrl, sim, ref, out, stop, done, b0, nl, ws):
 
 
 def controller_sample(nom, params, x, ts, t, q, dq, qd, dqd, ddqd, tau, x_next, signals):
-    """One controller sample from Python (:meth:`ftcarm.controllers.Controller.step`):
+    """One controller sample from Python (:meth:`ftcarm.stepper.Controller.step`):
     the nominal terms and the law, exactly as :func:`run_chunk` calls them. Returns 0, or,
     computing nothing, 1 + the index of the first of ``t, q, dq, qd, dqd, ddqd, x`` that
     holds a NaN or an infinity (checked here: ~20 ns, where NumPy needed ~2.5 µs)."""

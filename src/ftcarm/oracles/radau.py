@@ -13,7 +13,7 @@ with a fault acting for ``onset <= t < end`` and a hold interval that contains a
 onset or end split there (:class:`~ftcarm.sampled_loop.FaultSchedule`). Only the plant
 integration differs: each piece of a hold interval is one ``solve_ivp(method="Radau")``
 call at tight tolerances instead of ``substeps`` ROSW2 steps. The controller is the same
-compiled law (:class:`ftcarm.controllers.Controller`); the plant's right-hand side is
+compiled law (:class:`ftcarm.stepper.Controller`); the plant's right-hand side is
 written here from the arm's own :class:`~ftcarm.tree.ArmModel` methods (``mass_matrix``,
 ``bias_forces``, ``coriolis_matrix``, tested against Pinocchio), the fault
 components' laws and NumPy, sharing no code with the loop template of :mod:`ftcarm._loop`.
