@@ -88,12 +88,33 @@ def test_a_diagnosis_sweep(tmp_path):
     assert faulty and np.mean([r["momentum_threshold_detected"] for r in faulty]) >= 0.5
     text = (tmp_path / "out" / "summary.md").read_text()
     assert "## Diagnosis" in text and "Confusion matrix, smc_rbf, momentum residual" in text
+    _check_the_class_column(rows, text)
     _check_before_and_after_the_fault(spec, rows, text)
     # the report plots the draw's numbers against RMSE (fault_kind, a string, it leaves out)
     from ftcarm.webreport import write_report
 
     html = write_report(tmp_path / "out").read_text(encoding="utf-8")
     assert '"title":{"text":"fault_onset"}' in html and "fault_kind" not in html
+
+
+def _check_the_class_column(rows, text):
+    """The momentum/CUSUM confusion matrix names each kind's declared class
+    (FaultSpec.diagnosis) and the share of its detected runs guessed as that class."""
+    from ftcarm import components
+
+    block = text.split("Confusion matrix, smc_rbf, momentum residual")[1].split("\n\n")[1]
+    table = {line.split(" | ")[0].strip("| "): [c.strip(" |") for c in line.split(" | ")]
+             for line in block.splitlines()[2:]}  # fmt: skip
+    for k, cells in table.items():
+        own = components.fault_spec(k).diagnosis if k != "none" else None
+        assert cells[-2] == (own or "–"), (k, cells)
+        found = [r for r in rows if r["fault_kind"] == k and r["controller"] == "smc_rbf"
+                 and r["momentum_cusum_detected"] == 1.0]  # fmt: skip
+        if own and found:
+            right = np.mean([r["momentum_cusum_class"] == own for r in found])
+            assert cells[-1] == f"{100 * right:.1f} %", (k, cells)
+        else:
+            assert cells[-1] == "–", (k, cells)
 
 
 def _check_before_and_after_the_fault(spec, rows, text):

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from . import components
 from .display import display_name, own_colour
 from .metrics import METRICS
 from .metrics import column_name as metric_column
@@ -479,11 +480,17 @@ def diagnosis_section(spec: SweepSpec, table: Any) -> list[str]:
                     else:
                         hit = sel & (detected == 1) & (guess == cl)
                     cells.append(str(int(hit.sum())))
-                rows.append(cells)
+                # the class the kind's spec says it leaves (FaultSpec.diagnosis)
+                own = components.fault_spec(k).diagnosis if k != "none" else None
+                found = sel & (detected == 1)
+                right = _pct(np.mean(guess[found] == own)) if own and found.any() else "–"
+                rows.append([*cells, own or "–", right])
             out += [f"Confusion matrix, {c}, {r} residual, CUSUM: true kind (rows) against "
                     "the class guess (columns; ambiguous: a tie such as friction|bias; unknown: "
-                    "no signature fits with R² >= 0.8)", "",
-                    markdown_table(["true kind", "runs", *classes], rows), ""]  # fmt: skip
+                    "no signature fits with R² >= 0.8); its class: the one the kind declares "
+                    "(none: –), class right: the detected runs guessed it", "",
+                    markdown_table(["true kind", "runs", *classes, "its class", "class right"],
+                                   rows), ""]  # fmt: skip
     return out
 
 
