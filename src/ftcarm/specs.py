@@ -89,6 +89,25 @@ class ControllerLayout:
         return "params" if self.params.has_neurons else ""
 
 
+PAPER_JOINTS = 4  # the paper arm's joints, for which the controllers' default gains are
+
+
+def paper_defaults(name: str, params: type, gains: Sequence[str]) -> Callable[[int], Any]:
+    """Controller ``name``'s ``default_params`` when its defaults are gains for the paper arm:
+    ``params()`` for its :data:`PAPER_JOINTS` joints; for any other arm a ValueError that
+    names the ``gains`` to give (or to derive: ``gain_rule``)."""
+    give = ", ".join(gains[:-1]) + f" and {gains[-1]}" if len(gains) > 1 else gains[0]
+
+    def default_params(n: int) -> Any:
+        if n != PAPER_JOINTS:
+            raise ValueError(f"{name} has default gains for the {PAPER_JOINTS}-joint paper "
+                             f"arm only; give {give} for this {n}-joint arm")  # fmt: skip
+        return params()
+
+    default_params.__doc__ = f"{params.__name__}() for the paper arm ({PAPER_JOINTS} joints)."
+    return default_params
+
+
 @dataclass(frozen=True, kw_only=True)
 class ControllerSpec:
     """Everything about one controller (docs/components.md, "A controller").

@@ -24,7 +24,7 @@ from numba import njit
 
 from ..components import Context, ControllerSpec, param
 from ..layout import Field, Layout
-from ..specs import ControllerLayout
+from ..specs import ControllerLayout, paper_defaults
 
 NAME = "ctc"
 
@@ -53,15 +53,8 @@ class CTCParams:
 Params = CTCParams
 
 
-def default_params(n: int) -> CTCParams:
-    """The paper arm's gains (n = 4)."""
-    if n != len(PAPER_KP):
-        raise ValueError(f"ctc has default gains for the 4-joint paper arm only; give kp and "
-                         f"kd for this {n}-joint arm")  # fmt: skip
-    return CTCParams()
-
-
 RULE_KEYS = ("kp", "kd")
+default_params = paper_defaults(NAME, Params, RULE_KEYS)
 
 
 def gain_rule(scale: Any) -> CTCParams:

@@ -56,7 +56,7 @@ from numba import njit
 
 from ..components import Context, ControllerSpec, Signal, param
 from ..layout import Field, Layout
-from ..specs import ControllerLayout
+from ..specs import ControllerLayout, paper_defaults
 
 NAME = "eso"
 
@@ -88,15 +88,8 @@ class ESOParams:
 Params = ESOParams
 
 
-def default_params(n: int) -> ESOParams:
-    """The paper arm's gains (n = 4)."""
-    if n != len(PAPER_KP):
-        raise ValueError(f"eso has default gains for the 4-joint paper arm only; give kp, kd "
-                         f"and omega_o for this {n}-joint arm")  # fmt: skip
-    return ESOParams()
-
-
 RULE_KEYS = ("kp", "kd", "omega_o")
+default_params = paper_defaults(NAME, Params, RULE_KEYS)
 
 
 def gain_rule(scale: Any) -> ESOParams:

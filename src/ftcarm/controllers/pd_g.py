@@ -23,7 +23,7 @@ from numba import njit
 
 from ..components import Context, ControllerSpec, param
 from ..layout import Field, Layout
-from ..specs import ControllerLayout
+from ..specs import ControllerLayout, paper_defaults
 
 NAME = "pd_g"
 
@@ -52,15 +52,8 @@ class PDGParams:
 Params = PDGParams
 
 
-def default_params(n: int) -> PDGParams:
-    """The paper arm's gains (n = 4)."""
-    if n != len(PAPER_KP):
-        raise ValueError(f"pd_g has default gains for the 4-joint paper arm only; give kp and "
-                         f"kd for this {n}-joint arm")  # fmt: skip
-    return PDGParams()
-
-
 RULE_KEYS = ("kp", "kd")
+default_params = paper_defaults(NAME, Params, RULE_KEYS)
 
 
 def gain_rule(scale: Any) -> PDGParams:

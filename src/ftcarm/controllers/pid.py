@@ -26,7 +26,7 @@ from numba import njit
 
 from ..components import Context, ControllerSpec, param
 from ..layout import Field, Layout
-from ..specs import ControllerLayout
+from ..specs import ControllerLayout, paper_defaults
 from . import pd_g
 
 NAME = "pid"
@@ -56,15 +56,8 @@ class PIDParams:
 Params = PIDParams
 
 
-def default_params(n: int) -> PIDParams:
-    """The paper arm's gains (n = 4)."""
-    if n != len(PAPER_KP):
-        raise ValueError(f"pid has default gains for the 4-joint paper arm only; give kp, ki "
-                         f"and kd for this {n}-joint arm")  # fmt: skip
-    return PIDParams()
-
-
 RULE_KEYS = ("kp", "ki", "kd")
+default_params = paper_defaults(NAME, Params, RULE_KEYS)
 
 
 def gain_rule(scale: Any) -> PIDParams:

@@ -23,7 +23,7 @@ from numba import njit
 
 from ..components import Context, ControllerSpec, Signal, param
 from ..layout import Field, Layout
-from ..specs import ControllerLayout
+from ..specs import ControllerLayout, paper_defaults
 
 NAME = "smc"
 
@@ -87,17 +87,8 @@ class SMCParams(SlidingGains):
         return "smc" if self.rbf is None else "smc_rbf"
 
 
-def default_params(n: int) -> SMCParams:
-    """Table 1 for the paper arm (n = 4)."""
-    if n != len(TABLE1_LAMBDA):
-        raise ValueError(
-            f"smc has default gains for 4 joints only (Table 1); give lambda, eta and k "
-            f"for this {n}-joint arm"
-        )
-    return SMCParams()
-
-
 RULE_KEYS = ("lambda", "eta", "k")
+default_params = paper_defaults(NAME, SMCParams, RULE_KEYS)
 SWITCH_STEP = 0.5  # rad/s: the largest change of s per sample from the switching term
 
 

@@ -31,7 +31,7 @@ from numba import njit
 
 from ..components import Context, ControllerSpec, Signal, param
 from ..layout import Field, Layout
-from ..specs import ControllerLayout
+from ..specs import ControllerLayout, paper_defaults
 from .smc import SlidingSurface
 
 NAME = "sta"
@@ -73,15 +73,8 @@ class STAParams(SlidingSurface):
 Params = STAParams
 
 
-def default_params(n: int) -> STAParams:
-    """λ of Table 1 and Levant's gains for the paper arm's bound (n = 4)."""
-    if n != len(PAPER_L):
-        raise ValueError(f"sta has default gains for the 4-joint paper arm only; give lambda, "
-                         f"k1 and k2 for this {n}-joint arm")  # fmt: skip
-    return STAParams()
-
-
 RULE_KEYS = ("lambda", "k1", "k2")
+default_params = paper_defaults(NAME, Params, RULE_KEYS)
 RULE_SWITCH = 0.5  # rad/s: smc's rule's largest change of s per sample (smc.SWITCH_STEP)
 
 

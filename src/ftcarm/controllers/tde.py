@@ -48,7 +48,7 @@ from numba import njit
 
 from ..components import Context, ControllerSpec, Signal, param
 from ..layout import Field, Layout
-from ..specs import ControllerLayout
+from ..specs import ControllerLayout, paper_defaults
 
 NAME = "tde"
 
@@ -82,15 +82,8 @@ class TDEParams:
 Params = TDEParams
 
 
-def default_params(n: int) -> TDEParams:
-    """The paper arm's gains (n = 4)."""
-    if n != len(PAPER_KP):
-        raise ValueError(f"tde has default gains for the 4-joint paper arm only; give kp, kd "
-                         f"and mbar for this {n}-joint arm")  # fmt: skip
-    return TDEParams()
-
-
 RULE_KEYS = ("kp", "kd", "mbar")
+default_params = paper_defaults(NAME, Params, RULE_KEYS)
 
 
 def gain_rule(scale: Any) -> TDEParams:
