@@ -14,18 +14,18 @@ import numpy as np
 import pytest
 
 from ftcarm import load_arm
-from ftcarm.arm import Arm, Joint
+from ftcarm.arm import Joint, dh_arm
 from ftcarm.errors import ConfigError
 from ftcarm.loader import builtin_arm_model
 from ftcarm.reference import (
     CosineLine,
     _joint_reference,
     default_posture,
-    has_closed_form,
     joint_reference,
 )
 from ftcarm.scenario import load_scenario
 from ftcarm.simulator import simulate
+from ftcarm.tree import ArmModel
 
 UR5_POSTURE = (0.0, -1.2, 1.2, -1.5, -1.5, 0.0)
 LINES = {
@@ -34,7 +34,7 @@ LINES = {
 }
 
 
-def _rrr() -> Arm:
+def _rrr() -> ArmModel:
     """A 3-joint DH arm (yaw + planar 2R): not the paper's structure, so resolved rates."""
 
     def link(name: str, a: float, alpha: float, d: float) -> Joint:
@@ -44,7 +44,7 @@ def _rrr() -> Arm:
 
     joints = [link("yaw", 0.0, math.pi / 2, 0.3), link("shoulder", 0.3, 0.0, 0.0),
               link("elbow", 0.25, 0.0, 0.0)]  # fmt: skip
-    return Arm.from_joints("rrr", joints)
+    return dh_arm("rrr", joints)
 
 
 @pytest.mark.parametrize("name", ["panda", "ur5"])
@@ -111,7 +111,7 @@ def test_posture_and_seed_choose_the_solution():
 
 def test_paper_arm_keeps_its_closed_form_bit_for_bit():
     arm = load_arm("paper")
-    assert has_closed_form(arm) and not has_closed_form(_rrr())
+    assert arm.closed_form_ik and not _rrr().closed_form_ik
     t = np.arange(3001) * 0.01
     ref = joint_reference(arm, CosineLine(), t)
     old = _joint_reference(arm, CosineLine(), t)

@@ -37,7 +37,7 @@ P = SMCBLParams(lam=(5.0, 6.0, 7.0, 8.0), eta=(10.0, 20.0, 30.0, 40.0), k=(1.0, 
 def test_step_is_the_formula(paper):
     rng = np.random.default_rng(6)
     ctrl = make_controller("smc_bl", paper.arm, P)
-    assert ctrl.initial_state().shape == (0,)
+    assert ctrl.initial_state().size == 0  # no state: an empty (0, n) block of neurons
     inside = 0
     for _ in range(40):
         q, dq, qd, dqd, ddqd = (rng.uniform(-1.5, 1.5, 4) for _ in range(5))
@@ -46,7 +46,7 @@ def test_step_is_the_formula(paper):
         tau_ref, s_ref = by_hand(paper.arm, P, q, dq, qd, dqd, ddqd)
         np.testing.assert_allclose(tau, tau_ref, rtol=1e-12, atol=1e-10)
         np.testing.assert_allclose(info["s"], s_ref, rtol=1e-12, atol=1e-12)
-        assert state.shape == (0,) and np.all(info["d_hat"] == 0.0)
+        assert state.size == 0 and np.all(info["d_hat"] == 0.0)
         inside += int(np.sum(np.abs(s_ref) < np.asarray(P.phi)))
     assert 20 < inside < 140  # both sides of the layer were visited
 

@@ -122,7 +122,8 @@ def _key_of(parts: Parts, generated: bool) -> str:
     names = [*_SOURCES, parts.controller, step.__module__]
     names += [components.fault(k).__name__ for k in parts.faults]
     sources = tuple(_source(name) for name in names)
-    key = (version("sympy"), repr(parts), generated, *sources)
+    # the modules' names too: Numba's cache records the loop's argument types by them
+    key = (version("sympy"), repr(parts), generated, *names, *sources)
     return hashlib.sha256(repr(key).encode()).hexdigest()[:20]
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 from typing import Any
 
+from .._model import TreeArmArrays
 from .emit import python_code
 from .graph import Graph, Val
 from .structure import CODEGEN_VERSION, INERTIA_IDX, TreeStructure
@@ -199,8 +200,15 @@ def tree_plant_code(st: TreeStructure) -> tuple[list[str], int]:
 
 
 def tree_dynamics_name(st: TreeStructure) -> str:
-    """The module name of ``st``'s generated plant dynamics (:func:`tree_dynamics_module`)."""
-    return "ftcarm_treedyn_" + hashlib.sha256(repr((CODEGEN_VERSION, st)).encode()).hexdigest()[:20]
+    """The module name of ``st``'s generated plant dynamics (:func:`tree_dynamics_module`).
+
+    Numba's on-disk cache of ``lane_dynamics`` records its argument types by their
+    modules' names (the arm's :class:`~ftcarm._model.TreeArmArrays`): the name holds that
+    type's full name, so that an ftcarm whose modules moved does not read a cache that
+    names a module it no longer has (a ModuleNotFoundError while unpickling)."""
+    arm_type = f"{TreeArmArrays.__module__}.{TreeArmArrays.__qualname__}"
+    key = repr((CODEGEN_VERSION, arm_type, st))
+    return "ftcarm_treedyn_" + hashlib.sha256(key.encode()).hexdigest()[:20]
 
 
 def tree_dynamics_source(st: TreeStructure) -> str:
