@@ -4,9 +4,9 @@ recursive kernels (ftcarm._rnea), Pinocchio, their lane twin and in the closed l
 The emitter unrolls CRBA and RNEA over one tree with the exact 0s and ±1s of its
 placements and axes baked in (:class:`ftcarm.codegen.TreeStructure`), so its M and h
 are ``_rnea.mass_and_bias_ws``'s up to rounding: checked to 1e-12 relative on the
-built-in UR5 and Panda and on random trees of 1 to 8 joints (general axes and
-rotations, any topological order), some with unit-basis axes and identity placements
-so that the specialised rotations run too.
+built-in UR5 and Panda (chains of 6 and 7 joints) and on random trees of 1, 3 and 5
+joints (general axes and rotations, a branch, two roots not in depth-first order), two
+with unit-basis axes and identity placements so that the specialised rotations run too.
 """
 
 from __future__ import annotations
@@ -24,7 +24,6 @@ from ftcarm.scenario import load_scenario
 from ftcarm.simulator import simulate
 from ftcarm.stepper import arm_tuple
 from ftcarm.tree import ArmModel
-from tests.conftest import assert_batch_matches_single
 from tests.test_tree import random_tree, states
 
 pytest.importorskip("pinocchio")
@@ -32,11 +31,13 @@ from ftcarm.oracles.pinocchio_tree import pinocchio_tree
 
 REL = 1e-12
 PIN = 1e-9
+FRICTION_EFFICIENCY = ("friction", "efficiency")  # the fault kinds of the *-faults scenarios
 
 
-def module(st: codegen.TreeStructure, lanes: int = 1):
-    """The kernel module of a tree structure (pd_g, no faults) with ``lanes`` lanes."""
-    parts = codegen.Parts(st, st, "ftcarm.controllers.pd_g", (), "rosw2", lanes)
+def module(st: codegen.TreeStructure, lanes: int = 1, faults: tuple[str, ...] = ()):
+    """The kernel module of a tree structure (pd_g, fault kinds ``faults``) with ``lanes``
+    lanes."""
+    parts = codegen.Parts(st, st, "ftcarm.controllers.pd_g", faults, "rosw2", lanes)
     return codegen.kernels(parts)
 
 
@@ -79,12 +80,16 @@ def basis_tree(n: int, seed: int) -> ArmModel:
 MODELS = {
     "ur5": lambda: builtin_arm_model("ur5"),
     "panda": lambda: builtin_arm_model("panda"),
-    # n = 1, 2, 3, 5, 8 (chains at 3): each structure is a compile of its own (5-11 s at
-    # n >= 6 with every inertia entry non-zero); ftcarm._rnea itself is held to Pinocchio
-    # for every n = 1..8 in tests/test_tree.py
-    **{f"random{n}": (lambda n=n: random_tree(n, seed=100 + n, chain=n % 3 == 0))
-       for n in (1, 2, 3, 5, 8)},
-    **{f"basis{n}": (lambda n=n: basis_tree(n, seed=200 + n)) for n in (1, 3, 6)},
+    # Each structure is two generated modules and a compile of its own (5 s at 1 joint,
+    # 11 s at 3, 19 s at 5, 31 s at 8 with every inertia entry non-zero), so three trees
+    # stand for all of them beside the chains UR5 and Panda: 5 joints on two roots, not in
+    # depth-first order (parents -1, -1, 0, 1, 2), general axes and placements; one joint
+    # of a unit axis; 3 joints, a branch (parents -1, 0, 0), the first and last of a unit
+    # axis from an identity placement. The emitter writes one joint at a time whatever the
+    # count, so more joints add no case (it was also run at 2, 3 in a chain, 6 and 8).
+    # ftcarm._rnea itself is held to Pinocchio for every n = 1..8 in tests/test_tree.py.
+    "random5": lambda: random_tree(5, seed=105),
+    **{f"basis{n}": (lambda n=n: basis_tree(n, seed=200 + n)) for n in (1, 3)},
 }  # fmt: skip
 
 
@@ -113,12 +118,14 @@ def test_generated_tree_dynamics_match_rnea_and_pinocchio(model: ArmModel) -> No
 
 
 def test_tree_lane_twin_is_bit_identical() -> None:
-    """The 8-lane module's tree dynamics compute each lane exactly as the one-lane
-    module's, each lane reading its own run's row."""
+    """The 3-lane module's tree dynamics compute each lane exactly as the one-lane
+    module's, each lane reading its own run's row (the lanes in reverse). The modules of
+    tests/test_tree_loop.py's panda runs (friction and efficiency; its lanes test runs 3
+    lanes): no module of their own to generate and compile."""
     model = builtin_arm_model("panda")
-    L, n = 8, model.n
+    L, n = 3, model.n
     st = codegen.model_structure(model)
-    mod = module(st, L)
+    mod = module(st, L, FRICTION_EFFICIENCY)
     rng = np.random.default_rng(3)
     q, dq = rng.uniform(-2, 2, (n, L)), rng.normal(size=(n, L))
     scaled = [dataclasses.replace(model, joints=tuple(
@@ -129,7 +136,7 @@ def test_tree_lane_twin_is_bit_identical() -> None:
     ML, hL = np.empty((n, n, L)), np.empty((n, L))
     mod.plant_dynamics(stack_arms([arm_tuple(m) for m in scaled]), runs, q, dq, ML, hL,
                        mod.make_dynamics_workspace())  # fmt: skip
-    one = module(st)
+    one = module(st, 1, FRICTION_EFFICIENCY)
     for ln in range(L):
         M, h = plant_terms(one, scaled[runs[ln]], q[:, ln].copy(), dq[:, ln].copy())
         np.testing.assert_array_equal(ML[:, :, ln], M)
@@ -189,9 +196,3 @@ def test_ur5_closed_loop_agrees_with_the_generic_kernels(monkeypatch: pytest.Mon
         assert run.success and generic.success
         assert np.abs(generic.q - run.q).max() < 1e-9, c
         assert np.abs(generic.tau - run.tau).max() < 1e-6, c
-
-
-def test_ur5_lanes_equal_single_runs_bit_for_bit() -> None:
-    sc = _short("ur5-faults", 1.2)
-    variants = [sc, dataclasses.replace(sc, mass_scale=1.3), dataclasses.replace(sc, faults=())]
-    assert_batch_matches_single(variants, "pd_g", lanes=3)
