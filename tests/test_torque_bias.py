@@ -36,7 +36,13 @@ def test_two_biases_at_different_times_on_chosen_joints(paper):
     expected[on2, 0] = 3.0
     expected[on2, 3] = -2.0  # joint 2's 5 N·m of the second bias: not one of its joints
     np.testing.assert_allclose(res.d, expected, atol=1e-12)
-    quiet = simulate(_scenario(paper, []), "pd")
+    # the same biases never acting (onsets after the run: the same module, where no faults
+    # would be one more to compile, ~25 s; idle faults are no faults bit for bit,
+    # tests/test_diagnosis.py); an idle fault is no file's: not Scenario.replace
+    idle = [dataclasses.replace(f, onset=2.0, end=np.inf) for f in (first, second)]
+    quiet = simulate(dataclasses.replace(_scenario(paper, [first, second]),
+                                         faults=tuple(idle)), "pd")  # fmt: skip
+    np.testing.assert_array_equal(quiet.fault_active, 0)
     k = int(np.argmax(on1))
     np.testing.assert_array_equal(res.q[: k + 1], quiet.q[: k + 1])  # nothing before 0.2 s
     assert np.abs(res.q[k + 5 :] - quiet.q[k + 5 :]).max() > 1e-4

@@ -60,13 +60,22 @@ def test_tree_arm_closed_loop_matches_radau(name):
 
 
 def test_tree_lanes_equal_single_runs_bit_for_bit():
+    """Four runs in 3 lanes (a full chunk and one of a single run): another mass scale, an
+    onset inside a hold interval, faults that never act (onsets after the end: the same
+    module, where ``faults=()`` would be two more to compile, ~23 s; that idle faults are
+    no faults bit for bit is tests/test_diagnosis.py's, and a lane batch of a group without
+    faults tests/test_lanes.py's). The only tree-arm lanes test: the lane code is the
+    template's whatever the arm, and UR5's is the same kind of tree as Panda's."""
     base = _scenario("panda", duration=0.6)
     fric, eff = base.faults
+    # an onset after the run is no file's: not Scenario.replace, which refuses it
+    idle = dataclasses.replace(base, faults=tuple(dataclasses.replace(f, onset=1.0)
+                                                  for f in base.faults))  # fmt: skip
     variants = [
         base,
         base.replace(mass_scale=1.2),
         base.replace(faults=(dataclasses.replace(fric, onset=0.2049), eff)),
-        base.replace(faults=()),
+        idle,
     ]
     assert_batch_matches_single(variants, "pd_g", lanes=3)
 
