@@ -38,9 +38,14 @@ def structure(arm: ArmModel) -> codegen.Structure:
     return codegen.structure_of(dh, mass, com, inertia, gvec)
 
 
-def module(st: codegen.Structure, lanes: int = 1):
-    """The kernel module of an arm structure (smc, no faults) with ``lanes`` lanes."""
-    return codegen.kernels(codegen.Parts(st, st, "ftcarm.controllers.smc", (), "rosw2", lanes))
+FRICTION_EFFICIENCY = ("friction", "efficiency")  # the paper scenario's fault kinds
+
+
+def module(st: codegen.Structure, lanes: int = 1, faults: tuple[str, ...] = ()):
+    """The kernel module of an arm structure (smc, fault kinds ``faults``) with ``lanes``
+    lanes."""
+    parts = codegen.Parts(st, st, "ftcarm.controllers.smc", faults, "rosw2", lanes)
+    return codegen.kernels(parts)
 
 
 def plant_terms(mod, arm: ArmModel, q, dq):
@@ -91,10 +96,15 @@ def test_controller_terms_match_pinocchio(arm: ArmModel) -> None:
     assert err < TOL
 
 
-def test_lane_twin_is_bit_identical(arm: ArmModel) -> None:
-    """The 8-lane module's dynamics compute each lane exactly as the one-lane module's."""
-    L, n = 8, arm.n
-    mod = module(structure(arm), L)
+def test_lane_twin_is_bit_identical() -> None:
+    """The 32-lane module's dynamics compute each lane exactly as the one-lane module's, on
+    the paper arm: its sweeps' module (smc, friction and efficiency, 32 lanes), no module
+    of its own to generate and compile. One arm: the lanes are one loop about the same
+    emitted statements whatever the arm (the second arm's statements are held to Pinocchio
+    above, through the same lane-major function at one lane)."""
+    arm = load_arm("paper")
+    L, n = 32, arm.n
+    mod = module(structure(arm), L, FRICTION_EFFICIENCY)
     q, dq = (x.T.copy() for x in random_states(L, seed=13))  # (n, L)
     ML, hL = np.empty((n, n, L)), np.empty((n, L))
     arms = stack_arms([arm_tuple(arm)] * L)
@@ -135,7 +145,9 @@ def test_generic_and_generated_kernels_agree(paper, monkeypatch: pytest.MonkeyPa
     sc = short_scenario(paper, 0.5, friction=0.5, eff=1.0)
     generated = {c: simulate(sc, c) for c in ("smc", "smc_rbf")}
     monkeypatch.setenv("FTCARM_CODEGEN", "0")
-    text = Path(module(structure(paper.arm)).__file__).read_text()
+    assert tuple(f.kind for f in sc.faults) == FRICTION_EFFICIENCY
+    # the module the generic runs below run on (not one more to generate)
+    text = Path(module(structure(paper.arm), 1, FRICTION_EFFICIENCY).__file__).read_text()
     assert "plant dynamics: ftcarm._dynamics' generic kernels" in text
     for c, run in generated.items():
         generic = simulate(sc, c)

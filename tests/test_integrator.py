@@ -187,13 +187,20 @@ def test_stiff_friction_10ms_step_settles(paper):
 
     The step is stiff: h·lambda ~ 120, with lambda = max eig M⁻¹D ~ 1.2e4 1/s.
 
-    Gravity off, a constant torque below the Coulomb level: the joints creep at
+    Gravity (nearly) off, a constant torque below the Coulomb level: the joints creep at
     the dq solving ``b dq + c tanh(dq / psi) = tau`` (Coriolis terms are
     O(dq²), negligible). Explicit Heun at the same step is wrong by orders of
     magnitude: the stiff friction makes it oscillate until tanh saturates.
+
+    The gravity is the paper arm's times 1e-12 (G below 1e-10 N·m against torques of
+    2-10 N·m), not zero: a zero vector is another arm structure, so another generated
+    module (SymPy's work and a compile of its own, ~15 s), while this one is the paper
+    arm's with friction that tests/test_sampled_loop.py steps too.
     """
     base = paper.plant_arm
-    arm = dh_arm(base.name + "-no-gravity", list(base.dh.joints), (0.0, 0.0, 0.0), base.dh.tool)
+    tiny = tuple(1e-12 * g for g in base.gravity_vector)
+    arm = dh_arm(base.name + "-faint-gravity", list(base.dh.joints), tiny, base.dh.tool)
+    assert np.abs(arm.gravity(Q0)).max() < 1e-10
     fa = _Fric(paper)
     tau = np.array([10.0, -10.0, 5.0, 2.0])
     expected = np.array(
