@@ -27,6 +27,12 @@ os.environ.setdefault(
     os.path.join(os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"),
                  "ftcarm-tests"),
 )  # fmt: skip
+# Numba's caches of ftcarm's own compiled functions (ftcarm.reference, the controllers, the
+# dynamics) go there too, one folder the xdist workers and the suite's subprocesses share
+# and later runs reuse, not beside the sources: Numba's cache index does not record the
+# optimisation level, so a user's run from this checkout would load the suite's -O1 code.
+# (Set before anything imports Numba, which reads it once.)
+os.environ.setdefault("NUMBA_CACHE_DIR", os.path.join(os.environ["FTCARM_CACHE_DIR"], "numba"))
 
 from ftcarm._toml import parse
 from ftcarm.result import SimResult
