@@ -5,7 +5,7 @@
 For M, C, G, the bias forces and the tool position it prints µs per call for
 
 - ``ArmModel`` methods, one state: the public API (shape checks, output allocation);
-- kernels, one state: ``ftcarm._dynamics`` called from Python with
+- kernels, one state: ``ftcarm.dynamics.dh`` called from Python with
   preallocated outputs (Numba's dispatch, ~0.5 µs, included);
 - kernels in a compiled loop: the same kernel called from an ``njit`` loop over
   B different states, the way the closed-loop simulator calls it (no dispatch),
@@ -33,9 +33,9 @@ import numpy as np
 from _timing import best_us
 from numba import njit
 
-from ftcarm import _dynamics as K
 from ftcarm import load_arm
-from ftcarm.tree import ArmModel
+from ftcarm.dynamics import dh as K
+from ftcarm.model.tree import ArmModel
 
 
 # Compiled loops: each calls one kernel once per state of Q (so nothing is loop-invariant).

@@ -71,14 +71,14 @@ from _timing import best_of
 from bench_sim import baseline_control, baseline_faults, baseline_run, robustness_scenarios
 from bench_tree import cpu_name
 
-from ftcarm import result, simulator
-from ftcarm.controllers import LAWS, rbf_centers
-from ftcarm.metrics import rmse
-from ftcarm.reference import joint_reference
-from ftcarm.scenario import Scenario, load_scenario
-from ftcarm.simulator import simulate, simulate_batch
-from ftcarm.stepper import make_controller
-from ftcarm.tree import ArmModel
+from ftcarm.components.controllers import LAWS, rbf_centers
+from ftcarm.components.metrics import rmse
+from ftcarm.components.reference import joint_reference
+from ftcarm.config.scenario import Scenario, load_scenario
+from ftcarm.model.tree import ArmModel
+from ftcarm.sim import result, simulator
+from ftcarm.sim.controller import make_controller
+from ftcarm.sim.simulator import simulate, simulate_batch
 
 ARMS = {"paper": "paper", "ur5": "ur5-faults", "panda": "panda-faults"}
 BATCH = {"paper": 64, "ur5": 32, "panda": 32}
@@ -264,8 +264,8 @@ _COMPILE = r"""
 import json, sys, time
 t0 = time.perf_counter()
 from ftcarm import codegen, simulator
-from ftcarm.scenario import load_scenario
-from ftcarm.simulator import simulate, simulate_batch
+from ftcarm.config.scenario import load_scenario
+from ftcarm.sim.simulator import simulate, simulate_batch
 from bench_sim import robustness_scenarios
 name, lanes = sys.argv[1], int(sys.argv[2])
 sc = load_scenario(name)
@@ -409,7 +409,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(f"# FTCARM_CACHE_DIR={os.environ.get('FTCARM_CACHE_DIR', '(default)')}")
     if args.all_controllers:
-        from ftcarm.compare import comparison_scenario
+        from ftcarm.analysis.compare import comparison_scenario
 
         scs = {arm: comparison_scenario(ARMS[arm], None) for arm in args.arms}
     else:
@@ -637,7 +637,7 @@ def main(argv: list[str] | None = None) -> int:
                 dyn = (
                     "generated (SymPy)"
                     if r["generated"]
-                    else "tree (_rnea)"
+                    else "tree (rnea)"
                     if r["kind"] == "tree"
                     else "generic DH"
                 )

@@ -62,15 +62,17 @@ import numpy as np
 from _timing import best_of, best_us
 from numba import njit
 
-from ftcarm import _model, codegen, simulator
-from ftcarm.controllers import LAWS
-from ftcarm.faults import Efficiency, Friction
-from ftcarm.metrics import rmse
+from ftcarm import codegen
+from ftcarm.components.controllers import LAWS
+from ftcarm.components.faults import Efficiency, Friction
+from ftcarm.components.metrics import rmse
+from ftcarm.components.reference import joint_reference
+from ftcarm.config.scenario import Scenario, load_scenario
+from ftcarm.model import kernel_data
 from ftcarm.oracles.pinocchio_model import pinocchio_arm
-from ftcarm.reference import joint_reference
-from ftcarm.scenario import Scenario, load_scenario
-from ftcarm.simulator import simulate, simulate_batch
-from ftcarm.stepper import make_controller
+from ftcarm.sim import simulator
+from ftcarm.sim.controller import make_controller
+from ftcarm.sim.simulator import simulate, simulate_batch
 
 CONTROLLERS = ("smc", "smc_rbf")
 
@@ -466,7 +468,7 @@ def _python_kernels(mod: types.ModuleType) -> Iterator[dict[str, Any]]:
     """The generated module ``mod`` as uncompiled Python on counting floats: its source file
     executed anew without Numba (``njit`` is the identity) in a namespace whose ``np`` is
     :func:`_counting_numpy`; the compiled functions it imports (the controller component's
-    law, the fault components' forces, :mod:`ftcarm._dynamics`) are swapped for their
+    law, the fault components' forces, :mod:`ftcarm.dynamics.dh`) are swapped for their
     Python sources in their own modules, with the same NumPy, until the block ends."""
     shim = _counting_numpy()
     src = Path(mod.__file__).read_text()
@@ -728,7 +730,7 @@ def kernel_only(sc: Scenario, controller: str, repeat: int) -> float:
     ref = simulator._references([inp])
     n = inp.ref.q.shape[1]
     instances = sum(f.onset.shape[1] for f in plant.faults)
-    out = _model.outputs(1, inp.n_samples, n, len(inp.component.SPEC.signal_names), instances,
+    out = kernel_data.outputs(1, inp.n_samples, n, len(inp.component.SPEC.signal_names), instances,
                          ctrl.state0.shape[1])  # fmt: skip
     mod = codegen.kernels(inp.parts(1))
     stop, done = np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64)

@@ -1,4 +1,4 @@
-"""Time the tree kernels (ftcarm._rnea) against Pinocchio, per built-in arm.
+"""Time the tree kernels (ftcarm.dynamics.rnea) against Pinocchio, per built-in arm.
 
     python benchmarks/bench_tree.py [--arms paper ur5 panda] [--loop 100000] [--repeat 7]
 
@@ -33,15 +33,15 @@ import numpy as np
 from _timing import best_of, best_us
 from numba import njit
 
-from ftcarm import _rnea as K
-from ftcarm.loader import builtin_arm_model
+from ftcarm.dynamics import rnea as K
+from ftcarm.model.loader import builtin_arm_model
 
 _COMPILE = r"""
 import json, time, numpy as np
 t0 = time.perf_counter()
-from ftcarm import _rnea as K
-from ftcarm import _spatial as S
-from ftcarm.loader import builtin_arm_model
+from ftcarm.dynamics import rnea as K
+from ftcarm.dynamics import spatial as S
+from ftcarm.model.loader import builtin_arm_model
 A = builtin_arm_model("panda").arrays()
 body = (A.parents, A.R, A.p, A.axes, A.mass, A.com, A.inertia)
 n = len(A.mass)

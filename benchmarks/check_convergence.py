@@ -2,7 +2,7 @@
 
 For each controller, the sampled loop is run once with the plant integrated by
 Radau (:func:`ftcarm.oracles.radau.simulate_radau`, the reference) and with the
-fast path (:func:`ftcarm.simulator.simulate`, ROSW2) at several ``substeps``. Per
+fast path (:func:`ftcarm.sim.simulator.simulate`, ROSW2) at several ``substeps``. Per
 run it prints the wall time, the largest relative RMSE difference over the
 joints, ``max_j |RMSE_fast,j / RMSE_radau,j - 1|``, overall and in each phase
 (``[0,10), [10,20), [20,30]`` for the paper), and ``max |q_fast - q_radau|``.
@@ -28,10 +28,10 @@ from typing import Any
 
 import numpy as np
 
+from ftcarm.config.scenario import load_scenario
 from ftcarm.oracles.radau import simulate_radau
-from ftcarm.result import SimResult
-from ftcarm.scenario import load_scenario
-from ftcarm.simulator import simulate
+from ftcarm.sim.result import SimResult
+from ftcarm.sim.simulator import simulate
 
 SUBSTEPS = (1, 2, 5, 10, 20, 40)
 CONTROLLERS = ("smc", "smc_rbf")

@@ -21,9 +21,9 @@ import time
 
 import numpy as np
 
-from ftcarm.mujoco_plant import simulate_mujoco
-from ftcarm.scenario import load_scenario
-from ftcarm.simulator import simulate
+from ftcarm.config.scenario import load_scenario
+from ftcarm.sim.mujoco_plant import simulate_mujoco
+from ftcarm.sim.simulator import simulate
 
 
 def table(res) -> np.ndarray:

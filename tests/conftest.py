@@ -27,17 +27,17 @@ os.environ.setdefault(
     os.path.join(os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"),
                  "ftcarm-tests"),
 )  # fmt: skip
-# Numba's caches of ftcarm's own compiled functions (ftcarm.reference, the controllers, the
-# dynamics) go there too, one folder the xdist workers and the suite's subprocesses share
-# and later runs reuse, not beside the sources: Numba's cache index does not record the
-# optimisation level, so a user's run from this checkout would load the suite's -O1 code.
-# (Set before anything imports Numba, which reads it once.)
+# Numba's caches of ftcarm's own compiled functions (ftcarm.components.reference, the
+# controllers, the dynamics) go there too, one folder the xdist workers and the suite's
+# subprocesses share and later runs reuse, not beside the sources: Numba's cache index does
+# not record the optimisation level, so a user's run from this checkout would load the
+# suite's -O1 code. (Set before anything imports Numba, which reads it once.)
 os.environ.setdefault("NUMBA_CACHE_DIR", os.path.join(os.environ["FTCARM_CACHE_DIR"], "numba"))
 
-from ftcarm._toml import parse
-from ftcarm.result import SimResult
-from ftcarm.scenario import Scenario, load_scenario, scenario_text
-from ftcarm.simulator import simulate
+from ftcarm.config.scenario import Scenario, load_scenario, scenario_text
+from ftcarm.model.toml import parse
+from ftcarm.sim.result import SimResult
+from ftcarm.sim.simulator import simulate
 
 
 @pytest.fixture(scope="session")
@@ -104,7 +104,7 @@ def short_scenario(
 
 
 def assert_chained_steps(ctrl: Any, slow: Any, rng: Any, steps: int = 5) -> None:
-    """``steps`` chained steps of ``ctrl`` (a :class:`~ftcarm.stepper.Controller`) at
+    """``steps`` chained steps of ``ctrl`` (a :class:`~ftcarm.sim.controller.Controller`) at
     random states from its initial state equal ``slow``'s, an independent NumPy law with
     ``step(q, dq, qd, dqd, ddqd) -> (tau, d_hat)`` and ``state()``: τ, D̂ and the state."""
 
@@ -123,7 +123,7 @@ def assert_run_replays(sc: Scenario, res: SimResult, slow: Any) -> None:
     in :func:`assert_chained_steps`) at the logged state, its state carried through the
     samples, to 1e-9; the final states agree too."""
 
-    from ftcarm.reference import joint_reference
+    from ftcarm.components.reference import joint_reference
 
     assert res.success
     ref = joint_reference(sc.arm, sc.reference, res.t)
@@ -138,7 +138,7 @@ def assert_run_replays(sc: Scenario, res: SimResult, slow: Any) -> None:
 def assert_batch_matches_single(variants: list[Scenario], controller: str, lanes: int) -> None:
     """``simulate_batch`` of ``variants`` in ``lanes`` lanes equals ``simulate`` of each,
     bit for bit, in every log and the status."""
-    from ftcarm.simulator import LOGS, simulate_batch
+    from ftcarm.sim.simulator import LOGS, simulate_batch
 
     batch = simulate_batch(variants, controller, lanes=lanes)
     for sc, got in zip(variants, batch, strict=True):

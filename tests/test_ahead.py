@@ -1,4 +1,4 @@
-"""Compile ahead (ftcarm.ahead): the later kernel modules of a run compile in a helper
+"""Compile ahead (ftcarm.sim.ahead): the later kernel modules of a run compile in a helper
 process while the first compiles in the caller; same results, nothing when warm or
 disabled, and the helper stops when the caller stops."""
 
@@ -14,10 +14,11 @@ from pathlib import Path
 
 import pytest
 
-from ftcarm import ahead, compile_times
-from ftcarm.compare import comparison_scenario
-from ftcarm.scenario import load_scenario
-from ftcarm.simulator import simulate
+from ftcarm.analysis.compare import comparison_scenario
+from ftcarm.codegen import compile_times
+from ftcarm.config.scenario import load_scenario
+from ftcarm.sim import ahead
+from ftcarm.sim.simulator import simulate
 from tests.conftest import short_scenario_with_controller
 
 

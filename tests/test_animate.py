@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from ftcarm import animate as anim
 from ftcarm.cli import main
+from ftcarm.outputs import animate as anim
 from tests.conftest import bias_scenario_file, short_tree_scenario_file
 from tests.conftest import short_scenario_file as _short
 
@@ -172,7 +172,7 @@ def test_both_arm_kinds_draw_the_same_way():
     tree arms, a branching one included: the tool is the last point, every parent comes
     before its point, and a tree's points are its frame origins."""
     from ftcarm import load_arm
-    from ftcarm.loader import builtin_arm_model
+    from ftcarm.model.loader import builtin_arm_model
     from tests.test_tree import random_tree
 
     rng = np.random.default_rng(3)

@@ -8,11 +8,11 @@ import dataclasses
 import numpy as np
 import pytest
 
+from ftcarm.analysis.resolved import derived_gains_text, scenario_files
 from ftcarm.cli import main
-from ftcarm.controllers import rules
-from ftcarm.resolved import derived_gains_text, scenario_files
-from ftcarm.scenario import load_scenario
-from ftcarm.simulator import simulate
+from ftcarm.components.controllers import rules
+from ftcarm.config.scenario import load_scenario
+from ftcarm.sim.simulator import simulate
 
 
 @pytest.mark.parametrize("name", ["ur5-faults", "panda-faults"])

@@ -24,7 +24,7 @@ import pytest
 
 from ftcarm import ConfigError, dh_arm, load_arm
 from ftcarm.cli import main
-from ftcarm.tree import ArmModel
+from ftcarm.model.tree import ArmModel
 
 try:
     import tomllib
@@ -421,7 +421,7 @@ def block_yourdfpy(monkeypatch: pytest.MonkeyPatch) -> Path:
 
 def test_urdf_without_yourdfpy_is_one_line(monkeypatch: pytest.MonkeyPatch, tmp_path: Path):
     """Was: an ImportError traceback."""
-    from ftcarm.scenario import load_scenario
+    from ftcarm.config.scenario import load_scenario
 
     path = block_yourdfpy(monkeypatch)
     with pytest.raises(ConfigError) as err:
@@ -456,7 +456,7 @@ def test_cli_urdf_without_yourdfpy(
 def test_an_invalid_scaled_arm_is_a_config_error_on_a_joint(name: str, scale: float) -> None:
     """``arm.scaled(s)`` (both classes: the plant of ``mass_scale``) refuses what is no arm
     with a ConfigError naming the first joint's field, from 1, which a caller re-labels
-    (``plant.mass_scale``, as ``ftcarm.scenario`` does); never another exception."""
+    (``plant.mass_scale``, as ``ftcarm.config.scenario`` does); never another exception."""
     arm = load_arm(name)
     with pytest.raises(ConfigError) as err:
         arm.scaled(scale)
@@ -472,14 +472,14 @@ def test_every_function_that_takes_an_arm_takes_every_loaded_arm(target: str) ->
     gain rule and a controller, the payload fault, the observer, the Radau oracle, the MJCF
     of the MuJoCo plant, a Scenario (its mass_scale plant)."""
     from ftcarm import Scenario
-    from ftcarm.controllers import rules
-    from ftcarm.diagnosis import momentum_residual
-    from ftcarm.faults.payload import with_payload
-    from ftcarm.mujoco_plant import mjcf
+    from ftcarm.analysis.diagnosis import momentum_residual
+    from ftcarm.components.controllers import rules
+    from ftcarm.components.faults.payload import with_payload
+    from ftcarm.components.reference import JointSine, joint_reference
     from ftcarm.oracles.radau import PlantODE
-    from ftcarm.reference import JointSine, joint_reference
-    from ftcarm.sampled_loop import FaultSchedule
-    from ftcarm.stepper import Controller
+    from ftcarm.sim.controller import Controller
+    from ftcarm.sim.mujoco_plant import mjcf
+    from ftcarm.sim.sampled_loop import FaultSchedule
 
     if target.endswith(".urdf"):
         pytest.importorskip("yourdfpy")

@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from ftcarm.report import csv_columns
+from ftcarm.outputs.report import csv_columns
 from tests.conftest import short_scenario_file as _short
 
 

@@ -20,10 +20,10 @@ import numpy as np
 import pytest
 
 from ftcarm import codegen, load_arm
-from ftcarm._model import stack_arms
-from ftcarm.simulator import simulate
-from ftcarm.stepper import arm_tuple
-from ftcarm.tree import ArmModel
+from ftcarm.model.kernel_data import stack_arms
+from ftcarm.model.tree import ArmModel
+from ftcarm.sim.controller import arm_tuple
+from ftcarm.sim.simulator import simulate
 from tests.conftest import short_scenario
 from tests.test_dynamics_pinocchio import SECOND_ARM, random_states
 
@@ -44,7 +44,7 @@ FRICTION_EFFICIENCY = ("friction", "efficiency")  # the paper scenario's fault k
 def module(st: codegen.Structure, lanes: int = 1, faults: tuple[str, ...] = ()):
     """The kernel module of an arm structure (smc, fault kinds ``faults``) with ``lanes``
     lanes."""
-    parts = codegen.Parts(st, st, "ftcarm.controllers.smc", faults, "rosw2", lanes)
+    parts = codegen.Parts(st, st, "ftcarm.components.controllers.smc", faults, "rosw2", lanes)
     return codegen.kernels(parts)
 
 
@@ -118,7 +118,7 @@ def test_lane_twin_is_bit_identical() -> None:
 
 def test_irregular_arms_keep_the_generic_controller_terms(arm: ArmModel) -> None:
     """SymPy's Christoffel symbols take minutes for an arm with no zeros to exploit."""
-    from ftcarm import _dynamics
+    from ftcarm.dynamics import dh as _dynamics
 
     mod = module(structure(arm))
     generic = mod.controller_terms_ws is _dynamics.controller_terms_ws
@@ -148,7 +148,7 @@ def test_generic_and_generated_kernels_agree(paper, monkeypatch: pytest.MonkeyPa
     assert tuple(f.kind for f in sc.faults) == FRICTION_EFFICIENCY
     # the module the generic runs below run on (not one more to generate)
     text = Path(module(structure(paper.arm), 1, FRICTION_EFFICIENCY).__file__).read_text()
-    assert "plant dynamics: ftcarm._dynamics' generic kernels" in text
+    assert "plant dynamics: ftcarm.dynamics.dh' generic kernels" in text
     for c, run in generated.items():
         generic = simulate(sc, c)
         assert np.abs(generic.q - run.q).max() < TOL
@@ -163,8 +163,8 @@ def test_warm_process_does_not_run_sympy(paper, tmp_path: Path) -> None:
     code = textwrap.dedent(
         """
         import dataclasses, sys
-        from ftcarm.scenario import load_scenario
-        from ftcarm.simulator import _inputs
+        from ftcarm.config.scenario import load_scenario
+        from ftcarm.sim.simulator import _inputs
         from ftcarm import codegen
         parts = _inputs(load_scenario("paper"), "smc").parts()
         if sys.argv[1] == "other":

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from ftcarm import components
+from ftcarm.analysis.compare import comparison_scenario
 from ftcarm.cli import main
-from ftcarm.compare import comparison_scenario
-from ftcarm.controllers.pd_g import PDGParams
+from ftcarm.components.controllers.pd_g import PDGParams
 from ftcarm.errors import ConfigError
 from tests.conftest import short_scenario_file as _short
 

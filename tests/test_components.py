@@ -11,16 +11,18 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ftcarm import components, paths, specs
-from ftcarm._toml import Reader, parse
+from ftcarm import components
+from ftcarm.analysis.sweep import load_sweep, run_scenario
 from ftcarm.cli import main
-from ftcarm.controllers.pd_g import PDGParams
+from ftcarm.components import specs
+from ftcarm.components.controllers.pd_g import PDGParams
+from ftcarm.components.faults import Efficiency, Friction
+from ftcarm.config import paths
+from ftcarm.config.scenario import load_scenario
 from ftcarm.errors import ConfigError
-from ftcarm.faults import Efficiency, Friction
+from ftcarm.model.toml import Reader, parse
 from ftcarm.oracles.radau import simulate_radau
-from ftcarm.scenario import load_scenario
-from ftcarm.simulator import simulate
-from ftcarm.sweep import load_sweep, run_scenario
+from ftcarm.sim.simulator import simulate
 from tests.conftest import short_scenario_file
 
 
@@ -52,7 +54,8 @@ def test_every_component_has_its_parts():
 
 def test_spec_fields_reach_the_outputs():
     """Names, colours, CSV units, Table 2 and the figures' fault labels come from the specs."""
-    from ftcarm import display, logs, report
+    from ftcarm.outputs import display, report
+    from ftcarm.sim import logs
 
     assert display.display_name("smc_rbf") == "SMC-RBFNN" and display.display_name("pd_g") == "pd_g"
     assert display.display_name("my_own") == "my_own"
@@ -102,7 +105,7 @@ def _bad(spec, **changes):
 def test_a_malformed_controller_spec_is_refused(changes, message):
     spec = _bad(components.controller_spec("smc"), **changes)
     with pytest.raises(specs.SpecError, match=message.replace("(", r"\(")):
-        specs.check_controller("ftcarm.controllers.smc", "smc", spec)
+        specs.check_controller("ftcarm.components.controllers.smc", "smc", spec)
 
 
 @pytest.mark.parametrize(
@@ -119,7 +122,7 @@ def test_a_malformed_controller_spec_is_refused(changes, message):
 def test_a_malformed_fault_spec_is_refused(changes, message):
     spec = _bad(components.fault_spec("efficiency"), **changes)
     with pytest.raises(specs.SpecError, match=message):
-        specs.check_fault("ftcarm.faults.efficiency", "efficiency", spec)
+        specs.check_fault("ftcarm.components.faults.efficiency", "efficiency", spec)
 
 
 def test_the_registry_checks_what_specs_share(monkeypatch):
@@ -134,8 +137,10 @@ def test_the_registry_checks_what_specs_share(monkeypatch):
     with pytest.raises(specs.SpecError, match="listed after 'efficiency'"):
         specs.check_registry(ctrl, [flt[1], flt[0], *flt[2:]])
     # a module whose spec is not one, loaded through the registry: one line naming it
-    monkeypatch.setitem(components.CONTROLLERS, "bogus", "ftcarm.specs")
-    with pytest.raises(specs.SpecError, match=r"ftcarm\.specs: SPEC must be a ControllerSpec"):
+    monkeypatch.setitem(components.CONTROLLERS, "bogus", "ftcarm.components.specs")
+    with pytest.raises(
+        specs.SpecError, match=r"ftcarm\.components\.specs: SPEC must be a ControllerSpec"
+    ):
         components.controller("bogus")
 
 
@@ -307,7 +312,7 @@ def test_a_timed_force_law_is_refused():
     """A force law runs inside the integrator's stages, which pass it no time."""
     spec = _bad(components.fault_spec("friction"), timed=True)
     with pytest.raises(specs.SpecError, match=r"SPEC\.timed: a force fault has no timed law"):
-        specs.check_fault("ftcarm.faults.friction", "friction", spec)
+        specs.check_fault("ftcarm.components.faults.friction", "friction", spec)
 
 
 def test_a_per_joint_key_with_one_default_reads_from_a_file(tmp_path):

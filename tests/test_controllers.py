@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ftcarm.controllers import REGISTRY, rbf_centers
-from ftcarm.scenario import load_scenario
-from ftcarm.stepper import make_controller
+from ftcarm.components.controllers import REGISTRY, rbf_centers
+from ftcarm.config.scenario import load_scenario
+from ftcarm.sim.controller import make_controller
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +55,7 @@ def test_step_equals_paper_formulas(arm, kind):
 
 
 def test_printed_law_flips_the_gradient_term_only(arm):
-    from ftcarm.controllers import RBFParams, SMCParams
+    from ftcarm.components.controllers import RBFParams, SMCParams
 
     rng = np.random.default_rng(5)
     q, dq, qd, dqd, ddqd = (rng.uniform(-1, 1, 4) for _ in range(5))
@@ -88,7 +88,7 @@ def test_step_replays_the_simulated_loop(paper_runs, paper):
     ctrl = make_controller(
         "smc_rbf", paper.arm, paper.controllers["smc_rbf"], 0.01, q_range=q_range
     )
-    from ftcarm.reference import joint_reference
+    from ftcarm.components.reference import joint_reference
 
     ref = joint_reference(paper.arm, paper.reference, res.t)
     W = ctrl.initial_state()
@@ -101,7 +101,7 @@ def test_step_replays_the_simulated_loop(paper_runs, paper):
 
 
 def test_paper_centres_are_all_equal_and_spread_ones_are_not():
-    from ftcarm.controllers import RBFParams
+    from ftcarm.components.controllers import RBFParams
 
     lo, hi = np.zeros(4), np.ones(4)
     paper = rbf_centers(RBFParams(), 4, (lo, hi), seed=0)

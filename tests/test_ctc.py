@@ -5,19 +5,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ftcarm.controllers import rules
-from ftcarm.controllers.ctc import CTCParams, gain_rule
+from ftcarm.components.controllers import rules
+from ftcarm.components.controllers.ctc import CTCParams, gain_rule
+from ftcarm.components.reference import joint_reference
+from ftcarm.config.scenario import load_scenario
 from ftcarm.errors import ConfigError
-from ftcarm.reference import joint_reference
-from ftcarm.scenario import load_scenario
-from ftcarm.simulator import simulate
-from ftcarm.stepper import make_controller
+from ftcarm.sim.controller import make_controller
+from ftcarm.sim.simulator import simulate
 from tests.conftest import short_scenario, short_scenario_with_controller
 
 
 def by_hand(arm, p: CTCParams, q, dq, qd, dqd, ddqd):
     """τ = M(q)(q̈d + Kd (q̇d - q̇) + Kp (qd - q)) + C(q, q̇) q̇ + G(q), in NumPy on the arm's
-    own M, C, G (ftcarm.arm's kernels, not the generated module's)."""
+    own M, C, G (ftcarm.model.dh's kernels, not the generated module's)."""
     a = ddqd + np.asarray(p.kd) * (dqd - dq) + np.asarray(p.kp) * (qd - q)
     return arm.mass_matrix(q) @ a + arm.coriolis_matrix(q, dq) @ dq + arm.gravity(q)
 

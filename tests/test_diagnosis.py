@@ -1,4 +1,4 @@
-"""ftcarm.diagnosis: the momentum observer against hand-computed cases, the detectors and
+"""ftcarm.analysis.diagnosis: the momentum observer against hand-computed cases, the detectors and
 the calibration on synthetic residuals, the signature classes, and end to end on the
 paper scenario (docs/diagnosis.md)."""
 
@@ -12,11 +12,11 @@ import time
 import numpy as np
 import pytest
 
-from ftcarm import diagnosis as D
-from ftcarm import diagnosis_signatures as S
-from ftcarm.controllers.pd_g import PDGParams
-from ftcarm.faults.torque_bias import TorqueBias
-from ftcarm.simulator import LOGS, simulate
+from ftcarm.analysis import diagnosis as D
+from ftcarm.analysis import diagnosis_signatures as S
+from ftcarm.components.controllers.pd_g import PDGParams
+from ftcarm.components.faults.torque_bias import TorqueBias
+from ftcarm.sim.simulator import LOGS, simulate
 from tests.conftest import short_scenario
 
 TS = 0.01
@@ -31,7 +31,7 @@ def test_observer_at_rest_with_a_constant_disturbance_is_one_minus_exp(paper, ki
     """At rest, τ = G(q0) + d0 from sample k0 is exactly a constant d0 (M q̈ = τ - d - G = 0):
     r(t_k) = d0 (1 - exp(-K_O (t_k - t_k0))) at the samples, 0 before. For the DH arm and
     the same arm as a kinematic tree (``gravity`` on both)."""
-    from ftcarm.arm import from_dh
+    from ftcarm.model.dh import from_dh
 
     arm = paper.arm if kind == "dh" else from_dh(paper.arm)
     N, k0 = 200, 37
@@ -332,7 +332,7 @@ def test_a_fault_free_run_raises_no_alarm(short_runs):
 def test_diagnosis_figure(short_runs):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-    from ftcarm.plots import diagnosis_figure, diagnosis_overview
+    from ftcarm.outputs.plots import diagnosis_figure, diagnosis_overview
 
     sc, runs = short_runs
     res, _, diag = runs["smc_rbf"]

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from ftcarm import ArmModel, load_arm
-from ftcarm.arm import from_dh
+from ftcarm.model.dh import from_dh
 
 pytest.importorskip("pinocchio")
 from ftcarm.oracles.pinocchio_model import PinocchioArm, pinocchio_arm

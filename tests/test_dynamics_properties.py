@@ -24,7 +24,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import minimize
 
 from ftcarm import ArmModel, Joint, dh_arm, load_arm
-from ftcarm.arm import from_dh
+from ftcarm.model.dh import from_dh
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "arm.md"
 

@@ -27,12 +27,12 @@ import itertools
 import numpy as np
 import pytest
 
-from ftcarm.controllers import LAWS
-from ftcarm.faults import Efficiency, Friction
+from ftcarm.components.controllers import LAWS
+from ftcarm.components.faults import Efficiency, Friction
+from ftcarm.components.reference import joint_reference
+from ftcarm.config.scenario import Scenario
 from ftcarm.oracles.pinocchio_model import pinocchio_arm
-from ftcarm.reference import joint_reference
-from ftcarm.scenario import Scenario
-from ftcarm.simulator import simulate, simulate_batch
+from ftcarm.sim.simulator import simulate, simulate_batch
 from tests.conftest import short_scenario
 
 GAMMA = 1.0 + 1.0 / np.sqrt(2.0)

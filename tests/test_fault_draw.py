@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from ftcarm.analysis.fault_draw import Drawn, draw, faults_of
+from ftcarm.analysis.sweep import load_sweep, run_scenario, run_sweep
 from ftcarm.errors import ConfigError
-from ftcarm.fault_draw import Drawn, draw, faults_of
-from ftcarm.sweep import load_sweep, run_scenario, run_sweep
 from tests.test_sweep import _short_scenario
 
 SPEC = """
@@ -91,7 +91,7 @@ def test_a_diagnosis_sweep(tmp_path):
     _check_the_class_column(rows, text)
     _check_before_and_after_the_fault(spec, rows, text)
     # the report plots the draw's numbers against RMSE (fault_kind, a string, it leaves out)
-    from ftcarm.webreport import write_report
+    from ftcarm.outputs.webreport import write_report
 
     html = write_report(tmp_path / "out").read_text(encoding="utf-8")
     assert '"title":{"text":"fault_onset"}' in html and "fault_kind" not in html
@@ -120,7 +120,7 @@ def _check_the_class_column(rows, text):
 def _check_before_and_after_the_fault(spec, rows, text):
     """A drawn run has one fault at most: two phases, before and after it, whatever the
     number of templates; a fault-free run's phase 1 is the whole run and it has no phase 2."""
-    from ftcarm.simulator import simulate
+    from ftcarm.sim.simulator import simulate
 
     assert spec.n_phases == 2
     assert "rmse_deg_phase2_j4" in rows[0] and "rmse_deg_phase3_j1" not in rows[0]
@@ -171,9 +171,9 @@ def test_fault_parameters_cannot_vary_under_a_draw(tmp_path):
 def test_a_failed_run_is_diagnosed_on_its_samples_before_the_failure(paper):
     import dataclasses
 
-    from ftcarm.diagnosis import calibrate, fault_free
-    from ftcarm.fault_draw import diagnose_logged, finite_prefix
-    from ftcarm.simulator import simulate
+    from ftcarm.analysis.diagnosis import calibrate, fault_free
+    from ftcarm.analysis.fault_draw import diagnose_logged, finite_prefix
+    from ftcarm.sim.simulator import simulate
     from tests.conftest import short_scenario
 
     # friction from 0.6 s, the efficiency loss after the end: the kernel most tests compile

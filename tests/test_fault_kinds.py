@@ -8,18 +8,18 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ftcarm.controllers.pd_g import PDGParams
+from ftcarm.components.controllers.pd_g import PDGParams
+from ftcarm.components.faults.command_delay import CommandDelay
+from ftcarm.components.faults.dead_actuator import DeadActuator
+from ftcarm.components.faults.encoder_noise import EncoderNoise
+from ftcarm.components.faults.encoder_offset import EncoderOffset
+from ftcarm.components.faults.payload import Payload
+from ftcarm.components.faults.sensor_freeze import SensorFreeze
+from ftcarm.components.faults.stuck_actuator import StuckActuator
+from ftcarm.components.faults.torque_limit_drop import TorqueLimitDrop
+from ftcarm.config.scenario import load_scenario
 from ftcarm.errors import ConfigError
-from ftcarm.faults.command_delay import CommandDelay
-from ftcarm.faults.dead_actuator import DeadActuator
-from ftcarm.faults.encoder_noise import EncoderNoise
-from ftcarm.faults.encoder_offset import EncoderOffset
-from ftcarm.faults.payload import Payload
-from ftcarm.faults.sensor_freeze import SensorFreeze
-from ftcarm.faults.stuck_actuator import StuckActuator
-from ftcarm.faults.torque_limit_drop import TorqueLimitDrop
-from ftcarm.scenario import load_scenario
-from ftcarm.simulator import plant_stepper, simulate, simulate_batch
+from ftcarm.sim.simulator import plant_stepper, simulate, simulate_batch
 from tests.conftest import short_scenario_with
 
 ONSET = 0.5  # s, sample 50
@@ -189,7 +189,7 @@ def test_bad_fault_input(tmp_path, table, key, words):
 
 
 def test_the_noise_generator_is_standard_normal_and_independent():
-    from ftcarm.faults.encoder_noise import normal_pair
+    from ftcarm.components.faults.encoder_noise import normal_pair
 
     draws = np.array([[normal_pair(s, k) for k in range(5000)] for s in (0, 1, 64)])  # (3, N, 2)
     z = draws.reshape(3, -1)
@@ -201,7 +201,7 @@ def test_the_noise_generator_is_standard_normal_and_independent():
 
 
 def test_the_run_csv_has_the_measured_state_with_sensor_faults(base, tmp_path):
-    from ftcarm.report import csv_columns, read_csv, write_csv
+    from ftcarm.outputs.report import csv_columns, read_csv, write_csv
 
     sc = with_faults(base, EncoderOffset(onset=ONSET, joints=(1,), offset=(0.02,) * 4))
     res = simulate(sc, "pd")

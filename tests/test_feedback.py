@@ -15,10 +15,12 @@ from pathlib import Path
 
 import pytest
 
-from ftcarm import _loop, ahead, codegen, compile_times, feedback, simulator
-from ftcarm.compare import comparison_scenario
+from ftcarm import codegen, feedback
+from ftcarm.analysis.compare import comparison_scenario
+from ftcarm.codegen import compile_times, integrators
+from ftcarm.config.scenario import load_scenario
 from ftcarm.errors import ConfigError
-from ftcarm.scenario import load_scenario
+from ftcarm.sim import ahead, simulator
 from tests.conftest import short_scenario, short_scenario_file
 
 
@@ -85,11 +87,11 @@ class _CompilingKernel:
         time.sleep(0.15)  # the waiting thread sees it compiling
         self.signatures.append("compiled")
         n_samples = int(sim.n_samples[b0])
-        for k in range(0, n_samples, _loop.PROGRESS_EVERY):
+        for k in range(0, n_samples, integrators.PROGRESS_EVERY):
             done[b0] = k
             time.sleep(0.06)  # one look of the waiting thread (every 0.05 s) per block
             self.clock.now += 11.0
-        out.status[b0] = _loop.OK
+        out.status[b0] = integrators.OK
         done[b0] = n_samples
 
 
@@ -167,7 +169,7 @@ def test_a_refused_run_names_its_real_sizes(monkeypatch, setting, value, expecte
 def test_import_is_light_and_the_names_are_there() -> None:
     code = (
         "import sys, ftcarm\n"
-        "light = not {'numpy', 'numba', 'ftcarm.simulator'} & set(sys.modules)\n"
+        "light = not {'numpy', 'numba', 'ftcarm.sim.simulator'} & set(sys.modules)\n"
         "from ftcarm import load_scenario, simulate\n"
         "print(light, ftcarm.simulate is simulate, callable(ftcarm.SimResult.rmse))\n"
     )

@@ -24,12 +24,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ftcarm._toml import parse, toml_string
-from ftcarm.arm import arm_from_dict
+from ftcarm.analysis.sweep import SweepSpec, phase_edges, run_parameters
+from ftcarm.analysis.sweep_load import sweep_from_dict
+from ftcarm.config.scenario import Scenario, scenario_from_dict
 from ftcarm.errors import ConfigError
-from ftcarm.scenario import Scenario, scenario_from_dict
-from ftcarm.sweep import SweepSpec, phase_edges, run_parameters
-from ftcarm.sweep_load import sweep_from_dict
+from ftcarm.model.dh import arm_from_dict
+from ftcarm.model.toml import parse, toml_string
 from tests.conftest import shipped
 
 EXAMPLES = int(os.environ.get("FTCARM_FUZZ_EXAMPLES", "300"))
@@ -336,9 +336,9 @@ def mutated_urdf(draw: st.DrawFn) -> tuple[str, str]:
 def test_fuzz_urdf_reader(tmp_path, case, options):
     """Mutated shipped URDFs load or give one ConfigError line naming the file (with and
     without the built-in's tip and lock, so that mutations reach the checks behind them)."""
-    from ftcarm.catalog import builtin_urdf_spec
-    from ftcarm.loader import load_arm
-    from ftcarm.tree import ArmModel
+    from ftcarm.model.catalog import builtin_urdf_spec
+    from ftcarm.model.loader import load_arm
+    from ftcarm.model.tree import ArmModel
 
     name, text = case
     path = tmp_path / f"{name}.urdf"

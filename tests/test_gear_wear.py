@@ -14,11 +14,11 @@ import pytest
 
 from ftcarm import components
 from ftcarm.cli import main
+from ftcarm.components.faults.gear_wear import GearWear
+from ftcarm.config.scenario import load_scenario
 from ftcarm.errors import ConfigError
-from ftcarm.faults.gear_wear import GearWear
-from ftcarm.sampled_loop import sampled_loop
-from ftcarm.scenario import load_scenario
-from ftcarm.simulator import plant_stepper, simulate
+from ftcarm.sim.sampled_loop import sampled_loop
+from ftcarm.sim.simulator import plant_stepper, simulate
 from tests.conftest import assert_batch_matches_single
 from tests.test_sampled_loop import CompiledStepPlant, assert_same_result
 
@@ -103,7 +103,7 @@ def test_the_torque_is_the_equations(gear_run):
 def test_compiled_engine_is_the_python_loop(gear_run):
     """Onset and end inside hold intervals (the actuator's age is the piece's start there),
     two instances on different joints: the compiled engine equals the Python sampled loop
-    (ftcarm.sampled_loop, its FaultSchedule evaluating the law in NumPy) bit for bit."""
+    (ftcarm.sim.sampled_loop, its FaultSchedule evaluating the law in NumPy) bit for bit."""
     sc, _ = gear_run
     sim = dataclasses.replace(sc.simulation, duration=1.0)
     faults = (GearWear(onset=0.2055, end=0.8033, rate=(2.0,) * 4, max_loss=(0.6,) * 4,

@@ -15,12 +15,12 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from ftcarm.arm import dh_arm
-from ftcarm.faults import Efficiency, Friction
+from ftcarm.components.faults import Efficiency, Friction
+from ftcarm.config.scenario import load_scenario
+from ftcarm.model.dh import dh_arm
 from ftcarm.oracles.radau import PlantODE, simulate_radau
-from ftcarm.sampled_loop import FaultSchedule
-from ftcarm.scenario import load_scenario
-from ftcarm.simulator import plant_stepper, simulate
+from ftcarm.sim.sampled_loop import FaultSchedule
+from ftcarm.sim.simulator import plant_stepper, simulate
 from tests.conftest import short_scenario
 
 # Radau settings for the closed-loop checks: at rtol 1e-8 Radau agrees with

@@ -30,7 +30,7 @@ def test_a_generated_module_is_recorded_with_what_it_was_generated_for(folder, c
     ``cache info`` lists it by name with its arm, controller, faults, integrator, lanes."""
     arm = load_arm("paper")
     st = codegen.model_structure(arm)
-    parts = codegen.Parts(st, st, "ftcarm.controllers.smc", ("friction", "efficiency"),
+    parts = codegen.Parts(st, st, "ftcarm.components.controllers.smc", ("friction", "efficiency"),
                           "ros34pw2", 3, made_for="paper")  # fmt: skip
     mod = codegen.kernels(parts)
     name = Path(mod.__file__).stem

@@ -15,8 +15,8 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from ftcarm import ConfigError, dh_arm, load_arm
-from ftcarm.arm import from_dh
-from ftcarm.tree import ArmModel
+from ftcarm.model.dh import from_dh
+from ftcarm.model.tree import ArmModel
 
 D1, A2, A3, A4 = 0.30, 0.30, 0.25, 0.15
 

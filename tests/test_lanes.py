@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ftcarm.simulator import LOGS, simulate, simulate_batch
+from ftcarm.sim.simulator import LOGS, simulate, simulate_batch
 from tests.conftest import short_scenario
 
 

@@ -47,20 +47,14 @@ def test_no_function_level_import_dodges_a_cycle(ftcarm_layers):
     assert dodges == []
 
 
-def test_the_split_modules_are_at_most_600_lines(ftcarm_layers):
-    split = ["sweep", "sweep_spec", "sweep_load", "sweep_runs", "sweep_store", "webreport",
-             "webreport_page", "webreport_run", "webreport_sweep", "diagnosis",
-             "diagnosis_residuals", "diagnosis_detectors", "diagnosis_signatures", "plots",
-             "plot_panels", "diagnosis_plots"]  # fmt: skip
-    lines = {m: ftcarm_layers.lines[f"ftcarm.{m}"] for m in split}
-    assert max(lines.values()) <= 600, lines
+def test_every_module_is_at_most_600_lines(ftcarm_layers):
+    assert {m: n for m, n in ftcarm_layers.lines.items() if n > 600} == {}
 
 
 def test_the_check_passes_on_ftcarm():
-    """What CI runs: ``python tools/layers.py --check`` (no module-size limit yet: the code
-    generator is split in its own step)."""
-    proc = subprocess.run([sys.executable, str(SCRIPT), "--check"], capture_output=True,
-                          text=True, timeout=120)  # fmt: skip
+    """What CI runs: ``python tools/layers.py --check --max-lines 600``."""
+    proc = subprocess.run([sys.executable, str(SCRIPT), "--check", "--max-lines", "600"],
+                          capture_output=True, text=True, timeout=120)  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     assert "## import cycles: 0" in proc.stdout
 
@@ -170,3 +164,48 @@ def test_check_exits_non_zero_on_each_problem(tmp_path):
     missing = subprocess.run([sys.executable, str(SCRIPT), "--package", str(tmp_path / "none")],
                              capture_output=True, text=True, timeout=60)  # fmt: skip
     assert missing.returncode == 2 and "is not a package folder" in missing.stderr
+
+
+# --------------------------------------------------------------------------- the subpackages
+
+# Bottom up. A module imports, at run time (module or function level), only from its own
+# subpackage, one below it, or the top-level modules beside cli (errors, limits, interrupt,
+# feedback, outdir, sweep_folder, the package itself), which import no subpackage.
+PACKAGES = ("dynamics", "model", "components", "codegen", "sim", "config", "oracles", "outputs",
+            "analysis")  # fmt: skip
+# The one import that runs up, and why it may.
+UPWARD = {
+    ("ftcarm.sim.result", "ftcarm.outputs.plots"):
+        "SimResult.plot(), a convenience: it loads matplotlib only when called",
+}  # fmt: skip
+
+
+def _subpackage(module: str) -> str | None:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 and parts[1] in PACKAGES else None
+
+
+def test_subpackages_import_only_downward(ftcarm_layers):
+    rank = {p: i for i, p in enumerate(PACKAGES)}
+    up = []
+    for imp in ftcarm_layers.imports:
+        if imp.where == layers.TYPING or imp.implicit:
+            continue
+        a, b = _subpackage(imp.importer), _subpackage(imp.target)
+        if b is None or (imp.importer, imp.target) in UPWARD:
+            continue
+        if a is None:
+            assert imp.importer in ("ftcarm", "ftcarm.cli", "ftcarm.__main__"), (
+                f"{imp.importer}:{imp.line} -> {imp.target}: a top-level module imports a "
+                "subpackage"
+            )
+        elif rank[b] > rank[a]:
+            up.append(f"{imp.importer}:{imp.line} -> {imp.target}")
+    assert up == []
+
+
+def test_every_module_of_src_is_in_a_subpackage_or_a_utility(ftcarm_layers):
+    top = sorted(m for m in ftcarm_layers.lines if _subpackage(m) is None)
+    assert top == ["ftcarm", "ftcarm.__main__", "ftcarm.cli", "ftcarm.errors", "ftcarm.feedback",
+                   "ftcarm.interrupt", "ftcarm.limits", "ftcarm.outdir",
+                   "ftcarm.sweep_folder"]  # fmt: skip

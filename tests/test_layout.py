@@ -1,12 +1,14 @@
-"""ftcarm.layout: offsets, sizes, packing and the generated unpacking, from one declaration."""
+"""ftcarm.components.layout: offsets, sizes, packing and the generated unpacking, from one
+declaration."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from ftcarm import components, layout
-from ftcarm.layout import Field, Layout
+from ftcarm import components
+from ftcarm.components import layout
+from ftcarm.components.layout import Field, Layout
 
 DEMO = Layout("demo_params", (Field("lam", ("n",)), Field("width"), Field("mu", ("n", "m")),
                               Field("flag", (1,))))  # fmt: skip

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ftcarm.metrics import Phase, correlation, rmse, rmse_table
+from ftcarm.components.metrics import Phase, correlation, rmse, rmse_table
 
 
 def test_rmse_by_hand():
@@ -48,7 +48,7 @@ def test_correlation_by_hand():
 
 
 def test_window_metrics_by_hand():
-    from ftcarm.metrics import window_metrics
+    from ftcarm.components.metrics import window_metrics
 
     t = np.array([0.0, 0.5, 1.0, 1.5])
     e = np.radians([[1.0], [-2.0], [0.0], [3.0]])  # degrees, one joint
@@ -70,7 +70,7 @@ def test_window_metrics_by_hand():
 
 
 def test_high_frequency_share_separates_smooth_from_switching():
-    from ftcarm.metrics import high_frequency_share
+    from ftcarm.components.metrics import high_frequency_share
 
     ts = 0.01
     t = np.arange(3000) * ts
@@ -84,7 +84,7 @@ def test_high_frequency_share_separates_smooth_from_switching():
 
 
 def test_onsets_and_recovery_by_hand():
-    from ftcarm.metrics import after_onsets, onsets_of
+    from ftcarm.components.metrics import after_onsets, onsets_of
 
     t = np.arange(10) * 1.0
     active = np.zeros((10, 2), dtype=bool)
@@ -104,8 +104,8 @@ def test_onsets_and_recovery_by_hand():
 def test_the_registry_names_every_table():
     """Each metric is declared once: the JSON units, the column names, the comparison's
     and the sweep summary's tables, the tuner's objective all come from METRICS."""
-    from ftcarm import compare, sweep_report, sweep_runs, tune
-    from ftcarm.metrics import METRICS, UNITS, column_name
+    from ftcarm.analysis import compare, sweep_report, sweep_runs, tune
+    from ftcarm.components.metrics import METRICS, UNITS, column_name
 
     keys = [m.key for m in METRICS]
     assert keys[-1] == "saturated" and METRICS[-1].limited
@@ -126,7 +126,7 @@ def test_the_registry_names_every_table():
 def test_a_malformed_metric_is_refused():
     import dataclasses
 
-    from ftcarm.metrics import METRICS, check_metrics
+    from ftcarm.components.metrics import METRICS, check_metrics
 
     rmse_ = METRICS[0]
     for changes, msg in [({"joints": "median"}, "joints 'median' is not one of mean, max, sum"),

@@ -1,4 +1,4 @@
-"""MuJoCo as a second plant (ftcarm.mujoco_plant, docs/mujoco.md).
+"""MuJoCo as a second plant (ftcarm.sim.mujoco_plant, docs/mujoco.md).
 
 The generated MJCF model's dynamics against the tree's (Pinocchio-tested) ones, and the
 paper and ur5-faults scenarios (shortened to 3 s, faults at 1 s and 2 s) on both
@@ -19,11 +19,11 @@ import numpy as np
 import pytest
 
 from ftcarm import load_arm
-from ftcarm.arm import from_dh
+from ftcarm.config.scenario import load_scenario, scenario_text
 from ftcarm.errors import ConfigError
-from ftcarm.loader import builtin_arm_model
-from ftcarm.scenario import load_scenario, scenario_text
-from ftcarm.simulator import simulate
+from ftcarm.model.dh import from_dh
+from ftcarm.model.loader import builtin_arm_model
+from ftcarm.sim.simulator import simulate
 from tests.conftest import short_scenario
 
 ARMS = {"paper": lambda: from_dh(load_arm("paper")), "ur5": lambda: builtin_arm_model("ur5"),
@@ -38,7 +38,7 @@ def mujoco():
 @pytest.mark.parametrize("name", list(ARMS))
 def test_mjcf_dynamics_equal_the_tree(mujoco, name: str) -> None:
     """MuJoCo's mj_fullM and qfrc_bias equal ArmModel.mass_matrix / bias_forces to 1e-9."""
-    from ftcarm import mujoco_plant
+    from ftcarm.sim import mujoco_plant
 
     arm = ARMS[name]()
     m, d = mujoco_plant.build(arm)
@@ -56,7 +56,7 @@ def test_mjcf_dynamics_equal_the_tree(mujoco, name: str) -> None:
 
 
 def test_quaternion_of_rotations() -> None:
-    from ftcarm.mujoco_plant import _quat
+    from ftcarm.sim.mujoco_plant import _quat
 
     rng = np.random.default_rng(0)
     for _ in range(200):
@@ -91,7 +91,7 @@ CASES = [("paper", "smc"), ("paper", "smc_rbf"), ("ur5-faults", "smc_rbf"), ("ur
 @pytest.mark.parametrize(("name", "controller"), CASES)
 def test_engines_agree(mujoco, name: str, controller: str) -> None:
     """Per-joint RMSE within 2 %, overall and per phase, built-in (160 substeps) vs MuJoCo."""
-    from ftcarm.mujoco_plant import simulate_mujoco
+    from ftcarm.sim.mujoco_plant import simulate_mujoco
 
     sc = short_scenario(load_scenario(name), duration=3.0, friction=1.0, eff=2.0, substeps=160)
     builtin = simulate(sc, controller)
@@ -114,7 +114,7 @@ def test_full_scenarios_agree(mujoco, name: str) -> None:
     with the built-in plant converged (640 substeps; at the default 10 its own step error,
     amplified by the loop, is up to 6.8 % on paper and 31 % on ur5-faults per phase,
     docs/mujoco.md §3)."""
-    from ftcarm.mujoco_plant import simulate_mujoco
+    from ftcarm.sim.mujoco_plant import simulate_mujoco
 
     sc = load_scenario(name)
     sc = sc.replace(simulation=dataclasses.replace(sc.simulation, substeps=640))

@@ -23,15 +23,15 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from ftcarm import components
-from ftcarm._toml import parse
 from ftcarm.cli import EXIT_RUN_FAILED, main
+from ftcarm.config.scenario import load_scenario, scenario_from_dict
+from ftcarm.config.scenario_data import scenario_table
 from ftcarm.errors import ConfigError
 from ftcarm.limits import SECONDS_ENV
-from ftcarm.report import write_results
-from ftcarm.scenario import load_scenario, scenario_from_dict
-from ftcarm.scenario_data import scenario_table
-from ftcarm.simulator import simulate
-from ftcarm.stepper import make_controller
+from ftcarm.model.toml import parse
+from ftcarm.outputs.report import write_results
+from ftcarm.sim.controller import make_controller
+from ftcarm.sim.simulator import simulate
 from tests.conftest import short_scenario, short_scenario_file
 from tests.test_fuzz_readers import FUZZ, numbers, values
 

@@ -21,9 +21,9 @@ import numpy as np
 import pytest
 
 from ftcarm import feedback, limits, outdir
+from ftcarm.config.scenario import scenario_from_dict, scenario_text
 from ftcarm.errors import ConfigError
-from ftcarm.scenario import scenario_from_dict, scenario_text
-from ftcarm.simulator import simulate, simulate_batch
+from ftcarm.sim.simulator import simulate, simulate_batch
 from tests.conftest import short_scenario_file as _short
 
 PAPER_TOML = scenario_text("paper")
@@ -221,7 +221,7 @@ def test_huge_runs_is_refused_at_once(tmp_path):
 
 
 def test_sweep_runs_and_chunk_in_the_spec_are_bounded(tmp_path):
-    from ftcarm.sweep import load_sweep
+    from ftcarm.analysis.sweep import load_sweep
 
     spec = tmp_path / "s.toml"
     spec.write_text('scenario = "paper"\nruns = 10000000000000\n')
@@ -407,7 +407,7 @@ def test_sweep_whose_every_run_failed_exits_1(tmp_path):
 
 
 def test_a_grid_larger_than_the_runs_is_said(tmp_path, capsys):
-    from ftcarm.sweep import load_sweep, run_sweep
+    from ftcarm.analysis.sweep import load_sweep, run_sweep
 
     scenario = _short(tmp_path)
     spec = tmp_path / "g.toml"
@@ -449,7 +449,7 @@ def test_simulate_reports_progress_to_its_bar(paper, monkeypatch, capsys):
 def test_win_rates_have_a_tolerance():
     import pyarrow as pa
 
-    from ftcarm.sweep_report import win_rates
+    from ftcarm.analysis.sweep_report import win_rates
 
     table = pa.table({
         "run": [0, 0, 1, 1, 2, 2], "controller": ["a", "b"] * 3, "status": ["ok"] * 6,
@@ -489,8 +489,8 @@ def test_scenario_show_lists_every_setting():
     import dataclasses as dc
     import re as re_
 
-    from ftcarm.controllers import RBFParams
-    from ftcarm.scenario import Simulation
+    from ftcarm.components.controllers import RBFParams
+    from ftcarm.config.scenario import Simulation
 
     keys = set(re_.findall(r"^#?\s*([a-z_]+)\s*=", PAPER_TOML, flags=re_.MULTILINE))
     names = {f.name for f in dc.fields(RBFParams)} | {f.name for f in dc.fields(Simulation)}
@@ -511,7 +511,7 @@ def test_shipped_files_cite_no_file_outside_the_package():
 
 
 def test_a_results_folder_reads_back(run_with_figures, tmp_path):
-    from ftcarm.report import read_results
+    from ftcarm.outputs.report import read_results
 
     _, out = run_with_figures
     folder = read_results(out)

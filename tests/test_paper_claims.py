@@ -6,8 +6,8 @@ import dataclasses
 
 import numpy as np
 
-from ftcarm.metrics import correlation
-from ftcarm.simulator import simulate
+from ftcarm.components.metrics import correlation
+from ftcarm.sim.simulator import simulate
 
 
 def _phase(res, t0, t1):

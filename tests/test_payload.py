@@ -7,12 +7,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ftcarm.controllers.pd_g import PDGParams
+from ftcarm.components.controllers.pd_g import PDGParams
+from ftcarm.components.faults.payload import Payload, with_payload
+from ftcarm.config.scenario import load_scenario
 from ftcarm.errors import ConfigError
-from ftcarm.faults.payload import Payload, with_payload
-from ftcarm.loader import builtin_arm_model
-from ftcarm.scenario import load_scenario
-from ftcarm.simulator import plant_stepper, simulate, simulate_batch
+from ftcarm.model.loader import builtin_arm_model
+from ftcarm.sim.simulator import plant_stepper, simulate, simulate_batch
 from tests.conftest import short_scenario_with
 from tests.test_fault_kinds import with_faults
 
@@ -96,7 +96,7 @@ def test_payload_toml_and_bad_input(tmp_path):
 
 def test_the_mujoco_plant_takes_the_payload_too(base):
     pytest.importorskip("mujoco")
-    from ftcarm.mujoco_plant import simulate_mujoco
+    from ftcarm.sim.mujoco_plant import simulate_mujoco
 
     sc = with_faults(base, Payload(onset=0.3, end=0.7, mass=3.0))
     ours, theirs = simulate(sc, "pd"), simulate_mujoco(sc, "pd")

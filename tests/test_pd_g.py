@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ftcarm.controllers.pd_g import PDGParams
+from ftcarm.components.controllers.pd_g import PDGParams
+from ftcarm.config.scenario import load_scenario
 from ftcarm.errors import ConfigError
-from ftcarm.scenario import load_scenario
-from ftcarm.simulator import simulate
-from ftcarm.stepper import make_controller
+from ftcarm.sim.controller import make_controller
+from ftcarm.sim.simulator import simulate
 from tests.conftest import short_scenario, short_scenario_with_controller
 
 

@@ -6,12 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ftcarm.controllers import rules
-from ftcarm.controllers.pid import PIDParams, gain_rule
+from ftcarm.components.controllers import rules
+from ftcarm.components.controllers.pid import PIDParams, gain_rule
+from ftcarm.config.scenario import load_scenario
 from ftcarm.errors import ConfigError
-from ftcarm.scenario import load_scenario
-from ftcarm.simulator import simulate
-from ftcarm.stepper import make_controller
+from ftcarm.sim.controller import make_controller
+from ftcarm.sim.simulator import simulate
 from tests.conftest import short_scenario, short_scenario_with_controller
 
 TS = 0.01
@@ -62,7 +62,7 @@ def test_closed_loop_replays_in_numpy(paper):
 
 def test_gain_rule(paper):
     ref = paper.reference
-    from ftcarm.reference import joint_reference
+    from ftcarm.components.reference import joint_reference
 
     q = joint_reference(paper.arm, ref, np.arange(0.0, 10.0, TS)).q
     scale = rules.arm_scale(paper.arm, q, TS)

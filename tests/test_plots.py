@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from ftcarm import display, plot_panels, plots
-from ftcarm.scenario import load_scenario
-from ftcarm.simulator import simulate
+from ftcarm.config.scenario import load_scenario
+from ftcarm.outputs import display, plot_panels, plots
+from ftcarm.sim.simulator import simulate
 from tests.conftest import bias_scenario_file, short_scenario
 
 matplotlib.use("Agg")
@@ -155,7 +155,8 @@ def test_plot_result_returns_figure(short):
 
 def test_core_does_not_import_matplotlib():
     code = (
-        "import sys, ftcarm, ftcarm.simulator, ftcarm.scenario, ftcarm.metrics, ftcarm.cli\n"
+        "import sys, ftcarm, ftcarm.sim.simulator, ftcarm.config.scenario\n"
+        "import ftcarm.components.metrics, ftcarm.cli\n"
         "assert 'matplotlib' not in sys.modules, 'core imported matplotlib'\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
@@ -183,7 +184,7 @@ def _fault_lines(ax) -> dict[str, set[float]]:
 
 
 def test_fault_marks_say_interval_and_joints():
-    from ftcarm.faults.torque_bias import TorqueBias
+    from ftcarm.components.faults.torque_bias import TorqueBias
 
     sc = load_scenario("paper")
     faults = [*sc.faults, TorqueBias(bias=(0.0, 3.0, 0.0, 0.0), onset=5, end=8, joints=(2,)),

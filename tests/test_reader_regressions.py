@@ -12,13 +12,13 @@ from typing import Any
 import pytest
 
 from ftcarm import load_arm
-from ftcarm._toml import parse, toml_string
-from ftcarm.arm import arm_from_dict, dh_arm
+from ftcarm.analysis.sweep import load_sweep
+from ftcarm.analysis.sweep_load import sweep_from_dict
 from ftcarm.cli import main
+from ftcarm.config.scenario import load_scenario, scenario_from_dict
 from ftcarm.errors import ConfigError
-from ftcarm.scenario import load_scenario, scenario_from_dict
-from ftcarm.sweep import load_sweep
-from ftcarm.sweep_load import sweep_from_dict
+from ftcarm.model.dh import arm_from_dict, dh_arm
+from ftcarm.model.toml import parse, toml_string
 from tests.conftest import shipped
 
 SCENARIO = shipped("scenarios", "paper")

@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from ftcarm.components.reference import JointSine, Waypoints, joint_reference
+from ftcarm.config.scenario import load_scenario
 from ftcarm.errors import ConfigError
-from ftcarm.loader import builtin_arm_model
-from ftcarm.reference import JointSine, Waypoints, joint_reference
-from ftcarm.scenario import load_scenario
+from ftcarm.model.loader import builtin_arm_model
 
 
 def _fd(f, t, h=1e-5):

@@ -14,18 +14,18 @@ import numpy as np
 import pytest
 
 from ftcarm import load_arm
-from ftcarm.arm import Joint, dh_arm
-from ftcarm.errors import ConfigError
-from ftcarm.loader import builtin_arm_model
-from ftcarm.reference import (
+from ftcarm.components.reference import (
     CosineLine,
     _joint_reference,
     default_posture,
     joint_reference,
 )
-from ftcarm.scenario import load_scenario
-from ftcarm.simulator import simulate
-from ftcarm.tree import ArmModel
+from ftcarm.config.scenario import load_scenario
+from ftcarm.errors import ConfigError
+from ftcarm.model.dh import Joint, dh_arm
+from ftcarm.model.loader import builtin_arm_model
+from ftcarm.model.tree import ArmModel
+from ftcarm.sim.simulator import simulate
 
 UR5_POSTURE = (0.0, -1.2, 1.2, -1.5, -1.5, 0.0)
 LINES = {

@@ -58,8 +58,8 @@ def _status(dom: str) -> dict[str, str]:
 
 
 ARMS = ("paper", "ur5", "panda", "urdf")
-"""The reports opened: the paper arm (ftcarm.arm.Arm, a 3 s run of both controllers), the
-UR5 and the Panda (ftcarm.tree.ArmModel, 2 s of PD + G) and example-robot-data's own UR5
+"""The reports opened: the paper arm (ftcarm.model.dh.Arm, a 3 s run of both controllers), the
+UR5 and the Panda (ftcarm.model.tree.ArmModel, 2 s of PD + G) and example-robot-data's own UR5
 URDF loaded as a URDF arm (tests/conftest.py: short_tree_scenario_file)."""
 HEIGHT = 4000  # px: the screenshot's window, taller than any of these pages
 AT = 1.5  # s: the time in the URL (#t=1.5) that the 3D view must move to

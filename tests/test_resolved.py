@@ -18,14 +18,14 @@ import numpy as np
 import pytest
 
 from ftcarm import __version__, load_arm
-from ftcarm.arm import DHArm, Joint, dh_arm
-from ftcarm.controllers import RBFParams, SMCParams
-from ftcarm.faults import Efficiency, Friction
-from ftcarm.reference import CosineLine
-from ftcarm.resolved import scenario_files, sweep_files
-from ftcarm.scenario import Scenario, Simulation, load_scenario
-from ftcarm.simulator import simulate
-from ftcarm.sweep import Fixed, Grid, LogUniform, SweepSpec, Uniform, load_sweep
+from ftcarm.analysis.resolved import scenario_files, sweep_files
+from ftcarm.analysis.sweep import Fixed, Grid, LogUniform, SweepSpec, Uniform, load_sweep
+from ftcarm.components.controllers import RBFParams, SMCParams
+from ftcarm.components.faults import Efficiency, Friction
+from ftcarm.components.reference import CosineLine
+from ftcarm.config.scenario import Scenario, Simulation, load_scenario
+from ftcarm.model.dh import DHArm, Joint, dh_arm
+from ftcarm.sim.simulator import simulate
 from tests.conftest import short_scenario
 
 SCENARIO_CLASSES = (Scenario, Simulation, CosineLine, Friction, Efficiency, SMCParams, RBFParams)

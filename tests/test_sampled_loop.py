@@ -1,4 +1,4 @@
-"""The one Python sampled loop (ftcarm.sampled_loop) and its FaultSchedule: the compiled
+"""The one Python sampled loop (ftcarm.sim.sampled_loop) and its FaultSchedule: the compiled
 engine held to it, every SimResult field from every engine, a plant's failure as a status,
 and the schedule's semantics one by one."""
 
@@ -11,18 +11,18 @@ import numpy as np
 import pytest
 
 from ftcarm import components
-from ftcarm.controllers.pd_g import PDGParams
-from ftcarm.faults import Efficiency, Friction, instance_names
-from ftcarm.faults.command_delay import CommandDelay
-from ftcarm.faults.encoder_offset import EncoderOffset
-from ftcarm.faults.payload import Payload, loaded_arm
-from ftcarm.faults.sensor_freeze import SensorFreeze
-from ftcarm.faults.stuck_actuator import StuckActuator
-from ftcarm.faults.torque_limit_drop import TorqueLimitDrop
+from ftcarm.components.controllers.pd_g import PDGParams
+from ftcarm.components.faults import Efficiency, Friction, instance_names
+from ftcarm.components.faults.command_delay import CommandDelay
+from ftcarm.components.faults.encoder_offset import EncoderOffset
+from ftcarm.components.faults.payload import Payload, loaded_arm
+from ftcarm.components.faults.sensor_freeze import SensorFreeze
+from ftcarm.components.faults.stuck_actuator import StuckActuator
+from ftcarm.components.faults.torque_limit_drop import TorqueLimitDrop
 from ftcarm.oracles import radau
-from ftcarm.result import PLANT_FAILED, SimResult
-from ftcarm.sampled_loop import FaultSchedule, PlantFailure, sampled_loop
-from ftcarm.simulator import plant_stepper, simulate
+from ftcarm.sim.result import PLANT_FAILED, SimResult
+from ftcarm.sim.sampled_loop import FaultSchedule, PlantFailure, sampled_loop
+from ftcarm.sim.simulator import plant_stepper, simulate
 from tests.conftest import short_scenario
 from tests.test_fault_kinds import with_faults
 
@@ -32,7 +32,7 @@ ARRAYS = ("t", "q", "dq", "q_ref", "dq_ref", "tau", "d", "state_final", "fault_a
 
 class CompiledStepPlant:
     """A plant of the sampled loop that steps the compiled engine's own plant step
-    (:func:`ftcarm.simulator.plant_stepper`: ``substeps`` ROSW2 steps per piece of a hold,
+    (:func:`ftcarm.sim.simulator.plant_stepper`: ``substeps`` ROSW2 steps per piece of a hold,
     the scenario's force faults inside the kernel, the loaded arm's own stepper while a
     payload acts): the compiled loop must then equal the Python loop."""
 
@@ -161,7 +161,7 @@ def test_every_field_from_every_engine(fault_base, engine):
         slow = radau.simulate_radau(sc, "pd")
         assert slow.message == f"completed {len(fast.t)} samples (Radau)"
     else:
-        from ftcarm.mujoco_plant import simulate_mujoco
+        from ftcarm.sim.mujoco_plant import simulate_mujoco
 
         pytest.importorskip("mujoco")
         slow = simulate_mujoco(sc, "pd")

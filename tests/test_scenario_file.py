@@ -11,9 +11,9 @@ import pytest
 
 from ftcarm import codegen, feedback
 from ftcarm.cli import main
+from ftcarm.components.faults import Efficiency, Friction
+from ftcarm.config.scenario import Simulation, list_scenarios, load_scenario, scenario_text
 from ftcarm.errors import ConfigError
-from ftcarm.faults import Efficiency, Friction
-from ftcarm.scenario import Simulation, list_scenarios, load_scenario, scenario_text
 from tests.conftest import short_scenario_file
 
 
@@ -173,7 +173,7 @@ def test_old_integrator_name_in_the_python_api(tmp_path, capsys):
     again = sc.replace(simulation=Simulation(duration=3.0, integrator="ros2"))
     assert again.simulation == sc.simulation
     st = codegen.model_structure(sc.arm)
-    old, new = (codegen.Parts(st, st, "ftcarm.controllers.smc", (), name, 1)
+    old, new = (codegen.Parts(st, st, "ftcarm.components.controllers.smc", (), name, 1)
                 for name in ("ros2", "rosw2"))  # fmt: skip
     assert old == new and old.integrator == "rosw2"
     assert codegen.module_path(old) == codegen.module_path(new)

@@ -6,7 +6,7 @@ import dataclasses
 
 import numpy as np
 
-from ftcarm.simulator import simulate, simulate_batch
+from ftcarm.sim.simulator import simulate, simulate_batch
 from tests.conftest import short_scenario
 
 

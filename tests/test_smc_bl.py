@@ -8,14 +8,14 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ftcarm.controllers import SMCParams, rules
-from ftcarm.controllers.smc import gain_rule as smc_rule
-from ftcarm.controllers.smc_bl import SMCBLParams, gain_rule
+from ftcarm.components.controllers import SMCParams, rules
+from ftcarm.components.controllers.smc import gain_rule as smc_rule
+from ftcarm.components.controllers.smc_bl import SMCBLParams, gain_rule
+from ftcarm.components.reference import joint_reference
+from ftcarm.config.scenario import load_scenario, scenario_text
 from ftcarm.errors import ConfigError
-from ftcarm.reference import joint_reference
-from ftcarm.scenario import load_scenario, scenario_text
-from ftcarm.simulator import simulate
-from ftcarm.stepper import make_controller
+from ftcarm.sim.controller import make_controller
+from ftcarm.sim.simulator import simulate
 from tests.conftest import short_scenario, short_scenario_with_controller
 
 

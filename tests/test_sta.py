@@ -6,13 +6,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ftcarm.controllers import rules
-from ftcarm.controllers.sta import STAParams, gain_rule, levant_gains
+from ftcarm.components.controllers import rules
+from ftcarm.components.controllers.sta import STAParams, gain_rule, levant_gains
+from ftcarm.components.reference import joint_reference
+from ftcarm.config.scenario import load_scenario
 from ftcarm.errors import ConfigError
-from ftcarm.reference import joint_reference
-from ftcarm.scenario import load_scenario
-from ftcarm.simulator import simulate
-from ftcarm.stepper import make_controller
+from ftcarm.sim.controller import make_controller
+from ftcarm.sim.simulator import simulate
 from tests.conftest import short_scenario, short_scenario_with_controller
 
 

@@ -19,10 +19,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from ftcarm.cli import main
-from ftcarm.errors import ConfigError
-from ftcarm.scenario import scenario_text
-from ftcarm.sweep import (
+from ftcarm.analysis.sweep import (
     Grid,
     columns,
     load_sweep,
@@ -31,6 +28,9 @@ from ftcarm.sweep import (
     run_scenario,
     run_sweep,
 )
+from ftcarm.cli import main
+from ftcarm.config.scenario import scenario_text
+from ftcarm.errors import ConfigError
 
 TIMEOUT = 120  # s: bound on every subprocess wait
 
@@ -178,7 +178,7 @@ def test_outputs_and_summary(reference, tiny):
     for name in ("rmse_boxplot.png", "rmse_phase_boxplot.png"):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # Metrics equal what SMC-independent code computes from a plain simulate() of run 3.
-    from ftcarm.simulator import simulate
+    from ftcarm.sim.simulator import simulate
 
     sc = run_scenario(spec, 3)
     res = simulate(sc, "smc_rbf")
@@ -444,7 +444,7 @@ def test_unreachable_scheduler_is_one_line(tmp_path):
 def test_any_registered_controller_joins_a_sweep(tmp_path):
     """A spec (or --controllers) may name registered controllers the base scenario lacks;
     they run with their defaults, and an unknown name is refused naming the key."""
-    from ftcarm.controllers.pd_g import PDGParams
+    from ftcarm.components.controllers.pd_g import PDGParams
 
     path = _spec(tmp_path, runs=1, extra='controllers = ["smc", "pd_g"]')  # 1 run: 1-lane kernels
     path = _rewrite(path, "k_scale = 1.0", "")  # pd_g has no k
@@ -470,7 +470,7 @@ def test_any_registered_controller_joins_a_sweep(tmp_path):
 
 
 def test_wilson_intervals_by_hand():
-    from ftcarm.sweep_report import wilson
+    from ftcarm.analysis.sweep_report import wilson
 
     lo, hi = wilson(0, 10)  # the textbook value: [0, 0.2775]
     assert lo == 0.0 and abs(hi - 0.2775) < 1e-4
@@ -484,7 +484,7 @@ def test_wilson_intervals_by_hand():
 # --------------------------------------------------------------- 5. workers and the folder
 
 UNGUARDED = """\
-from ftcarm.sweep import load_sweep, run_sweep
+from ftcarm.analysis.sweep import load_sweep, run_sweep
 
 spec = load_sweep({spec!r})
 table = run_sweep(spec, {out!r}, workers=2, progress=False, summary=False)  # no main guard
@@ -611,8 +611,8 @@ def test_every_per_joint_column_ends_in_its_joint_number(tiny):
 def test_a_phase_that_ends_at_the_end_keeps_the_last_sample(tiny):
     """An onset at T (or after it) gives an empty phase, not a one-sample phase that takes
     the final sample from the phase before it."""
-    from ftcarm.metrics import Phase
-    from ftcarm.sweep import windows
+    from ftcarm.analysis.sweep import windows
+    from ftcarm.components.metrics import Phase
 
     sc = run_scenario(load_sweep(tiny), 0)
     fric, eff = sc.faults

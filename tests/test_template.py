@@ -70,7 +70,9 @@ def test_a_module_that_lacks_a_need_is_a_clear_error(tmp_path: Path, change, sai
 def test_a_generated_module_holds_no_template_source() -> None:
     """The kernel module instantiates the template; it pastes none of its functions."""
     st = codegen.model_structure(load_arm("paper"))
-    src = codegen.module_source(codegen.Parts(st, st, "ftcarm.controllers.pd_g", (), "rosw2", 1))
+    src = codegen.module_source(
+        codegen.Parts(st, st, "ftcarm.components.controllers.pd_g", (), "rosw2", 1)
+    )
     assert "instantiate(globals(), njit)" in src
     for name, _ in template.PIECES:
         assert f"def {name}(" not in src

@@ -7,12 +7,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ftcarm.controllers.pd_g import PDGParams
+from ftcarm.components.controllers.pd_g import PDGParams
+from ftcarm.components.faults.torque_bias import TorqueBias
+from ftcarm.config.scenario import load_scenario
 from ftcarm.errors import ConfigError
-from ftcarm.faults.torque_bias import TorqueBias
 from ftcarm.oracles.radau import simulate_radau
-from ftcarm.scenario import load_scenario
-from ftcarm.simulator import _inputs, simulate
+from ftcarm.sim.simulator import _inputs, simulate
 from tests.conftest import short_scenario_file
 
 

@@ -7,11 +7,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ftcarm._toml import parse
+from ftcarm.analysis.resolved import scenario_files
+from ftcarm.config.scenario import load_scenario, scenario_from_dict
 from ftcarm.errors import ConfigError
-from ftcarm.resolved import scenario_files
-from ftcarm.scenario import load_scenario, scenario_from_dict
-from ftcarm.simulator import plant_stepper, simulate
+from ftcarm.model.toml import parse
+from ftcarm.sim.simulator import plant_stepper, simulate
 from tests.conftest import short_scenario, short_scenario_file
 
 LIMIT = 20.0  # N·m: SMC's switching term alone is ±39-42 N·m

@@ -1,9 +1,10 @@
-"""The tree kernels (ftcarm._rnea via ftcarm.tree.ArmModel) against Pinocchio and properties.
+"""The tree kernels (ftcarm.dynamics.rnea via ftcarm.model.tree.ArmModel) against Pinocchio and
+properties.
 
 Oracles: Pinocchio (crba, computeCoriolisMatrix, computeGeneralizedGravity,
 nonLinearEffects, rnea, frame kinematics) on the paper arm, UR5, Panda and
 hypothesis-generated random trees of 1 to 8 joints in any topological order;
-the DH table's own kernels (ftcarm.arm.DHArm) for the paper arm; finite
+the DH table's own kernels (ftcarm.model.dh.DHArm) for the paper arm; finite
 differences for dM/dt and dJ/dt.
 """
 
@@ -17,10 +18,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from ftcarm import load_arm
-from ftcarm.arm import from_dh
 from ftcarm.errors import ConfigError
-from ftcarm.loader import builtin_arm_model
-from ftcarm.tree import ArmModel, TreeJoint
+from ftcarm.model.dh import from_dh
+from ftcarm.model.loader import builtin_arm_model
+from ftcarm.model.tree import ArmModel, TreeJoint
 
 pytest.importorskip("pinocchio")
 from ftcarm.oracles.pinocchio_tree import PinocchioTree, depth_first_order, pinocchio_tree
@@ -158,7 +159,7 @@ def test_paper_arm_equals_dh_kernels() -> None:
 
 def test_dh_offsets_and_tool_convert_exactly() -> None:
     """A DH arm with offsets, twists, d's and a tool point off every axis."""
-    from ftcarm.arm import Joint, dh_arm
+    from ftcarm.model.dh import Joint, dh_arm
 
     rng = np.random.default_rng(5)
     joints = []
@@ -229,7 +230,7 @@ def test_batches_equal_single_states() -> None:
 
 def test_ws_kernels_equal_the_allocating_ones() -> None:
     """The allocation-free forms the loop will call give the same numbers, bit for bit."""
-    from ftcarm import _rnea as K
+    from ftcarm.dynamics import rnea as K
 
     model = builtin_arm_model("panda")
     A = model.arrays()
@@ -252,7 +253,7 @@ def test_coriolis_columns_equal_full_ns_passes() -> None:
     """C's column j skips the bodies outside j's subtree and shares I V between columns:
     the same arithmetic on every non-zero value as an NS pass at v = e_j, a = 0, g = 0
     (and the controller's G as an NS pass at rest), bit for bit, on branching trees."""
-    from ftcarm import _rnea as K
+    from ftcarm.dynamics import rnea as K
 
     for n, seed in ((6, 3), (8, 17), (7, 5)):
         model = random_tree(n, seed)

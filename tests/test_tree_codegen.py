@@ -1,9 +1,9 @@
 """Generated plant dynamics of tree arms (ftcarm.codegen's emitter) against the generic
-recursive kernels (ftcarm._rnea), Pinocchio, their lane twin and in the closed loop.
+recursive kernels (ftcarm.dynamics.rnea), Pinocchio, their lane twin and in the closed loop.
 
 The emitter unrolls CRBA and RNEA over one tree with the exact 0s and ±1s of its
 placements and axes baked in (:class:`ftcarm.codegen.TreeStructure`), so its M and h
-are ``_rnea.mass_and_bias_ws``'s up to rounding: checked to 1e-12 relative on the
+are ``rnea.mass_and_bias_ws``'s up to rounding: checked to 1e-12 relative on the
 built-in UR5 and Panda (chains of 6 and 7 joints) and on random trees of 1, 3 and 5
 joints (general axes and rotations, a branch, two roots not in depth-first order), two
 with unit-basis axes and identity placements so that the specialised rotations run too.
@@ -17,13 +17,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ftcarm import _rnea, codegen
-from ftcarm._model import stack_arms
-from ftcarm.loader import builtin_arm_model
-from ftcarm.scenario import load_scenario
-from ftcarm.simulator import simulate
-from ftcarm.stepper import arm_tuple
-from ftcarm.tree import ArmModel
+from ftcarm import codegen
+from ftcarm.config.scenario import load_scenario
+from ftcarm.dynamics import rnea
+from ftcarm.model.kernel_data import stack_arms
+from ftcarm.model.loader import builtin_arm_model
+from ftcarm.model.tree import ArmModel
+from ftcarm.sim.controller import arm_tuple
+from ftcarm.sim.simulator import simulate
 from tests.test_tree import random_tree, states
 
 pytest.importorskip("pinocchio")
@@ -37,7 +38,7 @@ FRICTION_EFFICIENCY = ("friction", "efficiency")  # the fault kinds of the *-fau
 def module(st: codegen.TreeStructure, lanes: int = 1, faults: tuple[str, ...] = ()):
     """The kernel module of a tree structure (pd_g, fault kinds ``faults``) with ``lanes``
     lanes."""
-    parts = codegen.Parts(st, st, "ftcarm.controllers.pd_g", faults, "rosw2", lanes)
+    parts = codegen.Parts(st, st, "ftcarm.components.controllers.pd_g", faults, "rosw2", lanes)
     return codegen.kernels(parts)
 
 
@@ -55,8 +56,8 @@ def generic_terms(model: ArmModel, q, dq):
     a = model.arrays()
     n = model.n
     M, h = np.empty((n, n)), np.empty(n)
-    _rnea.mass_and_bias_ws(a.parents, a.R, a.p, a.axes, a.mass, a.com, a.inertia, a.armature,
-                           a.gravity, q, dq, M, h, _rnea.make_workspace(n))  # fmt: skip
+    rnea.mass_and_bias_ws(a.parents, a.R, a.p, a.axes, a.mass, a.com, a.inertia, a.armature,
+                           a.gravity, q, dq, M, h, rnea.make_workspace(n))  # fmt: skip
     return M, h
 
 
@@ -87,7 +88,7 @@ MODELS = {
     # of a unit axis; 3 joints, a branch (parents -1, 0, 0), the first and last of a unit
     # axis from an identity placement. The emitter writes one joint at a time whatever the
     # count, so more joints add no case (it was also run at 2, 3 in a chain, 6 and 8).
-    # ftcarm._rnea itself is held to Pinocchio for every n = 1..8 in tests/test_tree.py.
+    # ftcarm.dynamics.rnea itself is held to Pinocchio for every n = 1..8 in tests/test_tree.py.
     "random5": lambda: random_tree(5, seed=105),
     **{f"basis{n}": (lambda n=n: basis_tree(n, seed=200 + n)) for n in (1, 3)},
 }  # fmt: skip
@@ -100,7 +101,7 @@ def model(request: pytest.FixtureRequest) -> ArmModel:
 
 def test_generated_tree_dynamics_match_rnea_and_pinocchio(model: ArmModel) -> None:
     st = codegen.model_structure(model)
-    assert codegen.Parts(st, st, "ftcarm.controllers.pd_g", (), "rosw2", 1).generated
+    assert codegen.Parts(st, st, "ftcarm.components.controllers.pd_g", (), "rosw2", 1).generated
     mod = module(st)
     assert "generated plant dynamics" in Path(mod.__file__).read_text()
     pin = pinocchio_tree(model)
@@ -166,11 +167,13 @@ def test_constants_are_baked_in_values_are_not() -> None:
 
 
 def test_generic_path_remains() -> None:
-    """A structure of the topology alone, or FTCARM_CODEGEN=0, runs ftcarm._rnea."""
+    """A structure of the topology alone, or FTCARM_CODEGEN=0, runs ftcarm.dynamics.rnea."""
     st = codegen.model_structure(builtin_arm_model("ur5"))
     topo = codegen.TreeStructure(st.parents)
-    assert not codegen.Parts(topo, topo, "ftcarm.controllers.pd_g", (), "rosw2", 1).generated
-    src = codegen.module_source(codegen.Parts(topo, topo, "ftcarm.controllers.pd_g", (),
+    assert not codegen.Parts(
+        topo, topo, "ftcarm.components.controllers.pd_g", (), "rosw2", 1
+    ).generated
+    src = codegen.module_source(codegen.Parts(topo, topo, "ftcarm.components.controllers.pd_g", (),
                                                 "rosw2", 1))  # fmt: skip
     assert "tree_mass_and_bias_ws(" in src and "generated plant dynamics" not in src
 

@@ -8,14 +8,14 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ftcarm.controllers.pd_g import PDGParams
-from ftcarm.faults.efficiency import Efficiency
-from ftcarm.faults.friction import Friction
-from ftcarm.loader import builtin_arm_model
+from ftcarm.components.controllers.pd_g import PDGParams
+from ftcarm.components.faults.efficiency import Efficiency
+from ftcarm.components.faults.friction import Friction
+from ftcarm.components.reference import JointSine
+from ftcarm.config.scenario import Scenario, Simulation, load_scenario
+from ftcarm.model.loader import builtin_arm_model
 from ftcarm.oracles.radau import simulate_radau
-from ftcarm.reference import JointSine
-from ftcarm.scenario import Scenario, Simulation, load_scenario
-from ftcarm.simulator import simulate
+from ftcarm.sim.simulator import simulate
 from tests.conftest import assert_batch_matches_single
 
 CENTERS = {

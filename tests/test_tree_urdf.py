@@ -1,4 +1,4 @@
-"""URDF import (ftcarm.urdf) and the built-in tree arms.
+"""URDF import (ftcarm.model.urdf) and the built-in tree arms.
 
 Oracles: Pinocchio's own URDF parser on the shipped URDFs and on small trees,
 and example-robot-data's upstream UR5 and Panda (through its Pinocchio loader)
@@ -12,16 +12,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ftcarm.catalog import builtin_description, builtin_names, builtin_urdf_spec
 from ftcarm.errors import ConfigError
-from ftcarm.loader import builtin_arm_model
-from ftcarm.tree import ArmModel
+from ftcarm.model.catalog import builtin_description, builtin_names, builtin_urdf_spec
+from ftcarm.model.loader import builtin_arm_model
+from ftcarm.model.tree import ArmModel
 
 pytest.importorskip("yourdfpy")
 pytest.importorskip("pinocchio")
 import pinocchio as pin
 
-from ftcarm.urdf import builtin_from_urdf, from_urdf
+from ftcarm.model.urdf import builtin_from_urdf, from_urdf
 
 TOL = 1e-9
 
@@ -321,7 +321,7 @@ def test_lock_errors(tmp_path: Path) -> None:
 
 
 def test_load_arm_reads_urdf(tmp_path: Path) -> None:
-    from ftcarm.loader import load_arm
+    from ftcarm.model.loader import load_arm
 
     path = urdf(tmp_path, branching())
     assert load_arm(path).to_toml() == from_urdf(path).to_toml()
@@ -428,7 +428,7 @@ def test_example_robot_data_anymal_and_double_pendulum_load(loader: str) -> None
 
 
 def test_option_errors_are_option_errors(tmp_path: Path) -> None:
-    from ftcarm.urdf import OptionError
+    from ftcarm.model.urdf import OptionError
 
     path = urdf(tmp_path, branching())
     cases = [
@@ -459,7 +459,7 @@ def test_lock_advice_is_the_scenario_toml(tmp_path: Path) -> None:
     assert tomllib.loads(advice)["arm"] == {"file": "r.urdf", "tip": "b", "lock": {"jc": 0.0}}
     scenario = tmp_path / "s.toml"
     scenario.write_text(SCENARIO.format(arm=advice))
-    from ftcarm.scenario import load_scenario
+    from ftcarm.config.scenario import load_scenario
 
     assert load_scenario(scenario).arm.names == ("ja", "jb")
 
@@ -479,8 +479,8 @@ frequency = 0.5
 def test_scenario_arm_table_reads_base_tip_lock_and_reproduces(tmp_path: Path) -> None:
     """``[arm] file, tip, lock`` gives from_urdf's model; the resolved scenario writes it as
     arm.toml, and that reloads to the same arm (every array bit for bit) and scenario."""
-    from ftcarm.resolved import scenario_files
-    from ftcarm.scenario import load_scenario
+    from ftcarm.analysis.resolved import scenario_files
+    from ftcarm.config.scenario import load_scenario
 
     urdf(tmp_path, branching())
     table = '[arm]\nfile = "r.urdf"\ntip = "b"\nlock = { jc = 0.4 }\n'
@@ -518,7 +518,7 @@ def test_scenario_arm_table_reads_base_tip_lock_and_reproduces(tmp_path: Path) -
     ],
 )
 def test_scenario_arm_table_errors(tmp_path: Path, table: str, key: str, words: str) -> None:
-    from ftcarm.scenario import load_scenario
+    from ftcarm.config.scenario import load_scenario
 
     urdf(tmp_path, branching())
     path = tmp_path / "s.toml"

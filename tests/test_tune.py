@@ -10,12 +10,7 @@ import pytest
 
 pytest.importorskip("optuna")
 
-from ftcarm.cli import main
-from ftcarm.controllers.smc import SMCParams
-from ftcarm.errors import ConfigError
-from ftcarm.scenario import load_scenario
-from ftcarm.simulator import simulate
-from ftcarm.tune import (
+from ftcarm.analysis.tune import (
     DEFAULT_OBJECTIVE,
     FAILED_COST,
     cost,
@@ -25,6 +20,11 @@ from ftcarm.tune import (
     tune,
     tuning_draws,
 )
+from ftcarm.cli import main
+from ftcarm.components.controllers.smc import SMCParams
+from ftcarm.config.scenario import load_scenario
+from ftcarm.errors import ConfigError
+from ftcarm.sim.simulator import simulate
 from tests.conftest import short_scenario, short_scenario_file
 
 
@@ -66,7 +66,7 @@ def test_cost_is_the_weighted_mean_over_draws(paper):
 
 
 def test_tuning_draws_differ_from_the_evaluation_draws(paper):
-    from ftcarm.sweep import load_sweep, run_scenario
+    from ftcarm.analysis.sweep import load_sweep, run_scenario
 
     draws = tuning_draws(paper, "smc", "paper-robustness", 3)
     spec = load_sweep("paper-robustness")

@@ -1,5 +1,5 @@
-"""report.html (ftcarm.webreport) without a browser: self-contained, holds the run's numbers,
-frames and fault onsets, is an owned output, and is refused for foreign folders.
+"""report.html (ftcarm.outputs.webreport) without a browser: self-contained, holds the run's
+numbers, frames and fault onsets, is an owned output, and is refused for foreign folders.
 The browser's view of it is tests/test_report_browser.py."""
 
 from __future__ import annotations
@@ -17,10 +17,10 @@ import numpy as np
 import pytest
 
 import ftcarm
-from ftcarm.sweep import load_sweep
-from ftcarm.sweep_store import Store
-from ftcarm.webreport import MAX_FRAMES, MAX_POINTS, REPORT
-from ftcarm.webreport_page import subsample
+from ftcarm.analysis.sweep import load_sweep
+from ftcarm.analysis.sweep_store import Store
+from ftcarm.outputs.webreport import MAX_FRAMES, MAX_POINTS, REPORT
+from ftcarm.outputs.webreport_page import subsample
 from tests.conftest import bias_scenario_file, short_tree_scenario_file
 from tests.conftest import short_scenario_file as _short
 
@@ -292,8 +292,9 @@ def test_run_shows_progress_of_figures_and_report(tmp_path, capsys, monkeypatch)
     """`ftcarm run --report` says on stderr how far the figures and the report are (here a
     line per step; on a terminal a bar). The five paper figures are stand-ins: the wiring
     is tested, tests/test_plots.py draws them."""
-    from ftcarm import feedback, plot_panels, plots
+    from ftcarm import feedback
     from ftcarm.cli import main
+    from ftcarm.outputs import plot_panels, plots
 
     monkeypatch.setattr(feedback, "LINE_EVERY", 0.0)
     blank = {name: lambda: plot_panels.new_figure((1.0, 1.0), 20) for name in plots.FIGURE_FILES}

@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 
 from ftcarm import components
-from ftcarm.scenario import scenario_text
+from ftcarm.config.scenario import scenario_text
 
 ROOT = Path(__file__).resolve().parents[1]
 TARGET = ROOT / "src" / "ftcarm" / "scenarios" / "paper-tuned.toml"

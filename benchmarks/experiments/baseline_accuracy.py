@@ -25,9 +25,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from bench_arms import lean_baseline
 from check_convergence import windows
 
-from ftcarm.metrics import rmse
-from ftcarm.scenario import load_scenario
-from ftcarm.simulator import simulate
+from ftcarm.components.metrics import rmse
+from ftcarm.config.scenario import load_scenario
+from ftcarm.sim.simulator import simulate
 
 REFERENCE_SUBSTEPS = 320
 

@@ -25,8 +25,9 @@ if "--asm" in sys.argv:  # before Numba is imported: compile, do not load from a
 import numpy as np
 from numba import njit
 
-from ftcarm import codegen, simulator
-from ftcarm.scenario import load_scenario
+from ftcarm import codegen
+from ftcarm.config.scenario import load_scenario
+from ftcarm.sim import simulator
 
 LANES = 32
 _INP = simulator._inputs(load_scenario("paper"), "smc_rbf")

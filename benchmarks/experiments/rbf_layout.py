@@ -1,7 +1,7 @@
 """Experiment: the RBF hidden layer, neuron by neuron against joint by joint.
 
 ``row_per_neuron`` is the former kernel (centres (m, n), one neuron's sum at a
-time); ``ftcarm.controllers.smc.rbf_hidden`` takes the centres one column per neuron,
+time); ``ftcarm.components.controllers.smc.rbf_hidden`` takes the centres one column per neuron,
 (n, m), and sums joint by joint over all neurons at once. Both give the same
 numbers bit for bit (checked here); the script prints ns per call at m = 100,
 n = 4, on changing inputs, one thread.
@@ -16,7 +16,7 @@ import time
 import numpy as np
 from numba import njit
 
-from ftcarm.controllers.smc import rbf_hidden
+from ftcarm.components.controllers.smc import rbf_hidden
 
 
 @njit

@@ -26,8 +26,9 @@ import time
 import numpy as np
 from numba import njit
 
-from ftcarm import codegen, simulator
-from ftcarm.scenario import load_scenario
+from ftcarm import codegen
+from ftcarm.config.scenario import load_scenario
+from ftcarm.sim import simulator
 
 INP = simulator._inputs(load_scenario("paper"), "smc_rbf")
 K = codegen.kernels(INP.parts(1))

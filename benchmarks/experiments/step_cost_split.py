@@ -46,7 +46,7 @@ TIMER = textwrap.dedent(
     sys.path.insert(0, sys.argv[1])
     import ftcarm
     from ftcarm import codegen, simulator
-    from ftcarm.scenario import load_scenario
+    from ftcarm.config.scenario import load_scenario
     assert ftcarm.__file__.startswith(sys.argv[1]), ftcarm.__file__
     inp = simulator._inputs(load_scenario(sys.argv[2]), "smc")
     L = codegen.kernels(inp.parts(1))

@@ -1,6 +1,6 @@
 """Experiment: the SMC rule's switching gain on the Panda (panda-faults), scaled.
 
-The default-gain rule (ftcarm.controllers.rules) sets ``η_i = 0.5 rad/s · m_i / Ts``.
+The default-gain rule (ftcarm.components.controllers.rules) sets ``η_i = 0.5 rad/s · m_i / Ts``.
 For η scaled by 1, 0.5 and 0.25 this runs SMC at 320 plant steps per sample (the
 reference, docs/integrator.md §7) and at 10 and 40, and prints how far 10 and 40 are
 from 320 per window (``max_j |RMSE_j / RMSE_ref,j - 1|``), the mean RMSE per window, and
@@ -21,8 +21,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from check_convergence import windows
 
-from ftcarm.scenario import load_scenario
-from ftcarm.simulator import simulate
+from ftcarm.config.scenario import load_scenario
+from ftcarm.sim.simulator import simulate
 
 
 def main() -> None:

@@ -12,27 +12,27 @@ import importlib
 
 TYPE_CHECKING = False  # typing's own constant, without importing typing at start-up
 if TYPE_CHECKING:
-    from .arm import Joint, dh_arm
-    from .errors import ConfigError, SimulationError
-    from .loader import load_arm
-    from .result import SimResult
-    from .scenario import Scenario, load_scenario
-    from .simulator import simulate, simulate_batch
-    from .tree import ArmModel
+    from ftcarm.config.scenario import Scenario, load_scenario
+    from ftcarm.errors import ConfigError, SimulationError
+    from ftcarm.model.dh import Joint, dh_arm
+    from ftcarm.model.loader import load_arm
+    from ftcarm.model.tree import ArmModel
+    from ftcarm.sim.result import SimResult
+    from ftcarm.sim.simulator import simulate, simulate_batch
 
 # public name -> the module that defines it
 _LAZY = {
     "ConfigError": "errors",
     "SimulationError": "errors",
-    "ArmModel": "tree",
-    "Joint": "arm",
-    "dh_arm": "arm",
-    "load_arm": "loader",
-    "Scenario": "scenario",
-    "load_scenario": "scenario",
-    "SimResult": "result",
-    "simulate": "simulator",
-    "simulate_batch": "simulator",
+    "ArmModel": "model.tree",
+    "Joint": "model.dh",
+    "dh_arm": "model.dh",
+    "load_arm": "model.loader",
+    "Scenario": "config.scenario",
+    "load_scenario": "config.scenario",
+    "SimResult": "sim.result",
+    "simulate": "sim.simulator",
+    "simulate_batch": "sim.simulator",
 }
 
 __all__ = [

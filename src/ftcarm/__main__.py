@@ -15,7 +15,7 @@ EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports it (ftcarm.cli.EXIT_I
 def main() -> int:
     """Run the command line (:func:`ftcarm.cli.main`) and return its exit status."""
     try:
-        from .cli import main as cli_main
+        from ftcarm.cli import main as cli_main
     except KeyboardInterrupt:
         print("ftcarm: interrupted", file=sys.stderr, flush=True)
         return EXIT_INTERRUPTED

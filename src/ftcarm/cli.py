@@ -18,9 +18,9 @@ import threading
 from collections.abc import Sequence
 from pathlib import Path
 
-from . import outdir
-from .errors import ConfigError, SimulationError
-from .interrupt import Sigint
+from ftcarm import outdir
+from ftcarm.errors import ConfigError, SimulationError
+from ftcarm.interrupt import Sigint
 
 EXIT_BAD_INPUT = 2
 EXIT_ALL_FAILED = 1  # a sweep whose every run failed
@@ -36,7 +36,7 @@ def _arm_show(args: argparse.Namespace) -> int:
     from)."""
     import numpy as np
 
-    from .loader import load_arm
+    from ftcarm.model.loader import load_arm
 
     model = load_arm(args.name)
     print(f"# arm {model.name!r} from {model.source}")
@@ -57,8 +57,8 @@ def _arm_show(args: argparse.Namespace) -> int:
 
 
 def _arm_list(args: argparse.Namespace) -> int:
-    from .catalog import builtin_description, builtin_names
-    from .loader import builtin_arm_model
+    from ftcarm.model.catalog import builtin_description, builtin_names
+    from ftcarm.model.loader import builtin_arm_model
 
     for name in builtin_names():
         n = builtin_arm_model(name).n
@@ -67,7 +67,7 @@ def _arm_list(args: argparse.Namespace) -> int:
 
 
 def _components(args: argparse.Namespace) -> int:
-    from . import components
+    from ftcarm import components
 
     kind = args.command  # "controller" or "fault"
     if args.sub_command == "list":
@@ -89,11 +89,11 @@ DIAGNOSIS_FALSE_ALARMS_PER_HOUR = 1.0  # ftcarm run's target rate (docs/diagnosi
 
 
 def _run(args: argparse.Namespace) -> int:
-    from . import report, webreport
-    from .ahead import compiled_ahead
-    from .diagnosis import diagnose_run
-    from .scenario import load_scenario
-    from .simulator import simulate
+    from ftcarm.analysis.diagnosis import diagnose_run
+    from ftcarm.config.scenario import load_scenario
+    from ftcarm.outputs import report, webreport
+    from ftcarm.sim.ahead import compiled_ahead
+    from ftcarm.sim.simulator import simulate
 
     sc = load_scenario(args.scenario)
     names = list(sc.controllers)
@@ -132,7 +132,7 @@ def _run(args: argparse.Namespace) -> int:
 
         figures = None
         if not args.no_figures:
-            from .plots import paper_figures
+            from ftcarm.outputs.plots import paper_figures
 
             def figures(tmp: Path) -> list[Path]:
                 return paper_figures(results, tmp, faults=sc.faults, diagnoses=diagnoses,
@@ -167,9 +167,10 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from . import compare, report
-    from .ahead import compiled_ahead
-    from .simulator import simulate
+    from ftcarm.analysis import compare
+    from ftcarm.outputs import report
+    from ftcarm.sim.ahead import compiled_ahead
+    from ftcarm.sim.simulator import simulate
 
     sc = compare.comparison_scenario(args.scenario, _names(args.controllers))
     out = Path(args.out) if args.out else Path("results") / f"compare-{sc.name}"
@@ -200,8 +201,8 @@ def _compare(args: argparse.Namespace) -> int:
 
 
 def _tune(args: argparse.Namespace) -> int:
-    from . import tune
-    from .compare import comparison_scenario
+    from ftcarm.analysis import tune
+    from ftcarm.analysis.compare import comparison_scenario
 
     weights = tune.parse_objective(args.objective)
     sc = comparison_scenario(args.scenario, [args.controller], flag="--controller")
@@ -225,8 +226,8 @@ def _tune(args: argparse.Namespace) -> int:
 
 
 def _write_report(folder: str | Path) -> str:
-    """Write folder/report.html (ftcarm.webreport); the line that says where and how big."""
-    from .webreport import write_report
+    """Write folder/report.html (ftcarm.outputs.webreport); the line that says where and how big."""
+    from ftcarm.outputs.webreport import write_report
 
     path = write_report(folder, progress=True)
     return f"# wrote {path} ({path.stat().st_size / 1e6:.1f} MB)"
@@ -261,13 +262,13 @@ def _silence_stdout() -> None:
 
 def _resolved_files(sc: object) -> dict[str, str]:
     """The scenario as resolved TOML files, to be saved beside the results."""
-    from .resolved import scenario_files
+    from ftcarm.analysis.resolved import scenario_files
 
     return scenario_files(sc)  # type: ignore[arg-type]
 
 
 def _animate(args: argparse.Namespace) -> int:
-    from .animate import animate
+    from ftcarm.outputs.animate import animate
 
     a = animate(
         args.dir, args.controller, args.out, fps=args.fps, speed=args.speed,
@@ -281,7 +282,7 @@ def _animate(args: argparse.Namespace) -> int:
 
 
 def _scenario_list(args: argparse.Namespace) -> int:
-    from .scenario import list_scenarios, load_scenario
+    from ftcarm.config.scenario import list_scenarios, load_scenario
 
     for name in list_scenarios():
         print(f"{name:20s} {load_scenario(name).description}")
@@ -289,8 +290,8 @@ def _scenario_list(args: argparse.Namespace) -> int:
 
 
 def _scenario_show(args: argparse.Namespace) -> int:
-    from .resolved import derived_gains_text
-    from .scenario import load_scenario, scenario_text
+    from ftcarm.analysis.resolved import derived_gains_text
+    from ftcarm.config.scenario import load_scenario, scenario_text
 
     sc = load_scenario(args.name)  # validate before printing
     print(scenario_text(args.name), end="")
@@ -299,8 +300,8 @@ def _scenario_show(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from .sweep import load_sweep, run_sweep
-    from .sweep_report import terminal_summary
+    from ftcarm.analysis.sweep import load_sweep, run_sweep
+    from ftcarm.analysis.sweep_report import terminal_summary
 
     spec = load_sweep(args.spec, _names(args.controllers))
     out = Path(args.out) if args.out else Path("results") / "sweeps" / spec.name
@@ -324,7 +325,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _cache(args: argparse.Namespace) -> int:
-    from . import codegen
+    from ftcarm import codegen
 
     if args.cache_command == "clear":
         removed = codegen.clear_cache()
@@ -342,7 +343,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ftcarm", description="Fault-tolerant control of robot manipulators."
     )
-    from . import __version__
+    from ftcarm import __version__
 
     parser.add_argument("--version", action="version", version=f"ftcarm {__version__}")
     parser.add_argument(
@@ -499,7 +500,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    from . import feedback
+    from ftcarm import feedback
 
     global _stdout_closed
     _stdout_closed = False
@@ -548,7 +549,7 @@ def _interrupted() -> int:
 def _kernel_still_running() -> bool:
     """Whether a compiled kernel's thread still runs. Without the simulator imported
     there is none, and it is not imported here: Ctrl-C may have stopped its import."""
-    simulator = sys.modules.get("ftcarm.simulator")
+    simulator = sys.modules.get("ftcarm.sim.simulator")
     if simulator is None or not hasattr(simulator, "KERNEL_THREAD"):
         return False
     name = simulator.KERNEL_THREAD

@@ -19,7 +19,7 @@ import os
 import re
 from dataclasses import dataclass
 
-from .errors import ConfigError
+from ftcarm.errors import ConfigError
 
 MEMORY_ENV = "FTCARM_MAX_MEMORY"
 SECONDS_ENV = "FTCARM_MAX_RUN_SECONDS"

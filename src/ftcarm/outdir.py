@@ -32,7 +32,7 @@ from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
-from .errors import ConfigError
+from ftcarm.errors import ConfigError
 
 try:
     import fcntl
@@ -238,7 +238,7 @@ class Staging:
 def run_manifest(previous: dict[str, Any] | None, written: Iterable[str]) -> dict[str, Any]:
     """A run folder's manifest: every file ftcarm wrote here, with the time of the run that
     wrote it. Files of earlier runs that this run did not rewrite stay listed (and on disk)."""
-    from . import __version__
+    from ftcarm import __version__
 
     now = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     files = dict((previous or {}).get("files", {}))
@@ -281,9 +281,9 @@ def write_run_files(
 TEMPORARY_MARK = ".tmp-"
 TEMPORARY_NAME = re.compile(r"\.(?P<name>.+)\.tmp-(?P<pid>\d+)(?:\.\d+|\.png)?")
 """A temporary file of an output ``name``, by process ``pid`` (:func:`temporary_path`;
-:func:`ftcarm.sweep_report.write_summary`'s ``.{name}.tmp-{pid}.png`` and ``…tmp-{pid}``):
+:func:`ftcarm.analysis.sweep_report.write_summary`'s ``.{name}.tmp-{pid}.png`` and ``…tmp-{pid}``):
 a folder's owner can tell those of a process that was killed
-(:meth:`ftcarm.sweep_store.Store.open`)."""
+(:meth:`ftcarm.analysis.sweep_store.Store.open`)."""
 
 
 def temporary_path(path: Path) -> Path:

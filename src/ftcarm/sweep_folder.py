@@ -1,10 +1,10 @@
 """The names in a sweep's results folder, and the statuses its rows hold: what the sweep
-writes (:mod:`ftcarm.sweep_store`, :mod:`ftcarm.sweep_report`) and what reads it
-(:mod:`ftcarm.webreport_sweep`) agree on through this module."""
+writes (:mod:`ftcarm.analysis.sweep_store`, :mod:`ftcarm.analysis.sweep_report`) and what reads it
+(:mod:`ftcarm.outputs.webreport_sweep`) agree on through this module."""
 
 from __future__ import annotations
 
-from .outdir import MANIFEST
+from ftcarm.outdir import MANIFEST
 
 __all__ = ["MANIFEST", "RESULTS", "STATUSES", "SUMMARY"]
 

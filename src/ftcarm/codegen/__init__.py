@@ -1,7 +1,7 @@
 """ftcarm's code generator: per-run kernel modules of straight-line arm dynamics, the
 components' compiled laws, fault hooks and the loop template, compiled by Numba and cached.
 
-The generic kernels of :mod:`ftcarm._dynamics` and :mod:`ftcarm._rnea` loop over links and
+The generic kernels of :mod:`ftcarm.dynamics.dh` and :mod:`ftcarm.dynamics.rnea` loop over links and
 keep frames, Jacobians and inertias in workspace arrays. For one fixed geometry most of
 that work multiplies by the zeros and ones of the arm's structure, so the plant's M(q) and
 ``h = C(q, dq) dq + G(q)`` are generated per arm structure as straight-line code: for a DH
@@ -12,7 +12,8 @@ in is the *structure* (:mod:`.structure`); the values stay run-time arguments, s
 generated module.
 
 The modules, each one job, importing only those above them in this list (and
-:mod:`ftcarm.components`, :mod:`ftcarm._loop`, :mod:`ftcarm._model`, :mod:`ftcarm.errors`,
+:mod:`ftcarm.components`, :mod:`ftcarm.codegen.integrators`, :mod:`ftcarm.model.kernel_data`,
+:mod:`ftcarm.errors`,
 :mod:`ftcarm.outdir`, :mod:`ftcarm.feedback`):
 
 - :mod:`.structure`: what generated code bakes in of an arm;
@@ -29,10 +30,10 @@ The modules, each one job, importing only those above them in this list (and
 
 from __future__ import annotations
 
-from .assemble import Parts, law_module, module_source
-from .cache import cache_dir, cache_summary, clear_cache, kernels_dir
-from .fault_hooks import fault_law, fault_state_size, faults_source
-from .load import (
+from ftcarm.codegen.assemble import Parts, law_module, module_source
+from ftcarm.codegen.cache import cache_dir, cache_summary, clear_cache, kernels_dir
+from ftcarm.codegen.fault_hooks import fault_law, fault_state_size, faults_source
+from ftcarm.codegen.load import (
     controller_kernels,
     is_cached,
     is_compiled,
@@ -40,18 +41,23 @@ from .load import (
     module_path,
     tree_dynamics_module,
 )
-from .structure import (
+from ftcarm.codegen.structure import (
     MAX_JOINTS,
     Structure,
     TreeStructure,
     arm_structure,
     enabled,
-    model_structure,  # fmt: skip
+    model_structure,
     structure_of,
     tree_structure_of,
 )
-from .symbolic import CONTROLLER_MAX_OPS, controller_source, dynamics_source, plant_ops
-from .tree_plant import tree_dynamics_name, tree_dynamics_source, tree_plant_ops
+from ftcarm.codegen.symbolic import (
+    CONTROLLER_MAX_OPS,
+    controller_source,
+    dynamics_source,
+    plant_ops,
+)
+from ftcarm.codegen.tree_plant import tree_dynamics_name, tree_dynamics_source, tree_plant_ops
 
 __all__ = [
     "CONTROLLER_MAX_OPS", "MAX_JOINTS", "Parts", "Structure", "TreeStructure", "arm_structure",

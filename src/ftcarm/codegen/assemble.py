@@ -20,18 +20,23 @@ from typing import Any
 
 import numpy as np
 
-from .. import _loop
-from .arm_terms import (
+from ftcarm.codegen import integrators
+from ftcarm.codegen.arm_terms import (
     ARM_VALUES,
     NOMINAL_TERMS,
     TREE_NOMINAL_TERMS,
     TREE_PLANT_DYNAMICS,
     per_lane_dynamics,
 )
-from .fault_hooks import faults_source, law_imports
-from .structure import CODEGEN_VERSION, Structure, TreeStructure, enabled
-from .symbolic import CONTROLLER_MAX_OPS, controller_source, dynamics_source, plant_ops
-from .tree_plant import tree_dynamics_name
+from ftcarm.codegen.fault_hooks import faults_source, law_imports
+from ftcarm.codegen.structure import CODEGEN_VERSION, Structure, TreeStructure, enabled
+from ftcarm.codegen.symbolic import (
+    CONTROLLER_MAX_OPS,
+    controller_source,
+    dynamics_source,
+    plant_ops,
+)
+from ftcarm.codegen.tree_plant import tree_dynamics_name
 
 
 def law_module(component: types.ModuleType) -> str:
@@ -73,7 +78,7 @@ def law_source(spec: Any, n: int) -> str:
     }
     return (
         f"\nfrom {spec.step.__module__} import {spec.step.__name__} as controller_law\n"
-        f"from ftcarm.layout import {imports}\n"
+        f"from ftcarm.components.layout import {imports}\n"
         "\n\n@njit(cache=True, inline='always')\n"
         "def controller_step(p, x, ts, t, q, dq, qd, dqd, ddqd, M, C, G, tau, x_next, signals,\n"
         "                    w):\n"
@@ -102,7 +107,7 @@ class Parts:
     nominal: Structure | TreeStructure
     controller: str  # the module defining the controller's compiled STEP (law_module)
     faults: tuple[str, ...]  # fault kinds present, registry order
-    integrator: str  # a name in ftcarm._loop.TABLEAUS (an old one reads as its new)
+    integrator: str  # a name in ftcarm.codegen.integrators.TABLEAUS (an old one reads as its new)
     lanes: int  # NL
     made_for: str = dataclasses.field(default="", compare=False, repr=False)
     """The arm the module is generated for, as the cache's index records it: not one of its
@@ -113,12 +118,15 @@ class Parts:
             raise ValueError("the plant and the nominal arm must be of one kind and size")
         # normalised here, so that an old name and its new one are one module
         written = f'Parts(integrator="{self.integrator}")'
-        object.__setattr__(self, "integrator", _loop.integrator_name(self.integrator, written))
+        object.__setattr__(
+            self, "integrator", integrators.integrator_name(self.integrator, written)
+        )
 
     @property
     def kind(self) -> str:
         """``"dh"`` (generated or generic DH kernels) or ``"tree"`` (generated plant
-        dynamics or :mod:`ftcarm._rnea`'s; the nominal terms by :mod:`ftcarm._rnea`)."""
+        dynamics or :mod:`ftcarm.dynamics.rnea`'s; the nominal terms by
+        :mod:`ftcarm.dynamics.rnea`)."""
         return "tree" if isinstance(self.plant, TreeStructure) else "dh"
 
     @property
@@ -147,7 +155,7 @@ def module_source(parts: Parts) -> str:
     pieces, the arm's dynamics, the fault hooks and the call that compiles the loop
     template's functions in it."""
     spec = importlib.import_module(parts.controller).SPEC
-    ta, tc, tm, gamma = _loop.TABLEAUS[parts.integrator]
+    ta, tc, tm, gamma = integrators.TABLEAUS[parts.integrator]
     n = parts.plant.n
     head = [
         f'"""ftcarm kernels: a {n}-joint arm, controller {parts.controller.rsplit(".", 1)[-1]},'
@@ -157,12 +165,12 @@ def module_source(parts: Parts) -> str:
         "import numpy as np",
         "from numba import njit",
         "",
-        "from ftcarm._dynamics import (controller_terms_ws, gravity_ws, make_workspace,",
+        "from ftcarm.dynamics.dh import (controller_terms_ws, gravity_ws, make_workspace,",
         "                              mass_and_bias_ws)",
-        "from ftcarm._rnea import controller_terms_ws as tree_controller_terms_ws",
-        "from ftcarm._rnea import make_workspace as tree_make_workspace",
-        "from ftcarm._rnea import mass_and_bias_ws as tree_mass_and_bias_ws",
-        "from ftcarm._rnea import rnea_ws as tree_rnea_ws",
+        "from ftcarm.dynamics.rnea import controller_terms_ws as tree_controller_terms_ws",
+        "from ftcarm.dynamics.rnea import make_workspace as tree_make_workspace",
+        "from ftcarm.dynamics.rnea import mass_and_bias_ws as tree_mass_and_bias_ws",
+        "from ftcarm.dynamics.rnea import rnea_ws as tree_rnea_ws",
         "from ftcarm.codegen.template import instantiate",
     ]
     if parts.kind == "tree" and parts.generated:
@@ -187,16 +195,20 @@ def module_source(parts: Parts) -> str:
                 name=tree_dynamics_name(parts.plant)
             )
         else:
-            src += "\n\n# ---- tree arm dynamics: ftcarm._rnea's recursive kernels"
-            src += per_lane_dynamics("CRBA and RNEA (ftcarm._rnea)", "tree_mass_and_bias_ws",
-                                      "tree_make_workspace", 9)  # fmt: skip
+            src += "\n\n# ---- tree arm dynamics: ftcarm.dynamics.rnea's recursive kernels"
+            src += per_lane_dynamics(
+                "CRBA and RNEA (ftcarm.dynamics.rnea)",
+                "tree_mass_and_bias_ws",
+                "tree_make_workspace",
+                9,
+            )
         src += "\n\n# ---- what the controller needs of its arm" + TREE_NOMINAL_TERMS[spec.terms]
     else:
         if parts.generated:
             src += "\n\n# ---- generated plant dynamics" + dynamics_source(parts.plant)
         else:
-            src += "\n\n# ---- plant dynamics: ftcarm._dynamics' generic kernels"
-            src += per_lane_dynamics("ftcarm._dynamics' generic kernels", "mass_and_bias_ws",
+            src += "\n\n# ---- plant dynamics: ftcarm.dynamics.dh' generic kernels"
+            src += per_lane_dynamics("ftcarm.dynamics.dh' generic kernels", "mass_and_bias_ws",
                                       "make_workspace", 6)  # fmt: skip
         if (spec.terms == "MCG" and parts.generated
                 and plant_ops(parts.nominal) <= CONTROLLER_MAX_OPS):  # fmt: skip

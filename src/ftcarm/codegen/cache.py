@@ -20,8 +20,8 @@ import types
 from pathlib import Path
 from typing import Any
 
-from .. import feedback
-from ..outdir import write_atomically
+from ftcarm import feedback
+from ftcarm.outdir import write_atomically
 
 
 def cache_dir() -> Path:

@@ -6,7 +6,7 @@ A C backend ("Deploy it") prints the same schedule with its own syntax.
 
 from __future__ import annotations
 
-from .graph import Graph, Val
+from ftcarm.codegen.graph import Graph, Val
 
 
 def _schedule(graph: Graph, values: list[Val]) -> tuple[set[str], set[str]]:

@@ -26,7 +26,7 @@ import dataclasses
 import types
 from typing import Any
 
-from .. import components
+from ftcarm import components
 
 
 def fault_law(comp: types.ModuleType) -> Any:
@@ -73,7 +73,7 @@ class _Hook:
         """One instance's lines: a stateless law while the instance acts, a stateful one
         at every sample with ``active`` and its memory; a timed one gets its age. The law's
         first ``levels`` arguments are the instance's levels on the joint, in its spec's
-        order (the names of the law's parameters, :func:`ftcarm.specs.check_fault`)."""
+        order (the names of the law's parameters, :func:`ftcarm.components.specs.check_fault`)."""
         if stateful:
             guard = "if fs.mask[b, j, r]:"
             memory = ", act[ln, g + j], fst[ln, g + j, r]"

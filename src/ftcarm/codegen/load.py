@@ -20,11 +20,11 @@ from importlib.metadata import version
 from pathlib import Path
 from typing import Any
 
-from .. import components
-from .assemble import Parts, law_module, module_source
-from .cache import import_file, kernels_dir, record, write_module
-from .structure import TreeStructure, model_structure
-from .tree_plant import tree_dynamics_name, tree_dynamics_source
+from ftcarm import components
+from ftcarm.codegen.assemble import Parts, law_module, module_source
+from ftcarm.codegen.cache import import_file, kernels_dir, record, write_module
+from ftcarm.codegen.structure import TreeStructure, model_structure
+from ftcarm.codegen.tree_plant import tree_dynamics_name, tree_dynamics_source
 
 _SOURCES = tuple(
     f"ftcarm.codegen.{m}"
@@ -44,12 +44,12 @@ _SOURCES = tuple(
     )
 )
 _SOURCES += (
-    "ftcarm._loop",
-    "ftcarm._dynamics",
-    "ftcarm._rnea",
-    "ftcarm._spatial",
-    "ftcarm._model",
-    "ftcarm.layout",
+    "ftcarm.codegen.integrators",
+    "ftcarm.dynamics.dh",
+    "ftcarm.dynamics.rnea",
+    "ftcarm.dynamics.spatial",
+    "ftcarm.model.kernel_data",
+    "ftcarm.components.layout",
 )
 """The modules a kernel module is written from or calls into, whatever its parts: their
 sources are part of its name (read from their files: nothing is imported for it)."""

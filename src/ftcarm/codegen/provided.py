@@ -23,7 +23,8 @@ NL = 0
 NS = 0
 """Stages of the plant integrator."""
 TA = np.zeros((0, 0))
-"""The integrator's transformed tableau (:data:`ftcarm._loop.TABLEAUS`): stage weights a,"""
+"""The integrator's transformed tableau (:data:`ftcarm.codegen.integrators.TABLEAUS`): stage
+weights a,"""
 TC = np.zeros((0, 0))
 """the stage couplings c,"""
 TM = np.zeros(0)

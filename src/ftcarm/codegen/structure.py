@@ -59,7 +59,7 @@ class TreeStructure:
     row of the run's arm) and None where it is read at run time; ``p``, ``mass``, ``com``,
     ``inertia`` (xx, yy, zz, xy, xz, yz) and ``gravity`` are non-zero flags, as in
     :class:`Structure`. Nothing is snapped: a value is baked in only where it *is* that
-    number, so generated code computes what :mod:`ftcarm._rnea` computes up to rounding.
+    number, so generated code computes what :mod:`ftcarm.dynamics.rnea` computes up to rounding.
     The flags left None (a structure of ``parents`` alone) mean "anything": every value
     is read at run time.
     """
@@ -158,8 +158,8 @@ def arm_structure(arm: Any) -> Structure | TreeStructure:
 
 
 def model_structure(arm: Any) -> Structure | TreeStructure:
-    """The structure of an :class:`~ftcarm.tree.ArmModel`: of its kernel arrays
-    (:meth:`~ftcarm.tree.ArmModel.kernel_arrays`, as :func:`arm_structure` of one row)."""
+    """The structure of an :class:`~ftcarm.model.tree.ArmModel`: of its kernel arrays
+    (:meth:`~ftcarm.model.tree.ArmModel.kernel_arrays`, as :func:`arm_structure` of one row)."""
     values = arm.kernel_arrays()
     if len(values) == 6:  # dh, mass, com, inertia, armature, gvec
         dh, mass, com, inertia, _armature, gvec = values

@@ -1,4 +1,4 @@
-"""A DH arm's generated dynamics through SymPy: :mod:`ftcarm._dynamics`' world-frame
+"""A DH arm's generated dynamics through SymPy: :mod:`ftcarm.dynamics.dh`' world-frame
 algorithms (``_link_state``, ``_assemble_mass``, ``_bias_from_state``) run once on SymPy
 symbols, with the geometry as numbers and every non-zero inertial parameter as a symbol,
 printed after common subexpression elimination as one Numba function without loops or
@@ -27,9 +27,9 @@ from typing import Any
 
 import numpy as np
 
-from . import structure
-from .cache import kernels_dir, write_module
-from .structure import CODEGEN_VERSION, INERTIA_IDX, Structure
+from ftcarm.codegen import structure
+from ftcarm.codegen.cache import kernels_dir, write_module
+from ftcarm.codegen.structure import CODEGEN_VERSION, INERTIA_IDX, Structure
 
 # The controller's Christoffel C needs SymPy to differentiate M, which grows fast with
 # an arm's irregularity: 3 s for the paper arm (plant code 236 operations), 89 s for the
@@ -75,7 +75,7 @@ class _Sym:
 
 @functools.lru_cache(maxsize=8)
 def _symbolic(st: Structure) -> _Sym:
-    """Symbolic M and h of :mod:`ftcarm._dynamics`' algorithms, run on SymPy symbols."""
+    """Symbolic M and h of :mod:`ftcarm.dynamics.dh`' algorithms, run on SymPy symbols."""
     import sympy as sp
 
     n = st.n
@@ -115,7 +115,7 @@ def _symbolic(st: Structure) -> _Sym:
         inertia.append(Ii)
     g = [load(f"g{k}", Load("gvec", (k,))) if st.gravity[k] else sp.Integer(0) for k in range(3)]
 
-    # Forward kinematics (_dynamics.frames): T_i = Rz(q_i + offset) Tz(d) Tx(a) Rx(alpha),
+    # Forward kinematics (dh.frames): T_i = Rz(q_i + offset) Tz(d) Tx(a) Rx(alpha),
     # in base axes turned with the first joint, Q = Rz(q_0 + offset_0). Every output is a
     # dot product of vectors that all turn with Q except gravity, so the outputs are the
     # same with R_i -> Q^T R_i, o_i -> Q^T o_i and g -> Q^T g: joint 0's rotation drops out.
@@ -136,7 +136,7 @@ def _symbolic(st: Structure) -> _Sym:
     Iw = [R[i + 1] * inertia[i] * R[i + 1].T for i in range(n)]
     z = [R[j][:, 2] for j in range(n)]
 
-    # Mass matrix (_dynamics._assemble_mass), without the armature.
+    # Mass matrix (dh._assemble_mass), without the armature.
     Mm = sp.zeros(n, n)
     for i in range(n):
         for a in range(i + 1):
@@ -146,7 +146,7 @@ def _symbolic(st: Structure) -> _Sym:
                 Jvb = z[b].cross(cw[i] - o[b])
                 Mm[a, b] += m[i] * Jva.dot(Jvb) + z[b].dot(Iza)
 
-    # Bias forces (_dynamics._bias_from_state): outward recursion at zero ddq, then sums.
+    # Bias forces (dh._bias_from_state): outward recursion at zero ddq, then sums.
     w = sp.zeros(3, 1)
     al_ = sp.zeros(3, 1)
     ao = sp.zeros(3, 1)
@@ -238,7 +238,7 @@ def _controller_source(st: Structure) -> str:
     """Python source of the generated ``controller_terms_ws``: M, the Christoffel C and G.
 
     ``C[i, j] = sum_k 1/2 (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i) dq_k`` (as
-    ``_dynamics.coriolis_matrix``), with dM/dq_k by the chain rule through
+    ``dh.coriolis_matrix``), with dM/dq_k by the chain rule through
     ``cos`` and ``sin`` of q_k; G is h at zero velocity.
     """
     import sympy as sp

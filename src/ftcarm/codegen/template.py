@@ -17,8 +17,8 @@ A fault instance acts for ``onset <= t < end``; a hold interval that contains an
 or an end is split there, so they need not fall on samples.
 
 The plant is integrated over each hold interval with ``substeps`` steps of a
-Rosenbrock W-method (:data:`ftcarm._loop.TABLEAUS`: ROSW2 by default, Verwer et al. 1999,
-gamma = 1 + 1/√2; or ROS34PW2) whose W matrix carries only the stiff Jacobian of the
+Rosenbrock W-method (:data:`ftcarm.codegen.integrators.TABLEAUS`: ROSW2 by default, Verwer et al.
+1999, gamma = 1 + 1/√2; or ROS34PW2) whose W matrix carries only the stiff Jacobian of the
 fault forces in q' (for friction ``D = diag(b + c/psi · sech²(dq/psi))``). ROSW2 is
 second order for any W and L-stable for the exact one, so the stiff tanh friction
 (slope up to 2000 N·m·s/rad) costs no step-size limit. docs/integrator.md has the
@@ -32,16 +32,16 @@ module, not here: they call what that module defines for its run's parts, declar
   constants, so that every joint, lane and stage loop has a compile-time trip count;
 - ``plant_dynamics(arm, runs, q, dq, M, h, ws)``: M and ``C dq + G`` of every lane
   (generated straight-line code, for a tree arm in a module of its own called lane by
-  lane; without it the generic kernels of :mod:`ftcarm._dynamics` or
-  :mod:`ftcarm._rnea`'s CRBA and RNEA, lane by lane);
+  lane; without it the generic kernels of :mod:`ftcarm.dynamics.dh` or
+  :mod:`ftcarm.dynamics.rnea`'s CRBA and RNEA, lane by lane);
 - ``nominal_terms(nom, q, dq, M, C, G, ws)``: what the controller needs of its arm, and
   ``arm_values(arms, b)``: run b's arm as the tuple ``nominal_terms`` takes;
 - ``controller_step`` and ``controller_workspace``: the controller component's compiled
   law on its flat parameters, state and scratch, unpacked into the named views its spec's
-  ``layout`` declares, and the scratch size (:mod:`ftcarm.controllers`);
+  ``layout`` declares, and the scratch size (:mod:`ftcarm.components.controllers`);
 - ``fault_activity``, ``fault_force``, ``fault_actuator``, ``fault_command``,
   ``fault_sensor`` and ``fault_loaded``: the fault components present
-  (:mod:`ftcarm.faults`), dispatched at generation, not per step; ``FAULT_STATE`` floats
+  (:mod:`ftcarm.components.faults`), dispatched at generation, not per step; ``FAULT_STATE`` floats
   of memory per instance and joint.
 
 Arrays are lane-major, the lane last: ``q[joint, lane]``. With ``NL = 1`` (a single run)
@@ -50,7 +50,7 @@ the same lines run 32 runs side by side and the lane loops vectorize. A lane's r
 equal the single run's bit for bit (tests/test_lanes.py): the operations per lane are the
 same lines.
 
-The four inputs of a run (:mod:`ftcarm._model`): ``PlantModel`` (the plant arm and the
+The four inputs of a run (:mod:`ftcarm.model.kernel_data`): ``PlantModel`` (the plant arm and the
 fault instances, packed per kind), ``ControllerModel`` (the nominal arm, the packed
 parameters and the initial state), ``Settings`` (sample time, samples, substeps, limits)
 and ``Reference``; the kernel writes ``Outputs``. Every array has a leading run axis.
@@ -64,11 +64,9 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from .._loop import DIVERGED, INTERRUPTED, NONFINITE, OK, PROGRESS_EVERY
-from .._model import LoopData
-from ..errors import SimulationError
-from . import provided
-from .provided import (
+from ftcarm.codegen import provided
+from ftcarm.codegen.integrators import DIVERGED, INTERRUPTED, NONFINITE, OK, PROGRESS_EVERY
+from ftcarm.codegen.provided import (
     FAULT_STATE,
     GAMMA,
     NJ,
@@ -92,6 +90,8 @@ from .provided import (
     nominal_terms,
     plant_dynamics,
 )
+from ftcarm.errors import SimulationError
+from ftcarm.model.kernel_data import LoopData
 
 # fmt: off
 
@@ -255,7 +255,8 @@ def run_chunk(plant, ctrl, sim, ref, out, stop, done, b0, nl):
 
 
 def run_lanes(plant, ctrl, sim, ref, out, stop, done, b0, nl, ws):
-    """:func:`run_chunk`'s loop, on the :class:`~ftcarm._model.LoopData` ``ws`` it allocated.
+    """:func:`run_chunk`'s loop, on the :class:`~ftcarm.model.kernel_data.LoopData` ``ws`` it
+    allocated.
 
     Compiled without Numba's reference counting (``_nrt=False``): every array here is
     owned by the caller for the whole call, and nothing is allocated, so the counts
@@ -272,7 +273,7 @@ def run_lanes(plant, ctrl, sim, ref, out, stop, done, b0, nl, ws):
     substeps = sim.substeps[b0]
     n_inst = out.faults.shape[2]
     X = ctrl.state0.shape[1]
-    sws, nws, cw = ws.sws, ws.nws, ws.cw  # what each array holds: ftcarm._model.LoopData
+    sws, nws, cw = ws.sws, ws.nws, ws.cw  # what each array holds: ftcarm.model.kernel_data.LoopData
     q, dq, qn, dqn, tau_l, tau_app = ws.q, ws.dq, ws.qn, ws.dqn, ws.tau_l, ws.tau_app
     h, act, moving, ok, alive = ws.h, ws.act, ws.moving, ws.ok, ws.alive
     seg_start, seg_end, fst = ws.seg_start, ws.seg_end, ws.fst
@@ -427,7 +428,7 @@ def run_lanes(plant, ctrl, sim, ref, out, stop, done, b0, nl, ws):
 
 
 def controller_sample(nom, params, x, ts, t, q, dq, qd, dqd, ddqd, tau, x_next, signals):
-    """One controller sample from Python (:meth:`ftcarm.stepper.Controller.step`):
+    """One controller sample from Python (:meth:`ftcarm.sim.controller.Controller.step`):
     the nominal terms and the law, exactly as :func:`run_chunk` calls them. Returns 0, or,
     computing nothing, 1 + the index of the first of ``t, q, dq, qd, dqd, ddqd, x`` that
     holds a NaN or an infinity (checked here: ~20 ns, where NumPy needed ~2.5 µs)."""
@@ -500,7 +501,7 @@ PIECES = (
 )
 """The template's pieces, each with how it is compiled: ``inline`` (Numba-level, into its
 one caller), ``nogil`` (the entry point, run in threads of the caller's:
-:func:`ftcarm.simulator.run_chunks`) or ``nonrt`` (also without Numba's reference
+:func:`ftcarm.sim.simulator.run_chunks`) or ``nonrt`` (also without Numba's reference
 counting: it must not allocate)."""
 
 _COMPILED: dict[str, dict[str, Any]] = {

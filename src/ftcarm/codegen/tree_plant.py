@@ -1,8 +1,8 @@
-"""A tree arm's generated plant dynamics, without SymPy: :mod:`ftcarm._rnea`'s CRBA and RNEA
+"""A tree arm's generated plant dynamics, without SymPy: :mod:`ftcarm.dynamics.rnea`'s CRBA and RNEA
 run once on the values of an expression :class:`~ftcarm.codegen.graph.Graph` that fold the
 structure's exact constants, unrolled over the tree, and printed as straight-line code
 (:func:`tree_dynamics_source`). The controllers' nominal terms of a tree arm stay
-:mod:`ftcarm._rnea`'s recursive kernels.
+:mod:`ftcarm.dynamics.rnea`'s recursive kernels.
 """
 
 from __future__ import annotations
@@ -10,15 +10,15 @@ from __future__ import annotations
 import hashlib
 from typing import Any
 
-from .._model import TreeArmArrays
-from .emit import python_code
-from .graph import Graph, Val
-from .structure import CODEGEN_VERSION, INERTIA_IDX, TreeStructure
+from ftcarm.codegen.emit import python_code
+from ftcarm.codegen.graph import Graph, Val
+from ftcarm.codegen.structure import CODEGEN_VERSION, INERTIA_IDX, TreeStructure
+from ftcarm.model.kernel_data import TreeArmArrays
 
 
 def tree_plant_code(st: TreeStructure) -> tuple[list[str], int]:
     """M(q) (CRBA) and ``h = C(q, dq) dq + G(q)`` (RNEA at ddq = 0) of one lane as the
-    lines of straight-line code: :mod:`ftcarm._rnea`'s ``mass_and_bias_ws``, unrolled over
+    lines of straight-line code: :mod:`ftcarm.dynamics.rnea`'s ``mass_and_bias_ws``, unrolled over
     the bodies of ``st``'s tree with every spatial quantity a scalar local."""
     n = st.n
     par = st.parents
@@ -203,7 +203,7 @@ def tree_dynamics_name(st: TreeStructure) -> str:
     """The module name of ``st``'s generated plant dynamics (:func:`tree_dynamics_module`).
 
     Numba's on-disk cache of ``lane_dynamics`` records its argument types by their
-    modules' names (the arm's :class:`~ftcarm._model.TreeArmArrays`): the name holds that
+    modules' names (the arm's :class:`~ftcarm.model.kernel_data.TreeArmArrays`): the name holds that
     type's full name, so that an ftcarm whose modules moved does not read a cache that
     names a module it no longer has (a ModuleNotFoundError while unpickling)."""
     arm_type = f"{TreeArmArrays.__module__}.{TreeArmArrays.__qualname__}"

@@ -1,5 +1,5 @@
 """A Pinocchio model built from the DH table of an arm read from DH (``model.dh``, an
-:class:`~ftcarm.arm.DHArm`), as an oracle.
+:class:`~ftcarm.model.dh.DHArm`), as an oracle.
 
 Pinocchio joint i's frame is DH frame i-1 turned by the joint offset, so its
 placement in the parent joint's frame is ``Tz(d) Tx(a) Rx(alpha)`` of the
@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from ..tree import ArmModel
+from ftcarm.model.tree import ArmModel
 
 
 def import_pinocchio() -> Any:

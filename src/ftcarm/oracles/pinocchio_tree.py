@@ -1,4 +1,4 @@
-"""A Pinocchio model built from an :class:`~ftcarm.tree.ArmModel`, as a test oracle.
+"""A Pinocchio model built from an :class:`~ftcarm.model.tree.ArmModel`, as a test oracle.
 
 Joint i becomes a ``JointModelRevoluteUnaligned`` about ``axes[i]`` at the
 placement ``SE3(R_i, p_i)`` in its parent's frame, with the body's
@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from ..tree import ArmModel
-from .pinocchio_model import import_pinocchio
+from ftcarm.model.tree import ArmModel
+from ftcarm.oracles.pinocchio_model import import_pinocchio
 
 
 def depth_first_order(parents: np.ndarray) -> np.ndarray:

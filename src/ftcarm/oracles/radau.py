@@ -1,23 +1,23 @@
 """The plant integrated by scipy's Radau, as an oracle: :class:`RadauPlant`, a plant of the
-sampled loop (:func:`ftcarm.sampled_loop.sampled_loop`).
+sampled loop (:func:`ftcarm.sim.sampled_loop.sampled_loop`).
 
 ``simulate_radau(scenario, controller) -> SimResult`` runs the one Python sampled loop,
-the same sampled-data semantics as :func:`ftcarm.simulator.simulate` (docs/integrator.md §2,
-:mod:`ftcarm._loop`):
+the same sampled-data semantics as :func:`ftcarm.sim.simulator.simulate` (docs/integrator.md §2,
+:mod:`ftcarm.codegen.integrators`):
 
     tau_k       = controller(t_k, q(t_k), dq(t_k), ref_k, state_k)      t_k = k Ts
     tau(t)      = tau_k  for t in [t_k, t_{k+1})                        (zero-order hold)
     plant       M(q) q'' + C(q, dq) dq + G(q) + fault forces(t, q, dq) = actuators(t, tau(t))
 
 with a fault acting for ``onset <= t < end`` and a hold interval that contains an
-onset or end split there (:class:`~ftcarm.sampled_loop.FaultSchedule`). Only the plant
+onset or end split there (:class:`~ftcarm.sim.sampled_loop.FaultSchedule`). Only the plant
 integration differs: each piece of a hold interval is one ``solve_ivp(method="Radau")``
 call at tight tolerances instead of ``substeps`` ROSW2 steps. The controller is the same
-compiled law (:class:`ftcarm.stepper.Controller`); the plant's right-hand side is
-written here from the arm's own :class:`~ftcarm.tree.ArmModel` methods (``mass_matrix``,
+compiled law (:class:`ftcarm.sim.controller.Controller`); the plant's right-hand side is
+written here from the arm's own :class:`~ftcarm.model.tree.ArmModel` methods (``mass_matrix``,
 ``bias_forces``, ``coriolis_matrix``, tested against Pinocchio), the fault
-components' laws and NumPy, sharing no code with the loop template of :mod:`ftcarm._loop`.
-A failed Radau call ends the run with status ``"plant failed"``.
+components' laws and NumPy, sharing no code with the loop template of
+:mod:`ftcarm.codegen.integrators`. A failed Radau call ends the run with status ``"plant failed"``.
 
 The Jacobian given to Radau is exact in its velocity block,
 ``d(ddq)/d(dq) = -M⁻¹ (2 C + D)`` with ``D`` the fault forces' slope (for friction
@@ -33,10 +33,10 @@ from typing import Any
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from ..faults.payload import loaded_arm
-from ..result import SimResult
-from ..sampled_loop import FaultSchedule, PlantFailure, sampled_loop
-from ..tree import ArmModel
+from ftcarm.components.faults.payload import loaded_arm
+from ftcarm.model.tree import ArmModel
+from ftcarm.sim.result import SimResult
+from ftcarm.sim.sampled_loop import FaultSchedule, PlantFailure, sampled_loop
 
 Array = np.ndarray
 
@@ -90,7 +90,7 @@ class PlantODE:
 
 
 class RadauPlant:
-    """The plant for :func:`~ftcarm.sampled_loop.sampled_loop`: ``arm`` (a payload's
+    """The plant for :func:`~ftcarm.sim.sampled_loop.sampled_loop`: ``arm`` (a payload's
     ``loaded`` arm while one acts) integrated over each piece of a hold interval by one
     ``solve_ivp(method="Radau", rtol, atol)`` call with the exact-velocity Jacobian of
     :class:`PlantODE`."""
@@ -138,7 +138,7 @@ def simulate_radau(
     check_divergence: bool = True,
 ) -> SimResult:
     """Run ``scenario`` under ``controller`` with the plant integrated by Radau
-    (:class:`RadauPlant` in :func:`~ftcarm.sampled_loop.sampled_loop`).
+    (:class:`RadauPlant` in :func:`~ftcarm.sim.sampled_loop.sampled_loop`).
 
     ``duration`` (s) overrides the scenario's. ``check_divergence`` applies the
     scenario's ``max_speed`` / ``max_error`` stop, as the fast path does.

@@ -1,0 +1,1 @@
+"""What a run or a sweep is judged by: metrics, comparison, diagnosis, sweeps, tuning."""

@@ -1,0 +1,1 @@
+"""Scenarios: the TOML readers, scenario data, paths and resolved settings."""

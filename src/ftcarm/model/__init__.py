@@ -1,0 +1,1 @@
+"""The arm model: the kinematic tree (ArmModel) and its readers (DH tables, URDF, tree TOML)."""

@@ -1,0 +1,1 @@
+"""What a user sees: tables, figures, the HTML report, animations."""

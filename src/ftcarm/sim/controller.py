@@ -1,0 +1,131 @@
+"""A controller component as a step function with explicit state, from Python.
+
+Every controller is used the same way::
+
+    ctrl = make_controller("smc_rbf", arm)   # params: the component's Params; default its own
+    state = ctrl.initial_state()
+    tau, state, info = ctrl.step(t, q, dq, ref, state)
+
+``ref`` is ``(qd, dqd, ddqd)``; ``info`` holds the controller's signals by name
+(``d_hat`` and ``s`` for the sliding-mode ones). The step calls the same compiled law,
+with the same nominal-arm terms, as the simulator's loop (the generated module of
+:mod:`ftcarm.codegen`), so what a 1 kHz hardware loop would run is what the
+simulations ran. ``ftcarm controller list`` prints every controller with its equations.
+"""
+
+from __future__ import annotations
+
+import types
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ftcarm import codegen, components
+from ftcarm.model.tree import ArmModel
+
+Array = NDArray[np.float64]
+_F64 = np.dtype(np.float64)
+
+
+def arm_tuple(arm: ArmModel) -> tuple[Array, ...]:
+    """The arm as the tuple the compiled kernels take (:meth:`ArmModel.kernel_arrays`)."""
+    return arm.kernel_arrays()
+
+
+@dataclass
+class Controller:
+    """A controller component on a nominal arm, as a step function with explicit state."""
+
+    arm: ArmModel
+    params: Any
+    sample_time: float = 0.01
+    q_range: tuple[Array, Array] | None = None
+    seed: int = 0
+    component: types.ModuleType = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self.component = components.controller_of(self.params)
+        ctx = components.Context(self.arm.n, self.q_range, self.seed, self.sample_time)
+        spec = self.component.SPEC
+        self.packed = spec.packed(self.params, ctx)
+        self._x0 = spec.initial_state(self.params, ctx)
+        self._nom = arm_tuple(self.arm)
+        self._step = codegen.controller_kernels(self.arm, self.component).controller_sample
+
+    @property
+    def name(self) -> str:
+        return self.params.kind
+
+    def initial_state(self) -> Array:
+        """The initial state, in the component's own shape (Ŵ as (m, n) for smc_rbf)."""
+        return self.component.SPEC.state_view(self._x0.copy(), self.arm.n)
+
+    def step(
+        self, t: float, q: Any, dq: Any, ref: tuple[Any, Any, Any], state: Array
+    ) -> tuple[Array, Array, dict[str, Array]]:
+        """``(t, q, dq, (qd, dqd, ddqd), state) -> (tau, state_next, signals)``; no mutation.
+
+        ``q``, ``dq`` and the reference's three vectors have shape (n,); ``state`` is what
+        :meth:`initial_state` or the previous step returned. A wrong shape or a NaN or
+        infinite value is a ValueError naming the argument (the compiled law would turn it
+        into NaN torques without a word).
+        """
+        n = self.arm.n
+        signals = self.component.SPEC.signal_names
+        try:
+            qd, dqd, ddqd = ref
+        except (TypeError, ValueError):
+            raise ValueError("ref: expected a tuple (qd, dqd, ddqd) of three vectors") from None
+        shape = (n,)
+        q, dq = _vector("q", q, shape), _vector("dq", dq, shape)
+        qd, dqd, ddqd = (
+            _vector("qd", qd, shape),
+            _vector("dqd", dqd, shape),
+            _vector("ddqd", ddqd, shape),
+        )
+        state = _vector("state", state, None)
+        if state.size != self._x0.size:
+            raise ValueError(f"state: expected {self._x0.size} values (initial_state()'s shape), "
+                             f"got shape {state.shape}")  # fmt: skip
+        try:
+            t = float(t)
+        except (TypeError, ValueError):
+            raise ValueError(f"t: expected a number, got {type(t).__name__}") from None
+        tau = np.empty(n)
+        sig = np.empty((len(signals), n))
+        x = state.ravel()
+        x_next = np.empty_like(x)
+        bad = self._step(self._nom, self.packed, x, float(self.sample_time), t, q, dq, qd, dqd,
+                         ddqd, tau, x_next, sig)  # fmt: skip
+        if bad:  # the compiled step found a non-finite input and computed nothing
+            name = ("t", "q", "dq", "qd", "dqd", "ddqd", "state")[bad - 1]
+            value = np.ravel((t, q, dq, qd, dqd, ddqd, x)[bad - 1])
+            raise ValueError(f"{name}: must be finite, got {value[~np.isfinite(value)][0]}")
+        return tau, x_next.reshape(state.shape), {s: sig[i] for i, s in enumerate(signals)}
+
+
+def _vector(name: str, value: Any, shape: tuple[int, ...] | None) -> Array:
+    """``value`` as a contiguous float array of ``shape`` (any shape for None)."""
+    if type(value) is np.ndarray and value.dtype is _F64 and value.flags.c_contiguous:
+        a = value
+    else:
+        try:
+            a = np.ascontiguousarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name}: expected numbers, got {type(value).__name__}") from None
+    if shape is not None and a.shape != shape:
+        raise ValueError(f"{name}: expected shape {shape}, got {a.shape}")
+    return a
+
+
+def make_controller(
+    kind: str, arm: ArmModel, params: Any = None, sample_time: float = 0.01, **kw: Any
+) -> Controller:
+    """A controller by registry name; ``params`` default to the component's defaults."""
+    comp = components.controller(kind)
+    params = comp.default_params(arm.n) if params is None else params
+    if params.kind != kind:
+        raise ValueError(f"parameters of a {params.kind!r} controller given for {kind!r}")
+    return Controller(arm, params, sample_time, **kw)
