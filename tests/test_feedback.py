@@ -15,11 +15,12 @@ from pathlib import Path
 
 import pytest
 
-from ftcarm import codegen, feedback
+from ftcarm import cli, codegen, feedback
 from ftcarm.analysis.compare import comparison_scenario
 from ftcarm.codegen import compile_times, integrators
 from ftcarm.config.scenario import load_scenario
 from ftcarm.errors import ConfigError
+from ftcarm.interrupt import is_interrupt
 from ftcarm.sim import ahead, simulator
 from tests.conftest import short_scenario, short_scenario_file
 
@@ -176,6 +177,28 @@ def test_import_is_light_and_the_names_are_there() -> None:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, timeout=120).stdout  # fmt: skip
     assert out.split() == ["True", "True", "True"]
+
+
+def test_a_ctrl_c_wrapped_by_a_class_creation_is_an_interrupt(monkeypatch) -> None:
+    """Python 3.11 wraps a KeyboardInterrupt raised in ``__set_name__`` (a class being
+    created while a module is imported: seen in Numba's llvm_pass_timings at start-up) in
+    a RuntimeError; the command still ends as an interrupt, 130, not a traceback."""
+
+    class Descriptor:
+        def __set_name__(self, owner: type, name: str) -> None:
+            raise KeyboardInterrupt
+
+    def command(argv):  # a command whose import is interrupted so
+        type("Created", (), {"attr": Descriptor()})
+
+    with pytest.raises(RuntimeError) as caught:
+        command([])
+    assert is_interrupt(caught.value) and not is_interrupt(RuntimeError("other"))
+    monkeypatch.setattr(cli, "_main", command)
+    assert cli.main([]) == cli.EXIT_INTERRUPTED
+    monkeypatch.setattr(cli, "_main", lambda argv: (_ for _ in ()).throw(RuntimeError("x")))
+    with pytest.raises(RuntimeError, match="x"):
+        cli.main([])
 
 
 def test_ctrl_c_at_any_moment_of_the_start_up(tmp_path: Path) -> None:

@@ -16,7 +16,11 @@ def main() -> int:
     """Run the command line (:func:`ftcarm.cli.main`) and return its exit status."""
     try:
         from ftcarm.cli import main as cli_main
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, RuntimeError) as exc:
+        # a Ctrl-C while an imported class is created reaches here as a RuntimeError caused
+        # by it (ftcarm.interrupt.is_interrupt, which this entry has not imported yet)
+        if isinstance(exc, RuntimeError) and not isinstance(exc.__cause__, KeyboardInterrupt):
+            raise
         print("ftcarm: interrupted", file=sys.stderr, flush=True)
         return EXIT_INTERRUPTED
     return cli_main()

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from ftcarm import outdir
 from ftcarm.errors import ConfigError, SimulationError
-from ftcarm.interrupt import Sigint
+from ftcarm.interrupt import Sigint, is_interrupt
 
 EXIT_BAD_INPUT = 2
 EXIT_ALL_FAILED = 1  # a sweep whose every run failed
@@ -495,6 +495,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _main(argv)
     except KeyboardInterrupt:
         return _interrupted()
+    except RuntimeError as exc:  # a Ctrl-C during an import, wrapped by Python (is_interrupt)
+        if is_interrupt(exc):
+            return _interrupted()
+        raise
 
 
 def _main(argv: Sequence[str] | None) -> int:

@@ -13,6 +13,18 @@ import time
 from typing import Any
 
 
+def is_interrupt(exc: BaseException) -> bool:
+    """Whether ``exc`` is a Ctrl-C: a KeyboardInterrupt, or an error that one caused. Python
+    3.11 wraps an exception raised while a class is created (in ``__set_name__``, during an
+    import: seen in Numba's) in a RuntimeError whose cause is the KeyboardInterrupt."""
+    seen = 0
+    while exc is not None and seen < 16:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        exc, seen = exc.__cause__, seen + 1  # type: ignore[assignment]
+    return False
+
+
 class Sigint:
     """The command's SIGINT handling: a KeyboardInterrupt, as Python's own, where it can
     end the command. Two places lose it, and there it is held back and sent again every
