@@ -39,6 +39,12 @@ from ftcarm.model.toml import parse
 from ftcarm.sim.result import SimResult
 from ftcarm.sim.simulator import simulate
 
+# The fault kinds of the built-in scenarios (paper, ur5-faults, panda-faults). A test that
+# steps a controller from Python (make_controller) or builds a kernel module names them, so
+# that it compiles in the module the scenarios' runs compile, not in one of its own
+# (controller_sample does not depend on the faults: codegen.controller_kernels).
+FAULT_KINDS = ("friction", "efficiency")
+
 
 @pytest.fixture(scope="session")
 def paper() -> Scenario:

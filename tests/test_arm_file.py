@@ -25,6 +25,7 @@ import pytest
 from ftcarm import ConfigError, dh_arm, load_arm
 from ftcarm.cli import main
 from ftcarm.model.tree import ArmModel
+from tests.conftest import FAULT_KINDS
 
 try:
     import tomllib
@@ -488,7 +489,7 @@ def test_every_function_that_takes_an_arm_takes_every_loaded_arm(target: str) ->
     ref = JointSine((0.0,) * n, (0.1,) * n, (0.5,) * n, (0.0,) * n)  # center, amplitude, f, phase
     jref = joint_reference(arm, ref, np.arange(50) * ts)
     params = rules.derived_params("pd_g", rules.arm_scale(arm, jref.q, ts))
-    ctrl = Controller(arm, params, ts)
+    ctrl = Controller(arm, params, ts, fault_kinds=FAULT_KINDS)
     at0 = (jref.q[0], jref.dq[0], jref.ddq[0])
     tau, _, _ = ctrl.step(0.0, jref.q[0], jref.dq[0], at0, ctrl.initial_state())
     np.testing.assert_allclose(tau, arm.gravity(jref.q[0]), rtol=0, atol=1e-9)  # PD + G at rest

@@ -24,7 +24,7 @@ from ftcarm.model.kernel_data import stack_arms
 from ftcarm.model.tree import ArmModel
 from ftcarm.sim.controller import arm_tuple
 from ftcarm.sim.simulator import simulate
-from tests.conftest import short_scenario
+from tests.conftest import FAULT_KINDS, short_scenario
 from tests.test_dynamics_pinocchio import SECOND_ARM, random_states
 
 pytest.importorskip("pinocchio")
@@ -36,9 +36,6 @@ TOL = 1e-9
 def structure(arm: ArmModel) -> codegen.Structure:
     dh, mass, com, inertia, _armature, gvec = arm_tuple(arm)
     return codegen.structure_of(dh, mass, com, inertia, gvec)
-
-
-FRICTION_EFFICIENCY = ("friction", "efficiency")  # the paper scenario's fault kinds
 
 
 def module(st: codegen.Structure, lanes: int = 1, faults: tuple[str, ...] = ()):
@@ -104,7 +101,7 @@ def test_lane_twin_is_bit_identical() -> None:
     above, through the same lane-major function at one lane)."""
     arm = load_arm("paper")
     L, n = 32, arm.n
-    mod = module(structure(arm), L, FRICTION_EFFICIENCY)
+    mod = module(structure(arm), L, FAULT_KINDS)
     q, dq = (x.T.copy() for x in random_states(L, seed=13))  # (n, L)
     ML, hL = np.empty((n, n, L)), np.empty((n, L))
     arms = stack_arms([arm_tuple(arm)] * L)
@@ -145,9 +142,9 @@ def test_generic_and_generated_kernels_agree(paper, monkeypatch: pytest.MonkeyPa
     sc = short_scenario(paper, 0.5, friction=0.5, eff=1.0)
     generated = {c: simulate(sc, c) for c in ("smc", "smc_rbf")}
     monkeypatch.setenv("FTCARM_CODEGEN", "0")
-    assert tuple(f.kind for f in sc.faults) == FRICTION_EFFICIENCY
+    assert tuple(f.kind for f in sc.faults) == FAULT_KINDS
     # the module the generic runs below run on (not one more to generate)
-    text = Path(module(structure(paper.arm), 1, FRICTION_EFFICIENCY).__file__).read_text()
+    text = Path(module(structure(paper.arm), 1, FAULT_KINDS).__file__).read_text()
     assert "plant dynamics: ftcarm.dynamics.dh' generic kernels" in text
     for c, run in generated.items():
         generic = simulate(sc, c)

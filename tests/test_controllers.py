@@ -8,6 +8,7 @@ import pytest
 from ftcarm.components.controllers import REGISTRY, rbf_centers
 from ftcarm.config.scenario import load_scenario
 from ftcarm.sim.controller import make_controller
+from tests.conftest import FAULT_KINDS
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +41,7 @@ def test_step_equals_paper_formulas(arm, kind):
     rng = np.random.default_rng(3)
     params = REGISTRY[kind]
     q_range = (np.full(4, -1.0), np.full(4, 1.0))
-    ctrl = make_controller(kind, arm, sample_time=0.01, q_range=q_range)
+    ctrl = make_controller(kind, arm, sample_time=0.01, q_range=q_range, fault_kinds=FAULT_KINDS)
     mu = rbf_centers(params.rbf, 4, q_range, 0) if params.rbf else np.zeros((0, 8))
     for _ in range(20):
         q, dq, qd, dqd, ddqd = (rng.uniform(-1.5, 1.5, 4) for _ in range(5))
@@ -62,7 +63,9 @@ def test_printed_law_flips_the_gradient_term_only(arm):
     W = rng.normal(size=(100, 4))
     out = {}
     for law in ("consistent", "printed"):
-        ctrl = make_controller("smc_rbf", arm, SMCParams(rbf=RBFParams(law=law)))
+        ctrl = make_controller(
+            "smc_rbf", arm, SMCParams(rbf=RBFParams(law=law)), fault_kinds=FAULT_KINDS
+        )
         out[law] = ctrl.step(0.0, q, dq, (qd, dqd, ddqd), W)
     (t1, W1, i1), (t2, W2, _) = out["consistent"], out["printed"]
     np.testing.assert_array_equal(t1, t2)  # same torque this sample
@@ -72,7 +75,7 @@ def test_printed_law_flips_the_gradient_term_only(arm):
 
 
 def test_sign_of_zero_is_zero(arm):
-    ctrl = make_controller("smc", arm)
+    ctrl = make_controller("smc", arm, fault_kinds=FAULT_KINDS)
     q = np.array([0.2, 0.8, -1.0, 0.2])
     tau, _, info = ctrl.step(
         0.0, q, np.zeros(4), (q, np.zeros(4), np.zeros(4)), ctrl.initial_state()
@@ -86,7 +89,12 @@ def test_step_replays_the_simulated_loop(paper_runs, paper):
     res = paper_runs["smc_rbf"]
     q_range = (res.q_ref.min(axis=0), res.q_ref.max(axis=0))
     ctrl = make_controller(
-        "smc_rbf", paper.arm, paper.controllers["smc_rbf"], 0.01, q_range=q_range
+        "smc_rbf",
+        paper.arm,
+        paper.controllers["smc_rbf"],
+        0.01,
+        q_range=q_range,
+        fault_kinds=FAULT_KINDS,
     )
     from ftcarm.components.reference import joint_reference
 

@@ -12,7 +12,7 @@ from ftcarm.config.scenario import load_scenario
 from ftcarm.errors import ConfigError
 from ftcarm.sim.controller import make_controller
 from ftcarm.sim.simulator import simulate
-from tests.conftest import short_scenario, short_scenario_with_controller
+from tests.conftest import FAULT_KINDS, short_scenario, short_scenario_with_controller
 
 
 def by_hand(arm, p: CTCParams, q, dq, qd, dqd, ddqd):
@@ -25,7 +25,7 @@ def by_hand(arm, p: CTCParams, q, dq, qd, dqd, ddqd):
 def test_step_is_the_formula(paper):
     rng = np.random.default_rng(2)
     p = CTCParams(kp=(100.0, 200.0, 300.0, 50.0), kd=(1.0, 2.0, 3.0, 4.0))
-    ctrl = make_controller("ctc", paper.arm, p)
+    ctrl = make_controller("ctc", paper.arm, p, fault_kinds=FAULT_KINDS)
     assert ctrl.initial_state().shape == (0,)
     for _ in range(20):
         q, dq, qd, dqd, ddqd = (rng.uniform(-1.5, 1.5, 4) for _ in range(5))
@@ -38,7 +38,7 @@ def test_step_is_the_formula(paper):
 def test_exact_model_makes_the_error_dynamics_linear(paper):
     """On the nominal arm the commanded acceleration is q̈d + Kd ė + Kp e: M⁻¹(τ - C q̇ - G)."""
     rng = np.random.default_rng(4)
-    ctrl = make_controller("ctc", paper.arm)
+    ctrl = make_controller("ctc", paper.arm, fault_kinds=FAULT_KINDS)
     arm = paper.arm
     q, dq, qd, dqd, ddqd = (rng.uniform(-1.0, 1.0, 4) for _ in range(5))
     tau, _, _ = ctrl.step(0.0, q, dq, (qd, dqd, ddqd), ctrl.initial_state())

@@ -14,6 +14,7 @@ from ftcarm.errors import ConfigError
 from ftcarm.sim.controller import make_controller
 from ftcarm.sim.simulator import simulate
 from tests.conftest import (
+    FAULT_KINDS,
     assert_chained_steps,
     assert_run_replays,
     short_scenario,
@@ -65,7 +66,7 @@ def test_step_is_the_formula(paper):
     rng = np.random.default_rng(2)
     p = ESOParams(kp=(100.0, 200.0, 300.0, 50.0), kd=(10.0, 20.0, 5.0, 4.0),
                   omega_o=(30.0, 60.0, 100.0, 250.0))  # fmt: skip
-    ctrl = make_controller("eso", paper.arm, p)
+    ctrl = make_controller("eso", paper.arm, p, fault_kinds=FAULT_KINDS)
     state = ctrl.initial_state()
     assert state.shape == (13,) and np.all(state == 0.0)
     assert_chained_steps(ctrl, ByHand(paper.arm, p), rng)

@@ -22,7 +22,11 @@ def _variants(paper):
         base.replace(faults=(fric, dataclasses.replace(eff, onset=0.2033, alpha=(0.3,) * 4))),
         base.replace(faults=(dataclasses.replace(fric, coulomb=(80.0,) * 4), eff)),
         base.replace(controllers={"smc_rbf": dataclasses.replace(ctrl, k=(5.0, 5.0, 5.0, 3.0))}),
-        base.replace(faults=()),
+        # no fault acts (onsets after the end): the same module; a batch that mixes fault
+        # kinds, split into groups, is test_fast_path's
+        dataclasses.replace(
+            base, faults=tuple(dataclasses.replace(f, onset=5.0) for f in base.faults)
+        ),
         base.replace(  # diverges: the row must stop where the one-run loop stops
             simulation=dataclasses.replace(base.simulation, max_error=2e-4)
         ),
@@ -33,7 +37,7 @@ def test_lanes_equal_simulate_bit_for_bit(paper):
     """40 runs in 32 lanes: one full chunk and one of 8 (24 lanes copy a run, unwritten).
     One module (32 lanes) serves both, so the test compiles once."""
     variants = _variants(paper)
-    scs = [sc.replace(name=f"{sc.name}-{i}") for i in range(5) for sc in variants]
+    scs = [dataclasses.replace(sc, name=f"{sc.name}-{i}") for i in range(5) for sc in variants]
     batch = simulate_batch(scs, "smc_rbf", lanes=32)
     assert not batch[7].success and batch[7].status == "diverged"
     singles = [simulate(sc, "smc_rbf") for sc in variants]  # the name is not in the logs

@@ -32,7 +32,7 @@ from ftcarm.model.toml import parse
 from ftcarm.outputs.report import write_results
 from ftcarm.sim.controller import make_controller
 from ftcarm.sim.simulator import simulate
-from tests.conftest import short_scenario, short_scenario_file
+from tests.conftest import FAULT_KINDS, short_scenario, short_scenario_file
 from tests.test_fuzz_readers import FUZZ, numbers, values
 
 # --------------------------------------------------------------------------- Scenario.replace
@@ -130,7 +130,7 @@ def test_plant_hint_lists_torque_limit(tmp_path):
 
 
 def test_controller_step_checks_shapes_and_finiteness(paper):
-    ctrl = make_controller("smc_rbf", paper.arm)
+    ctrl = make_controller("smc_rbf", paper.arm, fault_kinds=FAULT_KINDS)
     state, z = ctrl.initial_state(), np.zeros(4)
     tau, _, _ = ctrl.step(0.0, z, z, (z, z, z), state)
     assert np.all(np.isfinite(tau))

@@ -10,7 +10,7 @@ from ftcarm.config.scenario import load_scenario
 from ftcarm.errors import ConfigError
 from ftcarm.sim.controller import make_controller
 from ftcarm.sim.simulator import simulate
-from tests.conftest import short_scenario, short_scenario_with_controller
+from tests.conftest import FAULT_KINDS, short_scenario, short_scenario_with_controller
 
 
 def by_hand(arm, p: PDGParams, q, dq, qd, dqd):
@@ -21,7 +21,7 @@ def by_hand(arm, p: PDGParams, q, dq, qd, dqd):
 def test_step_is_the_formula(paper):
     rng = np.random.default_rng(1)
     p = PDGParams(kp=(100.0, 200.0, 300.0, 50.0), kd=(1.0, 2.0, 3.0, 4.0))
-    ctrl = make_controller("pd_g", paper.arm, p)
+    ctrl = make_controller("pd_g", paper.arm, p, fault_kinds=FAULT_KINDS)
     assert ctrl.initial_state().shape == (0,)
     for _ in range(20):
         q, dq, qd, dqd, ddqd = (rng.uniform(-1.5, 1.5, 4) for _ in range(5))

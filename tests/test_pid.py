@@ -12,7 +12,7 @@ from ftcarm.config.scenario import load_scenario
 from ftcarm.errors import ConfigError
 from ftcarm.sim.controller import make_controller
 from ftcarm.sim.simulator import simulate
-from tests.conftest import short_scenario, short_scenario_with_controller
+from tests.conftest import FAULT_KINDS, short_scenario, short_scenario_with_controller
 
 TS = 0.01
 
@@ -34,7 +34,7 @@ class ByHand:
 def test_step_is_the_formula(paper):
     rng = np.random.default_rng(3)
     p = PIDParams(kp=(100.0, 200.0, 300.0, 50.0), ki=(7.0, 8.0, 9.0, 10.0), kd=(1.0, 2.0, 3.0, 4.0))
-    ctrl = make_controller("pid", paper.arm, p, sample_time=TS)
+    ctrl = make_controller("pid", paper.arm, p, sample_time=TS, fault_kinds=FAULT_KINDS)
     slow = ByHand(paper.arm, p)
     state = ctrl.initial_state()
     assert state.shape == (4,) and not state.any()

@@ -16,7 +16,7 @@ from ftcarm.config.scenario import load_scenario, scenario_text
 from ftcarm.errors import ConfigError
 from ftcarm.sim.controller import make_controller
 from ftcarm.sim.simulator import simulate
-from tests.conftest import short_scenario, short_scenario_with_controller
+from tests.conftest import FAULT_KINDS, short_scenario, short_scenario_with_controller
 
 
 def by_hand(arm, p: SMCBLParams, q, dq, qd, dqd, ddqd):
@@ -36,7 +36,7 @@ P = SMCBLParams(lam=(5.0, 6.0, 7.0, 8.0), eta=(10.0, 20.0, 30.0, 40.0), k=(1.0, 
 
 def test_step_is_the_formula(paper):
     rng = np.random.default_rng(6)
-    ctrl = make_controller("smc_bl", paper.arm, P)
+    ctrl = make_controller("smc_bl", paper.arm, P, fault_kinds=FAULT_KINDS)
     assert ctrl.initial_state().size == 0  # no state: an empty (0, n) block of neurons
     inside = 0
     for _ in range(40):
@@ -54,8 +54,10 @@ def test_step_is_the_formula(paper):
 def test_outside_the_layer_it_is_smc(paper):
     """|s_i| ≥ φ_i on every joint: sat is ±1 exactly, so the torque is smc's, bit for bit."""
     rng = np.random.default_rng(7)
-    bl = make_controller("smc_bl", paper.arm, P)
-    smc = make_controller("smc", paper.arm, SMCParams(lam=P.lam, eta=P.eta, k=P.k))
+    bl = make_controller("smc_bl", paper.arm, P, fault_kinds=FAULT_KINDS)
+    smc = make_controller(
+        "smc", paper.arm, SMCParams(lam=P.lam, eta=P.eta, k=P.k), fault_kinds=FAULT_KINDS
+    )
     checked = 0
     for _ in range(40):
         q, dq, qd, dqd, ddqd = (rng.uniform(-1.5, 1.5, 4) for _ in range(5))

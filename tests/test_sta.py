@@ -13,7 +13,7 @@ from ftcarm.config.scenario import load_scenario
 from ftcarm.errors import ConfigError
 from ftcarm.sim.controller import make_controller
 from ftcarm.sim.simulator import simulate
-from tests.conftest import short_scenario, short_scenario_with_controller
+from tests.conftest import FAULT_KINDS, short_scenario, short_scenario_with_controller
 
 
 def by_hand(arm, p: STAParams, v, q, dq, qd, dqd, ddqd, ts):
@@ -35,7 +35,7 @@ P = STAParams(lam=(5.0, 6.0, 7.0, 8.0), k1=(10.0, 20.0, 30.0, 40.0),
 
 def test_step_is_the_formula(paper):
     rng = np.random.default_rng(8)
-    ctrl = make_controller("sta", paper.arm, P, sample_time=0.01)
+    ctrl = make_controller("sta", paper.arm, P, sample_time=0.01, fault_kinds=FAULT_KINDS)
     np.testing.assert_array_equal(ctrl.initial_state(), np.zeros(4))
     for _ in range(20):
         q, dq, qd, dqd, ddqd = (rng.uniform(-1.5, 1.5, 4) for _ in range(5))
@@ -54,7 +54,7 @@ def test_on_the_reference_it_is_the_equivalent_control(paper):
     """q = qd, q̇ = q̇d: s = 0 (sign(0) = 0), so no twisting term and v is kept:
     τ = M(q)(q̈d + v) + C(q, q̇) q̇d + G(q)."""
     arm = paper.arm
-    ctrl = make_controller("sta", arm, P)
+    ctrl = make_controller("sta", arm, P, fault_kinds=FAULT_KINDS)
     q, dq = np.array([0.2, 0.8, -1.0, 0.2]), np.array([0.1, -0.2, 0.3, 0.0])
     ddqd, v = np.array([0.5, 0.0, -0.5, 1.0]), np.array([1.0, -2.0, 3.0, -4.0])
     tau, v_next, info = ctrl.step(0.0, q, dq, (q, dq, ddqd), v)

@@ -14,6 +14,7 @@ from ftcarm.errors import ConfigError
 from ftcarm.sim.controller import make_controller
 from ftcarm.sim.simulator import simulate
 from tests.conftest import (
+    FAULT_KINDS,
     assert_chained_steps,
     assert_run_replays,
     short_scenario,
@@ -54,7 +55,7 @@ def test_step_is_the_formula(paper):
     rng = np.random.default_rng(3)
     p = TDEParams(kp=(100.0, 200.0, 300.0, 50.0), kd=(10.0, 20.0, 5.0, 4.0),
                   mbar=(0.3, 0.2, 0.1, 0.05))  # fmt: skip
-    ctrl = make_controller("tde", paper.arm, p)
+    ctrl = make_controller("tde", paper.arm, p, fault_kinds=FAULT_KINDS)
     state = ctrl.initial_state()
     assert state.shape == (9,) and np.all(state == 0.0)
     assert_chained_steps(ctrl, ByHand(paper.arm, p), rng)

@@ -25,6 +25,7 @@ from ftcarm.model.loader import builtin_arm_model
 from ftcarm.model.tree import ArmModel
 from ftcarm.sim.controller import arm_tuple
 from ftcarm.sim.simulator import simulate
+from tests.conftest import FAULT_KINDS
 from tests.test_tree import random_tree, states
 
 pytest.importorskip("pinocchio")
@@ -32,7 +33,6 @@ from ftcarm.oracles.pinocchio_tree import pinocchio_tree
 
 REL = 1e-12
 PIN = 1e-9
-FRICTION_EFFICIENCY = ("friction", "efficiency")  # the fault kinds of the *-faults scenarios
 
 
 def module(st: codegen.TreeStructure, lanes: int = 1, faults: tuple[str, ...] = ()):
@@ -126,7 +126,7 @@ def test_tree_lane_twin_is_bit_identical() -> None:
     model = builtin_arm_model("panda")
     L, n = 3, model.n
     st = codegen.model_structure(model)
-    mod = module(st, L, FRICTION_EFFICIENCY)
+    mod = module(st, L, FAULT_KINDS)
     rng = np.random.default_rng(3)
     q, dq = rng.uniform(-2, 2, (n, L)), rng.normal(size=(n, L))
     scaled = [dataclasses.replace(model, joints=tuple(
@@ -137,7 +137,7 @@ def test_tree_lane_twin_is_bit_identical() -> None:
     ML, hL = np.empty((n, n, L)), np.empty((n, L))
     mod.plant_dynamics(stack_arms([arm_tuple(m) for m in scaled]), runs, q, dq, ML, hL,
                        mod.make_dynamics_workspace())  # fmt: skip
-    one = module(st, 1, FRICTION_EFFICIENCY)
+    one = module(st, 1, FAULT_KINDS)
     for ln in range(L):
         M, h = plant_terms(one, scaled[runs[ln]], q[:, ln].copy(), dq[:, ln].copy())
         np.testing.assert_array_equal(ML[:, :, ln], M)

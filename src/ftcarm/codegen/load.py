@@ -71,10 +71,21 @@ def kernels(parts: Parts) -> types.ModuleType:
     return mod
 
 
-def controller_kernels(arm: Any, component: types.ModuleType) -> types.ModuleType:
-    """The module whose ``controller_sample`` runs ``component`` on ``arm`` from Python."""
+def controller_kernels(
+    arm: Any,
+    component: types.ModuleType,
+    fault_kinds: tuple[str, ...] = (),
+    integrator: str = "rosw2",
+) -> types.ModuleType:
+    """The module whose ``controller_sample`` runs ``component`` on ``arm`` from Python.
+
+    The step does not depend on the fault kinds and the integrator; they name the module
+    it is compiled in. A scenario's own (:func:`ftcarm.components.faults.kinds_present`, its
+    integrator) make it the module a one-lane ``simulate`` of that scenario runs, where the
+    plant is the nominal arm: one module fewer to generate and compile."""
     st = model_structure(arm)
-    return kernels(Parts(st, st, law_module(component), (), "rosw2", 1, made_for=arm.name))
+    parts = Parts(st, st, law_module(component), fault_kinds, integrator, 1, made_for=arm.name)
+    return kernels(parts)
 
 
 def is_cached(fn: Any) -> bool:

@@ -43,6 +43,10 @@ class Controller:
     sample_time: float = 0.01
     q_range: tuple[Array, Array] | None = None
     seed: int = 0
+    # the kernel module the step is compiled in (codegen.controller_kernels): a scenario's
+    # fault kinds and integrator share the module its simulate runs
+    fault_kinds: tuple[str, ...] = ()
+    integrator: str = "rosw2"
     component: types.ModuleType = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -52,7 +56,9 @@ class Controller:
         self.packed = spec.packed(self.params, ctx)
         self._x0 = spec.initial_state(self.params, ctx)
         self._nom = arm_tuple(self.arm)
-        self._step = codegen.controller_kernels(self.arm, self.component).controller_sample
+        mod = codegen.controller_kernels(self.arm, self.component, self.fault_kinds,
+                                         self.integrator)  # fmt: skip
+        self._step = mod.controller_sample
 
     @property
     def name(self) -> str:

@@ -296,7 +296,8 @@ def sampled_loop(
     ref = joint_reference(sc.arm, sc.reference, np.arange(N) * ts)
     faults = FaultSchedule.of(sc)
     q_range = (ref.q.min(axis=0), ref.q.max(axis=0))
-    ctrl = Controller(sc.arm, params, ts, q_range=q_range, seed=sc.seed)
+    ctrl = Controller(sc.arm, params, ts, q_range=q_range, seed=sc.seed,
+                      fault_kinds=kinds_present(sc.faults), integrator=sim.integrator)  # fmt: skip
     names = ctrl.component.SPEC.signal_names
     measured = ("q_meas", "dq_meas") if faults.sensed else ()
     logs = {k: np.full((N, n), np.nan) for k in ("q", "dq", "tau", "d", *measured, *names)}
