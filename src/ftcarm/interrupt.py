@@ -27,7 +27,7 @@ def is_interrupt(exc: BaseException) -> bool:
 
 class Sigint:
     """The command's SIGINT handling: a KeyboardInterrupt, as Python's own, where it can
-    end the command. Two places lose it, and there it is held back and sent again every
+    end the command. Three places lose it, and there it is held back and sent again every
     :data:`RESEND_S` until it lands outside them:
 
     - while this thread compiles with Numba (holds its compiler lock; a first run compiles
@@ -37,6 +37,8 @@ class Sigint:
     - inside a callback Python cannot raise from (a weakref callback, ``__del__``, a
       ctypes callback): Python reports it as "Exception ignored" and the command would
       run on; :func:`sys.unraisablehook` catches it instead.
+    - inside an import (:func:`_importing`): an imported module may catch what it becomes.
+      The command's imports take well under a second each, so it stops within one.
 
     Installed only in the main thread, over Python's default handler (and where threads
     can be sent signals: POSIX); restored after."""
@@ -69,8 +71,9 @@ class Sigint:
 
     def __call__(self, signum: int, frame: Any) -> None:
         with self.lock:
-            if _compiling():
-                if not self.said:  # os.write: print() may be what this interrupted
+            compiling = _compiling()
+            if compiling or _importing(frame):
+                if compiling and not self.said:  # os.write: print() may be what this interrupted
                     self.said = True
                     os.write(2, b"ftcarm: interrupted; stopping when this compile ends\n")
                 self._hold()
@@ -102,6 +105,18 @@ class Sigint:
                 if not self.held:
                     return
                 signal.pthread_kill(main, signal.SIGINT)  # wakes a blocking call too
+
+
+def _importing(frame: Any) -> bool:
+    """Whether ``frame`` runs inside an import (a module's top level). Raised there, a
+    KeyboardInterrupt can be lost: Python 3.11 wraps one raised while a class is created
+    (in ``__set_name__``) in a RuntimeError, which the importing code may catch and go on
+    (seen importing Numba: the run then went to its end, Ctrl-C ignored)."""
+    while frame is not None:
+        if frame.f_code.co_filename.startswith("<frozen importlib"):
+            return True
+        frame = frame.f_back
+    return False
 
 
 def _compiling() -> bool:
