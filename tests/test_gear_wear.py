@@ -18,9 +18,9 @@ from ftcarm.components.faults.gear_wear import GearWear
 from ftcarm.config.scenario import load_scenario
 from ftcarm.errors import ConfigError
 from ftcarm.sim.sampled_loop import sampled_loop
-from ftcarm.sim.simulator import plant_stepper, simulate
+from ftcarm.sim.simulator import CompiledPlant, plant_stepper, simulate
 from tests.conftest import assert_batch_matches_single
-from tests.test_sampled_loop import CompiledStepPlant, assert_same_result
+from tests.test_sampled_loop import assert_same_result
 
 SCENARIO = """\
 name = "gear"
@@ -111,7 +111,7 @@ def test_compiled_engine_is_the_python_loop(gear_run):
               GearWear(onset=0.4, rate=(0.0, 0.0, 5.0, 0.5), joints=(3, 4)))  # fmt: skip
     short = dataclasses.replace(sc, simulation=sim, faults=faults)
     fast = simulate(short, "pd_g")
-    slow = sampled_loop(short, "pd_g", CompiledStepPlant(short))
+    slow = sampled_loop(short, "pd_g", CompiledPlant(short))
     assert fast.success and fast.fault_names == ("gear_wear.1", "gear_wear.2")
     assert_same_result(fast, slow)
     assert np.abs(fast.d[:, 2]).max() > 1.0  # joint 3 lost its whole torque from 0.6 s

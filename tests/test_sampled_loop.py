@@ -10,57 +10,23 @@ import math
 import numpy as np
 import pytest
 
-from ftcarm import components
 from ftcarm.components.controllers.pd_g import PDGParams
 from ftcarm.components.faults import Efficiency, Friction, instance_names
 from ftcarm.components.faults.command_delay import CommandDelay
 from ftcarm.components.faults.encoder_offset import EncoderOffset
-from ftcarm.components.faults.payload import Payload, loaded_arm
+from ftcarm.components.faults.payload import Payload
 from ftcarm.components.faults.sensor_freeze import SensorFreeze
 from ftcarm.components.faults.stuck_actuator import StuckActuator
 from ftcarm.components.faults.torque_limit_drop import TorqueLimitDrop
 from ftcarm.oracles import radau
 from ftcarm.sim.result import PLANT_FAILED, SimResult
-from ftcarm.sim.sampled_loop import FaultSchedule, PlantFailure, sampled_loop
-from ftcarm.sim.simulator import plant_stepper, simulate
+from ftcarm.sim.sampled_loop import FaultSchedule, sampled_loop
+from ftcarm.sim.simulator import CompiledPlant, simulate
 from tests.conftest import short_scenario
 from tests.test_fault_kinds import with_faults
 
 ARRAYS = ("t", "q", "dq", "q_ref", "dq_ref", "tau", "d", "state_final", "fault_active",
           "torque_limit", "q_meas", "dq_meas")  # fmt: skip
-
-
-class CompiledStepPlant:
-    """A plant of the sampled loop that steps the compiled engine's own plant step
-    (:func:`ftcarm.sim.simulator.plant_stepper`: ``substeps`` ROSW2 steps per piece of a hold,
-    the scenario's force faults inside the kernel, the loaded arm's own stepper while a
-    payload acts): the compiled loop must then equal the Python loop."""
-
-    name = "compiled ROSW2 step"
-
-    def __init__(self, sc):
-        forces = [f for f in sc.faults if components.fault_spec(f.kind).effect == "force"]
-        heavy = loaded_arm(sc.plant_arm, sc.faults)
-        integ = sc.simulation.integrator
-        self.steps = [plant_stepper(arm, forces, integ) for arm in
-                      (sc.plant_arm, sc.plant_arm if heavy is None else heavy)]  # fmt: skip
-        self.substeps = sc.simulation.substeps
-        self.q = self.dq = np.zeros(sc.arm.n)
-        self.faults = None
-
-    def reset(self, q0, dq0, faults):
-        self.q, self.dq, self.faults = q0.copy(), dq0.copy(), faults
-
-    def advance(self, u, t0, t1):
-        step = self.steps[self.faults.loaded(self.faults.active(t0))]
-        h = (t1 - t0) / self.substeps
-        for _ in range(self.substeps):  # the kernel's faults act at the piece's middle
-            self.q, self.dq, ok = step(self.q, self.dq, u, 0.5 * (t0 + t1), h)
-            if not ok:
-                raise PlantFailure("a matrix was not positive definite")
-
-    def state(self):
-        return self.q.copy(), self.dq.copy()
 
 
 def assert_same_result(fast: SimResult, slow: SimResult, exact: bool = True) -> None:
@@ -125,7 +91,7 @@ def paper_short(paper, max_error=None):
 def test_compiled_engine_is_the_python_loop_paper(paper, controller):
     sc = paper_short(paper)
     fast = simulate(sc, controller)
-    slow = sampled_loop(sc, controller, CompiledStepPlant(sc))
+    slow = sampled_loop(sc, controller, CompiledPlant(sc))
     assert fast.success and slow.message == "completed 101 samples (compiled ROSW2 step)"
     assert_same_result(fast, slow)
 
@@ -134,7 +100,7 @@ def test_compiled_engine_is_the_python_loop_divergence(paper):
     """A run stopped by the divergence check: same sample, joint, status and message."""
     sc = paper_short(paper, max_error=0.004)
     fast = simulate(sc, "smc")
-    slow = sampled_loop(sc, "smc", CompiledStepPlant(sc))
+    slow = sampled_loop(sc, "smc", CompiledPlant(sc))
     assert fast.status == "diverged" and "joint" in fast.message
     assert_same_result(fast, slow)
 
@@ -145,7 +111,7 @@ def test_compiled_engine_is_the_python_loop_faults(fault_base, payload):
     inside hold intervals: the loops agree bit for bit."""
     sc = many_faults(fault_base, payload)
     fast = simulate(sc, "pd")
-    slow = sampled_loop(sc, "pd", CompiledStepPlant(sc))
+    slow = sampled_loop(sc, "pd", CompiledPlant(sc))
     assert fast.success and fast.q_meas is not None
     assert np.any(fast.q_meas != fast.q) and np.any(fast.d != 0.0)
     assert_same_result(fast, slow)

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import types
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -63,6 +63,11 @@ class Controller:
     @property
     def name(self) -> str:
         return self.params.kind
+
+    @property
+    def signal_names(self) -> tuple[str, ...]:
+        """The names of the signals :meth:`step` returns (its component's)."""
+        return self.component.SPEC.signal_names
 
     def initial_state(self) -> Array:
         """The initial state, in the component's own shape (Ŵ as (m, n) for smc_rbf)."""
@@ -110,6 +115,60 @@ class Controller:
             value = np.ravel((t, q, dq, qd, dqd, ddqd, x)[bad - 1])
             raise ValueError(f"{name}: must be finite, got {value[~np.isfinite(value)][0]}")
         return tau, x_next.reshape(state.shape), {s: sig[i] for i, s in enumerate(signals)}
+
+
+class PythonController(Protocol):
+    """A controller of your own, in Python, for ``ftcarm.simulate(scenario, controller=obj)``.
+
+    ``step(t, q, dq, ref, state) -> (tau, state_next)`` is called once per sample ``t_k``
+    with the joint positions and velocities as the controller measures them (sensor
+    faults applied; the arrays are copies, shape (n,)), ``ref = (qd, dqd, ddqd)`` the
+    reference sample and the state it returned last; ``tau`` (n,) is held over the sample
+    interval (actuator faults and torque limits act on it after). ``initial_state()``,
+    if the object has it, gives the first state (else ``None``). ``name``, if it has one,
+    names the run (else the class name).
+    """
+
+    def step(
+        self, t: float, q: Array, dq: Array, ref: tuple[Array, Array, Array], state: Any
+    ) -> tuple[Any, Any]: ...
+
+
+class OwnController:
+    """A :class:`PythonController` as the sampled loop calls a :class:`Controller`: its
+    torque checked (one ValueError naming the controller), its state kept as it gives it."""
+
+    signal_names: tuple[str, ...] = ()
+
+    def __init__(self, obj: Any, n: int) -> None:
+        if not callable(getattr(obj, "step", None)):
+            raise TypeError("controller: expected a controller's name or an object with a "
+                            "step(t, q, dq, ref, state) method, got "
+                            f"{type(obj).__name__}")  # fmt: skip
+        self.obj, self.n = obj, n
+        self.name = str(getattr(obj, "name", type(obj).__name__))
+
+    def initial_state(self) -> Any:
+        init = getattr(self.obj, "initial_state", None)
+        return init() if callable(init) else None
+
+    def step(
+        self, t: float, q: Array, dq: Array, ref: tuple[Array, Array, Array], state: Any
+    ) -> tuple[Array, Any, dict[str, Array]]:
+        out = self.obj.step(t, q.copy(), dq.copy(), ref, state)
+        try:
+            tau, state = out
+        except (TypeError, ValueError):
+            raise ValueError(f"{self.name}.step: expected (tau, state), got "
+                             f"{type(out).__name__}") from None  # fmt: skip
+        try:
+            tau = np.asarray(tau, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"{self.name}.step: tau must be numbers, got "
+                             f"{type(tau).__name__}") from None  # fmt: skip
+        if tau.shape != (self.n,):
+            raise ValueError(f"{self.name}.step: tau of shape {tau.shape}, expected ({self.n},)")
+        return tau, state, {}
 
 
 def _vector(name: str, value: Any, shape: tuple[int, ...] | None) -> Array:

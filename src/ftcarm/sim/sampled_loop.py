@@ -70,7 +70,7 @@ from ftcarm.codegen import integrators
 from ftcarm.components.faults import instance_names, kinds_present, level_values, snap_to_samples
 from ftcarm.components.reference import joint_reference
 from ftcarm.feedback import Progress
-from ftcarm.sim.controller import Controller
+from ftcarm.sim.controller import Controller, OwnController, PythonController
 from ftcarm.sim.result import PLANT_FAILED, STATUS_TEXT, SimResult, sample_count, torque_limits
 
 Array = NDArray[np.float64]
@@ -272,7 +272,7 @@ class Plant(Protocol):
 
 def sampled_loop(
     scenario: Any,
-    controller: str,
+    controller: str | PythonController,
     plant: Plant,
     *,
     duration: float | None = None,
@@ -280,7 +280,9 @@ def sampled_loop(
     progress: bool = False,
 ) -> SimResult:
     """Run ``scenario`` under its controller ``controller`` with ``plant`` integrating the
-    plant arm, and log it as :func:`ftcarm.sim.simulator.simulate` does.
+    plant arm, and log it as :func:`ftcarm.sim.simulator.simulate` does. ``controller``
+    may also be a controller of the user's own (:class:`ftcarm.sim.controller.PythonController`):
+    its run has no signals (``d_hat``, ``s``) and is named by its ``name``.
 
     ``duration`` (s) overrides the scenario's (a fault after the new end never acts).
     ``check_divergence``: stop at the scenario's ``max_speed`` / ``max_error`` as the
@@ -288,7 +290,6 @@ def sampled_loop(
     stderr (:mod:`ftcarm.feedback`).
     """
     sc = _shortened(scenario, duration)
-    params = sc.controller_params(controller)
     sim = sc.simulation
     ts = sim.sample_time
     N = sample_count(sim.duration, ts)
@@ -296,9 +297,16 @@ def sampled_loop(
     ref = joint_reference(sc.arm, sc.reference, np.arange(N) * ts)
     faults = FaultSchedule.of(sc)
     q_range = (ref.q.min(axis=0), ref.q.max(axis=0))
-    ctrl = Controller(sc.arm, params, ts, q_range=q_range, seed=sc.seed,
-                      fault_kinds=kinds_present(sc.faults), integrator=sim.integrator)  # fmt: skip
-    names = ctrl.component.SPEC.signal_names
+    ctrl: Controller | OwnController
+    if isinstance(controller, str):
+        ctrl = Controller(sc.arm, sc.controller_params(controller), ts, q_range=q_range,
+                          seed=sc.seed, fault_kinds=kinds_present(sc.faults),
+                          integrator=sim.integrator)  # fmt: skip
+        label = controller
+    else:  # one of the user's own (PythonController)
+        ctrl = OwnController(controller, n)
+        label = ctrl.name
+    names = ctrl.signal_names
     measured = ("q_meas", "dq_meas") if faults.sensed else ()
     logs = {k: np.full((N, n), np.nan) for k in ("q", "dq", "tau", "d", *measured, *names)}
     fault_active = np.zeros((N, len(faults.instances)), dtype=np.int8)
@@ -306,13 +314,13 @@ def sampled_loop(
     plant.reset(ref.q[0].copy(), np.zeros(n), faults)
     q, dq = plant.state()
     status, message = OK, f"completed {N} samples ({plant.name})"
-    with Progress(N, f"{sc.name} {controller} ({plant.name})", enabled=progress) as bar:
+    with Progress(N, f"{sc.name} {label} ({plant.name})", enabled=progress) as bar:
         for k in range(N):
             t = k * ts
             stop = _stop(q, dq, ref.q[k], sim.max_speed, sim.max_error, check_divergence)
             if stop is not None:
                 status, joint = stop
-                message = (f"{controller}: {status} at t = {t:.4g} s, joint {joint + 1} "
+                message = (f"{label}: {status} at t = {t:.4g} s, joint {joint + 1} "
                            f"(|dq| > {sim.max_speed:g} rad/s or |q - q_ref| > "
                            f"{sim.max_error:g} rad or a non-finite value)")  # fmt: skip
                 break
@@ -337,19 +345,30 @@ def sampled_loop(
                     plant.advance(faults.actuator(faults.active(a), u, a), a, b)
             except PlantFailure as exc:
                 status = PLANT_FAILED
-                message = f"{controller}: {PLANT_FAILED} on [{a:.6g}, {b:.6g}] s: {exc}"
+                message = f"{label}: {PLANT_FAILED} on [{a:.6g}, {b:.6g}] s: {exc}"
                 break
             q, dq = plant.state()
         bar.set(N)
     return SimResult(
-        scenario=sc.name, controller=controller, t=ref.t, q=logs["q"], dq=logs["dq"],
+        scenario=sc.name, controller=label, t=ref.t, q=logs["q"], dq=logs["dq"],
         q_ref=ref.q, dq_ref=ref.dq, tau=logs["tau"], d=logs["d"],
-        signals={k: logs[k] for k in names}, state_final=np.asarray(x).ravel(),
+        signals={k: logs[k] for k in names}, state_final=_final_state(x),
         success=status == OK, message=message, phases=sc.phases(), status=status,
         fault_active=fault_active, fault_names=faults.names,
         torque_limit=None if np.all(np.isinf(faults.tau_max)) else faults.tau_max.copy(),
         q_meas=logs.get("q_meas"), dq_meas=logs.get("dq_meas"),
     )  # fmt: skip
+
+
+def _final_state(x: Any) -> Array:
+    """The last controller state as floats (a user's controller may keep anything else:
+    then empty)."""
+    if x is None:
+        return np.zeros(0)
+    try:
+        return np.asarray(x, dtype=float).ravel()
+    except (TypeError, ValueError):
+        return np.zeros(0)
 
 
 def _shortened(scenario: Any, duration: float | None) -> Any:

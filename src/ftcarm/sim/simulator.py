@@ -34,8 +34,9 @@ from ftcarm.model.kernel_data import (
     stack_arms,
 )
 from ftcarm.model.tree import ArmModel
-from ftcarm.sim.controller import arm_tuple
+from ftcarm.sim.controller import PythonController, arm_tuple
 from ftcarm.sim.result import STATUS_TEXT, SimResult, sample_count, torque_limits
+from ftcarm.sim.sampled_loop import PlantFailure, sampled_loop
 
 Array = NDArray[np.float64]
 
@@ -223,8 +224,15 @@ def run_kernel(
     return box["out"]
 
 
-def simulate(scenario: Any, controller: str = "smc_rbf", progress: bool = False) -> SimResult:
-    """Run ``scenario`` (a :class:`~ftcarm.config.scenario.Scenario`) under one of its controllers.
+def simulate(
+    scenario: Any, controller: str | PythonController = "smc_rbf", progress: bool = False
+) -> SimResult:
+    """Run ``scenario`` (a :class:`~ftcarm.config.scenario.Scenario`) under one of its
+    controllers (by name), or under a controller of your own: an object with
+    ``step(t, q, dq, ref, state) -> (tau, state)``
+    (:class:`ftcarm.sim.controller.PythonController`), which the Python sampled loop
+    (:func:`ftcarm.sim.sampled_loop.sampled_loop`) calls each sample, with the compiled
+    engine's own plant step (:class:`CompiledPlant`).
 
     ``progress``: show progress on stderr (:mod:`ftcarm.feedback`). Ctrl-C stops
     the compiled run within a sample and raises KeyboardInterrupt. A scenario with
@@ -234,6 +242,8 @@ def simulate(scenario: Any, controller: str = "smc_rbf", progress: bool = False)
         from ftcarm.sim.mujoco_plant import simulate_mujoco
 
         return simulate_mujoco(scenario, controller, progress=progress)
+    if not isinstance(controller, str):
+        return sampled_loop(scenario, controller, CompiledPlant(scenario), progress=progress)
     return _run([_inputs(scenario, controller)], [scenario], controller, 0, progress,
                 f"{scenario.name} {controller}")[0]  # fmt: skip
 
@@ -498,3 +508,40 @@ def plant_stepper(arm: ArmModel, fault_list: Any = (), integrator: str = "rosw2"
         return qn, dqn, bool(ok)
 
     return step
+
+
+class CompiledPlant:
+    """The compiled engine's plant as a plant of the Python sampled loop
+    (:class:`ftcarm.sim.sampled_loop.Plant`): over each piece of a hold interval, the
+    scenario's ``substeps`` steps of its integrator (:func:`plant_stepper`), the force
+    faults inside the kernel, the loaded arm's own step while a payload acts. Under one of
+    the scenario's controllers, :func:`~ftcarm.sim.sampled_loop.sampled_loop` with this
+    plant equals :func:`simulate` bit for bit (tests/test_sampled_loop.py)."""
+
+    def __init__(self, scenario: Any) -> None:
+        from ftcarm.components.faults.payload import loaded_arm
+
+        sc = scenario
+        forces = [f for f in sc.faults if components.fault_spec(f.kind).effect == "force"]
+        heavy = loaded_arm(sc.plant_arm, sc.faults)
+        integ = sc.simulation.integrator
+        self.name = f"compiled {integ.upper()} step"
+        self.steps = [plant_stepper(arm, forces, integ) for arm in
+                      (sc.plant_arm, sc.plant_arm if heavy is None else heavy)]  # fmt: skip
+        self.substeps = sc.simulation.substeps
+        self.q = self.dq = np.zeros(sc.arm.n)
+        self.faults: Any = None
+
+    def reset(self, q0: Array, dq0: Array, faults: Any) -> None:
+        self.q, self.dq, self.faults = q0.copy(), dq0.copy(), faults
+
+    def advance(self, u: Array, t0: float, t1: float) -> None:
+        step = self.steps[self.faults.loaded(self.faults.active(t0))]
+        h = (t1 - t0) / self.substeps
+        for _ in range(self.substeps):  # the kernel's faults act at the piece's middle
+            self.q, self.dq, ok = step(self.q, self.dq, u, 0.5 * (t0 + t1), h)
+            if not ok:
+                raise PlantFailure("a matrix was not positive definite")
+
+    def state(self) -> tuple[Array, Array]:
+        return self.q.copy(), self.dq.copy()

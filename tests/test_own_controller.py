@@ -1,0 +1,101 @@
+"""A controller of the user's own in the loop: ``ftcarm.simulate(scenario, controller=obj)``
+(the Python sampled loop on the compiled engine's plant step, ftcarm.sim.simulator)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ftcarm.components.controllers.pd_g import PDGParams
+from ftcarm.sim.simulator import simulate
+from tests.conftest import short_scenario
+
+
+class PDG:
+    """PD plus gravity written out in NumPy: pd_g's law, ``Kp e + Kd ė + G(q)``."""
+
+    name = "my_pd_g"
+
+    def __init__(self, arm, params: PDGParams, mutate: bool = False) -> None:
+        self.arm, self.kp, self.kd = arm, np.array(params.kp), np.array(params.kd)
+        self.mutate = mutate
+
+    def step(self, t, q, dq, ref, state):
+        qd, dqd, _ = ref
+        tau = self.kp * (qd - q) + self.kd * (dqd - dq) + self.arm.gravity(q)
+        if self.mutate:  # the loop hands copies: this changes nothing
+            q[:] = 0.0
+            dq[:] = 1e3
+        return tau, state
+
+
+class CountingPD(PDG):
+    """PD+G with a state of its own (the samples seen) and an initial_state."""
+
+    def initial_state(self):
+        return np.zeros(1)
+
+    def step(self, t, q, dq, ref, state):
+        tau, _ = super().step(t, q, dq, ref, state)
+        return tau, state + 1.0
+
+
+@pytest.fixture(scope="module")
+def pd_scenario(paper):
+    return short_scenario(paper, 2.0, friction=0.5, eff=1.0).replace(
+        controllers={"pd": PDGParams()}
+    )
+
+
+@pytest.fixture(scope="module")
+def compiled_pd(pd_scenario):
+    return simulate(pd_scenario, "pd")
+
+
+def test_a_python_pd_g_is_pd_g(pd_scenario, compiled_pd) -> None:
+    """The same law in NumPy, with the faults of the paper scenario (friction from 0.5 s,
+    efficiency 0.5 from 1 s), gives pd_g's run to 1e-12."""
+    own = simulate(pd_scenario, PDG(pd_scenario.arm, PDGParams()))
+    assert own.success and own.controller == "my_pd_g"
+    assert own.q.shape == compiled_pd.q.shape
+    for name in ("q", "dq", "tau", "d"):
+        err = np.abs(getattr(own, name) - getattr(compiled_pd, name)).max()
+        scale = np.abs(getattr(compiled_pd, name)).max()
+        assert err <= 1e-12 * max(scale, 1.0), (name, err)
+    np.testing.assert_array_equal(own.fault_active, compiled_pd.fault_active)
+    assert own.signals == {} and own.state_final.size == 0
+
+
+def test_its_state_is_its_own_and_its_inputs_are_copies(pd_scenario, compiled_pd) -> None:
+    counted = simulate(pd_scenario, CountingPD(pd_scenario.arm, PDGParams(), mutate=True))
+    assert counted.state_final.tolist() == [len(counted.t)]  # one step per sample
+    plain = simulate(pd_scenario, PDG(pd_scenario.arm, PDGParams()))
+    np.testing.assert_array_equal(counted.q, plain.q)  # mutating its q changed nothing
+
+
+class Wrong:
+    name = "wrong"
+
+    def __init__(self, out):
+        self.out = out
+
+    def step(self, t, q, dq, ref, state):
+        return self.out
+
+
+@pytest.mark.parametrize(
+    ("out", "match"),
+    [
+        (np.zeros(4), r"wrong.step: expected \(tau, state\)"),
+        ((np.zeros(3), None), r"wrong.step: tau of shape \(3,\), expected \(4,\)"),
+        (("a", None), "wrong.step: tau must be numbers"),
+    ],
+)
+def test_a_wrong_step_is_one_error_naming_it(pd_scenario, out, match) -> None:
+    with pytest.raises(ValueError, match=match):
+        simulate(pd_scenario, Wrong(out))
+
+
+def test_an_object_without_step_is_refused(pd_scenario) -> None:
+    with pytest.raises(TypeError, match="object with a step"):
+        simulate(pd_scenario, object())
