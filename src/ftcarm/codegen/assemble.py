@@ -218,7 +218,7 @@ def module_source(parts: Parts) -> str:
     src += "\n\n# ---- faults" + faults_source(parts.faults)
     src += (
         "\n\n# ---- the loop: ftcarm.codegen.template's PIECES (run_chunk, controller_sample,\n"
-        "# plant_sample and what they call), compiled here with this module's names\n\n"
+        "# plant_sample, plant_hold and what they call), compiled here with this module's names\n\n"
         "instantiate(globals(), njit)\n"
     )
     return src

@@ -61,7 +61,7 @@ def kernels(parts: Parts) -> types.ModuleType:
     """The loop-kernel module written from ``parts`` (generated and cached on first use).
 
     Its entry points: ``run_chunk`` (runs in lockstep, one per lane; a single run is a
-    chunk of one), ``controller_sample`` and ``plant_sample`` (one step from Python).
+    chunk of one), ``controller_sample``, ``plant_sample`` and ``plant_hold`` (from Python).
     """
     key = (parts, parts.generated)  # FTCARM_CODEGEN=0 may change between calls
     mod = _MODULES.get(key)

@@ -459,6 +459,15 @@ def plant_sample(plant, q, dq, tau, t, h, q_out, dq_out):
     """One plant step of one run from Python (tests, benchmarks): the faults active at
     ``t`` act on ``tau`` (clipped to the limits) held over ``h``; False where a matrix was
     not positive definite."""
+    return plant_hold(plant, q, dq, tau, t, h, 1, q_out, dq_out)
+
+
+def plant_hold(plant, q, dq, tau, t, h, steps, q_out, dq_out):
+    """``steps`` plant steps of ``h`` of one run from Python, in one call (the Python
+    sampled loop's :class:`ftcarm.sim.simulator.CompiledPlant`): the faults active at
+    ``t`` act on ``tau`` (clipped to the limits) held over all of them, as ``steps`` calls
+    of :func:`plant_sample` would; False where a matrix was not positive definite (the
+    state then the last step's)."""
     n_inst = fault_instances(plant.faults)
     act = np.zeros((NL, n_inst), dtype=np.bool_)
     fault_activity(plant, 0, t, act, 0)
@@ -479,11 +488,16 @@ def plant_sample(plant, q, dq, tau, t, h, q_out, dq_out):
     dqn = np.empty((NJ, NL))
     runs = np.zeros(NL, dtype=np.int64)
     arm_runs = np.full(NL, 1 if fault_loaded(plant.faults, act, 0) else 0, dtype=np.int64)
-    rosenbrock_step(plant, runs, arm_runs, qq, dd, ta, act, hh, qn, dqn, ok,
-                    make_step_workspace())
+    ws = make_step_workspace()
+    for _ in range(steps):
+        rosenbrock_step(plant, runs, arm_runs, qq, dd, ta, act, hh, qn, dqn, ok, ws)
+        if not ok[0]:
+            break
+        qq, qn = qn, qq
+        dd, dqn = dqn, dd
     for i in range(NJ):
-        q_out[i] = qn[i, 0]
-        dq_out[i] = dqn[i, 0]
+        q_out[i] = qq[i, 0] if ok[0] else qn[i, 0]
+        dq_out[i] = dd[i, 0] if ok[0] else dqn[i, 0]
     return ok[0]
 
 
@@ -497,6 +511,7 @@ PIECES = (
     ("run_chunk", "nogil"),
     ("run_lanes", "nonrt"),
     ("controller_sample", ""),
+    ("plant_hold", ""),
     ("plant_sample", ""),
 )
 """The template's pieces, each with how it is compiled: ``inline`` (Numba-level, into its

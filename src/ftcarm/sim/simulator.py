@@ -485,9 +485,10 @@ def run_chunks(kernel: Any, nl: int, *args: Any) -> None:
 
 def plant_stepper(arm: ArmModel, fault_list: Any = (), integrator: str = "rosw2") -> Callable:
     """One plant step from Python, as the loop takes it (tests, benchmarks):
-    ``step(q, dq, tau, t, h) -> (q_next, dq_next, ok)`` with the faults acting at ``t``
-    on ``tau``, held over one Rosenbrock-W step of length ``h`` (``integrator``: a name in
-    :data:`ftcarm.codegen.integrators.TABLEAUS`; an old name reads as its new one, noted)."""
+    ``step(q, dq, tau, t, h, steps=1) -> (q_next, dq_next, ok)`` with the faults acting at
+    ``t`` on ``tau``, held over ``steps`` Rosenbrock-W steps of length ``h`` in one call
+    (``integrator``: a name in :data:`ftcarm.codegen.integrators.TABLEAUS`; an old name
+    reads as its new one, noted)."""
     integrator = integrators.integrator_name(
         integrator, f'plant_stepper(integrator="{integrator}")'
     )
@@ -499,12 +500,15 @@ def plant_stepper(arm: ArmModel, fault_list: Any = (), integrator: str = "rosw2"
     parts = codegen.Parts(
         st, st, "ftcarm.components.controllers.smc", kinds, integrator, 1, made_for=arm.name
     )
-    kernel = codegen.kernels(parts).plant_sample
+    kernel = codegen.kernels(parts).plant_hold
 
-    def step(q: Any, dq: Any, tau: Any, t: float, h: float) -> tuple[Array, Array, bool]:
+    def step(
+        q: Any, dq: Any, tau: Any, t: float, h: float, steps: int = 1
+    ) -> tuple[Array, Array, bool]:
         qn, dqn = np.empty(arm.n), np.empty(arm.n)
         ok = kernel(plant, np.asarray(q, dtype=float), np.asarray(dq, dtype=float),
-                    np.asarray(tau, dtype=float), float(t), float(h), qn, dqn)  # fmt: skip
+                    np.asarray(tau, dtype=float), float(t), float(h), int(steps), qn,
+                    dqn)  # fmt: skip
         return qn, dqn, bool(ok)
 
     return step
@@ -538,10 +542,10 @@ class CompiledPlant:
     def advance(self, u: Array, t0: float, t1: float) -> None:
         step = self.steps[self.faults.loaded(self.faults.active(t0))]
         h = (t1 - t0) / self.substeps
-        for _ in range(self.substeps):  # the kernel's faults act at the piece's middle
-            self.q, self.dq, ok = step(self.q, self.dq, u, 0.5 * (t0 + t1), h)
-            if not ok:
-                raise PlantFailure("a matrix was not positive definite")
+        # the substeps in one compiled call; the kernel's faults act at the piece's middle
+        self.q, self.dq, ok = step(self.q, self.dq, u, 0.5 * (t0 + t1), h, self.substeps)
+        if not ok:
+            raise PlantFailure("a matrix was not positive definite")
 
     def state(self) -> tuple[Array, Array]:
         return self.q.copy(), self.dq.copy()
