@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -99,3 +101,13 @@ def test_a_wrong_step_is_one_error_naming_it(pd_scenario, out, match) -> None:
 def test_an_object_without_step_is_refused(pd_scenario) -> None:
     with pytest.raises(TypeError, match="object with a step"):
         simulate(pd_scenario, object())
+
+
+def test_on_mujoco_too(pd_scenario) -> None:
+    """``[plant] engine = "mujoco"``: the same sampled loop on MuJoCo's plant; the NumPy
+    PD+G is pd_g there too."""
+    pytest.importorskip("mujoco")
+    sc = dataclasses.replace(pd_scenario, engine="mujoco")
+    ours, theirs = simulate(sc, PDG(sc.arm, PDGParams())), simulate(sc, "pd")
+    assert ours.success and "MuJoCo" in ours.message
+    assert np.abs(ours.q - theirs.q).max() <= 1e-12
