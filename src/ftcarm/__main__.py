@@ -17,9 +17,9 @@ def main() -> int:
     try:
         from ftcarm.cli import main as cli_main
     except (KeyboardInterrupt, RuntimeError) as exc:
-        # a Ctrl-C while an imported class is created reaches here as a RuntimeError caused
-        # by it (ftcarm.interrupt.is_interrupt, which this entry has not imported yet)
-        if isinstance(exc, RuntimeError) and not isinstance(exc.__cause__, KeyboardInterrupt):
+        from ftcarm.interrupt import is_interrupt  # light: imports nothing heavy
+
+        if not is_interrupt(exc):  # a Ctrl-C wrapped by Python in a RuntimeError is one
             raise
         print("ftcarm: interrupted", file=sys.stderr, flush=True)
         return EXIT_INTERRUPTED

@@ -493,12 +493,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         with Sigint():
             return _main(argv)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, RuntimeError) as exc:  # a RuntimeError: is_interrupt
+        if not is_interrupt(exc):
+            raise
         return _interrupted()
-    except RuntimeError as exc:  # a Ctrl-C during an import, wrapped by Python (is_interrupt)
-        if is_interrupt(exc):
-            return _interrupted()
-        raise
 
 
 def _main(argv: Sequence[str] | None) -> int:

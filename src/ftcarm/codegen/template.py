@@ -491,13 +491,13 @@ def plant_hold(plant, q, dq, tau, t, h, steps, q_out, dq_out):
     ws = make_step_workspace()
     for _ in range(steps):
         rosenbrock_step(plant, runs, arm_runs, qq, dd, ta, act, hh, qn, dqn, ok, ws)
+        qq, qn = qn, qq  # the step's result is the next one's start
+        dd, dqn = dqn, dd
         if not ok[0]:
             break
-        qq, qn = qn, qq
-        dd, dqn = dqn, dd
     for i in range(NJ):
-        q_out[i] = qq[i, 0] if ok[0] else qn[i, 0]
-        dq_out[i] = dd[i, 0] if ok[0] else dqn[i, 0]
+        q_out[i] = qq[i, 0]
+        dq_out[i] = dd[i, 0]
     return ok[0]
 
 

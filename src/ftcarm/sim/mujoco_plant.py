@@ -38,6 +38,7 @@ from numpy.typing import NDArray
 from ftcarm.components.faults.payload import loaded_arm
 from ftcarm.errors import ConfigError
 from ftcarm.model.tree import ArmModel
+from ftcarm.sim.controller import PythonController
 from ftcarm.sim.result import SimResult
 from ftcarm.sim.sampled_loop import FaultSchedule, sampled_loop
 
@@ -267,14 +268,15 @@ class MujocoPlant:
 
 def simulate_mujoco(
     scenario: Any,
-    controller: str = "smc_rbf",
+    controller: str | PythonController = "smc_rbf",
     timestep: float | None = None,
     method: str = "rk4",
     duration: float | None = None,
     progress: bool = False,
 ) -> SimResult:
-    """Run ``scenario`` under ``controller`` with MuJoCo integrating the plant
-    (:class:`MujocoPlant` in :func:`~ftcarm.sim.sampled_loop.sampled_loop`).
+    """Run ``scenario`` under ``controller`` (one of its controllers by name, or one of
+    the user's own: :class:`~ftcarm.sim.controller.PythonController`) with MuJoCo
+    integrating the plant (:class:`MujocoPlant` in :func:`~ftcarm.sim.sampled_loop.sampled_loop`).
 
     ``timestep`` (s): MuJoCo's step, at most this, each hold interval (or its piece between
     fault events) cut into whole steps; default :data:`DEFAULT_TIMESTEP`. ``duration`` (s)

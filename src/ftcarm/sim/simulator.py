@@ -530,8 +530,8 @@ class CompiledPlant:
         heavy = loaded_arm(sc.plant_arm, sc.faults)
         integ = sc.simulation.integrator
         self.name = f"compiled {integ.upper()} step"
-        self.steps = [plant_stepper(arm, forces, integ) for arm in
-                      (sc.plant_arm, sc.plant_arm if heavy is None else heavy)]  # fmt: skip
+        light = plant_stepper(sc.plant_arm, forces, integ)
+        self.steps = [light, light if heavy is None else plant_stepper(heavy, forces, integ)]
         self.substeps = sc.simulation.substeps
         self.q = self.dq = np.zeros(sc.arm.n)
         self.faults: Any = None
