@@ -70,7 +70,7 @@ from ftcarm.components.reference import joint_reference
 from ftcarm.config.scenario import Scenario, load_scenario
 from ftcarm.model import kernel_data
 from ftcarm.oracles.pinocchio_model import pinocchio_arm
-from ftcarm.sim import simulator
+from ftcarm.sim import run_inputs, simulator
 from ftcarm.sim.controller import make_controller
 from ftcarm.sim.simulator import simulate, simulate_batch
 
@@ -79,7 +79,7 @@ CONTROLLERS = ("smc", "smc_rbf")
 
 def kernels_of(sc: Scenario, controller: str, lanes: int = 1) -> types.ModuleType:
     """The generated kernel module that runs ``sc`` under ``controller`` (``lanes`` lanes)."""
-    return codegen.kernels(simulator._inputs(sc, controller).parts(lanes))
+    return codegen.kernels(run_inputs.run_inputs(sc, controller).parts(lanes))
 
 
 # ---------------------------------------------------------------- (a) the baseline
@@ -534,7 +534,7 @@ def op_counts(sc: Scenario) -> dict[str, dict[str, int]]:
     rng = np.random.default_rng(1)
     q, dq, tau = rng.uniform(-1, 1, n), rng.uniform(-1, 1, n), rng.uniform(-20, 20, n)
     out: dict[str, dict[str, int]] = {}
-    inp = simulator._inputs(sc, "smc_rbf")
+    inp = run_inputs.run_inputs(sc, "smc_rbf")
     if sc.simulation.integrator != "rosw2":
         inp = dataclasses.replace(inp, integrator="rosw2")
     fric = [g for g, name in enumerate(inp.fault_names) if name.startswith("friction.")]
@@ -558,7 +558,7 @@ def op_counts(sc: Scenario) -> dict[str, dict[str, int]]:
                             K["make_dynamics_workspace"]())  # fmt: skip
         out["plant_dynamics"] = dict(Counted.counts)
     for kind in CONTROLLERS:
-        inp = simulator._inputs(sc, kind)
+        inp = run_inputs.run_inputs(sc, kind)
         nom = _obj(tuple(a[0] for a in inp.ctrl.nom))
         with _python_kernels(codegen.kernels(inp.parts(1))) as K:
             if kind == "smc_rbf":
@@ -695,7 +695,7 @@ def part_costs(sc: Scenario, logs: Any) -> dict[str, float]:
         fn()
         return best_of(fn, 15) / N * 1e6
 
-    inp = simulator._inputs(sc, "smc_rbf")
+    inp = run_inputs.run_inputs(sc, "smc_rbf")
     timers = _part_timers(codegen.kernels(inp.parts(1)))
     fric = [g for g, name in enumerate(inp.fault_names) if name.startswith("friction.")]
     for on in (True, False):
@@ -708,7 +708,7 @@ def part_costs(sc: Scenario, logs: Any) -> dict[str, float]:
     nom = tuple(a[0] for a in inp.ctrl.nom)
     out["nominal_terms"] = us(lambda: timers.terms(nom, Q, DQ))
     for kind in CONTROLLERS:
-        inp_k = simulator._inputs(sc, kind)
+        inp_k = run_inputs.run_inputs(sc, kind)
         tk = timers if kind == "smc_rbf" else _part_timers(codegen.kernels(inp_k.parts(1)))
         args = (
             inp_k.ctrl.params[0],
@@ -725,9 +725,9 @@ def part_costs(sc: Scenario, logs: Any) -> dict[str, float]:
 def kernel_only(sc: Scenario, controller: str, repeat: int) -> float:
     """Best time (s) of the compiled ``run_chunk`` alone for one run, its inputs and output
     buffers prepared as ``simulator._run_group`` prepares them."""
-    inp = simulator._inputs(sc, controller)
-    plant, ctrl, sim = simulator._stack_models([inp])
-    ref = simulator._references([inp])
+    inp = run_inputs.run_inputs(sc, controller)
+    plant, ctrl, sim = run_inputs.stack_models([inp])
+    ref = run_inputs.references([inp])
     n = inp.ref.q.shape[1]
     instances = sum(f.onset.shape[1] for f in plant.faults)
     out = kernel_data.outputs(1, inp.n_samples, n, len(inp.component.SPEC.signal_names), instances,
@@ -978,7 +978,7 @@ def main(argv: list[str] | None = None) -> int:
     scen = robustness_scenarios(sc, B, seed=0)
     t0 = time.perf_counter()
     for s_ in scen:
-        simulator._inputs(s_, "smc_rbf")
+        run_inputs.run_inputs(s_, "smc_rbf")
     prep = time.perf_counter() - t0
     batches = {}
     for la in (lanes, 0):

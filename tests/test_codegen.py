@@ -161,9 +161,9 @@ def test_warm_process_does_not_run_sympy(paper, tmp_path: Path) -> None:
         """
         import dataclasses, sys
         from ftcarm.config.scenario import load_scenario
-        from ftcarm.sim.simulator import _inputs
+        from ftcarm.sim.run_inputs import run_inputs
         from ftcarm import codegen
-        parts = _inputs(load_scenario("paper"), "smc").parts()
+        parts = run_inputs(load_scenario("paper"), "smc").parts()
         if sys.argv[1] == "other":
             parts = dataclasses.replace(parts, faults=())
         mod = codegen.kernels(parts)

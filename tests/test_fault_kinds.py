@@ -212,3 +212,31 @@ def test_the_run_csv_has_the_measured_state_with_sensor_faults(base, tmp_path):
     back = read_csv(tmp_path / "pd.csv", sc, "pd")
     np.testing.assert_allclose(back.q_meas, res.q_meas, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(back.q, res.q, rtol=1e-9, atol=1e-12)
+
+
+def test_a_stepped_run_observes_the_sensor_and_keeps_the_truth_apart(base):
+    """Stepped one sample at a time (ftcarm.sim.stepping.Simulation) with pd compiled into
+    the step and a zero residual, a run with an encoder offset equals simulate's bit for
+    bit (q_meas too); observe() is what the controller measures (the offset from its
+    onset on), truth() the true state and which fault acts."""
+    from ftcarm.sim.stepping import Simulation
+
+    sc = with_faults(base, EncoderOffset(onset=ONSET, joints=(1,), offset=(0.02,) * 4))
+    ref = simulate(sc, "pd")
+    sim = Simulation(sc, base="pd")
+    obs = sim.reset()
+    names = sim.fault_names
+    g = names.index("encoder_offset.1")
+    while not sim.done:
+        truth = sim.truth()
+        assert truth.fault_active[0, g] == (obs.k >= K0)
+        np.testing.assert_array_equal(truth.q[0], ref.q[obs.k])
+        np.testing.assert_array_equal(obs.q[0], ref.q_meas[obs.k])
+        offset = obs.q[0] - truth.q[0]
+        assert offset[0] == pytest.approx(0.02 if obs.k >= K0 else 0.0, abs=1e-15)
+        assert not offset[1:].any()
+        obs = sim.step()
+    got = sim.result(0, controller="pd")
+    for name in ("q", "dq", "tau", "d", "q_meas", "dq_meas", "fault_active"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(ref, name), err_msg=name)
+    assert got.success and got.message == ref.message

@@ -62,3 +62,31 @@ def test_lanes_group_by_sample_time(paper):
 def test_negative_lanes_refused(paper):
     with pytest.raises(ValueError, match="lanes"):
         simulate_batch([paper], "smc", lanes=-1)
+
+
+def test_a_stepped_batch_is_simulate_bit_for_bit(paper):
+    """The 8 variants, 5 times, stepped one sample at a time in 32 lanes (two chunks, the
+    module test_lanes_equal_simulate_bit_for_bit runs) with smc_rbf compiled into the step
+    and a zero residual: every run equals simulate's, the diverging one included."""
+    from ftcarm.sim.stepping import Simulation
+
+    variants = _variants(paper)
+    scs = [dataclasses.replace(sc, name=f"{sc.name}-{i}") for i in range(5) for sc in variants]
+    sim = Simulation(scs, base="smc_rbf", lanes=32)
+    obs = sim.reset()
+    assert obs.q.shape == (40, 4) and obs.alive.all()
+    while not sim.done:
+        obs = sim.step(np.zeros((40, 4)))
+    assert sim.status()[7] == "diverged" and not obs.alive.any()
+    singles = [simulate(sc, "smc_rbf") for sc in variants]
+    for j in range(40):
+        got, ref = sim.result(j), singles[j % len(variants)]
+        assert got.status == ref.status and got.message == ref.message
+        for name in (*LOGS, "fault_active"):
+            np.testing.assert_array_equal(getattr(got, name), getattr(ref, name), err_msg=name)
+    with pytest.raises(RuntimeError, match="reset"):
+        sim.step()
+    again = sim.reset()  # a new episode: every run at rest on its reference's first sample
+    assert sim.k == 0 and again.alive.all() and sim.status() == ("ok",) * 40
+    np.testing.assert_array_equal(again.q, again.qd)
+    np.testing.assert_array_equal(again.dq, np.zeros((40, 4)))

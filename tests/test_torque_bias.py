@@ -12,7 +12,8 @@ from ftcarm.components.faults.torque_bias import TorqueBias
 from ftcarm.config.scenario import load_scenario
 from ftcarm.errors import ConfigError
 from ftcarm.oracles.radau import simulate_radau
-from ftcarm.sim.simulator import _inputs, simulate
+from ftcarm.sim.run_inputs import run_inputs
+from ftcarm.sim.simulator import simulate
 from tests.conftest import short_scenario_file
 
 
@@ -62,7 +63,7 @@ def test_toml(tmp_path):
     sc = load_scenario(short_scenario_file(tmp_path, {"[metrics]": table + "\n[metrics]"}))
     assert sc.faults[-1] == TorqueBias(bias=(10.0,) * 4, joints=(2,), onset=1.5, end=2.5)
     # What a run of it logs per fault instance (without compiling one more module here).
-    assert _inputs(sc, "smc").fault_names == ("friction.1", "efficiency.1", "torque_bias.1")
+    assert run_inputs(sc, "smc").fault_names == ("friction.1", "efficiency.1", "torque_bias.1")
     bad = table.replace("end = 2.5", "end = 1.0")
     with pytest.raises(ConfigError) as info:
         load_scenario(short_scenario_file(tmp_path, {"[metrics]": bad + "\n[metrics]"}))

@@ -27,12 +27,12 @@ from numba import njit
 
 from ftcarm import codegen
 from ftcarm.config.scenario import load_scenario
-from ftcarm.sim import simulator
+from ftcarm.sim import run_inputs
 
 LANES = 32
-_INP = simulator._inputs(load_scenario("paper"), "smc_rbf")
+_INP = run_inputs.run_inputs(load_scenario("paper"), "smc_rbf")
 K = codegen.kernels(_INP.parts(LANES))
-PLANT = simulator._stack_models([_INP] * LANES)[0]  # one run per lane
+PLANT = run_inputs.stack_models([_INP] * LANES)[0]  # one run per lane
 FRICTION = [g for g, name in enumerate(_INP.fault_names) if name.startswith("friction.")]
 
 

@@ -28,11 +28,11 @@ from numba import njit
 
 from ftcarm import codegen
 from ftcarm.config.scenario import load_scenario
-from ftcarm.sim import simulator
+from ftcarm.sim import run_inputs
 
-INP = simulator._inputs(load_scenario("paper"), "smc_rbf")
+INP = run_inputs.run_inputs(load_scenario("paper"), "smc_rbf")
 K = codegen.kernels(INP.parts(1))
-PLANT = simulator._stack_models([INP])[0]
+PLANT = run_inputs.stack_models([INP])[0]
 FRICTION = [g for g, n in enumerate(INP.fault_names) if n.startswith("friction.")]
 NJ = 4
 

@@ -207,7 +207,7 @@ def tune(scenario: Scenario, controller: str, folder: Path, trials: int = 40, dr
     if not paths:
         raise ConfigError("--controller", controller, "has no tunable gains")
     from ftcarm import limits
-    from ftcarm.sim.simulator import run_size
+    from ftcarm.sim.run_inputs import run_size
 
     size = run_size(scenario, controller)  # every draw is held at once in a trial's batch
     limits.check_run("--draws", "", draws, size, runs_held=draws if spec else 1)

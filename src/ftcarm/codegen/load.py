@@ -37,6 +37,8 @@ _SOURCES = tuple(
         "arm_terms",
         "fault_hooks",
         "provided",
+        "rosenbrock",
+        "lanes",
         "template",
         "assemble",
         "cache",

@@ -64,165 +64,35 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from ftcarm.codegen import provided
+from ftcarm.codegen import lanes, provided, rosenbrock
 from ftcarm.codegen.integrators import DIVERGED, INTERRUPTED, NONFINITE, OK, PROGRESS_EVERY
+from ftcarm.codegen.lanes import (
+    lanes_apply,
+    lanes_begin,
+    lanes_control,
+    lanes_finish,
+    lanes_hold,
+    lanes_observe,
+    loop_data,
+)
 from ftcarm.codegen.provided import (
     FAULT_STATE,
-    GAMMA,
     NJ,
     NL,
-    NS,
-    TA,
-    TC,
-    TM,
-    arm_values,
     controller_step,
     controller_workspace,
     fault_activity,
     fault_actuator,
-    fault_command,
-    fault_force,
     fault_instances,
     fault_loaded,
-    fault_sensor,
-    make_dynamics_workspace,
     make_nominal_workspace,
     nominal_terms,
-    plant_dynamics,
 )
+from ftcarm.codegen.rosenbrock import make_step_workspace, rosenbrock_step
 from ftcarm.errors import SimulationError
 from ftcarm.model.kernel_data import LoopData
 
 # fmt: off
-
-
-def cholesky(A, Lf, inv, ok):
-    """Lower Cholesky factor per lane into ``Lf`` (may be ``A``), ``inv = 1 / diag``;
-    ``ok[ln]`` cleared where not positive definite.
-
-    Hand-written because LAPACK via ``np.linalg`` costs more in call overhead than a
-    4x4 factorization, and this runs 10^5 times per run. The reciprocal diagonal turns
-    the divisions of the factorization and of every solve into multiplications: a
-    division's latency is about three multiplications', and these chains are what a
-    plant step waits on.
-    """
-    for i in range(NJ):
-        for j in range(i + 1):
-            for ln in range(NL):
-                acc = A[i, j, ln]
-                for k in range(j):
-                    acc -= Lf[i, k, ln] * Lf[j, k, ln]
-                if i == j:
-                    if not acc > 0.0:
-                        ok[ln] = False
-                        acc = 1.0  # any positive value: the lane's step is discarded
-                    d = np.sqrt(acc)
-                    Lf[i, i, ln] = d
-                    inv[i, ln] = 1.0 / d
-                else:
-                    Lf[i, j, ln] = acc * inv[j, ln]
-
-
-def cho_solve(Lf, inv, b, x):
-    """Solve ``Lf Lf^T x = b`` per lane (``b`` and ``x`` may be the same array)."""
-    for i in range(NJ):
-        for ln in range(NL):
-            acc = b[i, ln]
-            for k in range(i):
-                acc -= Lf[i, k, ln] * x[k, ln]
-            x[i, ln] = acc * inv[i, ln]
-    for i in range(NJ - 1, -1, -1):
-        for ln in range(NL):
-            acc = x[i, ln]
-            for k in range(i + 1, NJ):
-                acc -= Lf[k, i, ln] * x[k, ln]
-            x[i, ln] = acc * inv[i, ln]
-
-
-def make_step_workspace():
-    """Scratch of :func:`rosenbrock_step`: M0, W, M(q_i), the stages, vectors, 1/h."""
-    return (np.empty((NJ, NJ, NL)), np.empty((NJ, NJ, NL)), np.empty((NJ, NJ, NL)),
-            np.empty((2 * NS, NJ, NL)), np.empty((8, NJ, NL)), np.empty((2, NL)),
-            make_dynamics_workspace())
-
-
-def rosenbrock_step(plant, runs, arm_runs, q, dq, tau_app, act, h, q_out, dq_out, ok, sws):
-    """One Rosenbrock-W step per lane, each lane with its own ``h``; ``ok[ln]`` cleared
-    where a matrix was not positive definite. Lane ``ln`` is run ``runs[ln]``, its plant
-    arm row ``arm_runs[ln]`` (``runs[ln]``, or ``+ B`` with a payload acting)."""
-    M0, Wf, Mi, U, vec, inv_h, dws = sws
-    F = vec[0]
-    D = vec[1]
-    qi = vec[2]
-    dqi = vec[3]
-    fv = vec[4]
-    rhs = vec[5]
-    inv_w = vec[6]  # 1 / diag of W's factor
-    inv_m = vec[7]  # 1 / diag of M(q_i)'s factor
-    for ln in range(NL):
-        inv_h[0, ln] = 1.0 / (h[ln] * GAMMA)
-        inv_h[1, ln] = 1.0 / h[ln]
-    for i in range(NS):
-        for r in range(NJ):
-            for ln in range(NL):
-                acc_q = q[r, ln]
-                acc_v = dq[r, ln]
-                for j in range(i):
-                    acc_q += TA[i, j] * U[j, r, ln]
-                    acc_v += TA[i, j] * U[NS + j, r, ln]
-                qi[r, ln] = acc_q
-                dqi[r, ln] = acc_v
-        # F = faulty actuators' torque - C dq - G - fault forces; D = the forces' slope
-        plant_dynamics(plant.arm, arm_runs, qi, dqi, Mi, F, dws)
-        for r in range(NJ):
-            for ln in range(NL):
-                f, slope = fault_force(plant.faults, runs[ln], act, ln, r, qi[r, ln], dqi[r, ln])
-                F[r, ln] = (tau_app[r, ln] - F[r, ln]) - f
-                D[r, ln] = slope
-        if i == 0:
-            for r in range(NJ):
-                for c in range(NJ):
-                    for ln in range(NL):
-                        M0[r, c, ln] = Mi[r, c, ln]
-                        Wf[r, c, ln] = Mi[r, c, ln] * inv_h[0, ln]
-                for ln in range(NL):
-                    Wf[r, r, ln] += D[r, ln]
-            cholesky(Wf, Wf, inv_w, ok)
-            for r in range(NJ):
-                for ln in range(NL):
-                    rhs[r, ln] = F[r, ln]  # M0 f_v = F0
-        else:
-            cholesky(Mi, Mi, inv_m, ok)
-            cho_solve(Mi, inv_m, F, fv)
-            for r in range(NJ):
-                for ln in range(NL):
-                    acc = fv[r, ln]
-                    for j in range(i):
-                        acc += TC[i, j] * inv_h[1, ln] * U[NS + j, r, ln]
-                    fv[r, ln] = acc
-            for r in range(NJ):
-                for ln in range(NL):
-                    acc = 0.0
-                    for c in range(NJ):
-                        acc += M0[r, c, ln] * fv[c, ln]
-                    rhs[r, ln] = acc
-        cho_solve(Wf, inv_w, rhs, rhs)  # u_v
-        for r in range(NJ):
-            for ln in range(NL):
-                rq = dqi[r, ln]
-                for j in range(i):
-                    rq += TC[i, j] * inv_h[1, ln] * U[j, r, ln]
-                U[NS + i, r, ln] = rhs[r, ln]
-                U[i, r, ln] = (h[ln] * GAMMA) * (rq + rhs[r, ln])
-    for r in range(NJ):
-        for ln in range(NL):
-            acc_q = q[r, ln]
-            acc_v = dq[r, ln]
-            for i in range(NS):
-                acc_q += TM[i] * U[i, r, ln]
-                acc_v += TM[i] * U[NS + i, r, ln]
-            q_out[r, ln] = acc_q
-            dq_out[r, ln] = acc_v
 
 
 def run_chunk(plant, ctrl, sim, ref, out, stop, done, b0, nl):
@@ -235,28 +105,14 @@ def run_chunk(plant, ctrl, sim, ref, out, stop, done, b0, nl):
     :data:`INTERRUPTED`; ``done[b]`` counts run b's finished samples (every
     :data:`PROGRESS_EVERY`).
     """
-    n_inst = out.faults.shape[2]
-    X = ctrl.state0.shape[1]
-    ws = LoopData(
-        sws=make_step_workspace(), nws=make_nominal_workspace(),
-        cw=np.empty(controller_workspace(ctrl.params[b0], X)),
-        q=np.empty((NJ, NL)), dq=np.zeros((NJ, NL)), qn=np.empty((NJ, NL)),
-        dqn=np.empty((NJ, NL)), tau_l=np.empty((NJ, NL)), tau_app=np.empty((NJ, NL)),
-        h=np.ones(NL), act=np.zeros((NL, n_inst), dtype=np.bool_),
-        moving=np.zeros(NL, dtype=np.bool_), ok=np.ones(NL, dtype=np.bool_),
-        alive=np.zeros(NL, dtype=np.bool_), seg_start=np.empty(NL), seg_end=np.empty(NL),
-        fst=np.zeros((NL, max(n_inst, 1), NJ, FAULT_STATE)),
-        qs=np.empty(NJ), dqs=np.empty(NJ), qm=np.empty(NJ), dqm=np.empty(NJ), tau=np.empty(NJ),
-        M=np.empty((NJ, NJ)), C=np.empty((NJ, NJ)), G=np.empty(NJ),
-        x=np.empty((NL, X)), x_next=np.empty(X),
-        runs=np.empty(NL, dtype=np.int64), arm_runs=np.empty(NL, dtype=np.int64),
-    )
-    run_lanes(plant, ctrl, sim, ref, out, stop, done, b0, nl, ws)
+    run_lanes(plant, ctrl, sim, ref, out, stop, done, b0, nl, loop_data(ctrl, out, b0))
 
 
 def run_lanes(plant, ctrl, sim, ref, out, stop, done, b0, nl, ws):
     """:func:`run_chunk`'s loop, on the :class:`~ftcarm.model.kernel_data.LoopData` ``ws`` it
-    allocated.
+    allocated: at each sample :func:`lanes_observe`, :func:`lanes_control`,
+    :func:`lanes_apply`, then :func:`lanes_hold` to the next (the pieces a
+    :class:`ftcarm.sim.stepping.Simulation` calls one sample at a time).
 
     Compiled without Numba's reference counting (``_nrt=False``): every array here is
     owned by the caller for the whole call, and nothing is allocated, so the counts
@@ -268,163 +124,29 @@ def run_lanes(plant, ctrl, sim, ref, out, stop, done, b0, nl, ws):
     the dynamics' ``*_ws`` kernels, ``gravity_ws`` and the controllers' steps, each
     compiled with ``_nrt=False`` itself.
     """
-    ts = sim.ts[b0]
     n_samples = sim.n_samples[b0]
-    substeps = sim.substeps[b0]
-    n_inst = out.faults.shape[2]
-    X = ctrl.state0.shape[1]
-    sws, nws, cw = ws.sws, ws.nws, ws.cw  # what each array holds: ftcarm.model.kernel_data.LoopData
-    q, dq, qn, dqn, tau_l, tau_app = ws.q, ws.dq, ws.qn, ws.dqn, ws.tau_l, ws.tau_app
-    h, act, moving, ok, alive = ws.h, ws.act, ws.moving, ws.ok, ws.alive
-    seg_start, seg_end, fst = ws.seg_start, ws.seg_end, ws.fst
-    qs, dqs, qm, dqm, tau, M, C, G = ws.qs, ws.dqs, ws.qm, ws.dqm, ws.tau, ws.M, ws.C, ws.G
-    x, x_next, runs, arm_runs = ws.x, ws.x_next, ws.runs, ws.arm_runs
-    sensed = out.q_meas.shape[1] > 0  # sensor faults present: log what the controller saw
-    B = plant.tau_max.shape[0]
-    for ln in range(NL):
-        b = b0 + min(ln, nl - 1)
-        runs[ln] = b
-        arm_runs[ln] = b
-        for i in range(NJ):
-            q[i, ln] = ref.q[ref.index[b], 0, i]
-        for j in range(X):
-            x[ln, j] = ctrl.state0[b, j]
-    for ln in range(nl):
-        b = b0 + ln
-        alive[ln] = True
-        out.status[b] = OK
-        out.fail_k[b] = n_samples - 1
-        out.fail_joint[b] = -1
+    lanes_begin(plant, ctrl, sim, ref, out, b0, nl, ws)
     for k in range(n_samples):
-        t = k * ts
         if stop[0] != 0:
             for ln in range(nl):
-                if alive[ln]:
+                if ws.alive[ln]:
                     out.status[b0 + ln] = INTERRUPTED
                     out.fail_k[b0 + ln] = k
-                    alive[ln] = False
+                    ws.alive[ln] = False
             break
         if k % PROGRESS_EVERY == 0:
             for ln in range(nl):
                 done[b0 + ln] = k
-        # --- per lane: check the state, sample the controller, log
-        for ln in range(nl):
-            if not alive[ln]:
-                continue
-            b = b0 + ln
-            r = ref.index[b]
-            for i in range(NJ):
-                qs[i] = q[i, ln]
-                dqs[i] = dq[i, ln]
-            for i in range(NJ):
-                if not (np.isfinite(qs[i]) and np.isfinite(dqs[i])):
-                    out.status[b] = NONFINITE
-                    out.fail_joint[b] = i
-                    break
-                if abs(dqs[i]) > sim.max_speed[b] or abs(qs[i] - ref.q[r, k, i]) > sim.max_error[b]:
-                    out.status[b] = DIVERGED
-                    out.fail_joint[b] = i
-                    break
-            if out.status[b] != OK:
-                out.fail_k[b] = k
-                alive[ln] = False
-                continue
-            fault_activity(plant, b, t, act, ln)
-            for i in range(NJ):  # what the controller measures (the true state if no sensor fault)
-                qm[i], dqm[i] = fault_sensor(plant.faults, b, act, ln, i, t, qs[i], dqs[i], k, fst)
-            nominal_terms(arm_values(ctrl.nom, b), qm, dqm, M, C, G, nws)
-            controller_step(ctrl.params[b], x[ln], ts, t, qm, dqm, ref.q[r, k], ref.dq[r, k],
-                            ref.ddq[r, k], M, C, G, tau, x_next, out.signals[b, k], cw)
-            for j in range(X):
-                x[ln, j] = x_next[j]
-            for g in range(n_inst):
-                out.faults[b, k, g] = 1 if act[ln, g] else 0
-            for i in range(NJ):
-                out.q[b, k, i] = qs[i]
-                out.dq[b, k, i] = dqs[i]
-                if sensed:
-                    out.q_meas[b, k, i] = qm[i]
-                    out.dq_meas[b, k, i] = dqm[i]
-                out.tau[b, k, i] = tau[i]
-                lim = plant.tau_max[b, i]
-                u = fault_command(plant.faults, b, act, ln, i, t, tau[i], fst)
-                u = min(max(u, -lim), lim)  # the drive's limit (u itself if inf)
-                tau_l[i, ln] = u
-                # lumped uncertainty, eq. (2): M q'' + C q' + G = tau - d, at t_k+
-                f, _slope = fault_force(plant.faults, b, act, ln, i, qs[i], dqs[i])
-                applied = fault_actuator(plant.faults, b, act, ln, i, t, u, fst)
-                out.d[b, k, i] = f - (applied - tau[i])
+        lanes_observe(plant, sim, ref, out, b0, nl, k, ws)
+        lanes_control(ctrl, sim, ref, out, b0, nl, k, ws)
+        lanes_apply(plant, sim, out, b0, nl, k, ws)
         if k == n_samples - 1:
             break
-        # --- hold tau over [t, t + ts), split at the fault onsets and ends inside it
-        t_end = (k + 1) * ts
-        for ln in range(NL):
-            seg_start[ln] = t
-        while True:
-            any_moving = False
-            for ln in range(NL):
-                b = runs[ln]
-                moving[ln] = alive[ln] and seg_start[ln] < t_end
-                if not moving[ln]:
-                    h[ln] = 1.0  # any finite step: the lane's results are discarded
-                    continue
-                any_moving = True
-                s0 = seg_start[ln]
-                e = t_end
-                for j in range(plant.events.shape[1]):
-                    ev = plant.events[b, j]
-                    if s0 < ev < e:
-                        e = ev
-                seg_end[ln] = e
-                fault_activity(plant, b, s0, act, ln)
-                arm_runs[ln] = b + B if fault_loaded(plant.faults, act, ln) else b
-                for i in range(NJ):
-                    tau_app[i, ln] = fault_actuator(plant.faults, b, act, ln, i, s0, tau_l[i, ln],
-                                                    fst)
-                h[ln] = (e - s0) / substeps
-            if not any_moving:
-                break
-            for _ in range(substeps):
-                for ln in range(NL):
-                    ok[ln] = True
-                rosenbrock_step(plant, runs, arm_runs, q, dq, tau_app, act, h, qn, dqn, ok, sws)
-                for ln in range(NL):
-                    if not moving[ln]:
-                        continue
-                    if ok[ln]:
-                        for i in range(NJ):
-                            q[i, ln] = qn[i, ln]
-                            dq[i, ln] = dqn[i, ln]
-                    else:
-                        b = b0 + ln
-                        out.status[b] = NONFINITE
-                        out.fail_k[b] = k + 1
-                        out.fail_joint[b] = 0
-                        alive[ln] = False
-                        moving[ln] = False
-            for ln in range(NL):
-                if moving[ln]:
-                    seg_start[ln] = seg_end[ln]
+        lanes_hold(plant, sim, out, b0, nl, k, ws)
+    lanes_finish(sim, out, b0, nl, ws)
     for ln in range(nl):
-        b = b0 + ln
-        for j in range(X):
-            out.state[b, j] = x[ln, j]
-        if out.status[b] != OK:
-            for kk in range(out.fail_k[b], n_samples):
-                for i in range(NJ):
-                    out.q[b, kk, i] = np.nan
-                    out.dq[b, kk, i] = np.nan
-                    out.tau[b, kk, i] = np.nan
-                    out.d[b, kk, i] = np.nan
-                for si in range(out.signals.shape[2]):
-                    for i in range(NJ):
-                        out.signals[b, kk, si, i] = np.nan
-                if sensed:
-                    for i in range(NJ):
-                        out.q_meas[b, kk, i] = np.nan
-                        out.dq_meas[b, kk, i] = np.nan
-        else:
-            done[b] = n_samples
+        if out.status[b0 + ln] == OK:
+            done[b0 + ln] = n_samples
 
 
 def controller_sample(nom, params, x, ts, t, q, dq, qd, dqd, ddqd, tau, x_next, signals):
@@ -508,8 +230,19 @@ PIECES = (
     ("cho_solve", "inline"),
     ("make_step_workspace", "inline"),
     ("rosenbrock_step", "inline"),
+    ("loop_data", "inline"),
+    ("lanes_begin", "inline"),
+    ("lanes_observe", "inline"),
+    ("lanes_control", "inline"),
+    ("lanes_apply", "inline"),
+    ("lanes_hold", "inline"),
+    ("lanes_finish", "inline"),
+    ("lanes_alive", "inline"),
     ("run_chunk", "nogil"),
     ("run_lanes", "nonrt"),
+    ("stepper_data", ""),
+    ("stepper_reset", "nonrt"),
+    ("stepper_step", "nonrt"),
     ("controller_sample", ""),
     ("plant_hold", ""),
     ("plant_sample", ""),
@@ -518,6 +251,16 @@ PIECES = (
 one caller), ``nogil`` (the entry point, run in threads of the caller's:
 :func:`ftcarm.sim.simulator.run_chunks`) or ``nonrt`` (also without Numba's reference
 counting: it must not allocate)."""
+
+_SOURCES: dict[str, Any] = {
+    name: fn
+    for mod in (rosenbrock, lanes)
+    for name, fn in vars(mod).items()
+    if isinstance(fn, types.FunctionType) and fn.__module__ == mod.__name__
+}
+"""The pieces written in the template's own modules: the plant step
+(:mod:`ftcarm.codegen.rosenbrock`) and one sample's pieces (:mod:`ftcarm.codegen.lanes`);
+the template's own functions are added below its definitions."""
 
 _COMPILED: dict[str, dict[str, Any]] = {
     "inline": {"inline": "always"},
@@ -529,6 +272,9 @@ _COMPILED: dict[str, dict[str, Any]] = {
 _OWN = {"np": np, "LoopData": LoopData, "OK": OK, "DIVERGED": DIVERGED, "NONFINITE": NONFINITE,
         "INTERRUPTED": INTERRUPTED, "PROGRESS_EVERY": PROGRESS_EVERY}  # fmt: skip
 """The names the pieces read that the template brings itself (added to a kernel module)."""
+
+
+_SOURCES.update((name, globals()[name]) for name, _ in PIECES if name in globals())
 
 
 class KernelModuleError(SimulationError):
@@ -560,7 +306,7 @@ def instantiate(namespace: dict[str, Any], jit: Any = njit) -> None:
             "`ftcarm cache clear` removes stale kernel modules)"
         )
     for name, how in PIECES:
-        fn = globals()[name]
+        fn = _SOURCES[name]
         code = fn.__code__.replace(co_filename=where)
         piece = types.FunctionType(code, namespace, name, fn.__defaults__)
         piece.__doc__ = fn.__doc__

@@ -39,7 +39,7 @@ and its ``effect`` and compiled ``law``, per joint, where it acts:
   (q, dq)`` (``k`` the sample index); the plant and the metrics keep the true state.
 
 A ``"plant"`` kind (a payload) has no compiled law: while it acts, the plant integrates
-a second arm the simulator builds for it (:func:`ftcarm.sim.simulator.plant_arms`).
+a second arm the simulator builds for it (:func:`ftcarm.sim.run_inputs.plant_arms`).
 
 A kind with memory sets ``state`` (floats per instance and joint); its law then takes
 ``active`` and ``st`` (its memory) last, and runs at every sample (``actuator``: every

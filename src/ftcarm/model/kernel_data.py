@@ -111,8 +111,9 @@ class Outputs(NamedTuple):
 
 class LoopData(NamedTuple):
     """The loop's state and scratch for one chunk of ``L`` lanes (``n`` joints, ``I`` fault
-    instances, ``X`` controller states): allocated by the template's ``run_chunk``, used by
-    its ``run_lanes``, which allocates nothing (:mod:`ftcarm.codegen.template`)."""
+    instances, ``X`` controller states): allocated by the template's ``loop_data``, used by
+    its ``run_lanes`` and ``stepper_*``, which allocate nothing
+    (:mod:`ftcarm.codegen.template`)."""
 
     sws: Any  # the ROSW2 step's workspace (make_step_workspace)
     nws: Any  # the nominal terms' workspace (make_nominal_workspace)
@@ -143,6 +144,9 @@ class LoopData(NamedTuple):
     x_next: Array  # (X,)
     runs: NDArray[np.int64]  # (L,) the run of each lane
     arm_runs: NDArray[np.int64]  # (L,) the plant arm's row: + B while a payload acts
+    q_meas: Array  # (n, L) what each lane's controller measures at the current sample
+    dq_meas: Array
+    tau_c: Array  # (n, L) each lane's commanded torque at the current sample
 
 
 def stack_arms(arms: list[tuple[Array, ...]]) -> ArmArrays | TreeArmArrays:

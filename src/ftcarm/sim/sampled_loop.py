@@ -352,7 +352,7 @@ def sampled_loop(
     return SimResult(
         scenario=sc.name, controller=label, t=ref.t, q=logs["q"], dq=logs["dq"],
         q_ref=ref.q, dq_ref=ref.dq, tau=logs["tau"], d=logs["d"],
-        signals={k: logs[k] for k in names}, state_final=_final_state(x),
+        signals={k: logs[k] for k in names}, state_final=final_state(x),
         success=status == OK, message=message, phases=sc.phases(), status=status,
         fault_active=fault_active, fault_names=faults.names,
         torque_limit=None if np.all(np.isinf(faults.tau_max)) else faults.tau_max.copy(),
@@ -360,8 +360,8 @@ def sampled_loop(
     )  # fmt: skip
 
 
-def _final_state(x: Any) -> Array:
-    """The last controller state as floats (a user's controller may keep anything else:
+def final_state(x: Any) -> Array:
+    """A controller's last state as floats (a user's controller may keep anything else:
     then empty)."""
     if x is None:
         return np.zeros(0)

@@ -11,155 +11,39 @@ import functools
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from ftcarm import codegen, components, limits
+from ftcarm import codegen, components
 from ftcarm.codegen import compile_times, integrators
 from ftcarm.components import faults
-from ftcarm.components.reference import JointReference, joint_reference
 from ftcarm.feedback import Progress
 from ftcarm.model.kernel_data import (
-    ControllerModel,
-    FaultArrays,
     Outputs,
     PlantModel,
-    Reference,
-    Settings,
     outputs,
     stack_arms,
 )
 from ftcarm.model.tree import ArmModel
-from ftcarm.sim.controller import PythonController, arm_tuple
-from ftcarm.sim.result import STATUS_TEXT, SimResult, sample_count, torque_limits
-from ftcarm.sim.sampled_loop import PlantFailure, sampled_loop
+from ftcarm.sim.controller import PythonController
+from ftcarm.sim.result import SimResult
+from ftcarm.sim.run_inputs import (
+    RunInputs,
+    plant_arms,
+    references,
+    result_of,
+    run_inputs,
+    stack_models,
+)
+from ftcarm.sim.sampled_loop import PlantFailure
+from ftcarm.sim.stepping import simulate_own
 
 Array = NDArray[np.float64]
 
 KERNEL_THREAD = "ftcarm-kernel"
-
-
-@functools.lru_cache(maxsize=64)
-def _reference_cached(
-    arm: ArmModel, reference: Any, ts: float, n_samples: int
-) -> tuple[JointReference, tuple[Array, Array]]:
-    """The joint reference and its per-joint range (for spread RBF centres), computed once
-    for the runs of a sweep that share them."""
-    t = np.arange(n_samples) * ts
-    ref = joint_reference(arm, reference, t)
-    return ref, (ref.q.min(axis=0), ref.q.max(axis=0))
-
-
-def plant_arms(arm: ArmModel, fault_list: Any) -> list[tuple[Array, ...]]:
-    """The plant's arm as the kernels take it, and with a payload fault also the loaded arm
-    (:func:`ftcarm.components.faults.payload.with_payload`): the loop switches to it while it
-    acts."""
-    from ftcarm.components.faults.payload import loaded_arm
-
-    loaded = loaded_arm(arm, fault_list)
-    return [arm_tuple(arm)] + ([] if loaded is None else [arm_tuple(loaded)])
-
-
-@dataclass
-class _Inputs:
-    """One run's inputs for the compiled loop, as one-run models (run axis of 1)."""
-
-    plant: PlantModel
-    ctrl: ControllerModel
-    sim: Settings
-    ref: JointReference
-    component: Any  # the controller's module
-    fault_kinds: tuple[str, ...]
-    fault_names: tuple[str, ...]
-    integrator: str
-    limits: tuple[float, float]
-    arm_name: str = ""  # what its kernel module is generated for (the cache's index)
-
-    @property
-    def ts(self) -> float:
-        return float(self.sim.ts[0])
-
-    @property
-    def n_samples(self) -> int:
-        return int(self.sim.n_samples[0])
-
-    @property
-    def substeps(self) -> int:
-        return int(self.sim.substeps[0])
-
-    @property
-    def size(self) -> limits.RunSize:
-        """What the run's cost depends on (:mod:`ftcarm.limits`)."""
-        n = self.ref.q.shape[1]
-        neurons = self.component.SPEC.layout.state.neurons(self.ctrl.state0.shape[1], n)
-        return limits.RunSize(self.n_samples, n, self.substeps, neurons)
-
-    @functools.cached_property
-    def structure(self) -> tuple[Any, Any]:
-        """The plant's and the nominal arm's structures: which generated kernels run this."""
-        return (codegen.arm_structure(self.plant.arm), codegen.arm_structure(self.ctrl.nom))
-
-    def parts(self, lanes: int = 1) -> codegen.Parts:
-        """What the kernel module for this run is written from."""
-        plant, nominal = self.structure
-        return codegen.Parts(plant, nominal, codegen.law_module(self.component), self.fault_kinds,
-                             self.integrator, lanes, made_for=self.arm_name)  # fmt: skip
-
-    def group_key(self) -> tuple:
-        """Runs with equal keys can share one kernel call (array shapes match)."""
-        return (
-            self.parts(),
-            self.ctrl.params.shape[1],
-            self.ctrl.state0.shape[1],
-            tuple(f.onset.shape[1] for f in self.plant.faults),
-            self.plant.events.shape[1],
-        )
-
-
-def _inputs(scenario: Any, controller: str) -> _Inputs:
-    sc = scenario
-    params = sc.controller_params(controller)
-    sim = sc.simulation
-    ts = sim.sample_time
-    n_samples = sample_count(sim.duration, ts)
-    nominal: ArmModel = sc.arm
-    ref, q_range = _reference_cached(nominal, sc.reference, ts, n_samples)
-    n = nominal.n
-    kinds = faults.kinds_present(sc.faults)
-    fault_arrays, events = faults.pack(sc.faults, n, ts, kinds)
-    comp = components.controller_of(params)
-    ctx = components.Context(n, q_range, sc.seed, ts)
-    names = faults.instance_names(sc.faults)
-    return _Inputs(
-        plant=PlantModel(stack_arms(plant_arms(sc.plant_arm, sc.faults)), fault_arrays, events,
-                         torque_limits(sc)[None, :]),
-        ctrl=ControllerModel(stack_arms([arm_tuple(nominal)]),
-                             comp.SPEC.packed(params, ctx)[None, :],
-                             comp.SPEC.initial_state(params, ctx)[None, :]),
-        sim=Settings(np.array([ts]), np.array([n_samples]), np.array([sim.substeps]),
-                     np.array([sim.max_speed]), np.array([sim.max_error])),
-        ref=ref, component=comp, fault_kinds=kinds, fault_names=names,
-        integrator=sim.integrator, limits=(sim.max_speed, sim.max_error), arm_name=nominal.name,
-    )  # fmt: skip
-
-
-def run_size(scenario: Any, controller: str) -> limits.RunSize:
-    """The sizes that a run of ``controller`` on ``scenario`` costs by (:mod:`ftcarm.limits`)."""
-    return _inputs(scenario, controller).size
-
-
-def _message(controller: str, status: int, k_fail: int, joint: int, inp: _Inputs) -> str:
-    if status == integrators.OK:
-        return f"completed {inp.n_samples} samples"
-    return (
-        f"{controller}: {STATUS_TEXT[int(status)]} at t = {k_fail * inp.ts:.4g} s, "
-        f"joint {joint + 1} (|dq| > {inp.limits[0]:g} rad/s or |q - q_ref| > "
-        f"{inp.limits[1]:g} rad or a non-finite value)"
-    )
 
 
 LOGS = ("q", "dq", "tau", "d", "d_hat", "s")
@@ -230,9 +114,8 @@ def simulate(
     """Run ``scenario`` (a :class:`~ftcarm.config.scenario.Scenario`) under one of its
     controllers (by name), or under a controller of your own: an object with
     ``step(t, q, dq, ref, state) -> (tau, state)``
-    (:class:`ftcarm.sim.controller.PythonController`), which the Python sampled loop
-    (:func:`ftcarm.sim.sampled_loop.sampled_loop`) calls each sample, with the compiled
-    engine's own plant step (:class:`CompiledPlant`).
+    (:class:`ftcarm.sim.controller.PythonController`), called each sample between two
+    compiled steps of the plant (:func:`ftcarm.sim.stepping.simulate_own`).
 
     ``progress``: show progress on stderr (:mod:`ftcarm.feedback`). Ctrl-C stops
     the compiled run within a sample and raises KeyboardInterrupt. A scenario with
@@ -243,8 +126,8 @@ def simulate(
 
         return simulate_mujoco(scenario, controller, progress=progress)
     if not isinstance(controller, str):
-        return sampled_loop(scenario, controller, CompiledPlant(scenario), progress=progress)
-    return _run([_inputs(scenario, controller)], [scenario], controller, 0, progress,
+        return simulate_own(scenario, controller, progress=progress)
+    return _run([run_inputs(scenario, controller)], [scenario], controller, 0, progress,
                 f"{scenario.name} {controller}")[0]  # fmt: skip
 
 
@@ -267,7 +150,7 @@ def simulate_batch(
     scenarios = list(scenarios)
     if any(getattr(sc, "engine", "builtin") == "mujoco" for sc in scenarios):
         return [simulate(sc, controller, progress) for sc in scenarios]  # one by one
-    inputs = [_inputs(sc, controller) for sc in scenarios]
+    inputs = [run_inputs(sc, controller) for sc in scenarios]
     return _run(inputs, scenarios, controller, lanes, progress,
                 f"batch of {len(inputs)} {controller}")  # fmt: skip
 
@@ -279,7 +162,7 @@ def kernel_groups(
     ``scenario`` run on, in first-use order: smc and smc_rbf share one."""
     groups: dict[codegen.Parts, list[str]] = {}
     for name in controllers:
-        groups.setdefault(_inputs(scenario, name).parts(lanes), []).append(name)
+        groups.setdefault(run_inputs(scenario, name).parts(lanes), []).append(name)
     return groups
 
 
@@ -299,7 +182,7 @@ def _lanes(runs: int, lanes: int) -> int:
 
 
 def _run(
-    inputs: list[_Inputs], scenarios: list[Any], controller: str, lanes: int, progress: bool,
+    inputs: list[RunInputs], scenarios: list[Any], controller: str, lanes: int, progress: bool,
     label: str,
 ) -> list[SimResult]:  # fmt: skip
     results: list[SimResult | None] = [None] * len(inputs)
@@ -322,81 +205,11 @@ def _run(
             out = _run_group(batch, lanes, bar)
             bar.set(before + sum(b.n_samples for b in batch))
             for j, i in enumerate(idx):
-                results[i] = _result(scenarios[i], controller, batch[j], out, j)
+                results[i] = result_of(scenarios[i], controller, batch[j], out, j)
     return [r for r in results if r is not None]
 
 
-def _result(sc: Any, controller: str, inp: _Inputs, out: Outputs, j: int) -> SimResult:
-    k = inp.n_samples
-    names = inp.component.SPEC.signal_names
-    signals = {name: out.signals[j, :k, i] for i, name in enumerate(names)}
-    st = int(out.status[j])
-    return SimResult(
-        scenario=sc.name, controller=controller, t=inp.ref.t, q=out.q[j, :k], dq=out.dq[j, :k],
-        q_ref=inp.ref.q, dq_ref=inp.ref.dq, tau=out.tau[j, :k], d=out.d[j, :k],
-        signals=signals, state_final=out.state[j], success=st == integrators.OK,
-        message=_message(controller, st, int(out.fail_k[j]), int(out.fail_joint[j]), inp),
-        phases=sc.phases(), status=STATUS_TEXT[st], fault_active=out.faults[j, :k],
-        fault_names=inp.fault_names, torque_limit=_limit_or_none(inp.plant.tau_max[0]),
-        q_meas=out.q_meas[j, :k] if out.q_meas.shape[1] else None,
-        dq_meas=out.dq_meas[j, :k] if out.dq_meas.shape[1] else None,
-    )  # fmt: skip
-
-
-def _limit_or_none(tau_max: Array) -> Array | None:
-    return None if np.all(np.isinf(tau_max)) else np.array(tau_max)
-
-
-def _cat(arrays: list[Array]) -> Array:
-    return np.ascontiguousarray(np.concatenate(arrays, axis=0))
-
-
-def _references(batch: list[_Inputs]) -> Reference:
-    """The distinct references of a batch, padded to the longest, and each run's index.
-
-    Runs of one sweep usually share one (cached) reference: passing it once
-    instead of once per run saves copying and memory (3 x 96 MB for 1000 paper runs).
-    """
-    index: dict[int, int] = {}
-    refs: list[JointReference] = []
-    ref = np.empty(len(batch), dtype=np.int64)
-    for j, b in enumerate(batch):
-        ref[j] = index.setdefault(id(b.ref), len(refs))
-        if ref[j] == len(refs):
-            refs.append(b.ref)
-    N = max(b.n_samples for b in batch)
-    out = []
-    for name in ("q", "dq", "ddq"):
-        arr = np.full((len(refs), N, refs[0].q.shape[1]), np.nan)
-        for r, jr in enumerate(refs):
-            x = getattr(jr, name)
-            arr[r, : x.shape[0]] = x[:N]
-        out.append(arr)
-    return Reference(out[0], out[1], out[2], ref)
-
-
-def _stack_models(batch: list[_Inputs]) -> tuple[PlantModel, ControllerModel, Settings]:
-    """The one-run models of ``batch`` (same group) stacked along the run axis."""
-    first = batch[0]
-    cls = type(first.plant.arm)  # ArmArrays or TreeArmArrays: one kind per group
-    rows = first.plant.arm[0].shape[0]  # 2 with a payload: row b empty, row B + b loaded
-    arm = cls(*(_cat([b.plant.arm[k][r : r + 1] for r in range(rows) for b in batch])
-                for k in range(len(cls._fields))))  # fmt: skip
-    nom = cls(*(_cat([b.ctrl.nom[k] for b in batch]) for k in range(len(cls._fields))))
-    fa = tuple(
-        FaultArrays(*(_cat([b.plant.faults[c][k] for b in batch]) for k in range(4)))
-        for c in range(len(first.plant.faults))
-    )
-    plant = PlantModel(
-        arm, fa, _cat([b.plant.events for b in batch]), _cat([b.plant.tau_max for b in batch])
-    )
-    ctrl = ControllerModel(nom, _cat([b.ctrl.params for b in batch]),
-                           _cat([b.ctrl.state0 for b in batch]))  # fmt: skip
-    sim = Settings(*(_cat([b.sim[k] for b in batch]) for k in range(5)))
-    return plant, ctrl, sim
-
-
-def _run_group(batch: list[_Inputs], lanes: int = 0, progress: Progress | None = None) -> Outputs:
+def _run_group(batch: list[RunInputs], lanes: int = 0, progress: Progress | None = None) -> Outputs:
     """One compiled kernel over runs of one group: the one-lane module's ``run_chunk`` for
     a single run or ``lanes = 0`` (each run its own chunk), or the ``lanes``-lane module's
     (runs must then share Ts, duration and substeps); chunks run in threads
@@ -405,8 +218,8 @@ def _run_group(batch: list[_Inputs], lanes: int = 0, progress: Progress | None =
     N = max(b.n_samples for b in batch)
     first = batch[0]
     n = first.ref.q.shape[1]
-    plant, ctrl, sim = _stack_models(batch)
-    ref = _references(batch)
+    plant, ctrl, sim = stack_models(batch)
+    ref = references(batch)
     instances = sum(f.onset.shape[1] for f in plant.faults)
     sensed = any(components.fault_spec(k).effect == "sensor" for k in first.fault_kinds)
     out = outputs(B, N, n, len(first.component.SPEC.signal_names), instances, ctrl.state0.shape[1],
