@@ -172,7 +172,7 @@ def test_check_exits_non_zero_on_each_problem(tmp_path):
 # subpackage, one below it, or the top-level modules beside cli (errors, limits, interrupt,
 # feedback, outdir, sweep_folder, the package itself), which import no subpackage.
 PACKAGES = ("dynamics", "model", "components", "codegen", "sim", "config", "oracles", "outputs",
-            "analysis")  # fmt: skip
+            "analysis", "gym")  # fmt: skip
 # The one import that runs up, and why it may.
 UPWARD = {
     ("ftcarm.sim.result", "ftcarm.outputs.plots"):
