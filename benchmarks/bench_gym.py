@@ -1,11 +1,20 @@
 """What a step of ``ftcarm/Arm-v0`` costs, single and vector, against the compiled run.
 
     python benchmarks/bench_gym.py [--scenario paper] [--lanes 32] [--repeat 3]
+    python benchmarks/bench_gym.py --throughput [--scenarios paper,panda-faults]
+        [--envs 1,32,256] [--duration 5]
 
 Per step, best of ``--repeat`` episodes of a zero residual on ``smc_rbf`` (residual mode):
 the single environment through ``gymnasium.make`` (its wrappers included) and bare
 (``ArmEnv``), the vector environment per step and per lane-step, the ``Simulation`` step
 under it, and ``simulate(scenario, "smc_rbf")`` per sample for scale.
+
+``--throughput``: environment steps per second of the vector environment
+(``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``, ``num_envs`` from
+``--envs``, zero residual on smc_rbf, one episode of ``--duration`` s, best of
+``--repeat``) beside ``simulate_batch`` of the same runs in samples per second (the same
+lane-samples, without returning to Python each sample); their ratio is what returning to
+Python costs.
 """
 
 from __future__ import annotations
@@ -43,12 +52,42 @@ def _best(fn, repeat: int) -> tuple[float, int]:
     return best, count
 
 
+def throughput(args: argparse.Namespace) -> None:
+    from ftcarm.gym.env import shortened
+    from ftcarm.sim.simulator import simulate_batch
+
+    print(f"# bench_gym --throughput: CPU {cpu_name()}, zero residual on smc_rbf, "
+          f"{args.duration:g} s episodes, best of {args.repeat}")  # fmt: skip
+    print(f"{'scenario':14s} {'N':>5s} {'vector env steps/s':>19s} {'simulate_batch':>15s} "
+          f"{'ratio':>6s}")  # fmt: skip
+    for name in args.scenarios.split(","):
+        sc = shortened(load_scenario(name), args.duration)
+        for N in (int(x) for x in args.envs.split(",")):
+            vec = gym.make_vec("ftcarm/Arm-v0", num_envs=N, vectorization_mode="vector_entry_point",
+                               scenario=sc, mode="residual", base="smc_rbf")  # fmt: skip
+            zero = np.zeros((N, sc.arm.n), np.float32)
+            t_env, steps = _best(lambda vec=vec, zero=zero: _episode(vec, zero), args.repeat)
+            t_batch, _ = _best(lambda sc=sc, N=N: len(simulate_batch([sc] * N, "smc_rbf")),
+                               args.repeat)  # fmt: skip
+            env_rate = N * steps / t_env
+            batch_rate = N * steps / t_batch
+            print(f"{name:14s} {N:5d} {env_rate:19,.0f} {batch_rate:15,.0f} "
+                  f"{batch_rate / env_rate:6.2f}", flush=True)  # fmt: skip
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="paper")
     ap.add_argument("--lanes", type=int, default=32)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--throughput", action="store_true")
+    ap.add_argument("--scenarios", default="paper,panda-faults")
+    ap.add_argument("--envs", default="1,32,256")
+    ap.add_argument("--duration", type=float, default=5.0)
     args = ap.parse_args()
+    if args.throughput:
+        throughput(args)
+        return
     sc = load_scenario(args.scenario)
     n, L = sc.arm.n, args.lanes
     zero = np.zeros(n, dtype=np.float32)
@@ -57,6 +96,7 @@ def main() -> None:
     bare = ArmEnv(**kw)
     vec = gym.make_vec("ftcarm/Arm-v0", num_envs=L, vectorization_mode="vector_entry_point", **kw)
     sim = Simulation(sc, base="smc_rbf")
+    zeros_l = np.zeros((L, n), np.float32)
 
     def stepped() -> int:
         sim.reset()
@@ -67,8 +107,7 @@ def main() -> None:
     rows = [
         ("gymnasium.make env.step", *_best(lambda: _episode(made, zero), args.repeat), 1),
         ("ArmEnv.step (no wrappers)", *_best(lambda: _episode(bare, zero), args.repeat), 1),
-        (f"vector env.step, {L} lanes", *_best(lambda: _episode(vec, np.zeros((L, n), np.float32)),
-                                              args.repeat), L),  # fmt: skip
+        (f"vector env.step, {L} lanes", *_best(lambda: _episode(vec, zeros_l), args.repeat), L),
         ("Simulation.step", *_best(stepped, args.repeat), 1),
     ]
     t_sim, _ = _best(lambda: simulate(sc, "smc_rbf") and 0, args.repeat)

@@ -85,6 +85,9 @@ def test_a_randomized_reset_is_drawn_from_its_seed(short) -> None:
     np.testing.assert_array_equal(first["run_index"], again["run_index"])
     for before in steps:
         np.testing.assert_array_equal(before, envs.step(np.zeros((LANES, 4), np.float32))[0])
+    _, chosen = envs.reset(options={"run_index": first["run_index"]})  # held-out runs: by index
+    np.testing.assert_array_equal(chosen["run_index"], first["run_index"])
+    np.testing.assert_array_equal(steps[0], envs.step(np.zeros((LANES, 4), np.float32))[0])
     _, other = envs.reset(seed=8)
     assert len(set(first["run_index"])) == LANES
     assert not np.array_equal(first["run_index"], other["run_index"])

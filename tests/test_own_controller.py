@@ -111,3 +111,55 @@ def test_on_mujoco_too(pd_scenario) -> None:
     ours, theirs = simulate(sc, PDG(sc.arm, PDGParams())), simulate(sc, "pd")
     assert ours.success and "MuJoCo" in ours.message
     assert np.abs(ours.q - theirs.q).max() <= 1e-12
+
+
+MY_CONTROLLER = '''
+import numpy as np
+
+from ftcarm.components.controllers.pd_g import PDGParams
+
+
+class PDG:
+    """PD plus gravity with pd_g's default gains, made from the scenario
+    (module:attribute on the command line)."""
+
+    name = "my_pd_g"
+
+    def __init__(self, scenario):
+        p = PDGParams()
+        self.arm, self.kp, self.kd = scenario.arm, np.array(p.kp), np.array(p.kd)
+
+    def step(self, t, q, dq, ref, state):
+        qd, dqd, _ = ref
+        return self.kp * (qd - q) + self.kd * (dqd - dq) + self.arm.gravity(q), state
+'''
+
+
+def test_run_and_compare_take_module_attribute(tmp_path, monkeypatch, capsys) -> None:
+    """``--controllers smc,my_ctrl:PDG``: a controller of your own beside a registered one
+    in ``ftcarm run`` (its CSV, metrics and diagnosis) and ``ftcarm compare``; a path that
+    does not import is exit status 2 and one line naming it."""
+    import json
+
+    from ftcarm.cli import main
+    from tests.conftest import short_scenario_file
+
+    (tmp_path / "my_ctrl.py").write_text(MY_CONTROLLER)
+    monkeypatch.chdir(tmp_path)  # the module beside you, as `python -m` finds it
+    scenario = str(short_scenario_file(tmp_path))
+    out = tmp_path / "run"
+    argv = ["-q", "run", scenario, "--controllers", "smc,my_ctrl:PDG", "--out", str(out),
+            "--no-figures"]  # fmt: skip
+    assert main(argv) == 0
+    assert (out / "my_pd_g.csv").exists() and (out / "smc.csv").exists()
+    metrics = (out / "metrics.csv").read_text()
+    assert "my_pd_g" in metrics and "smc" in metrics
+    cmp = tmp_path / "cmp"
+    assert main(["-q", "compare", scenario, "--controllers", "smc,my_ctrl:PDG", "--out",
+                 str(cmp), "--no-figures"]) == 0  # fmt: skip
+    rows = json.loads((cmp / "comparison.json").read_text())["controllers"]
+    assert {r["controller"]: r["type"] for r in rows} == {"smc": "smc", "my_pd_g": "python"}
+    capsys.readouterr()
+    assert main(["-q", "run", scenario, "--controllers", "nope:PDG", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--controllers" in err[0] and "nope" in err[0]

@@ -22,6 +22,10 @@ from ftcarm import outdir
 from ftcarm.errors import ConfigError, SimulationError
 from ftcarm.interrupt import Sigint, is_interrupt
 
+TYPE_CHECKING = False  # typing's own constant: the command's start-up does not import typing
+if TYPE_CHECKING:
+    from typing import Any
+
 EXIT_BAD_INPUT = 2
 EXIT_ALL_FAILED = 1  # a sweep whose every run failed
 # `ftcarm run` with several controllers of which some did not complete (diverged): the
@@ -80,6 +84,26 @@ def _components(args: argparse.Namespace) -> int:
     return 0
 
 
+def _own_or_named(sc: Any, names: list[str]) -> dict[str, Any]:
+    """Each of ``names`` by the name its results go under: a controller's name, or a
+    controller of your own (``module:attribute``, :func:`ftcarm.sim.controller.load_own`)
+    under its own name."""
+    from ftcarm.sim.controller import load_own
+
+    out: dict[str, Any] = {}
+    for name in names:
+        label, ctrl = load_own(name, sc) if is_object_path(name) else (name, name)
+        if label in out:
+            raise ConfigError("--controllers", name, f"names {label!r} twice")
+        out[label] = ctrl
+    return out
+
+
+def is_object_path(name: str) -> bool:
+    """``module:attribute``: a controller of your own (:func:`ftcarm.sim.controller.load_own`)."""
+    return ":" in name
+
+
 def _names(value: str | None) -> list[str] | None:
     """A ``--controllers a,b,...`` value as a list of names (None if not given)."""
     return None if value is None else [c.strip() for c in value.split(",") if c.strip()]
@@ -96,20 +120,24 @@ def _run(args: argparse.Namespace) -> int:
     from ftcarm.sim.simulator import simulate
 
     sc = load_scenario(args.scenario)
-    names = list(sc.controllers)
+    controllers: dict[str, Any] = {name: name for name in sc.controllers}
     if args.controllers is not None:
         names = _names(args.controllers)
         if not names:
             raise ConfigError(
                 "--controllers", "", f"names no controller ({', '.join(sc.controllers)})"
             )
-        unknown = [c for c in names if c not in sc.controllers]
+        unknown = [c for c in names if c not in sc.controllers and not is_object_path(c)]
         if unknown:
             raise ConfigError(
                 "--controllers",
                 unknown[0],
-                f"not in scenario {sc.name!r} ({', '.join(sc.controllers)})",
+                f"not in scenario {sc.name!r} ({', '.join(sc.controllers)}), nor a "
+                "module:attribute of your own",
             )
+        controllers = _own_or_named(sc, names)
+    names = list(controllers)
+    registered = [c for c in controllers.values() if isinstance(c, str)]
     out = Path(args.out) if args.out else Path("results") / sc.name
     with outdir.claim(out):  # no other command writes into out meanwhile
         files = _resolved_files(sc)
@@ -117,16 +145,18 @@ def _run(args: argparse.Namespace) -> int:
         report.check_out(out, names, not args.no_figures, [*files, *extra])  # before the work
         _say(f"# scenario {sc.name!r} ({sc.source}): {sc.description}")
         results = {}
-        with compiled_ahead(sc, names) as ready:
-            for name in names:
-                ready(name)
-                results[name] = simulate(sc, name, progress=True)
+        with compiled_ahead(sc, registered) as ready:
+            for name, ctrl in controllers.items():
+                if isinstance(ctrl, str):
+                    ready(ctrl)
+                results[name] = simulate(sc, ctrl, progress=True)
         failed = [name for name, res in results.items() if not res.success]
         if len(failed) == len(names):  # nothing worth writing: the last results stay as they were
             messages = "; ".join(results[name].message for name in failed)
             raise SimulationError(f"{sc.source}: {messages}; nothing written")
         finished = {name: res for name, res in results.items() if res.success}
-        diagnoses = diagnose_run(sc, finished, DIAGNOSIS_FALSE_ALARMS_PER_HOUR)
+        diagnoses = diagnose_run(sc, finished, DIAGNOSIS_FALSE_ALARMS_PER_HOUR,
+                                 controllers=controllers)  # fmt: skip
         diagnoses.update({name: "no diagnosis: the run did not complete" for name in failed})
         diagnoses = {name: diagnoses[name] for name in names}
 
@@ -172,19 +202,32 @@ def _compare(args: argparse.Namespace) -> int:
     from ftcarm.sim.ahead import compiled_ahead
     from ftcarm.sim.simulator import simulate
 
-    sc = compare.comparison_scenario(args.scenario, _names(args.controllers))
+    asked = _names(args.controllers)
+    if asked == []:
+        raise ConfigError("--controllers", "", "names no controller")
+    named = None if asked is None else [c for c in asked if not is_object_path(c)]
+    if named == []:  # only controllers of your own: the scenario as its file has it
+        from ftcarm.config.scenario import load_scenario
+
+        sc = load_scenario(args.scenario)
+    else:
+        sc = compare.comparison_scenario(args.scenario, named)
+    controllers = _own_or_named(sc, asked if asked is not None else list(sc.controllers))
+    names = list(controllers)
     out = Path(args.out) if args.out else Path("results") / f"compare-{sc.name}"
     with outdir.claim(out):  # no other command writes into out meanwhile
         files = _resolved_files(sc)
-        report.check_out(out, sc.controllers, not args.no_figures, [*files, *compare.FILES],
+        report.check_out(out, names, not args.no_figures, [*files, *compare.FILES],
                          compare.FIGURES)  # fmt: skip
-        _say(f"# scenario {sc.name!r} ({sc.source}): {len(sc.controllers)} controllers, "
+        _say(f"# scenario {sc.name!r} ({sc.source}): {len(names)} controllers, "
              "the same plant, reference and faults")  # fmt: skip
         results = {}
-        with compiled_ahead(sc, list(sc.controllers)) as ready:
-            for name in sc.controllers:
-                ready(name)
-                results[name] = simulate(sc, name, progress=True)
+        registered = [c for c in controllers.values() if isinstance(c, str)]
+        with compiled_ahead(sc, registered) as ready:
+            for name, ctrl in controllers.items():
+                if isinstance(ctrl, str):
+                    ready(ctrl)
+                results[name] = simulate(sc, ctrl, progress=True)
         data, texts = compare.files(sc, results)
         files.update(texts)
         figures = None
@@ -194,7 +237,7 @@ def _compare(args: argparse.Namespace) -> int:
                 return compare.write_figures(sc, results, data, tmp)
 
         report.write_results(out, sc, results, figures, files, figure_names=compare.FIGURES)
-        written = report.output_names(sc.controllers, not args.no_figures, files, compare.FIGURES)
+        written = report.output_names(names, not args.no_figures, files, compare.FIGURES)
         _say(texts["comparison.md"].split("## RMSE per joint")[0].rstrip(),
              "", f"# wrote {out}/ ({', '.join(written)})")  # fmt: skip
         return 0
@@ -371,7 +414,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("scenario", nargs="?", default="paper", help="built-in name or TOML path")
     p.add_argument("--out", help="results folder (default results/<scenario>/)")
-    p.add_argument("--controllers", help="comma-separated subset of the scenario's controllers")
+    p.add_argument(
+        "--controllers",
+        help="comma-separated subset of the scenario's controllers, and controllers of your "
+        "own as module:attribute (docs/controllers.md)",
+    )  # fmt: skip
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--report", action="store_true", help="also write report.html (docs/report.md)")
     p.set_defaults(func=_run)
@@ -385,7 +432,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--controllers",
         help="comma-separated: the scenario's own controllers or registered ones "
-        "(`ftcarm controller list`); default: every registered controller",
+        "(`ftcarm controller list`), or your own as module:attribute; default: every "
+        "registered controller",
     )  # fmt: skip
     p.add_argument("--out", help="results folder (default results/compare-<scenario>/)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")

@@ -79,14 +79,14 @@ def comparison(scenario: Scenario, results: Mapping[str, SimResult]) -> dict[str
 
     rows = []
     for name, res in results.items():
-        params = scenario.controllers[name]
+        params = scenario.controllers.get(name)  # None: a controller of your own
         rows.append({
             "controller": name,
-            "type": params.kind,
+            "type": "python" if params is None else params.kind,
             "status": res.status,
             "message": res.message,
             "derived_gains": list(scenario.derived_gains.get(name, ())),
-            "params": components.params_dict(params),
+            "params": {} if params is None else components.params_dict(params),
             **res.metrics(),
         })  # fmt: skip
     return {

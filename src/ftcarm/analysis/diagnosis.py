@@ -379,17 +379,18 @@ def fault_free(scenario: Any) -> Any:
 
 def diagnose_run(
     scenario: Any, results: Mapping[str, Any], false_alarms_per_hour: float = 1.0,
-    settings: Settings | None = None,
+    settings: Settings | None = None, controllers: Mapping[str, Any] | None = None,
 ) -> dict[str, Diagnosis | str]:  # fmt: skip
     """Per controller of ``results``: its diagnosis, thresholds from one run of the
-    fault-free copy of ``scenario`` (:func:`fault_free`) under the same controller; a
-    message instead if that run failed."""
+    fault-free copy of ``scenario`` (:func:`fault_free`) under the same controller
+    (``controllers[name]``, a name or a controller of your own; default the name
+    itself); a message instead if that run failed."""
     from ftcarm.sim.simulator import simulate
 
     free_sc = fault_free(scenario)
     out: dict[str, Diagnosis | str] = {}
     for name, res in results.items():
-        free = simulate(free_sc, name)
+        free = simulate(free_sc, name if controllers is None else controllers[name])
         if not free.success:
             out[name] = f"no diagnosis: the fault-free calibration run failed ({free.message})"
             continue

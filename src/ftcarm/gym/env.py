@@ -15,7 +15,9 @@ Keyword arguments (``gymnasium.make("ftcarm/Arm-v0", **kwargs)``):
 - ``randomize``: a sweep spec (a built-in sweep's name or a file, docs/sweeps.md) whose
   distributions and ``[draw]`` give each episode its faults and parameters: episode ``i``
   is run ``index`` of the spec, ``index`` drawn from the environment's generator, which
-  ``reset(seed=...)`` seeds; its base scenario is the environment's;
+  ``reset(seed=...)`` seeds, or given as ``reset(options={"run_index": i})`` (one per
+  lane in the vector environment: held-out evaluation runs); its base scenario is the
+  environment's;
 - ``duration``: episode length in seconds (default the scenario's), at most the scenario's;
 - ``error_scale`` (rad, default 0.01), ``effort_weight`` (default 0.01),
   ``fail_penalty`` (default 100): the reward's terms below;
@@ -88,7 +90,8 @@ def _scenario(scenario: Any) -> Scenario:
     return scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
 
 
-def _shortened(sc: Scenario, duration: float | None) -> Scenario:
+def shortened(sc: Scenario, duration: float | None) -> Scenario:
+    """``sc`` with its duration ``duration`` s (None: as it is), at most its own."""
     if duration is None:
         return sc
     full = sc.simulation.duration
@@ -140,7 +143,7 @@ class _Lanes:
         else:
             sc = _scenario(scenario)
         self.duration = duration
-        self.scenario = _shortened(sc, duration)
+        self.scenario = shortened(sc, duration)
         self.mode, self.base = mode, base
         self.n = n = self.scenario.arm.n
         self.error_scale, self.effort_weight = float(error_scale), float(effort_weight)
@@ -165,11 +168,20 @@ class _Lanes:
         act = spaces.Box(-1.0, 1.0, (self.n,), dtype=np.float32)
         return obs, act
 
-    def reset(self, rng: np.random.Generator) -> Array:
+    def reset(self, rng: np.random.Generator, options: dict[str, Any] | None = None) -> Array:
         scenarios = None
+        chosen = (options or {}).get("run_index")
+        if chosen is not None and self.spec is None:
+            raise ValueError("reset(options={'run_index': ...}) needs randomize=")
         if self.spec is not None:
-            self.run_index = rng.integers(0, MAX_RUN_INDEX, self.num)
-            scenarios = [_shortened(run_scenario(self.spec, int(i)), self.duration)
+            if chosen is None:
+                self.run_index = rng.integers(0, MAX_RUN_INDEX, self.num)
+            else:
+                idx = np.broadcast_to(np.asarray(chosen, dtype=np.int64), (self.num,))
+                if np.any((idx < 0) | (idx > MAX_RUN_INDEX)):
+                    raise ValueError(f"run_index: expected runs in [0, {MAX_RUN_INDEX}]")
+                self.run_index = idx.copy()
+            scenarios = [shortened(run_scenario(self.spec, int(i)), self.duration)
                          for i in self.run_index]  # fmt: skip
         self.last = self.sim.reset(scenarios=scenarios)
         self.truth = self.sim.truth()
@@ -222,7 +234,7 @@ class ArmEnv(gymnasium.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Array, dict[str, Any]]:
         super().reset(seed=seed)
-        obs = self._lanes.reset(self.np_random)
+        obs = self._lanes.reset(self.np_random, options)
         return obs[0], _row(self._lanes.info())
 
     def step(self, action: Any) -> tuple[Array, float, bool, bool, dict[str, Any]]:
@@ -266,7 +278,7 @@ class ArmVectorEnv(VectorEnv):
     ) -> tuple[Array, dict[str, Any]]:
         super().reset(seed=seed)
         self._ended = False
-        return self._lanes.reset(self.np_random), self._lanes.info()
+        return self._lanes.reset(self.np_random, options), self._lanes.info()
 
     def step(
         self, actions: Any

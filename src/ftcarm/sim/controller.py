@@ -15,14 +15,19 @@ simulations ran. ``ftcarm controller list`` prints every controller with its equ
 
 from __future__ import annotations
 
+import importlib
+import re
+import sys
 import types
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ftcarm import codegen, components
+from ftcarm.errors import ConfigError
 from ftcarm.model.tree import ArmModel
 
 Array = NDArray[np.float64]
@@ -194,3 +199,59 @@ def make_controller(
     if params.kind != kind:
         raise ValueError(f"parameters of a {params.kind!r} controller given for {kind!r}")
     return Controller(arm, params, sample_time, **kw)
+
+
+OWN_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_-]{0,63}")
+"""What a controller of one's own may be named: it names its results' files too."""
+
+
+def load_own(path: str, scenario: Any, flag: str = "--controllers") -> tuple[str, Any]:
+    """``module:attribute`` as a controller of your own for ``scenario``: ``(name, obj)``.
+
+    The attribute is an object with ``step(t, q, dq, ref, state)``
+    (:class:`PythonController`), or a class or function that, called with the scenario,
+    returns one. The module is imported as Python imports it, with the current folder
+    first on the path (as ``python -m`` has it: ``my_ctrl.py`` beside you is
+    ``my_ctrl:MyController``). Its ``name`` attribute, else the attribute's own name,
+    names the run. Every failure is a :class:`~ftcarm.errors.ConfigError` on ``flag``.
+    """
+    module_name, _, attr = path.partition(":")
+    if not module_name or not attr:
+        raise ConfigError(flag, path, "expected module:attribute (my_ctrl:MyController)")
+    here = str(Path.cwd())
+    added = here not in sys.path
+    if added:
+        sys.path.insert(0, here)
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ConfigError(flag, path, f"cannot import {module_name!r}: {exc}") from None
+    except Exception as exc:  # its own code failed while it was imported
+        raise ConfigError(flag, path, f"importing {module_name!r} raised "
+                          f"{type(exc).__name__}: {exc}") from None  # fmt: skip
+    finally:
+        if added:
+            sys.path.remove(here)
+    target: Any = module
+    for part in attr.split("."):
+        if not hasattr(target, part):
+            raise ConfigError(flag, path, f"module {module_name!r} has no {attr!r}")
+        target = getattr(target, part)
+    obj = target
+    if isinstance(obj, type) or not callable(getattr(obj, "step", None)):
+        if not callable(obj):
+            raise ConfigError(flag, path, "neither has a step(t, q, dq, ref, state) method "
+                              "nor makes an object that has one")  # fmt: skip
+        try:
+            obj = obj(scenario)
+        except Exception as exc:
+            raise ConfigError(flag, path, f"{attr}(scenario) raised {type(exc).__name__}: "
+                              f"{exc}") from None  # fmt: skip
+        if not callable(getattr(obj, "step", None)):
+            raise ConfigError(flag, path, f"{attr}(scenario) gave a {type(obj).__name__}, "
+                              "which has no step(t, q, dq, ref, state) method")  # fmt: skip
+    name = str(getattr(obj, "name", attr.rsplit(".", 1)[-1]))
+    if not OWN_NAME.fullmatch(name):
+        raise ConfigError(flag, path, f"its name {name!r} is not a file name (letters, digits, "
+                          "_ and -, starting with a letter)")  # fmt: skip
+    return name, obj
