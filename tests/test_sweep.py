@@ -633,3 +633,47 @@ def test_fault_paths_count_from_1(tmp_path):
         load_sweep(path)
     assert info.value.key == 'parameters."faults.0.onset"'
     assert "faults.1 .. faults.2 (counted from 1, in file order); got 0" in info.value.message
+
+
+OWN_PD = '''
+import numpy as np
+
+from ftcarm.components.controllers.pd_g import PDGParams
+
+
+class PDG:
+    """PD plus gravity with pd_g's default gains, on each run's own arm."""
+
+    name = "my_pd_g"
+
+    def __init__(self, scenario):
+        p = PDGParams()
+        self.arm, self.kp, self.kd = scenario.arm, np.array(p.kp), np.array(p.kd)
+
+    def step(self, t, q, dq, ref, state):
+        qd, dqd, _ = ref
+        return self.kp * (qd - q) + self.kd * (dqd - dq) + self.arm.gravity(q), state
+'''
+
+
+def test_a_controller_of_your_own_joins_a_sweep(tmp_path, monkeypatch):
+    """``controllers = ["pd_g", "my_pd:PDG"]``: a module:attribute controller, made for each
+    run's scenario, gives the rows the registered pd_g gives, to 1e-9 (the same law in
+    NumPy); one that does not load is refused at load naming the key."""
+    (tmp_path / "my_pd.py").write_text(OWN_PD)
+    monkeypatch.chdir(tmp_path)
+    path = _spec(tmp_path / "spec", runs=2, extra='controllers = ["pd_g", "my_pd:PDG"]')
+    path = _rewrite(path, "k_scale = 1.0", "")  # pd_g has no k
+    spec = load_sweep(path)
+    assert spec.controllers == ("pd_g", "my_pd:PDG")
+    table = run_sweep(spec, tmp_path / "out", workers=1, progress=False)
+    assert table["controller"].to_pylist() == ["pd_g", "my_pd:PDG"] * 2
+    assert set(table["status"].to_pylist()) == {"ok"}
+    rows = table.to_pylist()
+    for mine, theirs in ((rows[1], rows[0]), (rows[3], rows[2])):
+        for key in ("rmse_deg_j1", "rmse_deg_phase3_j4", "tau_rms_Nm_j2", "max_error_deg_j3"):
+            assert mine[key] == pytest.approx(theirs[key], rel=1e-9), key
+    bad = _rewrite(path, '"my_pd:PDG"]', '"my_pd:Nope"]')
+    with pytest.raises(ConfigError) as info:
+        load_sweep(bad)
+    assert info.value.key == "controllers[2]" and "no 'Nope'" in info.value.message

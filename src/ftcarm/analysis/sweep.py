@@ -53,6 +53,7 @@ from ftcarm.analysis.sweep_spec import (
     LogUniform,
     SweepSpec,
     Uniform,
+    named_controllers,
     phase_edges,
     run_parameters,
     run_scenario,
@@ -179,7 +180,7 @@ def _run_local(spec: SweepSpec, work: list[list[int]], workers: int, done: Done)
 
     # The workers compile quietly, at once: one line, for the modules of the first chunk.
     first = work[0]
-    announce_kernels(run_scenario(spec, first[0]), list(spec.controllers),
+    announce_kernels(run_scenario(spec, first[0]), list(named_controllers(spec)),
                      DEFAULT_LANES if len(first) > 1 else 1)  # fmt: skip
     # spawn, not fork: a forked child of a process whose OpenMP/TBB threads are running can hang.
     # A Pool, not a ProcessPoolExecutor: terminate() ends the workers at once on Ctrl-C.

@@ -19,6 +19,7 @@ from ftcarm.analysis.sweep_spec import (
     LogUniform,
     SweepSpec,
     Uniform,
+    named_controllers,
     run_scenario,
     target,
 )
@@ -27,6 +28,7 @@ from ftcarm.config import paths
 from ftcarm.config.scenario import Scenario, check_name, load_scenario
 from ftcarm.errors import ConfigError
 from ftcarm.model.toml import Reader, builtin_names, expect_kind, is_file, parse, resolve
+from ftcarm.sim.controller import is_own, load_own
 from ftcarm.sim.result import sample_count
 
 
@@ -157,6 +159,12 @@ def _controllers(top: Reader, base: Scenario) -> tuple[str, ...]:
     if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
         raise top.error("controllers", "expected a non-empty list of controller names")
     for i, c in enumerate(value):
+        if is_own(c):  # module:attribute: it must load now, not in a worker
+            try:
+                load_own(c, base, "controllers")
+            except ConfigError as exc:
+                raise top.error(f"controllers[{i + 1}]", f"{c!r}: {exc.message}") from None
+            continue
         if c not in base.controllers:
             known = ", ".join(base.controllers)
             msg = (f"{c!r} is neither in scenario {base.name!r} ({known}) nor a registered "
@@ -250,7 +258,7 @@ def _check_mass_scale(spec: SweepSpec) -> None:
             ends = (d.low, d.high)
         for v in ends:
             try:
-                paths.apply(spec.base, t, v, spec.controllers)
+                paths.apply(spec.base, t, v, named_controllers(spec))
             except ConfigError as exc:
                 msg = f"{v:g} makes the plant arm invalid ({exc.key}: {exc.message})"
                 raise ConfigError(spec.source, f"parameters.{name}", msg) from None

@@ -141,9 +141,15 @@ class SweepSpec:
         return dataclasses.replace(self, **changes)
 
 
+def named_controllers(spec: SweepSpec) -> tuple[str, ...]:
+    """The spec's controllers that its base scenario has (not those of your own,
+    ``module:attribute``, which have no parameters to sweep)."""
+    return tuple(c for c in spec.controllers if c in spec.base.controllers)
+
+
 def target(spec: SweepSpec, key: str) -> paths.Target:
     """Where parameter ``key`` of ``spec`` acts (:mod:`ftcarm.config.paths`)."""
-    return paths.resolve(spec.source, key, spec.base, spec.controllers)
+    return paths.resolve(spec.source, key, spec.base, named_controllers(spec))
 
 
 # --------------------------------------------------------------------------- runs
@@ -180,11 +186,11 @@ def run_scenario(spec: SweepSpec, index: int, params: dict[str, float] | None = 
     """The base scenario with run ``index``'s parameters applied (in file order), for the
     spec's controllers."""
     p = run_parameters(spec, index) if params is None else params
-    sc = dataclasses.replace(
-        spec.base, controllers={c: spec.base.controllers[c] for c in spec.controllers}
-    )
+    # the named ones (with only your own, the base's first: a stepped run's kernel module)
+    keep = named_controllers(spec) or tuple(spec.base.controllers)[:1]
+    sc = dataclasses.replace(spec.base, controllers={c: spec.base.controllers[c] for c in keep})
     for key, value in p.items():
-        sc = paths.apply(sc, target(spec, key), value, spec.controllers)
+        sc = paths.apply(sc, target(spec, key), value, named_controllers(spec))
     if spec.draw is not None:
         from ftcarm.analysis.fault_draw import draw, faults_of
 

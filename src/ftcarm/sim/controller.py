@@ -201,6 +201,12 @@ def make_controller(
     return Controller(arm, params, sample_time, **kw)
 
 
+def is_own(name: str) -> bool:
+    """Whether a controller named in a file or on the command line is ``module:attribute``,
+    one of your own (:func:`load_own`), rather than a controller of the scenario."""
+    return ":" in name
+
+
 OWN_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_-]{0,63}")
 """What a controller of one's own may be named: it names its results' files too."""
 

@@ -28,7 +28,7 @@ from ftcarm.model.kernel_data import (
     stack_arms,
 )
 from ftcarm.model.tree import ArmModel
-from ftcarm.sim.controller import PythonController
+from ftcarm.sim.controller import PythonController, is_own, load_own
 from ftcarm.sim.result import SimResult
 from ftcarm.sim.run_inputs import (
     RunInputs,
@@ -125,6 +125,8 @@ def simulate(
         from ftcarm.sim.mujoco_plant import simulate_mujoco
 
         return simulate_mujoco(scenario, controller, progress=progress)
+    if isinstance(controller, str) and is_own(controller):  # module:attribute
+        controller = load_own(controller, scenario, "controller")[1]
     if not isinstance(controller, str):
         return simulate_own(scenario, controller, progress=progress)
     return _run([run_inputs(scenario, controller)], [scenario], controller, 0, progress,
@@ -148,7 +150,8 @@ def simulate_batch(
     if lanes < 0:
         raise ValueError(f"lanes must be >= 0, got {lanes}")
     scenarios = list(scenarios)
-    if any(getattr(sc, "engine", "builtin") == "mujoco" for sc in scenarios):
+    own = is_own(controller)  # module:attribute: made for each scenario, stepped one by one
+    if own or any(getattr(sc, "engine", "builtin") == "mujoco" for sc in scenarios):
         return [simulate(sc, controller, progress) for sc in scenarios]  # one by one
     inputs = [run_inputs(sc, controller) for sc in scenarios]
     return _run(inputs, scenarios, controller, lanes, progress,
