@@ -23,9 +23,9 @@ def test_the_template_reads_only_declared_names() -> None:
     pieces = {name for name, _ in template.PIECES}
     known = set(provided.NAMES) | set(template._OWN) | pieces | set(dir(builtins))
     for name in pieces:
-        assert global_reads(getattr(template, name)) <= known, name
+        assert global_reads(template.SOURCES[name]) <= known, name
     # and each declaration is read by some piece (none is stale)
-    read = set().union(*(global_reads(getattr(template, name)) for name in pieces))
+    read = set().union(*(global_reads(template.SOURCES[name]) for name in pieces))
     assert set(provided.NAMES) <= read
 
 

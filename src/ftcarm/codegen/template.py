@@ -252,15 +252,15 @@ one caller), ``nogil`` (the entry point, run in threads of the caller's:
 :func:`ftcarm.sim.simulator.run_chunks`) or ``nonrt`` (also without Numba's reference
 counting: it must not allocate)."""
 
-_SOURCES: dict[str, Any] = {
+SOURCES: dict[str, Any] = {
     name: fn
     for mod in (rosenbrock, lanes)
     for name, fn in vars(mod).items()
     if isinstance(fn, types.FunctionType) and fn.__module__ == mod.__name__
 }
-"""The pieces written in the template's own modules: the plant step
-(:mod:`ftcarm.codegen.rosenbrock`) and one sample's pieces (:mod:`ftcarm.codegen.lanes`);
-the template's own functions are added below its definitions."""
+"""Every piece's plain-Python source by name: those of the plant step
+(:mod:`ftcarm.codegen.rosenbrock`) and of one sample (:mod:`ftcarm.codegen.lanes`), then
+the template's own (added below)."""
 
 _COMPILED: dict[str, dict[str, Any]] = {
     "inline": {"inline": "always"},
@@ -274,7 +274,7 @@ _OWN = {"np": np, "LoopData": LoopData, "OK": OK, "DIVERGED": DIVERGED, "NONFINI
 """The names the pieces read that the template brings itself (added to a kernel module)."""
 
 
-_SOURCES.update((name, globals()[name]) for name, _ in PIECES if name in globals())
+SOURCES.update((name, globals()[name]) for name, _ in PIECES if name in globals())
 
 
 class KernelModuleError(SimulationError):
@@ -306,7 +306,7 @@ def instantiate(namespace: dict[str, Any], jit: Any = njit) -> None:
             "`ftcarm cache clear` removes stale kernel modules)"
         )
     for name, how in PIECES:
-        fn = _SOURCES[name]
+        fn = SOURCES[name]
         code = fn.__code__.replace(co_filename=where)
         piece = types.FunctionType(code, namespace, name, fn.__defaults__)
         piece.__doc__ = fn.__doc__
