@@ -163,3 +163,28 @@ def test_run_and_compare_take_module_attribute(tmp_path, monkeypatch, capsys) ->
     assert main(["-q", "run", scenario, "--controllers", "nope:PDG", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--controllers" in err[0] and "nope" in err[0]
+
+
+def test_a_scenario_declares_one_of_your_own(tmp_path, monkeypatch, capsys) -> None:
+    """``[controllers.mine] object = "my_ctrl:PDG"`` in a scenario: ``ftcarm run`` runs it
+    beside the scenario's others under the table's name, and the resolved scenario.toml
+    keeps it; a malformed path is exit status 2 naming the key."""
+    from ftcarm.cli import main
+    from ftcarm.config.scenario import load_scenario
+    from tests.conftest import short_scenario_with
+
+    (tmp_path / "my_ctrl.py").write_text(MY_CONTROLLER)
+    monkeypatch.chdir(tmp_path)
+    path = short_scenario_with(tmp_path, '[controllers.mine]\nobject = "my_ctrl:PDG"')
+    sc = load_scenario(path)
+    assert sc.own_controllers == {"mine": "my_ctrl:PDG"} and "mine" not in sc.controllers
+    out = tmp_path / "run"
+    assert main(["-q", "run", str(path), "--out", str(out), "--no-figures"]) == 0
+    assert {p.name for p in out.glob("*.csv")} >= {"smc.csv", "smc_rbf.csv", "mine.csv"}
+    assert 'object = "my_ctrl:PDG"' in (out / "scenario.toml").read_text()
+    assert load_scenario(out / "scenario.toml").own_controllers == sc.own_controllers
+    bad = short_scenario_with(tmp_path, '[controllers.mine]\nobject = "my_ctrl"')
+    capsys.readouterr()
+    assert main(["-q", "run", str(bad), "--out", str(tmp_path / "bad")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "controllers.mine.object" in err[0]

@@ -120,24 +120,25 @@ def _run(args: argparse.Namespace) -> int:
     from ftcarm.sim.simulator import simulate
 
     sc = load_scenario(args.scenario)
-    controllers: dict[str, Any] = {name: name for name in sc.controllers}
+    controllers: dict[str, Any] = {name: name for name in (*sc.controllers, *sc.own_controllers)}
     if args.controllers is not None:
         names = _names(args.controllers)
         if not names:
             raise ConfigError(
                 "--controllers", "", f"names no controller ({', '.join(sc.controllers)})"
             )
-        unknown = [c for c in names if c not in sc.controllers and not is_object_path(c)]
+        known = [*sc.controllers, *sc.own_controllers]
+        unknown = [c for c in names if c not in known and not is_object_path(c)]
         if unknown:
             raise ConfigError(
                 "--controllers",
                 unknown[0],
-                f"not in scenario {sc.name!r} ({', '.join(sc.controllers)}), nor a "
+                f"not in scenario {sc.name!r} ({', '.join(known)}), nor a "
                 "module:attribute of your own",
             )
         controllers = _own_or_named(sc, names)
     names = list(controllers)
-    registered = [c for c in controllers.values() if isinstance(c, str)]
+    registered = [c for c in controllers.values() if isinstance(c, str) and c in sc.controllers]
     out = Path(args.out) if args.out else Path("results") / sc.name
     with outdir.claim(out):  # no other command writes into out meanwhile
         files = _resolved_files(sc)
@@ -147,7 +148,7 @@ def _run(args: argparse.Namespace) -> int:
         results = {}
         with compiled_ahead(sc, registered) as ready:
             for name, ctrl in controllers.items():
-                if isinstance(ctrl, str):
+                if isinstance(ctrl, str) and ctrl in sc.controllers:
                     ready(ctrl)
                 results[name] = simulate(sc, ctrl, progress=True)
         failed = [name for name, res in results.items() if not res.success]
@@ -212,7 +213,8 @@ def _compare(args: argparse.Namespace) -> int:
         sc = load_scenario(args.scenario)
     else:
         sc = compare.comparison_scenario(args.scenario, named)
-    controllers = _own_or_named(sc, asked if asked is not None else list(sc.controllers))
+    every = [*sc.controllers, *sc.own_controllers]
+    controllers = _own_or_named(sc, asked if asked is not None else every)
     names = list(controllers)
     out = Path(args.out) if args.out else Path("results") / f"compare-{sc.name}"
     with outdir.claim(out):  # no other command writes into out meanwhile
@@ -222,10 +224,10 @@ def _compare(args: argparse.Namespace) -> int:
         _say(f"# scenario {sc.name!r} ({sc.source}): {len(names)} controllers, "
              "the same plant, reference and faults")  # fmt: skip
         results = {}
-        registered = [c for c in controllers.values() if isinstance(c, str)]
+        registered = [c for c in controllers.values() if isinstance(c, str) and c in sc.controllers]
         with compiled_ahead(sc, registered) as ready:
             for name, ctrl in controllers.items():
-                if isinstance(ctrl, str):
+                if isinstance(ctrl, str) and ctrl in sc.controllers:
                     ready(ctrl)
                 results[name] = simulate(sc, ctrl, progress=True)
         data, texts = compare.files(sc, results)

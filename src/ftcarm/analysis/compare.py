@@ -44,8 +44,9 @@ def comparison_scenario(
     name_or_path: str | Path, controllers: Sequence[str] | None, flag: str = "--controllers"
 ) -> Scenario:
     """The scenario with its controllers replaced by ``controllers`` (default: every
-    registered controller): a name the scenario has keeps its table; any other must be a
-    registered controller, with its default gains or its rule's. ``flag``: the command-line
+    registered controller and the scenario's own, ``object = "module:attribute"``): a name
+    the scenario has keeps its table; any other must be a registered controller, with its
+    default gains or its rule's. ``flag``: the command-line
     option that named them, for errors."""
     source, text = resolve(name_or_path, "scenarios")
     base = Path(name_or_path).parent if not source.endswith("(built-in)") else None
@@ -53,7 +54,8 @@ def comparison_scenario(
     scenario_from_dict(data, source, base)  # the file as written must be valid, every table
     own = data.get("controllers", {})
     own = own if isinstance(own, dict) else {}
-    names = list(components.CONTROLLERS) if controllers is None else list(controllers)
+    mine = [n for n, t in own.items() if isinstance(t, dict) and "object" in t]  # your own
+    names = [*components.CONTROLLERS, *mine] if controllers is None else list(controllers)
     if not names:
         raise ConfigError(flag, "", "names no controller")
     for name in names:

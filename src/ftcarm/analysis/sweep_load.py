@@ -155,13 +155,19 @@ def _registered_extras(top: Reader, base: Scenario) -> list[str]:
 
 
 def _controllers(top: Reader, base: Scenario) -> tuple[str, ...]:
-    value = top.raw("controllers", list(base.controllers))
+    value = top.raw("controllers", [*base.controllers, *base.own_controllers])
     if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
         raise top.error("controllers", "expected a non-empty list of controller names")
     for i, c in enumerate(value):
         if is_own(c):  # module:attribute: it must load now, not in a worker
             try:
                 load_own(c, base, "controllers")
+            except ConfigError as exc:
+                raise top.error(f"controllers[{i + 1}]", f"{c!r}: {exc.message}") from None
+            continue
+        if c in base.own_controllers:  # [controllers.NAME] object = ...: loaded now too
+            try:
+                load_own(base.own_controllers[c], base, "controllers")
             except ConfigError as exc:
                 raise top.error(f"controllers[{i + 1}]", f"{c!r}: {exc.message}") from None
             continue

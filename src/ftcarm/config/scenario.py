@@ -79,6 +79,9 @@ class Scenario:
     # rule's numbers (bandwidth, effective inertias) in words
     derived_gains: dict[str, tuple[str, ...]] = field(default_factory=dict)
     gain_rule: str = ""
+    # name -> "module:attribute": controllers of your own, ``[controllers.NAME] object = ...``
+    # (ftcarm.sim.controller.load_own; loaded where they run, not here)
+    own_controllers: dict[str, str] = field(default_factory=dict)
     plant_arm: ArmModel = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -245,13 +248,21 @@ def scenario_from_dict(
             scale.append(_arm_scale(source, arm, reference, sim.duration, sim.sample_time))
         return scale[0]
 
+    own: dict[str, str] = {}
     for cname in ctrl_table.table:
-        controllers[cname], keys = _controller(ctrl_table.sub(cname), cname, arm, arm_scale)
+        sub = ctrl_table.sub(cname)
+        if sub.has("object"):  # one of your own: module:attribute, loaded where it runs
+            own[cname] = _own_controller(sub, cname)
+            continue
+        controllers[cname], keys = _controller(sub, cname, arm, arm_scale)
         if keys:
             derived[cname] = keys
     ctrl_table.done()
     if not controllers:
-        raise top.error("controllers", "at least one controller is needed")
+        msg = "at least one controller is needed"
+        if own:
+            msg = "at least one of ftcarm's controllers is needed beside your own (to step them)"
+        raise top.error("controllers", msg)
     top.done()
 
     sc = Scenario(
@@ -259,6 +270,7 @@ def scenario_from_dict(
         simulation=sim, description=description, seed=seed, mass_scale=mass_scale,
         engine=engine, torque_limit=torque_limit, phase_bounds=bounds, source=source,
         derived_gains=derived, gain_rule=scale[0].describe() if derived else "",
+        own_controllers=own,
     )  # fmt: skip
     check_size(sc)
     if check_reference:
@@ -505,6 +517,21 @@ def _fault_defaults(cls: type) -> Any:
     for k, v in values.items():
         object.__setattr__(obj, k, v)
     return obj
+
+
+OWN_PATH = re.compile(r"[A-Za-z_][\w.]*:[A-Za-z_][\w.]*")
+
+
+def _own_controller(r: Reader, name: str) -> str:
+    """``[controllers.NAME] object = "module:attribute"``: a controller of your own
+    (docs/controllers.md); checked for its form here, imported where it runs."""
+    path = r.string("object")
+    if not OWN_PATH.fullmatch(path):
+        raise r.error("object", f"expected module:attribute (my_ctrl:MyController), got {path!r}")
+    if not re.fullmatch(r"[A-Za-z][A-Za-z0-9_-]{0,63}", name):
+        raise r.error("object", f"the name {name!r} is not a file name (letters, digits, _ and -)")
+    r.done()
+    return path
 
 
 def _controller(r: Reader, name: str, arm: ArmModel, arm_scale: Any) -> tuple[Any, tuple[str, ...]]:

@@ -41,6 +41,8 @@ def scenario_table(sc: Scenario, arm: str) -> dict[str, Any]:
     table["controllers"] = {
         name: {"type": p.kind, **components.params_dict(p)} for name, p in sc.controllers.items()
     }
+    for name, path in sc.own_controllers.items():
+        table["controllers"][name] = {"object": path}
     return table
 
 

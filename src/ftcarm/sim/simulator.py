@@ -125,6 +125,10 @@ def simulate(
         from ftcarm.sim.mujoco_plant import simulate_mujoco
 
         return simulate_mujoco(scenario, controller, progress=progress)
+    if isinstance(controller, str) and controller in getattr(scenario, "own_controllers", {}):
+        path = scenario.own_controllers[controller]  # [controllers.NAME] object = "mod:attr"
+        obj = load_own(path, scenario, f"{scenario.source}: controllers.{controller}.object")[1]
+        return simulate_own(scenario, obj, progress=progress, label=controller)
     if isinstance(controller, str) and is_own(controller):  # module:attribute
         controller = load_own(controller, scenario, "controller")[1]
     if not isinstance(controller, str):
@@ -150,7 +154,9 @@ def simulate_batch(
     if lanes < 0:
         raise ValueError(f"lanes must be >= 0, got {lanes}")
     scenarios = list(scenarios)
-    own = is_own(controller)  # module:attribute: made for each scenario, stepped one by one
+    # a controller of your own: made for each scenario, stepped one by one
+    own = is_own(controller) or any(controller in getattr(sc, "own_controllers", {})
+                                    for sc in scenarios)  # fmt: skip
     if own or any(getattr(sc, "engine", "builtin") == "mujoco" for sc in scenarios):
         return [simulate(sc, controller, progress) for sc in scenarios]  # one by one
     inputs = [run_inputs(sc, controller) for sc in scenarios]

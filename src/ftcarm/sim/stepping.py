@@ -372,11 +372,13 @@ class _NoSignals:
 _NO_SIGNALS: Any = _NoSignals
 
 
-def simulate_own(scenario: Any, controller: PythonController, progress: bool = False) -> SimResult:
+def simulate_own(
+    scenario: Any, controller: PythonController, progress: bool = False, label: str | None = None
+) -> SimResult:
     """``scenario`` under a controller of your own (:class:`ftcarm.sim.controller.PythonController`)
     on the compiled plant, one :class:`Simulation` step per sample: what
-    :func:`ftcarm.simulate` runs for an object. Its run has no signals, is named by the
-    object's ``name`` and keeps its last state as floats where it is numbers."""
+    :func:`ftcarm.simulate` runs for an object. Its run has no signals, is named ``label``
+    (default the object's ``name``) and keeps its last state as floats where it is numbers."""
     own = OwnController(controller, scenario.arm.n)
     sim = Simulation(scenario)
     sim.reset()
@@ -396,5 +398,5 @@ def simulate_own(scenario: Any, controller: PythonController, progress: bool = F
             if k % PROGRESS_EVERY == 0:
                 bar.set(k)
         bar.set(N)
-    result = sim.result(0, controller=own.name)
+    result = sim.result(0, controller=label or own.name)
     return dataclasses.replace(result, state_final=final_state(x))
