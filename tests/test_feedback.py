@@ -223,7 +223,12 @@ def test_ctrl_c_at_any_moment_of_the_start_up(tmp_path: Path) -> None:
         time.sleep(delay)
         assert proc.poll() is None, f"ended before {delay} s"
         proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=60)
+        try:
+            _, err = proc.communicate(timeout=60)
+        except subprocess.TimeoutExpired:  # the Ctrl-C was lost: say where it was, end it
+            proc.kill()
+            _, err = proc.communicate()
+            pytest.fail(f"SIGINT at {delay} s was lost; stderr:\n{err}")
         assert (proc.returncode, err.splitlines()[-1:]) == (130, ["ftcarm: interrupted"]), err
         assert "Traceback" not in err and "Exception ignored" not in err, err
 
@@ -294,3 +299,29 @@ def test_ctrl_c_lost_in_a_callback_is_sent_again() -> None:
     finally:
         signal.signal(signal.SIGINT, before)
     assert ref() is None and time.monotonic() - t0 < 1.0
+
+
+def test_a_ctrl_c_that_code_swallows_comes_again() -> None:
+    """A KeyboardInterrupt that some code catches and ignores (once seen in the fresh-clone
+    suite: the run went on to its end) is raised again, ``Sigint.AGAIN_S`` later, while the
+    command still runs."""
+    from ftcarm.interrupt import Sigint
+
+    caught = 0
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt), Sigint():
+            t0 = time.monotonic()
+            while time.monotonic() - t0 < 10.0:
+                try:
+                    if caught == 0 and time.monotonic() - t0 < 0.01:
+                        os.kill(os.getpid(), signal.SIGINT)
+                    time.sleep(0.01)
+                except KeyboardInterrupt:  # swallowed the first time, as a library might
+                    caught += 1
+                    t1 = time.monotonic()
+                    if caught > 1:
+                        raise
+    finally:
+        signal.signal(signal.SIGINT, before)
+    assert caught == 2 and Sigint.AGAIN_S - 0.1 < t1 - t0 < Sigint.AGAIN_S + 1.0

@@ -84,26 +84,6 @@ def _components(args: argparse.Namespace) -> int:
     return 0
 
 
-def _own_or_named(sc: Any, names: list[str]) -> dict[str, Any]:
-    """Each of ``names`` by the name its results go under: a controller's name, or a
-    controller of your own (``module:attribute``, :func:`ftcarm.sim.controller.load_own`)
-    under its own name."""
-    from ftcarm.sim.controller import load_own
-
-    out: dict[str, Any] = {}
-    for name in names:
-        label, ctrl = load_own(name, sc) if is_object_path(name) else (name, name)
-        if label in out:
-            raise ConfigError("--controllers", name, f"names {label!r} twice")
-        out[label] = ctrl
-    return out
-
-
-def is_object_path(name: str) -> bool:
-    """``module:attribute``: a controller of your own (:func:`ftcarm.sim.controller.load_own`)."""
-    return ":" in name
-
-
 def _names(value: str | None) -> list[str] | None:
     """A ``--controllers a,b,...`` value as a list of names (None if not given)."""
     return None if value is None else [c.strip() for c in value.split(",") if c.strip()]
@@ -117,6 +97,7 @@ def _run(args: argparse.Namespace) -> int:
     from ftcarm.config.scenario import load_scenario
     from ftcarm.outputs import report, webreport
     from ftcarm.sim.ahead import compiled_ahead
+    from ftcarm.sim.controller import is_own, own_or_named
     from ftcarm.sim.simulator import simulate
 
     sc = load_scenario(args.scenario)
@@ -128,7 +109,7 @@ def _run(args: argparse.Namespace) -> int:
                 "--controllers", "", f"names no controller ({', '.join(sc.controllers)})"
             )
         known = [*sc.controllers, *sc.own_controllers]
-        unknown = [c for c in names if c not in known and not is_object_path(c)]
+        unknown = [c for c in names if c not in known and not is_own(c)]
         if unknown:
             raise ConfigError(
                 "--controllers",
@@ -136,7 +117,7 @@ def _run(args: argparse.Namespace) -> int:
                 f"not in scenario {sc.name!r} ({', '.join(known)}), nor a "
                 "module:attribute of your own",
             )
-        controllers = _own_or_named(sc, names)
+        controllers = own_or_named(sc, names)
     names = list(controllers)
     registered = [c for c in controllers.values() if isinstance(c, str) and c in sc.controllers]
     out = Path(args.out) if args.out else Path("results") / sc.name
@@ -201,12 +182,13 @@ def _compare(args: argparse.Namespace) -> int:
     from ftcarm.analysis import compare
     from ftcarm.outputs import report
     from ftcarm.sim.ahead import compiled_ahead
+    from ftcarm.sim.controller import is_own, own_or_named
     from ftcarm.sim.simulator import simulate
 
     asked = _names(args.controllers)
     if asked == []:
         raise ConfigError("--controllers", "", "names no controller")
-    named = None if asked is None else [c for c in asked if not is_object_path(c)]
+    named = None if asked is None else [c for c in asked if not is_own(c)]
     if named == []:  # only controllers of your own: the scenario as its file has it
         from ftcarm.config.scenario import load_scenario
 
@@ -214,7 +196,7 @@ def _compare(args: argparse.Namespace) -> int:
     else:
         sc = compare.comparison_scenario(args.scenario, named)
     every = [*sc.controllers, *sc.own_controllers]
-    controllers = _own_or_named(sc, asked if asked is not None else every)
+    controllers = own_or_named(sc, asked if asked is not None else every)
     names = list(controllers)
     out = Path(args.out) if args.out else Path("results") / f"compare-{sc.name}"
     with outdir.claim(out):  # no other command writes into out meanwhile

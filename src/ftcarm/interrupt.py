@@ -45,6 +45,13 @@ class Sigint:
 
     RESEND_S = 0.05
     STALE_S = 0.2  # a resent SIGINT this soon after the held one was raised is that one's
+    AGAIN_S = 1.5
+    """A KeyboardInterrupt raised and still not ending the command this long after is
+    raised again (every ``AGAIN_S``): some code swallowed it (seen twice in the fresh-clone
+    suite: a SIGINT 0.1 s into the start-up, and the run went on to its end). Every
+    ftcarm handler of a KeyboardInterrupt re-raises it and ends the command within a
+    second (a kernel stopped, a pool terminated, a temporary file removed), so a second
+    one only lands where the first was lost."""
 
     def __init__(self) -> None:
         self.lock = threading.RLock()  # RLock: the handler may run inside itself
@@ -53,6 +60,8 @@ class Sigint:
         self.said = False
         self.before: Any = None
         self.hook_before: Any = None
+        self.active = False
+        self.watching = False
 
     def __enter__(self) -> Sigint:
         if (threading.current_thread() is threading.main_thread()
@@ -60,14 +69,16 @@ class Sigint:
                 and hasattr(signal, "pthread_kill")):  # fmt: skip
             self.before = signal.signal(signal.SIGINT, self)
             self.hook_before, sys.unraisablehook = sys.unraisablehook, self._unraisable
+            self.active = True
         return self
 
     def __exit__(self, *exc: object) -> None:
+        with self.lock:  # first: neither thread sends one once the handler is Python's again
+            self.held = False  # ends the resending thread
+            self.active = False  # and the watching one
         if self.before is not None:
             signal.signal(signal.SIGINT, self.before)
             sys.unraisablehook = self.hook_before
-        with self.lock:
-            self.held = False  # ends the resending thread
 
     def __call__(self, signum: int, frame: Any) -> None:
         with self.lock:
@@ -83,6 +94,9 @@ class Sigint:
                 self.raised_at = time.monotonic()
             elif time.monotonic() - self.raised_at < self.STALE_S:
                 return
+            else:
+                self.raised_at = time.monotonic()
+            self._watch()
         raise KeyboardInterrupt
 
     def _unraisable(self, unraisable: Any) -> None:
@@ -97,6 +111,24 @@ class Sigint:
                 self.held = True
                 threading.Thread(target=self._resend, name="ftcarm-sigint", daemon=True,
                                  args=(threading.main_thread().ident,)).start()  # fmt: skip
+
+    def _watch(self) -> None:
+        """Raise it again every :data:`AGAIN_S` while the command still runs."""
+        if self.watching or not self.active:
+            return
+        self.watching = True
+        threading.Thread(target=self._again, name="ftcarm-sigint-again", daemon=True,
+                         args=(threading.main_thread().ident,)).start()  # fmt: skip
+
+    def _again(self, main: int) -> None:
+        while True:
+            time.sleep(self.AGAIN_S)
+            with self.lock:
+                if not self.active:
+                    self.watching = False
+                    return
+                if not self.held:  # (a held one is being resent already)
+                    signal.pthread_kill(main, signal.SIGINT)
 
     def _resend(self, main: int) -> None:
         while True:

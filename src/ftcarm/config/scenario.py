@@ -79,8 +79,7 @@ class Scenario:
     # rule's numbers (bandwidth, effective inertias) in words
     derived_gains: dict[str, tuple[str, ...]] = field(default_factory=dict)
     gain_rule: str = ""
-    # name -> "module:attribute": controllers of your own, ``[controllers.NAME] object = ...``
-    # (ftcarm.sim.controller.load_own; loaded where they run, not here)
+    # name -> "module:attribute" ([controllers.NAME] object = ...; loaded where they run)
     own_controllers: dict[str, str] = field(default_factory=dict)
     plant_arm: ArmModel = field(init=False, repr=False)
 
@@ -252,17 +251,15 @@ def scenario_from_dict(
     for cname in ctrl_table.table:
         sub = ctrl_table.sub(cname)
         if sub.has("object"):  # one of your own: module:attribute, loaded where it runs
-            own[cname] = _own_controller(sub, cname)
+            own[cname] = _own_controller(sub)
             continue
         controllers[cname], keys = _controller(sub, cname, arm, arm_scale)
         if keys:
             derived[cname] = keys
     ctrl_table.done()
     if not controllers:
-        msg = "at least one controller is needed"
-        if own:
-            msg = "at least one of ftcarm's controllers is needed beside your own (to step them)"
-        raise top.error("controllers", msg)
+        raise top.error("controllers", "at least one of ftcarm's controllers is needed"
+                        + (" beside your own (to step them)" if own else ""))  # fmt: skip
     top.done()
 
     sc = Scenario(
@@ -519,17 +516,11 @@ def _fault_defaults(cls: type) -> Any:
     return obj
 
 
-OWN_PATH = re.compile(r"[A-Za-z_][\w.]*:[A-Za-z_][\w.]*")
-
-
-def _own_controller(r: Reader, name: str) -> str:
-    """``[controllers.NAME] object = "module:attribute"``: a controller of your own
-    (docs/controllers.md); checked for its form here, imported where it runs."""
+def _own_controller(r: Reader) -> str:
+    """``object = "module:attribute"``: one of your own (docs/controllers.md), its form checked."""
     path = r.string("object")
-    if not OWN_PATH.fullmatch(path):
+    if not re.fullmatch(r"[A-Za-z_][\w.]*:[A-Za-z_][\w.]*", path):
         raise r.error("object", f"expected module:attribute (my_ctrl:MyController), got {path!r}")
-    if not re.fullmatch(r"[A-Za-z][A-Za-z0-9_-]{0,63}", name):
-        raise r.error("object", f"the name {name!r} is not a file name (letters, digits, _ and -)")
     r.done()
     return path
 

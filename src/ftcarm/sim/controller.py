@@ -261,3 +261,16 @@ def load_own(path: str, scenario: Any, flag: str = "--controllers") -> tuple[str
         raise ConfigError(flag, path, f"its name {name!r} is not a file name (letters, digits, "
                           "_ and -, starting with a letter)")  # fmt: skip
     return name, obj
+
+
+def own_or_named(sc: Any, names: list[str], flag: str = "--controllers") -> dict[str, Any]:
+    """Each of ``names`` by the name its results go under: a controller of the scenario by
+    its name, or one of your own given as ``module:attribute`` (:func:`load_own`) under
+    its own ``name``; a name twice is a ConfigError on ``flag``."""
+    out: dict[str, Any] = {}
+    for name in names:
+        label, ctrl = load_own(name, sc, flag) if is_own(name) else (name, name)
+        if label in out:
+            raise ConfigError(flag, name, f"names {label!r} twice")
+        out[label] = ctrl
+    return out
