@@ -201,6 +201,12 @@ def test_a_ctrl_c_wrapped_by_a_class_creation_is_an_interrupt(monkeypatch) -> No
         cli.main([])
 
 
+def _default_sigint() -> None:
+    """In the child before it runs Python: SIGINT's default action, unblocked."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
 def test_ctrl_c_at_any_moment_of_the_start_up(tmp_path: Path) -> None:
     """SIGINT to a real `python -m ftcarm run` while it starts (importing NumPy and Numba,
     reading the scenario, compiling or running), at delays counted from the moment the
@@ -214,12 +220,18 @@ def test_ctrl_c_at_any_moment_of_the_start_up(tmp_path: Path) -> None:
     for delay in (0.1, 0.3, 0.5, 1.0, 2.0):
         argv = ["ftcarm", "run", str(path), "--no-figures", "--out", str(tmp_path / str(delay))]
         code = (
-            "import runpy, sys; print('up', file=sys.stderr, flush=True); "
+            "import runpy, signal, sys; print('up', signal.getsignal(signal.SIGINT), "
+            "sorted(signal.pthread_sigmask(signal.SIG_BLOCK, [])), file=sys.stderr, flush=True); "
             f"sys.argv = {argv!r}; runpy.run_module('ftcarm', run_name='__main__')"
         )
+        # as from a terminal: SIGINT neither ignored nor blocked, whatever an earlier test of
+        # this worker left (both are inherited across fork and exec)
         proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL,
-                                stderr=subprocess.PIPE, text=True)  # fmt: skip
-        assert proc.stderr is not None and proc.stderr.readline() == "up\n"
+                                stderr=subprocess.PIPE, text=True,
+                                preexec_fn=_default_sigint)  # fmt: skip
+        assert proc.stderr is not None
+        up = proc.stderr.readline()
+        assert up.startswith("up <built-in function default_int_handler> []"), up
         time.sleep(delay)
         assert proc.poll() is None, f"ended before {delay} s"
         proc.send_signal(signal.SIGINT)
@@ -228,7 +240,7 @@ def test_ctrl_c_at_any_moment_of_the_start_up(tmp_path: Path) -> None:
         except subprocess.TimeoutExpired:  # the Ctrl-C was lost: say where it was, end it
             proc.kill()
             _, err = proc.communicate()
-            pytest.fail(f"SIGINT at {delay} s was lost; stderr:\n{err}")
+            pytest.fail(f"SIGINT at {delay} s was lost ({up.strip()}); stderr:\n{err}")
         assert (proc.returncode, err.splitlines()[-1:]) == (130, ["ftcarm: interrupted"]), err
         assert "Traceback" not in err and "Exception ignored" not in err, err
 

@@ -68,7 +68,7 @@ def test_a_stepped_batch_is_simulate_bit_for_bit(paper):
     """The 8 variants, 5 times, stepped one sample at a time in 32 lanes (two chunks, the
     module test_lanes_equal_simulate_bit_for_bit runs) with smc_rbf compiled into the step
     and a zero residual: every run equals simulate's, the diverging one included."""
-    from ftcarm.sim.stepping import Simulation
+    from ftcarm import Simulation  # ftcarm.sim.stepping.Simulation
 
     variants = _variants(paper)
     scs = [dataclasses.replace(sc, name=f"{sc.name}-{i}") for i in range(5) for sc in variants]

@@ -19,6 +19,7 @@ if TYPE_CHECKING:
     from ftcarm.model.tree import ArmModel
     from ftcarm.sim.result import SimResult
     from ftcarm.sim.simulator import simulate, simulate_batch
+    from ftcarm.sim.stepping import Simulation
 
 # public name -> the module that defines it
 _LAZY = {
@@ -33,6 +34,7 @@ _LAZY = {
     "SimResult": "sim.result",
     "simulate": "sim.simulator",
     "simulate_batch": "sim.simulator",
+    "Simulation": "sim.stepping",
 }
 
 __all__ = [
@@ -41,6 +43,7 @@ __all__ = [
     "Joint",
     "Scenario",
     "SimResult",
+    "Simulation",
     "SimulationError",
     "dh_arm",
     "load_arm",
