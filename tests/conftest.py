@@ -46,6 +46,27 @@ from ftcarm.sim.simulator import simulate
 FAULT_KINDS = ("friction", "efficiency")
 
 
+# A controller of your own as a module's text (module:attribute tests write it to a file):
+# PD plus gravity with pd_g's default gains, made from each scenario, on its own arm.
+OWN_PD_MODULE = """
+import numpy as np
+
+from ftcarm.components.controllers.pd_g import PDGParams
+
+
+class PDG:
+    name = "my_pd_g"
+
+    def __init__(self, scenario):
+        p = PDGParams()
+        self.arm, self.kp, self.kd = scenario.arm, np.array(p.kp), np.array(p.kd)
+
+    def step(self, t, q, dq, ref, state):
+        qd, dqd, _ = ref
+        return self.kp * (qd - q) + self.kd * (dqd - dq) + self.arm.gravity(q), state
+"""
+
+
 @pytest.fixture(scope="session")
 def paper() -> Scenario:
     return load_scenario("paper")

@@ -10,7 +10,7 @@ import pytest
 
 from ftcarm.components.controllers.pd_g import PDGParams
 from ftcarm.sim.simulator import simulate
-from tests.conftest import short_scenario
+from tests.conftest import OWN_PD_MODULE, short_scenario
 
 
 class PDG:
@@ -113,28 +113,6 @@ def test_on_mujoco_too(pd_scenario) -> None:
     assert np.abs(ours.q - theirs.q).max() <= 1e-12
 
 
-MY_CONTROLLER = '''
-import numpy as np
-
-from ftcarm.components.controllers.pd_g import PDGParams
-
-
-class PDG:
-    """PD plus gravity with pd_g's default gains, made from the scenario
-    (module:attribute on the command line)."""
-
-    name = "my_pd_g"
-
-    def __init__(self, scenario):
-        p = PDGParams()
-        self.arm, self.kp, self.kd = scenario.arm, np.array(p.kp), np.array(p.kd)
-
-    def step(self, t, q, dq, ref, state):
-        qd, dqd, _ = ref
-        return self.kp * (qd - q) + self.kd * (dqd - dq) + self.arm.gravity(q), state
-'''
-
-
 def test_run_and_compare_take_module_attribute(tmp_path, monkeypatch, capsys) -> None:
     """``--controllers smc,my_ctrl:PDG``: a controller of your own beside a registered one
     in ``ftcarm run`` (its CSV, metrics and diagnosis) and ``ftcarm compare``; a path that
@@ -144,7 +122,7 @@ def test_run_and_compare_take_module_attribute(tmp_path, monkeypatch, capsys) ->
     from ftcarm.cli import main
     from tests.conftest import short_scenario_file
 
-    (tmp_path / "my_ctrl.py").write_text(MY_CONTROLLER)
+    (tmp_path / "my_ctrl.py").write_text(OWN_PD_MODULE)
     monkeypatch.chdir(tmp_path)  # the module beside you, as `python -m` finds it
     scenario = str(short_scenario_file(tmp_path))
     out = tmp_path / "run"
@@ -173,7 +151,7 @@ def test_a_scenario_declares_one_of_your_own(tmp_path, monkeypatch, capsys) -> N
     from ftcarm.config.scenario import load_scenario
     from tests.conftest import short_scenario_with
 
-    (tmp_path / "my_ctrl.py").write_text(MY_CONTROLLER)
+    (tmp_path / "my_ctrl.py").write_text(OWN_PD_MODULE)
     monkeypatch.chdir(tmp_path)
     path = short_scenario_with(tmp_path, '[controllers.mine]\nobject = "my_ctrl:PDG"')
     sc = load_scenario(path)

@@ -31,6 +31,7 @@ from ftcarm.analysis.sweep import (
 from ftcarm.cli import main
 from ftcarm.config.scenario import scenario_text
 from ftcarm.errors import ConfigError
+from tests.conftest import OWN_PD_MODULE
 
 TIMEOUT = 120  # s: bound on every subprocess wait
 
@@ -635,32 +636,11 @@ def test_fault_paths_count_from_1(tmp_path):
     assert "faults.1 .. faults.2 (counted from 1, in file order); got 0" in info.value.message
 
 
-OWN_PD = '''
-import numpy as np
-
-from ftcarm.components.controllers.pd_g import PDGParams
-
-
-class PDG:
-    """PD plus gravity with pd_g's default gains, on each run's own arm."""
-
-    name = "my_pd_g"
-
-    def __init__(self, scenario):
-        p = PDGParams()
-        self.arm, self.kp, self.kd = scenario.arm, np.array(p.kp), np.array(p.kd)
-
-    def step(self, t, q, dq, ref, state):
-        qd, dqd, _ = ref
-        return self.kp * (qd - q) + self.kd * (dqd - dq) + self.arm.gravity(q), state
-'''
-
-
 def test_a_controller_of_your_own_joins_a_sweep(tmp_path, monkeypatch):
     """``controllers = ["pd_g", "my_pd:PDG"]``: a module:attribute controller, made for each
     run's scenario, gives the rows the registered pd_g gives, to 1e-9 (the same law in
     NumPy); one that does not load is refused at load naming the key."""
-    (tmp_path / "my_pd.py").write_text(OWN_PD)
+    (tmp_path / "my_pd.py").write_text(OWN_PD_MODULE)
     monkeypatch.chdir(tmp_path)
     path = _spec(tmp_path / "spec", runs=2, extra='controllers = ["pd_g", "my_pd:PDG"]')
     path = _rewrite(path, "k_scale = 1.0", "")  # pd_g has no k

@@ -84,6 +84,23 @@ def _components(args: argparse.Namespace) -> int:
     return 0
 
 
+def _simulate_each(sc: Any, controllers: dict[str, Any]) -> dict[str, Any]:
+    """Each of ``controllers`` (result name -> a controller's name or one of your own) on
+    ``sc``, with progress; the scenario's own kernels compiled ahead
+    (:func:`ftcarm.sim.ahead.compiled_ahead`) while the first runs."""
+    from ftcarm.sim.ahead import compiled_ahead
+    from ftcarm.sim.simulator import simulate
+
+    named = [c for c in controllers.values() if isinstance(c, str) and c in sc.controllers]
+    results = {}
+    with compiled_ahead(sc, named) as ready:
+        for name, ctrl in controllers.items():
+            if isinstance(ctrl, str) and ctrl in sc.controllers:
+                ready(ctrl)
+            results[name] = simulate(sc, ctrl, progress=True)
+    return results
+
+
 def _names(value: str | None) -> list[str] | None:
     """A ``--controllers a,b,...`` value as a list of names (None if not given)."""
     return None if value is None else [c.strip() for c in value.split(",") if c.strip()]
@@ -96,9 +113,7 @@ def _run(args: argparse.Namespace) -> int:
     from ftcarm.analysis.diagnosis import diagnose_run
     from ftcarm.config.scenario import load_scenario
     from ftcarm.outputs import report, webreport
-    from ftcarm.sim.ahead import compiled_ahead
     from ftcarm.sim.controller import is_own, own_or_named
-    from ftcarm.sim.simulator import simulate
 
     sc = load_scenario(args.scenario)
     controllers: dict[str, Any] = {name: name for name in (*sc.controllers, *sc.own_controllers)}
@@ -119,19 +134,13 @@ def _run(args: argparse.Namespace) -> int:
             )
         controllers = own_or_named(sc, names)
     names = list(controllers)
-    registered = [c for c in controllers.values() if isinstance(c, str) and c in sc.controllers]
     out = Path(args.out) if args.out else Path("results") / sc.name
     with outdir.claim(out):  # no other command writes into out meanwhile
         files = _resolved_files(sc)
         extra = [webreport.REPORT] if args.report else []
         report.check_out(out, names, not args.no_figures, [*files, *extra])  # before the work
         _say(f"# scenario {sc.name!r} ({sc.source}): {sc.description}")
-        results = {}
-        with compiled_ahead(sc, registered) as ready:
-            for name, ctrl in controllers.items():
-                if isinstance(ctrl, str) and ctrl in sc.controllers:
-                    ready(ctrl)
-                results[name] = simulate(sc, ctrl, progress=True)
+        results = _simulate_each(sc, controllers)
         failed = [name for name, res in results.items() if not res.success]
         if len(failed) == len(names):  # nothing worth writing: the last results stay as they were
             messages = "; ".join(results[name].message for name in failed)
@@ -181,9 +190,7 @@ def _run(args: argparse.Namespace) -> int:
 def _compare(args: argparse.Namespace) -> int:
     from ftcarm.analysis import compare
     from ftcarm.outputs import report
-    from ftcarm.sim.ahead import compiled_ahead
     from ftcarm.sim.controller import is_own, own_or_named
-    from ftcarm.sim.simulator import simulate
 
     asked = _names(args.controllers)
     if asked == []:
@@ -205,13 +212,7 @@ def _compare(args: argparse.Namespace) -> int:
                          compare.FIGURES)  # fmt: skip
         _say(f"# scenario {sc.name!r} ({sc.source}): {len(names)} controllers, "
              "the same plant, reference and faults")  # fmt: skip
-        results = {}
-        registered = [c for c in controllers.values() if isinstance(c, str) and c in sc.controllers]
-        with compiled_ahead(sc, registered) as ready:
-            for name, ctrl in controllers.items():
-                if isinstance(ctrl, str) and ctrl in sc.controllers:
-                    ready(ctrl)
-                results[name] = simulate(sc, ctrl, progress=True)
+        results = _simulate_each(sc, controllers)
         data, texts = compare.files(sc, results)
         files.update(texts)
         figures = None

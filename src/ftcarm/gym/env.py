@@ -58,7 +58,6 @@ fails, the others are truncated at that step, and the next ``step`` resets all o
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 import gymnasium
@@ -70,9 +69,10 @@ from numpy.typing import NDArray
 
 from ftcarm.analysis.sweep_load import load_sweep
 from ftcarm.analysis.sweep_spec import run_scenario
-from ftcarm.components.reference import joint_reference
 from ftcarm.config.scenario import Scenario, load_scenario
-from ftcarm.sim.result import torque_limits
+from ftcarm.sim import sampled_loop
+from ftcarm.sim.result import sample_count, torque_limits
+from ftcarm.sim.run_inputs import reference_cached
 from ftcarm.sim.stepping import Observation, Simulation
 
 Array = NDArray[np.float64]
@@ -97,9 +97,7 @@ def shortened(sc: Scenario, duration: float | None) -> Scenario:
     full = sc.simulation.duration
     if not 0.0 < float(duration) <= full:
         raise ValueError(f"duration: expected a time in (0, {full:g}] s, got {duration!r}")
-    # a fault after the new end never acts (not Scenario.replace, which refuses it)
-    sim = dataclasses.replace(sc.simulation, duration=float(duration))
-    return dataclasses.replace(sc, simulation=sim)
+    return sampled_loop.shortened(sc, float(duration))
 
 
 def reference_torque(sc: Scenario, every: int = 10) -> Array:
@@ -107,14 +105,9 @@ def reference_torque(sc: Scenario, every: int = 10) -> Array:
     over every ``every``-th sample of the reference (the default action scale where the
     scenario has no effort limits)."""
     ts = sc.simulation.sample_time
-    t = np.arange(0.0, sc.simulation.duration + 0.5 * ts, ts)
-    ref = joint_reference(sc.arm, sc.reference, t)
-    peak = np.zeros(sc.arm.n)
-    for k in range(0, len(t), every):
-        q, dq, ddq = ref.q[k], ref.dq[k], ref.ddq[k]
-        tau = sc.arm.mass_matrix(q) @ ddq + sc.arm.bias_forces(q, dq)
-        peak = np.maximum(peak, np.abs(tau))
-    return peak
+    ref, _ = reference_cached(sc.arm, sc.reference, ts, sample_count(sc.simulation.duration, ts))
+    q, dq, ddq = ref.q[::every], ref.dq[::every], ref.ddq[::every]
+    return np.abs(sc.arm.ns_torque(q, dq, dq, ddq)).max(axis=0)  # inverse dynamics, batched
 
 
 class _Lanes:

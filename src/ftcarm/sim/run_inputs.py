@@ -25,6 +25,7 @@ from ftcarm.model.kernel_data import (
     PlantModel,
     Reference,
     Settings,
+    outputs,
     stack_arms,
 )
 from ftcarm.model.tree import ArmModel
@@ -100,15 +101,17 @@ class RunInputs:
         return codegen.Parts(plant, nominal, codegen.law_module(self.component), self.fault_kinds,
                              self.integrator, lanes, made_for=self.arm_name)  # fmt: skip
 
-    def group_key(self) -> tuple:
+    def group_key(self, lanes: bool = False) -> tuple:
         """Runs with equal keys can share one kernel call (array shapes match; their
-        event lists are padded to one length, :func:`stack_models`)."""
-        return (
+        event lists are padded to one length, :func:`stack_models`); in lanes (lockstep)
+        also the sample time, the samples and the substeps."""
+        key = (
             self.parts(),
             self.ctrl.params.shape[1],
             self.ctrl.state0.shape[1],
             tuple(f.onset.shape[1] for f in self.plant.faults),
         )
+        return (*key, self.ts, self.n_samples, self.substeps) if lanes else key
 
 
 def run_inputs(scenario: Any, controller: str) -> RunInputs:
@@ -223,3 +226,16 @@ def stack_models(batch: list[RunInputs]) -> tuple[PlantModel, ControllerModel, S
                            cat_runs([b.ctrl.state0 for b in batch]))  # fmt: skip
     sim = Settings(*(cat_runs([b.sim[k] for b in batch]) for k in range(5)))
     return plant, ctrl, sim
+
+
+def output_buffers(batch: list[RunInputs], plant: PlantModel, ctrl: ControllerModel) -> Outputs:
+    """The kernel's output buffers for the runs of ``batch`` (one group), stacked as
+    :func:`stack_models` gives ``plant`` and ``ctrl``: the longest run's samples, the
+    controller's signals, every fault instance, q and dq as measured where a sensor fault
+    is present."""
+    first = batch[0]
+    N = max(b.n_samples for b in batch)
+    instances = sum(f.onset.shape[1] for f in plant.faults)
+    sensed = any(components.fault_spec(k).effect == "sensor" for k in first.fault_kinds)
+    return outputs(len(batch), N, first.ref.q.shape[1], len(first.component.SPEC.signal_names),
+                   instances, ctrl.state0.shape[1], sensed)  # fmt: skip

@@ -289,7 +289,7 @@ def sampled_loop(
     compiled loop does (a non-finite state always stops). ``progress``: show progress on
     stderr (:mod:`ftcarm.feedback`).
     """
-    sc = _shortened(scenario, duration)
+    sc = shortened(scenario, duration)
     sim = sc.simulation
     ts = sim.sample_time
     N = sample_count(sim.duration, ts)
@@ -371,7 +371,7 @@ def final_state(x: Any) -> Array:
         return np.zeros(0)
 
 
-def _shortened(scenario: Any, duration: float | None) -> Any:
+def shortened(scenario: Any, duration: float | None) -> Any:
     """The scenario with its duration replaced (no file's: not Scenario.replace, which
     refuses a fault after the end)."""
     if duration is None:

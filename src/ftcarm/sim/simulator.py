@@ -24,7 +24,6 @@ from ftcarm.feedback import Progress
 from ftcarm.model.kernel_data import (
     Outputs,
     PlantModel,
-    outputs,
     stack_arms,
 )
 from ftcarm.model.tree import ArmModel
@@ -32,6 +31,7 @@ from ftcarm.sim.controller import PythonController, is_own, load_own
 from ftcarm.sim.result import SimResult
 from ftcarm.sim.run_inputs import (
     RunInputs,
+    output_buffers,
     plant_arms,
     references,
     result_of,
@@ -197,10 +197,7 @@ def _run(
     results: list[SimResult | None] = [None] * len(inputs)
     groups: dict[tuple, list[int]] = {}
     for i, inp in enumerate(inputs):
-        key = inp.group_key()
-        if lanes:
-            key += (inp.ts, inp.n_samples, inp.substeps)
-        groups.setdefault(key, []).append(i)
+        groups.setdefault(inp.group_key(lanes=bool(lanes)), []).append(i)
     modules = {inputs[idx[0]].parts(_lanes(len(idx), lanes)): [controller]
                for idx in groups.values()}  # fmt: skip
     if modules:  # (an empty batch has none)
@@ -224,15 +221,10 @@ def _run_group(batch: list[RunInputs], lanes: int = 0, progress: Progress | None
     (runs must then share Ts, duration and substeps); chunks run in threads
     (:func:`run_chunks`)."""
     B = len(batch)
-    N = max(b.n_samples for b in batch)
     first = batch[0]
-    n = first.ref.q.shape[1]
     plant, ctrl, sim = stack_models(batch)
     ref = references(batch)
-    instances = sum(f.onset.shape[1] for f in plant.faults)
-    sensed = any(components.fault_spec(k).effect == "sensor" for k in first.fault_kinds)
-    out = outputs(B, N, n, len(first.component.SPEC.signal_names), instances, ctrl.state0.shape[1],
-                  sensed)  # fmt: skip
+    out = output_buffers(batch, plant, ctrl)
     nl = _lanes(B, lanes)
     parts = first.parts(nl)
     asked = time.perf_counter()

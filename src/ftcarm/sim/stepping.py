@@ -39,11 +39,11 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from ftcarm import codegen, components, limits
+from ftcarm import codegen, limits
 from ftcarm.codegen import compile_times, integrators
 from ftcarm.errors import ConfigError
 from ftcarm.feedback import Progress
-from ftcarm.model.kernel_data import LoopData, outputs
+from ftcarm.model.kernel_data import LoopData
 from ftcarm.sim import run_inputs
 from ftcarm.sim.controller import OwnController, PythonController
 from ftcarm.sim.result import STATUS_TEXT, SimResult
@@ -172,9 +172,9 @@ class Simulation:
                 raise ConfigError(sc.source, "plant.engine", why)
         inputs = [run_inputs.run_inputs(sc, self._controller_name(sc)) for sc in scenarios]
         first = inputs[0]
-        key = (*first.group_key(), first.ts, first.n_samples, first.substeps)
+        key = first.group_key(lanes=True)
         for sc, inp in zip(scenarios, inputs, strict=True):
-            if (*inp.group_key(), inp.ts, inp.n_samples, inp.substeps) != key:
+            if inp.group_key(lanes=True) != key:
                 raise ConfigError(sc.source, "", f"scenario {sc.name!r} cannot be stepped "
                                   f"beside {scenarios[0].name!r}: one kernel call needs the same "
                                   "arm structure, fault kinds and counts, controller, integrator, "
@@ -186,10 +186,7 @@ class Simulation:
         self._inputs = inputs
         self._plant, self._ctrl, self._sim = run_inputs.stack_models(inputs)
         self._ref = run_inputs.references(inputs)
-        sensed = any(components.fault_spec(k).effect == "sensor" for k in first.fault_kinds)
-        instances = sum(f.onset.shape[1] for f in self._plant.faults)
-        self._out = outputs(B, N, n, len(first.component.SPEC.signal_names), instances,
-                            self._ctrl.state0.shape[1], sensed)  # fmt: skip
+        self._out = run_inputs.output_buffers(inputs, self._plant, self._ctrl)
         self.fault_names: tuple[str, ...] = first.fault_names
         nl = self.lanes
         self._chunks = [(b0, min(nl, B - b0)) for b0 in range(0, B, nl)]
@@ -290,15 +287,16 @@ class Simulation:
         views = self._views[name]
         return views[0].copy() if len(views) == 1 else np.concatenate(views)
 
+    def _lane_rows(self, name: str) -> NDArray[Any]:
+        """A lane-first LoopData field (L, ...) over the runs: (B, ...)."""
+        return np.concatenate([getattr(ws, name)[:nl] for (_, nl), ws in
+                               zip(self._chunks, self._ws, strict=True)])  # fmt: skip
+
     def alive(self) -> NDArray[np.bool_]:
         """(B,): the runs still going."""
-        return self._alive_rows()
-
-    def _alive_rows(self) -> NDArray[np.bool_]:
         if self._k >= self.n_samples:
             return np.zeros(self.batch, dtype=bool)
-        return np.concatenate([ws.alive[:nl] for (_, nl), ws in zip(self._chunks, self._ws,
-                                                                    strict=True)])  # fmt: skip
+        return self._lane_rows("alive")
 
     def reference(self, k: int | None = None) -> tuple[Array, Array, Array]:
         """The reference sample ``k`` (default: the current one) of every run, (B, n) each."""
@@ -317,19 +315,17 @@ class Simulation:
         qd, dqd, ddqd = self.reference(k)
         return Observation(t=k * self.sample_time, k=k, q=self._rows("q_meas"),
                            dq=self._rows("dq_meas"), qd=qd, dqd=dqd, ddqd=ddqd,
-                           alive=self._alive_rows())  # fmt: skip
+                           alive=self.alive())  # fmt: skip
 
     def truth(self) -> Truth:
         """The ground truth at the current sample (:class:`Truth`); never what a
         controller is given."""
         k = min(max(self._k, 0), self.n_samples - 1)
-        act = np.concatenate([ws.act[:nl] for (_, nl), ws in zip(self._chunks, self._ws,
-                                                                 strict=True)])  # fmt: skip
-        d = self._out.d[:, k - 1].copy() if 0 < self._k < self.n_samples else (
-            self._out.d[:, -1].copy() if self._k >= self.n_samples
-            else np.full((self.batch, self.n), np.nan))  # fmt: skip
+        last = min(self._k, self.n_samples) - 1  # the last sample applied (-1: none yet)
+        d = self._out.d[:, last].copy() if last >= 0 else np.full((self.batch, self.n), np.nan)
         return Truth(k=k, q=self._rows("q"), dq=self._rows("dq"),
-                     fault_active=act.astype(bool), d=d, status=self.status())  # fmt: skip
+                     fault_active=self._lane_rows("act").astype(bool), d=d,
+                     status=self.status())  # fmt: skip
 
     def ok(self) -> NDArray[np.bool_]:
         """(B,): the runs whose status is ``"ok"`` (running or completed)."""
