@@ -15,17 +15,31 @@ import pytest
 # No compile-ahead helper processes beside pytest-xdist's workers (tests/test_ahead.py
 # turns it on where it is tested).
 os.environ.setdefault("FTCARM_COMPILE_AHEAD", "0")
-# The suite compiles its ~55 kernel modules at LLVM -O1 instead of Numba's default -O3: 20 %
+# The suite compiles its ~30 kernel modules at LLVM -O1 instead of Numba's default -O3: 20 %
 # less CPU on compile-bound test files (tests/test_tde.py and test_sta.py from an empty
 # cache: 96.7 -> 77.4 s), and the same floating-point results, since without fast-math LLVM
-# keeps IEEE semantics at every level (the suite passes at both; FTCARM_TEST_NUMBA_OPT=3
-# runs it as users compile). Its kernels go to a cache folder of their own, so that a
-# user's runs never load a test's -O1 module.
-os.environ.setdefault("NUMBA_OPT", os.environ.get("FTCARM_TEST_NUMBA_OPT", "1"))
+# keeps IEEE semantics at every level; and with the plant step compiled as a function of
+# its own rather than inline into each sample (ftcarm.codegen.template.SEPARATE_STEP): the
+# same arithmetic, bit for bit, ~30 % less compile time per module
+# (benchmarks/bench_compile.py). FTCARM_TEST_AS_USERS=1 runs the suite as users compile
+# (-O3, the step inlined), FTCARM_TEST_NUMBA_OPT=N at level N.
+# Its kernels go to a cache folder of their own, so that a user's runs never load a test's
+# module.
+os.environ.setdefault("FTCARM_TEST_AS_USERS", "0")
+os.environ.setdefault(
+    "NUMBA_OPT",
+    os.environ.get(
+        "FTCARM_TEST_NUMBA_OPT", "3" if os.environ["FTCARM_TEST_AS_USERS"] == "1" else "1"
+    ),
+)
+os.environ.setdefault(
+    "FTCARM_SEPARATE_PLANT_STEP", "0" if os.environ["FTCARM_TEST_AS_USERS"] == "1" else "1"
+)
 os.environ.setdefault(
     "FTCARM_CACHE_DIR",
     os.path.join(os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"),
-                 "ftcarm-tests"),
+                 "ftcarm-tests-as-users" if os.environ["FTCARM_TEST_AS_USERS"] == "1"
+                 else "ftcarm-tests"),
 )  # fmt: skip
 # Numba's caches of ftcarm's own compiled functions (ftcarm.components.reference, the
 # controllers, the dynamics) go there too, one folder the xdist workers and the suite's

@@ -58,6 +58,7 @@ and ``Reference``; the kernel writes ``Outputs``. Every array has a leading run 
 
 from __future__ import annotations
 
+import os
 import types
 from typing import Any
 
@@ -262,6 +263,18 @@ SOURCES: dict[str, Any] = {
 (:mod:`ftcarm.codegen.rosenbrock`) and of one sample (:mod:`ftcarm.codegen.lanes`), then
 the template's own (added below)."""
 
+SEPARATE_STEP = "FTCARM_SEPARATE_PLANT_STEP"
+"""Set to ``1``, the plant step (``rosenbrock_step``) is compiled as a function of its own
+instead of inline into each sample: the same arithmetic, so the same results bit for bit
+(IEEE semantics either way, no fast-math), less compile time, more run time.
+``python benchmarks/bench_compile.py`` on the 2-core AMD EPYC VM, 2026-12-22, one module's
+first run from an empty kernel cache, inline -> separate: paper SMC-RBFNN 27.8 -> 18.9 s
+at -O1, 27.5 -> 18.8 s at -O3, run 7.7 -> 8.6 µs per sample at -O3; panda-faults 30.7 ->
+28.8 s at -O1, 34.7 -> 22.9 s at -O3, run 84 -> 100 µs per sample. (Inlining makes Numba
+copy the step's IR, with its scope, into each caller: ~8 of a paper module's 25 s.) Users
+keep the inlined step; the test suite, which compiles ~30 modules and runs each briefly,
+sets it (tests/conftest.py)."""
+
 _COMPILED: dict[str, dict[str, Any]] = {
     "inline": {"inline": "always"},
     "nogil": {"nogil": True},
@@ -305,7 +318,10 @@ def instantiate(namespace: dict[str, Any], jit: Any = njit) -> None:
             f"{where}: {'; '.join(problems)} (not what the loop template needs: "
             "`ftcarm cache clear` removes stale kernel modules)"
         )
+    separate = os.environ.get(SEPARATE_STEP, "") == "1"
     for name, how in PIECES:
+        if separate and name == "rosenbrock_step":
+            how = ""
         fn = SOURCES[name]
         code = fn.__code__.replace(co_filename=where)
         piece = types.FunctionType(code, namespace, name, fn.__defaults__)
