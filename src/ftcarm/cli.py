@@ -110,12 +110,14 @@ DIAGNOSIS_FALSE_ALARMS_PER_HOUR = 1.0  # ftcarm run's target rate (docs/diagnosi
 
 
 def _run(args: argparse.Namespace) -> int:
+    from ftcarm.analysis.budget import note_infeasible
     from ftcarm.analysis.diagnosis import diagnose_run
     from ftcarm.config.scenario import load_scenario
     from ftcarm.outputs import report, webreport
     from ftcarm.sim.controller import is_own, own_or_named
 
     sc = load_scenario(args.scenario)
+    note_infeasible(sc)  # a reference past the torque limits: said before the runs
     controllers: dict[str, Any] = {name: name for name in (*sc.controllers, *sc.own_controllers)}
     if args.controllers is not None:
         names = _names(args.controllers)
@@ -189,6 +191,8 @@ def _run(args: argparse.Namespace) -> int:
 
 def _compare(args: argparse.Namespace) -> int:
     from ftcarm.analysis import compare
+    from ftcarm.analysis.budget import note_infeasible
+    from ftcarm.config.scenario import load_scenario
     from ftcarm.outputs import report
     from ftcarm.sim.controller import is_own, own_or_named
 
@@ -197,11 +201,10 @@ def _compare(args: argparse.Namespace) -> int:
         raise ConfigError("--controllers", "", "names no controller")
     named = None if asked is None else [c for c in asked if not is_own(c)]
     if named == []:  # only controllers of your own: the scenario as its file has it
-        from ftcarm.config.scenario import load_scenario
-
         sc = load_scenario(args.scenario)
     else:
         sc = compare.comparison_scenario(args.scenario, named)
+    note_infeasible(sc)
     every = [*sc.controllers, *sc.own_controllers]
     controllers = own_or_named(sc, asked if asked is not None else every)
     names = list(controllers)
@@ -318,12 +321,14 @@ def _scenario_list(args: argparse.Namespace) -> int:
 
 
 def _scenario_show(args: argparse.Namespace) -> int:
+    from ftcarm.analysis.budget import torque_budget
     from ftcarm.analysis.resolved import derived_gains_text
     from ftcarm.config.scenario import load_scenario, scenario_text
 
     sc = load_scenario(args.name)  # validate before printing
     print(scenario_text(args.name), end="")
     print(derived_gains_text(sc), end="")
+    print(torque_budget(sc).comment(), end="")
     return 0
 
 

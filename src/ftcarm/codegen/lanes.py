@@ -61,8 +61,9 @@ def loop_data(ctrl, out, b0):
 
 
 def lanes_begin(plant, ctrl, sim, ref, out, b0, nl, ws):
-    """Every lane at the start of its run: at rest on the reference's first sample, the
-    controller's initial state, no fault acting or remembered, status OK."""
+    """Every lane at the start of its run: at its initial state (``sim.q0``, ``sim.dq0``:
+    at rest on the reference's first sample unless the scenario's ``[initial]`` says
+    otherwise), the controller's initial state, no fault acting or remembered, status OK."""
     X = ctrl.state0.shape[1]
     n_samples = sim.n_samples[b0]
     for ln in range(NL):
@@ -70,8 +71,8 @@ def lanes_begin(plant, ctrl, sim, ref, out, b0, nl, ws):
         ws.runs[ln] = b
         ws.arm_runs[ln] = b
         for i in range(NJ):
-            ws.q[i, ln] = ref.q[ref.index[b], 0, i]
-            ws.dq[i, ln] = 0.0
+            ws.q[i, ln] = sim.q0[b, i]
+            ws.dq[i, ln] = sim.dq0[b, i]
         for j in range(X):
             ws.x[ln, j] = ctrl.state0[b, j]
     ws.fst[:] = 0.0

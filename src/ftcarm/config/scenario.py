@@ -30,6 +30,7 @@ from ftcarm.components.reference import (
     check_limits,
     joint_reference,
 )
+from ftcarm.config.initial import Initial, read_initial
 from ftcarm.config.scenario_data import scenario_table
 from ftcarm.errors import ConfigError
 from ftcarm.model.loader import OptionError, load_arm
@@ -81,6 +82,7 @@ class Scenario:
     gain_rule: str = ""
     # name -> "module:attribute" ([controllers.NAME] object = ...; loaded where they run)
     own_controllers: dict[str, str] = field(default_factory=dict)
+    initial: Initial = field(default_factory=Initial)  # [initial]: the start off the reference
     plant_arm: ArmModel = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -166,8 +168,7 @@ def has_sample(t0: float, t1: float, ts: float) -> bool:
 
 
 def _scaled_arm(arm: ArmModel, scale: float) -> ArmModel:
-    """The arm with every link's mass and inertia times ``scale`` (the plant of
-    ``mass_scale``); centres of mass, geometry and armatures unchanged."""
+    """The arm with mass and inertia times ``scale`` (``mass_scale``'s plant), the rest kept."""
     return arm if scale == 1.0 else arm.scaled(scale)
 
 
@@ -213,6 +214,7 @@ def scenario_from_dict(
     torque_limit = _torque_limit(plant, arm)
     plant.done()
     reference = _reference(top.sub("reference"), arm)
+    initial = read_initial(top.sub("initial"), arm.n, sim)
     fault_tables = top.table_list("faults", [])
     faults = tuple(read_fault(r, arm.n, sim.duration) for r in fault_tables)
     for kind in dict.fromkeys(f.kind for f in faults if components.fault_spec(f.kind).at_most_one):
@@ -267,7 +269,7 @@ def scenario_from_dict(
         simulation=sim, description=description, seed=seed, mass_scale=mass_scale,
         engine=engine, torque_limit=torque_limit, phase_bounds=bounds, source=source,
         derived_gains=derived, gain_rule=scale[0].describe() if derived else "",
-        own_controllers=own,
+        own_controllers=own, initial=initial,
     )  # fmt: skip
     check_size(sc)
     if check_reference:

@@ -34,6 +34,9 @@ def scenario_table(sc: Scenario, arm: str) -> dict[str, Any]:
         "plant": plant,
         "reference": reference_table(sc.reference),
     }
+    initial = {k: [float(x) for x in v] for k, v in dataclasses.asdict(sc.initial).items() if v}
+    if initial:
+        table["initial"] = initial
     if sc.faults:
         table["faults"] = [{"kind": f.kind, **components.params_dict(f)} for f in sc.faults]
     if sc.phase_bounds is not None:

@@ -85,6 +85,8 @@ class Settings(NamedTuple):
     substeps: NDArray[np.int64]  # (B,)
     max_speed: Array  # (B,)
     max_error: Array  # (B,)
+    q0: Array  # (B, n): where run b starts (the reference's first sample + [initial] q_offset)
+    dq0: Array  # (B, n): at what speed ([initial] dq; zero by default)
 
 
 class Reference(NamedTuple):

@@ -128,6 +128,7 @@ def run_inputs(scenario: Any, controller: str) -> RunInputs:
     comp = components.controller_of(params)
     ctx = components.Context(n, q_range, sc.seed, ts)
     names = faults.instance_names(sc.faults)
+    q0, dq0 = sc.initial.state(ref.q[0], n)
     return RunInputs(
         plant=PlantModel(stack_arms(plant_arms(sc.plant_arm, sc.faults)), fault_arrays, events,
                          torque_limits(sc)[None, :]),
@@ -135,7 +136,8 @@ def run_inputs(scenario: Any, controller: str) -> RunInputs:
                              comp.SPEC.packed(params, ctx)[None, :],
                              comp.SPEC.initial_state(params, ctx)[None, :]),
         sim=Settings(np.array([ts]), np.array([n_samples]), np.array([sim.substeps]),
-                     np.array([sim.max_speed]), np.array([sim.max_error])),
+                     np.array([sim.max_speed]), np.array([sim.max_error]), q0[None, :],
+                     dq0[None, :]),
         ref=ref, component=comp, fault_kinds=kinds, fault_names=names,
         integrator=sim.integrator, limits=(sim.max_speed, sim.max_error), arm_name=nominal.name,
     )  # fmt: skip
@@ -224,7 +226,7 @@ def stack_models(batch: list[RunInputs]) -> tuple[PlantModel, ControllerModel, S
     plant = PlantModel(arm, fa, events, cat_runs([b.plant.tau_max for b in batch]))
     ctrl = ControllerModel(nom, cat_runs([b.ctrl.params for b in batch]),
                            cat_runs([b.ctrl.state0 for b in batch]))  # fmt: skip
-    sim = Settings(*(cat_runs([b.sim[k] for b in batch]) for k in range(5)))
+    sim = Settings(*(cat_runs([b.sim[k] for b in batch]) for k in range(len(Settings._fields))))
     return plant, ctrl, sim
 
 

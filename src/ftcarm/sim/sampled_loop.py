@@ -311,7 +311,7 @@ def sampled_loop(
     logs = {k: np.full((N, n), np.nan) for k in ("q", "dq", "tau", "d", *measured, *names)}
     fault_active = np.zeros((N, len(faults.instances)), dtype=np.int8)
     x = ctrl.initial_state()
-    plant.reset(ref.q[0].copy(), np.zeros(n), faults)
+    plant.reset(*sc.initial.state(ref.q[0], n), faults)
     q, dq = plant.state()
     status, message = OK, f"completed {N} samples ({plant.name})"
     with Progress(N, f"{sc.name} {label} ({plant.name})", enabled=progress) as bar:
