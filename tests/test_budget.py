@@ -8,6 +8,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from ftcarm import components
 from ftcarm.analysis.budget import note_infeasible, torque_budget
 from ftcarm.cli import main
 from ftcarm.components.faults.dead_actuator import DeadActuator
@@ -89,3 +90,15 @@ def test_the_cli_says_it(tmp_path, capsys, command):
     assert main(["run", str(path), "--controllers", "smc", "--no-figures", "--out", str(out)]) == 0
     err = capsys.readouterr().err
     assert f"ftcarm: {path}: the reference needs " in err and "x its torque limit 60" in err
+
+
+@pytest.mark.parametrize("name", ["ur5-bench", "panda-bench"])
+def test_the_bench_scenarios_are_well_posed(name):
+    """Their references need at most 35 % of any effort limit before the faults and stay
+    inside them after both (docs/benchmark.md); they start off the reference and name
+    every registered controller."""
+    sc = load_scenario(name)
+    ratio = torque_budget(sc).ratio
+    assert ratio[0].max() <= 0.35 and ratio.max() < 1.0, ratio
+    assert sc.initial.q_offset == (0.02,) * sc.arm.n and not sc.initial.at_rest_on_reference
+    assert set(sc.controllers) == set(components.CONTROLLERS)
