@@ -10,6 +10,7 @@ import pytest
 
 from ftcarm import components
 from ftcarm.analysis.budget import note_infeasible, torque_budget
+from ftcarm.analysis.sweep_load import load_sweep
 from ftcarm.cli import main
 from ftcarm.components.faults.dead_actuator import DeadActuator
 from ftcarm.config.scenario import load_scenario
@@ -102,3 +103,12 @@ def test_the_bench_scenarios_are_well_posed(name):
     assert ratio[0].max() <= 0.35 and ratio.max() < 1.0, ratio
     assert sc.initial.q_offset == (0.02,) * sc.arm.n and not sc.initial.at_rest_on_reference
     assert set(sc.controllers) == set(components.CONTROLLERS)
+
+
+def test_the_panda_suite_draws_every_single_joint_fault_kind():
+    """ftcarm/sweeps/panda-bench.toml: every registered fault kind but the payload (which
+    has no joint to draw), on the bench scenario, every controller, diagnosed."""
+    spec = load_sweep("panda-bench")
+    assert set(spec.draw.kinds()) == set(components.FAULTS) - {"payload"}
+    assert spec.base.name == "panda-bench" and set(spec.controllers) == set(components.CONTROLLERS)
+    assert spec.draw.diagnose
