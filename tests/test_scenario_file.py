@@ -128,7 +128,8 @@ def test_scenario_show_round_trips(tmp_path):
     listed = _cli("scenario", "list")
     assert listed.returncode == 0
     names = [line.split()[0] for line in listed.stdout.splitlines()]
-    assert names == ["panda-faults", "paper", "paper-tuned", "ur5-faults"]
+    assert names == ["panda-bench", "panda-faults", "paper", "paper-tuned", "ur5-bench",
+                     "ur5-faults"]  # fmt: skip
 
 
 OLD_NAME = 'integrator = "ros2"'
