@@ -105,10 +105,11 @@ def test_the_bench_scenarios_are_well_posed(name):
     assert set(sc.controllers) == set(components.CONTROLLERS)
 
 
-def test_the_panda_suite_draws_every_single_joint_fault_kind():
-    """ftcarm/sweeps/panda-bench.toml: every registered fault kind but the payload (which
-    has no joint to draw), on the bench scenario, every controller, diagnosed."""
-    spec = load_sweep("panda-bench")
+@pytest.mark.parametrize("name", ["ur5-bench", "panda-bench"])
+def test_the_suites_draw_every_single_joint_fault_kind(name):
+    """ftcarm/sweeps/{ur5,panda}-bench.toml: every registered fault kind but the payload
+    (which has no joint to draw), on the bench scenario, every controller, diagnosed."""
+    spec = load_sweep(name)
     assert set(spec.draw.kinds()) == set(components.FAULTS) - {"payload"}
-    assert spec.base.name == "panda-bench" and set(spec.controllers) == set(components.CONTROLLERS)
+    assert spec.base.name == name and set(spec.controllers) == set(components.CONTROLLERS)
     assert spec.draw.diagnose

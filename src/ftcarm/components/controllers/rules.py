@@ -8,7 +8,9 @@ from the nominal arm's M(θd) at the reference samples (at most :data:`SAMPLES` 
   meets when the other joints move freely (for a coupled arm it can be far below
   ``M_ii``: Panda's joint 7 sees 5 % of its diagonal);
 - a bandwidth ``ω = min(20 rad/s, 0.5 / (Ts ρ))``, ``ρ = max_k ρ(M(θd_k)⁻¹ diag(m))``
-  (spectral radius, ≤ n), which keeps every damping loop sampled at Ts with a margin of
+  (spectral radius; not bounded by n, since each ``m_i`` is a maximum over the samples:
+  13.3 on the Panda along panda-bench's reference, so ω = 3.76 rad/s there, for every
+  joint: docs/benchmark.md), which keeps every damping loop sampled at Ts with a margin of
   2: ``2 ω Ts ρ(M⁻¹ diag(m)) ≤ 1`` where instability starts at 2.
 
 Each controller component with a rule declares ``gain_rule(scale: ArmScale) -> Params``
