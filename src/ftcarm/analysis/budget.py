@@ -119,24 +119,26 @@ def torque_budget(sc: Any, points: int = POINTS) -> TorqueBudget:
     loaded = None if load is None else load.ns_torque(q, dq, dq, ddq)
     probe = FaultSchedule(sc.faults, n, ts)  # no drive limit: the command itself is measured
     zeros, ones = np.zeros(n), np.ones(n)
-    need = np.zeros((len(phases), n))
+    u = np.empty((len(ks), n))  # |command| needed at each evaluated sample
+    actives = []
     for i, k in enumerate(ks):
         t = float(k * ts)
         active = probe.active(t)
+        actives.append(active)
         tau = (loaded if loaded is not None and probe.loaded(active) else empty)[i]
         if probe.forced(active):
             tau = tau + probe.force(active, q[i], dq[i])[0]
         a = probe.actuator(active, zeros.copy(), t)
         b = probe.actuator(active, ones.copy(), t) - a
         with np.errstate(divide="ignore", invalid="ignore"):
-            u = np.where(b != 0.0, (tau - a) / b, np.inf)
-        got = probe.actuator(active, np.where(np.isfinite(u), u, 0.0), t)
-        u = np.where(np.abs(got - tau) <= 1e-9 * (1.0 + np.abs(tau)), np.abs(u), np.inf)
-        for p, phase in enumerate(phases):
-            if phase.mask(np.array([t]))[0]:
-                need[p] = np.maximum(need[p], u)
+            ui = np.where(b != 0.0, (tau - a) / b, np.inf)
+        got = probe.actuator(active, np.where(np.isfinite(ui), ui, 0.0), t)
+        u[i] = np.where(np.abs(got - tau) <= 1e-9 * (1.0 + np.abs(tau)), np.abs(ui), np.inf)
+    t_ks = ks * ts
+    need = np.array([u[p.mask(t_ks)].max(axis=0) for p in phases])
     names = [inst.name for inst in probe.instances]
-    acting = tuple(tuple(name for name, on in zip(names, probe.active(k * ts), strict=True) if on)
+    acting = tuple(tuple(name for name, on in zip(names, actives[int(np.searchsorted(ks, k))],
+                                                  strict=True) if on)
                    for k in firsts)  # fmt: skip
     return TorqueBudget(sc.name, tuple((p.t0, p.t1) for p in phases), acting, need,
                         torque_limits(sc))  # fmt: skip

@@ -44,22 +44,16 @@ def read_initial(r: Reader, n: int, sim: Any) -> Initial:
     """``[initial]``: ``q_offset`` (rad) and ``dq`` (rad/s), a number or one per joint; the
     offset must stay inside ``sim.max_error`` and the speed below ``sim.max_speed`` (``sim``:
     the scenario's ``[simulation]``; a larger one would stop the run at once)."""
-    max_error, max_speed = sim.max_error, sim.max_speed
     q_offset = r.vector("q_offset", n, [0.0] * n)
     dq = r.vector("dq", n, [0.0] * n)
     r.done()
-    for i, v in enumerate(q_offset):
-        if not abs(v) < max_error:
-            raise r.error(
-                f"q_offset[{i + 1}]",
-                f"{v:g} rad is not inside simulation.max_error "
-                f"({max_error:g} rad): the run would stop as diverged at once",
-            )
-    for i, v in enumerate(dq):
-        if not abs(v) < max_speed:
-            raise r.error(
-                f"dq[{i + 1}]",
-                f"{v:g} rad/s is not below simulation.max_speed "
-                f"({max_speed:g} rad/s): the run would stop as diverged at once",
-            )
+    bounds = (
+        ("q_offset", q_offset, "rad is not inside simulation.max_error", sim.max_error, "rad"),
+        ("dq", dq, "rad/s is not below simulation.max_speed", sim.max_speed, "rad/s"),
+    )
+    for key, values, words, bound, unit in bounds:
+        for i, v in enumerate(values):
+            if not abs(v) < bound:
+                raise r.error(f"{key}[{i + 1}]", f"{v:g} {words} ({bound:g} {unit}): the run "
+                              "would stop as diverged at once")  # fmt: skip
     return Initial(tuple(q_offset) if any(q_offset) else (), tuple(dq) if any(dq) else ())
