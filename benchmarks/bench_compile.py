@@ -27,17 +27,16 @@ import tempfile
 from pathlib import Path
 
 CHILD = r"""
-import json, os, sys, time
+import json, sys, time
+sys.path.insert(0, sys.argv[3])
+from _timing import best_of
 from ftcarm.config.scenario import load_scenario
 from ftcarm.sim.simulator import simulate
 sc = load_scenario(sys.argv[1])
 t0 = time.perf_counter()
 r = simulate(sc, sys.argv[2])
 cold = time.perf_counter() - t0
-best = min(
-    (lambda t: (simulate(sc, sys.argv[2]), time.perf_counter() - t)[1])(time.perf_counter())
-    for _ in range(7)
-)
+best = best_of(lambda: simulate(sc, sys.argv[2]), 7)
 print(json.dumps({"cold_s": cold, "us_per_sample": best / len(r.t) * 1e6,
                   "q_end": [float(v) for v in r.q[-1]]}))
 """
@@ -47,7 +46,8 @@ def _measure(cache: Path, scenario: str, controller: str, opt: int, separate: bo
     env = dict(os.environ, FTCARM_CACHE_DIR=str(cache), NUMBA_CACHE_DIR=str(cache / "numba"),
                FTCARM_COMPILE_AHEAD="0", NUMBA_OPT=str(opt),
                FTCARM_SEPARATE_PLANT_STEP="1" if separate else "0")  # fmt: skip
-    out = subprocess.run([sys.executable, "-c", CHILD, scenario, controller], env=env,
+    here = str(Path(__file__).resolve().parent)  # benchmarks/_timing.py for the child
+    out = subprocess.run([sys.executable, "-c", CHILD, scenario, controller, here], env=env,
                          check=True, capture_output=True, text=True).stdout  # fmt: skip
     return json.loads(out.strip().splitlines()[-1])
 

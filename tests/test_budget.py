@@ -77,17 +77,20 @@ def test_a_dead_actuator_cannot_deliver(paper):
     assert "cannot deliver" in line and "cannot" in budget.table()
 
 
-@pytest.mark.parametrize("command", ["run", "scenario"])
-def test_the_cli_says_it(tmp_path, capsys, command):
-    """``ftcarm run`` notes it before the runs; ``ftcarm scenario show`` prints the budget."""
-    path = short_scenario_file(tmp_path, {"mass_scale = 1.0": "mass_scale = 1.0\n"
+def _limited(tmp_path):
+    """The short paper scenario with 60 N·m torque limits: past them after the faults."""
+    return short_scenario_file(tmp_path, {"mass_scale = 1.0": "mass_scale = 1.0\n"
                                                               "torque_limit = 60.0"})  # fmt: skip
-    if command == "scenario":
-        assert main(["scenario", "show", str(path)]) == 0
-        out = capsys.readouterr().out
-        assert "# Torque budget" in out and "# | [2, 3) s | friction.1, efficiency.1 | " in out
-        return
-    out = tmp_path / "out"
+
+
+def test_scenario_show_prints_the_budget(tmp_path, capsys):
+    assert main(["scenario", "show", str(_limited(tmp_path))]) == 0
+    out = capsys.readouterr().out
+    assert "# Torque budget" in out and "# | [2, 3) s | friction.1, efficiency.1 | " in out
+
+
+def test_run_says_it_before_the_runs(tmp_path, capsys):
+    path, out = _limited(tmp_path), tmp_path / "out"
     assert main(["run", str(path), "--controllers", "smc", "--no-figures", "--out", str(out)]) == 0
     err = capsys.readouterr().err
     assert f"ftcarm: {path}: the reference needs " in err and "x its torque limit 60" in err
